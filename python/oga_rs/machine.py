@@ -1,0 +1,115 @@
+"""The machine description (Mikron UCP 710 by default).
+
+A :class:`Machine` wraps the validated Rust ``MachineCore``. Values are read
+from the TOML text the core serialises, so Python and Rust always agree.
+Units: mm, degrees, seconds, m/min (linear) or rpm (rotary), A.
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from pathlib import Path
+from typing import Any, Mapping
+
+from . import _core
+
+AXES: tuple[str, ...] = ("X", "Y", "Z", "A", "C")
+
+
+class Machine:
+    """A validated machine description.
+
+    Build it with :meth:`from_toml` or :meth:`mikron_ucp710`; it is immutable,
+    :meth:`with_values` returns a modified copy.
+    """
+
+    __slots__ = ("_core", "_data", "source")
+
+    def __init__(self, core: "_core.MachineCore", source: str | None = None) -> None:
+        self._core = core
+        self._data: dict[str, Any] = tomllib.loads(core.to_toml_str())
+        self.source = source
+
+    # ------------------------------------------------------------------ I/O
+    @classmethod
+    def from_toml(cls, path: str | os.PathLike[str]) -> "Machine":
+        """Load a machine TOML file. ``ValueError`` names the offending field."""
+        p = Path(path)
+        text = p.read_text(encoding="utf-8")
+        try:
+            core = _core.MachineCore.from_toml_str(text)
+        except ValueError as e:
+            raise ValueError(f"{p}: {e}") from None
+        return cls(core, source=str(p))
+
+    @classmethod
+    def mikron_ucp710(cls) -> "Machine":
+        """The bundled Mikron UCP 710 (``fixtures/machines/mikron_ucp710.toml``)."""
+        return cls(_core.MachineCore.mikron_ucp710(), source="mikron_ucp710 (bundled)")
+
+    def to_toml(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
+        """Write every value back as TOML (lossless). Refuses to replace an
+        existing file unless ``overwrite=True``."""
+        p = Path(path)
+        if p.exists() and not overwrite:
+            raise FileExistsError(f"{p} exists; pass overwrite=True to replace it")
+        header = f"# oga-rs machine description written from {self.source or 'memory'}\n"
+        p.write_text(header + self._core.to_toml_str(), encoding="utf-8")
+        return p
+
+    def with_values(self, values: Mapping[str, float]) -> "Machine":
+        """A copy with dotted-path values replaced, e.g. ``{"axes.Y.velocity_pi.kp": 0.7}``."""
+        core = self._core.with_values([(k, float(v)) for k, v in values.items()])
+        return Machine(core, source=f"{self.source} (modified)")
+
+    # ------------------------------------------------------------- accessors
+    @property
+    def name(self) -> str:
+        return self._data["machine"]["name"]
+
+    @property
+    def te(self) -> float:
+        """Position-loop period T_e, s."""
+        return float(self._data["machine"]["te"])
+
+    @property
+    def data(self) -> dict[str, Any]:
+        """All values as nested dicts (a copy)."""
+        return tomllib.loads(self._core.to_toml_str())
+
+    def axis(self, name: str) -> dict[str, Any]:
+        """Parameters of one axis (``"X"`` ... ``"C"``)."""
+        if name not in AXES:
+            raise ValueError(f"unknown axis name {name!r} (expected one of {', '.join(AXES)})")
+        return self._data["axes"][name]
+
+    def kp_range(self, name: str) -> tuple[float, float]:
+        """Admissible K^P range of Table 3.1, m/min/mm (rotary rad/min/mrad)."""
+        lo, hi = self.axis(name)["gains"]["kp_range"]
+        return float(lo), float(hi)
+
+    def kf_range(self, name: str) -> tuple[float, float]:
+        """Admissible K^F range of Table 3.1 (unitless)."""
+        lo, hi = self.axis(name)["gains"]["kf_range"]
+        return float(lo), float(hi)
+
+    # ----------------------------------------------------------- kinematics
+    def ikt(self, cl_u, previous=None):
+        """Inverse kinematics: (N, 6) [x, y, z, i, j, k] workpiece C_L (mm) and
+        tool axis -> (N, 5) [X, Y, Z, A, C] (mm, deg). See :mod:`oga_rs.kinematics`."""
+        from .kinematics import ikt
+
+        return ikt(self, cl_u, previous=previous)
+
+    def fkt(self, q):
+        """Forward kinematics: (N, 5) joints -> (N, 6) [x, y, z, i, j, k]."""
+        from .kinematics import fkt
+
+        return fkt(self, q)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Machine) and self._core == other._core
+
+    def __repr__(self) -> str:
+        return f"Machine({self.name!r}, te={self.te}, source={self.source!r})"

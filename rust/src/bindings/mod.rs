@@ -1,0 +1,39 @@
+//! PyO3 bindings: convert, validate, release the GIL, call the core. Nothing
+//! numerical lives here. Each concept has its own file; `register` adds them.
+
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+
+use crate::errors::OgaError;
+
+mod machine;
+
+/// Core errors become `ValueError` with the core's message (field, sample...).
+pub(crate) fn to_py_err(e: OgaError) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// Runs `f`, turning a Rust panic into a Python `RuntimeError` so that no panic
+/// ever unwinds into the interpreter.
+pub(crate) fn guard<T>(f: impl FnOnce() -> crate::Result<T> + std::panic::UnwindSafe) -> PyResult<T> {
+    match std::panic::catch_unwind(f) {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(e)) => Err(to_py_err(e)),
+        Err(payload) => {
+            let msg = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".to_string());
+            Err(PyRuntimeError::new_err(format!("internal error in the oga-rs core (please report): {msg}")))
+        }
+    }
+}
+
+#[pymodule]
+#[pyo3(name = "_core")]
+fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    machine::register(m)?;
+    Ok(())
+}

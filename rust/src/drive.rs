@@ -1,0 +1,1 @@
+//! Nonlinear multi-rate axis drive model.

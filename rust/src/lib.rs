@@ -1,0 +1,19 @@
+//! oga-rs core: variable-gain contouring control for 5-axis machine tools
+//! (T. Q. Duong, 2018). Pure Rust; the PyO3 layer lives in `bindings` and is
+//! compiled only with the `python` feature (maturin builds it).
+
+pub mod contour;
+pub mod drive;
+pub mod errors;
+pub mod feedrate;
+pub mod gpc;
+pub mod kinematics;
+pub mod linear;
+pub mod machine;
+pub mod oga;
+
+pub use errors::{OgaError, Result};
+pub use machine::{AxisId, Machine};
+
+#[cfg(feature = "python")]
+mod bindings;

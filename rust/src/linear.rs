@@ -1,0 +1,1 @@
+//! (module reserved by the layout of ARCHITECTURE.md; filled by its issue)

@@ -1,0 +1,536 @@
+//! Machine description: the Mikron UCP 710 by default (thesis Table 2.2,
+//! Table A.1, Table 3.1, Table 3.3, App. A), read from TOML with serde.
+//!
+//! Units in the file are the thesis's API units: mm, degrees, seconds,
+//! m/min (linear) or rpm (rotary) for velocities, m/s^2 / m/s^3 (linear) or
+//! rad/s^2 / rad/s^3 (rotary) for accelerations and jerks, A for currents.
+//! The `*_internal` helpers convert to the axis units the simulator uses
+//! (mm or deg, per second): one conversion boundary, here.
+
+use crate::errors::{OgaError, Result};
+use serde::{Deserialize, Serialize};
+
+/// The five axes, in the order used for every (N, 5) array: X Y Z A C.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum AxisId {
+    X = 0,
+    Y = 1,
+    Z = 2,
+    A = 3,
+    C = 4,
+}
+
+impl AxisId {
+    pub const ALL: [AxisId; 5] = [AxisId::X, AxisId::Y, AxisId::Z, AxisId::A, AxisId::C];
+
+    pub fn name(self) -> &'static str {
+        ["X", "Y", "Z", "A", "C"][self as usize]
+    }
+
+    pub fn parse(name: &str) -> Result<AxisId> {
+        match name {
+            "X" => Ok(AxisId::X),
+            "Y" => Ok(AxisId::Y),
+            "Z" => Ok(AxisId::Z),
+            "A" => Ok(AxisId::A),
+            "C" => Ok(AxisId::C),
+            other => Err(OgaError::input("axes", format!("unknown axis name {other:?} (expected one of X, Y, Z, A, C)"))),
+        }
+    }
+
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AxisKind {
+    Linear,
+    Rotary,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MachineHeader {
+    pub name: String,
+    /// Position-loop (and interpolation) period T_e, s.
+    pub te: f64,
+    /// Velocity-loop period, s. Must divide `te`.
+    pub velocity_loop_period: f64,
+    /// Current-loop period T'_e, s. Must divide `velocity_loop_period`.
+    pub current_loop_period: f64,
+    /// Duration over which the drive ramps the velocity command from its old
+    /// to its new value after each position-loop update (fine interpolation), s.
+    /// `te` is classic linear fine interpolation; smaller values are closer to a
+    /// zero-order hold. Must lie in (0, te].
+    pub fine_interpolation_time: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Kinematics {
+    /// Tool gauge length: distance from the spindle gauge point (the point the
+    /// X, Y, Z axes position) to the tool tip C_L, mm.
+    pub tool_length: f64,
+    /// Machine coordinates of the intersection of the A axis and the C-table
+    /// axis when the spindle gauge point is at X = Y = Z = 0, mm.
+    pub pivot: [f64; 3],
+    /// Workpiece origin expressed in the C-table frame (relative to the pivot), mm.
+    pub workpiece_origin: [f64; 3],
+    /// Admissible A range, degrees.
+    pub a_range: [f64; 2],
+    /// Admissible C range, degrees; absent means an endless rotary table.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub c_range: Option<[f64; 2]>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KinematicLimits {
+    /// m/min (linear) or rpm (rotary).
+    pub v_max: f64,
+    /// m/s^2 (linear) or rad/s^2 (rotary).
+    pub a_max: f64,
+    /// m/s^3 (linear) or rad/s^3 (rotary).
+    pub j_max: f64,
+}
+
+/// Friction law (A.9): i_fr = a e^{bV} + c e^{dV} for V > 0 (odd extension for
+/// V < 0), stiction |i| <= i0 at V = 0. V in m/min (linear) or rev/min (rotary).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Friction {
+    pub a: f64,
+    pub b: f64,
+    pub c: f64,
+    pub d: f64,
+    pub i0: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Motor {
+    /// Armature resistance, ohm.
+    pub r: f64,
+    /// Armature inductance, H.
+    pub l: f64,
+    /// Back-EMF constant, V/(rad/s).
+    pub ke: f64,
+    /// Torque constant, N.m/A.
+    pub kt: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Mechanics {
+    /// Linear axes: ball-screw lead in mm of travel per motor revolution.
+    /// Rotary axes: reduction ratio, motor revolutions per axis revolution.
+    pub transmission: f64,
+    /// Total inertia seen by the motor (A.5), kg.m^2.
+    pub inertia: f64,
+    /// Constant current needed to hold the axis against gravity, A (Z only).
+    pub gravity_current: f64,
+}
+
+/// A PI controller kp·(e + (1/ti)∫e).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pi {
+    /// Proportional gain: A per rad/s (velocity loop) or V per A (current loop).
+    pub kp: f64,
+    /// Integral (reset) time, s.
+    pub ti: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CurrentLimit {
+    /// Nominal current I^n of (2.37), A.
+    pub nominal: f64,
+    /// k_I of (2.38): admissible current increment per current-loop sample as
+    /// a fraction of `nominal`.
+    pub k_i: f64,
+    /// Motor torque-speed limit C_m^max = f(V_m) of (2.35) as a piecewise-linear
+    /// table of [motor speed rpm, torque N.m] rows, speeds increasing from 0.
+    pub torque_speed: Vec<[f64; 2]>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gains {
+    /// Nominal K^P, m/min/mm (linear) or rad/min/mrad (rotary), Table 3.3.
+    pub kp_nominal: f64,
+    /// Nominal K^F, unitless, Table 3.3.
+    pub kf_nominal: f64,
+    /// Admissible K^P range, Table 3.1.
+    pub kp_range: [f64; 2],
+    /// Admissible K^F range, Table 3.1.
+    pub kf_range: [f64; 2],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Axis {
+    pub kind: AxisKind,
+    pub limits: KinematicLimits,
+    pub friction: Friction,
+    pub motor: Motor,
+    pub mechanics: Mechanics,
+    pub velocity_pi: Pi,
+    pub current_pi: Pi,
+    pub current_limit: CurrentLimit,
+    pub gains: Gains,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Axes {
+    #[serde(rename = "X")]
+    pub x: Axis,
+    #[serde(rename = "Y")]
+    pub y: Axis,
+    #[serde(rename = "Z")]
+    pub z: Axis,
+    #[serde(rename = "A")]
+    pub a: Axis,
+    #[serde(rename = "C")]
+    pub c: Axis,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Machine {
+    pub machine: MachineHeader,
+    pub kinematics: Kinematics,
+    pub axes: Axes,
+}
+
+/// Factor that converts K^P from m/min/mm (or rad/min/mrad) to 1/s.
+pub const KP_TO_PER_SECOND: f64 = 1000.0 / 60.0;
+
+impl Machine {
+    /// Parse and validate a machine TOML text.
+    pub fn from_toml_str(text: &str) -> Result<Machine> {
+        let m: Machine = toml::from_str(text).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+        m.validate()?;
+        Ok(m)
+    }
+
+    /// Serialise all values (round-trips exactly: f64 values are printed in
+    /// their shortest round-trip form).
+    pub fn to_toml_string(&self) -> Result<String> {
+        toml::to_string_pretty(self).map_err(|e| OgaError::MachineToml(e.to_string()))
+    }
+
+    pub fn axis(&self, id: AxisId) -> &Axis {
+        match id {
+            AxisId::X => &self.axes.x,
+            AxisId::Y => &self.axes.y,
+            AxisId::Z => &self.axes.z,
+            AxisId::A => &self.axes.a,
+            AxisId::C => &self.axes.c,
+        }
+    }
+
+    pub fn axis_mut(&mut self, id: AxisId) -> &mut Axis {
+        match id {
+            AxisId::X => &mut self.axes.x,
+            AxisId::Y => &mut self.axes.y,
+            AxisId::Z => &mut self.axes.z,
+            AxisId::A => &mut self.axes.a,
+            AxisId::C => &mut self.axes.c,
+        }
+    }
+
+    /// Number of velocity-loop periods per position-loop period.
+    pub fn velocity_steps_per_te(&self) -> usize {
+        (self.machine.te / self.machine.velocity_loop_period).round() as usize
+    }
+
+    /// Number of current-loop periods per velocity-loop period.
+    pub fn current_steps_per_velocity_step(&self) -> usize {
+        (self.machine.velocity_loop_period / self.machine.current_loop_period).round() as usize
+    }
+
+    /// Full validation; the error names the dotted field path.
+    pub fn validate(&self) -> Result<()> {
+        let h = &self.machine;
+        positive("machine.te", h.te)?;
+        positive("machine.velocity_loop_period", h.velocity_loop_period)?;
+        positive("machine.current_loop_period", h.current_loop_period)?;
+        positive("machine.fine_interpolation_time", h.fine_interpolation_time)?;
+        divides("machine.velocity_loop_period", h.velocity_loop_period, "machine.te", h.te)?;
+        divides("machine.current_loop_period", h.current_loop_period, "machine.velocity_loop_period", h.velocity_loop_period)?;
+        if h.fine_interpolation_time > h.te * (1.0 + 1e-12) {
+            return Err(OgaError::field("machine.fine_interpolation_time", format!("{} s is longer than machine.te = {} s", h.fine_interpolation_time, h.te)));
+        }
+        let k = &self.kinematics;
+        finite("kinematics.tool_length", k.tool_length)?;
+        if k.tool_length < 0.0 {
+            return Err(OgaError::field("kinematics.tool_length", "must be >= 0 mm"));
+        }
+        for (i, v) in k.pivot.iter().enumerate() {
+            finite(&format!("kinematics.pivot[{i}]"), *v)?;
+        }
+        for (i, v) in k.workpiece_origin.iter().enumerate() {
+            finite(&format!("kinematics.workpiece_origin[{i}]"), *v)?;
+        }
+        range("kinematics.a_range", k.a_range)?;
+        if let Some(c) = k.c_range {
+            range("kinematics.c_range", c)?;
+        }
+        for id in AxisId::ALL {
+            self.validate_axis(id)?;
+        }
+        Ok(())
+    }
+
+    fn validate_axis(&self, id: AxisId) -> Result<()> {
+        let a = self.axis(id);
+        let p = |f: &str| format!("axes.{}.{}", id.name(), f);
+        let expected_kind = if id.index() < 3 { AxisKind::Linear } else { AxisKind::Rotary };
+        if a.kind != expected_kind {
+            return Err(OgaError::field(p("kind"), format!("axis {} must be {:?}", id.name(), expected_kind).to_lowercase()));
+        }
+        positive(&p("limits.v_max"), a.limits.v_max)?;
+        positive(&p("limits.a_max"), a.limits.a_max)?;
+        positive(&p("limits.j_max"), a.limits.j_max)?;
+        finite(&p("friction.a"), a.friction.a)?;
+        finite(&p("friction.b"), a.friction.b)?;
+        finite(&p("friction.c"), a.friction.c)?;
+        finite(&p("friction.d"), a.friction.d)?;
+        non_negative(&p("friction.i0"), a.friction.i0)?;
+        positive(&p("motor.r"), a.motor.r)?;
+        positive(&p("motor.l"), a.motor.l)?;
+        non_negative(&p("motor.ke"), a.motor.ke)?;
+        positive(&p("motor.kt"), a.motor.kt)?;
+        positive(&p("mechanics.transmission"), a.mechanics.transmission)?;
+        positive(&p("mechanics.inertia"), a.mechanics.inertia)?;
+        finite(&p("mechanics.gravity_current"), a.mechanics.gravity_current)?;
+        positive(&p("velocity_pi.kp"), a.velocity_pi.kp)?;
+        positive(&p("velocity_pi.ti"), a.velocity_pi.ti)?;
+        positive(&p("current_pi.kp"), a.current_pi.kp)?;
+        positive(&p("current_pi.ti"), a.current_pi.ti)?;
+        positive(&p("current_limit.nominal"), a.current_limit.nominal)?;
+        positive(&p("current_limit.k_i"), a.current_limit.k_i)?;
+        let ts = &a.current_limit.torque_speed;
+        if ts.len() < 2 {
+            return Err(OgaError::field(p("current_limit.torque_speed"), "needs at least two [rpm, N.m] rows"));
+        }
+        for (i, row) in ts.iter().enumerate() {
+            finite(&p(&format!("current_limit.torque_speed[{i}][0]")), row[0])?;
+            positive(&p(&format!("current_limit.torque_speed[{i}][1]")), row[1])?;
+            if i == 0 && row[0] != 0.0 {
+                return Err(OgaError::field(p("current_limit.torque_speed[0][0]"), "the first row must be at 0 rpm"));
+            }
+            if i > 0 && row[0] <= ts[i - 1][0] {
+                return Err(OgaError::field(p(&format!("current_limit.torque_speed[{i}][0]")), "speeds must increase strictly"));
+            }
+        }
+        finite(&p("gains.kp_nominal"), a.gains.kp_nominal)?;
+        finite(&p("gains.kf_nominal"), a.gains.kf_nominal)?;
+        range(&p("gains.kp_range"), a.gains.kp_range)?;
+        range(&p("gains.kf_range"), a.gains.kf_range)?;
+        if a.gains.kp_range[0] <= 0.0 {
+            return Err(OgaError::field(p("gains.kp_range"), "the lower K^P bound must be > 0 (stability of the position loop, (2.40))"));
+        }
+        if a.gains.kf_range[0] < 0.0 {
+            return Err(OgaError::field(p("gains.kf_range"), "the lower K^F bound must be >= 0"));
+        }
+        Ok(())
+    }
+}
+
+impl Axis {
+    pub fn is_rotary(&self) -> bool {
+        self.kind == AxisKind::Rotary
+    }
+
+    /// Motor angle (rad) per axis unit (mm for linear, degree for rotary).
+    pub fn motor_rad_per_unit(&self) -> f64 {
+        match self.kind {
+            AxisKind::Linear => 2.0 * std::f64::consts::PI / self.mechanics.transmission,
+            AxisKind::Rotary => self.mechanics.transmission * std::f64::consts::PI / 180.0,
+        }
+    }
+
+    /// Converts an axis velocity in units/s (mm/s or deg/s) to the friction law's
+    /// velocity unit (m/min or rev/min).
+    pub fn friction_velocity_factor(&self) -> f64 {
+        match self.kind {
+            AxisKind::Linear => 60.0 / 1000.0,
+            AxisKind::Rotary => 60.0 / 360.0,
+        }
+    }
+
+    /// V^max in axis units per second (mm/s or deg/s).
+    pub fn v_max_internal(&self) -> f64 {
+        match self.kind {
+            AxisKind::Linear => self.limits.v_max * 1000.0 / 60.0,
+            AxisKind::Rotary => self.limits.v_max * 360.0 / 60.0,
+        }
+    }
+
+    /// A^max in axis units per second^2 (mm/s^2 or deg/s^2).
+    pub fn a_max_internal(&self) -> f64 {
+        match self.kind {
+            AxisKind::Linear => self.limits.a_max * 1000.0,
+            AxisKind::Rotary => self.limits.a_max.to_degrees(),
+        }
+    }
+
+    /// J^max in axis units per second^3 (mm/s^3 or deg/s^3).
+    pub fn j_max_internal(&self) -> f64 {
+        match self.kind {
+            AxisKind::Linear => self.limits.j_max * 1000.0,
+            AxisKind::Rotary => self.limits.j_max.to_degrees(),
+        }
+    }
+
+    /// Motor torque limit C_m^max = f(V_m) of (2.35), linear interpolation in the
+    /// table, held constant beyond its last row. `rpm` is taken in absolute value.
+    pub fn torque_limit(&self, rpm: f64) -> f64 {
+        let ts = &self.current_limit.torque_speed;
+        let w = rpm.abs();
+        if w <= ts[0][0] {
+            return ts[0][1];
+        }
+        for pair in ts.windows(2) {
+            let (a, b) = (pair[0], pair[1]);
+            if w <= b[0] {
+                let t = (w - a[0]) / (b[0] - a[0]);
+                return a[1] + t * (b[1] - a[1]);
+            }
+        }
+        ts[ts.len() - 1][1]
+    }
+
+    /// Motor current limit I^max = f(V_m)/K_t of (2.36), A.
+    pub fn current_limit_at(&self, rpm: f64) -> f64 {
+        self.torque_limit(rpm) / self.motor.kt
+    }
+
+    /// Admissible current increment per current-loop sample ΔI^max = k_I·I^n, (2.38).
+    pub fn current_increment_limit(&self) -> f64 {
+        self.current_limit.k_i * self.current_limit.nominal
+    }
+}
+
+fn finite(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(OgaError::field(field, format!("must be finite, got {v}")))
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<()> {
+    finite(field, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(OgaError::field(field, format!("must be > 0, got {v}")))
+    }
+}
+
+fn non_negative(field: &str, v: f64) -> Result<()> {
+    finite(field, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(OgaError::field(field, format!("must be >= 0, got {v}")))
+    }
+}
+
+fn range(field: &str, r: [f64; 2]) -> Result<()> {
+    finite(&format!("{field}[0]"), r[0])?;
+    finite(&format!("{field}[1]"), r[1])?;
+    if r[0] > r[1] {
+        Err(OgaError::field(field, format!("inverted range [{}, {}]", r[0], r[1])))
+    } else {
+        Ok(())
+    }
+}
+
+fn divides(field: &str, small: f64, of_field: &str, big: f64) -> Result<()> {
+    let ratio = big / small;
+    if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 {
+        Err(OgaError::field(field, format!("{small} s does not divide {of_field} = {big} s")))
+    } else {
+        Ok(())
+    }
+}
+
+/// The bundled machine file (compiled in so that `Machine::mikron_ucp710()`
+/// works without locating data files).
+pub const MIKRON_UCP710_TOML: &str = include_str!("../../fixtures/machines/mikron_ucp710.toml");
+
+impl Machine {
+    pub fn mikron_ucp710() -> Machine {
+        Machine::from_toml_str(MIKRON_UCP710_TOML).expect("the bundled machine file is valid (tested)")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bundled_machine_loads_and_round_trips() {
+        let m = Machine::mikron_ucp710();
+        let text = m.to_toml_string().unwrap();
+        let back = Machine::from_toml_str(&text).unwrap();
+        assert_eq!(m, back);
+    }
+
+    #[test]
+    fn table_2_2_limits_are_in_the_machine_file() {
+        // Table 2.2: V^max 30/30/30 m/min, 15/20 rpm; A^max 2.5/3/2.1 m/s^2, 0.83·2π rad/s^2;
+        // J^max 5/5/50 m/s^3, 5·2π and 100·2π rad/s^3.
+        let m = Machine::mikron_ucp710();
+        let v: Vec<f64> = AxisId::ALL.iter().map(|&a| m.axis(a).limits.v_max).collect();
+        assert_eq!(v, vec![30.0, 30.0, 30.0, 15.0, 20.0]);
+        let acc: Vec<f64> = AxisId::ALL.iter().map(|&a| m.axis(a).limits.a_max).collect();
+        let tau = 2.0 * std::f64::consts::PI;
+        assert_eq!(&acc[..3], &[2.5, 3.0, 2.1]);
+        assert!((acc[3] - 0.83 * tau).abs() < 1e-12 && (acc[4] - 0.83 * tau).abs() < 1e-12);
+        let j: Vec<f64> = AxisId::ALL.iter().map(|&a| m.axis(a).limits.j_max).collect();
+        assert_eq!(&j[..3], &[5.0, 5.0, 50.0]);
+        assert!((j[3] - 5.0 * tau).abs() < 1e-12 && (j[4] - 100.0 * tau).abs() < 1e-12);
+    }
+
+    #[test]
+    fn unknown_keys_are_rejected() {
+        let text = MIKRON_UCP710_TOML.replace("[kinematics]", "[kinematics]\nbogus = 1.0");
+        let err = Machine::from_toml_str(&text).unwrap_err().to_string();
+        assert!(err.contains("bogus"), "{err}");
+    }
+
+    #[test]
+    fn loop_periods_must_divide_te() {
+        let mut m = Machine::mikron_ucp710();
+        m.machine.velocity_loop_period = 0.0007;
+        let err = m.validate().unwrap_err().to_string();
+        assert!(err.contains("machine.velocity_loop_period"), "{err}");
+    }
+
+    #[test]
+    fn inverted_ranges_name_the_field() {
+        let mut m = Machine::mikron_ucp710();
+        m.axes.y.gains.kp_range = [3.4, 0.9];
+        let err = m.validate().unwrap_err().to_string();
+        assert!(err.contains("axes.Y.gains.kp_range"), "{err}");
+    }
+
+    #[test]
+    fn torque_speed_interpolates() {
+        let m = Machine::mikron_ucp710();
+        let y = m.axis(AxisId::Y);
+        let ts = &y.current_limit.torque_speed;
+        let mid = 0.5 * (ts[1][0] + ts[2][0]);
+        let expect = 0.5 * (ts[1][1] + ts[2][1]);
+        assert!((y.torque_limit(mid) - expect).abs() < 1e-12);
+        assert_eq!(y.torque_limit(-mid), y.torque_limit(mid));
+    }
+}
