@@ -14,3 +14,27 @@ class MachineCore:
     def mikron_ucp710() -> MachineCore: ...
     def to_toml_str(self) -> str: ...
     def with_values(self, values: Sequence[tuple[str, float]]) -> MachineCore: ...
+
+# --- drive simulation (rust/src/drive.rs) ---
+def simulate_axes(
+    machine: MachineCore,
+    te: float,
+    axes: Sequence[str],
+    x_refs: Sequence[npt.NDArray[np.float64]],
+    kp: Sequence[npt.NDArray[np.float64]],
+    kf: Sequence[npt.NDArray[np.float64]],
+    kg: Sequence[npt.NDArray[np.float64]],
+    friction: bool = True,
+    saturate_current: bool = True,
+    gravity: bool = True,
+) -> list[dict[str, npt.NDArray[np.float64]]]: ...
+def velocity_step_response(
+    machine: MachineCore,
+    axis: str,
+    amplitude: float,
+    te: float,
+    duration: float,
+    friction: bool = True,
+    saturate_current: bool = True,
+    gravity: bool = True,
+) -> npt.NDArray[np.float64]: ...

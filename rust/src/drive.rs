@@ -1,1 +1,606 @@
-//! Nonlinear multi-rate axis drive model.
+//! Nonlinear multi-rate model of one CNC axis drive (thesis Ch.2 §1, Fig 2.1,
+//! Fig 2.7, App. A).
+//!
+//! ```text
+//!  x_ref ─►(P + velocity FFW)·K^global ─U─► fine interp. ─► PI velocity ─i_ref─► PI current ─u─► RL motor ─i─► J dΩ/dt = K_t(i − i_fr − i_g)
+//!   at Te                                   (ramp over T_fi)   at T_v            at T_c          back EMF K_eΩ        friction (A.9), stiction
+//! ```
+//!
+//! Sample semantics (ARCHITECTURE.md): at instant k the position loop reads the
+//! actual position x_k (time k·Te), computes
+//! U_k = K^global_k·(K^P_k·(1000/60)·(x_ref,k − x_k) + K^F_k·(x_ref,k − x_ref,k−1)/Te),
+//! and the drive then runs the interval (k·Te, (k+1)·Te] with the velocity
+//! command ramping from U_{k−1} to U_k over the fine-interpolation time. So the
+//! gain value k shapes the response from sample k+1 on.
+//!
+//! Internal units: axis position in mm (linear) or degrees (rotary), axis
+//! velocity in units/s, motor speed Ω in rad/s, currents in A, voltages in V.
+//!
+//! The state of one axis ([`DriveState`]) is a small `Copy` value: a search
+//! snapshots it at instant k and simulates candidate horizons from the copy.
+
+use rayon::prelude::*;
+
+use crate::errors::{OgaError, Result};
+use crate::machine::{AxisId, Machine, KP_TO_PER_SECOND};
+
+/// Switches of the nonlinear model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveOptions {
+    /// Friction law (A.9) with stiction; off gives the linear drive.
+    pub friction: bool,
+    /// Clamp the current reference to f(V_m)/K_t of (2.36).
+    pub saturate_current: bool,
+    /// Include the constant gravity current of the machine file (Z).
+    pub gravity: bool,
+}
+
+impl Default for DriveOptions {
+    fn default() -> Self {
+        DriveOptions { friction: true, saturate_current: true, gravity: true }
+    }
+}
+
+/// Constants of one axis drive, precomputed from the machine file for a given
+/// position-loop period.
+#[derive(Debug, Clone)]
+pub struct AxisDrive {
+    pub axis: AxisId,
+    pub te: f64,
+    /// Velocity-loop steps per position-loop period.
+    pub n_vel: usize,
+    /// Current-loop steps per velocity-loop step.
+    pub n_cur: usize,
+    tc: f64,
+    /// Velocity-loop steps over which the command ramps to its new value.
+    ramp_steps: usize,
+    /// Motor rad per axis unit (K^c of Fig 2.7).
+    kc: f64,
+    kpv: f64,
+    kiv_tv: f64,
+    kpc: f64,
+    kic_tc: f64,
+    r: f64,
+    ke: f64,
+    /// exp(−R·T_c/L): exact decay of the RL circuit over one current step.
+    elec_decay: f64,
+    /// T_c·K_t/J: motor acceleration (rad/s^2) per ampere, times T_c.
+    accel_per_amp_tc: f64,
+    fr: [f64; 5],
+    fr_vel: f64,
+    gravity_current: f64,
+    /// Torque-speed table converted to [rad/s of motor, A].
+    current_limit: Vec<[f64; 2]>,
+    pub options: DriveOptions,
+}
+
+/// Dynamic state of one axis between two position-loop instants.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveState {
+    /// Actual axis position, mm or deg.
+    pub x: f64,
+    /// Motor speed, rad/s.
+    pub omega: f64,
+    /// Armature current, A.
+    pub i: f64,
+    /// Velocity-PI integrator (its output share, A).
+    pub vel_int: f64,
+    /// Current-PI integrator (V).
+    pub cur_int: f64,
+    /// Velocity command of the previous position-loop instant, units/s.
+    pub u_prev: f64,
+    /// Previous position setpoint (for the feed-forward difference).
+    pub ref_prev: f64,
+    /// True while static friction holds the axis (|i| ≤ i0 at Ω = 0).
+    pub stuck: bool,
+}
+
+/// Gains in force at one instant: K^P (m/min/mm or rad/min/mrad), K^F, K^global.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gains {
+    pub kp: f64,
+    pub kf: f64,
+    pub kg: f64,
+}
+
+/// A gain that is either one value or one value per position sample.
+#[derive(Debug, Clone, Copy)]
+pub enum Schedule<'a> {
+    Const(f64),
+    PerSample(&'a [f64]),
+}
+
+impl Schedule<'_> {
+    #[inline]
+    pub fn at(&self, k: usize) -> f64 {
+        match self {
+            Schedule::Const(v) => *v,
+            Schedule::PerSample(s) => s[k],
+        }
+    }
+
+    fn validate(&self, name: &str, n: usize) -> Result<()> {
+        match self {
+            Schedule::Const(v) => check_gain(name, None, *v),
+            Schedule::PerSample(s) => {
+                if s.len() != n {
+                    return Err(OgaError::input(name, format!("schedule has {} values for {} setpoints", s.len(), n)));
+                }
+                s.iter().enumerate().try_for_each(|(k, v)| check_gain(name, Some(k), *v))
+            }
+        }
+    }
+}
+
+fn check_gain(name: &str, k: Option<usize>, v: f64) -> Result<()> {
+    let bad = if !v.is_finite() {
+        Some(format!("gain must be finite, got {v}"))
+    } else if v < 0.0 {
+        Some(format!("gain must be >= 0, got {v}"))
+    } else {
+        None
+    };
+    match (bad, k) {
+        (None, _) => Ok(()),
+        (Some(m), Some(k)) => Err(OgaError::input_at(name, k, m)),
+        (Some(m), None) => Err(OgaError::input(name, m)),
+    }
+}
+
+/// Per-interval current statistics at the current-loop rate.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct CurrentStats {
+    /// max |I| over the interval, A.
+    pub i_abs_max: f64,
+    /// max |ΔI| between consecutive current-loop samples (2.32), A.
+    pub di_abs_max: f64,
+    /// max |I| / I^max(V_m) of (2.36) over the interval (1.0 = at the limit).
+    pub i_util_max: f64,
+}
+
+impl AxisDrive {
+    /// Builds the drive of `axis` for a position-loop period `te` (s), which
+    /// must be a multiple of the machine's velocity-loop period.
+    pub fn new(machine: &Machine, axis: AxisId, te: f64, options: DriveOptions) -> Result<AxisDrive> {
+        let h = &machine.machine;
+        if !(te.is_finite() && te > 0.0) {
+            return Err(OgaError::input("te", format!("position-loop period must be > 0 s, got {te}")));
+        }
+        let ratio = te / h.velocity_loop_period;
+        if (ratio - ratio.round()).abs() > 1e-6 || ratio.round() < 1.0 {
+            return Err(OgaError::input("te", format!("{te} s is not a multiple of the velocity-loop period {} s", h.velocity_loop_period)));
+        }
+        let n_vel = ratio.round() as usize;
+        let n_cur = machine.current_steps_per_velocity_step();
+        let tv = h.velocity_loop_period;
+        let tc = h.current_loop_period;
+        let t_fi = h.fine_interpolation_time.min(te);
+        let ramp_steps = ((t_fi / tv).round() as usize).clamp(1, n_vel);
+        let a = machine.axis(axis);
+        let m = &a.motor;
+        let kc = a.motor_rad_per_unit();
+        // Motor speed in rad/s -> motor rpm for the torque-speed table.
+        let current_limit = a
+            .current_limit
+            .torque_speed
+            .iter()
+            .map(|row| [row[0] * 2.0 * std::f64::consts::PI / 60.0, row[1] / m.kt])
+            .collect();
+        Ok(AxisDrive {
+            axis,
+            te,
+            n_vel,
+            n_cur,
+            tc,
+            ramp_steps,
+            kc,
+            kpv: a.velocity_pi.kp,
+            kiv_tv: a.velocity_pi.kp / a.velocity_pi.ti * tv,
+            kpc: a.current_pi.kp,
+            kic_tc: a.current_pi.kp / a.current_pi.ti * tc,
+            r: m.r,
+            ke: m.ke,
+            elec_decay: (-m.r * tc / m.l).exp(),
+            accel_per_amp_tc: tc * m.kt / a.mechanics.inertia,
+            fr: [a.friction.a, a.friction.b, a.friction.c, a.friction.d, a.friction.i0],
+            fr_vel: a.friction_velocity_factor() / kc,
+            gravity_current: if options.gravity { a.mechanics.gravity_current } else { 0.0 },
+            current_limit,
+            options,
+        })
+    }
+
+    /// The state of an axis at rest at position `x0`, integrators preloaded so
+    /// that the current holds the gravity load.
+    pub fn rest_state(&self, x0: f64) -> DriveState {
+        DriveState {
+            x: x0,
+            omega: 0.0,
+            i: self.gravity_current,
+            vel_int: self.gravity_current,
+            cur_int: self.r * self.gravity_current,
+            u_prev: 0.0,
+            ref_prev: x0,
+            stuck: self.options.friction,
+        }
+    }
+
+    /// Friction current (A.9) at motor speed `omega` (rad/s), for a moving axis.
+    #[inline]
+    fn friction_current(&self, omega: f64) -> f64 {
+        let [a, b, c, d, _] = self.fr;
+        let v = omega * self.fr_vel; // m/min or rev/min
+        if v >= 0.0 {
+            a * (b * v).exp() + c * (d * v).exp()
+        } else {
+            -a * (b * v).exp() - c * (-d * v).exp()
+        }
+    }
+
+    /// Current limit f(V_m)/K_t (2.36) at motor speed `omega` (rad/s).
+    #[inline]
+    pub fn current_limit_at(&self, omega: f64) -> f64 {
+        let w = omega.abs();
+        let t = &self.current_limit;
+        if w <= t[0][0] {
+            return t[0][1];
+        }
+        for p in t.windows(2) {
+            if w <= p[1][0] {
+                let s = (w - p[0][0]) / (p[1][0] - p[0][0]);
+                return p[0][1] + s * (p[1][1] - p[0][1]);
+            }
+        }
+        t[t.len() - 1][1]
+    }
+
+    /// One velocity-loop period with command `u` (axis units/s): PI velocity,
+    /// then `n_cur` current-loop periods of PI current control, RL motor and
+    /// mechanics. Updates `stats`.
+    #[inline]
+    fn velocity_step(&self, st: &mut DriveState, u: f64, stats: &mut CurrentStats) {
+        let omega_ref = u * self.kc;
+        let ev = omega_ref - st.omega;
+        let unclamped = self.kpv * ev + st.vel_int + self.kiv_tv * ev;
+        let mut i_ref = unclamped;
+        if self.options.saturate_current {
+            let lim = self.current_limit_at(st.omega);
+            i_ref = i_ref.clamp(-lim, lim);
+        }
+        // Conditional integration (anti-windup): freeze the integrator while
+        // the current reference is clamped and the error pushes further out.
+        if i_ref == unclamped || (unclamped > i_ref) != (ev > 0.0) {
+            st.vel_int += self.kiv_tv * ev;
+        }
+        let fr_on = self.options.friction;
+        let i0 = self.fr[4];
+        for _ in 0..self.n_cur {
+            let ei = i_ref - st.i;
+            st.cur_int += self.kic_tc * ei;
+            let voltage = self.kpc * ei + st.cur_int;
+            // Exact RL response to a constant voltage and back EMF over T_c.
+            let i_inf = (voltage - self.ke * st.omega) / self.r;
+            let i_new = i_inf + (st.i - i_inf) * self.elec_decay;
+            let di = (i_new - st.i).abs();
+            st.i = i_new;
+            // Mechanics J dΩ/dt = K_t (i − i_fr − i_g), stiction at Ω = 0.
+            let drive = st.i - self.gravity_current;
+            let omega_old = st.omega;
+            if fr_on && st.stuck {
+                if drive.abs() > i0 {
+                    st.stuck = false;
+                    st.omega = self.accel_per_amp_tc * (drive - i0.copysign(drive));
+                }
+            } else {
+                let fr = if fr_on { self.friction_current(st.omega) } else { 0.0 };
+                let new = st.omega + self.accel_per_amp_tc * (drive - fr);
+                if fr_on && new != 0.0 && (new > 0.0) != (omega_old > 0.0) && omega_old != 0.0 {
+                    // The speed crossed zero within the step: friction stops it.
+                    st.omega = 0.0;
+                    st.stuck = drive.abs() <= i0;
+                } else {
+                    st.omega = new;
+                }
+            }
+            st.x += 0.5 * (omega_old + st.omega) * self.tc / self.kc;
+            let ia = st.i.abs();
+            if ia > stats.i_abs_max {
+                stats.i_abs_max = ia;
+            }
+            if di > stats.di_abs_max {
+                stats.di_abs_max = di;
+            }
+            let util = ia / self.current_limit_at(st.omega);
+            if util > stats.i_util_max {
+                stats.i_util_max = util;
+            }
+        }
+    }
+
+    /// Position-loop instant k: computes U_k from the actual position and the
+    /// setpoint, then simulates the interval to instant k+1.
+    /// Returns the velocity command U_k (units/s).
+    #[inline]
+    pub fn step(&self, st: &mut DriveState, x_ref: f64, g: Gains, stats: &mut CurrentStats) -> f64 {
+        let vff = (x_ref - st.ref_prev) / self.te;
+        let u = g.kg * (g.kp * KP_TO_PER_SECOND * (x_ref - st.x) + g.kf * vff);
+        let u0 = st.u_prev;
+        let inv = 1.0 / self.ramp_steps as f64;
+        for m in 1..=self.n_vel {
+            let frac = if m >= self.ramp_steps { 1.0 } else { m as f64 * inv };
+            self.velocity_step(st, u0 + (u - u0) * frac, stats);
+        }
+        st.u_prev = u;
+        st.ref_prev = x_ref;
+        u
+    }
+
+    /// Simulates samples `k0..k0+positions.len()` from `st`, writing actual
+    /// positions x_{k+1}. For the searches: no allocation, no validation.
+    pub fn run_horizon(&self, st: &mut DriveState, x_ref: &[f64], gains: &[Gains], positions: &mut [f64], stats: &mut [CurrentStats]) {
+        for k in 0..x_ref.len() {
+            let mut s = CurrentStats::default();
+            self.step(st, x_ref[k], gains[k], &mut s);
+            positions[k] = st.x;
+            stats[k] = s;
+        }
+    }
+}
+
+/// Input of one axis simulation.
+#[derive(Debug, Clone, Copy)]
+pub struct AxisInput<'a> {
+    pub axis: AxisId,
+    /// Position setpoints x_ref,k (mm or deg), k = 0..N−1, at Te.
+    pub x_ref: &'a [f64],
+    pub kp: Schedule<'a>,
+    pub kf: Schedule<'a>,
+    pub kg: Schedule<'a>,
+}
+
+/// Response of one axis, one value per position sample k = 0..N−1.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct AxisResponse {
+    /// Actual position x_k, mm or deg.
+    pub x: Vec<f64>,
+    /// Velocity, acceleration, jerk by the backward differences of (2.30), per second powers.
+    pub vel: Vec<f64>,
+    pub acc: Vec<f64>,
+    pub jerk: Vec<f64>,
+    /// Velocity command U_k of the position controller, units/s.
+    pub command: Vec<f64>,
+    /// Current statistics over the interval ((k−1)Te, kTe] (zero at k = 0).
+    pub i_abs_max: Vec<f64>,
+    pub di_abs_max: Vec<f64>,
+    pub i_util_max: Vec<f64>,
+}
+
+/// Differences (2.30) of a sampled position: v_k = (x_k − x_{k−1})/Te, etc.;
+/// the axis is at rest before k = 0, so x_{−1} = x_{−2} = x_0.
+pub fn finite_differences(x: &[f64], te: f64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let n = x.len();
+    let mut v = vec![0.0; n];
+    let mut a = vec![0.0; n];
+    let mut j = vec![0.0; n];
+    for k in 1..n {
+        v[k] = (x[k] - x[k - 1]) / te;
+        a[k] = (v[k] - v[k - 1]) / te;
+        j[k] = (a[k] - a[k - 1]) / te;
+    }
+    (v, a, j)
+}
+
+fn validate_input(inp: &AxisInput) -> Result<()> {
+    let n = inp.x_ref.len();
+    let col = inp.axis.name();
+    if n < 2 {
+        return Err(OgaError::input(col, format!("need at least 2 setpoints, got {n}")));
+    }
+    if let Some(k) = inp.x_ref.iter().position(|v| !v.is_finite()) {
+        return Err(OgaError::input_at(col, k, format!("setpoint is not finite ({})", inp.x_ref[k])));
+    }
+    inp.kp.validate(&format!("kp_{col}"), n)?;
+    inp.kf.validate(&format!("kf_{col}"), n)?;
+    inp.kg.validate(&format!("kglobal_{col}"), n)?;
+    Ok(())
+}
+
+/// Simulates one axis over the whole setpoint sequence, starting at rest at
+/// the first setpoint.
+pub fn simulate_axis(machine: &Machine, te: f64, inp: &AxisInput, options: DriveOptions) -> Result<AxisResponse> {
+    validate_input(inp)?;
+    let drive = AxisDrive::new(machine, inp.axis, te, options)?;
+    let n = inp.x_ref.len();
+    let mut st = drive.rest_state(inp.x_ref[0]);
+    let mut out = AxisResponse {
+        x: Vec::with_capacity(n),
+        command: Vec::with_capacity(n),
+        i_abs_max: Vec::with_capacity(n),
+        di_abs_max: Vec::with_capacity(n),
+        i_util_max: Vec::with_capacity(n),
+        ..Default::default()
+    };
+    out.x.push(st.x);
+    out.i_abs_max.push(st.i.abs());
+    out.di_abs_max.push(0.0);
+    out.i_util_max.push(st.i.abs() / drive.current_limit_at(0.0));
+    for k in 0..n {
+        let mut stats = CurrentStats::default();
+        let g = Gains { kp: inp.kp.at(k), kf: inp.kf.at(k), kg: inp.kg.at(k) };
+        let u = drive.step(&mut st, inp.x_ref[k], g, &mut stats);
+        out.command.push(u);
+        if k + 1 < n {
+            out.x.push(st.x);
+            out.i_abs_max.push(stats.i_abs_max);
+            out.di_abs_max.push(stats.di_abs_max);
+            out.i_util_max.push(stats.i_util_max);
+        }
+    }
+    let (v, a, j) = finite_differences(&out.x, te);
+    out.vel = v;
+    out.acc = a;
+    out.jerk = j;
+    Ok(out)
+}
+
+/// Simulates several independent axes in parallel (rayon); the result order
+/// follows `inputs` and does not depend on the thread count.
+pub fn simulate_axes(machine: &Machine, te: f64, inputs: &[AxisInput], options: DriveOptions) -> Result<Vec<AxisResponse>> {
+    let n0 = inputs.first().map(|i| i.x_ref.len()).unwrap_or(0);
+    for inp in inputs {
+        if inp.x_ref.len() != n0 {
+            return Err(OgaError::input(inp.axis.name(), format!("has {} setpoints, the first axis has {}", inp.x_ref.len(), n0)));
+        }
+    }
+    inputs.par_iter().map(|inp| simulate_axis(machine, te, inp, options)).collect()
+}
+
+/// Velocity-loop step response (the identification experiment of Ch.3 §1.2):
+/// the axis at rest receives a velocity command step of `amplitude` (m/min for
+/// linear axes, rpm for rotary) at t = 0, applied directly to the velocity loop
+/// (zero-order hold, no fine interpolation, position loop open). Returns the
+/// actual axis velocity, in the unit of `amplitude`, sampled every `te_sample`
+/// seconds from t = 0 to `duration` inclusive.
+pub fn velocity_step_response(machine: &Machine, axis: AxisId, amplitude: f64, te_sample: f64, duration: f64, options: DriveOptions) -> Result<Vec<f64>> {
+    if !amplitude.is_finite() {
+        return Err(OgaError::input("amplitude", format!("must be finite, got {amplitude}")));
+    }
+    if !(duration.is_finite() && duration > 0.0) {
+        return Err(OgaError::input("duration", format!("must be > 0 s, got {duration}")));
+    }
+    let drive = AxisDrive::new(machine, axis, te_sample, options)?;
+    let a = machine.axis(axis);
+    // API unit -> axis units/s.
+    let to_internal = if a.is_rotary() { 360.0 / 60.0 } else { 1000.0 / 60.0 };
+    let u = amplitude * to_internal;
+    let n = (duration / te_sample).round() as usize;
+    let mut st = drive.rest_state(0.0);
+    let mut out = Vec::with_capacity(n + 1);
+    out.push(0.0);
+    let mut stats = CurrentStats::default();
+    for _ in 0..n {
+        for _ in 0..drive.n_vel {
+            drive.velocity_step(&mut st, u, &mut stats);
+        }
+        out.push(st.omega / drive.kc / to_internal);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ramp(n: usize, te: f64, v: f64, hold: usize) -> Vec<f64> {
+        // At rest for `hold` samples, then constant velocity v (units/s).
+        (0..n).map(|k| if k < hold { 0.0 } else { (k - hold) as f64 * te * v }).collect()
+    }
+
+    fn no_friction() -> DriveOptions {
+        DriveOptions { friction: false, ..Default::default() }
+    }
+
+    #[test]
+    fn steady_state_ramp_error_matches_p_ffw_formula() {
+        // Best fixed gains of Table 3.2 (Y: K^P = 1.2, K^F = 0.9), friction off:
+        // the steady tracking error of a ramp is (1 − K^F)·v / (K^P·1000/60).
+        let m = Machine::mikron_ucp710();
+        let te = m.machine.te;
+        let v = 50.0; // mm/s = 3 m/min
+        let x_ref = ramp(600, te, v, 5);
+        let inp = AxisInput { axis: AxisId::Y, x_ref: &x_ref, kp: Schedule::Const(1.2), kf: Schedule::Const(0.9), kg: Schedule::Const(1.0) };
+        let r = simulate_axis(&m, te, &inp, no_friction()).unwrap();
+        let expected = (1.0 - 0.9) * v / (1.2 * KP_TO_PER_SECOND);
+        let e = x_ref[599] - r.x[599];
+        assert!(((e - expected) / expected).abs() < 0.01, "e = {e}, expected {expected}");
+    }
+
+    #[test]
+    fn snapshot_and_continue_is_bit_identical() {
+        let m = Machine::mikron_ucp710();
+        let te = m.machine.te;
+        let x_ref: Vec<f64> = (0..200).map(|k| 10.0 * (k as f64 * 0.03).sin()).collect();
+        let kp: Vec<f64> = (0..200).map(|k| 1.0 + 0.01 * (k % 7) as f64).collect();
+        let inp = AxisInput { axis: AxisId::Z, x_ref: &x_ref, kp: Schedule::PerSample(&kp), kf: Schedule::Const(0.8), kg: Schedule::Const(1.0) };
+        let straight = simulate_axis(&m, te, &inp, DriveOptions::default()).unwrap();
+
+        let drive = AxisDrive::new(&m, AxisId::Z, te, DriveOptions::default()).unwrap();
+        let mut st = drive.rest_state(x_ref[0]);
+        let mut xs = vec![st.x];
+        let gains = |k: usize| Gains { kp: kp[k], kf: 0.8, kg: 1.0 };
+        let mut stats = CurrentStats::default();
+        for k in 0..120 {
+            drive.step(&mut st, x_ref[k], gains(k), &mut stats);
+            xs.push(st.x);
+        }
+        let snap = st; // snapshot (Copy)
+        // Branch: simulate something else, then restore and continue.
+        let mut other = snap;
+        for k in 120..150 {
+            drive.step(&mut other, x_ref[k] + 1.0, Gains { kp: 2.0, kf: 0.0, kg: 1.0 }, &mut stats);
+        }
+        let mut st = snap;
+        for k in 120..199 {
+            drive.step(&mut st, x_ref[k], gains(k), &mut stats);
+            xs.push(st.x);
+        }
+        assert_eq!(xs.len(), straight.x.len());
+        for (a, b) in xs.iter().zip(&straight.x) {
+            assert_eq!(a.to_bits(), b.to_bits());
+        }
+    }
+
+    #[test]
+    fn stiction_holds_axis_below_i0() {
+        // (A.9): |i| <= i0 at V = 0 keeps the axis still. A tiny setpoint step
+        // whose proportional current stays below i0 must not move the axis.
+        let m = Machine::mikron_ucp710();
+        let te = m.machine.te;
+        let x_ref = vec![0.0, 1e-7, 1e-7, 1e-7];
+        let inp = AxisInput { axis: AxisId::Y, x_ref: &x_ref, kp: Schedule::Const(1.0), kf: Schedule::Const(0.0), kg: Schedule::Const(1.0) };
+        let r = simulate_axis(&m, te, &inp, DriveOptions::default()).unwrap();
+        assert!(r.x.iter().all(|&x| x == 0.0), "{:?}", r.x);
+    }
+
+    #[test]
+    fn parallel_axes_equal_sequential() {
+        let m = Machine::mikron_ucp710();
+        let te = m.machine.te;
+        let a: Vec<f64> = (0..300).map(|k| 5.0 * (k as f64 * 0.02).sin()).collect();
+        let b: Vec<f64> = (0..300).map(|k| 3.0 * (k as f64 * 0.015).cos()).collect();
+        let c: Vec<f64> = (0..300).map(|k| 2.0 * (k as f64 * 0.01).sin()).collect();
+        let mk = |axis, x: &'static [f64]| AxisInput { axis, x_ref: x, kp: Schedule::Const(1.2), kf: Schedule::Const(0.9), kg: Schedule::Const(1.0) };
+        let (a, b, c): (&'static [f64], &'static [f64], &'static [f64]) = (a.leak(), b.leak(), c.leak());
+        let inputs = [mk(AxisId::Y, a), mk(AxisId::Z, b), mk(AxisId::A, c)];
+        let par = simulate_axes(&m, te, &inputs, DriveOptions::default()).unwrap();
+        for (inp, p) in inputs.iter().zip(&par) {
+            let s = simulate_axis(&m, te, inp, DriveOptions::default()).unwrap();
+            assert_eq!(&s, p);
+        }
+    }
+
+    #[test]
+    fn bad_schedules_are_rejected_with_sample() {
+        let m = Machine::mikron_ucp710();
+        let x = vec![0.0; 10];
+        let kp = vec![1.0; 9];
+        let inp = AxisInput { axis: AxisId::Y, x_ref: &x, kp: Schedule::PerSample(&kp), kf: Schedule::Const(1.0), kg: Schedule::Const(1.0) };
+        assert!(simulate_axis(&m, 0.006, &inp, DriveOptions::default()).unwrap_err().to_string().contains("kp_Y"));
+        let mut kf = vec![1.0; 10];
+        kf[4] = -0.1;
+        let inp = AxisInput { axis: AxisId::Y, x_ref: &x, kp: Schedule::Const(1.0), kf: Schedule::PerSample(&kf), kg: Schedule::Const(1.0) };
+        let e = simulate_axis(&m, 0.006, &inp, DriveOptions::default()).unwrap_err().to_string();
+        assert!(e.contains("kf_Y") && e.contains("sample 4"), "{e}");
+        let mut xr = vec![0.0; 10];
+        xr[3] = f64::NAN;
+        let inp = AxisInput { axis: AxisId::Y, x_ref: &xr, kp: Schedule::Const(1.0), kf: Schedule::Const(1.0), kg: Schedule::Const(1.0) };
+        assert!(simulate_axis(&m, 0.006, &inp, DriveOptions::default()).unwrap_err().to_string().contains("sample 3"));
+    }
+
+    #[test]
+    fn te_must_be_multiple_of_velocity_period() {
+        let m = Machine::mikron_ucp710();
+        assert!(AxisDrive::new(&m, AxisId::Y, 0.0061, DriveOptions::default()).is_err());
+        assert!(AxisDrive::new(&m, AxisId::Y, 0.001, DriveOptions::default()).is_ok());
+    }
+}

@@ -1,0 +1,225 @@
+"""Simulation of the nonlinear cascaded axis drives (thesis Ch.2 §1, App. A).
+
+Units: positions mm (linear) / deg (rotary); velocities per second
+(mm/s, deg/s), accelerations per s^2, jerks per s^3, currents A.
+K^P in m/min/mm (rotary rad/min/mrad), K^F and K^global unitless.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Union
+
+import numpy as np
+import polars as pl
+
+from . import _core
+from .machine import AXES, Machine
+
+GainSpec = Union[None, float, Mapping[str, Union[float, Sequence[float], np.ndarray]]]
+
+#: Columns a setpoint DataFrame must have (ARCHITECTURE.md).
+SETPOINT_COLUMNS = ("t", "X", "Y", "Z", "A", "C")
+
+
+def sample_period(t: np.ndarray, name: str = "t") -> float:
+    """The uniform sampling period of a time column, s.
+
+    Raises ``ValueError`` naming the first sample where ``t`` is not finite,
+    not increasing, or not uniformly spaced (relative 1e-6).
+    """
+    t = np.asarray(t, dtype=np.float64)
+    if t.ndim != 1 or t.size < 2:
+        raise ValueError(f"`{name}` needs at least 2 samples")
+    bad = np.flatnonzero(~np.isfinite(t))
+    if bad.size:
+        raise ValueError(f"`{name}` at sample {bad[0]}: not finite ({t[bad[0]]})")
+    dt = np.diff(t)
+    nonmono = np.flatnonzero(dt <= 0.0)
+    if nonmono.size:
+        k = nonmono[0] + 1
+        raise ValueError(f"`{name}` at sample {k}: time is not increasing ({t[k - 1]} -> {t[k]})")
+    te = float((t[-1] - t[0]) / (t.size - 1))
+    off = np.flatnonzero(np.abs(dt - te) > 1e-6 * te + 1e-12)
+    if off.size:
+        k = off[0] + 1
+        raise ValueError(f"`{name}` at sample {k}: non-uniform sampling (step {dt[k - 1]} s, mean {te} s)")
+    return te
+
+
+def _gain_arrays(spec: GainSpec, name: str, axes: Sequence[str], n: int, default: Mapping[str, float]) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {}
+    if spec is not None and not isinstance(spec, Mapping):
+        try:
+            value = float(spec)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise ValueError(f"`{name}` must be a number or a mapping axis -> number/array, got {type(spec).__name__}") from None
+        spec = {a: value for a in axes}
+    spec = dict(spec or {})
+    unknown = set(spec) - set(AXES)
+    if unknown:
+        raise ValueError(f"`{name}`: unknown axis name(s) {sorted(unknown)} (expected {', '.join(AXES)})")
+    for a in axes:
+        v = spec.get(a, default[a])
+        arr = np.asarray(v, dtype=np.float64)
+        if arr.ndim == 0:
+            arr = np.full(n, float(arr))
+        elif arr.shape != (n,):
+            raise ValueError(f"`{name}` for axis {a}: schedule has {arr.size} values for {n} setpoints")
+        out[a] = np.ascontiguousarray(arr)
+    return out
+
+
+def simulate(
+    machine: Machine,
+    setpoints: pl.DataFrame,
+    kp: GainSpec = None,
+    kf: GainSpec = None,
+    kglobal: GainSpec = None,
+    axes: Sequence[str] = ("Y", "Z", "A"),
+    *,
+    friction: bool = True,
+    saturate_current: bool = True,
+    gravity: bool = True,
+) -> pl.DataFrame:
+    """Simulate the axis drives on position setpoints.
+
+    Parameters
+    ----------
+    machine : the machine description.
+    setpoints : DataFrame with ``t`` (s, uniform) and ``X, Y, Z, A, C`` (mm, deg);
+        ``s`` (arc length, mm) and ``feed`` are carried over when present.
+    kp, kf, kglobal : a number for every simulated axis, or a mapping
+        ``{"Y": 1.2, "Z": array, ...}`` of numbers or per-sample schedules
+        (length N). Missing axes use the machine's nominal K^P, K^F (Table 3.3)
+        and K^global = 1. Gain value k is used at instant k.
+    axes : the axes to simulate; the others follow their setpoints exactly.
+
+    Returns
+    -------
+    DataFrame with ``t`` (and ``s``), and per simulated axis ``a``:
+    ``a`` actual position, ``a_ref`` setpoint, ``a_err`` = ref − actual,
+    ``a_vel``/``a_acc``/``a_jerk`` by the differences of (2.30) (per s, s^2, s^3),
+    ``a_cmd`` the velocity command U (units/s), ``a_i_max``/``a_di_max`` the
+    max |I| and max |ΔI| (A) over the interval ending at the sample at the
+    current-loop rate, ``a_i_util`` max |I|/I^max(V_m) (2.36), and the gains
+    ``kp_a``, ``kf_a``, ``kg_a``. Axes not simulated carry their setpoint.
+    """
+    if not isinstance(setpoints, pl.DataFrame):
+        raise TypeError(f"`setpoints` must be a polars DataFrame, got {type(setpoints).__name__}")
+    missing = [c for c in SETPOINT_COLUMNS if c not in setpoints.columns]
+    if missing:
+        raise ValueError(f"`setpoints` lacks column(s) {missing}")
+    axes = list(axes)
+    for a in axes:
+        if a not in AXES:
+            raise ValueError(f"unknown axis name {a!r} (expected one of {', '.join(AXES)})")
+    if len(set(axes)) != len(axes):
+        raise ValueError(f"`axes` repeats an axis: {axes}")
+    t = setpoints["t"].cast(pl.Float64).to_numpy()
+    te = sample_period(t)
+    n = t.size
+    refs = {}
+    for a in AXES:
+        arr = setpoints[a].cast(pl.Float64).to_numpy()
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            raise ValueError(f"`setpoints.{a}` at sample {bad[0]}: not finite ({arr[bad[0]]})")
+        refs[a] = np.ascontiguousarray(arr)
+
+    nominal_kp = {a: machine.axis(a)["gains"]["kp_nominal"] for a in AXES}
+    nominal_kf = {a: machine.axis(a)["gains"]["kf_nominal"] for a in AXES}
+    ones = {a: 1.0 for a in AXES}
+    kps = _gain_arrays(kp, "kp", axes, n, nominal_kp)
+    kfs = _gain_arrays(kf, "kf", axes, n, nominal_kf)
+    kgs = _gain_arrays(kglobal, "kglobal", axes, n, ones)
+
+    results = _core.simulate_axes(
+        machine._core,
+        te,
+        axes,
+        [refs[a] for a in axes],
+        [kps[a] for a in axes],
+        [kfs[a] for a in axes],
+        [kgs[a] for a in axes],
+        friction=friction,
+        saturate_current=saturate_current,
+        gravity=gravity,
+    )
+    cols: dict[str, np.ndarray] = {"t": t}
+    if "s" in setpoints.columns:
+        cols["s"] = setpoints["s"].cast(pl.Float64).to_numpy()
+    for a in AXES:
+        cols[a] = refs[a]
+    for a, r in zip(axes, results):
+        cols[a] = r["x"]
+        cols[f"{a}_ref"] = refs[a]
+        cols[f"{a}_err"] = refs[a] - r["x"]
+        cols[f"{a}_vel"] = r["vel"]
+        cols[f"{a}_acc"] = r["acc"]
+        cols[f"{a}_jerk"] = r["jerk"]
+        cols[f"{a}_cmd"] = r["command"]
+        cols[f"{a}_i_max"] = r["i_abs_max"]
+        cols[f"{a}_di_max"] = r["di_abs_max"]
+        cols[f"{a}_i_util"] = r["i_util_max"]
+        cols[f"kp_{a}"] = kps[a]
+        cols[f"kf_{a}"] = kfs[a]
+        cols[f"kg_{a}"] = kgs[a]
+    return pl.DataFrame(cols)
+
+
+def velocity_step_response(
+    machine: Machine,
+    axis: str,
+    amplitude: float,
+    te: float,
+    duration: float,
+    *,
+    friction: bool = True,
+    saturate_current: bool = True,
+) -> np.ndarray:
+    """Velocity-loop step response (the identification experiment of Ch.3 §1.2).
+
+    A velocity command step of ``amplitude`` (m/min for linear axes, rpm for
+    rotary) is applied at t = 0 directly to the velocity loop (position loop
+    open). Returns the axis velocity in the unit of ``amplitude`` sampled every
+    ``te`` seconds from 0 to ``duration`` inclusive (``duration/te + 1`` values).
+    """
+    if axis not in AXES:
+        raise ValueError(f"unknown axis name {axis!r} (expected one of {', '.join(AXES)})")
+    return _core.velocity_step_response(
+        machine._core, axis, float(amplitude), float(te), float(duration), friction=friction, saturate_current=saturate_current
+    )
+
+
+def tracking_summary(machine: Machine, response: pl.DataFrame, axes: Sequence[str] | None = None) -> pl.DataFrame:
+    """Per-axis tracking errors and constraint utilisation of a simulated response.
+
+    Utilisation is max |value| / limit (1.0 = at the limit): velocity,
+    acceleration and jerk by the (2.30) differences against Table 2.2, current
+    against f(V_m)/K_t (2.36) and current increment against k_I·I^n (2.38).
+    Tracking errors in µm (linear) or mdeg (rotary).
+    """
+    if axes is None:
+        axes = [a for a in AXES if f"{a}_err" in response.columns]
+    rows = []
+    for a in axes:
+        if f"{a}_err" not in response.columns:
+            raise ValueError(f"axis {a} was not simulated in this response")
+        v_max, a_max, j_max = machine.limits_internal(a)
+        err = response[f"{a}_err"].to_numpy() * 1000.0
+        rows.append(
+            {
+                "axis": a,
+                "unit": "mdeg" if machine.axis(a)["kind"] == "rotary" else "µm",
+                "max_abs_err": float(np.max(np.abs(err))),
+                "rms_err": float(np.sqrt(np.mean(err**2))),
+                "v_util": float(np.max(np.abs(response[f"{a}_vel"].to_numpy())) / v_max),
+                "a_util": float(np.max(np.abs(response[f"{a}_acc"].to_numpy())) / a_max),
+                "j_util": float(np.max(np.abs(response[f"{a}_jerk"].to_numpy())) / j_max),
+                "i_util": float(np.max(response[f"{a}_i_util"].to_numpy())),
+                "di_util": float(np.max(response[f"{a}_di_max"].to_numpy()) / machine.current_increment_limit(a)),
+                "i_max_A": float(np.max(response[f"{a}_i_max"].to_numpy())),
+            }
+        )
+    return pl.DataFrame(rows)
