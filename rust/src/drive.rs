@@ -262,9 +262,12 @@ impl AxisDrive {
         let omega_ref = u * self.kc;
         let ev = omega_ref - st.omega;
         let unclamped = self.kpv * ev + st.vel_int + self.kiv_tv * ev;
+        // The limit f(V_m)/K_t is taken once per velocity step: V_m barely
+        // changes within 125 µs, and the table lookup is the costliest part.
+        let lim = self.current_limit_at(st.omega);
+        let inv_lim = 1.0 / lim;
         let mut i_ref = unclamped;
         if self.options.saturate_current {
-            let lim = self.current_limit_at(st.omega);
             i_ref = i_ref.clamp(-lim, lim);
         }
         // Conditional integration (anti-windup): freeze the integrator while
@@ -274,6 +277,11 @@ impl AxisDrive {
         }
         let fr_on = self.options.friction;
         let i0 = self.fr[4];
+        // The sliding-friction current (A.9) is evaluated once per velocity
+        // step (8 kHz): it varies slowly with speed, and its two exponentials
+        // dominate the cost of a horizon. Stiction and zero crossings are still
+        // resolved at every current step.
+        let fr_sliding = if fr_on && !st.stuck { self.friction_current(st.omega) } else { 0.0 };
         for _ in 0..self.n_cur {
             let ei = i_ref - st.i;
             st.cur_int += self.kic_tc * ei;
@@ -292,7 +300,14 @@ impl AxisDrive {
                     st.omega = self.accel_per_amp_tc * (drive - i0.copysign(drive));
                 }
             } else {
-                let fr = if fr_on { self.friction_current(st.omega) } else { 0.0 };
+                let fr = if !fr_on {
+                    0.0
+                } else if omega_old == 0.0 || (omega_old > 0.0) != (fr_sliding > 0.0) {
+                    // Just broke away (or sign mismatch): friction at V = 0±.
+                    self.friction_current(omega_old)
+                } else {
+                    fr_sliding
+                };
                 let new = st.omega + self.accel_per_amp_tc * (drive - fr);
                 if fr_on && new != 0.0 && (new > 0.0) != (omega_old > 0.0) && omega_old != 0.0 {
                     // The speed crossed zero within the step: friction stops it.
@@ -310,7 +325,7 @@ impl AxisDrive {
             if di > stats.di_abs_max {
                 stats.di_abs_max = di;
             }
-            let util = ia / self.current_limit_at(st.omega);
+            let util = ia * inv_lim;
             if util > stats.i_util_max {
                 stats.i_util_max = util;
             }
