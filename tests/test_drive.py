@@ -144,3 +144,17 @@ def test_bad_gains(machine):
         oga_rs.simulate(machine, sp, axes=("Y", "W"))
     with pytest.raises(ValueError, match="not a multiple"):
         oga_rs.simulate(machine, sp.with_columns(pl.col("t") * 1.01))
+
+
+def test_current_trace_at_current_loop_rate(machine):
+    """(2.31)-(2.33): currents at T'_e; the per-sample max |ΔI| of the response is the
+    max increment of the trace within each position interval."""
+    sp = ramp_setpoints(n=40)
+    r, cur = oga_rs.simulate(machine, sp, axes=("Y", "Z"), return_currents=True)
+    tc = machine.data["machine"]["current_loop_period"]
+    per = round(machine.te / tc)
+    assert cur.height == 39 * per + 1
+    assert cur["t"][1] - cur["t"][0] == pytest.approx(tc)
+    i = cur["I_Y"].to_numpy()
+    di = np.abs(np.diff(i)).reshape(39, per).max(axis=1)
+    np.testing.assert_array_equal(di, r["Y_di_max"].to_numpy()[1:])

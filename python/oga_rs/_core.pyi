@@ -27,6 +27,7 @@ def simulate_axes(
     friction: bool = True,
     saturate_current: bool = True,
     gravity: bool = True,
+    record_currents: bool = False,
 ) -> list[dict[str, npt.NDArray[np.float64]]]: ...
 def velocity_step_response(
     machine: MachineCore,

@@ -81,7 +81,8 @@ def simulate(
     friction: bool = True,
     saturate_current: bool = True,
     gravity: bool = True,
-) -> pl.DataFrame:
+    return_currents: bool = False,
+) -> pl.DataFrame | tuple[pl.DataFrame, pl.DataFrame]:
     """Simulate the axis drives on position setpoints.
 
     Parameters
@@ -104,6 +105,10 @@ def simulate(
     max |I| and max |ΔI| (A) over the interval ending at the sample at the
     current-loop rate, ``a_i_util`` max |I|/I^max(V_m) (2.36), and the gains
     ``kp_a``, ``kf_a``, ``kg_a``. Axes not simulated carry their setpoint.
+
+    With ``return_currents=True`` the result is ``(response, currents)`` where
+    ``currents`` has ``t`` at the current-loop period T'_e (2.31) and one
+    column ``I_a`` (A) per simulated axis.
     """
     if not isinstance(setpoints, pl.DataFrame):
         raise TypeError(f"`setpoints` must be a polars DataFrame, got {type(setpoints).__name__}")
@@ -145,6 +150,7 @@ def simulate(
         friction=friction,
         saturate_current=saturate_current,
         gravity=gravity,
+        record_currents=return_currents,
     )
     cols: dict[str, np.ndarray] = {"t": t}
     if "s" in setpoints.columns:
@@ -165,7 +171,13 @@ def simulate(
         cols[f"kp_{a}"] = kps[a]
         cols[f"kf_{a}"] = kfs[a]
         cols[f"kg_{a}"] = kgs[a]
-    return pl.DataFrame(cols)
+    response = pl.DataFrame(cols)
+    if not return_currents:
+        return response
+    tc = machine.data["machine"]["current_loop_period"]
+    m = results[0]["current"].size if results else 0
+    currents = pl.DataFrame({"t": t[0] + np.arange(m) * tc, **{f"I_{a}": r["current"] for a, r in zip(axes, results)}})
+    return response, currents
 
 
 def velocity_step_response(

@@ -256,9 +256,9 @@ impl AxisDrive {
 
     /// One velocity-loop period with command `u` (axis units/s): PI velocity,
     /// then `n_cur` current-loop periods of PI current control, RL motor and
-    /// mechanics. Updates `stats`.
+    /// mechanics. Updates `stats`; `sink` receives every current sample.
     #[inline]
-    fn velocity_step(&self, st: &mut DriveState, u: f64, stats: &mut CurrentStats) {
+    fn velocity_step<S: CurrentSink>(&self, st: &mut DriveState, u: f64, stats: &mut CurrentStats, sink: &mut S) {
         let omega_ref = u * self.kc;
         let ev = omega_ref - st.omega;
         let unclamped = self.kpv * ev + st.vel_int + self.kiv_tv * ev;
@@ -291,6 +291,7 @@ impl AxisDrive {
             let i_new = i_inf + (st.i - i_inf) * self.elec_decay;
             let di = (i_new - st.i).abs();
             st.i = i_new;
+            sink.push(i_new);
             // Mechanics J dΩ/dt = K_t (i − i_fr − i_g), stiction at Ω = 0.
             let drive = st.i - self.gravity_current;
             let omega_old = st.omega;
@@ -337,13 +338,19 @@ impl AxisDrive {
     /// Returns the velocity command U_k (units/s).
     #[inline]
     pub fn step(&self, st: &mut DriveState, x_ref: f64, g: Gains, stats: &mut CurrentStats) -> f64 {
+        self.step_traced(st, x_ref, g, stats, &mut ())
+    }
+
+    /// [`AxisDrive::step`] that also hands every current-loop sample to `sink`.
+    #[inline]
+    pub fn step_traced<S: CurrentSink>(&self, st: &mut DriveState, x_ref: f64, g: Gains, stats: &mut CurrentStats, sink: &mut S) -> f64 {
         let vff = (x_ref - st.ref_prev) / self.te;
         let u = g.kg * (g.kp * KP_TO_PER_SECOND * (x_ref - st.x) + g.kf * vff);
         let u0 = st.u_prev;
         let inv = 1.0 / self.ramp_steps as f64;
         for m in 1..=self.n_vel {
             let frac = if m >= self.ramp_steps { 1.0 } else { m as f64 * inv };
-            self.velocity_step(st, u0 + (u - u0) * frac, stats);
+            self.velocity_step(st, u0 + (u - u0) * frac, stats, sink);
         }
         st.u_prev = u;
         st.ref_prev = x_ref;
@@ -359,6 +366,24 @@ impl AxisDrive {
             positions[k] = st.x;
             stats[k] = s;
         }
+    }
+}
+
+/// Receiver of the current samples at the current-loop rate.
+pub trait CurrentSink {
+    fn push(&mut self, i: f64);
+}
+
+/// No recording (compiles away).
+impl CurrentSink for () {
+    #[inline(always)]
+    fn push(&mut self, _i: f64) {}
+}
+
+impl CurrentSink for Vec<f64> {
+    #[inline(always)]
+    fn push(&mut self, i: f64) {
+        Vec::push(self, i)
     }
 }
 
@@ -388,6 +413,9 @@ pub struct AxisResponse {
     pub i_abs_max: Vec<f64>,
     pub di_abs_max: Vec<f64>,
     pub i_util_max: Vec<f64>,
+    /// Motor current at every current-loop sample, from t = 0 (the rest
+    /// value) to (N−1)·Te, when requested.
+    pub current_trace: Option<Vec<f64>>,
 }
 
 /// Differences (2.30) of a sampled position: v_k = (x_k − x_{k−1})/Te, etc.;
@@ -423,6 +451,11 @@ fn validate_input(inp: &AxisInput) -> Result<()> {
 /// Simulates one axis over the whole setpoint sequence, starting at rest at
 /// the first setpoint.
 pub fn simulate_axis(machine: &Machine, te: f64, inp: &AxisInput, options: DriveOptions) -> Result<AxisResponse> {
+    simulate_axis_traced(machine, te, inp, options, false)
+}
+
+/// [`simulate_axis`], optionally recording the current at the current-loop rate.
+pub fn simulate_axis_traced(machine: &Machine, te: f64, inp: &AxisInput, options: DriveOptions, record_currents: bool) -> Result<AxisResponse> {
     validate_input(inp)?;
     let drive = AxisDrive::new(machine, inp.axis, te, options)?;
     let n = inp.x_ref.len();
@@ -439,10 +472,19 @@ pub fn simulate_axis(machine: &Machine, te: f64, inp: &AxisInput, options: Drive
     out.i_abs_max.push(st.i.abs());
     out.di_abs_max.push(0.0);
     out.i_util_max.push(st.i.abs() / drive.current_limit_at(0.0));
+    let mut trace: Vec<f64> = Vec::new();
+    if record_currents {
+        trace.reserve((n - 1) * drive.n_vel * drive.n_cur + 1);
+        trace.push(st.i);
+    }
     for k in 0..n {
         let mut stats = CurrentStats::default();
         let g = Gains { kp: inp.kp.at(k), kf: inp.kf.at(k), kg: inp.kg.at(k) };
-        let u = drive.step(&mut st, inp.x_ref[k], g, &mut stats);
+        let u = if record_currents && k + 1 < n {
+            drive.step_traced(&mut st, inp.x_ref[k], g, &mut stats, &mut trace)
+        } else {
+            drive.step(&mut st, inp.x_ref[k], g, &mut stats)
+        };
         out.command.push(u);
         if k + 1 < n {
             out.x.push(st.x);
@@ -455,19 +497,25 @@ pub fn simulate_axis(machine: &Machine, te: f64, inp: &AxisInput, options: Drive
     out.vel = v;
     out.acc = a;
     out.jerk = j;
+    out.current_trace = record_currents.then_some(trace);
     Ok(out)
 }
 
 /// Simulates several independent axes in parallel (rayon); the result order
 /// follows `inputs` and does not depend on the thread count.
 pub fn simulate_axes(machine: &Machine, te: f64, inputs: &[AxisInput], options: DriveOptions) -> Result<Vec<AxisResponse>> {
+    simulate_axes_traced(machine, te, inputs, options, false)
+}
+
+/// [`simulate_axes`], optionally recording currents at the current-loop rate.
+pub fn simulate_axes_traced(machine: &Machine, te: f64, inputs: &[AxisInput], options: DriveOptions, record_currents: bool) -> Result<Vec<AxisResponse>> {
     let n0 = inputs.first().map(|i| i.x_ref.len()).unwrap_or(0);
     for inp in inputs {
         if inp.x_ref.len() != n0 {
             return Err(OgaError::input(inp.axis.name(), format!("has {} setpoints, the first axis has {}", inp.x_ref.len(), n0)));
         }
     }
-    inputs.par_iter().map(|inp| simulate_axis(machine, te, inp, options)).collect()
+    inputs.par_iter().map(|inp| simulate_axis_traced(machine, te, inp, options, record_currents)).collect()
 }
 
 /// Velocity-loop step response (the identification experiment of Ch.3 §1.2):
@@ -495,7 +543,7 @@ pub fn velocity_step_response(machine: &Machine, axis: AxisId, amplitude: f64, t
     let mut stats = CurrentStats::default();
     for _ in 0..n {
         for _ in 0..drive.n_vel {
-            drive.velocity_step(&mut st, u, &mut stats);
+            drive.velocity_step(&mut st, u, &mut stats, &mut ());
         }
         out.push(st.omega / drive.kc / to_internal);
     }
@@ -610,6 +658,29 @@ mod tests {
         xr[3] = f64::NAN;
         let inp = AxisInput { axis: AxisId::Y, x_ref: &xr, kp: Schedule::Const(1.0), kf: Schedule::Const(1.0), kg: Schedule::Const(1.0) };
         assert!(simulate_axis(&m, 0.006, &inp, DriveOptions::default()).unwrap_err().to_string().contains("sample 3"));
+    }
+
+    #[test]
+    fn current_trace_is_consistent_with_per_sample_stats() {
+        // (2.31)-(2.32): the trace at T'_e has (N−1)·Te/T'_e + 1 samples, and its
+        // per-interval max |I| and max |ΔI| are the per-sample statistics.
+        let m = Machine::mikron_ucp710();
+        let te = m.machine.te;
+        let x_ref: Vec<f64> = (0..50).map(|k| 0.02 * (k * k) as f64).collect();
+        let inp = AxisInput { axis: AxisId::Y, x_ref: &x_ref, kp: Schedule::Const(1.2), kf: Schedule::Const(0.9), kg: Schedule::Const(1.0) };
+        let plain = simulate_axis(&m, te, &inp, DriveOptions::default()).unwrap();
+        let r = simulate_axis_traced(&m, te, &inp, DriveOptions::default(), true).unwrap();
+        let tr = r.current_trace.clone().unwrap();
+        let per = m.velocity_steps_per_te() * m.current_steps_per_velocity_step();
+        assert_eq!(tr.len(), 49 * per + 1);
+        for k in 1..50 {
+            let seg = &tr[(k - 1) * per..=k * per];
+            let imax = seg[1..].iter().fold(0.0f64, |a, b| a.max(b.abs()));
+            let dimax = seg.windows(2).fold(0.0f64, |a, w| a.max((w[1] - w[0]).abs()));
+            assert_eq!(imax, r.i_abs_max[k]);
+            assert_eq!(dimax, r.di_abs_max[k]);
+        }
+        assert_eq!(plain.x, r.x);
     }
 
     #[test]

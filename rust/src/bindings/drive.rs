@@ -13,7 +13,7 @@ use crate::machine::AxisId;
 /// `kp[i]`, `kf[i]`, `kg[i]` its per-sample gain schedules (same length).
 /// Returns one dict of arrays per axis.
 #[pyfunction]
-#[pyo3(signature = (machine, te, axes, x_refs, kp, kf, kg, friction=true, saturate_current=true, gravity=true))]
+#[pyo3(signature = (machine, te, axes, x_refs, kp, kf, kg, friction=true, saturate_current=true, gravity=true, record_currents=false))]
 #[allow(clippy::too_many_arguments)]
 fn simulate_axes<'py>(
     py: Python<'py>,
@@ -27,6 +27,7 @@ fn simulate_axes<'py>(
     friction: bool,
     saturate_current: bool,
     gravity: bool,
+    record_currents: bool,
 ) -> PyResult<Vec<Bound<'py, PyDict>>> {
     let n = axes.len();
     if x_refs.len() != n || kp.len() != n || kf.len() != n || kg.len() != n {
@@ -48,7 +49,7 @@ fn simulate_axes<'py>(
                     kg: Schedule::PerSample(&g[i]),
                 })
                 .collect();
-            drive::simulate_axes(&m, te, &inputs, options)
+            drive::simulate_axes_traced(&m, te, &inputs, options, record_currents)
         })
     })?;
     responses
@@ -63,6 +64,9 @@ fn simulate_axes<'py>(
             d.set_item("i_abs_max", r.i_abs_max.into_pyarray(py))?;
             d.set_item("di_abs_max", r.di_abs_max.into_pyarray(py))?;
             d.set_item("i_util_max", r.i_util_max.into_pyarray(py))?;
+            if let Some(trace) = r.current_trace {
+                d.set_item("current", trace.into_pyarray(py))?;
+            }
             Ok(d)
         })
         .collect()
