@@ -179,7 +179,7 @@ def finish(
     }
     df = pl.DataFrame(data)
     if extra is not None and extra.width:
-        df = pl.concat([df, extra.drop([c for c in extra.columns if c in TOOLPATH_COLUMNS])], how="horizontal")
+        df = df.with_columns(extra.drop([c for c in extra.columns if c in TOOLPATH_COLUMNS]).get_columns())
     return df
 
 

@@ -13,8 +13,9 @@ Accepted statements (case-insensitive, spaces around ``/`` and ``,`` allowed):
     The next GOTO is a rapid move (its ``feed`` is null); the modal feed
     comes back on the GOTO after it.
 ``UNITS/MM`` ``UNITS/INCHES`` (``INCH``)
-    Inches are converted to mm. A change of units after the first GOTO and
-    any other unit word are errors.
+    Inches are converted to mm. A GOTO in other units than the earlier
+    GOTOs (a units change in the middle of the motion) is an error reported
+    at the UNITS line; so is any other unit word.
 ``TLAXIS/i,j,k``
     Modal tool axis for three-value GOTOs.
 ``$$ ...``
@@ -92,6 +93,7 @@ def read_apt(
     text = Path(path).read_text(encoding="utf-8", errors="replace")
     scale = 1.0  # mm per file unit
     units_set_at: int | None = None
+    motion_scale: float | None = None
     feed_mm_min = math.nan  # modal, mm/min
     rapid_next = False
     axis = (0.0, 0.0, 1.0)
@@ -118,6 +120,12 @@ def read_apt(
                     f"GOTO needs 3 (x,y,z) or 6 (x,y,z,i,j,k) values, got {len(args)}", path, line
                 )
             v = [_number(a, path, line, "GOTO") for a in args]
+            if motion_scale is None:
+                motion_scale = scale
+            elif scale != motion_scale:
+                raise ToolpathError(
+                    "unit mismatch: UNITS changed after motion in other units", path, units_set_at
+                )
             lines.append(line)
             xyz.append((v[0] * scale, v[1] * scale, v[2] * scale))
             ijk.append(tuple(v[3:6]) if len(v) == 6 else axis)  # type: ignore[arg-type]
@@ -138,13 +146,9 @@ def read_apt(
                 new = MM_PER_INCH
             else:
                 raise ToolpathError(f"unknown units {args[0]!r} (use MM or INCHES)", path, line)
-            if xyz and new != scale:
-                raise ToolpathError(
-                    f"unit mismatch: UNITS/{word} after motion in other units (set at line {units_set_at})",
-                    path,
-                    line,
-                )
-            scale, units_set_at = new, line
+            if new != scale:
+                units_set_at = line
+            scale = new
         elif major == "TLAXIS":
             if len(args) != 3:
                 raise ToolpathError("TLAXIS needs 3 values (i,j,k)", path, line)

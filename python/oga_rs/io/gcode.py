@@ -22,7 +22,9 @@ Common rules: axis words and F are modal; X/Y/Z must be programmed before
 the first motion block that needs them; A and C start at 0, the tool vector
 at (0, 0, 1). G0 (rapid, feed null) and G1 are the motion modes; a motion
 word needs one of them active. F is in mm/min (G21 / G71 / G710) or in/min
-(G20 / G70 / G700) and is converted to m/min. G90 absolute only; G91, G2/G3
+(G20 / G70 / G700) and is converted to m/min; a motion block in other units
+than the earlier ones is an error reported at the G20/G21 line (a final unit
+reset with no motion after it is fine). G90 absolute only; G91, G2/G3
 arcs, G93 inverse-time and G95 per-revolution feeds are refused. ``( )`` and
 ``;`` comments, ``N`` numbers, ``%`` and ``O`` program lines, ``/`` block
 skip, M/S/T/H/D words and multi-letter control keywords (``TRAORI``,
@@ -47,7 +49,7 @@ _NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)"
 _TOKEN = re.compile(
     rf"""\s*(?:
       (?P<vec>[ABC]3)\s*=\s*(?P<vnum>{_NUMBER})       # Siemens tool vector A3=..
-    | (?P<kw>[A-Z_]{3,}[A-Z0-9_]*)(?P<call>\(.*?\))?   # control keyword TRAORI, CYCLE832(..)
+    | (?P<kw>[A-Z_]{{3,}}[A-Z0-9_]*)(?P<call>\(.*?\))?   # control keyword TRAORI, CYCLE832(..)
     | (?P<addr>[A-Z])\s*=?\s*(?P<num>{_NUMBER})        # address word X10.5, X=10.5
     )""",
     re.VERBOSE,
@@ -104,7 +106,7 @@ def _parse(path: str | os.PathLike[str]) -> tuple[list[_Block], str]:
     scale = 1.0
     motion: int | None = None
     form_joint_line = form_vector_line = None
-    moved = False
+    motion_scale: float | None = None
     units_line: int | None = None
     blocks: list[_Block] = []
 
@@ -151,11 +153,9 @@ def _parse(path: str | os.PathLike[str]) -> tuple[list[_Block], str]:
             elif g not in _G_IGNORED:
                 raise ToolpathError(f"unsupported G{g}", path, line)
         if new_scale is not None:
-            if moved and new_scale != scale:
-                raise ToolpathError(
-                    f"unit mismatch: G20/G21 change after motion (units set at line {units_line})", path, line
-                )
-            scale, units_line = new_scale, line
+            if new_scale != scale:
+                units_line = line
+            scale = new_scale
         seen_lin = [False, False, False]
         seen_rot = False
         for a, v in words:
@@ -203,7 +203,14 @@ def _parse(path: str | os.PathLike[str]) -> tuple[list[_Block], str]:
             missing = [a for a, p in zip("XYZ", pos) if p is None]
             if missing:
                 raise ToolpathError(f"missing field: {', '.join(missing)} not programmed yet", path, line)
-            moved = True
+            if motion_scale is None:
+                motion_scale = scale
+            elif scale != motion_scale:
+                raise ToolpathError(
+                    "unit mismatch: motion in other units than the earlier blocks (G20/G21 change)",
+                    path,
+                    units_line,
+                )
             blocks.append(_Block(line, tuple(pos), vec, tuple(rot), feed_mm, motion == 0))
 
     form = "vector" if form_vector_line else ("joint" if form_joint_line else "none")
