@@ -302,7 +302,7 @@ def write_gcode(
             words.append(f"A3={v[0]} B3={v[1]} C3={v[2]}")
             prev["V"] = v
         if g == "G1":
-            t = _fmt(feed[r] * 1000.0, 3).rstrip("0").rstrip(".")
+            t = _fmt(feed[r] * 1000.0, 4).rstrip("0").rstrip(".")
             if t != prev["F"]:
                 words.append(f"F{t}")
                 prev["F"] = t
