@@ -14,7 +14,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import oga_rs
-from oga_rs import ToolpathError, read_gcode_joints, read_toolpath, write_toolpath
+from oga_rs import read_toolpath, write_toolpath
+from oga_rs.io import ToolpathError, read_gcode_joints
 
 ROOT = Path(__file__).resolve().parents[1]
 FIX = ROOT / "fixtures" / "toolpaths"
@@ -274,6 +275,15 @@ def test_round_trip_bundled_part_through_gcode_and_apt(tmp_path):
             rtol=0,
         )
         assert back["feed"].to_list() == part["feed"].to_list()
+
+
+def test_gcode_writer_keeps_blocks_that_only_change_feed(tmp_path):
+    df = pl.DataFrame({"x": [0.0, 1.0, 1.0], "y": [0.0] * 3, "z": [0.0] * 3, "i": [0.0] * 3, "j": [0.0] * 3,
+                       "k": [1.0] * 3, "feed": [3.0, 3.0, 1.0]})
+    p = write_toolpath(df, tmp_path / "f.nc")
+    assert len([ln for ln in p.read_text().splitlines() if ln.startswith("N")]) == 3
+    with pytest.warns(UserWarning, match="dropped 1 duplicate"):
+        assert read_toolpath(p).height == 2
 
 
 def test_write_never_overwrites(tmp_path):

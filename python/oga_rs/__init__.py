@@ -6,15 +6,7 @@ contouring control for multi-axis machine tools*, Univ. Paris-Saclay, 2018.
 """
 
 from ._core import __version__
-from .io import ToolpathError, read_gcode_joints, read_toolpath, write_toolpath
+from .io import read_toolpath, write_toolpath
 from .machine import AXES, Machine
 
-__all__ = [
-    "AXES",
-    "Machine",
-    "ToolpathError",
-    "__version__",
-    "read_gcode_joints",
-    "read_toolpath",
-    "write_toolpath",
-]
+__all__ = ["AXES", "Machine", "__version__", "read_toolpath", "write_toolpath"]

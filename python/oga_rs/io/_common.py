@@ -109,7 +109,6 @@ def finish(
     rapid: np.ndarray | None = None,
     extra: pl.DataFrame | None = None,
     *,
-    row_word: str = "line",
     reversal_angle: float | None = REVERSAL_ANGLE_DEG,
 ) -> pl.DataFrame:
     """Validate parsed blocks and build the toolpath DataFrame.
@@ -164,7 +163,7 @@ def finish(
             n = len(lines)
 
     if reversal_angle is not None and n > 2:
-        _check_reversals(path, lines, xyz, rapid, reversal_angle, row_word)
+        _check_reversals(path, lines, xyz, rapid, reversal_angle)
 
     data: dict[str, object] = {
         "block": pl.Series("block", np.arange(n, dtype=np.int64)),
@@ -183,7 +182,7 @@ def finish(
     return df
 
 
-def _check_reversals(path, lines, xyz, rapid, angle_deg, row_word) -> None:
+def _check_reversals(path, lines, xyz, rapid, angle_deg) -> None:
     """A block whose incoming and outgoing C_L segments turn by more than
     ``angle_deg`` is a reversal spike. Zero-length segments (pure
     reorientations) are skipped; rapid moves (retracts, plunges) are exempt."""

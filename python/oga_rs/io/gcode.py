@@ -306,8 +306,8 @@ def write_gcode(
             if t != prev["F"]:
                 words.append(f"F{t}")
                 prev["F"] = t
-        if len(words) == (1 if words and words[0] in ("G0", "G1") else 0):
-            # nothing moved in print precision: still emit the block so blocks stay 1:1
+        if not any(w[0] in "XYZ" or w.startswith("A3=") for w in words):
+            # nothing moved in print precision: still emit a motion word so blocks stay 1:1
             words.append(f"X{prev['X']}")
         n += 10
         out.append(f"N{n} " + " ".join(words))

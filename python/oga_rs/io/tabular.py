@@ -42,7 +42,7 @@ def _numeric(df: pl.DataFrame, col: str, line_of: np.ndarray, path, *, required:
     return v.to_numpy().astype(np.float64)  # nulls → NaN
 
 
-def _from_frame(df: pl.DataFrame, line_of: np.ndarray, path, reversal_angle, row_word: str) -> pl.DataFrame:
+def _from_frame(df: pl.DataFrame, line_of: np.ndarray, path, reversal_angle) -> pl.DataFrame:
     missing = [c for c in REQUIRED if c not in df.columns]
     if missing:
         raise ToolpathError(f"missing column(s) {', '.join(missing)}; need x, y, z, i, j, k", path, None)
@@ -54,7 +54,7 @@ def _from_frame(df: pl.DataFrame, line_of: np.ndarray, path, reversal_angle, row
         else np.full(len(df), np.nan)
     )
     extra = df.select([c for c in df.columns if c not in TOOLPATH_COLUMNS])
-    return finish(path, line_of, xyz, ijk, feed, None, extra, row_word=row_word, reversal_angle=reversal_angle)
+    return finish(path, line_of, xyz, ijk, feed, None, extra, reversal_angle=reversal_angle)
 
 
 def read_csv(path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG) -> pl.DataFrame:
@@ -71,7 +71,7 @@ def read_csv(path: str | os.PathLike[str], *, reversal_angle: float | None = REV
         line_of = line_of[~blank]
     if len(df) == 0:
         raise ToolpathError("no data rows", path, None)
-    return _from_frame(df, line_of, path, reversal_angle, "line")
+    return _from_frame(df, line_of, path, reversal_angle)
 
 
 def read_parquet(path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG) -> pl.DataFrame:
@@ -81,7 +81,7 @@ def read_parquet(path: str | os.PathLike[str], *, reversal_angle: float | None =
         raise ToolpathError(f"cannot read Parquet: {e}", path, None) from e
     if len(df) == 0:
         raise ToolpathError("no data rows", path, None)
-    return _from_frame(df, np.arange(len(df), dtype=np.int64) + 1, path, reversal_angle, "row")
+    return _from_frame(df, np.arange(len(df), dtype=np.int64) + 1, path, reversal_angle)
 
 
 def _for_table(df: pl.DataFrame) -> pl.DataFrame:
