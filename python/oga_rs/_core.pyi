@@ -39,3 +39,13 @@ def velocity_step_response(
     saturate_current: bool = True,
     gravity: bool = True,
 ) -> npt.NDArray[np.float64]: ...
+
+# --- constraints (rust/src/constraints.rs) ---
+def axis_utilisation(
+    machine: MachineCore,
+    axis: str,
+    te: float,
+    x: npt.NDArray[np.float64],
+    i_util: npt.NDArray[np.float64],
+    di_abs: npt.NDArray[np.float64],
+) -> npt.NDArray[np.float64]: ...

@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 
 use crate::errors::OgaError;
 
+mod constraints;
 mod drive;
 mod machine;
 
@@ -37,5 +38,6 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     machine::register(m)?;
     drive::register(m)?;
+    constraints::register(m)?;
     Ok(())
 }
