@@ -6,6 +6,7 @@ contouring control for multi-axis machine tools*, Univ. Paris-Saclay, 2018.
 """
 
 from ._core import __version__
+from . import gpc, linear
 from .machine import AXES, Machine
 
-__all__ = ["AXES", "Machine", "__version__"]
+__all__ = ["AXES", "Machine", "__version__", "gpc", "linear"]

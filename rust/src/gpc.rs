@@ -22,7 +22,9 @@
 //! which for this SISO loop equals the loop broken at the plant output. T is
 //! outside the loop and does not affect the margins.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
+#[cfg(test)]
+use nalgebra::DVector;
 
 use crate::errors::{OgaError, Result};
 use crate::linear::{self, Margins};

@@ -1,0 +1,186 @@
+"""Generalized predictive control of the position loop in RST form (thesis Ch.4 §3).
+
+Model (4.6), CARIMA: A(q⁻¹) y(t) = B(q⁻¹) u(t−1) + C(q⁻¹) ξ(t)/Δ with
+Δ = 1 − q⁻¹; cost (4.7) over N1…N2 with Nu moves and weight λ; the
+receding-horizon law is the RST controller (4.9)
+
+    S(q⁻¹) u(t) = −R(q⁻¹) y(t) + T(q) w(t).
+
+Polynomials are coefficient arrays in q⁻¹ (``p[i]`` multiplies q⁻ⁱ); ``b`` is
+B as in A y(t) = B u(t−1), so (4.10) gives ``b = [0.000224, -0.0001933]``.
+``RST.s`` is the whole left-hand polynomial (printed Δ(q⁻¹)S(q⁻¹) in (4.11));
+``RST.t[i]`` multiplies q^(t_first_power + i) (lowest power first; −1 for
+(4.11)).
+
+When C has the root q = 1 (Table 4.5), the common factor (1 − q⁻¹) of R, S and
+T is cancelled: the controller has no integral action, as the thesis wants
+(static friction makes an integral GPC oscillate), and the polynomials equal
+those of a plain CARMA prediction with C′ = C/(1 − q⁻¹).
+
+Margins (Fig 4.16/4.17) are those of the loop broken at the plant input,
+where K^global of Fig 4.15 multiplies the controller output:
+L = K^global·R·q⁻¹B/(S·A) (identical to breaking at the plant output for this
+SISO loop; T is outside the loop).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from . import _core
+from .linear import MaxGain, _arr, _float, _int, max_gain
+
+__all__ = [
+    "RST",
+    "RSTMargins",
+    "THESIS_LAMBDA_GRID",
+    "design",
+    "lambda_sweep",
+    "loop",
+    "margins",
+    "max_global_gain",
+    "simulate",
+    "step",
+]
+
+F64 = npt.NDArray[np.float64]
+
+#: λ grid of Ch.4 §3.3.2: [0.0001 : 0.0001 : 0.01].
+THESIS_LAMBDA_GRID: F64 = np.round(np.arange(1, 101) * 1e-4, 12)
+
+
+@dataclass(frozen=True, eq=False)
+class RST:
+    """A two-degree-of-freedom controller S u(t) = −R y(t) + T(q) w(t).
+
+    ``r``, ``s``: coefficients in q⁻¹ (``s[0] = 1``; ``s`` is the printed
+    Δ(q⁻¹)S(q⁻¹) of (4.11)); ``t``: coefficients of q^t_first_power, …, lowest
+    power first; ``k``: the GPC gains k_j, j = N1…N2; ``delta_cancelled``: how
+    many common (1 − q⁻¹) factors were cancelled (1 when C has a root at 1);
+    ``params``: the design parameters.
+    """
+
+    r: F64
+    s: F64
+    t: F64
+    t_first_power: int
+    k: F64 = field(default_factory=lambda: np.zeros(0))
+    delta_cancelled: int = 0
+    params: dict = field(default_factory=dict)
+
+    def static_gains(self) -> tuple[float, float]:
+        """(R(1), T(1)); equal for zero static error on a plant with an integrator."""
+        return float(np.sum(self.r)), float(np.sum(self.t))
+
+    def t_powers(self) -> npt.NDArray[np.int64]:
+        """The power of q multiplying each coefficient of ``t``."""
+        return self.t_first_power + np.arange(self.t.size)
+
+    def _core_args(self) -> tuple[F64, F64, F64, int]:
+        return (_arr(self.r, "rst.r"), _arr(self.s, "rst.s"), _arr(self.t, "rst.t"), int(self.t_first_power))
+
+
+class RSTMargins(NamedTuple):
+    """Margins of the RST loop (see :class:`oga_rs.linear.Margins`) and
+    whether the closed loop A·S + K^global·q⁻¹B·R is stable."""
+
+    gm_db: float
+    pm_deg: float
+    w_gm: float
+    w_pm: float
+    stable: bool
+
+
+def design(a: npt.ArrayLike, b: npt.ArrayLike, c: npt.ArrayLike, n1: int, n2: int, nu: int, lam: float) -> RST:
+    """GPC synthesis (4.6)–(4.9): the RST controller for the CARIMA model (a, b, c).
+
+    Horizons 1 ≤ N1 ≤ N2 and 1 ≤ Nu ≤ N2, weight λ ≥ 0. ``ValueError`` for
+    empty/non-finite/improper (a[0] = 0) or unstable models (poles outside the
+    unit circle other than an integrator at z = 1), C with a root outside the
+    unit circle, or bad horizons/λ. Table 4.5 on (4.10) reproduces (4.11).
+    """
+    a_, b_, c_ = _arr(a, "a"), _arr(b, "b"), _arr(c, "c")
+    n1_, n2_, nu_ = _int(n1, "n1", 1), _int(n2, "n2", 1), _int(nu, "nu", 1)
+    lam_ = _float(lam, "lam")
+    r, s, t, tfp, k, dc = _core.gpc_design(a_, b_, c_, n1_, n2_, nu_, lam_)
+    return RST(r, s, t, int(tfp), k, int(dc), dict(a=a_, b=b_, c=c_, n1=n1_, n2=n2_, nu=nu_, lam=lam_))
+
+
+def loop(rst: RST, a: npt.ArrayLike, b: npt.ArrayLike) -> tuple[F64, F64]:
+    """Open loop broken at the plant input: (num, den) of R·q⁻¹B/(S·A).
+
+    Feed it to :func:`oga_rs.linear.margin` / :func:`~oga_rs.linear.nichols`
+    for the Black–Nichols plots of Fig 4.17.
+    """
+    return _core.gpc_loop_tf(*rst._core_args(), _arr(a, "a"), _arr(b, "b"))
+
+
+def margins(rst: RST, a: npt.ArrayLike, b: npt.ArrayLike, dt: float, k_global: float = 1.0) -> RSTMargins:
+    """Margins of the RST loop with the global gain K^global (Fig 4.16/4.17)."""
+    return RSTMargins(
+        *_core.gpc_margins(*rst._core_args(), _arr(a, "a"), _arr(b, "b"), _float(dt, "dt"), _float(k_global, "k_global"))
+    )
+
+
+def max_global_gain(
+    rst: RST, a: npt.ArrayLike, b: npt.ArrayLike, dt: float, gm_db: float = 15.0, pm_deg: float = 70.0, step: float = 0.01
+) -> MaxGain:
+    """Largest K^global on a grid keeping the RST loop within (2.28) (Ch.4 §3.2, constraint (1))."""
+    num, den = loop(rst, a, b)
+    return max_gain(num, den, dt, gm_db=gm_db, pm_deg=pm_deg, scale=1.0, step=step)
+
+
+def simulate(
+    rst: RST,
+    a: npt.ArrayLike,
+    b: npt.ArrayLike,
+    w: npt.ArrayLike,
+    *,
+    k_global: float = 1.0,
+    d_in: npt.ArrayLike | None = None,
+) -> tuple[F64, F64]:
+    """Linear closed-loop simulation of the RST loop on A y = B u(t−1), from rest.
+
+    ``w``: setpoint samples for t = 0…n−1 (0 before, held at its last value
+    after, for the look-ahead of T(q) — pad leading zeros to see the
+    anticipation). The plant input is K^global·u(t) + d_in(t). Returns
+    (y, u) with u the controller output.
+    """
+    d = None if d_in is None else _arr(d_in, "d_in")
+    return _core.gpc_simulate(*rst._core_args(), _arr(a, "a"), _arr(b, "b"), _arr(w, "w"), _float(k_global, "k_global"), d)
+
+
+def step(rst: RST, a: npt.ArrayLike, b: npt.ArrayLike, n: int, *, k_global: float = 1.0) -> tuple[F64, F64]:
+    """Unit-step response (y, u) of the RST loop, n samples."""
+    return simulate(rst, a, b, np.ones(_int(n, "n")), k_global=k_global)
+
+
+def lambda_sweep(
+    a: npt.ArrayLike,
+    b: npt.ArrayLike,
+    c: npt.ArrayLike,
+    n1: int,
+    n2: int,
+    nu: int,
+    lams: npt.ArrayLike | None = None,
+    dt: float = 0.001,
+):
+    """Designs the GPC for each λ (default :data:`THESIS_LAMBDA_GRID`) and
+    returns a Polars DataFrame ``lam, gm_db, pm_deg, w_gm, w_pm, stable, r1, t1``
+    (margins of the RST loop at K^global = 1; NaN when S is unstable).
+
+    The best λ of Ch.4 §3.3.2 is chosen by contour error on the nonlinear drive,
+    which is not part of this function.
+    """
+    import polars as pl
+
+    lam_arr = THESIS_LAMBDA_GRID if lams is None else _arr(lams, "lams")
+    cols = _core.gpc_lambda_sweep(
+        _arr(a, "a"), _arr(b, "b"), _arr(c, "c"), _int(n1, "n1", 1), _int(n2, "n2", 1), _int(nu, "nu", 1), lam_arr, _float(dt, "dt")
+    )
+    names = ["lam", "gm_db", "pm_deg", "w_gm", "w_pm", "stable", "r1", "t1"]
+    return pl.DataFrame(dict(zip(names, cols)))

@@ -1,0 +1,149 @@
+//! Bindings of `crate::gpc`. An RST controller crosses as its three
+//! coefficient arrays plus `t_first_power`.
+
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
+use pyo3::prelude::*;
+
+use super::guard;
+use super::linear::{arr, vec, Arr};
+use crate::gpc::{self, Rst};
+
+fn rst_from(r: &PyReadonlyArray1<'_, f64>, s: &PyReadonlyArray1<'_, f64>, t: &PyReadonlyArray1<'_, f64>, t_first_power: i32) -> Rst {
+    Rst { r: vec(r), s: vec(s), t: vec(t), t_first_power, k: Vec::new(), delta_cancelled: 0 }
+}
+
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn gpc_design<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray1<'py, f64>,
+    b: PyReadonlyArray1<'py, f64>,
+    c: PyReadonlyArray1<'py, f64>,
+    n1: usize,
+    n2: usize,
+    nu: usize,
+    lam: f64,
+) -> PyResult<(Arr<'py>, Arr<'py>, Arr<'py>, i32, Arr<'py>, usize)> {
+    let (a, b, c) = (vec(&a), vec(&b), vec(&c));
+    let rst = py.allow_threads(move || guard(move || gpc::design(&a, &b, &c, n1, n2, nu, lam)))?;
+    Ok((arr(py, rst.r), arr(py, rst.s), arr(py, rst.t), rst.t_first_power, arr(py, rst.k), rst.delta_cancelled))
+}
+
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn gpc_loop_tf<'py>(
+    py: Python<'py>,
+    r: PyReadonlyArray1<'py, f64>,
+    s: PyReadonlyArray1<'py, f64>,
+    t: PyReadonlyArray1<'py, f64>,
+    t_first_power: i32,
+    a: PyReadonlyArray1<'py, f64>,
+    b: PyReadonlyArray1<'py, f64>,
+) -> PyResult<(Arr<'py>, Arr<'py>)> {
+    let rst = rst_from(&r, &s, &t, t_first_power);
+    let (a, b) = (vec(&a), vec(&b));
+    let (n, d) = guard(move || gpc::loop_tf(&rst, &a, &b))?;
+    Ok((arr(py, n), arr(py, d)))
+}
+
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn gpc_margins<'py>(
+    py: Python<'py>,
+    r: PyReadonlyArray1<'py, f64>,
+    s: PyReadonlyArray1<'py, f64>,
+    t: PyReadonlyArray1<'py, f64>,
+    t_first_power: i32,
+    a: PyReadonlyArray1<'py, f64>,
+    b: PyReadonlyArray1<'py, f64>,
+    dt: f64,
+    k_global: f64,
+) -> PyResult<(f64, f64, f64, f64, bool)> {
+    let rst = rst_from(&r, &s, &t, t_first_power);
+    let (a, b) = (vec(&a), vec(&b));
+    py.allow_threads(move || {
+        guard(move || {
+            let m = gpc::margins(&rst, &a, &b, dt, k_global)?;
+            let stable = crate::linear::is_stable_poly(&gpc::closed_loop_poly(&rst, &a, &b, k_global)?);
+            Ok((m.gm_db, m.pm_deg, m.w_gm, m.w_pm, stable))
+        })
+    })
+}
+
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn gpc_closed_loop_stable(
+    r: PyReadonlyArray1<'_, f64>,
+    s: PyReadonlyArray1<'_, f64>,
+    t: PyReadonlyArray1<'_, f64>,
+    t_first_power: i32,
+    a: PyReadonlyArray1<'_, f64>,
+    b: PyReadonlyArray1<'_, f64>,
+    k_global: f64,
+) -> PyResult<bool> {
+    let rst = rst_from(&r, &s, &t, t_first_power);
+    let (a, b) = (vec(&a), vec(&b));
+    guard(move || Ok(crate::linear::is_stable_poly(&gpc::closed_loop_poly(&rst, &a, &b, k_global)?)))
+}
+
+#[pyfunction]
+#[pyo3(signature = (r, s, t, t_first_power, a, b, w, k_global=1.0, d_in=None))]
+#[allow(clippy::too_many_arguments)]
+fn gpc_simulate<'py>(
+    py: Python<'py>,
+    r: PyReadonlyArray1<'py, f64>,
+    s: PyReadonlyArray1<'py, f64>,
+    t: PyReadonlyArray1<'py, f64>,
+    t_first_power: i32,
+    a: PyReadonlyArray1<'py, f64>,
+    b: PyReadonlyArray1<'py, f64>,
+    w: PyReadonlyArray1<'py, f64>,
+    k_global: f64,
+    d_in: Option<PyReadonlyArray1<'py, f64>>,
+) -> PyResult<(Arr<'py>, Arr<'py>)> {
+    let rst = rst_from(&r, &s, &t, t_first_power);
+    let (a, b, w) = (vec(&a), vec(&b), vec(&w));
+    let d = d_in.as_ref().map(vec);
+    let (y, u) = py.allow_threads(move || guard(move || gpc::simulate(&rst, &a, &b, &w, k_global, d.as_deref())))?;
+    Ok((arr(py, y), arr(py, u)))
+}
+
+type SweepOut<'py> = (Arr<'py>, Arr<'py>, Arr<'py>, Arr<'py>, Arr<'py>, Bound<'py, PyArray1<bool>>, Arr<'py>, Arr<'py>);
+
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn gpc_lambda_sweep<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray1<'py, f64>,
+    b: PyReadonlyArray1<'py, f64>,
+    c: PyReadonlyArray1<'py, f64>,
+    n1: usize,
+    n2: usize,
+    nu: usize,
+    lams: PyReadonlyArray1<'py, f64>,
+    dt: f64,
+) -> PyResult<SweepOut<'py>> {
+    let (a, b, c, lams) = (vec(&a), vec(&b), vec(&c), vec(&lams));
+    let rows = py.allow_threads(move || guard(move || gpc::lambda_sweep(&a, &b, &c, n1, n2, nu, &lams, dt)))?;
+    let col = |f: &dyn Fn(&gpc::SweepRow) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+    Ok((
+        arr(py, col(&|r| r.lam)),
+        arr(py, col(&|r| r.margins.gm_db)),
+        arr(py, col(&|r| r.margins.pm_deg)),
+        arr(py, col(&|r| r.margins.w_gm)),
+        arr(py, col(&|r| r.margins.w_pm)),
+        rows.iter().map(|r| r.stable).collect::<Vec<bool>>().into_pyarray(py),
+        arr(py, col(&|r| r.r1)),
+        arr(py, col(&|r| r.t1)),
+    ))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(gpc_design, m)?)?;
+    m.add_function(wrap_pyfunction!(gpc_loop_tf, m)?)?;
+    m.add_function(wrap_pyfunction!(gpc_margins, m)?)?;
+    m.add_function(wrap_pyfunction!(gpc_closed_loop_stable, m)?)?;
+    m.add_function(wrap_pyfunction!(gpc_simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(gpc_lambda_sweep, m)?)?;
+    Ok(())
+}
