@@ -156,7 +156,7 @@ pub fn design(a: &[f64], b: &[f64], c: &[f64], n1: usize, n2: usize, nu: usize, 
     for i in 0..m {
         let j = n1 + i;
         for l in 0..nu {
-            if j >= 1 + l {
+            if j > l {
                 gm[(i, l)] = g[j - 1 - l];
             }
         }
@@ -304,7 +304,7 @@ pub fn simulate(rst: &Rst, a: &[f64], b: &[f64], w: &[f64], k_global: f64, d_in:
     for t in 0..n {
         let mut acc = 0.0;
         for (i, &bi) in b.iter().enumerate() {
-            if t >= i + 1 {
+            if t > i {
                 acc += bi * up[t - 1 - i];
             }
         }
@@ -373,6 +373,7 @@ pub fn lambda_sweep(a: &[f64], b: &[f64], c: &[f64], n1: usize, n2: usize, nu: u
 /// Receding-horizon GPC move computed directly (free response by simulating
 /// the model forward with u held): the reference the RST form must match.
 #[cfg(test)]
+#[allow(clippy::too_many_arguments)]
 fn direct_move(a: &[f64], b: &[f64], y: &[f64], u: &[f64], t: usize, w: &dyn Fn(usize) -> f64, n1: usize, n2: usize, nu: usize, lam: f64) -> f64 {
     let horizon = n2 + 1;
     let mut yy: Vec<f64> = y[..t].to_vec();
@@ -386,7 +387,7 @@ fn direct_move(a: &[f64], b: &[f64], y: &[f64], u: &[f64], t: usize, w: &dyn Fn(
     for s in t + 1..=t + n2 {
         let mut acc = 0.0;
         for (i, &bi) in b.iter().enumerate() {
-            if s >= i + 1 {
+            if s > i {
                 acc += bi * uu[s - 1 - i];
             }
         }
@@ -405,7 +406,7 @@ fn direct_move(a: &[f64], b: &[f64], y: &[f64], u: &[f64], t: usize, w: &dyn Fn(
     for i in 0..m {
         let j = n1 + i;
         for l in 0..nu {
-            if j >= 1 + l {
+            if j > l {
                 gm[(i, l)] = g[j - 1 - l];
             }
         }

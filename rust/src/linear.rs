@@ -413,8 +413,8 @@ impl Circle {
             }
         };
         let mut im_sin = vec![0.0; mmax + 1];
-        for m in 1..=mmax {
-            im_sin[m] = -(get(m as isize) - get(-(m as isize)));
+        for (m, v) in im_sin.iter_mut().enumerate().skip(1) {
+            *v = -(get(m as isize) - get(-(m as isize)));
         }
         let auto = |p: &[f64]| {
             let mut a = vec![0.0; mmax + 1];
@@ -831,14 +831,13 @@ pub fn identify_arx(u: &[f64], y: &[f64], na: usize, nb: usize, delay: usize) ->
             *s = nrm;
         }
     }
-    for j in 0..np {
-        let s = colscale[j];
+    for (j, &s) in colscale.iter().enumerate() {
         phi.column_mut(j).scale_mut(1.0 / s);
     }
     let svd = phi.svd(true, true);
     let smax = svd.singular_values.max();
     let smin = svd.singular_values.min();
-    if !(smax > 0.0) || smin <= 1e-10 * smax {
+    if smax <= 0.0 || smax.is_nan() || smin <= 1e-10 * smax {
         return Err(OgaError::input(
             "u",
             format!(
@@ -938,7 +937,7 @@ mod tests {
         let mut s: u32 = 0xACE1;
         (0..n)
             .map(|_| {
-                let bit = ((s >> 0) ^ (s >> 2) ^ (s >> 3) ^ (s >> 5)) & 1;
+                let bit = (s ^ (s >> 2) ^ (s >> 3) ^ (s >> 5)) & 1;
                 s = (s >> 1) | (bit << 15);
                 if s & 1 == 1 { 1.0 } else { -1.0 }
             })
