@@ -7,6 +7,7 @@ contouring control for multi-axis machine tools*, Univ. Paris-Saclay, 2018.
 
 from ._core import __version__
 from .io import read_toolpath, write_toolpath
+from . import gpc, linear
 from .machine import AXES, Machine
 from .simulation import simulate, velocity_step_response
 
@@ -14,6 +15,8 @@ __all__ = [
     "AXES",
     "Machine",
     "__version__",
+    "gpc",
+    "linear",
     "read_toolpath",
     "simulate",
     "velocity_step_response",

@@ -8,6 +8,8 @@ use crate::errors::OgaError;
 
 mod constraints;
 mod drive;
+mod gpc;
+mod linear;
 mod machine;
 
 /// Core errors become `ValueError` with the core's message (field, sample...).
@@ -39,5 +41,7 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     machine::register(m)?;
     drive::register(m)?;
     constraints::register(m)?;
+    linear::register(m)?;
+    gpc::register(m)?;
     Ok(())
 }
