@@ -1,0 +1,60 @@
+"""Identification of an axis's linear models from the nonlinear drive (thesis Ch.3 §1.2).
+
+The procedure of §1.2: excite the velocity loop of the nonlinear model with a
+step of half V^max, sample it at Te, fit a discrete ARX model (third order, as
+(3.1)), combine it with the integrator (3.2) into the position open loop (3.3),
+and take K^P,max from the stability criterion (2.28) on that loop (2.39).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from . import linear
+from .machine import Machine
+from .simulation import velocity_step_response
+
+
+class AxisModel(NamedTuple):
+    axis: str
+    te: float
+    amplitude: float
+    velocity_num: np.ndarray
+    velocity_den: np.ndarray
+    position_num: np.ndarray
+    position_den: np.ndarray
+    kp_max: linear.MaxGain
+
+
+def identify_axis(
+    machine: Machine,
+    axis: str,
+    *,
+    te: float | None = None,
+    amplitude: float | None = None,
+    duration: float = 0.3,
+    na: int = 3,
+    nb: int = 2,
+    gm_db: float = 15.0,
+    pm_deg: float = 70.0,
+    step: float = 0.1,
+) -> AxisModel:
+    """Identify the velocity loop and position open loop of ``axis``.
+
+    ``amplitude`` defaults to half of V^max (m/min or rpm), ``te`` to the
+    machine's position-loop period. The step record is padded with rest
+    samples before t = 0 so that the ARX regressors see the step itself.
+    """
+    te = machine.te if te is None else float(te)
+    if amplitude is None:
+        amplitude = 0.5 * machine.axis(axis)["limits"]["v_max"]
+    y = velocity_step_response(machine, axis, amplitude, te, duration) / amplitude
+    pad = max(na, nb) + 1
+    u = np.concatenate([np.zeros(pad), np.ones_like(y)])
+    yy = np.concatenate([np.zeros(pad), y])
+    num, den = linear.identify_arx(u, yy, na, nb, 1)
+    pnum, pden = linear.with_integrator(num, den, te)
+    kmax = linear.max_gain(pnum, pden, te, gm_db=gm_db, pm_deg=pm_deg, step=step)
+    return AxisModel(axis, te, float(amplitude), num, den, pnum, pden, kmax)
