@@ -1,1 +1,617 @@
-//! (module reserved by the layout of ARCHITECTURE.md; filled by its issue)
+//! Off-line Gain Adjustment: the searches of thesis Ch.2 §3.3–3.6.
+//!
+//! * [`oga_b`]: receding horizon of fixed length N; the candidates change the
+//!   gain at the first instant only and hold it (2.59)–(2.61); the first gain
+//!   is kept and the horizon recedes by one sample.
+//! * [`oga_a`]: geometric horizons (Algorithm 1), a sinusoid-plus-constant gain
+//!   template (2.46)–(2.49) whose amplitude H is searched on the grid U_a
+//!   (2.51); all gains of the horizon are kept; no overlap.
+//!
+//! Both use axis separability (ARCHITECTURE.md): each axis is an independent
+//! dynamic system, so every candidate of an axis is simulated once from a
+//! snapshot of that axis, and only the contour error — which couples the axes —
+//! is evaluated on the combinations. This gives exactly the choice that
+//! simulating every combination would give (tested against [`Mode::BruteForce`]).
+//!
+//! Sample semantics: the gain value at instant k shapes x_{k+1}; a horizon
+//! starting at instant k covers the gains k..k+N−1 and the positions
+//! x_{k+1}..x_{k+N}.
+
+use rayon::prelude::*;
+
+use crate::constraints::{admissible, window_utilisation, AxisLimits, Utilisation};
+use crate::drive::{AxisDrive, CurrentStats, DriveOptions, DriveState, Gains};
+use crate::errors::{OgaError, Result};
+use crate::machine::{AxisId, Machine};
+
+/// The contour-error part of the cost (2.23)–(2.24), evaluated on joint
+/// trajectories. Implemented by the contour module on top of the FKT.
+pub trait HorizonCost: Sync {
+    type State: Clone + Send + Sync;
+    /// State before sample 1 (sample 0 is the common rest pose).
+    fn initial(&self) -> Self::State;
+    /// Σ ε² over the joint points `q` (samples k+1, k+2, … of a horizon)
+    /// following `state` (which has seen samples up to k).
+    fn cost(&self, state: &Self::State, q: &[[f64; 5]]) -> f64;
+    /// Moves the state past one actual sample.
+    fn advance(&self, state: &mut Self::State, q: [f64; 5]);
+}
+
+/// Which gains an axis tunes (Fig 2.7 b–d, Ch.4 global gain).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Tuned {
+    /// Held fixed at its initial gains.
+    None,
+    Kp,
+    Kf,
+    Both,
+    Global,
+}
+
+/// One simulated axis of a search.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SearchAxis {
+    pub axis: AxisId,
+    pub tuned: Tuned,
+    /// Initial gains (2.45): K^P, K^F, K^global.
+    pub initial: Gains,
+    /// Admissible ranges (2.44), (4.4).
+    pub kp_range: [f64; 2],
+    pub kf_range: [f64; 2],
+    pub kg_range: [f64; 2],
+    /// λ^P, λ^F of (2.24)–(2.26) (λ^P also weighs K^global changes).
+    pub lambda_p: f64,
+    pub lambda_f: f64,
+}
+
+/// Candidate grid of (2.51)–(2.58).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Grid {
+    /// p0 of (2.53): number of potential values per gain (≥ 2).
+    pub p0: usize,
+    /// Variation factor T0 of (2.55), in (0, 1].
+    pub t0: f64,
+}
+
+/// How the combinations are evaluated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Each axis's candidates simulated once; combinations share them.
+    Separable,
+    /// Every combination simulated in full (for tests: must agree exactly).
+    BruteForce,
+}
+
+/// Result of a search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SearchOutcome {
+    /// Gain schedules per search axis (same order as the input), one value per sample.
+    pub kp: Vec<Vec<f64>>,
+    pub kf: Vec<Vec<f64>>,
+    pub kg: Vec<Vec<f64>>,
+    /// Actual positions per search axis for the chosen schedules.
+    pub x: Vec<Vec<f64>>,
+    /// Candidate trajectories simulated (per axis) and combinations evaluated.
+    pub simulated_candidates: u64,
+    pub evaluated_combinations: u64,
+    /// Decision instants where holding the current gains already violated a
+    /// constraint (the relative rule applied there).
+    pub infeasible_hold_instants: usize,
+    /// Decision instants (horizons).
+    pub decisions: usize,
+    /// Σ of the chosen horizon costs.
+    pub total_cost: f64,
+}
+
+/// Relative tolerance for cost ties (ARCHITECTURE.md).
+pub const TIE_RTOL: f64 = 1e-9;
+
+/// Gain offsets of (2.51) with δ of (2.56), n of (2.57) and m of (2.58):
+/// `[-m δ, …, 0, …, n δ]`, the most negative clipped to K^k − K^min.
+pub fn gain_offsets(k_now: f64, range: [f64; 2], grid: Grid) -> Vec<f64> {
+    let [kmin, kmax] = range;
+    let width = kmax - kmin;
+    if width <= 0.0 {
+        return vec![0.0];
+    }
+    let p0 = grid.p0;
+    let delta = grid.t0 * width / (p0 - 1) as f64;
+    // n = floor((p0−1)(K^max − K^k)/(K^max − K^min)); a tiny slack keeps
+    // K^k = K^max − δ from flooring to n − 1 by rounding.
+    let n_real = (p0 - 1) as f64 * (kmax - k_now) / width;
+    let n = ((n_real + 1e-9).floor().max(0.0) as usize).min(p0 - 1);
+    let m = p0 - 1 - n;
+    let mut out = Vec::with_capacity(p0);
+    for j in 0..m {
+        let off = -((m - j) as f64) * delta;
+        out.push(if j == 0 { off.max(kmin - k_now) } else { off.max(kmin - k_now) });
+    }
+    out.push(0.0);
+    for j in 1..=n {
+        out.push((j as f64 * delta).min(kmax - k_now));
+    }
+    // Clipping can create duplicates next to the range ends: keep each value once.
+    out.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+    out
+}
+
+/// The OGA(a) gain template (2.46)–(2.49) over a horizon of `len` samples:
+/// a half-sine from K^k to K^k + H over l1 = k_l·N samples, then constant.
+pub fn gain_template(k_now: f64, h: f64, len: usize, k_l: f64) -> Vec<f64> {
+    let l1 = ((k_l * len as f64).round() as usize).clamp(1, len);
+    let mut out = Vec::with_capacity(len);
+    for i in 0..l1 {
+        let ts = if l1 == 1 {
+            1.5 * std::f64::consts::PI
+        } else {
+            0.5 * std::f64::consts::PI + std::f64::consts::PI * i as f64 / (l1 - 1) as f64
+        };
+        out.push(-0.5 * h * ts.sin() + 0.5 * h + k_now);
+    }
+    let last = k_now + h;
+    out.resize(len, last);
+    out
+}
+
+/// A candidate of one axis: the gain sequence of the horizon, and the
+/// |change| used for ties and the λ term.
+#[derive(Debug, Clone)]
+struct Candidate {
+    gains: Vec<Gains>,
+    /// Σ over the horizon of squared instant changes, K^P (or K^global) and K^F (2.14)–(2.15).
+    dk2_p: f64,
+    dk2_f: f64,
+    /// Size of the change from the current gains, for tie-breaking.
+    change: f64,
+    /// True for the candidate that holds the current gains.
+    hold: bool,
+}
+
+fn squared_steps(prev: f64, seq: impl Iterator<Item = f64>) -> f64 {
+    let mut p = prev;
+    let mut s = 0.0;
+    for v in seq {
+        s += (v - p) * (v - p);
+        p = v;
+    }
+    s
+}
+
+/// Per-axis candidate sets for one decision.
+fn candidates(ax: &SearchAxis, now: Gains, len: usize, grid: Grid, template: Option<f64>) -> Vec<Candidate> {
+    let seq = |k_now: f64, off: f64| -> Vec<f64> {
+        match template {
+            Some(k_l) => gain_template(k_now, off, len, k_l),
+            None => vec![k_now + off; len],
+        }
+    };
+    let (p_list, f_list, g_list) = match ax.tuned {
+        Tuned::None => (vec![0.0], vec![0.0], vec![0.0]),
+        Tuned::Kp => (gain_offsets(now.kp, ax.kp_range, grid), vec![0.0], vec![0.0]),
+        Tuned::Kf => (vec![0.0], gain_offsets(now.kf, ax.kf_range, grid), vec![0.0]),
+        Tuned::Both => (gain_offsets(now.kp, ax.kp_range, grid), gain_offsets(now.kf, ax.kf_range, grid), vec![0.0]),
+        Tuned::Global => (vec![0.0], vec![0.0], gain_offsets(now.kg, ax.kg_range, grid)),
+    };
+    let mut out = Vec::with_capacity(p_list.len() * f_list.len() * g_list.len());
+    for &dp in &p_list {
+        for &df in &f_list {
+            for &dg in &g_list {
+                let kp = seq(now.kp, dp);
+                let kf = seq(now.kf, df);
+                let kg = seq(now.kg, dg);
+                let gains: Vec<Gains> = (0..len).map(|i| Gains { kp: kp[i], kf: kf[i], kg: kg[i] }).collect();
+                out.push(Candidate {
+                    dk2_p: squared_steps(now.kp, kp.iter().copied()) + squared_steps(now.kg, kg.iter().copied()),
+                    dk2_f: squared_steps(now.kf, kf.iter().copied()),
+                    change: dp.abs() + df.abs() + dg.abs(),
+                    hold: dp == 0.0 && df == 0.0 && dg == 0.0,
+                    gains,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// One axis's simulated candidates at a decision.
+struct AxisTrials {
+    cands: Vec<Candidate>,
+    /// positions[c][i] = x_{k+1+i} of candidate c.
+    positions: Vec<Vec<f64>>,
+    admissible: Vec<usize>,
+    hold_infeasible: bool,
+}
+
+struct Runner<'a, C: HorizonCost> {
+    te: f64,
+    x_ref: &'a [Vec<f64>],
+    /// Setpoints of the five joints (mm, deg), for axes that are not simulated.
+    joints_ref: &'a [[f64; 5]],
+    axes: &'a [SearchAxis],
+    drives: Vec<AxisDrive>,
+    limits: Vec<AxisLimits>,
+    cost: &'a C,
+    mode: Mode,
+}
+
+impl<C: HorizonCost> Runner<'_, C> {
+    fn simulate(&self, a: usize, st: &DriveState, k: usize, gains: &[Gains]) -> (Vec<f64>, Vec<CurrentStats>) {
+        let len = gains.len();
+        let mut s = *st;
+        let mut pos = vec![0.0; len];
+        let mut stats = vec![CurrentStats::default(); len];
+        self.drives[a].run_horizon(&mut s, &self.x_ref[a][k..k + len], gains, &mut pos, &mut stats);
+        (pos, stats)
+    }
+
+    fn trials(&self, a: usize, st: &DriveState, hist: [f64; 3], k: usize, cands: Vec<Candidate>) -> AxisTrials {
+        let sims: Vec<(Vec<f64>, Vec<CurrentStats>)> = cands.par_iter().map(|c| self.simulate(a, st, k, &c.gains)).collect();
+        let utils: Vec<Utilisation> = sims.iter().map(|(p, s)| window_utilisation(&self.limits[a], self.te, hist, p, s)).collect();
+        let hold = cands.iter().position(|c| c.hold).expect("the hold candidate is always present");
+        let hold_util = utils[hold];
+        let admissible_idx: Vec<usize> = (0..cands.len()).filter(|&c| admissible(&utils[c], &hold_util, TIE_RTOL)).collect();
+        AxisTrials {
+            cands,
+            positions: sims.into_iter().map(|(p, _)| p).collect(),
+            admissible: admissible_idx,
+            hold_infeasible: !hold_util.feasible(),
+        }
+    }
+
+    /// Joint points of a combination over the horizon.
+    fn joints(&self, k: usize, len: usize, pos: &[&[f64]]) -> Vec<[f64; 5]> {
+        (0..len)
+            .map(|i| {
+                let mut q = self.joints_ref[k + 1 + i];
+                for (a, ax) in self.axes.iter().enumerate() {
+                    q[ax.axis.index()] = pos[a][i];
+                }
+                q
+            })
+            .collect()
+    }
+
+    /// Chooses the best combination; returns the chosen candidate index per axis and its cost.
+    fn decide(&self, k: usize, len: usize, states: &[DriveState], trials: &[AxisTrials], cstate: &C::State) -> (Vec<usize>, f64, u64) {
+        let sizes: Vec<usize> = trials.iter().map(|t| t.admissible.len()).collect();
+        let total: usize = sizes.iter().product();
+        let decode = |mut flat: usize| -> Vec<usize> {
+            let mut idx = vec![0; sizes.len()];
+            for a in (0..sizes.len()).rev() {
+                idx[a] = trials[a].admissible[flat % sizes[a]];
+                flat /= sizes[a];
+            }
+            idx
+        };
+        let costs: Vec<(f64, f64)> = (0..total)
+            .into_par_iter()
+            .map(|flat| {
+                let idx = decode(flat);
+                let owned: Vec<Vec<f64>>;
+                let pos: Vec<&[f64]> = match self.mode {
+                    Mode::Separable => idx.iter().enumerate().map(|(a, &c)| trials[a].positions[c].as_slice()).collect(),
+                    Mode::BruteForce => {
+                        // Simulate every axis of this combination afresh.
+                        owned = idx.iter().enumerate().map(|(a, &c)| self.simulate(a, &states[a], k, &trials[a].cands[c].gains).0).collect();
+                        owned.iter().map(|v| v.as_slice()).collect()
+                    }
+                };
+                let q = self.joints(k, len, &pos);
+                let mut j = self.cost.cost(cstate, &q);
+                let mut change = 0.0;
+                for (a, &c) in idx.iter().enumerate() {
+                    let cand = &trials[a].cands[c];
+                    j += self.axes[a].lambda_p * cand.dk2_p + self.axes[a].lambda_f * cand.dk2_f;
+                    change += cand.change;
+                }
+                (j, change)
+            })
+            .collect();
+        // Deterministic choice: lowest cost; within TIE_RTOL, smallest change, then lowest index.
+        let mut best = 0usize;
+        for i in 1..total {
+            let (cb, chb) = costs[best];
+            let (ci, chi) = costs[i];
+            let tie = (ci - cb).abs() <= TIE_RTOL * cb.abs().max(ci.abs()).max(f64::MIN_POSITIVE);
+            if (!tie && ci < cb) || (tie && chi < chb - 1e-12) {
+                best = i;
+            }
+        }
+        (decode(best), costs[best].0, total as u64)
+    }
+}
+
+/// Horizon boundaries: OGA(b) decides at every instant with a fixed length;
+/// OGA(a) at the boundaries of Algorithm 1.
+enum Plan<'a> {
+    Receding { n: usize },
+    Geometric { starts: &'a [usize], k_l: f64 },
+}
+
+fn validate(machine: &Machine, x_ref: &[Vec<f64>], joints_ref: &[[f64; 5]], axes: &[SearchAxis], grid: Grid) -> Result<usize> {
+    let _ = machine;
+    if axes.is_empty() {
+        return Err(OgaError::input("axes", "no axis to search"));
+    }
+    if grid.p0 < 2 {
+        return Err(OgaError::input("p0", format!("p0 must be >= 2 (2.53), got {}", grid.p0)));
+    }
+    if !(grid.t0 > 0.0 && grid.t0 <= 1.0) {
+        return Err(OgaError::input("t0", format!("T0 must lie in (0, 1] (2.55), got {}", grid.t0)));
+    }
+    let n = joints_ref.len();
+    if x_ref.len() != axes.len() || x_ref.iter().any(|x| x.len() != n) {
+        return Err(OgaError::input("setpoints", "every search axis needs one setpoint per sample"));
+    }
+    if n < 3 {
+        return Err(OgaError::input("setpoints", format!("need at least 3 samples, got {n}")));
+    }
+    for ax in axes {
+        for (name, r, v) in [("kp", ax.kp_range, ax.initial.kp), ("kf", ax.kf_range, ax.initial.kf), ("kglobal", ax.kg_range, ax.initial.kg)] {
+            let field = format!("{}_{}", name, ax.axis.name());
+            if !(r[0].is_finite() && r[1].is_finite()) || r[0] > r[1] {
+                return Err(OgaError::input(&field, format!("inconsistent range [{}, {}]", r[0], r[1])));
+            }
+            if v < r[0] - 1e-12 || v > r[1] + 1e-12 {
+                return Err(OgaError::input(&field, format!("initial gain {v} is outside the admissible range [{}, {}]", r[0], r[1])));
+            }
+        }
+        if !(ax.lambda_p >= 0.0 && ax.lambda_f >= 0.0) {
+            return Err(OgaError::input("lambda", "weights must be >= 0"));
+        }
+    }
+    Ok(n)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run<C: HorizonCost>(
+    machine: &Machine,
+    te: f64,
+    x_ref: &[Vec<f64>],
+    joints_ref: &[[f64; 5]],
+    axes: &[SearchAxis],
+    grid: Grid,
+    plan: Plan,
+    cost: &C,
+    options: DriveOptions,
+    mode: Mode,
+) -> Result<SearchOutcome> {
+    let n = validate(machine, x_ref, joints_ref, axes, grid)?;
+    let drives: Vec<AxisDrive> = axes.iter().map(|a| AxisDrive::new(machine, a.axis, te, options)).collect::<Result<_>>()?;
+    let limits: Vec<AxisLimits> = axes.iter().map(|a| AxisLimits::of(machine, a.axis)).collect();
+    let runner = Runner { te, x_ref, joints_ref, axes, drives, limits, cost, mode };
+    let na = axes.len();
+    let mut states: Vec<DriveState> = (0..na).map(|a| runner.drives[a].rest_state(x_ref[a][0])).collect();
+    let mut now: Vec<Gains> = axes.iter().map(|a| a.initial).collect();
+    let mut hist: Vec<[f64; 3]> = (0..na).map(|a| [x_ref[a][0]; 3]).collect();
+    let mut sched: Vec<Vec<Gains>> = vec![Vec::with_capacity(n); na];
+    let mut xs: Vec<Vec<f64>> = (0..na).map(|a| vec![x_ref[a][0]]).collect();
+    let mut cstate = cost.initial();
+    let mut out = SearchOutcome {
+        kp: vec![],
+        kf: vec![],
+        kg: vec![],
+        x: vec![],
+        simulated_candidates: 0,
+        evaluated_combinations: 0,
+        infeasible_hold_instants: 0,
+        decisions: 0,
+        total_cost: 0.0,
+    };
+    // Gains are decided for instants 0..n−2 (instant n−1 shapes nothing).
+    let last = n - 1;
+    let mut k = 0usize;
+    let mut horizon_index = 0usize;
+    while k < last {
+        let (len, keep, template) = match &plan {
+            Plan::Receding { n: h } => ((*h).min(last - k), 1usize, None),
+            Plan::Geometric { starts, k_l } => {
+                let end = starts.get(horizon_index + 1).copied().unwrap_or(last).min(last).max(k + 1);
+                (end - k, end - k, Some(*k_l))
+            }
+        };
+        let trials: Vec<AxisTrials> = (0..na).map(|a| runner.trials(a, &states[a], hist[a], k, candidates(&axes[a], now[a], len, grid, template))).collect();
+        out.simulated_candidates += trials.iter().map(|t| t.cands.len() as u64).sum::<u64>();
+        if trials.iter().any(|t| t.hold_infeasible) {
+            out.infeasible_hold_instants += 1;
+        }
+        let (choice, j, combos) = runner.decide(k, len, &states, &trials, &cstate);
+        out.evaluated_combinations += combos;
+        out.total_cost += j;
+        out.decisions += 1;
+        // Apply the kept gains: step each axis through them (bit-identical to
+        // the candidate simulation) and move the contour state along.
+        for step in 0..keep {
+            let mut q = joints_ref[k + 1 + step];
+            for a in 0..na {
+                let g = trials[a].cands[choice[a]].gains[step];
+                let mut stats = CurrentStats::default();
+                runner.drives[a].step(&mut states[a], x_ref[a][k + step], g, &mut stats);
+                sched[a].push(g);
+                now[a] = g;
+                xs[a].push(states[a].x);
+                hist[a] = [hist[a][1], hist[a][2], states[a].x];
+                q[axes[a].axis.index()] = states[a].x;
+            }
+            cost.advance(&mut cstate, q);
+        }
+        k += keep;
+        horizon_index += 1;
+    }
+    for a in 0..na {
+        let lastg = *sched[a].last().unwrap_or(&axes[a].initial);
+        sched[a].push(lastg);
+        out.kp.push(sched[a].iter().map(|g| g.kp).collect());
+        out.kf.push(sched[a].iter().map(|g| g.kf).collect());
+        out.kg.push(sched[a].iter().map(|g| g.kg).collect());
+    }
+    out.x = xs;
+    Ok(out)
+}
+
+/// OGA(b) (§2.3.6.2): receding horizon of `horizon` samples.
+#[allow(clippy::too_many_arguments)]
+pub fn oga_b<C: HorizonCost>(
+    machine: &Machine,
+    te: f64,
+    x_ref: &[Vec<f64>],
+    joints_ref: &[[f64; 5]],
+    axes: &[SearchAxis],
+    grid: Grid,
+    horizon: usize,
+    cost: &C,
+    options: DriveOptions,
+    mode: Mode,
+) -> Result<SearchOutcome> {
+    if horizon == 0 || horizon >= joints_ref.len() {
+        return Err(OgaError::input("horizon", format!("horizon N = {horizon} must lie in [1, {}) samples", joints_ref.len())));
+    }
+    run(machine, te, x_ref, joints_ref, axes, grid, Plan::Receding { n: horizon }, cost, options, mode)
+}
+
+/// OGA(a) (§2.3.6.1): horizons starting at `starts` (sample indices, first 0,
+/// increasing; Algorithm 1), template with k_l of (2.48).
+#[allow(clippy::too_many_arguments)]
+pub fn oga_a<C: HorizonCost>(
+    machine: &Machine,
+    te: f64,
+    x_ref: &[Vec<f64>],
+    joints_ref: &[[f64; 5]],
+    axes: &[SearchAxis],
+    grid: Grid,
+    starts: &[usize],
+    k_l: f64,
+    cost: &C,
+    options: DriveOptions,
+    mode: Mode,
+) -> Result<SearchOutcome> {
+    if !(k_l > 0.0 && k_l <= 1.0) {
+        return Err(OgaError::input("k_l", format!("k_l must lie in (0, 1] (2.48), got {k_l}")));
+    }
+    if starts.first() != Some(&0) || starts.windows(2).any(|w| w[1] <= w[0]) || starts.iter().any(|&s| s >= joints_ref.len()) {
+        return Err(OgaError::input("horizons", "horizon starts must begin at 0, increase strictly and lie inside the trajectory"));
+    }
+    run(machine, te, x_ref, joints_ref, axes, grid, Plan::Geometric { starts, k_l }, cost, options, mode)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn offsets_follow_2_51_to_2_58() {
+        // Fig 2.18 (T0 = 1, p0 = 5): K^k = K^min -> [0..4δ]; K^max − δ -> [−3δ..δ]; K^max -> [−4δ..0].
+        let r = [1.0, 3.0];
+        let g = Grid { p0: 5, t0: 1.0 };
+        let d = 0.5;
+        let close = |a: &[f64], b: &[f64]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12);
+        assert!(close(&gain_offsets(1.0, r, g), &[0.0, d, 2.0 * d, 3.0 * d, 4.0 * d]));
+        assert!(close(&gain_offsets(3.0 - d, r, g), &[-3.0 * d, -2.0 * d, -d, 0.0, d]));
+        assert!(close(&gain_offsets(3.0, r, g), &[-4.0 * d, -3.0 * d, -2.0 * d, -d, 0.0]));
+        // T0 = 0.5 (Fig 2.19): half the step; never leaves the range.
+        let h = gain_offsets(1.2, r, Grid { p0: 5, t0: 0.5 });
+        assert!(h.iter().all(|o| 1.2 + o >= 1.0 - 1e-12 && 1.2 + o <= 3.0 + 1e-12));
+        assert!(h.contains(&0.0));
+    }
+
+    #[test]
+    fn template_2_46_starts_at_k_and_ends_at_k_plus_h() {
+        let t = gain_template(1.0, 0.5, 20, 0.3);
+        assert!((t[0] - 1.0).abs() < 1e-12);
+        assert!((t[5] - 1.5).abs() < 1e-12);
+        assert!(t[6..].iter().all(|&v| (v - 1.5).abs() < 1e-12));
+        assert!(t.windows(2).all(|w| w[1] >= w[0] - 1e-15));
+    }
+
+    /// A toy cost: squared deviation of each axis from its setpoint (a
+    /// tracking error) — enough to exercise the search mechanics.
+    struct Tracking {
+        refs: Vec<[f64; 5]>,
+    }
+    impl HorizonCost for Tracking {
+        type State = usize;
+        fn initial(&self) -> usize {
+            1
+        }
+        fn cost(&self, k: &usize, q: &[[f64; 5]]) -> f64 {
+            q.iter().enumerate().map(|(i, p)| (0..5).map(|j| (p[j] - self.refs[k + i][j]).powi(2)).sum::<f64>()).sum()
+        }
+        fn advance(&self, k: &mut usize, _q: [f64; 5]) {
+            *k += 1;
+        }
+    }
+
+    fn toy() -> (Machine, Vec<Vec<f64>>, Vec<[f64; 5]>, Vec<SearchAxis>) {
+        let m = Machine::mikron_ucp710();
+        let n = 60;
+        let y: Vec<f64> = (0..n).map(|k| 5.0 * (1.0 - (k as f64 * 0.08).cos())).collect();
+        let z: Vec<f64> = (0..n).map(|k| 2.0 * (k as f64 * 0.05).sin()).collect();
+        let joints: Vec<[f64; 5]> = (0..n).map(|k| [0.0, y[k], z[k], 0.0, 0.0]).collect();
+        let mk = |axis, tuned| SearchAxis {
+            axis,
+            tuned,
+            initial: Gains { kp: 1.2, kf: 0.9, kg: 1.0 },
+            kp_range: [0.9, 2.7],
+            kf_range: [0.0, 1.08],
+            kg_range: [0.5, 1.5],
+            lambda_p: 0.0,
+            lambda_f: 0.0,
+        };
+        (m, vec![y, z], joints, vec![mk(AxisId::Y, Tuned::Both), mk(AxisId::Z, Tuned::Both)])
+    }
+
+    #[test]
+    fn separable_equals_brute_force_oga_b3() {
+        let (m, x, j, axes) = toy();
+        let cost = Tracking { refs: j.clone() };
+        let g = Grid { p0: 3, t0: 0.5 };
+        let opts = DriveOptions::default();
+        let a = oga_b(&m, 0.006, &x, &j, &axes, g, 8, &cost, opts, Mode::Separable).unwrap();
+        let b = oga_b(&m, 0.006, &x, &j, &axes, g, 8, &cost, opts, Mode::BruteForce).unwrap();
+        assert_eq!(a.kp, b.kp);
+        assert_eq!(a.kf, b.kf);
+        assert_eq!(a.x, b.x);
+        // The schedule must actually vary (the test would be vacuous otherwise).
+        assert!(a.kf[0].iter().chain(&a.kp[0]).chain(&a.kf[1]).chain(&a.kp[1]).any(|&v| v != 0.9 && v != 1.2), "{:?}", a.kp);
+    }
+
+    #[test]
+    fn separable_equals_brute_force_oga_a3() {
+        let (m, x, j, axes) = toy();
+        let cost = Tracking { refs: j.clone() };
+        let g = Grid { p0: 3, t0: 1.0 };
+        let starts = [0, 15, 33, 47];
+        let opts = DriveOptions::default();
+        let a = oga_a(&m, 0.006, &x, &j, &axes, g, &starts, 0.3, &cost, opts, Mode::Separable).unwrap();
+        let b = oga_a(&m, 0.006, &x, &j, &axes, g, &starts, 0.3, &cost, opts, Mode::BruteForce).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a.decisions, 4);
+    }
+
+    #[test]
+    fn schedule_reproduces_positions_in_a_straight_run() {
+        use crate::drive::{simulate_axis, AxisInput, Schedule};
+        let (m, x, j, axes) = toy();
+        let cost = Tracking { refs: j.clone() };
+        let r = oga_b(&m, 0.006, &x, &j, &axes, Grid { p0: 5, t0: 0.2 }, 10, &cost, DriveOptions::default(), Mode::Separable).unwrap();
+        for a in 0..2 {
+            let inp = AxisInput { axis: axes[a].axis, x_ref: &x[a], kp: Schedule::PerSample(&r.kp[a]), kf: Schedule::PerSample(&r.kf[a]), kg: Schedule::PerSample(&r.kg[a]) };
+            let s = simulate_axis(&m, 0.006, &inp, DriveOptions::default()).unwrap();
+            assert_eq!(s.x, r.x[a]);
+            assert!(r.kp[a].iter().all(|&v| (0.9..=2.7).contains(&v)));
+        }
+    }
+
+    #[test]
+    fn bad_configuration_is_rejected() {
+        let (m, x, j, axes) = toy();
+        let cost = Tracking { refs: j.clone() };
+        let o = DriveOptions::default();
+        assert!(oga_b(&m, 0.006, &x, &j, &axes, Grid { p0: 1, t0: 0.5 }, 8, &cost, o, Mode::Separable).unwrap_err().to_string().contains("p0"));
+        assert!(oga_b(&m, 0.006, &x, &j, &axes, Grid { p0: 3, t0: 1.5 }, 8, &cost, o, Mode::Separable).unwrap_err().to_string().contains("T0"));
+        assert!(oga_b(&m, 0.006, &x, &j, &axes, Grid { p0: 3, t0: 0.5 }, 100, &cost, o, Mode::Separable).unwrap_err().to_string().contains("horizon"));
+        let mut bad = axes.clone();
+        bad[0].initial.kp = 5.0;
+        assert!(oga_b(&m, 0.006, &x, &j, &bad, Grid { p0: 3, t0: 0.5 }, 8, &cost, o, Mode::Separable).unwrap_err().to_string().contains("outside"));
+    }
+}
