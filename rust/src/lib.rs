@@ -2,6 +2,7 @@
 //! (T. Q. Duong, 2018). Pure Rust; the PyO3 layer lives in `bindings` and is
 //! compiled only with the `python` feature (maturin builds it).
 
+pub mod best_fixed;
 pub mod constraints;
 pub mod contour;
 pub mod drive;

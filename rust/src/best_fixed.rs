@@ -1,0 +1,305 @@
+//! Best fixed gains, the reference case r0 (thesis Ch.3 §1.3, Table 3.2):
+//! the constant K^P, K^F per axis on the grid ΔK^P = 0.1, ΔK^F = 0.01 over the
+//! admissible ranges with the smallest mean |ε_C| (3.4), under the constraints.
+//!
+//! Each axis's grid is simulated once over the whole trajectory (axes are
+//! independent). The full Cartesian product over three axes (~2·10^10
+//! combinations) is too large, so the combinations are searched
+//! 1. exhaustively on a coarse sub-grid (every `coarse_kp`-th K^P and
+//!    `coarse_kf`-th K^F value of each axis), then
+//! 2. by exact coordinate descent on the full grid: each axis in turn scans
+//!    all its grid points with the others fixed, until a sweep changes nothing.
+//!
+//! Step 2 is exact per axis; the combination is a local optimum of the full
+//! grid seeded by the global optimum of the coarse grid. A test compares it
+//! with brute force on a reduced grid. [`BestFixedOutcome::method`] says
+//! which was used ("exhaustive" when the product is small enough).
+
+use rayon::prelude::*;
+
+use crate::constraints::{admissible, window_utilisation, AxisLimits, Utilisation};
+use crate::drive::{simulate_axis, AxisInput, CurrentStats, DriveOptions, Schedule};
+use crate::errors::{OgaError, Result};
+use crate::machine::{AxisId, Machine};
+use crate::oga::TIE_RTOL;
+
+/// A whole-trajectory metric on joint trajectories (mean |ε_C| (3.4) in practice).
+pub trait PathMetric: Sync {
+    fn metric(&self, q: &[[f64; 5]]) -> f64;
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FixedGridAxis {
+    pub axis: AxisId,
+    pub kp_range: [f64; 2],
+    pub kf_range: [f64; 2],
+    /// Gains whose response defines "already infeasible" for the relative rule
+    /// (the machine's nominal gains, Table 3.3).
+    pub reference: (f64, f64),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FixedGridConfig {
+    pub dkp: f64,
+    pub dkf: f64,
+    /// Coarse sub-grid strides for step 1.
+    pub coarse_kp: usize,
+    pub coarse_kf: usize,
+    /// Use plain exhaustive search when the product of grid sizes is at most this.
+    pub exhaustive_limit: u64,
+}
+
+impl Default for FixedGridConfig {
+    fn default() -> Self {
+        FixedGridConfig { dkp: 0.1, dkf: 0.01, coarse_kp: 5, coarse_kf: 10, exhaustive_limit: 200_000 }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct BestFixedOutcome {
+    pub kp: Vec<f64>,
+    pub kf: Vec<f64>,
+    pub metric: f64,
+    /// "exhaustive" or "coarse-exhaustive + coordinate descent".
+    pub method: String,
+    /// Grid points per axis and how many passed the constraints.
+    pub grid_sizes: Vec<usize>,
+    pub admissible_sizes: Vec<usize>,
+    pub simulations: u64,
+    pub evaluations: u64,
+    pub sweeps: usize,
+}
+
+/// Values lo, lo+d, … ≤ hi (rounded to the grid to avoid drift).
+pub fn grid_values(range: [f64; 2], d: f64) -> Vec<f64> {
+    let n = ((range[1] - range[0]) / d + 1e-9).floor() as usize;
+    (0..=n).map(|i| ((range[0] + i as f64 * d) / d).round() * d).map(|v| (v * 1e12).round() / 1e12).collect()
+}
+
+struct AxisGrid {
+    gains: Vec<(f64, f64)>,
+    x: Vec<Vec<f64>>,
+    ok: Vec<usize>,
+}
+
+fn simulate_grid(machine: &Machine, te: f64, x_ref: &[f64], ax: &FixedGridAxis, cfg: &FixedGridConfig, options: DriveOptions) -> Result<AxisGrid> {
+    let kps = grid_values(ax.kp_range, cfg.dkp);
+    let kfs = grid_values(ax.kf_range, cfg.dkf);
+    let mut gains: Vec<(f64, f64)> = kps.iter().flat_map(|&p| kfs.iter().map(move |&f| (p, f))).collect();
+    gains.push(ax.reference);
+    let lim = AxisLimits::of(machine, ax.axis);
+    let sims: Vec<(Vec<f64>, Utilisation)> = gains
+        .par_iter()
+        .map(|&(kp, kf)| {
+            let inp = AxisInput { axis: ax.axis, x_ref, kp: Schedule::Const(kp), kf: Schedule::Const(kf), kg: Schedule::Const(1.0) };
+            let r = simulate_axis(machine, te, &inp, options)?;
+            let stats: Vec<CurrentStats> = (1..r.x.len()).map(|k| CurrentStats { i_abs_max: r.i_abs_max[k], di_abs_max: r.di_abs_max[k], i_util_max: r.i_util_max[k] }).collect();
+            let u = window_utilisation(&lim, te, [r.x[0]; 3], &r.x[1..], &stats);
+            Ok((r.x, u))
+        })
+        .collect::<Result<_>>()?;
+    let reference_util = sims.last().expect("reference simulated").1;
+    gains.pop();
+    let mut x = Vec::with_capacity(gains.len());
+    let mut ok = Vec::new();
+    for (i, (xi, u)) in sims.into_iter().take(gains.len()).enumerate() {
+        if admissible(&u, &reference_util, TIE_RTOL) {
+            ok.push(i);
+        }
+        x.push(xi);
+    }
+    if ok.is_empty() {
+        return Err(OgaError::input(ax.axis.name(), "no grid gain satisfies the constraints"));
+    }
+    Ok(AxisGrid { gains, x, ok })
+}
+
+fn evaluate<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[FixedGridAxis], grids: &[AxisGrid], idx: &[usize]) -> f64 {
+    let q: Vec<[f64; 5]> = (0..joints_ref.len())
+        .map(|k| {
+            let mut p = joints_ref[k];
+            for (a, ax) in axes.iter().enumerate() {
+                p[ax.axis.index()] = grids[a].x[idx[a]][k];
+            }
+            p
+        })
+        .collect();
+    metric.metric(&q)
+}
+
+/// Lowest metric; ties (TIE_RTOL) to the lowest flat index: deterministic.
+fn argmin(values: &[f64]) -> usize {
+    let mut best = 0;
+    for i in 1..values.len() {
+        let (b, v) = (values[best], values[i]);
+        let tie = (v - b).abs() <= TIE_RTOL * b.abs().max(v.abs()).max(f64::MIN_POSITIVE);
+        if !tie && v < b {
+            best = i;
+        }
+    }
+    best
+}
+
+fn exhaustive<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[FixedGridAxis], grids: &[AxisGrid], lists: &[Vec<usize>]) -> (Vec<usize>, f64, u64) {
+    let sizes: Vec<usize> = lists.iter().map(|l| l.len()).collect();
+    let total: usize = sizes.iter().product();
+    let decode = |mut flat: usize| {
+        let mut idx = vec![0; sizes.len()];
+        for a in (0..sizes.len()).rev() {
+            idx[a] = lists[a][flat % sizes[a]];
+            flat /= sizes[a];
+        }
+        idx
+    };
+    let values: Vec<f64> = (0..total).into_par_iter().map(|f| evaluate(metric, joints_ref, axes, grids, &decode(f))).collect();
+    let b = argmin(&values);
+    (decode(b), values[b], total as u64)
+}
+
+/// Best fixed gains over the grid; `x_ref[a]` are the setpoints of `axes[a]`,
+/// `joints_ref` all five joints (for axes not simulated).
+pub fn best_fixed<M: PathMetric>(
+    machine: &Machine,
+    te: f64,
+    x_ref: &[Vec<f64>],
+    joints_ref: &[[f64; 5]],
+    axes: &[FixedGridAxis],
+    cfg: FixedGridConfig,
+    metric: &M,
+    options: DriveOptions,
+) -> Result<BestFixedOutcome> {
+    if axes.is_empty() || x_ref.len() != axes.len() {
+        return Err(OgaError::input("axes", "one setpoint sequence per axis is needed"));
+    }
+    if !(cfg.dkp > 0.0 && cfg.dkf > 0.0) {
+        return Err(OgaError::input("grid", "grid steps must be > 0"));
+    }
+    for ax in axes {
+        for (name, r) in [("kp", ax.kp_range), ("kf", ax.kf_range)] {
+            if !(r[0].is_finite() && r[1].is_finite()) || r[0] > r[1] {
+                return Err(OgaError::input(format!("{name}_{}", ax.axis.name()), format!("inconsistent range [{}, {}]", r[0], r[1])));
+            }
+        }
+    }
+    let grids: Vec<AxisGrid> = axes.iter().zip(x_ref).map(|(ax, x)| simulate_grid(machine, te, x, ax, &cfg, options)).collect::<Result<_>>()?;
+    let simulations = grids.iter().map(|g| g.gains.len() as u64 + 1).sum();
+    let product: u64 = grids.iter().map(|g| g.ok.len() as u64).product();
+    let full_lists: Vec<Vec<usize>> = grids.iter().map(|g| g.ok.clone()).collect();
+    let mut evaluations = 0u64;
+    let (idx, value, method, sweeps) = if product <= cfg.exhaustive_limit {
+        let (idx, v, n) = exhaustive(metric, joints_ref, axes, &grids, &full_lists);
+        evaluations += n;
+        (idx, v, "exhaustive".to_string(), 0)
+    } else {
+        // 1. coarse exhaustive.
+        let coarse: Vec<Vec<usize>> = axes
+            .iter()
+            .zip(&grids)
+            .map(|(ax, g)| {
+                let nkf = grid_values(ax.kf_range, cfg.dkf).len();
+                let sub: Vec<usize> = g.ok.iter().copied().filter(|&i| (i / nkf) % cfg.coarse_kp == 0 && (i % nkf) % cfg.coarse_kf == 0).collect();
+                if sub.is_empty() {
+                    g.ok.clone()
+                } else {
+                    sub
+                }
+            })
+            .collect();
+        let (mut idx, mut v, n) = exhaustive(metric, joints_ref, axes, &grids, &coarse);
+        evaluations += n;
+        // 2. exact coordinate descent on the full grid.
+        let mut sweeps = 0;
+        loop {
+            sweeps += 1;
+            let mut changed = false;
+            for a in 0..axes.len() {
+                let values: Vec<f64> = full_lists[a]
+                    .par_iter()
+                    .map(|&c| {
+                        let mut t = idx.clone();
+                        t[a] = c;
+                        evaluate(metric, joints_ref, axes, &grids, &t)
+                    })
+                    .collect();
+                evaluations += values.len() as u64;
+                let b = argmin(&values);
+                let better = values[b] < v * (1.0 - TIE_RTOL);
+                if better && full_lists[a][b] != idx[a] {
+                    idx[a] = full_lists[a][b];
+                    v = values[b];
+                    changed = true;
+                }
+            }
+            if !changed || sweeps >= 20 {
+                break;
+            }
+        }
+        (idx, v, "coarse-exhaustive + coordinate descent".to_string(), sweeps)
+    };
+    Ok(BestFixedOutcome {
+        kp: idx.iter().enumerate().map(|(a, &i)| grids[a].gains[i].0).collect(),
+        kf: idx.iter().enumerate().map(|(a, &i)| grids[a].gains[i].1).collect(),
+        metric: value,
+        method,
+        grid_sizes: grids.iter().map(|g| g.gains.len()).collect(),
+        admissible_sizes: grids.iter().map(|g| g.ok.len()).collect(),
+        simulations,
+        evaluations,
+        sweeps,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct MeanAbsTracking {
+        refs: Vec<[f64; 5]>,
+    }
+    impl PathMetric for MeanAbsTracking {
+        fn metric(&self, q: &[[f64; 5]]) -> f64 {
+            // A coupled metric (axes interact through the norm), like ε_C.
+            q.iter().zip(&self.refs).map(|(p, r)| ((p[1] - r[1]).powi(2) + (p[2] - r[2]).powi(2)).sqrt()).sum::<f64>() / q.len() as f64
+        }
+    }
+
+    #[test]
+    fn grid_values_are_exact_multiples() {
+        let g = grid_values([0.9, 3.4], 0.1);
+        assert_eq!(g.len(), 26);
+        assert_eq!(g[0], 0.9);
+        assert_eq!(*g.last().unwrap(), 3.4);
+        assert_eq!(grid_values([0.0, 1.08], 0.01).len(), 109);
+    }
+
+    #[test]
+    fn descent_finds_the_brute_force_optimum_on_a_reduced_grid() {
+        let m = Machine::mikron_ucp710();
+        let n = 150;
+        let y: Vec<f64> = (0..n).map(|k| 8.0 * (1.0 - (k as f64 * 0.04).cos())).collect();
+        let z: Vec<f64> = (0..n).map(|k| 3.0 * (k as f64 * 0.03).sin()).collect();
+        let joints: Vec<[f64; 5]> = (0..n).map(|k| [0.0, y[k], z[k], 0.0, 0.0]).collect();
+        let axes = [
+            FixedGridAxis { axis: AxisId::Y, kp_range: [0.9, 2.9], kf_range: [0.5, 1.0], reference: (1.5, 1.0) },
+            FixedGridAxis { axis: AxisId::Z, kp_range: [0.9, 2.7], kf_range: [0.5, 1.0], reference: (3.5, 1.0) },
+        ];
+        let metric = MeanAbsTracking { refs: joints.clone() };
+        let x = vec![y, z];
+        let brute = best_fixed(&m, 0.006, &x, &joints, &axes, FixedGridConfig { dkp: 0.2, dkf: 0.05, ..Default::default() }, &metric, DriveOptions::default()).unwrap();
+        assert_eq!(brute.method, "exhaustive");
+        let refined = best_fixed(
+            &m,
+            0.006,
+            &x,
+            &joints,
+            &axes,
+            FixedGridConfig { dkp: 0.2, dkf: 0.05, coarse_kp: 3, coarse_kf: 3, exhaustive_limit: 0 },
+            &metric,
+            DriveOptions::default(),
+        )
+        .unwrap();
+        assert_eq!(refined.method, "coarse-exhaustive + coordinate descent");
+        assert_eq!((refined.kp.clone(), refined.kf.clone()), (brute.kp.clone(), brute.kf.clone()));
+        assert!(refined.evaluations < brute.evaluations);
+    }
+}
