@@ -1,1 +1,389 @@
-//! (module reserved by the layout of ARCHITECTURE.md; filled by its issue)
+//! FKT / IKT of the Mikron UCP 710: an A/C tilting-rotary-table machine.
+//!
+//! # Convention (ARCHITECTURE.md, thesis §1.2 and Fig 2.1's machine)
+//!
+//! Frames and joints, LinuxCNC style:
+//!
+//! * machine frame: X, Y, Z position the spindle *gauge point* G = (X, Y, Z);
+//!   the tool is fixed along machine +Z, its tip is C_L,m = G − tool_length·e_z.
+//! * the table tilts by A about machine X, the rotary table turns by C about
+//!   the table normal. R_x(A) and R_z(C) are the usual *active*, right-handed
+//!   rotations (A, C in degrees):
+//!
+//!   ```text
+//!   R_x(A) = |1   0     0  |    R_z(C) = |cC  −sC  0|
+//!            |0  cA   −sA  |             |sC   cC  0|
+//!            |0  sA    cA  |             |0    0   1|
+//!   ```
+//! * a point p_w of the workpiece frame sits at machine position
+//!   p_m = P + R_x(A)·R_z(C)·(W + p_w), with the machine-file offsets
+//!   P = `kinematics.pivot` (machine position of the A/C axes intersection when
+//!   the gauge point is at X = Y = Z = 0) and W = `kinematics.workpiece_origin`
+//!   (the workpiece origin in the C-table frame, relative to the pivot).
+//! * tool axis seen in the workpiece frame (pointing from the tip to the
+//!   spindle): u_w = (R_x(A)R_z(C))ᵀ·e_z = (sin A sin C, sin A cos C, cos A).
+//!   With these active signs the formula of ARCHITECTURE.md holds exactly (no
+//!   sign flip on A or C is needed; `tests::tool_axis_formula` checks it).
+//!
+//! FKT: C_L,w = (R_x(A)R_z(C))ᵀ·(G − L·e_z − P) − W, u_w as above.
+//! IKT: A, C from u_w (two branches: A ≥ 0 with C = atan2(i, j), A ≤ 0 with
+//! C + 180°); G = P + R_x(A)R_z(C)·(W + C_L,w) + L·e_z.
+//!
+//! # IKT rules
+//! * the branch inside `a_range` (and `c_range` when the table is not endless)
+//!   closest (Euclidean in degrees over A, C) to the previous pose is taken;
+//! * C is unwrapped: the multiple of 360° nearest to the previous C;
+//! * at the singular pose A = 0 (|sin A| < [`SINGULAR_SIN_A`]) C keeps its
+//!   previous value and A is fitted by projection, so u is reproduced within
+//!   `SINGULAR_SIN_A`;
+//! * u is normalised; |‖u‖ − 1| > [`UNIT_TOLERANCE`] or non-finite input is an
+//!   error naming the sample; a pose with no branch inside the ranges is
+//!   `OgaError::Unreachable` naming the sample.
+//!
+//! Units: mm and degrees at this API.
+
+use crate::errors::{OgaError, Result};
+use crate::machine::{Kinematics, Machine};
+
+/// Accepted deviation of ‖u‖ from 1 before normalisation. CAM files print u
+/// with 5 to 7 decimals (‖u‖ off by up to ~2e-5); a larger deviation means u is
+/// not a unit vector at all (a direction or a typo), which is refused.
+pub const UNIT_TOLERANCE: f64 = 1e-4;
+
+/// Below this |sin A| the tool axis is taken as the table normal (A = 0
+/// singularity) and C keeps its previous value. Small enough that the tool
+/// axis round trip stays within 1e-12.
+pub const SINGULAR_SIN_A: f64 = 1e-12;
+
+/// Slack on the A / C ranges, degrees (absorbs the rounding of a pose exactly
+/// on a limit).
+pub const RANGE_SLACK_DEG: f64 = 1e-9;
+
+#[inline]
+fn rot(a_deg: f64, c_deg: f64) -> [[f64; 3]; 3] {
+    let (sa, ca) = a_deg.to_radians().sin_cos();
+    let (sc, cc) = c_deg.to_radians().sin_cos();
+    // R_x(A)·R_z(C)
+    [[cc, -sc, 0.0], [ca * sc, ca * cc, -sa], [sa * sc, sa * cc, ca]]
+}
+
+#[inline]
+fn mul(r: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
+    [
+        r[0][0] * v[0] + r[0][1] * v[1] + r[0][2] * v[2],
+        r[1][0] * v[0] + r[1][1] * v[1] + r[1][2] * v[2],
+        r[2][0] * v[0] + r[2][1] * v[1] + r[2][2] * v[2],
+    ]
+}
+
+#[inline]
+fn mul_t(r: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
+    [
+        r[0][0] * v[0] + r[1][0] * v[1] + r[2][0] * v[2],
+        r[0][1] * v[0] + r[1][1] * v[1] + r[2][1] * v[2],
+        r[0][2] * v[0] + r[1][2] * v[1] + r[2][2] * v[2],
+    ]
+}
+
+/// Forward kinematics of one pose q = [X, Y, Z, A, C] (mm, deg) →
+/// [x, y, z, i, j, k] (workpiece C_L in mm, unit tool axis).
+pub fn fkt_one(kin: &Kinematics, q: &[f64; 5]) -> [f64; 6] {
+    let r = rot(q[3], q[4]);
+    let rel = [q[0] - kin.pivot[0], q[1] - kin.pivot[1], q[2] - kin.tool_length - kin.pivot[2]];
+    let w = mul_t(&r, rel);
+    // u_w = Rᵀ e_z = third row of R.
+    [
+        w[0] - kin.workpiece_origin[0],
+        w[1] - kin.workpiece_origin[1],
+        w[2] - kin.workpiece_origin[2],
+        r[2][0],
+        r[2][1],
+        r[2][2],
+    ]
+}
+
+/// Joint position [X, Y, Z] for a workpiece C_L at given A, C (deg).
+pub fn linear_axes(kin: &Kinematics, cl: [f64; 3], a_deg: f64, c_deg: f64) -> [f64; 3] {
+    let r = rot(a_deg, c_deg);
+    let p = mul(&r, [cl[0] + kin.workpiece_origin[0], cl[1] + kin.workpiece_origin[1], cl[2] + kin.workpiece_origin[2]]);
+    [p[0] + kin.pivot[0], p[1] + kin.pivot[1], p[2] + kin.pivot[2] + kin.tool_length]
+}
+
+/// Nearest value to `prev` among c + 360·n.
+#[inline]
+fn unwrap_near(c: f64, prev: f64) -> f64 {
+    c + 360.0 * ((prev - c) / 360.0).round()
+}
+
+/// Validates and normalises a tool axis; `name`/`sample` locate errors.
+pub fn unit_axis(u: [f64; 3], name: &str, sample: usize) -> Result<[f64; 3]> {
+    if !(u[0].is_finite() && u[1].is_finite() && u[2].is_finite()) {
+        return Err(OgaError::input_at(name, sample, format!("tool axis u = ({}, {}, {}) is not finite", u[0], u[1], u[2])));
+    }
+    let n = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+    if (n - 1.0).abs() > UNIT_TOLERANCE {
+        return Err(OgaError::input_at(
+            name,
+            sample,
+            format!("tool axis u = ({}, {}, {}) has norm {n}, not 1 within {UNIT_TOLERANCE}", u[0], u[1], u[2]),
+        ));
+    }
+    Ok([u[0] / n, u[1] / n, u[2] / n])
+}
+
+/// Rotary joints (A, C) in degrees for a unit tool axis `u`, given the
+/// previous (A, C). Returns `None` when no branch lies inside the ranges.
+pub fn rotary_axes(kin: &Kinematics, u: [f64; 3], prev_a: f64, prev_c: f64) -> Option<(f64, f64)> {
+    let [i, j, k] = u;
+    let r = (i * i + j * j).sqrt();
+    let in_a = |a: f64| a >= kin.a_range[0] - RANGE_SLACK_DEG && a <= kin.a_range[1] + RANGE_SLACK_DEG;
+    // C inside c_range, the multiple of 360° nearest to prev_c that fits.
+    let fit_c = |c: f64| -> Option<f64> {
+        let c0 = unwrap_near(c, prev_c);
+        match kin.c_range {
+            None => Some(c0),
+            Some([lo, hi]) => {
+                let ok = |x: f64| x >= lo - RANGE_SLACK_DEG && x <= hi + RANGE_SLACK_DEG;
+                [c0, c0 - 360.0, c0 + 360.0, c0 - 720.0, c0 + 720.0]
+                    .into_iter()
+                    .filter(|&x| ok(x))
+                    .min_by(|x, y| (x - prev_c).abs().total_cmp(&(y - prev_c).abs()))
+            }
+        }
+    };
+    if r < SINGULAR_SIN_A {
+        // A = 0 singularity: C is free; keep it, fit A by projection on the
+        // plane spanned by e_z and the C direction.
+        let (sc, cc) = prev_c.to_radians().sin_cos();
+        let a = (i * sc + j * cc).atan2(k).to_degrees();
+        if in_a(a) {
+            return Some((a, prev_c));
+        }
+        return None;
+    }
+    let c1 = i.atan2(j).to_degrees();
+    let a1 = r.atan2(k).to_degrees(); // in (0, 180]
+    let mut best: Option<(f64, f64, f64)> = None;
+    for (a, c) in [(a1, c1), (-a1, c1 + 180.0)] {
+        if !in_a(a) {
+            continue;
+        }
+        if let Some(c) = fit_c(c) {
+            let d = (a - prev_a).powi(2) + (c - prev_c).powi(2);
+            if best.map_or(true, |b| d < b.2) {
+                best = Some((a, c, d));
+            }
+        }
+    }
+    best.map(|(a, c, _)| (a, c))
+}
+
+/// Inverse kinematics of one pose with the previous (A, C).
+pub fn ikt_one(kin: &Kinematics, cl_u: &[f64; 6], prev_a: f64, prev_c: f64, sample: usize) -> Result<[f64; 5]> {
+    for (n, v) in cl_u[..3].iter().enumerate() {
+        if !v.is_finite() {
+            return Err(OgaError::input_at("cl_u", sample, format!("C_L coordinate {} is {v}", ["x", "y", "z"][n])));
+        }
+    }
+    let u = unit_axis([cl_u[3], cl_u[4], cl_u[5]], "cl_u", sample)?;
+    let (a, c) = rotary_axes(kin, u, prev_a, prev_c).ok_or_else(|| OgaError::Unreachable {
+        sample,
+        message: format!(
+            "tool axis u = ({:.9}, {:.9}, {:.9}) needs |A| = {:.6}°, outside the A range [{}, {}]°{}",
+            u[0],
+            u[1],
+            u[2],
+            u[2].clamp(-1.0, 1.0).acos().to_degrees(),
+            kin.a_range[0],
+            kin.a_range[1],
+            kin.c_range.map(|c| format!(" or the C range [{}, {}]°", c[0], c[1])).unwrap_or_default()
+        ),
+    })?;
+    let p = linear_axes(kin, [cl_u[0], cl_u[1], cl_u[2]], a, c);
+    Ok([p[0], p[1], p[2], a, c])
+}
+
+/// Vectorised IKT: rows [x, y, z, i, j, k] (mm, unit vector) → rows
+/// [X, Y, Z, A, C] (mm, deg). `previous` is the pose before the first row
+/// (default A = C = 0); branch choice and C unwrapping follow the rows in order.
+pub fn ikt(machine: &Machine, cl_u: &[[f64; 6]], previous: Option<[f64; 5]>) -> Result<Vec<[f64; 5]>> {
+    let kin = &machine.kinematics;
+    let (mut pa, mut pc) = match previous {
+        Some(p) => {
+            if !(p[3].is_finite() && p[4].is_finite()) {
+                return Err(OgaError::input("previous", "A and C of the previous pose must be finite"));
+            }
+            (p[3], p[4])
+        }
+        None => (0.0, 0.0),
+    };
+    let mut out = Vec::with_capacity(cl_u.len());
+    for (k, row) in cl_u.iter().enumerate() {
+        let q = ikt_one(kin, row, pa, pc, k)?;
+        pa = q[3];
+        pc = q[4];
+        out.push(q);
+    }
+    Ok(out)
+}
+
+/// Vectorised FKT: rows [X, Y, Z, A, C] → rows [x, y, z, i, j, k].
+pub fn fkt(machine: &Machine, q: &[[f64; 5]]) -> Result<Vec<[f64; 6]>> {
+    let kin = &machine.kinematics;
+    q.iter()
+        .enumerate()
+        .map(|(k, row)| {
+            if let Some(n) = row.iter().position(|v| !v.is_finite()) {
+                return Err(OgaError::input_at("q", k, format!("joint {} is {}", ["X", "Y", "Z", "A", "C"][n], row[n])));
+            }
+            Ok(fkt_one(kin, row))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn m() -> Machine {
+        Machine::mikron_ucp710()
+    }
+
+    /// Tiny deterministic generator (no dev-dependency needed).
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
+        }
+        fn range(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * self.next()
+        }
+    }
+
+    #[test]
+    fn tool_axis_formula() {
+        // ARCHITECTURE.md: u_w = (sin A sin C, sin A cos C, cos A).
+        let m = m();
+        for &(a, c) in &[(10.0, 0.0), (-35.0, 77.0), (25.0, -150.0), (-100.0, 400.0)] {
+            let w = fkt_one(&m.kinematics, &[1.0, 2.0, 3.0, a, c]);
+            let (ar, cr): (f64, f64) = (f64::to_radians(a), f64::to_radians(c));
+            let expect = [ar.sin() * cr.sin(), ar.sin() * cr.cos(), ar.cos()];
+            for n in 0..3 {
+                assert!((w[3 + n] - expect[n]).abs() < 1e-15, "{a} {c}: {w:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn point_mapping_is_the_architecture_convention() {
+        // p_m = P + R_x(A) R_z(C) (W + p_w): at A = C = 0 the workpiece origin is
+        // at P + W, so the tool tip there needs G = P + W + L e_z.
+        let m = m();
+        let k = &m.kinematics;
+        let q = ikt(&m, &[[0.0, 0.0, 0.0, 0.0, 0.0, 1.0]], None).unwrap()[0];
+        assert!((q[0] - (k.pivot[0] + k.workpiece_origin[0])).abs() < 1e-12);
+        assert!((q[2] - (k.pivot[2] + k.workpiece_origin[2] + k.tool_length)).abs() < 1e-12);
+        // A = 90°: the workpiece +y axis is carried to machine +z.
+        let g = linear_axes(k, [0.0, 1.0, 0.0], 90.0, 0.0);
+        let g0 = linear_axes(k, [0.0, 0.0, 0.0], 90.0, 0.0);
+        assert!((g[2] - g0[2] - 1.0).abs() < 1e-12 && (g[1] - g0[1]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn round_trip_random_poses() {
+        let m = m();
+        let mut g = Lcg(7);
+        let mut prev = None;
+        for _ in 0..20000 {
+            let a = g.range(m.kinematics.a_range[0], m.kinematics.a_range[1]);
+            let c = g.range(-180.0, 180.0);
+            let (ar, cr) = (a.to_radians(), c.to_radians());
+            let row = [g.range(-300.0, 300.0), g.range(-300.0, 300.0), g.range(-200.0, 200.0), ar.sin() * cr.sin(), ar.sin() * cr.cos(), ar.cos()];
+            let q = ikt(&m, &[row], prev).unwrap()[0];
+            let back = fkt_one(&m.kinematics, &q);
+            for n in 0..3 {
+                assert!((back[n] - row[n]).abs() < 1e-9, "{row:?} {back:?}");
+                assert!((back[3 + n] - row[3 + n]).abs() < 1e-12, "{row:?} {back:?}");
+            }
+            assert!(q[3] >= m.kinematics.a_range[0] - 1e-9 && q[3] <= m.kinematics.a_range[1] + 1e-9);
+            prev = Some(q);
+        }
+    }
+
+    #[test]
+    fn a_zero_keeps_c() {
+        let m = m();
+        let prev = [0.0, 0.0, 0.0, 12.0, 73.5];
+        let q = ikt(&m, &[[1.0, 2.0, 3.0, 0.0, 0.0, 1.0]], Some(prev)).unwrap()[0];
+        assert_eq!(q[4], 73.5);
+        assert_eq!(q[3], 0.0);
+        // first sample without previous pose: C = 0
+        let q = ikt(&m, &[[1.0, 2.0, 3.0, 0.0, 0.0, 1.0]], None).unwrap()[0];
+        assert_eq!(q[4], 0.0);
+    }
+
+    #[test]
+    fn c_unwraps_across_180() {
+        let m = m();
+        let a = -20f64.to_radians();
+        let rows: Vec<[f64; 6]> = (0..200)
+            .map(|n| {
+                let c = (170.0 + n as f64 * 2.0).to_radians(); // 170° → 568°
+                [0.0, 0.0, 0.0, a.sin() * c.sin(), a.sin() * c.cos(), a.cos()]
+            })
+            .collect();
+        let q = ikt(&m, &rows, Some([0.0, 0.0, 0.0, -20.0, 170.0])).unwrap();
+        for w in q.windows(2) {
+            assert!((w[1][4] - w[0][4]).abs() < 2.0 + 1e-9, "{:?}", w);
+            assert!((w[1][3] - w[0][3]).abs() < 1e-9);
+        }
+        assert!((q[199][4] - 568.0).abs() < 1e-9, "{}", q[199][4]);
+    }
+
+    #[test]
+    fn branch_closest_to_previous() {
+        let m = m();
+        // u in the workpiece y-z plane: A = +20, C = 0 or A = -20, C = 180.
+        let u = [0.0, 20f64.to_radians().sin(), 20f64.to_radians().cos()];
+        let q = ikt(&m, &[[0.0, 0.0, 0.0, u[0], u[1], u[2]]], None).unwrap()[0];
+        assert!((q[3] - 20.0).abs() < 1e-12 && q[4].abs() < 1e-12);
+        let q = ikt(&m, &[[0.0, 0.0, 0.0, u[0], u[1], u[2]]], Some([0.0, 0.0, 0.0, -15.0, 170.0])).unwrap()[0];
+        assert!((q[3] + 20.0).abs() < 1e-12 && (q[4] - 180.0).abs() < 1e-12);
+        // A = +40 is outside [-120, 30]: the negative branch is forced.
+        let u = [0.0, 40f64.to_radians().sin(), 40f64.to_radians().cos()];
+        let q = ikt(&m, &[[0.0, 0.0, 0.0, u[0], u[1], u[2]]], None).unwrap()[0];
+        assert!((q[3] + 40.0).abs() < 1e-12 && (q[4].abs() - 180.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn unreachable_names_the_sample() {
+        let m = m();
+        let mut rows = vec![[0.0, 0.0, 0.0, 0.0, 0.0, 1.0]; 5];
+        rows[3] = [0.0, 0.0, 0.0, 0.0, 0.0, -1.0]; // A = 180°, outside [-120, 30]
+        match ikt(&m, &rows, None) {
+            Err(OgaError::Unreachable { sample, .. }) => assert_eq!(sample, 3),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn bad_axis_is_rejected() {
+        let m = m();
+        let rows = [[0.0, 0.0, 0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0, 0.5, 0.5]];
+        let e = ikt(&m, &rows, None).unwrap_err().to_string();
+        assert!(e.contains("sample 1"), "{e}");
+        let rows = [[f64::NAN, 0.0, 0.0, 0.0, 0.0, 1.0]];
+        assert!(ikt(&m, &rows, None).unwrap_err().to_string().contains("sample 0"));
+    }
+
+    #[test]
+    fn c_range_is_respected() {
+        let mut m = m();
+        m.kinematics.c_range = Some([-90.0, 90.0]);
+        let a = 20f64.to_radians();
+        let c = 135f64.to_radians(); // needs C = 135 (out) or A = -20, C = -45 (in)
+        let q = ikt(&m, &[[0.0, 0.0, 0.0, a.sin() * c.sin(), a.sin() * c.cos(), a.cos()]], None).unwrap()[0];
+        assert!((q[3] + 20.0).abs() < 1e-9 && (q[4] + 45.0).abs() < 1e-9, "{q:?}");
+    }
+}

@@ -6,6 +6,8 @@ use pyo3::prelude::*;
 
 use crate::errors::OgaError;
 
+mod feedrate;
+mod kinematics;
 mod machine;
 
 /// Core errors become `ValueError` with the core's message (field, sample...).
@@ -35,5 +37,7 @@ pub(crate) fn guard<T>(f: impl FnOnce() -> crate::Result<T> + std::panic::Unwind
 fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     machine::register(m)?;
+    kinematics::register(m)?;
+    feedrate::register(m)?;
     Ok(())
 }

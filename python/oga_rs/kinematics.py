@@ -1,0 +1,83 @@
+"""FKT / IKT of the Mikron UCP 710 A/C tilting-rotary-table machine.
+
+Convention (ARCHITECTURE.md; written out at the top of ``rust/src/kinematics.rs``):
+the tool is fixed along machine +Z; the table tilts by A about machine X and the
+rotary table turns by C about the table normal. With the usual active rotations,
+a workpiece point ``p_w`` sits at machine position
+``p_m = pivot + R_x(A) R_z(C) (workpiece_origin + p_w)`` and the tool tip is
+``tool_length`` below the spindle gauge point ``(X, Y, Z)``. The tool axis in the
+workpiece frame is ``u_w = (sin A sin C, sin A cos C, cos A)``.
+
+IKT picks the branch inside the A (and C) range closest to the previous pose,
+unwraps C (no 360° jumps) and keeps C at A = 0. ``u`` is normalised; a norm off
+1 by more than 1e-4, a non-finite value or an unreachable pose raises
+``ValueError`` naming the sample (row) index.
+
+Units: mm and degrees.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from . import _core
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .machine import Machine
+
+__all__ = ["ikt", "fkt", "UNIT_TOLERANCE"]
+
+#: Accepted deviation of |u| from 1 before normalisation (see rust/src/kinematics.rs).
+UNIT_TOLERANCE = 1e-4
+
+
+def _core_of(machine: Any) -> "_core.MachineCore":
+    core = getattr(machine, "_core", machine)
+    if not isinstance(core, _core.MachineCore):
+        raise TypeError(f"expected an oga_rs.Machine, got {type(machine).__name__}")
+    return core
+
+
+def _as_rows(a: Any, width: int, name: str, columns: str) -> np.ndarray:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim == 1 and arr.shape[0] == width:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != width:
+        raise ValueError(f"`{name}` must have shape (N, {width}) with columns {columns}, got shape {arr.shape}")
+    return np.ascontiguousarray(arr)
+
+
+def ikt(machine: "Machine", cl_u: Any, previous: Any = None) -> np.ndarray:
+    """Inverse kinematics.
+
+    Parameters
+    ----------
+    machine : Machine
+    cl_u : array (N, 6)
+        ``[x, y, z, i, j, k]``: tool tip C_L in the workpiece frame (mm) and tool
+        axis u (unit vector, workpiece frame).
+    previous : array (5,), optional
+        The pose ``[X, Y, Z, A, C]`` before row 0 (mm, deg); only A and C are
+        used, to choose the branch and unwrap C. Default A = C = 0.
+
+    Returns
+    -------
+    ndarray (N, 5)
+        ``[X, Y, Z, A, C]`` in mm and degrees.
+    """
+    rows = _as_rows(cl_u, 6, "cl_u", "[x, y, z, i, j, k]")
+    prev = None
+    if previous is not None:
+        prev = np.ascontiguousarray(np.asarray(previous, dtype=np.float64).reshape(-1))
+        if prev.shape != (5,):
+            raise ValueError(f"`previous` must have 5 values [X, Y, Z, A, C], got shape {prev.shape}")
+    return _core.ikt(_core_of(machine), rows, prev)
+
+
+def fkt(machine: "Machine", q: Any) -> np.ndarray:
+    """Forward kinematics: ``q`` (N, 5) ``[X, Y, Z, A, C]`` (mm, deg) →
+    (N, 6) ``[x, y, z, i, j, k]`` (workpiece C_L in mm, unit tool axis)."""
+    rows = _as_rows(q, 5, "q", "[X, Y, Z, A, C]")
+    return _core.fkt(_core_of(machine), rows)
