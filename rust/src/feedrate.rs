@@ -1,1 +1,921 @@
-//! (module reserved by the layout of ARCHITECTURE.md; filled by its issue)
+//! Feedrate planning: the time parametrisation s(t) of a G1 tool path under
+//! F_prog and the axis V^max, A^max, J^max limits (thesis §1.2.4, §1.4, (1.11),
+//! (1.27), (2.30), Table 2.2), sampled at T_e.
+//!
+//! # Method
+//! 1. **Geometry.** C_L is interpolated linearly between blocks; the tool axis u
+//!    by slerp (constant angular rate on the great circle between the two block
+//!    axes) in the workpiece frame (§1.2.4). s is the C_L arc length (1.11).
+//!    The joint path q(s) comes from the IKT (`kinematics`) on a uniform s-grid
+//!    of spacing h = F_max·T_e/4.
+//! 2. **Geometric derivatives at the sampling scale.** q_s, q_ss, q_sss are the
+//!    central differences of q with a stencil of Δ = 4h = F_max·T_e, i.e. exactly
+//!    the differences (2.30) would see on samples taken at the programmed feed;
+//!    their magnitudes are maximised over ±Δ (any sampling phase). At a G1
+//!    corner this is the corner as the T_e sampler sees it, not a Dirac.
+//! 3. **Pointwise bound (1.27)** with split budgets: ṡ ≤ min(F_prog, V/|q_s|,
+//!    √(α·A/|q_ss|), ∛(β·J/|q_sss|)) per axis (α = [`ALPHA`], β = [`BETA`]). The
+//!    rest of each axis's A and J budgets goes to the tangential acceleration s̈
+//!    and jerk s⃛ (axis accel = q_s s̈ + q_ss ṡ², axis jerk = q_s s⃛ + 3 q_ss ṡ s̈ +
+//!    q_sss ṡ³), which gives a pointwise tangential acceleration bound a_t(s).
+//! 4. **Jerk-limited profile: V/A look-ahead + FIR.** A forward/backward pass in
+//!    b = ṡ² (exact for piecewise-constant s̈) gives the time-optimal V/A profile
+//!    s₁(t) under the caps and a_t; s₁ is sampled at T_e and filtered by a moving
+//!    average of m samples (T_f = m·T_e), the FIR jerk-limitation used by CNC
+//!    interpolators ("acceleration/deceleration after interpolation", Tajima &
+//!    Sencer). Filtering the *scalar* s keeps every sample on the path, and the
+//!    filtered differences are averages of s₁'s: |ṡ| and |s̈| stay within
+//!    the window's bounds and |s⃛| ≤ 2·a_t/T_f, which the a_t of step 3 budgets.
+//!    Because the filter mixes a window of T_f, caps and a_t are first eroded
+//!    (sliding minimum) over the distance that window can cover. T_f is chosen
+//!    among [`FILTER_TIMES`] (in parallel) for the shortest cycle time.
+//! 5. **Verification by (2.30).** The joint setpoints (IKT of the sampled
+//!    C_L, u) are differenced exactly as (2.30), with the machine at rest before
+//!    the first and after the last sample. Any sample over a limit (V, A, J of any
+//!    axis, or the tool-tip feed) lowers the caps (by (1/r)^(1/p), p = 1, 2, 3)
+//!    and a_t locally and the plan is redone, until no sample violates anything.
+//!    Planning uses `margin`·limits (0.98); verification uses the limits.
+//!
+//! The lower bound on the cycle time is the time-optimal V/A-only profile
+//! (bidirectional integration of the exact constraint −A ≤ q_s s̈ + q_ss ṡ² ≤ A,
+//! ṡ ≤ min(F, V/|q_s|), Bobrow 1985) on the same grid and derivatives.
+//!
+//! Units inside: mm, deg, s (axis limits through `Axis::*_internal`); feeds at
+//! the API in m/min.
+
+use rayon::prelude::*;
+
+use crate::errors::{OgaError, Result};
+use crate::kinematics;
+use crate::machine::{AxisId, Machine};
+
+/// mm/s per m/min.
+pub const MM_S_PER_M_MIN: f64 = 1000.0 / 60.0;
+/// Share of each axis's A^max given to the path-curvature term q_ss ṡ².
+pub const ALPHA: f64 = 0.7;
+/// Share of each axis's J^max given to the q_sss ṡ³ term.
+pub const BETA: f64 = 0.6;
+/// Candidate FIR lengths T_f, s.
+pub const FILTER_TIMES: [f64; 9] = [0.024, 0.048, 0.072, 0.096, 0.12, 0.15, 0.2, 0.26, 0.36];
+
+/// Refuse plans longer than this many samples (a repair loop gone wrong).
+pub const MAX_SAMPLES: usize = 50_000_000;
+
+/// Options of [`plan`].
+#[derive(Debug, Clone)]
+pub struct PlanOptions {
+    /// Programmed feed F_prog, m/min, for blocks without their own feed.
+    pub feed: f64,
+    /// Sampling period T_e, s.
+    pub te: f64,
+    /// Planning uses margin·(V, A, J); verification uses the full limits.
+    pub margin: f64,
+    /// Verification/repair rounds before giving up.
+    pub max_iterations: usize,
+    /// Candidate FIR lengths, s (empty: [`FILTER_TIMES`]).
+    pub filter_times: Vec<f64>,
+}
+
+impl PlanOptions {
+    pub fn new(machine: &Machine, feed_m_min: f64) -> Self {
+        PlanOptions { feed: feed_m_min, te: machine.machine.te, margin: 0.98, max_iterations: 80, filter_times: Vec::new() }
+    }
+}
+
+/// Sampled setpoints: sample k at t = k·T_e.
+#[derive(Debug, Clone, Default)]
+pub struct Setpoints {
+    pub t: Vec<f64>,
+    /// Arc length along C_L, mm.
+    pub s: Vec<f64>,
+    /// [X, Y, Z, A, C], mm and deg.
+    pub q: Vec<[f64; 5]>,
+    /// Tool-tip speed along C_L, (s_k − s_{k−1})/T_e, m/min (0 at k = 0).
+    pub feed: Vec<f64>,
+}
+
+/// Peak |v|, |a|, |j| of one axis by (2.30), axis units (mm or deg) per s^n.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct AxisUse {
+    pub v: f64,
+    pub a: f64,
+    pub j: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct PlanReport {
+    pub n_samples: usize,
+    pub te: f64,
+    /// (n_samples − 1)·T_e, s.
+    pub cycle_time: f64,
+    /// Time-optimal V/A-only time on the same path, s.
+    pub lower_bound_time: f64,
+    /// FIR length chosen, s.
+    pub filter_time: f64,
+    /// Verification rounds of the chosen plan (1 = verified at once).
+    pub iterations: usize,
+    pub path_length: f64,
+    /// Number of exact stops at sharp corners.
+    pub stops: usize,
+    /// Per axis X..C, by (2.30) on the returned setpoints.
+    pub utilisation: [AxisUse; 5],
+    /// Per axis X..C: V^max, A^max, J^max in axis units per s^n.
+    pub limits: [AxisUse; 5],
+}
+
+// ------------------------------------------------------------------ geometry
+
+/// The G1 path: C_L polyline with slerped tool axes, parametrised by arc length.
+#[derive(Debug, Clone)]
+pub struct Path {
+    cl: Vec<[f64; 3]>,
+    u: Vec<[f64; 3]>,
+    theta: Vec<f64>,
+    cum: Vec<f64>,
+    /// Feed of segment i (vertex i → i+1), mm/s.
+    feed: Vec<f64>,
+    /// Toolpath row of each vertex (repeated blocks are skipped).
+    row: Vec<usize>,
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+fn angle(a: [f64; 3], b: [f64; 3]) -> f64 {
+    // atan2 form: accurate for small and large angles.
+    let c = [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+    let sn = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+    let cs = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    sn.atan2(cs)
+}
+
+impl Path {
+    /// `rows`: [x, y, z, i, j, k] per block (mm, workpiece frame); `feed`: per
+    /// block feed in m/min (NaN = programmed), the feed of the move *to* that
+    /// block. Errors name the row.
+    pub fn new(rows: &[[f64; 6]], feed: &[f64], programmed_m_min: f64) -> Result<Path> {
+        const NAME: &str = "toolpath";
+        if !(programmed_m_min.is_finite() && programmed_m_min > 0.0) {
+            return Err(OgaError::input("feed", format!("programmed feed must be > 0 m/min, got {programmed_m_min}")));
+        }
+        if feed.len() != rows.len() {
+            return Err(OgaError::input("feed", format!("{} feeds for {} blocks", feed.len(), rows.len())));
+        }
+        if rows.len() < 2 {
+            return Err(OgaError::input(NAME, format!("needs at least 2 blocks, got {}", rows.len())));
+        }
+        let mut p = Path { cl: Vec::new(), u: Vec::new(), theta: Vec::new(), cum: vec![0.0], feed: Vec::new(), row: Vec::new() };
+        for (r, row) in rows.iter().enumerate() {
+            if let Some(n) = row[..3].iter().position(|v| !v.is_finite()) {
+                return Err(OgaError::input_at(NAME, r, format!("C_L coordinate {} is {}", ["x", "y", "z"][n], row[n])));
+            }
+            let u = kinematics::unit_axis([row[3], row[4], row[5]], NAME, r)?;
+            let f = if feed[r].is_nan() { programmed_m_min } else { feed[r] };
+            if !(f.is_finite() && f > 0.0) {
+                return Err(OgaError::input_at(NAME, r, format!("feed must be > 0 m/min, got {f}")));
+            }
+            let cl = [row[0], row[1], row[2]];
+            if let (Some(&last), Some(&lu)) = (p.cl.last(), p.u.last()) {
+                let d = dist(cl, last);
+                let th = angle(lu, u);
+                if d <= 1e-9 {
+                    if th <= 1e-9 {
+                        continue; // repeated block
+                    }
+                    return Err(OgaError::input_at(
+                        NAME,
+                        r,
+                        format!("tool-axis change of {:.6}° without C_L motion: s is the C_L arc length (1.11), a pure reorientation cannot be parametrised", th.to_degrees()),
+                    ));
+                }
+                if th > 179.0f64.to_radians() {
+                    return Err(OgaError::input_at(NAME, r, format!("tool axis turns by {:.3}° in one block; the interpolation is undefined", th.to_degrees())));
+                }
+                p.theta.push(th);
+                p.cum.push(p.cum.last().unwrap() + d);
+                p.feed.push(f * MM_S_PER_M_MIN);
+            }
+            p.cl.push(cl);
+            p.u.push(u);
+            p.row.push(r);
+        }
+        if p.cl.len() < 2 {
+            return Err(OgaError::input(NAME, "zero-length path: every block has the same C_L"));
+        }
+        Ok(p)
+    }
+
+    pub fn length(&self) -> f64 {
+        *self.cum.last().unwrap()
+    }
+
+    fn n_seg(&self) -> usize {
+        self.feed.len()
+    }
+
+    fn max_feed(&self) -> f64 {
+        self.feed.iter().cloned().fold(0.0, f64::max)
+    }
+
+    /// Segment index for `s`, walking forward from `seg` (s non-decreasing).
+    #[inline]
+    fn seek(&self, mut seg: usize, s: f64) -> usize {
+        while seg + 1 < self.n_seg() && self.cum[seg + 1] < s {
+            seg += 1;
+        }
+        seg
+    }
+
+    /// [x, y, z, i, j, k] at arc length s on segment `seg`.
+    #[inline]
+    fn eval(&self, seg: usize, s: f64) -> [f64; 6] {
+        let len = self.cum[seg + 1] - self.cum[seg];
+        let t = ((s - self.cum[seg]) / len).clamp(0.0, 1.0);
+        let (a, b) = (self.cl[seg], self.cl[seg + 1]);
+        let (u0, u1) = (self.u[seg], self.u[seg + 1]);
+        let th = self.theta[seg];
+        let (w0, w1) = if th < 1e-9 {
+            (1.0 - t, t)
+        } else {
+            let st = th.sin();
+            (((1.0 - t) * th).sin() / st, (t * th).sin() / st)
+        };
+        let mut u = [w0 * u0[0] + w1 * u1[0], w0 * u0[1] + w1 * u1[1], w0 * u0[2] + w1 * u1[2]];
+        let n = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+        u = [u[0] / n, u[1] / n, u[2] / n];
+        [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2]), u[0], u[1], u[2]]
+    }
+
+    /// Joint positions at increasing arc lengths, IKT chained from the
+    /// previous (A, C) `prev`.
+    fn joints(&self, machine: &Machine, s: &[f64], prev: (f64, f64)) -> Result<Vec<[f64; 5]>> {
+        let kin = &machine.kinematics;
+        let mut seg = 0;
+        if let Some(&s0) = s.first() {
+            seg = self.seek(0, s0);
+        }
+        let (mut pa, mut pc) = prev;
+        let mut out = Vec::with_capacity(s.len());
+        for (k, &sk) in s.iter().enumerate() {
+            seg = self.seek(seg, sk);
+            let q = kinematics::ikt_one(kin, &self.eval(seg, sk), pa, pc, k).map_err(|e| match e {
+                OgaError::Unreachable { message, .. } => {
+                    OgaError::Unreachable { sample: self.row[seg + 1], message: format!("(on the move to this block, s = {sk:.6} mm) {message}") }
+                }
+                other => other,
+            })?;
+            pa = q[3];
+            pc = q[4];
+            out.push(q);
+        }
+        Ok(out)
+    }
+}
+
+// -------------------------------------------------------------------- limits
+
+fn limits(machine: &Machine) -> [AxisUse; 5] {
+    AxisId::ALL.map(|id| {
+        let a = machine.axis(id);
+        AxisUse { v: a.v_max_internal(), a: a.a_max_internal(), j: a.j_max_internal() }
+    })
+}
+
+/// Peak |v|, |a|, |j| per axis by (2.30), with the machine at rest before the
+/// first and after the last sample when `at_rest`.
+pub fn utilisation(q: &[[f64; 5]], te: f64, at_rest: bool) -> [AxisUse; 5] {
+    let mut out = [AxisUse::default(); 5];
+    differences(q, te, at_rest, |_, ax, v, a, j| {
+        let o = &mut out[ax];
+        o.v = o.v.max(v.abs());
+        o.a = o.a.max(a.abs());
+        o.j = o.j.max(j.abs());
+    });
+    out
+}
+
+/// Calls `f(k, axis, v, a, j)` for the (2.30) differences ending at sample k
+/// (k may run 3 past the end with `at_rest`; the sequence is padded by rest).
+fn differences(q: &[[f64; 5]], te: f64, at_rest: bool, mut f: impl FnMut(usize, usize, f64, f64, f64)) {
+    let n = q.len();
+    if n == 0 {
+        return;
+    }
+    let pad = if at_rest { 3 } else { 0 };
+    let get = |e: usize| -> &[f64; 5] { &q[e.saturating_sub(pad).min(n - 1)] };
+    let (i1, i2, i3) = (1.0 / te, 1.0 / (te * te), 1.0 / (te * te * te));
+    let total = n + 2 * pad;
+    for e in 3..total {
+        let (q0, q1, q2, q3) = (get(e), get(e - 1), get(e - 2), get(e - 3));
+        let k = e - pad;
+        for ax in 0..5 {
+            let v = (q0[ax] - q1[ax]) * i1;
+            let a = (q0[ax] - 2.0 * q1[ax] + q2[ax]) * i2;
+            let j = (q0[ax] - 3.0 * q1[ax] + 3.0 * q2[ax] - q3[ax]) * i3;
+            f(k, ax, v, a, j);
+        }
+    }
+    if !at_rest {
+        // first samples: the v (k ≥ 1) and a (k ≥ 2) that exist.
+        for k in 1..n.min(3) {
+            for ax in 0..5 {
+                let v = (q[k][ax] - q[k - 1][ax]) * i1;
+                let a = if k >= 2 { (q[k][ax] - 2.0 * q[k - 1][ax] + q[k - 2][ax]) * i2 } else { 0.0 };
+                f(k, ax, v, a, 0.0);
+            }
+        }
+    }
+}
+
+// ------------------------------------------------------------------ planning
+
+/// Everything on a section's s-grid that does not depend on the FIR length.
+/// Grid point i is at s0 + i·h (absolute arc length).
+struct Grid {
+    n: usize,
+    h: f64,
+    s0: f64,
+    length: f64,
+    /// (A, C) before the section's first point (IKT chaining).
+    prev: (f64, f64),
+    /// max over ±Δ of |q_s|, |q_ss|, |q_sss| per axis.
+    qs: Vec<[f64; 5]>,
+    qss: Vec<[f64; 5]>,
+    qsss: Vec<[f64; 5]>,
+    /// (1.27) cap with margins, mm/s.
+    cap: Vec<f64>,
+    /// F at grid points (min of adjacent segments at a vertex), mm/s.
+    feed: Vec<f64>,
+    fmax: f64,
+    /// Signed raw stencil values (for the lower bound).
+    rs: Vec<[f64; 5]>,
+    rss: Vec<[f64; 5]>,
+    /// Pose at the last grid point.
+    last: [f64; 5],
+}
+
+fn sliding(values: &[f64], r: usize, take_max: bool) -> Vec<f64> {
+    // Monotone deque: O(n) sliding max/min over [i−r, i+r].
+    let n = values.len();
+    let mut out = vec![0.0; n];
+    let mut dq: std::collections::VecDeque<usize> = std::collections::VecDeque::new();
+    let better = |a: f64, b: f64| if take_max { a >= b } else { a <= b };
+    let mut next = 0;
+    for i in 0..n {
+        let hi = (i + r).min(n - 1);
+        while next <= hi {
+            while let Some(&b) = dq.back() {
+                if better(values[next], values[b]) {
+                    dq.pop_back();
+                } else {
+                    break;
+                }
+            }
+            dq.push_back(next);
+            next += 1;
+        }
+        while let Some(&f) = dq.front() {
+            if f + r < i {
+                dq.pop_front();
+            } else {
+                break;
+            }
+        }
+        out[i] = values[*dq.front().unwrap()];
+    }
+    out
+}
+
+impl Grid {
+    fn new(machine: &Machine, path: &Path, s0: f64, s1: f64, prev: (f64, f64), te: f64, margin: f64) -> Result<Grid> {
+        let length = s1 - s0;
+        let fmax = path.max_feed();
+        let mut h = (fmax * te / 4.0).max(path.length() / 4.0e6);
+        let n = ((length / h).ceil() as usize + 1).max(33);
+        h = length / (n - 1) as f64;
+        let s: Vec<f64> = (0..n).map(|i| if i + 1 == n { s1 } else { s0 + h * i as f64 }).collect();
+        let q = path.joints(machine, &s, prev)?;
+        // Pad by linear extrapolation (tangent of the end cells) for the stencils:
+        // each section starts and ends at rest, the neighbours do not matter.
+        const P: usize = 8;
+        let mut qp = Vec::with_capacity(n + 2 * P);
+        for j in (1..=P).rev() {
+            qp.push(std::array::from_fn::<f64, 5, _>(|a| q[0][a] - j as f64 * (q[1][a] - q[0][a])));
+        }
+        qp.extend_from_slice(&q);
+        for j in 1..=P {
+            qp.push(std::array::from_fn::<f64, 5, _>(|a| q[n - 1][a] + j as f64 * (q[n - 1][a] - q[n - 2][a])));
+        }
+        let d = 4.0 * h;
+        let (mut rs, mut rss) = (vec![[0.0; 5]; n], vec![[0.0; 5]; n]);
+        let (mut aqs, mut aqss, mut aqsss) = (vec![[0.0; 5]; n], vec![[0.0; 5]; n], vec![[0.0; 5]; n]);
+        for i in 0..n {
+            let c = i + P;
+            for a in 0..5 {
+                let v1 = (qp[c + 2][a] - qp[c - 2][a]) / d;
+                let v2 = (qp[c + 4][a] - 2.0 * qp[c][a] + qp[c - 4][a]) / (d * d);
+                let v3 = (qp[c + 6][a] - 3.0 * qp[c + 2][a] + 3.0 * qp[c - 2][a] - qp[c - 6][a]) / (d * d * d);
+                rs[i][a] = v1;
+                rss[i][a] = v2;
+                aqs[i][a] = v1.abs();
+                aqss[i][a] = v2.abs();
+                aqsss[i][a] = v3.abs();
+            }
+        }
+        let widen = |x: &Vec<[f64; 5]>| -> Vec<[f64; 5]> {
+            let mut out = vec![[0.0; 5]; n];
+            for a in 0..5 {
+                let col: Vec<f64> = x.iter().map(|r| r[a]).collect();
+                let w = sliding(&col, 4, true);
+                for i in 0..n {
+                    out[i][a] = w[i];
+                }
+            }
+            out
+        };
+        let (qs, qss, qsss) = (widen(&aqs), widen(&aqss), widen(&aqsss));
+        let mut feed = vec![0.0; n];
+        let mut seg = path.seek(0, s0);
+        for i in 0..n {
+            seg = path.seek(seg, s[i]);
+            let mut f = path.feed[seg];
+            if seg + 1 < path.n_seg() && (path.cum[seg + 1] - s[i]).abs() <= 2.0 * h {
+                f = f.min(path.feed[seg + 1]);
+            }
+            if seg > 0 && (s[i] - path.cum[seg]).abs() <= 2.0 * h {
+                f = f.min(path.feed[seg - 1]);
+            }
+            feed[i] = f;
+        }
+        let lim = limits(machine);
+        let cap: Vec<f64> = (0..n)
+            .map(|i| {
+                let mut c = feed[i];
+                for a in 0..5 {
+                    let l = &lim[a];
+                    if qs[i][a] > 0.0 {
+                        c = c.min(margin * l.v / qs[i][a]);
+                    }
+                    if qss[i][a] > 0.0 {
+                        c = c.min((ALPHA * margin * l.a / qss[i][a]).sqrt());
+                    }
+                    if qsss[i][a] > 0.0 {
+                        c = c.min((BETA * margin * l.j / qsss[i][a]).cbrt());
+                    }
+                }
+                c
+            })
+            .collect();
+        if let Some(i) = cap.iter().position(|&c| c < 1e-6) {
+            let seg = path.seek(0, s[i]);
+            return Err(OgaError::Unreachable {
+                sample: path.row[seg + 1],
+                message: format!(
+                    "the joint path is (nearly) discontinuous at s = {:.6} mm (a rotary axis would need more than V^max at 1e-6 mm/s; e.g. a pass through the A = 0 singularity changing C)",
+                    s[i]
+                ),
+            });
+        }
+        let last = q[n - 1];
+        Ok(Grid { n, h, s0, length, prev, qs, qss, qsss, cap, feed, fmax, rs, rss, last })
+    }
+
+    /// Tangential acceleration bound a_t(s) for a FIR of length `tf`.
+    fn tangential(&self, lim: &[AxisUse; 5], margin: f64, tf: f64) -> Vec<f64> {
+        (0..self.n)
+            .map(|i| {
+                let c = self.cap[i];
+                let mut at = f64::INFINITY;
+                for a in 0..5 {
+                    let (qs, qss, qsss) = (self.qs[i][a], self.qss[i][a], self.qsss[i][a]);
+                    let rem_a = margin * lim[a].a - qss * c * c;
+                    if qs > 0.0 {
+                        at = at.min(rem_a / qs);
+                    }
+                    let rem_j = margin * lim[a].j - qsss * c * c * c;
+                    let den = 2.0 * qs / tf + 3.0 * qss * c;
+                    if den > 0.0 {
+                        at = at.min(rem_j / den);
+                    }
+                }
+                at.clamp(1e-9, 1e12)
+            })
+            .collect()
+    }
+}
+
+/// Forward/backward pass in b = ṡ² on the grid; returns ṡ at the grid points.
+fn va_profile(cap: &[f64], at: &[f64], h: f64) -> Vec<f64> {
+    let n = cap.len();
+    let mut b: Vec<f64> = cap.iter().map(|c| c * c).collect();
+    b[0] = 0.0;
+    b[n - 1] = 0.0;
+    for i in 0..n - 1 {
+        let acc = at[i].min(at[i + 1]);
+        b[i + 1] = b[i + 1].min(b[i] + 2.0 * h * acc);
+    }
+    for i in (0..n - 1).rev() {
+        let acc = at[i].min(at[i + 1]);
+        b[i] = b[i].min(b[i + 1] + 2.0 * h * acc);
+    }
+    b.into_iter().map(f64::sqrt).collect()
+}
+
+/// Samples the piecewise-constant-acceleration profile ṡ(s) at T_e: s₁(kT_e)
+/// (local arc length), ending with one sample at exactly `length`.
+fn sample_profile(v: &[f64], h: f64, length: f64, te: f64) -> Vec<f64> {
+    let n = v.len();
+    let mut out = vec![0.0];
+    let mut t0 = 0.0;
+    let mut k = 1usize;
+    for i in 0..n - 1 {
+        let (v0, v1) = (v[i], v[i + 1]);
+        let dt = 2.0 * h / (v0 + v1);
+        let ac = (v1 * v1 - v0 * v0) / (2.0 * h);
+        let s0 = h * i as f64;
+        let s1 = if i + 2 == n { length } else { h * (i + 1) as f64 };
+        while (k as f64) * te < t0 + dt {
+            let tau = k as f64 * te - t0;
+            out.push((s0 + v0 * tau + 0.5 * ac * tau * tau).clamp(s0, s1));
+            k += 1;
+        }
+        t0 += dt;
+    }
+    out.push(length);
+    out
+}
+
+/// Moving average of m samples with rest padding (s₁[0] before, the last after).
+fn fir(s1: &[f64], m: usize) -> Vec<f64> {
+    let n = s1.len();
+    let last = s1[n - 1];
+    let inv = 1.0 / m as f64;
+    (0..n + m - 1)
+        .map(|k| {
+            let mut acc = 0.0;
+            for i in 0..m {
+                let idx = k as isize - i as isize;
+                acc += if idx < 0 { s1[0] } else if idx as usize >= n { last } else { s1[idx as usize] };
+            }
+            acc * inv
+        })
+        .collect()
+}
+
+struct Candidate {
+    /// Absolute arc lengths of the section's samples (first = s0, last = s0 + length).
+    s: Vec<f64>,
+    q: Vec<[f64; 5]>,
+    tf: f64,
+    iterations: usize,
+}
+
+/// Plans one section (rest to rest) with a FIR of about `tf_wanted` s; the
+/// verification/repair loop of step 5.
+fn plan_section(machine: &Machine, path: &Path, grid: &Grid, opts: &PlanOptions, tf_wanted: f64) -> Result<Candidate> {
+    let te = opts.te;
+    let m = ((tf_wanted / te).round() as usize).max(1);
+    let tf = m as f64 * te;
+    let lim = limits(machine);
+    let at_base = grid.tangential(&lim, opts.margin, tf);
+    let h = grid.h;
+    // Distance the FIR window (plus the (2.30) stencil) can span.
+    let reach = ((grid.fmax * (tf + 3.0 * te)) / h).ceil() as usize + 4;
+    let mut mult_v = vec![1.0f64; grid.n];
+    let mut mult_a = vec![1.0f64; grid.n];
+    let mut last_msg = String::new();
+    let tol = 1.0 + 1e-9;
+    for iteration in 1..=opts.max_iterations {
+        let cap: Vec<f64> = grid.cap.iter().zip(&mult_v).map(|(c, m)| c * m).collect();
+        let at: Vec<f64> = at_base.iter().zip(&mult_a).map(|(a, m)| a * m).collect();
+        let cap_e = sliding(&cap, reach, false);
+        let at_e = sliding(&at, reach, false);
+        let v = va_profile(&cap_e, &at_e, h);
+        let s1 = sample_profile(&v, h, grid.length, te);
+        if s1.len() > MAX_SAMPLES {
+            return Err(OgaError::input("toolpath", format!("feedrate planning needs more than {MAX_SAMPLES} samples for {:.3} mm from s = {:.3} mm: {last_msg}", grid.length, grid.s0)));
+        }
+        let sl = fir(&s1, m);
+        let s: Vec<f64> = sl.iter().map(|x| grid.s0 + x).collect();
+        let q = path.joints(machine, &s, grid.prev)?;
+        // Verification by (2.30) against the full limits.
+        let mut factor = vec![1.0f64; grid.n];
+        let mut worst = (1.0f64, String::new());
+        let mut hit = |k: usize, ratio: f64, p: f64, what: String| {
+            let k = k.min(sl.len() - 1);
+            let lo = sl[k.saturating_sub(3)];
+            let f = (0.995 * ratio.powf(-1.0 / p)).clamp(0.3, 0.98);
+            let g0 = ((lo / h).floor() as usize).saturating_sub(reach);
+            let g1 = (((sl[k] / h).ceil() as usize) + reach).min(grid.n - 1);
+            for x in &mut factor[g0.min(g1)..=g1] {
+                *x = x.min(f);
+            }
+            if ratio > worst.0 {
+                worst = (ratio, what);
+            }
+        };
+        differences(&q, te, true, |k, ax, vv, aa, jj| {
+            let l = &lim[ax];
+            let name = AxisId::ALL[ax].name();
+            if vv.abs() > l.v * tol {
+                hit(k, vv.abs() / l.v, 1.0, format!("axis {name} velocity {:.6} > {:.6} at s = {:.4} mm", vv.abs(), l.v, s[k.min(s.len() - 1)]));
+            }
+            if aa.abs() > l.a * tol {
+                hit(k, aa.abs() / l.a, 2.0, format!("axis {name} acceleration {:.6} > {:.6} at s = {:.4} mm", aa.abs(), l.a, s[k.min(s.len() - 1)]));
+            }
+            if jj.abs() > l.j * tol {
+                hit(k, jj.abs() / l.j, 3.0, format!("axis {name} jerk {:.6} > {:.6} at s = {:.4} mm", jj.abs(), l.j, s[k.min(s.len() - 1)]));
+            }
+        });
+        for k in 1..sl.len() {
+            let speed = (sl[k] - sl[k - 1]) / te;
+            let g = ((sl[k] / h).round() as usize).min(grid.n - 1);
+            let gp = ((sl[k - 1] / h).round() as usize).min(grid.n - 1);
+            let f = grid.feed[g].min(grid.feed[gp]);
+            if speed > f * tol {
+                hit(k, speed / f, 1.0, format!("tool-tip feed {:.6} mm/s > {:.6} at s = {:.4} mm", speed, f, s[k]));
+            }
+        }
+        if worst.0 <= 1.0 {
+            return Ok(Candidate { s, q, tf, iterations: iteration });
+        }
+        if std::env::var("OGA_DEBUG").is_ok() { eprintln!("  it {iteration} tf {tf} n {} worst {:.4} {}", s.len(), worst.0, worst.1); }
+        last_msg = worst.1;
+        for i in 0..grid.n {
+            if factor[i] < 1.0 {
+                mult_v[i] *= factor[i];
+                mult_a[i] *= factor[i] * factor[i];
+            }
+        }
+    }
+    Err(OgaError::input("toolpath", format!("feedrate planning did not meet the axis limits after {} rounds (T_f = {tf} s): {last_msg}", opts.max_iterations)))
+}
+
+/// Time-optimal V/A-only traversal time of a grid (lower bound), s.
+fn lower_bound(grid: &Grid, lim: &[AxisUse; 5]) -> f64 {
+    let (rs, rss) = (&grid.rs, &grid.rss);
+    let n = grid.n;
+    let h = grid.h;
+    let cap2: Vec<f64> = (0..n)
+        .map(|i| {
+            let mut c = grid.feed[i] * grid.feed[i];
+            for a in 0..5 {
+                if rs[i][a] != 0.0 {
+                    c = c.min((lim[a].v / rs[i][a]).powi(2));
+                }
+                if rss[i][a] != 0.0 {
+                    c = c.min(lim[a].a / rss[i][a].abs());
+                }
+            }
+            c
+        })
+        .collect();
+    // Admissible s̈ interval at (i, b) from −A ≤ q_s s̈ + q_ss b ≤ A.
+    let range = |i: usize, b: f64| -> (f64, f64) {
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        for a in 0..5 {
+            let (qs, qss, al) = (rs[i][a], rss[i][a], lim[a].a);
+            if qs.abs() < 1e-12 {
+                continue;
+            }
+            let (x, y) = ((-al - qss * b) / qs, (al - qss * b) / qs);
+            lo = lo.max(x.min(y));
+            hi = hi.min(x.max(y));
+        }
+        (lo.min(0.0), hi.max(0.0))
+    };
+    let mut b = cap2;
+    b[0] = 0.0;
+    b[n - 1] = 0.0;
+    for i in 0..n - 1 {
+        let (_, hi) = range(i, b[i]);
+        b[i + 1] = b[i + 1].min(b[i] + 2.0 * h * hi);
+    }
+    for i in (0..n - 1).rev() {
+        let (lo, _) = range(i + 1, b[i + 1]);
+        b[i] = b[i].min(b[i + 1] - 2.0 * h * lo);
+    }
+    (0..n - 1).map(|i| 2.0 * h / (b[i].sqrt() + b[i + 1].sqrt()).max(1e-300)).sum()
+}
+
+/// A vertex where the (2.30)-sampled kink only passes below
+/// [`STOP_FRACTION`]·F is an exact stop: a sharp corner.
+pub const STOP_FRACTION: f64 = 0.25;
+
+/// Arc lengths of the exact stops (sharp corners) of the path. At an isolated
+/// kink of the joint path, Δq_s per axis, a sample pair straddling it changes
+/// the axis velocity by ṡ·|Δq_s| within one T_e, so passing needs
+/// ṡ·|Δq_s| ≤ J·T_e² and ≤ A·T_e. When that speed is below STOP_FRACTION·F and
+/// the neighbouring blocks are long compared with the distance covered at it
+/// in 0.25 s (so stopping is cheaper than crawling), the vertex is a stop.
+fn stop_points(machine: &Machine, path: &Path, opts: &PlanOptions) -> Vec<f64> {
+    let lim = limits(machine);
+    let kin = &machine.kinematics;
+    let te = opts.te;
+    let mut out = Vec::new();
+    for v in 1..path.cl.len() - 1 {
+        let sc = path.cum[v];
+        let (lp, ln) = (path.cum[v] - path.cum[v - 1], path.cum[v + 1] - path.cum[v]);
+        let eps = 1e-4 * lp.min(ln).min(1.0);
+        let at = |seg: usize, s: f64, prev: (f64, f64)| kinematics::ikt_one(kin, &path.eval(seg, s), prev.0, prev.1, 0).ok();
+        let Some(qc) = at(v - 1, sc, (0.0, 0.0)) else { continue };
+        let p = (qc[3], qc[4]);
+        let (Some(qm), Some(qn)) = (at(v - 1, sc - eps, p), at(v, sc + eps, p)) else { continue };
+        let mut vpass = f64::INFINITY;
+        for a in 0..5 {
+            let dq = ((qn[a] - qc[a]) - (qc[a] - qm[a])).abs() / eps;
+            if dq > 1e-12 {
+                vpass = vpass.min(opts.margin * (lim[a].j * te * te).min(lim[a].a * te) / dq);
+            }
+        }
+        let f = path.feed[v - 1].min(path.feed[v]);
+        if vpass < STOP_FRACTION * f && vpass * 0.25 < lp.min(ln) {
+            out.push(sc);
+        }
+    }
+    out
+}
+
+/// Plans the setpoints of a G1 tool path (see the module doc).
+/// `rows`: [x, y, z, i, j, k] per block; `feed`: per-block feed in m/min
+/// (NaN = `opts.feed`).
+pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptions) -> Result<(Setpoints, PlanReport)> {
+    if !(opts.te.is_finite() && opts.te > 0.0) {
+        return Err(OgaError::input("te", format!("must be > 0 s, got {}", opts.te)));
+    }
+    if !(opts.margin > 0.0 && opts.margin <= 1.0) {
+        return Err(OgaError::input("margin", format!("must lie in (0, 1], got {}", opts.margin)));
+    }
+    let path = Path::new(rows, feed, opts.feed)?;
+    let lim = limits(machine);
+    let tfs: Vec<f64> = if opts.filter_times.is_empty() { FILTER_TIMES.to_vec() } else { opts.filter_times.clone() };
+    // Sections between exact stops; their grids chain the IKT branch.
+    let mut bounds = vec![0.0];
+    bounds.extend(stop_points(machine, &path, opts));
+    bounds.push(path.length());
+    let mut grids = Vec::with_capacity(bounds.len() - 1);
+    // A start on the A = 0 singularity takes the C of the first tilted block,
+    // so that the joint path is continuous from the first sample on.
+    let mut prev = (0.0, 0.0);
+    if let Some(u) = path.u.iter().find(|u| (u[0] * u[0] + u[1] * u[1]).sqrt() >= kinematics::SINGULAR_SIN_A) {
+        if let Some((_, c)) = kinematics::rotary_axes(&machine.kinematics, *u, 0.0, 0.0) {
+            prev = (0.0, c);
+        }
+    }
+    for w in bounds.windows(2) {
+        let g = Grid::new(machine, &path, w[0], w[1], prev, opts.te, opts.margin)?;
+        prev = (g.last[3], g.last[4]);
+        grids.push(g);
+    }
+    let lb: f64 = grids.iter().map(|g| lower_bound(g, &lim)).sum();
+    let best: Vec<Candidate> = grids
+        .par_iter()
+        .map(|g| {
+            let results: Vec<Result<Candidate>> = tfs.par_iter().map(|&tf| plan_section(machine, &path, g, opts, tf)).collect();
+            let mut best: Option<Candidate> = None;
+            let mut first_err = None;
+            for r in results {
+                match r {
+                    Ok(c) => {
+                        if best.as_ref().map_or(true, |b| c.s.len() < b.s.len()) {
+                            best = Some(c);
+                        }
+                    }
+                    Err(e) => {
+                        first_err.get_or_insert(e);
+                    }
+                }
+            }
+            best.ok_or_else(|| first_err.expect("at least one candidate"))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    // Concatenate: one extra dwell sample at each stop, so that three samples
+    // sit exactly on the corner and no (2.30) window spans it.
+    let mut s = Vec::new();
+    let mut q = Vec::new();
+    let (mut tf_max, mut iterations) = (0.0f64, 0usize);
+    for (i, c) in best.into_iter().enumerate() {
+        if i > 0 {
+            s.push(*s.last().unwrap());
+            q.push(*q.last().unwrap());
+        }
+        tf_max = tf_max.max(c.tf);
+        iterations = iterations.max(c.iterations);
+        s.extend(c.s);
+        q.extend(c.q);
+    }
+    let te = opts.te;
+    let n = s.len();
+    let util = utilisation(&q, te, true);
+    for a in 0..5 {
+        let (u, l) = (util[a], lim[a]);
+        if u.v > l.v * (1.0 + 1e-9) || u.a > l.a * (1.0 + 1e-9) || u.j > l.j * (1.0 + 1e-9) {
+            return Err(OgaError::input("toolpath", format!("internal: joined sections exceed the limits of axis {}", AxisId::ALL[a].name())));
+        }
+    }
+    let t: Vec<f64> = (0..n).map(|k| k as f64 * te).collect();
+    let feed: Vec<f64> = (0..n).map(|k| if k == 0 { 0.0 } else { (s[k] - s[k - 1]) / te / MM_S_PER_M_MIN }).collect();
+    let report = PlanReport {
+        n_samples: n,
+        te,
+        cycle_time: (n - 1) as f64 * te,
+        lower_bound_time: lb,
+        filter_time: tf_max,
+        iterations,
+        path_length: path.length(),
+        stops: bounds.len() - 2,
+        utilisation: util,
+        limits: lim,
+    };
+    Ok((Setpoints { t, s, q, feed }, report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn machine() -> Machine {
+        Machine::mikron_ucp710()
+    }
+
+    fn check(m: &Machine, sp: &Setpoints, te: f64) {
+        let u = utilisation(&sp.q, te, true);
+        let l = limits(m);
+        for a in 0..5 {
+            assert!(u[a].v <= l[a].v * (1.0 + 1e-9), "axis {a} v {} > {}", u[a].v, l[a].v);
+            assert!(u[a].a <= l[a].a * (1.0 + 1e-9), "axis {a} a {} > {}", u[a].a, l[a].a);
+            assert!(u[a].j <= l[a].j * (1.0 + 1e-9), "axis {a} j {} > {}", u[a].j, l[a].j);
+        }
+        assert_eq!(sp.s[0], 0.0);
+    }
+
+    fn line(len: f64, n: usize) -> Vec<[f64; 6]> {
+        (0..n).map(|i| [0.0, len * i as f64 / (n - 1) as f64, 0.0, 0.0, 0.0, 1.0]).collect()
+    }
+
+    #[test]
+    fn straight_line_respects_limits_and_feed() {
+        let m = machine();
+        let rows = line(100.0, 2);
+        let feed = vec![f64::NAN; rows.len()];
+        let opts = PlanOptions::new(&m, 3.0);
+        let (sp, rep) = plan(&m, &rows, &feed, &opts).unwrap();
+        check(&m, &sp, opts.te);
+        assert!((sp.s.last().unwrap() - 100.0).abs() < 1e-9);
+        assert!(sp.feed.iter().all(|&f| f <= 3.0 * (1.0 + 1e-9)));
+        let ratio = rep.cycle_time / rep.lower_bound_time;
+        assert!(ratio < 1.3, "ratio {ratio} ({} vs {})", rep.cycle_time, rep.lower_bound_time);
+    }
+
+    #[test]
+    fn sharp_corner() {
+        let m = machine();
+        let rows = vec![[0.0, 0.0, 0.0, 0.0, 0.0, 1.0], [0.0, 30.0, 0.0, 0.0, 0.0, 1.0], [0.0, 30.0, 30.0, 0.0, 0.0, 1.0]];
+        let feed = vec![f64::NAN; 3];
+        let opts = PlanOptions::new(&m, 3.0);
+        let (sp, _) = plan(&m, &rows, &feed, &opts).unwrap();
+        check(&m, &sp, opts.te);
+    }
+
+    #[test]
+    fn five_axis_path() {
+        let m = machine();
+        let rows: Vec<[f64; 6]> = (0..400)
+            .map(|i| {
+                let t = i as f64 / 399.0;
+                let a = (-30.0 * t).to_radians();
+                let c = (90.0 * t).to_radians();
+                [20.0 * t, 40.0 * (t * 3.0).sin(), 5.0 * t, a.sin() * c.sin(), a.sin() * c.cos(), a.cos()]
+            })
+            .collect();
+        let feed = vec![f64::NAN; rows.len()];
+        let opts = PlanOptions::new(&m, 3.0);
+        let (sp, _) = plan(&m, &rows, &feed, &opts).unwrap();
+        check(&m, &sp, opts.te);
+        let u = utilisation(&sp.q, opts.te, true);
+        assert!(u[3].v > 0.0 && u[4].v > 0.0);
+    }
+
+    #[test]
+    fn bad_inputs_name_the_row() {
+        let m = machine();
+        let opts = PlanOptions::new(&m, 3.0);
+        let mut rows = line(10.0, 5);
+        rows[2][1] = f64::NAN;
+        let e = plan(&m, &rows, &[f64::NAN; 5], &opts).unwrap_err().to_string();
+        assert!(e.contains("sample 2"), "{e}");
+        let rows = vec![[1.0, 2.0, 3.0, 0.0, 0.0, 1.0]; 4];
+        let e = plan(&m, &rows, &[f64::NAN; 4], &opts).unwrap_err().to_string();
+        assert!(e.contains("zero-length"), "{e}");
+        let e = plan(&m, &line(1.0, 2)[..1], &[f64::NAN], &opts).unwrap_err().to_string();
+        assert!(e.contains("at least 2"), "{e}");
+    }
+
+    #[test]
+    fn sliding_min_max() {
+        let v = [3.0, 1.0, 4.0, 1.0, 5.0, 9.0, 2.0, 6.0];
+        assert_eq!(sliding(&v, 1, true), vec![3.0, 4.0, 4.0, 5.0, 9.0, 9.0, 9.0, 6.0]);
+        assert_eq!(sliding(&v, 1, false), vec![1.0, 1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 2.0]);
+    }
+}
