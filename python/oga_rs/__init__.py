@@ -7,5 +7,6 @@ contouring control for multi-axis machine tools*, Univ. Paris-Saclay, 2018.
 
 from ._core import __version__
 from .machine import AXES, Machine
+from .planning import PlanReport, plan
 
-__all__ = ["AXES", "Machine", "__version__"]
+__all__ = ["AXES", "Machine", "PlanReport", "__version__", "plan"]

@@ -1,0 +1,229 @@
+"""Feedrate planning: setpoints at T_e under F_prog and the axis V/A/J limits.
+
+Thesis §1.2.4, §1.4, (1.11), (1.27), (2.30), Table 2.2. The method is written
+out at the top of ``rust/src/feedrate.rs``; in short:
+
+* C_L is interpolated linearly between blocks, the tool axis u by slerp in the
+  workpiece frame; s is the C_L arc length (1.11); q(s) by the IKT.
+* pointwise feed bound (1.27) from the joint-path derivatives at the sampling
+  scale, a time-optimal V/A forward/backward pass, then a FIR (moving-average)
+  jerk limitation of s(t) whose length is chosen per section for the shortest
+  time; sharp corners are exact stops;
+* every sample is then checked by the finite differences (2.30) (machine at
+  rest before the first and after the last sample) and the plan is lowered
+  locally and redone until no sample exceeds V^max, A^max, J^max of any axis
+  or F_prog. Planning uses 98 % of the limits.
+
+Public API: :func:`plan` (also ``oga_rs.plan``), :func:`utilisation`,
+:class:`PlanReport`.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import polars as pl
+
+from . import _core
+from .kinematics import _core_of
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .machine import Machine
+
+__all__ = ["plan", "utilisation", "PlanReport", "SETPOINT_COLUMNS"]
+
+AXES = ("X", "Y", "Z", "A", "C")
+SETPOINT_COLUMNS = ("t", "s", "X", "Y", "Z", "A", "C", "feed")
+_REQUIRED = ("x", "y", "z", "i", "j", "k")
+
+
+@dataclass(frozen=True)
+class PlanReport:
+    """Summary of a plan.
+
+    Times in s, lengths in mm. ``utilisation`` is the table of
+    :func:`utilisation` for the returned setpoints. ``lower_bound_time`` is the
+    time-optimal traversal under F_prog and the axis velocity and acceleration
+    limits only (no jerk), on the same path; ``ratio`` = cycle / lower bound.
+    """
+
+    n_samples: int
+    te: float
+    cycle_time: float
+    lower_bound_time: float
+    filter_time: float
+    iterations: int
+    path_length: float
+    stops: int
+    utilisation: pl.DataFrame = field(repr=False)
+
+    @property
+    def ratio(self) -> float:
+        return self.cycle_time / self.lower_bound_time if self.lower_bound_time > 0 else float("inf")
+
+
+def _table(peaks: np.ndarray, limits: np.ndarray) -> pl.DataFrame:
+    return pl.DataFrame(
+        {
+            "axis": list(AXES),
+            "v_peak": peaks[:, 0],
+            "v_max": limits[:, 0],
+            "v_ratio": peaks[:, 0] / limits[:, 0],
+            "a_peak": peaks[:, 1],
+            "a_max": limits[:, 1],
+            "a_ratio": peaks[:, 1] / limits[:, 1],
+            "j_peak": peaks[:, 2],
+            "j_max": limits[:, 2],
+            "j_ratio": peaks[:, 2] / limits[:, 2],
+        }
+    )
+
+
+def utilisation(machine: "Machine", setpoints: Any, te: float | None = None, *, at_rest: bool = True) -> pl.DataFrame:
+    """Per-axis utilisation of joint setpoints by the finite differences (2.30).
+
+    ``setpoints``: a DataFrame with columns ``X, Y, Z, A, C`` (mm, deg), or an
+    (N, 5) array. ``te`` defaults to the machine's T_e. With ``at_rest`` the
+    machine is taken at rest before the first and after the last sample (so
+    starting and stopping are checked too).
+
+    Returns one row per axis: ``axis, v_peak, v_max, v_ratio, a_peak, a_max,
+    a_ratio, j_peak, j_max, j_ratio``; peaks and limits in mm/s, mm/s², mm/s³
+    (linear) or deg/s, deg/s², deg/s³ (rotary); ratios are peak / limit
+    (≤ 1 when every sample respects the limit).
+    """
+    core = _core_of(machine)
+    if isinstance(setpoints, pl.DataFrame):
+        missing = [c for c in AXES if c not in setpoints.columns]
+        if missing:
+            raise ValueError(f"setpoints lack the column(s) {', '.join(missing)}")
+        q = setpoints.select(AXES).to_numpy().astype(np.float64)
+    else:
+        q = np.asarray(setpoints, dtype=np.float64)
+    if q.ndim != 2 or q.shape[1] != 5:
+        raise ValueError(f"setpoints must have shape (N, 5) [X, Y, Z, A, C], got {q.shape}")
+    if te is None:
+        te = float(getattr(machine, "te", None) or _machine_te(core))
+    peaks, limits = _core.axis_utilisation(core, np.ascontiguousarray(q), float(te), at_rest)
+    return _table(peaks, limits)
+
+
+def _machine_te(core: "_core.MachineCore") -> float:
+    import tomllib
+
+    return float(tomllib.loads(core.to_toml_str())["machine"]["te"])
+
+
+def _row_label(df: pl.DataFrame, row: int) -> str:
+    parts = [f"row {row}"]
+    for c in ("block", "line"):
+        if c in df.columns and 0 <= row < df.height:
+            parts.append(f"{c} {df[c][row]}")
+    return ", ".join(parts)
+
+
+def plan(
+    machine: "Machine",
+    toolpath: pl.DataFrame,
+    feed: float = 3.0,
+    te: float | None = None,
+    *,
+    return_report: bool = False,
+    margin: float = 0.98,
+) -> pl.DataFrame | tuple[pl.DataFrame, PlanReport]:
+    """Plans the setpoints of a G1 tool path.
+
+    Parameters
+    ----------
+    machine : Machine
+    toolpath : polars.DataFrame
+        One row per block with columns ``x, y, z`` (C_L, mm, workpiece frame),
+        ``i, j, k`` (tool axis, workpiece frame) and optionally ``feed`` (m/min,
+        the feed of the move *to* that block; null → ``feed``), ``block`` and
+        ``line`` (used in error messages).
+    feed : float
+        Programmed feed F_prog, m/min.
+    te : float, optional
+        Sampling period, s (default: the machine's T_e).
+    return_report : bool
+        Also return a :class:`PlanReport` (cycle time, lower bound, utilisation).
+    margin : float
+        Planning uses ``margin`` × the axis limits; every sample is verified
+        against the full limits.
+
+    Returns
+    -------
+    polars.DataFrame
+        ``t, s, X, Y, Z, A, C, feed``: time (s), arc length along C_L (mm), the
+        joint setpoints (mm, deg) and the tool-tip speed (m/min, backward
+        difference of s). Sample k is at t = k·T_e; the first and the last
+        samples are at rest.
+
+    Raises
+    ------
+    ValueError
+        Missing columns, fewer than 2 blocks, NaN/inf values, a non-unit tool
+        axis, a zero-length path, an unreachable pose — naming the row.
+    """
+    if not isinstance(toolpath, pl.DataFrame):
+        raise TypeError(f"toolpath must be a polars DataFrame, got {type(toolpath).__name__}")
+    missing = [c for c in _REQUIRED if c not in toolpath.columns]
+    if missing:
+        raise ValueError(f"toolpath lacks the column(s) {', '.join(missing)} (needs x, y, z, i, j, k; feed optional)")
+    if toolpath.height < 2:
+        raise ValueError(f"toolpath needs at least 2 blocks, got {toolpath.height}")
+    if not (np.isfinite(feed) and feed > 0):
+        raise ValueError(f"feed must be > 0 m/min, got {feed}")
+    cl_u = toolpath.select([pl.col(c).cast(pl.Float64) for c in _REQUIRED]).to_numpy()
+    bad = ~np.isfinite(cl_u)
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        raise ValueError(f"toolpath {_row_label(toolpath, int(r))}: column {_REQUIRED[c]} is {cl_u[r, c]!r}")
+    if "feed" in toolpath.columns:
+        f = toolpath["feed"].cast(pl.Float64)
+        f_np = f.fill_null(float("nan")).to_numpy().astype(np.float64)
+        nulls = f.is_null().to_numpy()
+        bad = ~nulls & ~(np.isfinite(f_np) & (f_np > 0))
+        if bad.any():
+            r = int(np.argmax(bad))
+            raise ValueError(f"toolpath {_row_label(toolpath, r)}: feed must be > 0 m/min, got {f_np[r]!r}")
+    else:
+        f_np = np.full(toolpath.height, np.nan)
+    try:
+        out = _core.plan(_core_of(machine), np.ascontiguousarray(cl_u), np.ascontiguousarray(f_np), float(feed), te, margin)
+    except ValueError as e:
+        msg = str(e)
+        m = re.search(r"sample (\d+)", msg)
+        if m:
+            raise ValueError(f"toolpath {_row_label(toolpath, int(m.group(1)))}: {msg}") from None
+        raise
+    q = out["q"]
+    df = pl.DataFrame(
+        {
+            "t": out["t"],
+            "s": out["s"],
+            "X": q[:, 0],
+            "Y": q[:, 1],
+            "Z": q[:, 2],
+            "A": q[:, 3],
+            "C": q[:, 4],
+            "feed": out["feed"],
+        }
+    )
+    if not return_report:
+        return df
+    report = PlanReport(
+        n_samples=int(out["n_samples"]),
+        te=float(out["te"]),
+        cycle_time=float(out["cycle_time"]),
+        lower_bound_time=float(out["lower_bound_time"]),
+        filter_time=float(out["filter_time"]),
+        iterations=int(out["iterations"]),
+        path_length=float(out["path_length"]),
+        stops=int(out["stops"]),
+        utilisation=_table(out["peaks"], out["limits"]),
+    )
+    return df, report

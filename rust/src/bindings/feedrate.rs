@@ -1,0 +1,99 @@
+//! `plan` and `axis_utilisation`: NumPy in, NumPy and a dict out.
+
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use super::guard;
+use super::kinematics::{rows, to_array};
+use super::machine::PyMachine;
+use crate::feedrate::{self, AxisUse, PlanOptions};
+
+fn uses_to_array<'py>(py: Python<'py>, u: &[AxisUse; 5]) -> Bound<'py, numpy::PyArray2<f64>> {
+    let flat: Vec<f64> = u.iter().flat_map(|a| [a.v, a.a, a.j]).collect();
+    Array2::from_shape_vec((5, 3), flat).expect("5x3").into_pyarray(py)
+}
+
+/// Plans setpoints. `cl_u` (N, 6) [x, y, z, i, j, k] per block (mm, workpiece
+/// frame), `feed` (N,) per-block feed in m/min (NaN = `programmed`), `te` s.
+/// Returns a dict: t, s, q (n, 5), feed (m/min) arrays and the report values.
+#[pyfunction]
+#[pyo3(signature = (machine, cl_u, feed, programmed, te=None, margin=0.98, max_iterations=80))]
+#[allow(clippy::too_many_arguments)]
+fn plan<'py>(
+    py: Python<'py>,
+    machine: &PyMachine,
+    cl_u: PyReadonlyArray2<'py, f64>,
+    feed: PyReadonlyArray1<'py, f64>,
+    programmed: f64,
+    te: Option<f64>,
+    margin: f64,
+    max_iterations: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let input = rows::<6>(&cl_u, "toolpath")?;
+    let feed: Vec<f64> = feed.as_array().to_vec();
+    if feed.len() != input.len() {
+        return Err(PyValueError::new_err(format!("`feed` has {} values for {} blocks", feed.len(), input.len())));
+    }
+    let m = machine.inner.clone();
+    let mut opts = PlanOptions::new(&m, programmed);
+    if let Some(te) = te {
+        opts.te = te;
+    }
+    opts.margin = margin;
+    opts.max_iterations = max_iterations.max(1);
+    let (sp, rep) = py.allow_threads(move || guard(move || feedrate::plan(&m, &input, &feed, &opts)))?;
+    let d = PyDict::new(py);
+    d.set_item("t", sp.t.into_pyarray(py))?;
+    d.set_item("s", sp.s.into_pyarray(py))?;
+    d.set_item("q", to_array(py, sp.q))?;
+    d.set_item("feed", sp.feed.into_pyarray(py))?;
+    d.set_item("n_samples", rep.n_samples)?;
+    d.set_item("te", rep.te)?;
+    d.set_item("cycle_time", rep.cycle_time)?;
+    d.set_item("lower_bound_time", rep.lower_bound_time)?;
+    d.set_item("filter_time", rep.filter_time)?;
+    d.set_item("iterations", rep.iterations)?;
+    d.set_item("path_length", rep.path_length)?;
+    d.set_item("stops", rep.stops)?;
+    d.set_item("peaks", uses_to_array(py, &rep.utilisation))?;
+    d.set_item("limits", uses_to_array(py, &rep.limits))?;
+    Ok(d)
+}
+
+/// Peak |v|, |a|, |j| per axis by (2.30) of joint setpoints `q` (N, 5) at
+/// period `te`, with rest before/after when `at_rest`. Returns (peaks (5, 3),
+/// limits (5, 3)) in mm or deg per s, s^2, s^3.
+#[pyfunction]
+#[pyo3(signature = (machine, q, te, at_rest=true))]
+fn axis_utilisation<'py>(
+    py: Python<'py>,
+    machine: &PyMachine,
+    q: PyReadonlyArray2<'py, f64>,
+    te: f64,
+    at_rest: bool,
+) -> PyResult<(Bound<'py, numpy::PyArray2<f64>>, Bound<'py, numpy::PyArray2<f64>>)> {
+    let input = rows::<5>(&q, "q")?;
+    if !(te.is_finite() && te > 0.0) {
+        return Err(PyValueError::new_err(format!("`te` must be > 0 s, got {te}")));
+    }
+    let m = machine.inner.clone();
+    let (u, l) = py.allow_threads(move || {
+        guard(move || {
+            let l = crate::machine::AxisId::ALL.map(|id| {
+                let a = m.axis(id);
+                AxisUse { v: a.v_max_internal(), a: a.a_max_internal(), j: a.j_max_internal() }
+            });
+            Ok((feedrate::utilisation(&input, te, at_rest), l))
+        })
+    })?;
+    Ok((uses_to_array(py, &u), uses_to_array(py, &l)))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(plan, m)?)?;
+    m.add_function(wrap_pyfunction!(axis_utilisation, m)?)?;
+    Ok(())
+}

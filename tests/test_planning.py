@@ -1,0 +1,147 @@
+"""Feedrate planning (thesis §1.2.4, §1.4, (1.11), (1.27)): every sample checked
+by the finite differences (2.30) against V^max, A^max, J^max of Table 2.2."""
+
+import math
+
+import numpy as np
+import polars as pl
+import pytest
+
+import oga_rs
+from oga_rs.planning import SETPOINT_COLUMNS, utilisation
+
+M = oga_rs.Machine.mikron_ucp710()
+
+
+def path(xyz, u=None, feed=None):
+    xyz = np.asarray(xyz, dtype=float)
+    n = len(xyz)
+    u = np.tile([0.0, 0.0, 1.0], (n, 1)) if u is None else np.asarray(u, dtype=float)
+    return pl.DataFrame(
+        {
+            "block": np.arange(n),
+            "line": np.arange(n) * 10 + 100,
+            "x": xyz[:, 0], "y": xyz[:, 1], "z": xyz[:, 2],
+            "i": u[:, 0], "j": u[:, 1], "k": u[:, 2],
+            "feed": pl.Series(feed if feed is not None else [None] * n, dtype=pl.Float64),
+        }
+    )
+
+
+def diffs(sp, te):
+    """(2.30) with the machine at rest before the first and after the last sample."""
+    q = sp.select("X", "Y", "Z", "A", "C").to_numpy()
+    q = np.vstack([q[:1]] * 3 + [q] + [q[-1:]] * 3)
+    v = np.diff(q, axis=0) / te
+    a = np.diff(v, axis=0) / te
+    j = np.diff(a, axis=0) / te
+    return v, a, j
+
+
+def assert_limits(sp, te=M.te, feed=3.0):
+    v, a, j = diffs(sp, te)
+    for n, name in enumerate("XYZAC"):
+        ax = M.axis(name)
+        if ax["kind"] == "linear":
+            vm, am, jm = ax["limits"]["v_max"] * 1000 / 60, ax["limits"]["a_max"] * 1000, ax["limits"]["j_max"] * 1000
+        else:
+            vm, am, jm = ax["limits"]["v_max"] * 6.0, math.degrees(ax["limits"]["a_max"]), math.degrees(ax["limits"]["j_max"])
+        tol = 1 + 1e-9
+        assert np.abs(v[:, n]).max() <= vm * tol, f"{name} velocity"
+        assert np.abs(a[:, n]).max() <= am * tol, f"{name} acceleration"
+        assert np.abs(j[:, n]).max() <= jm * tol, f"{name} jerk"
+    assert sp["feed"].max() <= feed * (1 + 1e-9)
+    # starts and ends at rest: first sample s = 0, no motion before/after
+    assert sp["s"][0] == 0.0 and sp["feed"][0] == 0.0
+    s = sp["s"].to_numpy()
+    assert np.all(np.diff(s) >= -1e-12)
+    tab = utilisation(M, sp, te)
+    assert tab.height == 5
+    assert (tab["v_ratio"] <= 1 + 1e-9).all() and (tab["a_ratio"] <= 1 + 1e-9).all() and (tab["j_ratio"] <= 1 + 1e-9).all()
+
+
+def test_columns_and_sampling():
+    sp = oga_rs.plan(M, path([[0, 0, 0], [0, 50, 0]]))
+    assert tuple(sp.columns) == SETPOINT_COLUMNS
+    t = sp["t"].to_numpy()
+    np.testing.assert_allclose(np.diff(t), M.te, rtol=1e-12)
+    assert sp["s"][-1] == pytest.approx(50.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("direction", [(0, 1, 0), (1, 0, 0), (0, 0, 1), (1, 1, 1)])
+def test_straight_lines(direction):
+    d = np.asarray(direction, float) / np.linalg.norm(direction)
+    sp, rep = oga_rs.plan(M, path([[0, 0, 0], list(80 * d)]), feed=3.0, return_report=True)
+    assert_limits(sp)
+    # cruise at F_prog on a long line, and within 1.3x of the V/A lower bound
+    assert sp["feed"].max() == pytest.approx(3.0, rel=1e-6)
+    assert rep.ratio < 1.3, rep
+
+
+def test_sharp_corner_is_an_exact_stop():
+    sp, rep = oga_rs.plan(M, path([[0, 0, 0], [0, 30, 0], [0, 30, 30]]), return_report=True)
+    assert_limits(sp)
+    assert rep.stops == 1
+    s = sp["s"].to_numpy()
+    assert np.sum(np.abs(s - 30.0) < 1e-12) >= 3  # dwell: no (2.30) window spans the corner
+
+
+def test_arc_in_many_blocks():
+    th = np.linspace(0, math.pi, 2000)
+    xyz = np.stack([20 * np.cos(th), 20 * np.sin(th), np.zeros_like(th)], axis=1)
+    sp, rep = oga_rs.plan(M, path(xyz), feed=3.0, return_report=True)
+    assert_limits(sp)
+    assert rep.stops == 0
+
+
+def test_five_axis_path_a_and_c_move():
+    t = np.linspace(0, 1, 600)
+    a = np.radians(-10 - 20 * t)
+    c = np.radians(120 * t)
+    u = np.stack([np.sin(a) * np.sin(c), np.sin(a) * np.cos(c), np.cos(a)], axis=1)
+    xyz = np.stack([30 * t, 10 * np.sin(2 * t), 3 * t], axis=1)
+    sp = oga_rs.plan(M, path(xyz, u), feed=2.0)
+    assert_limits(sp, feed=2.0)
+    assert sp["A"].max() - sp["A"].min() > 19 and sp["C"].max() - sp["C"].min() > 119
+
+
+def test_per_block_feed():
+    df = path([[0, 0, 0], [0, 40, 0], [0, 80, 0]], feed=[None, 1.0, None])
+    sp = oga_rs.plan(M, df, feed=3.0)
+    assert_limits(sp)
+    first = sp.filter(pl.col("s") < 38)
+    assert first["feed"].max() <= 1.0 + 1e-9
+    assert sp["feed"].max() > 2.5
+
+
+def test_te_option_one_ms():
+    sp = oga_rs.plan(M, path([[0, 0, 0], [0, 20, 5]]), te=0.001)
+    assert_limits(sp, te=0.001)
+    np.testing.assert_allclose(np.diff(sp["t"].to_numpy()), 0.001)
+
+
+def test_bad_input_names_the_row():
+    df = path([[0, 0, 0], [0, 1, 0], [0, 2, 0]])
+    with pytest.raises(ValueError, match=r"row 1.*line 110.*column y"):
+        oga_rs.plan(M, df.with_columns(pl.when(pl.col("block") == 1).then(float("nan")).otherwise(pl.col("y")).alias("y")))
+    with pytest.raises(ValueError, match="at least 2 blocks"):
+        oga_rs.plan(M, df.head(1))
+    with pytest.raises(ValueError, match="zero-length"):
+        oga_rs.plan(M, path([[1, 2, 3]] * 3))
+    with pytest.raises(ValueError, match="lacks the column"):
+        oga_rs.plan(M, df.drop("k"))
+    with pytest.raises(ValueError, match=r"row 2.*feed"):
+        oga_rs.plan(M, df.with_columns(pl.Series("feed", [None, 1.0, -1.0], dtype=pl.Float64)))
+    bad_u = path([[0, 0, 0], [0, 1, 0], [0, 2, 0]], u=[[0, 0, 1], [0, 0, 1], [0, 0.5, 0.5]])
+    with pytest.raises(ValueError, match="row 2"):
+        oga_rs.plan(M, bad_u)
+    unreachable = path([[0, 0, 0], [0, 1, 0], [0, 2, 0]], u=[[0, 0, 1], [0, 0, 1], [0, 0, -1]])
+    with pytest.raises(ValueError, match="row 2"):
+        oga_rs.plan(M, unreachable)
+
+
+def test_report_lower_bound():
+    sp, rep = oga_rs.plan(M, path([[0, 0, 0], [0, 100, 0]]), return_report=True)
+    assert rep.n_samples == sp.height
+    assert rep.cycle_time == pytest.approx((sp.height - 1) * M.te)
+    assert 100 / 50 <= rep.lower_bound_time <= rep.cycle_time
