@@ -640,7 +640,6 @@ fn plan_section(machine: &Machine, path: &Path, grid: &Grid, opts: &PlanOptions,
         if worst.0 <= 1.0 {
             return Ok(Candidate { s, q, tf, iterations: iteration });
         }
-        if std::env::var("OGA_DEBUG").is_ok() { eprintln!("  it {iteration} tf {tf} n {} worst {:.4} {}", s.len(), worst.0, worst.1); }
         last_msg = worst.1;
         for i in 0..grid.n {
             if factor[i] < 1.0 {
