@@ -9,14 +9,17 @@ from ._core import __version__
 from .io import read_toolpath, write_toolpath
 from . import gpc, linear
 from .machine import AXES, Machine
+from .planning import PlanReport, plan
 from .simulation import simulate, velocity_step_response
 
 __all__ = [
     "AXES",
     "Machine",
+    "PlanReport",
     "__version__",
     "gpc",
     "linear",
+    "plan",
     "read_toolpath",
     "simulate",
     "velocity_step_response",

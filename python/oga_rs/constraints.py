@@ -28,7 +28,7 @@ def utilisation(machine: Machine, response: pl.DataFrame, axes: Sequence[str] | 
     for a in axes:
         if f"{a}_i_util" not in response.columns:
             raise ValueError(f"axis {a} was not simulated in this response")
-        u = _core.axis_utilisation(
+        u = _core.response_utilisation(
             machine._core,
             a,
             te,

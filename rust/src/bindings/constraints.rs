@@ -10,7 +10,7 @@ use crate::machine::AxisId;
 
 /// Per-sample utilisation (N, 5) = [v, a, j, i, di] of one axis response.
 #[pyfunction]
-fn axis_utilisation<'py>(
+fn response_utilisation<'py>(
     py: Python<'py>,
     machine: &PyMachine,
     axis: &str,
@@ -29,6 +29,6 @@ fn axis_utilisation<'py>(
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_function(wrap_pyfunction!(axis_utilisation, m)?)?;
+    m.add_function(wrap_pyfunction!(response_utilisation, m)?)?;
     Ok(())
 }

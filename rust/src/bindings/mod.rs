@@ -10,6 +10,8 @@ mod constraints;
 mod drive;
 mod gpc;
 mod linear;
+mod feedrate;
+mod kinematics;
 mod machine;
 
 /// Core errors become `ValueError` with the core's message (field, sample...).
@@ -43,5 +45,7 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     constraints::register(m)?;
     linear::register(m)?;
     gpc::register(m)?;
+    kinematics::register(m)?;
+    feedrate::register(m)?;
     Ok(())
 }
