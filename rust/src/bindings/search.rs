@@ -1,0 +1,194 @@
+//! Search bindings: best fixed gains, OGA(a), OGA(b). Arrays in, dict out,
+//! GIL released for the whole search.
+
+use numpy::{IntoPyArray, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use super::contour::PyContourReference;
+use super::guard;
+use super::machine::PyMachine;
+use crate::best_fixed::{best_fixed, FixedGridAxis, FixedGridConfig};
+use crate::drive::{DriveOptions, Gains};
+use crate::errors::OgaError;
+use crate::machine::AxisId;
+use crate::objective::ContourObjective;
+use crate::oga::{oga_a, oga_b, Grid, Mode, SearchAxis, Tuned};
+
+fn joints(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 5]>> {
+    let v = a.as_array();
+    if v.ncols() != 5 {
+        return Err(super::to_py_err(OgaError::input(name, format!("must have 5 columns X, Y, Z, A, C, got {}", v.ncols()))));
+    }
+    Ok(v.rows().into_iter().map(|r| [r[0], r[1], r[2], r[3], r[4]]).collect())
+}
+
+fn rows<const W: usize>(name: &str, a: &PyReadonlyArray2<'_, f64>, n: usize) -> PyResult<Vec<[f64; W]>> {
+    let v = a.as_array();
+    if v.ncols() != W || v.nrows() != n {
+        return Err(super::to_py_err(OgaError::input(name, format!("must have shape ({n}, {W}), got ({}, {})", v.nrows(), v.ncols()))));
+    }
+    Ok(v.rows().into_iter().map(|r| std::array::from_fn(|i| r[i])).collect())
+}
+
+fn tuned_of(s: &str) -> crate::Result<Tuned> {
+    match s {
+        "none" => Ok(Tuned::None),
+        "kp" => Ok(Tuned::Kp),
+        "kf" => Ok(Tuned::Kf),
+        "both" => Ok(Tuned::Both),
+        "global" => Ok(Tuned::Global),
+        _ => Err(OgaError::input("tuned", format!("unknown gain selection {s:?} (kp, kf, both, global, none)"))),
+    }
+}
+
+/// OGA(a) (`method="a"`, horizon `starts`, `k_l`) or OGA(b) (`method="b"`, `horizon`).
+#[pyfunction]
+#[pyo3(signature = (machine, reference, te, joints_ref, axes, tuned, initial, kp_range, kf_range, kg_range, lambdas, p0, t0, method, horizon=25, starts=vec![], k_l=0.3, brute_force=false, friction=true, saturate_current=true, gravity=true))]
+#[allow(clippy::too_many_arguments)]
+fn search_oga<'py>(
+    py: Python<'py>,
+    machine: &PyMachine,
+    reference: &PyContourReference,
+    te: f64,
+    joints_ref: PyReadonlyArray2<'py, f64>,
+    axes: Vec<String>,
+    tuned: Vec<String>,
+    initial: PyReadonlyArray2<'py, f64>,
+    kp_range: PyReadonlyArray2<'py, f64>,
+    kf_range: PyReadonlyArray2<'py, f64>,
+    kg_range: PyReadonlyArray2<'py, f64>,
+    lambdas: PyReadonlyArray2<'py, f64>,
+    p0: usize,
+    t0: f64,
+    method: &str,
+    horizon: usize,
+    starts: Vec<usize>,
+    k_l: f64,
+    brute_force: bool,
+    friction: bool,
+    saturate_current: bool,
+    gravity: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let q = joints("joints_ref", &joints_ref)?;
+    let na = axes.len();
+    if tuned.len() != na {
+        return Err(pyo3::exceptions::PyValueError::new_err("`tuned` needs one entry per axis"));
+    }
+    let ids: Vec<AxisId> = axes.iter().map(|a| AxisId::parse(a)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
+    let tunes: Vec<Tuned> = tuned.iter().map(|t| tuned_of(t)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
+    let init = rows::<3>("initial", &initial, na)?;
+    let kpr = rows::<2>("kp_range", &kp_range, na)?;
+    let kfr = rows::<2>("kf_range", &kf_range, na)?;
+    let kgr = rows::<2>("kg_range", &kg_range, na)?;
+    let lam = rows::<2>("lambdas", &lambdas, na)?;
+    let search_axes: Vec<SearchAxis> = (0..na)
+        .map(|a| SearchAxis {
+            axis: ids[a],
+            tuned: tunes[a],
+            initial: Gains { kp: init[a][0], kf: init[a][1], kg: init[a][2] },
+            kp_range: kpr[a],
+            kf_range: kfr[a],
+            kg_range: kgr[a],
+            lambda_p: lam[a][0],
+            lambda_f: lam[a][1],
+        })
+        .collect();
+    let x_ref: Vec<Vec<f64>> = ids.iter().map(|id| q.iter().map(|p| p[id.index()]).collect()).collect();
+    let m = machine.inner.clone();
+    let r = reference.inner.clone();
+    let method = method.to_owned();
+    let options = DriveOptions { friction, saturate_current, gravity };
+    let mode = if brute_force { Mode::BruteForce } else { Mode::Separable };
+    let out = py.allow_threads(move || {
+        guard(move || {
+            if q.is_empty() {
+                return Err(OgaError::input("joints_ref", "empty trajectory"));
+            }
+            if r.n_samples() != q.len() {
+                return Err(OgaError::input("reference", format!("has {} samples, the setpoints {}", r.n_samples(), q.len())));
+            }
+            let objective = ContourObjective::new(&m.kinematics, &r, q[0]);
+            let grid = Grid { p0, t0 };
+            match method.as_str() {
+                "a" => oga_a(&m, te, &x_ref, &q, &search_axes, grid, &starts, k_l, &objective, options, mode),
+                "b" => oga_b(&m, te, &x_ref, &q, &search_axes, grid, horizon, &objective, options, mode),
+                other => Err(OgaError::input("method", format!("unknown method {other:?} (a or b)"))),
+            }
+        })
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("kp", out.kp.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
+    d.set_item("kf", out.kf.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
+    d.set_item("kg", out.kg.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
+    d.set_item("x", out.x.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
+    d.set_item("simulated_candidates", out.simulated_candidates)?;
+    d.set_item("evaluated_combinations", out.evaluated_combinations)?;
+    d.set_item("infeasible_hold_instants", out.infeasible_hold_instants)?;
+    d.set_item("decisions", out.decisions)?;
+    d.set_item("total_cost", out.total_cost)?;
+    Ok(d)
+}
+
+/// Best fixed gains on the (ΔK^P, ΔK^F) grid (Ch.3 §1.3).
+#[pyfunction]
+#[pyo3(signature = (machine, reference, te, joints_ref, axes, kp_range, kf_range, reference_gains, dkp=0.1, dkf=0.01, coarse_kp=5, coarse_kf=10, exhaustive_limit=200_000, friction=true, saturate_current=true, gravity=true))]
+#[allow(clippy::too_many_arguments)]
+fn search_best_fixed<'py>(
+    py: Python<'py>,
+    machine: &PyMachine,
+    reference: &PyContourReference,
+    te: f64,
+    joints_ref: PyReadonlyArray2<'py, f64>,
+    axes: Vec<String>,
+    kp_range: PyReadonlyArray2<'py, f64>,
+    kf_range: PyReadonlyArray2<'py, f64>,
+    reference_gains: PyReadonlyArray2<'py, f64>,
+    dkp: f64,
+    dkf: f64,
+    coarse_kp: usize,
+    coarse_kf: usize,
+    exhaustive_limit: u64,
+    friction: bool,
+    saturate_current: bool,
+    gravity: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let q = joints("joints_ref", &joints_ref)?;
+    let na = axes.len();
+    let ids: Vec<AxisId> = axes.iter().map(|a| AxisId::parse(a)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
+    let kpr = rows::<2>("kp_range", &kp_range, na)?;
+    let kfr = rows::<2>("kf_range", &kf_range, na)?;
+    let refg = rows::<2>("reference_gains", &reference_gains, na)?;
+    let grid_axes: Vec<FixedGridAxis> = (0..na).map(|a| FixedGridAxis { axis: ids[a], kp_range: kpr[a], kf_range: kfr[a], reference: (refg[a][0], refg[a][1]) }).collect();
+    let x_ref: Vec<Vec<f64>> = ids.iter().map(|id| q.iter().map(|p| p[id.index()]).collect()).collect();
+    let m = machine.inner.clone();
+    let r = reference.inner.clone();
+    let cfg = FixedGridConfig { dkp, dkf, coarse_kp: coarse_kp.max(1), coarse_kf: coarse_kf.max(1), exhaustive_limit };
+    let options = DriveOptions { friction, saturate_current, gravity };
+    let out = py.allow_threads(move || {
+        guard(move || {
+            if q.is_empty() || r.n_samples() != q.len() {
+                return Err(OgaError::input("reference", format!("has {} samples, the setpoints {}", r.n_samples(), q.len())));
+            }
+            let objective = ContourObjective::new(&m.kinematics, &r, q[0]);
+            best_fixed(&m, te, &x_ref, &q, &grid_axes, cfg, &objective, options)
+        })
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("kp", out.kp)?;
+    d.set_item("kf", out.kf)?;
+    d.set_item("metric", out.metric)?;
+    d.set_item("method", out.method)?;
+    d.set_item("grid_sizes", out.grid_sizes)?;
+    d.set_item("admissible_sizes", out.admissible_sizes)?;
+    d.set_item("simulations", out.simulations)?;
+    d.set_item("evaluations", out.evaluations)?;
+    d.set_item("sweeps", out.sweeps)?;
+    Ok(d)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(search_oga, m)?)?;
+    m.add_function(wrap_pyfunction!(search_best_fixed, m)?)?;
+    Ok(())
+}

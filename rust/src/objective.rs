@@ -1,0 +1,56 @@
+//! The searches' objective: contour error of joint trajectories, through the
+//! machine's FKT and the contact-point estimate of `contour` — the very
+//! function (`ContourReference::step_cc`) that the reported metric uses.
+
+use crate::best_fixed::PathMetric;
+use crate::contour::{ActualState, ContourReference};
+use crate::kinematics::fkt_one;
+use crate::machine::Kinematics;
+use crate::oga::HorizonCost;
+
+pub struct ContourObjective<'a> {
+    kin: &'a Kinematics,
+    reference: &'a ContourReference,
+    /// Joint pose of sample 0 (the common rest pose).
+    q0: [f64; 5],
+}
+
+impl<'a> ContourObjective<'a> {
+    pub fn new(kin: &'a Kinematics, reference: &'a ContourReference, q0: [f64; 5]) -> Self {
+        ContourObjective { kin, reference, q0 }
+    }
+
+    #[inline]
+    fn eps(&self, st: &mut ActualState, q: &[f64; 5]) -> f64 {
+        let p = fkt_one(self.kin, q);
+        self.reference.step_cc(st, [p[0], p[1], p[2]], [p[3], p[4], p[5]]).0
+    }
+}
+
+impl HorizonCost for ContourObjective<'_> {
+    type State = ActualState;
+
+    fn initial(&self) -> ActualState {
+        let mut st = self.reference.initial_state(0);
+        self.eps(&mut st, &self.q0);
+        st
+    }
+
+    fn cost(&self, state: &ActualState, q: &[[f64; 5]]) -> f64 {
+        let mut st = state.clone();
+        q.iter().map(|p| self.eps(&mut st, p).powi(2)).sum()
+    }
+
+    fn advance(&self, state: &mut ActualState, q: [f64; 5]) {
+        self.eps(state, &q);
+    }
+}
+
+/// Mean |ε_C| (3.4) over a whole trajectory (samples 0..N).
+impl PathMetric for ContourObjective<'_> {
+    fn metric(&self, q: &[[f64; 5]]) -> f64 {
+        let mut st = self.reference.initial_state(0);
+        let s: f64 = q.iter().map(|p| self.eps(&mut st, p).abs()).sum();
+        s / q.len() as f64
+    }
+}
