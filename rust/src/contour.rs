@@ -1,1 +1,1181 @@
-//! (module reserved by the layout of ARCHITECTURE.md; filled by its issue)
+//! Contour error estimation (thesis §1.3, (1.5)–(1.26), (2.20)–(2.23), (3.4)).
+//!
+//! Input: a reference tool path and an actual one, both as (C_L, u) per sample
+//! (workpiece frame, mm, unit tool axis), sampled at the same instants.
+//!
+//! # Tool contact points
+//! For every sample the feed vector `f` is estimated, then `n` by (1.16)
+//! ([`ToolPose::normal`]) and `C_C` by (1.9) ([`Tool::cc_offset`]).
+//! * [`Estimator::Thesis`]: `f` is the tangent of the C_L path, (1.10), with the
+//!   displacement `s` of (1.11).
+//! * [`Estimator::Exact`] (default): `f` is the tangent of the estimated C_C path
+//!   itself, by a fixed-point iteration f → n (1.16) → C_C (1.9) → f = dC_C/ds.
+//!   The iteration is done in the normal plane of the (1.10) estimate (the plane
+//!   (f, n)); the transverse component of `f` (along `t = f ∧ n`) is kept from
+//!   (1.10). Reason: a change β of f along t turns n by tan θt·β about f, which
+//!   moves C_C by r·tan θt·β along t; a finite-difference tangent turns that into
+//!   a new β of about 1.5·r·tan θt/h (h the sample spacing), i.e. the full
+//!   iteration diverges whenever h < 1.5·r·tan θt (0.65 mm for r = 5 mm, 5°).
+//!   In the (f, n) plane the loop gain is of order r·κ and the iteration
+//!   converges in a few steps. This removes the bias of (1.10) — its error
+//!   `−r κ sin θt` along n — exactly where it matters.
+//!
+//! Derivatives are *causal*: f at sample k uses samples k−2, k−1, k (second
+//! order, non-uniform spacing; first order after a standstill). The same
+//! function estimates the reference and the actual contact points, so a tool
+//! that follows the reference exactly, with any lag, gets exactly the reference
+//! contact points (ε_C = 0, Fig 1.15), and a search that evaluates a horizon
+//! from a snapshot of the state computes bit for bit what the reported metric
+//! computes over the same samples.
+//!
+//! # Degenerate actual motion
+//! Where the actual tool does not move (C_L step < `min_step`, e.g. an axis
+//! sticks or the tool has not started yet) or where its own tangent points more
+//! than `max_feed_angle_deg` away from the reference feed (settling of a single
+//! axis at a stop), the actual `f` is the reference feed vector at the foot point
+//! of the previous sample's ε_C match (at the start: the first reference point
+//! or the given start segment). Reference samples closer than `min_step` to the
+//! previous one are an error, or, with `drop_standstill`, merged into one
+//! polyline vertex (setpoints stand still at the start and the end).
+//!
+//! # Contour errors
+//! ε_C is the distance from the actual C_C to the reference C_C polyline by the
+//! three regions of (1.18)–(1.20) (the clamped point-to-segment distance of the
+//! locally closest segment is exactly that rule), signed by (1.21) with the
+//! reference normal interpolated at the foot point (+ under-cut, − over-cut).
+//! Before the first / after the last reference point the distance is to that
+//! point. The closest segment is tracked forward (and backward) from the
+//! previous sample's segment inside the reference window (2.21)–(2.22), amortised
+//! O(1) per sample. ε_L (1.6) the same on the C_L polyline, ε_u (1.8) the angle
+//! to the reference tool axis at the ε_L foot point, e_t (1.5) the distance to
+//! the reference C_L of the same sample. Flank milling: C_H = C_L + H·u (1.22),
+//! plane P (1.23) through the ε_L foot point spanned by the interpolated
+//! reference u and (1.10) feed, ε_L, ε_H (1.24)–(1.25), ε_F = max (1.26).
+
+use rayon::prelude::*;
+
+use crate::errors::{OgaError, Result};
+pub use crate::tool::{Tool, ToolPose, V3};
+use crate::tool::{axpy, cross, dot, norm, scale, sub, unit};
+
+/// How the feed vector `f` is estimated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Estimator {
+    /// (1.10): tangent of the C_L path (reproduces the thesis).
+    Thesis,
+    /// Tangent of the estimated C_C path (fixed point), the default.
+    Exact,
+}
+
+impl Estimator {
+    pub fn parse(s: &str) -> Result<Estimator> {
+        match s.to_ascii_lowercase().as_str() {
+            "exact" => Ok(Estimator::Exact),
+            "thesis" | "1.10" | "(1.10)" | "cl" => Ok(Estimator::Thesis),
+            _ => Err(OgaError::input("estimator", format!("unknown estimator {s:?} (expected \"exact\" or \"thesis\")"))),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContourOptions {
+    pub estimator: Estimator,
+    /// N^b cap of (2.22): the window starts `window_back` samples before k (100).
+    pub window_back: usize,
+    /// The window ends `window_ahead` samples after k (100).
+    pub window_ahead: usize,
+    /// C_L steps shorter than this (mm) are a standstill.
+    pub min_step: f64,
+    /// Largest angle between the actual and the reference feed vector before the
+    /// actual one is considered degenerate (degrees).
+    pub max_feed_angle_deg: f64,
+    /// Merge reference standstill samples instead of rejecting them.
+    pub drop_standstill: bool,
+    /// Flank milling: H of (1.22), mm. `None`: point milling only.
+    pub flank_height: Option<f64>,
+}
+
+impl Default for ContourOptions {
+    fn default() -> Self {
+        ContourOptions {
+            estimator: Estimator::Exact,
+            window_back: 100,
+            window_ahead: 100,
+            min_step: 1e-6,
+            max_feed_angle_deg: 45.0,
+            drop_standstill: false,
+            flank_height: None,
+        }
+    }
+}
+
+impl ContourOptions {
+    fn validate(&self) -> Result<()> {
+        if !(self.min_step.is_finite() && self.min_step > 0.0) {
+            return Err(OgaError::input("min_step", format!("must be > 0 mm, got {}", self.min_step)));
+        }
+        if !(self.max_feed_angle_deg > 0.0 && self.max_feed_angle_deg <= 180.0) {
+            return Err(OgaError::input("max_feed_angle_deg", format!("must be in (0, 180], got {}", self.max_feed_angle_deg)));
+        }
+        if let Some(h) = self.flank_height {
+            if !h.is_finite() {
+                return Err(OgaError::input("flank_height", "must be finite"));
+            }
+        }
+        Ok(())
+    }
+}
+
+const FP_TOL: f64 = 1e-11; // mm, fixed-point convergence on C_C
+const FP_MAX_ITER: usize = 30;
+
+// ---------------------------------------------------------------- tangents
+
+/// Unit tangent at `p2` of the parabola through p0, p1, p2 parametrised by
+/// chord length (second-order backward difference, non-uniform), or of the
+/// chord p1→p2 when p0 is `None`. `None` when the last chord is shorter than `tiny`.
+#[inline(always)]
+fn tangent_back(p0: Option<V3>, p1: V3, p2: V3, tiny: f64) -> Option<V3> {
+    let d2 = sub(p2, p1);
+    let h2 = norm(d2);
+    if !(h2 > tiny) {
+        return None;
+    }
+    if let Some(p0) = p0 {
+        let d1 = sub(p1, p0);
+        let h1 = norm(d1);
+        if h1 > tiny {
+            // derivative = (h1+2h2)/(h2(h1+h2)) p2 − (h1+h2)/(h1h2) p1 + h2/(h1(h1+h2)) p0
+            //            = d2·(h1+2h2)/(h2(h1+h2)) − d1·h2/(h1(h1+h2))   (rewritten on chords)
+            let s = h1 + h2;
+            let a = (h1 + 2.0 * h2) / (h2 * s);
+            let b = -h2 / (h1 * s);
+            return unit([a * d2[0] + b * d1[0], a * d2[1] + b * d1[1], a * d2[2] + b * d1[2]], 0.0);
+        }
+    }
+    Some(scale(d2, 1.0 / h2))
+}
+
+/// Unit tangent at `p0` of the parabola through p0, p1, p2 (forward difference).
+fn tangent_fwd(p0: V3, p1: V3, p2: Option<V3>, tiny: f64) -> Option<V3> {
+    let d1 = sub(p1, p0);
+    let h1 = norm(d1);
+    if !(h1 > tiny) {
+        return None;
+    }
+    if let Some(p2) = p2 {
+        let d2 = sub(p2, p1);
+        let h2 = norm(d2);
+        if h2 > tiny {
+            // derivative at p0 = d1·(2h1+h2)/(h1(h1+h2)) − d2·h1/(h2(h1+h2))
+            let s = h1 + h2;
+            let a = (2.0 * h1 + h2) / (h1 * s);
+            let b = -h1 / (h2 * s);
+            return unit([a * d1[0] + b * d2[0], a * d1[1] + b * d2[1], a * d1[2] + b * d2[2]], 0.0);
+        }
+    }
+    Some(scale(d1, 1.0 / h1))
+}
+
+#[inline(always)]
+fn nlerp(a: V3, b: V3, lam: f64) -> V3 {
+    let v = axpy(a, lam, sub(b, a));
+    unit(v, 1e-300).unwrap_or(a)
+}
+
+// ------------------------------------------------------ contact estimation
+
+/// The causal history a contact-point estimate needs: the two previous samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct History {
+    cl: [V3; 2], // [k−2, k−1]
+    cc: [V3; 2],
+    len: u8,
+    /// The step k−2 → k−1 was a real move (not a standstill).
+    prev_ok: bool,
+}
+
+impl History {
+    pub const EMPTY: History = History { cl: [[0.0; 3]; 2], cc: [[0.0; 3]; 2], len: 0, prev_ok: false };
+
+    #[inline(always)]
+    fn push(&mut self, cl: V3, cc: V3, moved: bool) {
+        self.cl[0] = self.cl[1];
+        self.cc[0] = self.cc[1];
+        self.cl[1] = cl;
+        self.cc[1] = cc;
+        self.prev_ok = moved && self.len >= 1;
+        self.len = (self.len + 1).min(2);
+    }
+}
+
+/// Result of one contact-point estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contact {
+    pub cc: V3,
+    pub n: V3,
+    pub f: V3,
+    /// 0: own tangent, 1: fallback (degenerate motion), 2: exact iteration did not
+    /// converge and the (1.10) value was kept.
+    pub flag: u8,
+}
+
+/// Geometry shared by the reference and actual estimates.
+#[derive(Debug, Clone, Copy)]
+struct Estim {
+    tool: Tool,
+    pose: ToolPose,
+    estimator: Estimator,
+    min_step: f64,
+    cos_max: f64,
+}
+
+impl Estim {
+    #[inline(always)]
+    fn contact_for(&self, cl: V3, u: V3, f: V3) -> Option<(V3, V3)> {
+        let n = self.pose.normal(u, f)?;
+        let d = self.tool.cc_offset(u, n)?;
+        Some((axpy(cl, 1.0, d), n))
+    }
+
+    /// One causal estimate. `fallback`: the feed to use where the motion is
+    /// degenerate (and the reference for the angle guard); `None` for the
+    /// reference path itself (which is never degenerate by construction).
+    #[inline(always)]
+    fn estimate(&self, h: &History, cl: V3, u: V3, fallback: Option<V3>) -> (Contact, bool) {
+        let moved = h.len >= 1 && norm(sub(cl, h.cl[1])) >= self.min_step;
+        let mut own = if moved {
+            let p0 = if h.len == 2 && h.prev_ok { Some(h.cl[0]) } else { None };
+            tangent_back(p0, h.cl[1], cl, 0.0)
+        } else {
+            None
+        };
+        if let (Some(f), Some(fr)) = (own, fallback) {
+            if dot(f, fr) < self.cos_max {
+                own = None;
+            }
+        }
+        let f0 = match (own, fallback) {
+            (Some(f), _) => f,
+            (None, Some(fr)) => fr,
+            (None, None) => [f64::NAN; 3],
+        };
+        let flag0 = if own.is_some() { 0 } else { 1 };
+        let (cc0, n0) = match self.contact_for(cl, u, f0) {
+            Some(x) => x,
+            None => {
+                // u ∥ f: no normal can be built from this feed; fall back.
+                let fr = fallback.unwrap_or(f0);
+                match self.contact_for(cl, u, fr) {
+                    Some((c, n)) => return (Contact { cc: c, n, f: fr, flag: 1 }, moved),
+                    None => return (Contact { cc: [f64::NAN; 3], n: [f64::NAN; 3], f: fr, flag: 1 }, moved),
+                }
+            }
+        };
+        let c0 = Contact { cc: cc0, n: n0, f: f0, flag: flag0 };
+        if self.estimator == Estimator::Thesis || own.is_none() {
+            return (c0, moved);
+        }
+        let p0 = if h.len == 2 && h.prev_ok { Some(h.cc[0]) } else { None };
+        (self.fixed_point(c0, |cc| tangent_back(p0, h.cc[1], cc, 1e-12), cl, u, fallback), moved)
+    }
+
+    /// Fixed point f → n → C_C → f in the (f, n) plane of the starting estimate.
+    #[inline(always)]
+    fn fixed_point(&self, c0: Contact, tangent: impl Fn(V3) -> Option<V3>, cl: V3, u: V3, guard: Option<V3>) -> Contact {
+        let t0 = match unit(cross(c0.f, c0.n), 1e-12) {
+            Some(t) => t,
+            None => return c0,
+        };
+        let mut c = c0;
+        let mut last_step = f64::INFINITY;
+        for it in 0..FP_MAX_ITER {
+            let g = match tangent(c.cc) {
+                Some(g) => g,
+                None => return Contact { flag: 2, ..c0 },
+            };
+            let g = match unit(axpy(g, -dot(g, t0), t0), 1e-12) {
+                Some(g) => g,
+                None => return Contact { flag: 2, ..c0 },
+            };
+            if let Some(fr) = guard {
+                if dot(g, fr) < self.cos_max {
+                    return Contact { flag: 2, ..c0 };
+                }
+            }
+            let (cc, n) = match self.contact_for(cl, u, g) {
+                Some(x) => x,
+                None => return Contact { flag: 2, ..c0 },
+            };
+            let step = norm(sub(cc, c.cc));
+            c = Contact { cc, n, f: g, flag: 0 };
+            if step <= FP_TOL {
+                return c;
+            }
+            if it >= 3 && step > 0.9 * last_step {
+                // not contracting (e.g. R·κ/sin θt ≳ 1 for a flat tool): keep (1.10)
+                return Contact { flag: 2, ..c0 };
+            }
+            last_step = step;
+        }
+        Contact { flag: 2, ..c0 }
+    }
+}
+
+// ------------------------------------------------------------- reference
+
+/// A reference path with its estimated contact points and normals, built once
+/// and shared read-only by the metric and the searches.
+#[derive(Debug, Clone)]
+pub struct ContourReference {
+    tool: Tool,
+    pose: ToolPose,
+    opts: ContourOptions,
+    est: Estim,
+    // per polyline vertex
+    cl: Vec<V3>,
+    u: Vec<V3>,
+    f_cl: Vec<V3>,
+    cc: Vec<V3>,
+    n: Vec<V3>,
+    f: Vec<V3>,
+    flags: Vec<u8>,
+    // segment caches: direction and 1/|d|² (0 for a zero-length segment)
+    cc_d: Vec<V3>,
+    cc_il2: Vec<f64>,
+    cl_d: Vec<V3>,
+    cl_il2: Vec<f64>,
+    // per sample
+    vertex_of_sample: Vec<u32>,
+    first_sample_of_vertex: Vec<u32>,
+    cl_sample: Vec<V3>,
+}
+
+/// Row `k` of an (N, 6) [x, y, z, i, j, k] array as (C_L, unit u), validated.
+fn read_pose(name: &str, rows: &[f64], k: usize) -> Result<(V3, V3)> {
+    let r = &rows[6 * k..6 * k + 6];
+    if let Some(j) = r.iter().position(|v| !v.is_finite()) {
+        return Err(OgaError::input_at(name, k, format!("non-finite value in column {j}")));
+    }
+    let u = [r[3], r[4], r[5]];
+    let l = norm(u);
+    if (l - 1.0).abs() > 1e-3 {
+        return Err(OgaError::input_at(name, k, format!("tool axis (columns 3..6) must be a unit vector, its norm is {l}")));
+    }
+    Ok(([r[0], r[1], r[2]], scale(u, 1.0 / l)))
+}
+
+fn check_rows(name: &str, rows: &[f64]) -> Result<usize> {
+    if rows.len() % 6 != 0 {
+        return Err(OgaError::input(name, "must have 6 columns [x, y, z, i, j, k]"));
+    }
+    Ok(rows.len() / 6)
+}
+
+impl ContourReference {
+    /// Builds the reference from `ref_clu`, row-major (N, 6) [x, y, z, i, j, k].
+    pub fn new(ref_clu: &[f64], tool: Tool, tilt_deg: f64, yaw_deg: f64, opts: ContourOptions) -> Result<ContourReference> {
+        let tool = tool.validated()?;
+        let pose = ToolPose::from_degrees(tilt_deg, yaw_deg, &tool)?;
+        opts.validate()?;
+        let n_s = check_rows("ref_clu", ref_clu)?;
+        if n_s < 2 {
+            return Err(OgaError::input("ref_clu", format!("needs at least 2 samples, got {n_s}")));
+        }
+        let est = Estim {
+            tool,
+            pose,
+            estimator: opts.estimator,
+            min_step: opts.min_step,
+            cos_max: opts.max_feed_angle_deg.to_radians().cos(),
+        };
+        let mut cl = Vec::with_capacity(n_s);
+        let mut u = Vec::with_capacity(n_s);
+        let mut vertex_of_sample = Vec::with_capacity(n_s);
+        let mut first_sample_of_vertex = Vec::with_capacity(n_s);
+        let mut cl_sample = Vec::with_capacity(n_s);
+        for k in 0..n_s {
+            let (p, uk) = read_pose("ref_clu", ref_clu, k)?;
+            cl_sample.push(p);
+            if let Some(&last) = cl.last() {
+                let step = norm(sub(p, last));
+                if step < opts.min_step {
+                    if !opts.drop_standstill {
+                        return Err(OgaError::input_at(
+                            "ref_clu",
+                            k,
+                            format!(
+                                "zero-length reference segment: C_L moved {step:.3e} mm (< min_step = {:.1e} mm) since the previous sample; \
+                                 drop standstill samples or pass drop_standstill=True",
+                                opts.min_step
+                            ),
+                        ));
+                    }
+                    vertex_of_sample.push((cl.len() - 1) as u32);
+                    continue;
+                }
+            }
+            vertex_of_sample.push(cl.len() as u32);
+            first_sample_of_vertex.push(k as u32);
+            cl.push(p);
+            u.push(uk);
+        }
+        let nv = cl.len();
+        if nv < 2 {
+            return Err(OgaError::input("ref_clu", "the reference does not move (fewer than 2 distinct C_L points)"));
+        }
+        // (1.10) feed of the C_L path, used for the flank plane (1.23)
+        let mut f_cl = Vec::with_capacity(nv);
+        f_cl.push(tangent_fwd(cl[0], cl[1], cl.get(2).copied(), 0.0).unwrap());
+        for i in 1..nv {
+            let p0 = if i >= 2 { Some(cl[i - 2]) } else { None };
+            f_cl.push(tangent_back(p0, cl[i - 1], cl[i], 0.0).unwrap());
+        }
+        let mut r = ContourReference {
+            tool,
+            pose,
+            opts,
+            est,
+            cl,
+            u,
+            f_cl,
+            cc: vec![[0.0; 3]; nv],
+            n: vec![[0.0; 3]; nv],
+            f: vec![[0.0; 3]; nv],
+            flags: vec![0; nv],
+            cc_d: Vec::new(),
+            cc_il2: Vec::new(),
+            cl_d: Vec::new(),
+            cl_il2: Vec::new(),
+            vertex_of_sample,
+            first_sample_of_vertex,
+            cl_sample,
+        };
+        r.estimate_contacts()?;
+        let seg = |p: &[V3]| -> (Vec<V3>, Vec<f64>) {
+            let d: Vec<V3> = p.windows(2).map(|w| sub(w[1], w[0])).collect();
+            let il2 = d.iter().map(|d| {
+                let l2 = dot(*d, *d);
+                if l2 > 1e-24 { 1.0 / l2 } else { 0.0 }
+            });
+            let il2 = il2.collect();
+            (d, il2)
+        };
+        (r.cc_d, r.cc_il2) = seg(&r.cc);
+        (r.cl_d, r.cl_il2) = seg(&r.cl);
+        Ok(r)
+    }
+
+    /// Reference contact points: vertex 0 by a forward tangent (iterated with its
+    /// two successors for the exact estimator), then causally vertex by vertex.
+    fn estimate_contacts(&mut self) -> Result<()> {
+        let nv = self.cl.len();
+        let e = self.est;
+        let fail = |i: usize, what: &str| {
+            OgaError::input_at("ref_clu", self.first_sample_of_vertex[i] as usize, format!("cannot estimate the contact point: {what}"))
+        };
+        let mut f0 = self.f_cl[0];
+        let n_head = nv.min(3);
+        let iters = if e.estimator == Estimator::Exact { FP_MAX_ITER } else { 1 };
+        let mut head = [Contact { cc: [0.0; 3], n: [0.0; 3], f: [0.0; 3], flag: 0 }; 3];
+        for _ in 0..iters {
+            let (cc, n) = e.contact_for(self.cl[0], self.u[0], f0).ok_or_else(|| fail(0, "tool axis parallel to the feed"))?;
+            head[0] = Contact { cc, n, f: f0, flag: 0 };
+            let mut h = History::EMPTY;
+            h.push(self.cl[0], cc, false);
+            for i in 1..n_head {
+                let (c, moved) = e.estimate(&h, self.cl[i], self.u[i], None);
+                head[i] = c;
+                h.push(self.cl[i], c.cc, moved);
+            }
+            if e.estimator == Estimator::Thesis {
+                break;
+            }
+            let t0 = match unit(cross(self.f_cl[0], head[0].n), 1e-12) {
+                Some(t) => t,
+                None => break,
+            };
+            let g = tangent_fwd(head[0].cc, head[1].cc, if n_head > 2 { Some(head[2].cc) } else { None }, 1e-12);
+            let g = match g.and_then(|g| unit(axpy(g, -dot(g, t0), t0), 1e-12)) {
+                Some(g) => g,
+                None => break,
+            };
+            let done = norm(sub(g, f0)) * (self.tool.corner_radius() + self.tool.radial_offset() + 1.0) <= FP_TOL;
+            f0 = g;
+            if done {
+                break;
+            }
+        }
+        let mut h = History::EMPTY;
+        for i in 0..nv {
+            let c = if i < n_head { head[i] } else { e.estimate(&h, self.cl[i], self.u[i], None).0 };
+            if !c.cc.iter().all(|v| v.is_finite()) {
+                return Err(fail(i, "tool axis parallel to the feed"));
+            }
+            self.cc[i] = c.cc;
+            self.n[i] = c.n;
+            self.f[i] = c.f;
+            self.flags[i] = c.flag;
+            h.push(self.cl[i], c.cc, i > 0);
+        }
+        Ok(())
+    }
+
+    pub fn n_samples(&self) -> usize {
+        self.vertex_of_sample.len()
+    }
+    pub fn n_vertices(&self) -> usize {
+        self.cl.len()
+    }
+    pub fn tool(&self) -> Tool {
+        self.tool
+    }
+    pub fn pose(&self) -> ToolPose {
+        self.pose
+    }
+    pub fn options(&self) -> ContourOptions {
+        self.opts
+    }
+    /// Reference contact points per polyline vertex.
+    pub fn cc(&self) -> &[V3] {
+        &self.cc
+    }
+    pub fn normals(&self) -> &[V3] {
+        &self.n
+    }
+    pub fn feeds(&self) -> &[V3] {
+        &self.f
+    }
+    pub fn tool_axes(&self) -> &[V3] {
+        &self.u
+    }
+    pub fn vertex_of_sample(&self) -> &[u32] {
+        &self.vertex_of_sample
+    }
+    /// Number of reference vertices whose exact iteration was abandoned for (1.10).
+    pub fn n_not_converged(&self) -> usize {
+        self.flags.iter().filter(|&&f| f == 2).count()
+    }
+
+    /// A fresh actual state for sample 0, tracking from segment `segment`.
+    pub fn initial_state(&self, segment: usize) -> ActualState {
+        let seg = segment.min(self.cl.len() - 2) as u32;
+        ActualState { k: 0, seg_c: seg, lam_c: 0.0, seg_l: seg, lam_l: 0.0, hist: History::EMPTY }
+    }
+
+    /// Segment range of the reference window (2.21)–(2.22) for sample k.
+    #[inline(always)]
+    fn window(&self, k: usize) -> (usize, usize) {
+        let ns = self.vertex_of_sample.len();
+        let k = k.min(ns - 1);
+        let lo_s = k.saturating_sub(self.opts.window_back);
+        let hi_s = (k + self.opts.window_ahead).min(ns - 1);
+        let nseg = self.cl.len() - 1;
+        let lo = (self.vertex_of_sample[lo_s] as usize).min(nseg - 1);
+        let hi = (self.vertex_of_sample[hi_s] as usize).saturating_sub(1).clamp(lo, nseg - 1);
+        (lo, hi)
+    }
+
+    /// ε_C part of one actual sample (the function the searches call). Updates
+    /// the state; returns (signed ε_C, actual C_C, segment).
+    #[inline(always)]
+    pub fn step_cc(&self, st: &mut ActualState, cl: V3, u: V3) -> (f64, V3, usize) {
+        let j0 = st.seg_c as usize;
+        let fr = nlerp(self.f[j0], self.f[j0 + 1], st.lam_c);
+        let (c, moved) = self.est.estimate(&st.hist, cl, u, Some(fr));
+        st.hist.push(cl, c.cc, moved);
+        let (lo, hi) = self.window(st.k);
+        let (j, lam, e) = track(&self.cc, &self.cc_d, &self.cc_il2, j0, lo, hi, c.cc);
+        let nf = nlerp(self.n[j], self.n[j + 1], lam);
+        let d = norm(e);
+        let eps = if dot(nf, e) < 0.0 { -d } else { d };
+        st.seg_c = j as u32;
+        st.lam_c = lam;
+        st.k += 1;
+        (eps, c.cc, j)
+    }
+
+    /// All errors of one actual sample.
+    #[inline(always)]
+    pub fn step(&self, st: &mut ActualState, cl: V3, u: V3) -> PointErrors {
+        let k = st.k.min(self.cl_sample.len() - 1);
+        let (eps_c, cc, seg) = self.step_cc(st, cl, u);
+        let (lo, hi) = self.window(k);
+        let (jl, lam, e) = track(&self.cl, &self.cl_d, &self.cl_il2, st.seg_l as usize, lo, hi, cl);
+        st.seg_l = jl as u32;
+        st.lam_l = lam;
+        let ur = nlerp(self.u[jl], self.u[jl + 1], lam);
+        let eps_u = dot(ur, u).clamp(-1.0, 1.0).acos().to_degrees();
+        let e_t = norm(sub(self.cl_sample[k], cl));
+        let (mut eps_fl, mut eps_fh, mut eps_f) = (f64::NAN, f64::NAN, f64::NAN);
+        if let Some(hh) = self.opts.flank_height {
+            let fp = nlerp(self.f_cl[jl], self.f_cl[jl + 1], lam);
+            if let Some(np) = unit(cross(ur, fp), 1e-12) {
+                // e = C_L^a − foot; C_H^a − foot = e + H u^a
+                eps_fl = dot(np, e).abs();
+                eps_fh = dot(np, axpy(e, hh, u)).abs();
+                eps_f = eps_fl.max(eps_fh);
+            }
+        }
+        PointErrors {
+            eps_c,
+            eps_l: norm(e),
+            eps_u,
+            e_t,
+            cc,
+            segment: self.first_sample_of_vertex[seg] as usize,
+            eps_fl,
+            eps_fh,
+            eps_f,
+        }
+    }
+
+    /// Per-sample errors of a whole actual path (row-major (N, 6), N = the
+    /// number of reference samples).
+    pub fn evaluate(&self, act_clu: &[f64]) -> Result<ContourResult> {
+        let n = check_rows("act_clu", act_clu)?;
+        if n != self.n_samples() {
+            return Err(OgaError::input(
+                "act_clu",
+                format!("has {n} samples but the reference has {}: both must be sampled at the same instants", self.n_samples()),
+            ));
+        }
+        let mut poses = Vec::with_capacity(n);
+        for k in 0..n {
+            poses.push(read_pose("act_clu", act_clu, k)?);
+        }
+        let mut st = self.initial_state(0);
+        let mut out = ContourResult::with_capacity(n, self.opts.flank_height.is_some());
+        for (cl, u) in poses {
+            let p = self.step(&mut st, cl, u);
+            out.push(&p);
+        }
+        Ok(out)
+    }
+
+    /// Runs the state through actual samples (history before a horizon).
+    pub fn advance(&self, st: &mut ActualState, act_clu: &[f64]) -> Result<()> {
+        let n = check_rows("history", act_clu)?;
+        for k in 0..n {
+            let (cl, u) = read_pose("history", act_clu, k)?;
+            self.step(st, cl, u);
+        }
+        Ok(())
+    }
+
+    /// Batch entry point for the searches: Σ ε_C² over the horizon for each
+    /// candidate, every candidate starting from the same state `start` (a copy
+    /// of the state after the already simulated samples). `candidates` is
+    /// row-major (n_cand, horizon, 6); `out` gets n_cand sums. No allocation per
+    /// point; rayon over candidates; deterministic (no reduction across
+    /// threads). A candidate with a non-finite value gets +∞. Candidates' tool
+    /// axes are assumed to be unit vectors (FKT output).
+    pub fn sum_sq_batch(&self, start: &ActualState, candidates: &[f64], horizon: usize, out: &mut [f64]) -> Result<()> {
+        if horizon == 0 {
+            out.iter_mut().for_each(|o| *o = 0.0);
+            return Ok(());
+        }
+        let stride = horizon * 6;
+        if candidates.len() != stride * out.len() {
+            return Err(OgaError::input(
+                "candidates",
+                format!("has {} values, expected n_cand·horizon·6 = {}·{}·6", candidates.len(), out.len(), horizon),
+            ));
+        }
+        if start.seg_c as usize + 1 >= self.cl.len() {
+            return Err(OgaError::input("start", "segment index beyond the reference"));
+        }
+        out.par_iter_mut().zip(candidates.par_chunks(stride)).for_each(|(o, c)| {
+            *o = self.sum_sq_one(start, c);
+        });
+        Ok(())
+    }
+
+    /// Σ ε_C² of one candidate (sequential; what `sum_sq_batch` runs per candidate).
+    #[inline]
+    pub fn sum_sq_one(&self, start: &ActualState, cand: &[f64]) -> f64 {
+        let mut st = *start;
+        let mut acc = 0.0;
+        for r in cand.chunks_exact(6) {
+            let cl = [r[0], r[1], r[2]];
+            // normalised exactly as `read_pose` does, so that the sums equal the metric's
+            let u = [r[3], r[4], r[5]];
+            let u = scale(u, 1.0 / norm(u));
+            let (e, _, _) = self.step_cc(&mut st, cl, u);
+            acc += e * e;
+        }
+        if acc.is_finite() {
+            acc
+        } else {
+            f64::INFINITY
+        }
+    }
+}
+
+/// Closest segment by local descent from `j0` inside [lo, hi]; returns
+/// (segment, foot parameter λ ∈ [0, 1], p − foot).
+#[inline(always)]
+fn track(pts: &[V3], d: &[V3], il2: &[f64], j0: usize, lo: usize, hi: usize, p: V3) -> (usize, f64, V3) {
+    #[inline(always)]
+    fn seg(pts: &[V3], d: &[V3], il2: &[f64], j: usize, p: V3) -> (f64, f64, V3) {
+        let w = sub(p, pts[j]);
+        let lam = (dot(w, d[j]) * il2[j]).clamp(0.0, 1.0);
+        let e = axpy(w, -lam, d[j]);
+        (dot(e, e), lam, e)
+    }
+    let mut j = j0.clamp(lo, hi);
+    let mut best = seg(pts, d, il2, j, p);
+    let mut moved = false;
+    // forward, with a look-ahead of two segments (ties at a shared vertex,
+    // zero-length segments)
+    loop {
+        if j < hi {
+            let a = seg(pts, d, il2, j + 1, p);
+            if a.0 < best.0 {
+                j += 1;
+                best = a;
+                moved = true;
+                continue;
+            }
+            if j + 1 < hi {
+                let b = seg(pts, d, il2, j + 2, p);
+                if b.0 < best.0 {
+                    j += 2;
+                    best = b;
+                    moved = true;
+                    continue;
+                }
+            }
+        }
+        break;
+    }
+    if !moved {
+        while j > lo {
+            let a = seg(pts, d, il2, j - 1, p);
+            if a.0 < best.0 {
+                j -= 1;
+                best = a;
+                continue;
+            }
+            if j > lo + 1 {
+                let b = seg(pts, d, il2, j - 2, p);
+                if b.0 < best.0 {
+                    j -= 2;
+                    best = b;
+                    continue;
+                }
+            }
+            break;
+        }
+    }
+    (j, best.1, best.2)
+}
+
+/// State of the actual path after some samples: small and `Copy`, so that a
+/// search snapshots it at instant k and evaluates every candidate from it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActualState {
+    /// Index of the next sample.
+    pub k: usize,
+    /// Reference segment of the last ε_C match and its foot parameter.
+    pub seg_c: u32,
+    pub lam_c: f64,
+    pub seg_l: u32,
+    pub lam_l: f64,
+    hist: History,
+}
+
+impl ActualState {
+    pub fn segment(&self) -> usize {
+        self.seg_c as usize
+    }
+}
+
+/// All errors of one sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointErrors {
+    /// Signed ε_C, mm (+ under-cut, − over-cut), (1.18)–(1.21).
+    pub eps_c: f64,
+    /// ε_L, mm (1.6).
+    pub eps_l: f64,
+    /// ε_u, degrees (1.8).
+    pub eps_u: f64,
+    /// e_t, mm (1.5).
+    pub e_t: f64,
+    /// Actual contact point, mm.
+    pub cc: V3,
+    /// Reference sample index of the start of the ε_C segment.
+    pub segment: usize,
+    /// Flank milling (1.24)–(1.26), mm (NaN without a flank height).
+    pub eps_fl: f64,
+    pub eps_fh: f64,
+    pub eps_f: f64,
+}
+
+/// Per-sample errors, column-wise.
+#[derive(Debug, Clone, Default)]
+pub struct ContourResult {
+    pub eps_c: Vec<f64>,
+    pub eps_l: Vec<f64>,
+    pub eps_u: Vec<f64>,
+    pub e_t: Vec<f64>,
+    pub cc: Vec<V3>,
+    pub segment: Vec<u32>,
+    pub eps_fl: Vec<f64>,
+    pub eps_fh: Vec<f64>,
+    pub eps_f: Vec<f64>,
+}
+
+impl ContourResult {
+    fn with_capacity(n: usize, flank: bool) -> Self {
+        let fl = if flank { n } else { 0 };
+        ContourResult {
+            eps_c: Vec::with_capacity(n),
+            eps_l: Vec::with_capacity(n),
+            eps_u: Vec::with_capacity(n),
+            e_t: Vec::with_capacity(n),
+            cc: Vec::with_capacity(n),
+            segment: Vec::with_capacity(n),
+            eps_fl: Vec::with_capacity(fl),
+            eps_fh: Vec::with_capacity(fl),
+            eps_f: Vec::with_capacity(fl),
+        }
+    }
+    fn push(&mut self, p: &PointErrors) {
+        self.eps_c.push(p.eps_c);
+        self.eps_l.push(p.eps_l);
+        self.eps_u.push(p.eps_u);
+        self.e_t.push(p.e_t);
+        self.cc.push(p.cc);
+        self.segment.push(p.segment as u32);
+        if self.eps_fl.capacity() > 0 {
+            self.eps_fl.push(p.eps_fl);
+            self.eps_fh.push(p.eps_fh);
+            self.eps_f.push(p.eps_f);
+        }
+    }
+}
+
+/// Convenience: per-sample errors of `act_clu` against `ref_clu`.
+pub fn contour_error_cl(
+    ref_clu: &[f64],
+    act_clu: &[f64],
+    tool: Tool,
+    tilt_deg: f64,
+    yaw_deg: f64,
+    opts: ContourOptions,
+) -> Result<ContourResult> {
+    let nr = check_rows("ref_clu", ref_clu)?;
+    let na = check_rows("act_clu", act_clu)?;
+    if nr != na {
+        return Err(OgaError::input(
+            "act_clu",
+            format!("has {na} samples but ref_clu has {nr}: both must be sampled at the same instants"),
+        ));
+    }
+    ContourReference::new(ref_clu, tool, tilt_deg, yaw_deg, opts)?.evaluate(act_clu)
+}
+
+/// Summary statistics of a signed error (mm in, mm out).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ErrorStats {
+    /// Mean |ε|, (3.4).
+    pub mean_abs: f64,
+    pub rms: f64,
+    pub max_abs: f64,
+    /// Largest positive value (under-cut), 0 if none.
+    pub max_under: f64,
+    /// Most negative value (over-cut), 0 if none.
+    pub max_over: f64,
+}
+
+impl ErrorStats {
+    pub fn of(eps: &[f64]) -> ErrorStats {
+        let n = eps.len().max(1) as f64;
+        let mut s = ErrorStats { mean_abs: 0.0, rms: 0.0, max_abs: 0.0, max_under: 0.0, max_over: 0.0 };
+        for &e in eps {
+            s.mean_abs += e.abs();
+            s.rms += e * e;
+            s.max_abs = s.max_abs.max(e.abs());
+            s.max_under = s.max_under.max(e);
+            s.max_over = s.max_over.min(e);
+        }
+        s.mean_abs /= n;
+        s.rms = (s.rms / n).sqrt();
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tool::add;
+
+    /// CAM direction: reference C_L, u from contact points, normals and feeds.
+    fn cam(tool: Tool, tilt: f64, yaw: f64, cc: &[V3], n: &[V3], f: &[V3]) -> Vec<f64> {
+        let pose = ToolPose::from_degrees(tilt, yaw, &tool).unwrap();
+        let mut out = Vec::new();
+        for i in 0..cc.len() {
+            let u = pose.tool_axis(f[i], n[i]);
+            let cl = tool.cl_from_cc(cc[i], u, n[i]).unwrap();
+            out.extend_from_slice(&[cl[0], cl[1], cl[2], u[0], u[1], u[2]]);
+        }
+        out
+    }
+
+    fn line(nk: usize, h: f64) -> (Vec<V3>, Vec<V3>, Vec<V3>) {
+        let cc = (0..nk).map(|k| [1.0, 2.0 + h * k as f64, -3.0]).collect();
+        (cc, vec![[0.0, 0.0, 1.0]; nk], vec![[0.0, 1.0, 0.0]; nk])
+    }
+
+    /// Circle of radius rho in the x–y plane, n outward (convex part).
+    fn circle(nk: usize, rho: f64, dphi: f64) -> (Vec<V3>, Vec<V3>, Vec<V3>) {
+        let mut cc = vec![];
+        let mut n = vec![];
+        let mut f = vec![];
+        for k in 0..nk {
+            let a = dphi * k as f64;
+            cc.push([rho * a.cos(), rho * a.sin(), 0.0]);
+            n.push([a.cos(), a.sin(), 0.0]);
+            f.push([-a.sin(), a.cos(), 0.0]);
+        }
+        (cc, n, f)
+    }
+
+    #[test]
+    fn tangents_are_exact_on_parabolas() {
+        // chord-length parametrisation is exact on straight lines with any spacing
+        let p = |s: f64| [1.0 + 0.6 * s, 2.0 - 0.8 * s, 0.5];
+        let t = tangent_back(Some(p(0.0)), p(0.3), p(1.0), 0.0).unwrap();
+        assert!(norm(sub(t, [0.6, -0.8, 0.0])) < 1e-15);
+        let t = tangent_fwd(p(0.0), p(0.1), Some(p(0.7)), 0.0).unwrap();
+        assert!(norm(sub(t, [0.6, -0.8, 0.0])) < 1e-15);
+        // equal chords on a circle: backward 3-point error is O(Δ²)
+        let c = |a: f64| [a.cos(), a.sin(), 0.0];
+        let d = 0.01;
+        let t = tangent_back(Some(c(-2.0 * d)), c(-d), c(0.0), 0.0).unwrap();
+        assert!((t[0]).abs() < d * d, "{t:?}");
+    }
+
+    #[test]
+    fn straight_line_offset_eq_1_18_1_21_both_estimators() {
+        for est in [Estimator::Exact, Estimator::Thesis] {
+            for tool in [Tool::ball(5.0).unwrap(), Tool::toric(6.0, 2.0).unwrap(), Tool::flat(4.0).unwrap()] {
+                let (cc, n, f) = line(50, 0.3);
+                let r = cam(tool, 5.0, 0.0, &cc, &n, &f);
+                for delta in [0.01, -0.02, 0.0] {
+                    // actual: the same path shifted along n by delta, lagging 3 samples
+                    let mut act = vec![];
+                    for k in 0..50 {
+                        let j = (k as usize).saturating_sub(3);
+                        let row = &r[6 * j..6 * j + 6];
+                        act.extend_from_slice(&[row[0], row[1], row[2] + delta, row[3], row[4], row[5]]);
+                    }
+                    let opts = ContourOptions { estimator: est, ..Default::default() };
+                    let res = contour_error_cl(&r, &act, tool, 5.0, 0.0, opts).unwrap();
+                    for k in 0..50 {
+                        assert!((res.eps_c[k] - delta).abs() < 1e-9, "{est:?} {tool:?} k={k}: {} vs {delta}", res.eps_c[k]);
+                        assert!((res.eps_l[k] - delta.abs()).abs() < 1e-9);
+                    }
+                    // e_t (1.5) of a 3-sample lag: 0.9 mm along the path (plus the offset)
+                    let et = (0.9f64 * 0.9 + delta * delta).sqrt();
+                    assert!((res.e_t[20] - et).abs() < 1e-9);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn circle_radial_error_eq_1_20_and_1_18() {
+        // a tool with a negligible radius and no tilt: C_C = C_L, n = u, so the
+        // test checks the polyline geometry exactly
+        let tool = Tool::ball(1e-9).unwrap();
+        let (rho, dphi, nk) = (20.0, 0.01, 200);
+        let (cc, n, f) = circle(nk, rho, dphi);
+        let r = cam(tool, 0.0, 0.0, &cc, &n, &f);
+        for delta in [0.05, -0.05] {
+            let (cca, na, fa) = circle(nk, rho + delta, dphi);
+            let a = cam(tool, 0.0, 0.0, &cca, &na, &fa);
+            let res = contour_error_cl(&r, &a, tool, 0.0, 0.0, ContourOptions::default()).unwrap();
+            // outward: region III, distance to the vertex (1.20), positive (under-cut);
+            // inward: perpendicular to a chord (1.18)/(1.19), |δ| cos(Δ/2), negative
+            let expect = if delta > 0.0 { delta } else { delta * (dphi / 2.0).cos() };
+            for k in 1..nk - 1 {
+                assert!((res.eps_c[k] - expect).abs() < 1e-9, "k={k} {} vs {expect}", res.eps_c[k]);
+            }
+        }
+    }
+
+    #[test]
+    fn three_regions_of_fig_1_17() {
+        // reference polyline C0=(0,0) C1=(10,0) C2=(20,10) in the x-y plane, n = +z
+        // (points are given in z to have a sign), small tool: C_C = C_L.
+        let tool = Tool::ball(1e-9).unwrap();
+        let cc = vec![[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [20.0, 10.0, 0.0]];
+        let up = [0.0, 0.0, 1.0];
+        let f = vec![[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5f64.sqrt(), 0.5f64.sqrt(), 0.0]];
+        let r = cam(tool, 0.0, 0.0, &cc, &vec![up; 3], &f);
+        let opts = ContourOptions { drop_standstill: true, ..Default::default() };
+        let reference = ContourReference::new(&r, tool, 0.0, 0.0, opts).unwrap();
+        let eval = |p: V3| {
+            let mut st = reference.initial_state(0);
+            let mut hist = History::EMPTY;
+            hist.push(p, p, false);
+            st.hist = hist; // no motion: f from the reference
+            st.k = 1;
+            reference.step(&mut st, p, up)
+        };
+        // region I, (1.18): above segment C0C1 at x = 4
+        let e = eval([4.0, -1.0, 2.0]);
+        assert!((e.eps_c - 5f64.sqrt()).abs() < 1e-9 && e.segment == 0);
+        // region II, (1.19): beside segment C1C2
+        let p = [15.0, 5.0 - 3.0, -1.0];
+        let d = [10.0, 10.0, 0.0];
+        let w = sub(p, cc[1]);
+        let cr = cross(d, w);
+        let expect = norm(cr) / norm(d);
+        let e = eval(p);
+        assert!((e.eps_c.abs() - expect).abs() < 1e-9 && e.segment == 1, "{e:?}");
+        assert!(e.eps_c < 0.0); // below the surface: over-cut (1.21)
+        // region III, (1.20): outside the corner, beyond both normal planes at C1
+        let p = [11.0, -2.0, 0.5];
+        let e = eval(p);
+        assert!((e.eps_c - norm(sub(p, cc[1]))).abs() < 1e-9);
+        // before the first and after the last reference point: distance to it
+        let p = [-3.0, 0.0, 4.0];
+        assert!((eval(p).eps_c - 5.0).abs() < 1e-9);
+        let p = add(cc[2], [3.0, 3.0, 0.0]);
+        assert!((eval(p).eps_c - 18f64.sqrt()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn following_with_lag_gives_zero_eps_c_fig_1_15() {
+        for est in [Estimator::Exact, Estimator::Thesis] {
+            let tool = Tool::ball(5.0).unwrap();
+            // circle then helix: reference sampled unevenly
+            let nk = 400;
+            let mut cc = vec![];
+            let mut n = vec![];
+            let mut f = vec![];
+            let mut a = 0.0;
+            for k in 0..nk {
+                a += 0.004 + 0.002 * ((k as f64) * 0.1).sin();
+                let (rho, pitch) = (15.0, 0.8);
+                cc.push([rho * a.cos(), rho * a.sin(), pitch * a]);
+                n.push([a.cos(), a.sin(), 0.0]);
+                f.push(unit([-rho * a.sin(), rho * a.cos(), pitch], 0.0).unwrap());
+            }
+            let r = cam(tool, 5.0, 10.0, &cc, &n, &f);
+            let lag: usize = 7;
+            let mut act = vec![];
+            for k in 0..nk {
+                let j = (k as usize).saturating_sub(lag);
+                act.extend_from_slice(&r[6 * j..6 * j + 6]);
+            }
+            let res = contour_error_cl(&r, &act, tool, 5.0, 10.0, ContourOptions { estimator: est, ..Default::default() }).unwrap();
+            let max = res.eps_c.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+            assert!(max < 1e-9, "{est:?}: max |eps_c| = {max}");
+            assert!(res.e_t[200] > 0.1);
+        }
+    }
+
+    #[test]
+    fn batch_equals_metric_bit_for_bit() {
+        let tool = Tool::ball(5.0).unwrap();
+        let (cc, n, f) = circle(300, 30.0, 0.01);
+        let r = cam(tool, 5.0, 0.0, &cc, &n, &f);
+        let (cca, na, fa) = circle(300, 30.02, 0.0099);
+        let a = cam(tool, 5.0, 0.0, &cca, &na, &fa);
+        let reference = ContourReference::new(&r, tool, 5.0, 0.0, ContourOptions::default()).unwrap();
+        let full = reference.evaluate(&a).unwrap();
+        let (k0, h) = (120, 25);
+        let mut st = reference.initial_state(0);
+        reference.advance(&mut st, &a[..6 * k0]).unwrap();
+        let mut cands = a[6 * k0..6 * (k0 + h)].to_vec();
+        // a second candidate: shifted by 1 µm along z
+        let mut c2 = cands.clone();
+        for row in c2.chunks_exact_mut(6) {
+            row[2] += 1e-3;
+        }
+        cands.extend_from_slice(&c2);
+        let mut out = vec![0.0; 2];
+        reference.sum_sq_batch(&st, &cands, h, &mut out).unwrap();
+        let expect: f64 = full.eps_c[k0..k0 + h].iter().map(|e| e * e).sum();
+        assert_eq!(out[0].to_bits(), expect.to_bits());
+        assert!(out[1] != out[0]);
+    }
+
+    #[test]
+    fn bad_input() {
+        let tool = Tool::ball(5.0).unwrap();
+        let (cc, n, f) = line(10, 0.3);
+        let r = cam(tool, 5.0, 0.0, &cc, &n, &f);
+        let o = ContourOptions::default();
+        let e = contour_error_cl(&r, &r[..54], tool, 5.0, 0.0, o).unwrap_err().to_string();
+        assert!(e.contains("act_clu") && e.contains("9"), "{e}");
+        let mut bad = r.clone();
+        bad[6 * 4 + 1] = f64::NAN;
+        let e = contour_error_cl(&bad, &r, tool, 5.0, 0.0, o).unwrap_err().to_string();
+        assert!(e.contains("ref_clu") && e.contains("sample 4"), "{e}");
+        let e = contour_error_cl(&r, &bad, tool, 5.0, 0.0, o).unwrap_err().to_string();
+        assert!(e.contains("act_clu") && e.contains("sample 4"), "{e}");
+        let mut dup = r.clone();
+        for j in 0..6 {
+            dup[6 * 5 + j] = dup[6 * 4 + j];
+        }
+        let e = contour_error_cl(&dup, &r, tool, 5.0, 0.0, o).unwrap_err().to_string();
+        assert!(e.contains("zero-length") && e.contains("sample 5"), "{e}");
+        assert!(contour_error_cl(&dup, &r, tool, 5.0, 0.0, ContourOptions { drop_standstill: true, ..o }).is_ok());
+        assert!(contour_error_cl(&r, &r, tool, 90.0, 0.0, o).unwrap_err().to_string().contains("tilt_deg"));
+        assert!(contour_error_cl(&r, &r, Tool::Toric { big_r: 1.0, r: 2.0 }, 5.0, 0.0, o).is_err());
+        assert!(contour_error_cl(&r, &r, Tool::Ball { r: 0.0 }, 5.0, 0.0, o).is_err());
+    }
+
+    #[test]
+    fn brute_force_cross_check() {
+        // noisy actual path around a wavy reference: tracked ε_C equals the
+        // brute-force distance to the whole polyline
+        let tool = Tool::ball(5.0).unwrap();
+        let nk = 600;
+        let mut cc = vec![];
+        let mut n = vec![];
+        let mut f = vec![];
+        for k in 0..nk {
+            let y = 0.2 * k as f64;
+            let z = 3.0 * (y / 15.0).sin();
+            let dz = 0.2 * (y / 15.0).cos();
+            let t = unit([0.0, 1.0, dz], 0.0).unwrap();
+            cc.push([0.0, y, z]);
+            f.push(t);
+            n.push([0.0, -t[2], t[1]]);
+        }
+        let r = cam(tool, 5.0, 0.0, &cc, &n, &f);
+        let mut a = vec![];
+        let mut seed = 1u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        for k in 0..nk {
+            let j = (k as usize).saturating_sub(4);
+            let row = &r[6 * j..6 * j + 6];
+            a.extend_from_slice(&[row[0] + 0.01 * rnd(), row[1] + 0.01 * rnd(), row[2] + 0.01 * rnd(), row[3], row[4], row[5]]);
+        }
+        let reference = ContourReference::new(&r, tool, 5.0, 0.0, ContourOptions::default()).unwrap();
+        let res = reference.evaluate(&a).unwrap();
+        let rc = reference.cc();
+        let mut worst = 0.0f64;
+        for k in 0..nk {
+            let p = res.cc[k];
+            let mut best = f64::INFINITY;
+            for j in 0..rc.len() - 1 {
+                let d = sub(rc[j + 1], rc[j]);
+                let w = sub(p, rc[j]);
+                let lam = (dot(w, d) / dot(d, d)).clamp(0.0, 1.0);
+                best = best.min(norm(axpy(w, -lam, d)));
+            }
+            worst = worst.max((best - res.eps_c[k].abs()).abs());
+        }
+        assert!(worst < 1e-12, "worst {worst}");
+    }
+}

@@ -3,6 +3,7 @@
 //! compiled only with the `python` feature (maturin builds it).
 
 pub mod contour;
+pub mod tool;
 pub mod drive;
 pub mod errors;
 pub mod feedrate;
