@@ -56,7 +56,7 @@ use rayon::prelude::*;
 
 use crate::errors::{OgaError, Result};
 pub use crate::tool::{Tool, ToolPose, V3};
-use crate::tool::{axpy, cross, dot, norm, scale, sub, unit};
+use crate::tool::{add, axpy, cross, dot, norm, scale, sub, unit};
 
 /// How the feed vector `f` is estimated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -193,13 +193,20 @@ pub struct History {
     len: u8,
     /// The step k−2 → k−1 was a real move (not a standstill).
     prev_ok: bool,
+    /// Exact estimator: f − f_(1.10) of the last sample (zero when unknown). It
+    /// varies slowly along the path, so it starts the next fixed point close to
+    /// its solution: started from the (1.10) value itself, the first iterate can
+    /// move C_C by several sample spacings, where the curvature of the tool
+    /// sphere makes the iteration contract slowly or not at all.
+    fcor: V3,
 }
 
 impl History {
-    pub const EMPTY: History = History { cl: [[0.0; 3]; 2], cc: [[0.0; 3]; 2], len: 0, prev_ok: false };
+    pub const EMPTY: History = History { cl: [[0.0; 3]; 2], cc: [[0.0; 3]; 2], len: 0, prev_ok: false, fcor: [0.0; 3] };
 
     #[inline(always)]
-    fn push(&mut self, cl: V3, cc: V3, moved: bool) {
+    fn push(&mut self, cl: V3, cc: V3, moved: bool, fcor: V3) {
+        self.fcor = fcor;
         self.cl[0] = self.cl[1];
         self.cc[0] = self.cc[1];
         self.cl[1] = cl;
@@ -241,8 +248,10 @@ impl Estim {
     /// One causal estimate. `fallback`: the feed to use where the motion is
     /// degenerate (and the reference for the angle guard); `None` for the
     /// reference path itself (which is never degenerate by construction).
+    /// Returns the contact, whether the tool moved, and the f correction to carry.
     #[inline(always)]
-    fn estimate(&self, h: &History, cl: V3, u: V3, fallback: Option<V3>) -> (Contact, bool) {
+    fn estimate(&self, h: &History, cl: V3, u: V3, fallback: Option<V3>) -> (Contact, bool, V3) {
+        const ZERO: V3 = [0.0; 3];
         let moved = h.len >= 1 && norm(sub(cl, h.cl[1])) >= self.min_step;
         let mut own = if moved {
             let p0 = if h.len == 2 && h.prev_ok { Some(h.cl[0]) } else { None };
@@ -266,59 +275,57 @@ impl Estim {
             None => {
                 // u ∥ f: no normal can be built from this feed; fall back.
                 let fr = fallback.unwrap_or(f0);
-                match self.contact_for(cl, u, fr) {
-                    Some((c, n)) => return (Contact { cc: c, n, f: fr, flag: 1 }, moved),
-                    None => return (Contact { cc: [f64::NAN; 3], n: [f64::NAN; 3], f: fr, flag: 1 }, moved),
-                }
+                let (c, n) = self.contact_for(cl, u, fr).unwrap_or(([f64::NAN; 3], [f64::NAN; 3]));
+                return (Contact { cc: c, n, f: fr, flag: 1 }, moved, ZERO);
             }
         };
         let c0 = Contact { cc: cc0, n: n0, f: f0, flag: flag0 };
         if self.estimator == Estimator::Thesis || own.is_none() {
-            return (c0, moved);
+            return (c0, moved, ZERO);
         }
+        let t0 = match unit(cross(f0, n0), 1e-12) {
+            Some(t) => t,
+            None => return (Contact { flag: 2, ..c0 }, moved, ZERO),
+        };
+        // start from the (1.10) value plus the previous sample's correction
+        let start = match unit(add(f0, h.fcor), 1e-12).and_then(|f| self.contact_for(cl, u, f).map(|(cc, n)| (cc, n, f))) {
+            Some((cc, n, f)) => Contact { cc, n, f, flag: 0 },
+            None => c0,
+        };
         let p0 = if h.len == 2 && h.prev_ok { Some(h.cc[0]) } else { None };
-        (self.fixed_point(c0, |cc| tangent_back(p0, h.cc[1], cc, 1e-12), cl, u, fallback), moved)
+        match self.fixed_point(start, t0, |cc| tangent_back(p0, h.cc[1], cc, 1e-12), cl, u, fallback) {
+            Some(c) => (c, moved, sub(c.f, f0)),
+            None => (Contact { flag: 2, ..c0 }, moved, ZERO),
+        }
     }
 
-    /// Fixed point f → n → C_C → f in the (f, n) plane of the starting estimate.
+    /// Fixed point f → n → C_C → f, restricted to the plane normal to `t0`.
+    /// `None` when it does not converge.
     #[inline(always)]
-    fn fixed_point(&self, c0: Contact, tangent: impl Fn(V3) -> Option<V3>, cl: V3, u: V3, guard: Option<V3>) -> Contact {
-        let t0 = match unit(cross(c0.f, c0.n), 1e-12) {
-            Some(t) => t,
-            None => return c0,
-        };
-        let mut c = c0;
+    fn fixed_point(&self, start: Contact, t0: V3, tangent: impl Fn(V3) -> Option<V3>, cl: V3, u: V3, guard: Option<V3>) -> Option<Contact> {
+        let mut c = start;
         let mut last_step = f64::INFINITY;
         for it in 0..FP_MAX_ITER {
-            let g = match tangent(c.cc) {
-                Some(g) => g,
-                None => return Contact { flag: 2, ..c0 },
-            };
-            let g = match unit(axpy(g, -dot(g, t0), t0), 1e-12) {
-                Some(g) => g,
-                None => return Contact { flag: 2, ..c0 },
-            };
+            let g = tangent(c.cc)?;
+            let g = unit(axpy(g, -dot(g, t0), t0), 1e-12)?;
             if let Some(fr) = guard {
                 if dot(g, fr) < self.cos_max {
-                    return Contact { flag: 2, ..c0 };
+                    return None;
                 }
             }
-            let (cc, n) = match self.contact_for(cl, u, g) {
-                Some(x) => x,
-                None => return Contact { flag: 2, ..c0 },
-            };
+            let (cc, n) = self.contact_for(cl, u, g)?;
             let step = norm(sub(cc, c.cc));
             c = Contact { cc, n, f: g, flag: 0 };
             if step <= FP_TOL {
-                return c;
+                return Some(c);
             }
             if it >= 3 && step > 0.9 * last_step {
                 // not contracting (e.g. R·κ/sin θt ≳ 1 for a flat tool): keep (1.10)
-                return Contact { flag: 2, ..c0 };
+                return None;
             }
             last_step = step;
         }
-        Contact { flag: 2, ..c0 }
+        None
     }
 }
 
@@ -477,25 +484,26 @@ impl ContourReference {
         let mut f0 = self.f_cl[0];
         let n_head = nv.min(3);
         let iters = if e.estimator == Estimator::Exact { FP_MAX_ITER } else { 1 };
-        let mut head = [Contact { cc: [0.0; 3], n: [0.0; 3], f: [0.0; 3], flag: 0 }; 3];
+        let mut head = [(Contact { cc: [0.0; 3], n: [0.0; 3], f: [0.0; 3], flag: 0 }, [0.0; 3]); 3];
         for _ in 0..iters {
             let (cc, n) = e.contact_for(self.cl[0], self.u[0], f0).ok_or_else(|| fail(0, "tool axis parallel to the feed"))?;
-            head[0] = Contact { cc, n, f: f0, flag: 0 };
+            let fcor0 = sub(f0, self.f_cl[0]);
+            head[0] = (Contact { cc, n, f: f0, flag: 0 }, fcor0);
             let mut h = History::EMPTY;
-            h.push(self.cl[0], cc, false);
+            h.push(self.cl[0], cc, false, fcor0);
             for i in 1..n_head {
-                let (c, moved) = e.estimate(&h, self.cl[i], self.u[i], None);
-                head[i] = c;
-                h.push(self.cl[i], c.cc, moved);
+                let (c, moved, fc) = e.estimate(&h, self.cl[i], self.u[i], None);
+                head[i] = (c, fc);
+                h.push(self.cl[i], c.cc, moved, fc);
             }
             if e.estimator == Estimator::Thesis {
                 break;
             }
-            let t0 = match unit(cross(self.f_cl[0], head[0].n), 1e-12) {
+            let t0 = match unit(cross(self.f_cl[0], head[0].0.n), 1e-12) {
                 Some(t) => t,
                 None => break,
             };
-            let g = tangent_fwd(head[0].cc, head[1].cc, if n_head > 2 { Some(head[2].cc) } else { None }, 1e-12);
+            let g = tangent_fwd(head[0].0.cc, head[1].0.cc, if n_head > 2 { Some(head[2].0.cc) } else { None }, 1e-12);
             let g = match g.and_then(|g| unit(axpy(g, -dot(g, t0), t0), 1e-12)) {
                 Some(g) => g,
                 None => break,
@@ -508,7 +516,12 @@ impl ContourReference {
         }
         let mut h = History::EMPTY;
         for i in 0..nv {
-            let c = if i < n_head { head[i] } else { e.estimate(&h, self.cl[i], self.u[i], None).0 };
+            let (c, fc) = if i < n_head {
+                head[i]
+            } else {
+                let (c, _, fc) = e.estimate(&h, self.cl[i], self.u[i], None);
+                (c, fc)
+            };
             if !c.cc.iter().all(|v| v.is_finite()) {
                 return Err(fail(i, "tool axis parallel to the feed"));
             }
@@ -516,7 +529,7 @@ impl ContourReference {
             self.n[i] = c.n;
             self.f[i] = c.f;
             self.flags[i] = c.flag;
-            h.push(self.cl[i], c.cc, i > 0);
+            h.push(self.cl[i], c.cc, i > 0, fc);
         }
         Ok(())
     }
@@ -582,8 +595,8 @@ impl ContourReference {
     pub fn step_cc(&self, st: &mut ActualState, cl: V3, u: V3) -> (f64, V3, usize) {
         let j0 = st.seg_c as usize;
         let fr = nlerp(self.f[j0], self.f[j0 + 1], st.lam_c);
-        let (c, moved) = self.est.estimate(&st.hist, cl, u, Some(fr));
-        st.hist.push(cl, c.cc, moved);
+        let (c, moved, fc) = self.est.estimate(&st.hist, cl, u, Some(fr));
+        st.hist.push(cl, c.cc, moved, fc);
         let (lo, hi) = self.window(st.k);
         let (j, lam, e) = track(&self.cc, &self.cc_d, &self.cc_il2, j0, lo, hi, c.cc);
         let nf = nlerp(self.n[j], self.n[j + 1], lam);
@@ -1020,7 +1033,7 @@ mod tests {
         let eval = |p: V3| {
             let mut st = reference.initial_state(0);
             let mut hist = History::EMPTY;
-            hist.push(p, p, false);
+            hist.push(p, p, false, [0.0; 3]);
             st.hist = hist; // no motion: f from the reference
             st.k = 1;
             reference.step(&mut st, p, up)
@@ -1177,5 +1190,92 @@ mod tests {
             worst = worst.max((best - res.eps_c[k].abs()).abs());
         }
         assert!(worst < 1e-12, "worst {worst}");
+    }
+
+    /// A profile like the thesis part in the y–z plane (curvature up to 0.08 mm⁻¹
+    /// with smooth transitions, straight portions), dense CC points.
+    pub(crate) fn thesis_like_profile(h: f64) -> (Vec<V3>, Vec<V3>, Vec<V3>, Vec<f64>) {
+        // (length, curvature at the end of the piece); curvature ramps smoothly
+        let pieces = [(15.0, 0.0), (6.0, 0.08), (8.0, 0.08), (6.0, 0.0), (10.0, 0.0), (6.0, -0.06), (8.0, -0.06), (6.0, 0.0), (15.0, 0.0)];
+        let kappa = |s: f64| -> f64 {
+            let mut s0 = 0.0;
+            let mut k0 = 0.0;
+            for &(l, k1) in &pieces {
+                if s <= s0 + l {
+                    let x = (s - s0) / l;
+                    let w = x * x * x * (10.0 - 15.0 * x + 6.0 * x * x);
+                    return k0 + (k1 - k0) * w;
+                }
+                s0 += l;
+                k0 = k1;
+            }
+            k0
+        };
+        let total: f64 = pieces.iter().map(|p| p.0).sum();
+        let nk = (total / h) as usize;
+        let sub_n = 20;
+        let dh = h / sub_n as f64;
+        let (mut phi, mut y, mut z) = (0.0f64, 0.0f64, 0.0f64);
+        let mut cc = vec![];
+        let mut n = vec![];
+        let mut f = vec![];
+        let mut ks = vec![];
+        let mut s = 0.0;
+        for _ in 0..nk {
+            cc.push([0.0, y, z]);
+            f.push([0.0, phi.cos(), phi.sin()]);
+            n.push([0.0, -phi.sin(), phi.cos()]);
+            ks.push(kappa(s));
+            for _ in 0..sub_n {
+                // RK4 on (phi, y, z)
+                let d = |s: f64, p: f64| (kappa(s), p.cos(), p.sin());
+                let k1 = d(s, phi);
+                let k2 = d(s + dh / 2.0, phi + dh / 2.0 * k1.0);
+                let k3 = d(s + dh / 2.0, phi + dh / 2.0 * k2.0);
+                let k4 = d(s + dh, phi + dh * k3.0);
+                phi += dh / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0);
+                y += dh / 6.0 * (k1.1 + 2.0 * k2.1 + 2.0 * k3.1 + k4.1);
+                z += dh / 6.0 * (k1.2 + 2.0 * k2.2 + 2.0 * k3.2 + k4.2);
+                s += dh;
+            }
+        }
+        (cc, n, f, ks)
+    }
+
+    #[test]
+    fn validation_fig_1_20_recovered_tilt() {
+        let tool = Tool::ball(5.0).unwrap();
+        let (cc, n, f, ks) = thesis_like_profile(0.02);
+        let r = cam(tool, 5.0, 0.0, &cc, &n, &f);
+        for est in [Estimator::Exact, Estimator::Thesis] {
+            let reference = ContourReference::new(&r, tool, 5.0, 0.0, ContourOptions { estimator: est, ..Default::default() }).unwrap();
+            let (mut tilt_straight, mut tilt_all, mut cc_err) = (0.0f64, 0.0f64, 0.0f64);
+            let (mut tmin, mut tmax, mut off) = (90.0f64, 0.0f64, 0.0f64);
+            for i in 2..cc.len() {
+                let t = ToolPose::recovered_tilt_deg(reference.normals()[i], reference.tool_axes()[i]);
+                let dt = (t - 5.0).abs();
+                tilt_all = tilt_all.max(dt);
+                tmin = tmin.min(t);
+                tmax = tmax.max(t);
+                if ks[i] == 0.0 && ks[i - 2] == 0.0 {
+                    tilt_straight = tilt_straight.max(dt);
+                }
+                let e = sub(reference.cc()[i], cc[i]);
+                cc_err = cc_err.max(norm(e));
+                off = off.max(dot(e, n[i]).abs());
+            }
+            eprintln!(
+                "{est:?}: |tilt-5| straight {tilt_straight:.3e} deg, everywhere {tilt_all:.3e} deg (range {tmin:.4}..{tmax:.4}); \
+                 C_C point error {:.4} um, along n {:.4} um",
+                cc_err * 1e3,
+                off * 1e3
+            );
+            assert!(tilt_straight < 1e-4);
+            if est == Estimator::Exact {
+                assert!(tilt_all < 0.05);
+                assert!(cc_err < 1e-4);
+                assert_eq!(reference.n_not_converged(), 0);
+            }
+        }
     }
 }
