@@ -7,5 +7,6 @@ contouring control for multi-axis machine tools*, Univ. Paris-Saclay, 2018.
 
 from ._core import __version__
 from .machine import AXES, Machine
+from .contour import Tool, contour_error, contour_summary
 
-__all__ = ["AXES", "Machine", "__version__"]
+__all__ = ["AXES", "Machine", "Tool", "__version__", "contour_error", "contour_summary"]

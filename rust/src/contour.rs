@@ -132,10 +132,13 @@ const FP_MAX_ITER: usize = 30;
 // ---------------------------------------------------------------- tangents
 
 /// Unit tangent at `p2` of the parabola through p0, p1, p2 parametrised by
-/// chord length (second-order backward difference, non-uniform), or of the
-/// chord p1→p2 when p0 is `None`. `None` when the last chord is shorter than `tiny`.
+/// chord length (second-order backward difference, non-uniform). Without p0
+/// (first step, or after a standstill): the tangent at p2 of the circular arc
+/// leaving p1 along `f1` (the chord reflected: exact on lines and circles), or
+/// the chord itself when `f1` is unknown. `None` when the last chord is
+/// shorter than `tiny`.
 #[inline(always)]
-fn tangent_back(p0: Option<V3>, p1: V3, p2: V3, tiny: f64) -> Option<V3> {
+fn tangent_back(p0: Option<V3>, p1: V3, p2: V3, f1: Option<V3>, tiny: f64) -> Option<V3> {
     let d2 = sub(p2, p1);
     let h2 = norm(d2);
     if !(h2 > tiny) {
@@ -153,7 +156,14 @@ fn tangent_back(p0: Option<V3>, p1: V3, p2: V3, tiny: f64) -> Option<V3> {
             return unit([a * d2[0] + b * d1[0], a * d2[1] + b * d1[1], a * d2[2] + b * d1[2]], 0.0);
         }
     }
-    Some(scale(d2, 1.0 / h2))
+    let c = scale(d2, 1.0 / h2);
+    if let Some(f1) = f1 {
+        let cf = dot(c, f1);
+        if cf > 0.5 {
+            return unit(axpy(scale(c, 2.0 * cf), -1.0, f1), 0.0);
+        }
+    }
+    Some(c)
 }
 
 /// Unit tangent at `p0` of the parabola through p0, p1, p2 (forward difference).
@@ -199,14 +209,19 @@ pub struct History {
     /// move C_C by several sample spacings, where the curvature of the tool
     /// sphere makes the iteration contract slowly or not at all.
     fcor: V3,
+    /// Feed vectors of the last sample: of the C_L path ((1.10)) and the one used.
+    f_cl: V3,
+    f: V3,
 }
 
 impl History {
-    pub const EMPTY: History = History { cl: [[0.0; 3]; 2], cc: [[0.0; 3]; 2], len: 0, prev_ok: false, fcor: [0.0; 3] };
+    pub const EMPTY: History = History { cl: [[0.0; 3]; 2], cc: [[0.0; 3]; 2], len: 0, prev_ok: false, fcor: [0.0; 3], f_cl: [0.0; 3], f: [0.0; 3] };
 
     #[inline(always)]
-    fn push(&mut self, cl: V3, cc: V3, moved: bool, fcor: V3) {
-        self.fcor = fcor;
+    fn push(&mut self, cl: V3, cc: V3, moved: bool, e: &Estimate) {
+        self.fcor = e.fcor;
+        self.f_cl = e.f_cl;
+        self.f = e.contact.f;
         self.cl[0] = self.cl[1];
         self.cc[0] = self.cc[1];
         self.cl[1] = cl;
@@ -225,6 +240,18 @@ pub struct Contact {
     /// 0: own tangent, 1: fallback (degenerate motion), 2: exact iteration did not
     /// converge and the (1.10) value was kept.
     pub flag: u8,
+}
+
+/// What one estimate hands to the history besides the contact point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Estimate {
+    contact: Contact,
+    /// The C_L step was a real move.
+    moved: bool,
+    /// f − f_(1.10), carried to the next sample (exact estimator).
+    fcor: V3,
+    /// The (1.10) feed of this sample (or the fallback).
+    f_cl: V3,
 }
 
 /// Geometry shared by the reference and actual estimates.
@@ -248,14 +275,14 @@ impl Estim {
     /// One causal estimate. `fallback`: the feed to use where the motion is
     /// degenerate (and the reference for the angle guard); `None` for the
     /// reference path itself (which is never degenerate by construction).
-    /// Returns the contact, whether the tool moved, and the f correction to carry.
     #[inline(always)]
-    fn estimate(&self, h: &History, cl: V3, u: V3, fallback: Option<V3>) -> (Contact, bool, V3) {
+    fn estimate(&self, h: &History, cl: V3, u: V3, fallback2: Option<(V3, V3)>) -> Estimate {
+        let fallback = fallback2.map(|f| f.0);
         const ZERO: V3 = [0.0; 3];
         let moved = h.len >= 1 && norm(sub(cl, h.cl[1])) >= self.min_step;
         let mut own = if moved {
             let p0 = if h.len == 2 && h.prev_ok { Some(h.cl[0]) } else { None };
-            tangent_back(p0, h.cl[1], cl, 0.0)
+            tangent_back(p0, h.cl[1], cl, Some(h.f_cl), 0.0)
         } else {
             None
         };
@@ -270,60 +297,107 @@ impl Estim {
             (None, None) => [f64::NAN; 3],
         };
         let flag0 = if own.is_some() { 0 } else { 1 };
+        // the (1.10) feed handed on: own, else the reference's at the foot point
+        let f_cl_out = match (own, fallback2) {
+            (Some(f), _) => f,
+            (None, Some(fr)) => fr.1,
+            (None, None) => f0,
+        };
+        let done = |contact: Contact, fcor: V3| Estimate { contact, moved, fcor, f_cl: f_cl_out };
         let (cc0, n0) = match self.contact_for(cl, u, f0) {
             Some(x) => x,
             None => {
                 // u ∥ f: no normal can be built from this feed; fall back.
                 let fr = fallback.unwrap_or(f0);
                 let (c, n) = self.contact_for(cl, u, fr).unwrap_or(([f64::NAN; 3], [f64::NAN; 3]));
-                return (Contact { cc: c, n, f: fr, flag: 1 }, moved, ZERO);
+                return done(Contact { cc: c, n, f: fr, flag: 1 }, ZERO);
             }
         };
         let c0 = Contact { cc: cc0, n: n0, f: f0, flag: flag0 };
-        if self.estimator == Estimator::Thesis || own.is_none() {
-            return (c0, moved, ZERO);
+        if self.estimator == Estimator::Thesis {
+            return done(c0, ZERO);
+        }
+        if own.is_none() {
+            // degenerate: hand on the reference's own correction at the foot point
+            let fc = fallback2.map(|(fr, fr_cl)| sub(fr, fr_cl)).unwrap_or(ZERO);
+            return done(c0, fc);
         }
         let t0 = match unit(cross(f0, n0), 1e-12) {
             Some(t) => t,
-            None => return (Contact { flag: 2, ..c0 }, moved, ZERO),
+            None => return done(Contact { flag: 2, ..c0 }, ZERO),
         };
-        // start from the (1.10) value plus the previous sample's correction
-        let start = match unit(add(f0, h.fcor), 1e-12).and_then(|f| self.contact_for(cl, u, f).map(|(cc, n)| (cc, n, f))) {
-            Some((cc, n, f)) => Contact { cc, n, f, flag: 0 },
-            None => c0,
+        let w0 = cross(t0, f0);
+        // start from the (1.10) value turned by the previous sample's correction
+        let a0 = match unit(add(f0, h.fcor), 1e-12) {
+            Some(v) => dot(v, w0).atan2(dot(v, f0)),
+            None => 0.0,
         };
         let p0 = if h.len == 2 && h.prev_ok { Some(h.cc[0]) } else { None };
-        match self.fixed_point(start, t0, |cc| tangent_back(p0, h.cc[1], cc, 1e-12), cl, u, fallback) {
-            Some(c) => (c, moved, sub(c.f, f0)),
-            None => (Contact { flag: 2, ..c0 }, moved, ZERO),
+        let f_prev = h.f;
+        match self.fixed_point(f0, w0, a0, |cc| tangent_back(p0, h.cc[1], cc, Some(f_prev), 1e-12), cl, u, fallback) {
+            Some(c) => done(c, sub(c.f, f0)),
+            None => done(Contact { flag: 2, ..c0 }, ZERO),
         }
     }
 
-    /// Fixed point f → n → C_C → f, restricted to the plane normal to `t0`.
-    /// `None` when it does not converge.
+    /// Fixed point f → n (1.16) → C_C (1.9) → f = dC_C/ds in the plane (f0, w0):
+    /// f(α) = cos α f0 + sin α w0, solved for G(α) = angle of the new tangent − α
+    /// = 0 by the secant method (a plain iteration contracts slowly when the
+    /// first steps move C_C by more than the sample spacing: the contact point
+    /// then slides on the tool sphere, off the tangent line). `None` when it
+    /// does not converge or leaves the admissible feed directions.
     #[inline(always)]
-    fn fixed_point(&self, start: Contact, t0: V3, tangent: impl Fn(V3) -> Option<V3>, cl: V3, u: V3, guard: Option<V3>) -> Option<Contact> {
-        let mut c = start;
-        let mut last_step = f64::INFINITY;
-        for it in 0..FP_MAX_ITER {
-            let g = tangent(c.cc)?;
-            let g = unit(axpy(g, -dot(g, t0), t0), 1e-12)?;
-            if let Some(fr) = guard {
-                if dot(g, fr) < self.cos_max {
-                    return None;
-                }
+    fn fixed_point(&self, f0: V3, w0: V3, a_start: f64, tangent: impl Fn(V3) -> Option<V3>, cl: V3, u: V3, guard: Option<V3>) -> Option<Contact> {
+        let lever = self.tool.corner_radius() + self.tool.radial_offset() / self.pose.tilt.sin().abs().max(1e-3) + 1.0;
+        let tol = FP_TOL / lever; // rad
+        let eval = |a: f64| -> Option<(f64, Contact)> {
+            let f = axpy(scale(f0, a.cos()), a.sin(), w0);
+            let (cc, n) = self.contact_for(cl, u, f)?;
+            let g = tangent(cc)?;
+            let ga = dot(g, w0).atan2(dot(g, f0));
+            Some((ga - a, Contact { cc, n, f, flag: 0 }))
+        };
+        // intermediate iterates may point anywhere; only the solution is checked
+        let ok = |c: Contact| match guard {
+            Some(fr) if dot(c.f, fr) < self.cos_max => None,
+            _ => Some(c),
+        };
+        let (mut a0, (mut g0, c0)) = (a_start, eval(a_start)?);
+        if g0.abs() <= tol {
+            return ok(c0);
+        }
+        if g0.abs() > 1.0 {
+            return None; // the start itself is behind the previous contact point
+        }
+        let mut a1 = a0 + g0;
+        let (mut g1, mut c1) = eval(a1)?;
+        let mut tries = 0;
+        while g1.abs() > 1.0 && tries < 20 {
+            a1 = 0.5 * (a0 + a1);
+            (g1, c1) = eval(a1)?;
+            tries += 1;
+        }
+        for _ in 0..FP_MAX_ITER {
+            if g1.abs() <= tol {
+                return ok(c1);
             }
-            let (cc, n) = self.contact_for(cl, u, g)?;
-            let step = norm(sub(cc, c.cc));
-            c = Contact { cc, n, f: g, flag: 0 };
-            if step <= FP_TOL {
-                return Some(c);
-            }
-            if it >= 3 && step > 0.9 * last_step {
-                // not contracting (e.g. R·κ/sin θt ≳ 1 for a flat tool): keep (1.10)
+            let den = g1 - g0;
+            if den == 0.0 || !den.is_finite() {
                 return None;
             }
-            last_step = step;
+            let step = (-g1 * (a1 - a0) / den).clamp(-0.2, 0.2);
+            a0 = a1;
+            g0 = g1;
+            a1 += step;
+            (g1, c1) = eval(a1)?;
+            // C_C pushed behind the previous contact point reverses the tangent:
+            // G jumps by about π. Back off towards the last good iterate.
+            let mut tries = 0;
+            while g1.abs() > 1.0 && tries < 20 {
+                a1 = 0.5 * (a0 + a1);
+                (g1, c1) = eval(a1)?;
+                tries += 1;
+            }
         }
         None
     }
@@ -436,7 +510,8 @@ impl ContourReference {
         f_cl.push(tangent_fwd(cl[0], cl[1], cl.get(2).copied(), 0.0).unwrap());
         for i in 1..nv {
             let p0 = if i >= 2 { Some(cl[i - 2]) } else { None };
-            f_cl.push(tangent_back(p0, cl[i - 1], cl[i], 0.0).unwrap());
+            let prev = f_cl[i - 1];
+            f_cl.push(tangent_back(p0, cl[i - 1], cl[i], Some(prev), 0.0).unwrap());
         }
         let mut r = ContourReference {
             tool,
@@ -458,7 +533,7 @@ impl ContourReference {
             first_sample_of_vertex,
             cl_sample,
         };
-        r.estimate_contacts()?;
+        r.estimate_contacts(tilt_deg, yaw_deg)?;
         let seg = |p: &[V3]| -> (Vec<V3>, Vec<f64>) {
             let d: Vec<V3> = p.windows(2).map(|w| sub(w[1], w[0])).collect();
             let il2 = d.iter().map(|d| {
@@ -473,63 +548,58 @@ impl ContourReference {
         Ok(r)
     }
 
-    /// Reference contact points: vertex 0 by a forward tangent (iterated with its
-    /// two successors for the exact estimator), then causally vertex by vertex.
-    fn estimate_contacts(&mut self) -> Result<()> {
+    /// Reference contact points, causally vertex by vertex with the same
+    /// function as the actual path. The feed at vertex 0 has no history: for
+    /// (1.10) it is the forward tangent of the C_L path; for the exact estimator
+    /// it comes from a backward pass over the first vertices (the reversed path
+    /// with the tilt negated — the same tool axes — from vertex min(64, N−1)
+    /// down to 0), so that the start-up transient of the causal estimate decays
+    /// before vertex 0 instead of after it.
+    fn estimate_contacts(&mut self, tilt_deg: f64, yaw_deg: f64) -> Result<()> {
         let nv = self.cl.len();
         let e = self.est;
-        let fail = |i: usize, what: &str| {
-            OgaError::input_at("ref_clu", self.first_sample_of_vertex[i] as usize, format!("cannot estimate the contact point: {what}"))
+        let fail = |i: usize| {
+            OgaError::input_at(
+                "ref_clu",
+                self.first_sample_of_vertex[i] as usize,
+                "cannot estimate the contact point: no normal (tool axis parallel to the feed, or u = n for a tool with a flat part)",
+            )
         };
         let mut f0 = self.f_cl[0];
-        let n_head = nv.min(3);
-        let iters = if e.estimator == Estimator::Exact { FP_MAX_ITER } else { 1 };
-        let mut head = [(Contact { cc: [0.0; 3], n: [0.0; 3], f: [0.0; 3], flag: 0 }, [0.0; 3]); 3];
-        for _ in 0..iters {
-            let (cc, n) = e.contact_for(self.cl[0], self.u[0], f0).ok_or_else(|| fail(0, "tool axis parallel to the feed"))?;
-            let fcor0 = sub(f0, self.f_cl[0]);
-            head[0] = (Contact { cc, n, f: f0, flag: 0 }, fcor0);
+        if e.estimator == Estimator::Exact {
+            let rev = Estim { pose: ToolPose::from_degrees(-tilt_deg, yaw_deg, &self.tool)?, ..e };
+            let m = (nv - 1).min(64);
+            let fm = scale(self.f_cl[m], -1.0);
+            let (cc, n) = rev.contact_for(self.cl[m], self.u[m], fm).ok_or_else(|| fail(m))?;
+            let z = [0.0; 3];
+            let mut est = Estimate { contact: Contact { cc, n, f: fm, flag: 0 }, moved: false, fcor: z, f_cl: fm };
             let mut h = History::EMPTY;
-            h.push(self.cl[0], cc, false, fcor0);
-            for i in 1..n_head {
-                let (c, moved, fc) = e.estimate(&h, self.cl[i], self.u[i], None);
-                head[i] = (c, fc);
-                h.push(self.cl[i], c.cc, moved, fc);
+            h.push(self.cl[m], cc, false, &est);
+            for i in (0..m).rev() {
+                est = rev.estimate(&h, self.cl[i], self.u[i], None);
+                h.push(self.cl[i], est.contact.cc, est.moved, &est);
             }
-            if e.estimator == Estimator::Thesis {
-                break;
-            }
-            let t0 = match unit(cross(self.f_cl[0], head[0].0.n), 1e-12) {
-                Some(t) => t,
-                None => break,
-            };
-            let g = tangent_fwd(head[0].0.cc, head[1].0.cc, if n_head > 2 { Some(head[2].0.cc) } else { None }, 1e-12);
-            let g = match g.and_then(|g| unit(axpy(g, -dot(g, t0), t0), 1e-12)) {
-                Some(g) => g,
-                None => break,
-            };
-            let done = norm(sub(g, f0)) * (self.tool.corner_radius() + self.tool.radial_offset() + 1.0) <= FP_TOL;
-            f0 = g;
-            if done {
-                break;
+            if est.contact.flag == 0 && est.contact.f.iter().all(|v| v.is_finite()) {
+                f0 = scale(est.contact.f, -1.0);
             }
         }
         let mut h = History::EMPTY;
         for i in 0..nv {
-            let (c, fc) = if i < n_head {
-                head[i]
+            let est = if i == 0 {
+                let (cc, n) = e.contact_for(self.cl[0], self.u[0], f0).ok_or_else(|| fail(0))?;
+                Estimate { contact: Contact { cc, n, f: f0, flag: 0 }, moved: false, fcor: sub(f0, self.f_cl[0]), f_cl: self.f_cl[0] }
             } else {
-                let (c, _, fc) = e.estimate(&h, self.cl[i], self.u[i], None);
-                (c, fc)
+                e.estimate(&h, self.cl[i], self.u[i], None)
             };
+            let c = est.contact;
             if !c.cc.iter().all(|v| v.is_finite()) {
-                return Err(fail(i, "tool axis parallel to the feed"));
+                return Err(fail(i));
             }
             self.cc[i] = c.cc;
             self.n[i] = c.n;
             self.f[i] = c.f;
             self.flags[i] = c.flag;
-            h.push(self.cl[i], c.cc, i > 0, fc);
+            h.push(self.cl[i], c.cc, i > 0, &est);
         }
         Ok(())
     }
@@ -595,8 +665,10 @@ impl ContourReference {
     pub fn step_cc(&self, st: &mut ActualState, cl: V3, u: V3) -> (f64, V3, usize) {
         let j0 = st.seg_c as usize;
         let fr = nlerp(self.f[j0], self.f[j0 + 1], st.lam_c);
-        let (c, moved, fc) = self.est.estimate(&st.hist, cl, u, Some(fr));
-        st.hist.push(cl, c.cc, moved, fc);
+        let fr_cl = nlerp(self.f_cl[j0], self.f_cl[j0 + 1], st.lam_c);
+        let est = self.est.estimate(&st.hist, cl, u, Some((fr, fr_cl)));
+        let c = est.contact;
+        st.hist.push(cl, c.cc, est.moved, &est);
         let (lo, hi) = self.window(st.k);
         let (j, lam, e) = track(&self.cc, &self.cc_d, &self.cc_il2, j0, lo, hi, c.cc);
         let nf = nlerp(self.n[j], self.n[j + 1], lam);
@@ -959,14 +1031,14 @@ mod tests {
     fn tangents_are_exact_on_parabolas() {
         // chord-length parametrisation is exact on straight lines with any spacing
         let p = |s: f64| [1.0 + 0.6 * s, 2.0 - 0.8 * s, 0.5];
-        let t = tangent_back(Some(p(0.0)), p(0.3), p(1.0), 0.0).unwrap();
+        let t = tangent_back(Some(p(0.0)), p(0.3), p(1.0), None, 0.0).unwrap();
         assert!(norm(sub(t, [0.6, -0.8, 0.0])) < 1e-15);
         let t = tangent_fwd(p(0.0), p(0.1), Some(p(0.7)), 0.0).unwrap();
         assert!(norm(sub(t, [0.6, -0.8, 0.0])) < 1e-15);
         // equal chords on a circle: backward 3-point error is O(Δ²)
         let c = |a: f64| [a.cos(), a.sin(), 0.0];
         let d = 0.01;
-        let t = tangent_back(Some(c(-2.0 * d)), c(-d), c(0.0), 0.0).unwrap();
+        let t = tangent_back(Some(c(-2.0 * d)), c(-d), c(0.0), None, 0.0).unwrap();
         assert!((t[0]).abs() < d * d, "{t:?}");
     }
 
@@ -1033,7 +1105,8 @@ mod tests {
         let eval = |p: V3| {
             let mut st = reference.initial_state(0);
             let mut hist = History::EMPTY;
-            hist.push(p, p, false, [0.0; 3]);
+            let z = [0.0; 3];
+            hist.push(p, p, false, &Estimate { contact: Contact { cc: p, n: up, f: [1.0, 0.0, 0.0], flag: 1 }, moved: false, fcor: z, f_cl: z });
             st.hist = hist; // no motion: f from the reference
             st.k = 1;
             reference.step(&mut st, p, up)

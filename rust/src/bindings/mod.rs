@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 
 use crate::errors::OgaError;
 
+mod contour;
 mod machine;
 
 /// Core errors become `ValueError` with the core's message (field, sample...).
@@ -35,5 +36,6 @@ pub(crate) fn guard<T>(f: impl FnOnce() -> crate::Result<T> + std::panic::Unwind
 fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     machine::register(m)?;
+    contour::register(m)?;
     Ok(())
 }

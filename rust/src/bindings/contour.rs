@@ -1,0 +1,193 @@
+//! Contour error: `ContourReference` (the precomputed reference, shared by the
+//! per-sample metric and the batch entry point of the searches).
+
+use std::sync::Arc;
+
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use super::guard;
+use crate::contour::{ContourOptions, ContourReference, Estimator, Tool, ToolPose};
+use crate::errors::OgaError;
+
+fn tool_of(kind: &str, big_r: f64, r: f64) -> crate::Result<Tool> {
+    match kind {
+        "ball" => Tool::ball(r),
+        "toric" => Tool::toric(big_r, r),
+        "flat" | "cylindrical" => Tool::flat(big_r),
+        _ => Err(OgaError::input("tool", format!("unknown tool kind {kind:?} (expected ball, toric or flat)"))),
+    }
+}
+
+/// A contiguous row-major copy-free view when possible, else a copy.
+fn rows6<'a>(name: &str, a: &'a PyReadonlyArray2<'_, f64>) -> PyResult<std::borrow::Cow<'a, [f64]>> {
+    let shape = a.shape();
+    if shape[1] != 6 {
+        return Err(super::to_py_err(OgaError::input(name, format!("must have shape (N, 6) [x, y, z, i, j, k], got {shape:?}"))));
+    }
+    Ok(match a.as_slice() {
+        Ok(s) => std::borrow::Cow::Borrowed(s),
+        Err(_) => std::borrow::Cow::Owned(a.as_array().iter().copied().collect()),
+    })
+}
+
+#[pyclass(name = "ContourReference", module = "oga_rs._core", frozen)]
+pub struct PyContourReference {
+    inner: Arc<ContourReference>,
+}
+
+#[pymethods]
+impl PyContourReference {
+    /// Precompute the reference contact points and normals of `ref_clu` (N, 6).
+    #[new]
+    #[pyo3(signature = (ref_clu, tool_kind, tool_big_r, tool_r, tilt_deg, yaw_deg, estimator="exact", window_back=100, window_ahead=100, min_step=1e-6, max_feed_angle_deg=45.0, drop_standstill=false, flank_height=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        ref_clu: PyReadonlyArray2<'_, f64>,
+        tool_kind: &str,
+        tool_big_r: f64,
+        tool_r: f64,
+        tilt_deg: f64,
+        yaw_deg: f64,
+        estimator: &str,
+        window_back: usize,
+        window_ahead: usize,
+        min_step: f64,
+        max_feed_angle_deg: f64,
+        drop_standstill: bool,
+        flank_height: Option<f64>,
+    ) -> PyResult<Self> {
+        let rows = rows6("ref_clu", &ref_clu)?;
+        let kind = tool_kind.to_owned();
+        let est = estimator.to_owned();
+        let r = py.allow_threads(|| {
+            guard(|| {
+                let tool = tool_of(&kind, tool_big_r, tool_r)?;
+                let opts = ContourOptions {
+                    estimator: Estimator::parse(&est)?,
+                    window_back,
+                    window_ahead,
+                    min_step,
+                    max_feed_angle_deg,
+                    drop_standstill,
+                    flank_height,
+                };
+                ContourReference::new(&rows, tool, tilt_deg, yaw_deg, opts)
+            })
+        })?;
+        Ok(PyContourReference { inner: Arc::new(r) })
+    }
+
+    #[getter]
+    fn n_samples(&self) -> usize {
+        self.inner.n_samples()
+    }
+    #[getter]
+    fn n_vertices(&self) -> usize {
+        self.inner.n_vertices()
+    }
+    /// Reference vertices where the exact estimator fell back to (1.10).
+    #[getter]
+    fn n_not_converged(&self) -> usize {
+        self.inner.n_not_converged()
+    }
+
+    /// Per-sample reference contact points, normals, feed vectors, tool axes
+    /// and recovered tilt (deg): dict of arrays (N, 3) / (N,).
+    fn contacts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let r = self.inner.clone();
+        let (cc, n, f, u, tilt) = py.allow_threads(move || {
+            let vs = r.vertex_of_sample();
+            let mut cc = Vec::with_capacity(3 * vs.len());
+            let mut n = Vec::with_capacity(3 * vs.len());
+            let mut f = Vec::with_capacity(3 * vs.len());
+            let mut u = Vec::with_capacity(3 * vs.len());
+            let mut tilt = Vec::with_capacity(vs.len());
+            for &v in vs {
+                let v = v as usize;
+                cc.extend_from_slice(&r.cc()[v]);
+                n.extend_from_slice(&r.normals()[v]);
+                f.extend_from_slice(&r.feeds()[v]);
+                u.extend_from_slice(&r.tool_axes()[v]);
+                tilt.push(ToolPose::recovered_tilt_deg(r.normals()[v], r.tool_axes()[v]));
+            }
+            (cc, n, f, u, tilt)
+        });
+        let d = PyDict::new(py);
+        let m = tilt.len();
+        d.set_item("cc", cc.into_pyarray(py).reshape([m, 3])?)?;
+        d.set_item("n", n.into_pyarray(py).reshape([m, 3])?)?;
+        d.set_item("f", f.into_pyarray(py).reshape([m, 3])?)?;
+        d.set_item("u", u.into_pyarray(py).reshape([m, 3])?)?;
+        d.set_item("tilt_deg", tilt.into_pyarray(py))?;
+        Ok(d)
+    }
+
+    /// Per-sample errors of the actual path `act_clu` (N, 6): dict of arrays.
+    fn evaluate<'py>(&self, py: Python<'py>, act_clu: PyReadonlyArray2<'_, f64>) -> PyResult<Bound<'py, PyDict>> {
+        let rows = rows6("act_clu", &act_clu)?;
+        let r = self.inner.clone();
+        let res = py.allow_threads(|| guard(|| r.evaluate(&rows)))?;
+        let d = PyDict::new(py);
+        let m = res.eps_c.len();
+        let cc: Vec<f64> = res.cc.iter().flat_map(|c| c.iter().copied()).collect();
+        d.set_item("eps_c", res.eps_c.into_pyarray(py))?;
+        d.set_item("eps_l", res.eps_l.into_pyarray(py))?;
+        d.set_item("eps_u", res.eps_u.into_pyarray(py))?;
+        d.set_item("e_t", res.e_t.into_pyarray(py))?;
+        d.set_item("cc", cc.into_pyarray(py).reshape([m, 3])?)?;
+        let seg: Vec<i64> = res.segment.iter().map(|&s| s as i64).collect();
+        d.set_item("segment", seg.into_pyarray(py))?;
+        if !res.eps_f.is_empty() {
+            d.set_item("eps_fl", res.eps_fl.into_pyarray(py))?;
+            d.set_item("eps_fh", res.eps_fh.into_pyarray(py))?;
+            d.set_item("eps_f", res.eps_f.into_pyarray(py))?;
+        }
+        Ok(d)
+    }
+
+    /// Σ ε_C² per candidate: `candidates` (M, H, 6) are actual samples
+    /// K..K+H−1, `history` (K, 6) the actual samples before them (None: K = 0).
+    /// `start_segment` seeds the tracker of a fresh state (0 by default).
+    #[pyo3(signature = (candidates, history=None, start_segment=0))]
+    fn sum_sq_batch<'py>(
+        &self,
+        py: Python<'py>,
+        candidates: PyReadonlyArray3<'_, f64>,
+        history: Option<PyReadonlyArray2<'_, f64>>,
+        start_segment: usize,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let shape = candidates.shape().to_vec();
+        if shape[2] != 6 {
+            return Err(super::to_py_err(OgaError::input("candidates", format!("must have shape (M, H, 6), got {shape:?}"))));
+        }
+        let cands: std::borrow::Cow<'_, [f64]> = match candidates.as_slice() {
+            Ok(s) => std::borrow::Cow::Borrowed(s),
+            Err(_) => std::borrow::Cow::Owned(candidates.as_array().iter().copied().collect()),
+        };
+        let hist = match &history {
+            Some(h) => Some(rows6("history", h)?),
+            None => None,
+        };
+        let r = self.inner.clone();
+        let out = py.allow_threads(|| {
+            guard(|| {
+                let mut st = r.initial_state(start_segment);
+                if let Some(h) = &hist {
+                    r.advance(&mut st, h)?;
+                }
+                let mut out = vec![0.0; shape[0]];
+                r.sum_sq_batch(&st, &cands, shape[1], &mut out)?;
+                Ok(out)
+            })
+        })?;
+        Ok(out.into_pyarray(py))
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyContourReference>()?;
+    Ok(())
+}
