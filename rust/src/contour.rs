@@ -334,9 +334,11 @@ impl Estim {
         };
         let p0 = if h.len == 2 && h.prev_ok { Some(h.cc[0]) } else { None };
         let f_prev = h.f;
-        match self.fixed_point(f0, w0, a0, |cc| tangent_back(p0, h.cc[1], cc, Some(f_prev), 1e-12), cl, u, fallback) {
+        let step = norm(sub(cl, h.cl[1]));
+        match self.fixed_point(f0, w0, a0, step, |cc| tangent_back(p0, h.cc[1], cc, Some(f_prev), 1e-12), cl, u, fallback) {
             Some(c) => done(c, sub(c.f, f0)),
-            None => done(Contact { flag: 2, ..c0 }, ZERO),
+            // keep the last correction: the next sample starts where this one should have
+            None => done(Contact { flag: 2, ..c0 }, h.fcor),
         }
     }
 
@@ -347,7 +349,8 @@ impl Estim {
     /// then slides on the tool sphere, off the tangent line). `None` when it
     /// does not converge or leaves the admissible feed directions.
     #[inline(always)]
-    fn fixed_point(&self, f0: V3, w0: V3, a_start: f64, tangent: impl Fn(V3) -> Option<V3>, cl: V3, u: V3, guard: Option<V3>) -> Option<Contact> {
+    #[allow(clippy::too_many_arguments)]
+    fn fixed_point(&self, f0: V3, w0: V3, a_start: f64, step: f64, tangent: impl Fn(V3) -> Option<V3>, cl: V3, u: V3, guard: Option<V3>) -> Option<Contact> {
         let lever = self.tool.corner_radius() + self.tool.radial_offset() / self.pose.tilt.sin().abs().max(1e-3) + 1.0;
         let tol = FP_TOL / lever; // rad
         let eval = |a: f64| -> Option<(f64, Contact)> {
@@ -362,9 +365,66 @@ impl Estim {
             Some(fr) if dot(c.f, fr) < self.cos_max => None,
             _ => Some(c),
         };
+        if let Some(c) = Self::secant(&eval, a_start, tol) {
+            return ok(c);
+        }
+        // Rare (start-up without a carried correction, strongly curved paths):
+        // scan around the start for a sign change of G and solve inside that
+        // bracket (Illinois). The scan step moves C_C by a fifth of a sample step.
+        let da = (0.2 * step / lever).clamp(1e-7, 0.025);
+
+        let mut prev: Option<(f64, f64)> = None;
+        let mut best: Option<((f64, f64), (f64, f64))> = None;
+        for i in -80..=80 {
+            let a = a_start + da * i as f64;
+            match eval(a) {
+                Some((g, _)) if g.abs() < 1.0 => {
+                    if let Some((pa, pg)) = prev {
+                        if (pg <= 0.0) != (g <= 0.0) {
+                            let d = (0.5 * (pa + a) - a_start).abs();
+                            if best.map_or(true, |((ba, _), (bb, _))| d < (0.5 * (ba + bb) - a_start).abs()) {
+                                best = Some(((pa, pg), (a, g)));
+                            }
+                        }
+                    }
+                    prev = Some((a, g));
+                }
+                _ => prev = None,
+            }
+        }
+        let ((mut a0, mut g0), (mut a1, mut g1)) = best?;
+        let mut side = 0;
+        for _ in 0..60 {
+            let a = (a0 * g1 - a1 * g0) / (g1 - g0);
+            let (g, c) = eval(a)?;
+            if g.abs() <= tol || (a1 - a0).abs() < 1e-15 {
+                return ok(c);
+            }
+            if (g <= 0.0) == (g1 <= 0.0) {
+                a1 = a;
+                g1 = g;
+                if side == -1 {
+                    g0 *= 0.5;
+                }
+                side = -1;
+            } else {
+                a0 = a;
+                g0 = g;
+                if side == 1 {
+                    g1 *= 0.5;
+                }
+                side = 1;
+            }
+        }
+        None
+    }
+
+    /// Secant iteration on G from `a_start`; `None` when it does not converge.
+    #[inline(always)]
+    fn secant(eval: &impl Fn(f64) -> Option<(f64, Contact)>, a_start: f64, tol: f64) -> Option<Contact> {
         let (mut a0, (mut g0, c0)) = (a_start, eval(a_start)?);
         if g0.abs() <= tol {
-            return ok(c0);
+            return Some(c0);
         }
         if g0.abs() > 1.0 {
             return None; // the start itself is behind the previous contact point
@@ -379,7 +439,7 @@ impl Estim {
         }
         for _ in 0..FP_MAX_ITER {
             if g1.abs() <= tol {
-                return ok(c1);
+                return Some(c1);
             }
             let den = g1 - g0;
             if den == 0.0 || !den.is_finite() {
@@ -534,6 +594,15 @@ impl ContourReference {
             cl_sample,
         };
         r.estimate_contacts(tilt_deg, yaw_deg)?;
+        if r.est.estimator == Estimator::Exact && tool.needs_v() && r.n_not_converged() > 0 {
+            // With a flat part the contact point moves by (R − r)/sin θt per radian
+            // of feed error and the fixed point can be ill-posed (the tangent
+            // through C_C(f) follows f). Mixing estimators along one path would be
+            // worse than either: the whole path uses (1.10). See `estimator()`.
+            r.est.estimator = Estimator::Thesis;
+            r.opts.estimator = Estimator::Thesis;
+            r.estimate_contacts(tilt_deg, yaw_deg)?;
+        }
         let seg = |p: &[V3]| -> (Vec<V3>, Vec<f64>) {
             let d: Vec<V3> = p.windows(2).map(|w| sub(w[1], w[0])).collect();
             let il2 = d.iter().map(|d| {
@@ -618,6 +687,11 @@ impl ContourReference {
     }
     pub fn options(&self) -> ContourOptions {
         self.opts
+    }
+    /// The estimator actually used (the exact one falls back to (1.10) for a
+    /// whole path of a toric/flat tool when its fixed point fails somewhere).
+    pub fn estimator(&self) -> Estimator {
+        self.est.estimator
     }
     /// Reference contact points per polyline vertex.
     pub fn cc(&self) -> &[V3] {

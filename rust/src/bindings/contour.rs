@@ -88,6 +88,15 @@ impl PyContourReference {
     fn n_vertices(&self) -> usize {
         self.inner.n_vertices()
     }
+    /// The estimator used: "exact" or "thesis" (exact falls back for a whole
+    /// toric/flat path when its fixed point fails).
+    #[getter]
+    fn estimator(&self) -> &'static str {
+        match self.inner.estimator() {
+            Estimator::Exact => "exact",
+            Estimator::Thesis => "thesis",
+        }
+    }
     /// Reference vertices where the exact estimator fell back to (1.10).
     #[getter]
     fn n_not_converged(&self) -> usize {
