@@ -143,8 +143,10 @@ def test_circle_and_helix_radial_error(pitch, estimator):
         eps = df["eps_c"].to_numpy()[5:-2]
         assert np.all(np.sign(eps) == np.sign(delta))
         if delta > 0:
-            # (1.10) misplaces both contact points by its r·κ·sin θt bias (≈1.3 µm here)
-            np.testing.assert_allclose(eps, delta, atol=1e-9 if estimator == "exact" else 5e-6)
+            # exact: the actual path's (1.10) feed is turned by the reference's correction,
+            # which is exact on the reference itself and off by ~1e-7 mm on a path of
+            # another radius; (1.10) misplaces both contact points by its r·κ·sin θt bias
+            np.testing.assert_allclose(eps, delta, atol=2e-7 if estimator == "exact" else 5e-6)
         # exact answer relative to the estimated polyline: brute force distance
         acc = df.select(["cc_x", "cc_y", "cc_z"]).to_numpy()
         np.testing.assert_allclose(np.abs(df["eps_c"].to_numpy()), brute_force(acc, rcc), atol=1e-12)

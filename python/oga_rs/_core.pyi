@@ -51,4 +51,5 @@ class ContourReference:
         candidates: npt.NDArray[np.float64],
         history: npt.NDArray[np.float64] | None = None,
         start_segment: int = 0,
+        start_sample: int = 0,
     ) -> npt.NDArray[np.float64]: ...

@@ -8,33 +8,46 @@
 //! ([`ToolPose::normal`]) and `C_C` by (1.9) ([`Tool::cc_offset`]).
 //! * [`Estimator::Thesis`]: `f` is the tangent of the C_L path, (1.10), with the
 //!   displacement `s` of (1.11).
-//! * [`Estimator::Exact`] (default): `f` is the tangent of the estimated C_C path
-//!   itself, by a fixed-point iteration f → n (1.16) → C_C (1.9) → f = dC_C/ds.
-//!   The iteration is done in the normal plane of the (1.10) estimate (the plane
-//!   (f, n)); the transverse component of `f` (along `t = f ∧ n`) is kept from
-//!   (1.10). Reason: a change β of f along t turns n by tan θt·β about f, which
-//!   moves C_C by r·tan θt·β along t; a finite-difference tangent turns that into
-//!   a new β of about 1.5·r·tan θt/h (h the sample spacing), i.e. the full
-//!   iteration diverges whenever h < 1.5·r·tan θt (0.65 mm for r = 5 mm, 5°).
-//!   In the (f, n) plane the loop gain is of order r·κ and the iteration
-//!   converges in a few steps. This removes the bias of (1.10) — its error
-//!   `−r κ sin θt` along n — exactly where it matters.
+//! * [`Estimator::Exact`] (default): on the reference, `f` is the tangent of
+//!   the estimated C_C path itself, a fixed point f → n (1.16) → C_C (1.9) →
+//!   f = dC_C/ds, solved per sample by the secant method (bracketed fallback).
+//!   It is solved in the normal plane of the (1.10) estimate, the plane (f, n);
+//!   the transverse component of `f` (along `t = f ∧ n`) is kept from (1.10).
+//!   Reason: a change β of f along t turns n by tan θt·β about f, which moves
+//!   C_C by r·tan θt·β along t; a finite-difference tangent turns that into a
+//!   new β of about 1.5·r·tan θt/h (h the sample spacing): the full iteration
+//!   diverges whenever h < 1.5·r·tan θt (0.65 mm for r = 5 mm, 5°). In the
+//!   (f, n) plane the loop gain is of order r·κ. This removes the bias of (1.10)
+//!   — its error `−r κ sin θt` along n.
+//!   On the *actual* path the fixed point is not iterated: its (1.10) feed is
+//!   turned, in its (f, n) plane, by the reference's converged correction at the
+//!   matched reference vertex. Iterating on a simulated path would differentiate
+//!   the estimated C_C, whose noise is r/h times that of C_L, and costs ~5
+//!   evaluations per point; the correction is a property of the geometry
+//!   (r κ sin θt), the same for the actual tool as for the reference tool there.
+//!   For toric/flat tools the contact point moves by (R − r)/sin θt per radian of
+//!   feed error and the fixed point can be ill-posed; if it fails anywhere on a
+//!   reference, the whole path uses (1.10) ([`ContourReference::estimator`]).
 //!
 //! Derivatives are *causal*: f at sample k uses samples k−2, k−1, k (second
-//! order, non-uniform spacing; first order after a standstill). The same
-//! function estimates the reference and the actual contact points, so a tool
-//! that follows the reference exactly, with any lag, gets exactly the reference
-//! contact points (ε_C = 0, Fig 1.15), and a search that evaluates a horizon
-//! from a snapshot of the state computes bit for bit what the reported metric
-//! computes over the same samples.
+//! order, non-uniform spacing; after a standstill the circular arc leaving the
+//! previous point along its feed). The same functions estimate the reference
+//! and the actual contact points, so a tool that follows the reference exactly,
+//! with any lag, gets exactly the reference contact points (ε_C = 0, Fig 1.15),
+//! and a search that evaluates a horizon from a snapshot of the state computes
+//! bit for bit what the reported metric computes over the same samples. The
+//! first reference feed (no history) comes from a backward pass over the first
+//! 64 vertices; where that fails (seen on a path starting on a concave arc) the
+//! first few samples carry a start-up transient.
 //!
 //! # Degenerate actual motion
 //! Where the actual tool does not move (C_L step < `min_step`, e.g. an axis
 //! sticks or the tool has not started yet) or where its own tangent points more
 //! than `max_feed_angle_deg` away from the reference feed (settling of a single
-//! axis at a stop), the actual `f` is the reference feed vector at the foot point
-//! of the previous sample's ε_C match (at the start: the first reference point
-//! or the given start segment). Reference samples closer than `min_step` to the
+//! axis at a stop), the actual `f` is the reference feed vector at the vertex
+//! nearest to the foot point of the previous sample's ε_C match (at the start:
+//! the first reference point or the given start segment). This rule lives in
+//! `step_cc`, the one function both the metric and the searches call. Reference samples closer than `min_step` to the
 //! previous one are an error, or, with `drop_standstill`, merged into one
 //! polyline vertex (setpoints stand still at the start and the end).
 //!
@@ -126,7 +139,7 @@ impl ContourOptions {
     }
 }
 
-const FP_TOL: f64 = 1e-11; // mm, fixed-point convergence on C_C
+const FP_TOL: f64 = 1e-10; // mm, fixed-point convergence on C_C
 const FP_MAX_ITER: usize = 30;
 
 // ---------------------------------------------------------------- tangents
@@ -141,7 +154,7 @@ const FP_MAX_ITER: usize = 30;
 fn tangent_back(p0: Option<V3>, p1: V3, p2: V3, f1: Option<V3>, tiny: f64) -> Option<V3> {
     let d2 = sub(p2, p1);
     let h2 = norm(d2);
-    if !(h2 > tiny) {
+    if h2.is_nan() || h2 <= tiny {
         return None;
     }
     if let Some(p0) = p0 {
@@ -170,7 +183,7 @@ fn tangent_back(p0: Option<V3>, p1: V3, p2: V3, f1: Option<V3>, tiny: f64) -> Op
 fn tangent_fwd(p0: V3, p1: V3, p2: Option<V3>, tiny: f64) -> Option<V3> {
     let d1 = sub(p1, p0);
     let h1 = norm(d1);
-    if !(h1 > tiny) {
+    if h1.is_nan() || h1 <= tiny {
         return None;
     }
     if let Some(p2) = p2 {
@@ -276,7 +289,7 @@ impl Estim {
     /// degenerate (and the reference for the angle guard); `None` for the
     /// reference path itself (which is never degenerate by construction).
     #[inline(always)]
-    fn estimate(&self, h: &History, cl: V3, u: V3, fallback2: Option<(V3, V3)>) -> Estimate {
+    fn estimate(&self, h: &History, cl: V3, u: V3, fallback2: Option<(V3, V3)>, alpha: Option<f64>) -> Estimate {
         let fallback = fallback2.map(|f| f.0);
         const ZERO: V3 = [0.0; 3];
         let moved = h.len >= 1 && norm(sub(cl, h.cl[1])) >= self.min_step;
@@ -327,10 +340,18 @@ impl Estim {
             None => return done(Contact { flag: 2, ..c0 }, ZERO),
         };
         let w0 = cross(t0, f0);
+        if let Some(a) = alpha {
+            // actual path: the (1.10) feed turned by the reference's correction
+            let f = scale(axpy(f0, a, w0), 1.0 / (1.0 + a * a).sqrt());
+            return match self.contact_for(cl, u, f) {
+                Some((cc, n)) => done(Contact { cc, n, f, flag: 0 }, ZERO),
+                None => done(Contact { flag: 2, ..c0 }, ZERO),
+            };
+        }
         // start from the (1.10) value turned by the previous sample's correction
         let a0 = match unit(add(f0, h.fcor), 1e-12) {
-            Some(v) => dot(v, w0).atan2(dot(v, f0)),
-            None => 0.0,
+            Some(v) if dot(v, f0) > 0.1 => dot(v, w0) / dot(v, f0),
+            _ => 0.0,
         };
         let p0 = if h.len == 2 && h.prev_ok { Some(h.cc[0]) } else { None };
         let f_prev = h.f;
@@ -354,10 +375,13 @@ impl Estim {
         let lever = self.tool.corner_radius() + self.tool.radial_offset() / self.pose.tilt.sin().abs().max(1e-3) + 1.0;
         let tol = FP_TOL / lever; // rad
         let eval = |a: f64| -> Option<(f64, Contact)> {
-            let f = axpy(scale(f0, a.cos()), a.sin(), w0);
+            // f(a) = (f0 + a w0)/‖·‖, a = tan of the in-plane angle (no trigonometry)
+            let f = scale(axpy(f0, a, w0), 1.0 / (1.0 + a * a).sqrt());
             let (cc, n) = self.contact_for(cl, u, f)?;
             let g = tangent(cc)?;
-            let ga = dot(g, w0).atan2(dot(g, f0));
+            let gf = dot(g, f0);
+            // a tangent pointing backwards (C_C behind the previous point) is flagged as a jump
+            let ga = if gf > 1e-3 { dot(g, w0) / gf } else { a + 1e3 };
             Some((ga - a, Contact { cc, n, f, flag: 0 }))
         };
         // intermediate iterates may point anywhere; only the solution is checked
@@ -465,6 +489,11 @@ impl Estim {
 
 // ------------------------------------------------------------- reference
 
+/// The normal (1.16) for the (1.10) feed (zero vector when undefined).
+fn c0_normal(e: &Estim, u: V3, f: V3) -> V3 {
+    e.pose.normal(u, f).unwrap_or([0.0; 3])
+}
+
 /// A reference path with its estimated contact points and normals, built once
 /// and shared read-only by the metric and the searches.
 #[derive(Debug, Clone)]
@@ -481,6 +510,9 @@ pub struct ContourReference {
     n: Vec<V3>,
     f: Vec<V3>,
     flags: Vec<u8>,
+    /// Exact estimator: in-plane angle from the (1.10) feed to the converged one,
+    /// per vertex; the actual path's (1.10) feed is turned by it (see `step_cc`).
+    alpha: Vec<f64>,
     // segment caches: direction and 1/|d|² (0 for a zero-length segment)
     cc_d: Vec<V3>,
     cc_il2: Vec<f64>,
@@ -585,6 +617,7 @@ impl ContourReference {
             n: vec![[0.0; 3]; nv],
             f: vec![[0.0; 3]; nv],
             flags: vec![0; nv],
+            alpha: vec![0.0; nv],
             cc_d: Vec::new(),
             cc_il2: Vec::new(),
             cl_d: Vec::new(),
@@ -645,22 +678,66 @@ impl ContourReference {
             let mut h = History::EMPTY;
             h.push(self.cl[m], cc, false, &est);
             for i in (0..m).rev() {
-                est = rev.estimate(&h, self.cl[i], self.u[i], None);
+                est = rev.estimate(&h, self.cl[i], self.u[i], None, None);
                 h.push(self.cl[i], est.contact.cc, est.moved, &est);
             }
             if est.contact.flag == 0 && est.contact.f.iter().all(|v| v.is_finite()) {
                 f0 = scale(est.contact.f, -1.0);
             }
         }
-        let mut h = History::EMPTY;
-        for i in 0..nv {
-            let est = if i == 0 {
-                let (cc, n) = e.contact_for(self.cl[0], self.u[0], f0).ok_or_else(|| fail(0))?;
-                Estimate { contact: Contact { cc, n, f: f0, flag: 0 }, moved: false, fcor: sub(f0, self.f_cl[0]), f_cl: self.f_cl[0] }
-            } else {
-                e.estimate(&h, self.cl[i], self.u[i], None)
-            };
-            let c = est.contact;
+        // Causal pass. Long paths run in chunks of CHUNK vertices in parallel;
+        // each chunk after the first starts WARM vertices early from a cold
+        // (1.10) start whose transient has died out (by orders of magnitude)
+        // when the chunk begins. Chunk bounds do not depend on the thread count.
+        const CHUNK: usize = 16384;
+        const WARM: usize = 64;
+        let cl = &self.cl;
+        let u = &self.u;
+        let f_cl = &self.f_cl;
+        let run = |start: usize, keep: usize, end: usize, f_first: V3| -> Vec<Contact> {
+            let mut out = Vec::with_capacity(end - keep);
+            let mut h = History::EMPTY;
+            for i in start..end {
+                let est = if i == start {
+                    match e.contact_for(cl[i], u[i], f_first) {
+                        Some((cc, n)) => Estimate {
+                            contact: Contact { cc, n, f: f_first, flag: 0 },
+                            moved: false,
+                            fcor: sub(f_first, f_cl[i]),
+                            f_cl: f_cl[i],
+                        },
+                        None => {
+                            let z = [f64::NAN; 3];
+                            Estimate { contact: Contact { cc: z, n: z, f: z, flag: 2 }, moved: false, fcor: [0.0; 3], f_cl: f_cl[i] }
+                        }
+                    }
+                } else {
+                    e.estimate(&h, cl[i], u[i], None, None)
+                };
+                h.push(cl[i], est.contact.cc, i > start, &est);
+                if i >= keep {
+                    out.push(est.contact);
+                }
+            }
+            out
+        };
+        let chunks: Vec<Vec<Contact>> = if e.estimator == Estimator::Exact && nv > 2 * CHUNK {
+            (0..nv.div_ceil(CHUNK))
+                .into_par_iter()
+                .map(|c| {
+                    let keep = c * CHUNK;
+                    let end = (keep + CHUNK).min(nv);
+                    if c == 0 {
+                        run(0, 0, end, f0)
+                    } else {
+                        run(keep - WARM, keep, end, f_cl[keep - WARM])
+                    }
+                })
+                .collect()
+        } else {
+            vec![run(0, 0, nv, f0)]
+        };
+        for (i, c) in chunks.into_iter().flatten().enumerate() {
             if !c.cc.iter().all(|v| v.is_finite()) {
                 return Err(fail(i));
             }
@@ -668,7 +745,14 @@ impl ContourReference {
             self.n[i] = c.n;
             self.f[i] = c.f;
             self.flags[i] = c.flag;
-            h.push(self.cl[i], c.cc, i > 0, &est);
+            self.alpha[i] = match unit(cross(self.f_cl[i], c0_normal(&e, self.u[i], self.f_cl[i])), 1e-12) {
+                Some(t) => {
+                    let w = cross(t, self.f_cl[i]);
+                    let x = dot(c.f, self.f_cl[i]);
+                    if x > 0.1 { dot(c.f, w) / x } else { 0.0 }
+                }
+                None => 0.0,
+            };
         }
         Ok(())
     }
@@ -716,8 +800,14 @@ impl ContourReference {
 
     /// A fresh actual state for sample 0, tracking from segment `segment`.
     pub fn initial_state(&self, segment: usize) -> ActualState {
+        self.initial_state_at(0, segment)
+    }
+
+    /// A fresh actual state (no motion history) for sample `k`, tracking from
+    /// segment `segment` (a polyline segment index; see `vertex_of_sample`).
+    pub fn initial_state_at(&self, k: usize, segment: usize) -> ActualState {
         let seg = segment.min(self.cl.len() - 2) as u32;
-        ActualState { k: 0, seg_c: seg, lam_c: 0.0, seg_l: seg, lam_l: 0.0, hist: History::EMPTY }
+        ActualState { k, seg_c: seg, lam_c: 0.0, seg_l: seg, lam_l: 0.0, dv: 0, hist: History::EMPTY }
     }
 
     /// Segment range of the reference window (2.21)–(2.22) for sample k.
@@ -738,14 +828,33 @@ impl ContourReference {
     #[inline(always)]
     pub fn step_cc(&self, st: &mut ActualState, cl: V3, u: V3) -> (f64, V3, usize) {
         let j0 = st.seg_c as usize;
-        let fr = nlerp(self.f[j0], self.f[j0 + 1], st.lam_c);
-        let fr_cl = nlerp(self.f_cl[j0], self.f_cl[j0 + 1], st.lam_c);
-        let est = self.est.estimate(&st.hist, cl, u, Some((fr, fr_cl)));
+        let (lo, hi) = self.window(st.k);
+        let exact = self.est.estimator == Estimator::Exact;
+        let near = |j: usize, lam: f64| if lam < 0.5 { j } else { j + 1 };
+        let v_prev = near(j0, st.lam_c);
+        // reference feed (fallback and guard) at the vertex nearest to the
+        // previous foot point; the exact estimator's correction at the vertex
+        // predicted from the previous advance, re-evaluated if the match lands
+        // on another vertex (at most 3 passes)
+        let (fr, fr_cl) = (self.f[v_prev], self.f_cl[v_prev]);
+        let mut v = (v_prev + st.dv as usize).min(self.cl.len() - 1);
+        let mut pass = 0;
+        let (est, (j, lam, e)) = loop {
+            let est = self.est.estimate(&st.hist, cl, u, Some((fr, fr_cl)), if exact { Some(self.alpha[v]) } else { None });
+            let m = track(&self.cc, &self.cc_d, &self.cc_il2, j0, lo, hi, est.contact.cc);
+            pass += 1;
+            let v2 = near(m.0, m.1);
+            if !exact || v2 == v || pass == 3 {
+                break (est, m);
+            }
+            v = v2;
+        };
+        st.dv = near(j, lam).saturating_sub(v_prev).min(8) as u8;
         let c = est.contact;
         st.hist.push(cl, c.cc, est.moved, &est);
-        let (lo, hi) = self.window(st.k);
-        let (j, lam, e) = track(&self.cc, &self.cc_d, &self.cc_il2, j0, lo, hi, c.cc);
-        let nf = nlerp(self.n[j], self.n[j + 1], lam);
+        // (1.21) with the normal interpolated at the foot point; normalising it
+        // would not change the sign
+        let nf = axpy(self.n[j], lam, sub(self.n[j + 1], self.n[j]));
         let d = norm(e);
         let eps = if dot(nf, e) < 0.0 { -d } else { d };
         st.seg_c = j as u32;
@@ -941,6 +1050,8 @@ pub struct ActualState {
     pub lam_c: f64,
     pub seg_l: u32,
     pub lam_l: f64,
+    /// Vertices advanced by the last match (predicts the next one).
+    dv: u8,
     hist: History,
 }
 

@@ -158,15 +158,17 @@ impl PyContourReference {
     }
 
     /// Σ ε_C² per candidate: `candidates` (M, H, 6) are actual samples
-    /// K..K+H−1, `history` (K, 6) the actual samples before them (None: K = 0).
-    /// `start_segment` seeds the tracker of a fresh state (0 by default).
-    #[pyo3(signature = (candidates, history=None, start_segment=0))]
+    /// S+K..S+K+H−1, `history` (K, 6) the actual samples S..S+K−1 before them
+    /// (None: K = 0), S = `start_sample`. `start_segment` seeds the tracker of the
+    /// fresh state at sample S (reference vertex index of the segment start).
+    #[pyo3(signature = (candidates, history=None, start_segment=0, start_sample=0))]
     fn sum_sq_batch<'py>(
         &self,
         py: Python<'py>,
         candidates: PyReadonlyArray3<'_, f64>,
         history: Option<PyReadonlyArray2<'_, f64>>,
         start_segment: usize,
+        start_sample: usize,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let shape = candidates.shape().to_vec();
         if shape[2] != 6 {
@@ -183,7 +185,7 @@ impl PyContourReference {
         let r = self.inner.clone();
         let out = py.allow_threads(|| {
             guard(|| {
-                let mut st = r.initial_state(start_segment);
+                let mut st = r.initial_state_at(start_sample, start_segment);
                 if let Some(h) = &hist {
                     r.advance(&mut st, h)?;
                 }
