@@ -9,6 +9,7 @@ from ._core import __version__
 from .io import read_toolpath, write_toolpath
 from . import gpc, linear
 from .machine import AXES, Machine
+from .contour import Tool, contour_error, contour_summary
 from .planning import PlanReport, plan
 from .simulation import simulate, velocity_step_response
 
@@ -16,7 +17,10 @@ __all__ = [
     "AXES",
     "Machine",
     "PlanReport",
+    "Tool",
     "__version__",
+    "contour_error",
+    "contour_summary",
     "gpc",
     "linear",
     "plan",

@@ -1,1 +1,1539 @@
-//! (module reserved by the layout of ARCHITECTURE.md; filled by its issue)
+//! Contour error estimation (thesis §1.3, (1.5)–(1.26), (2.20)–(2.23), (3.4)).
+//!
+//! Input: a reference tool path and an actual one, both as (C_L, u) per sample
+//! (workpiece frame, mm, unit tool axis), sampled at the same instants.
+//!
+//! # Tool contact points
+//! For every sample the feed vector `f` is estimated, then `n` by (1.16)
+//! ([`ToolPose::normal`]) and `C_C` by (1.9) ([`Tool::cc_offset`]).
+//! * [`Estimator::Thesis`]: `f` is the tangent of the C_L path, (1.10), with the
+//!   displacement `s` of (1.11).
+//! * [`Estimator::Exact`] (default): on the reference, `f` is the tangent of
+//!   the estimated C_C path itself, a fixed point f → n (1.16) → C_C (1.9) →
+//!   f = dC_C/ds, solved per sample by the secant method (bracketed fallback).
+//!   It is solved in the normal plane of the (1.10) estimate, the plane (f, n);
+//!   the transverse component of `f` (along `t = f ∧ n`) is kept from (1.10).
+//!   Reason: a change β of f along t turns n by tan θt·β about f, which moves
+//!   C_C by r·tan θt·β along t; a finite-difference tangent turns that into a
+//!   new β of about 1.5·r·tan θt/h (h the sample spacing): the full iteration
+//!   diverges whenever h < 1.5·r·tan θt (0.65 mm for r = 5 mm, 5°). In the
+//!   (f, n) plane the loop gain is of order r·κ. This removes the bias of (1.10)
+//!   — its error `−r κ sin θt` along n.
+//!   On the *actual* path the fixed point is not iterated: its (1.10) feed is
+//!   turned, in its (f, n) plane, by the reference's converged correction at the
+//!   matched reference vertex. Iterating on a simulated path would differentiate
+//!   the estimated C_C, whose noise is r/h times that of C_L, and costs ~5
+//!   evaluations per point; the correction is a property of the geometry
+//!   (r κ sin θt), the same for the actual tool as for the reference tool there.
+//!   For toric/flat tools the contact point moves by (R − r)/sin θt per radian of
+//!   feed error and the fixed point can be ill-posed; if it fails anywhere on a
+//!   reference, the whole path uses (1.10) ([`ContourReference::estimator`]).
+//!
+//! Derivatives are *causal*: f at sample k uses samples k−2, k−1, k (second
+//! order, non-uniform spacing; after a standstill the circular arc leaving the
+//! previous point along its feed). The same functions estimate the reference
+//! and the actual contact points, so a tool that follows the reference exactly,
+//! with any lag, gets exactly the reference contact points (ε_C = 0, Fig 1.15),
+//! and a search that evaluates a horizon from a snapshot of the state computes
+//! bit for bit what the reported metric computes over the same samples. The
+//! first reference feed (no history) comes from a backward pass over the first
+//! 64 vertices; where that fails (seen on a path starting on a concave arc) the
+//! first few samples carry a start-up transient.
+//!
+//! # Degenerate actual motion
+//! Where the actual tool does not move (C_L step < `min_step`, e.g. an axis
+//! sticks or the tool has not started yet) or where its own tangent points more
+//! than `max_feed_angle_deg` away from the reference feed (settling of a single
+//! axis at a stop), the actual `f` is the reference feed vector at the vertex
+//! nearest to the foot point of the previous sample's ε_C match (at the start:
+//! the first reference point or the given start segment). This rule lives in
+//! `step_cc`, the one function both the metric and the searches call. Reference samples closer than `min_step` to the
+//! previous one are an error, or, with `drop_standstill`, merged into one
+//! polyline vertex (setpoints stand still at the start and the end).
+//!
+//! # Contour errors
+//! ε_C is the distance from the actual C_C to the reference C_C polyline by the
+//! three regions of (1.18)–(1.20) (the clamped point-to-segment distance of the
+//! locally closest segment is exactly that rule), signed by (1.21) with the
+//! reference normal interpolated at the foot point (+ under-cut, − over-cut).
+//! Before the first / after the last reference point the distance is to that
+//! point. The closest segment is tracked forward (and backward) from the
+//! previous sample's segment inside the reference window (2.21)–(2.22), amortised
+//! O(1) per sample. ε_L (1.6) the same on the C_L polyline, ε_u (1.8) the angle
+//! to the reference tool axis at the ε_L foot point, e_t (1.5) the distance to
+//! the reference C_L of the same sample. Flank milling: C_H = C_L + H·u (1.22),
+//! plane P (1.23) through the ε_L foot point spanned by the interpolated
+//! reference u and (1.10) feed, ε_L, ε_H (1.24)–(1.25), ε_F = max (1.26).
+
+use rayon::prelude::*;
+
+use crate::errors::{OgaError, Result};
+pub use crate::tool::{Tool, ToolPose, V3};
+use crate::tool::{add, axpy, cross, dot, norm, scale, sub, unit};
+
+/// How the feed vector `f` is estimated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Estimator {
+    /// (1.10): tangent of the C_L path (reproduces the thesis).
+    Thesis,
+    /// Tangent of the estimated C_C path (fixed point), the default.
+    Exact,
+}
+
+impl Estimator {
+    pub fn parse(s: &str) -> Result<Estimator> {
+        match s.to_ascii_lowercase().as_str() {
+            "exact" => Ok(Estimator::Exact),
+            "thesis" | "1.10" | "(1.10)" | "cl" => Ok(Estimator::Thesis),
+            _ => Err(OgaError::input("estimator", format!("unknown estimator {s:?} (expected \"exact\" or \"thesis\")"))),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContourOptions {
+    pub estimator: Estimator,
+    /// N^b cap of (2.22): the window starts `window_back` samples before k (100).
+    pub window_back: usize,
+    /// The window ends `window_ahead` samples after k (100).
+    pub window_ahead: usize,
+    /// C_L steps shorter than this (mm) are a standstill.
+    pub min_step: f64,
+    /// Largest angle between the actual and the reference feed vector before the
+    /// actual one is considered degenerate (degrees).
+    pub max_feed_angle_deg: f64,
+    /// Merge reference standstill samples instead of rejecting them.
+    pub drop_standstill: bool,
+    /// Flank milling: H of (1.22), mm. `None`: point milling only.
+    pub flank_height: Option<f64>,
+}
+
+impl Default for ContourOptions {
+    fn default() -> Self {
+        ContourOptions {
+            estimator: Estimator::Exact,
+            window_back: 100,
+            window_ahead: 100,
+            min_step: 1e-6,
+            max_feed_angle_deg: 45.0,
+            drop_standstill: false,
+            flank_height: None,
+        }
+    }
+}
+
+impl ContourOptions {
+    fn validate(&self) -> Result<()> {
+        if !(self.min_step.is_finite() && self.min_step > 0.0) {
+            return Err(OgaError::input("min_step", format!("must be > 0 mm, got {}", self.min_step)));
+        }
+        if !(self.max_feed_angle_deg > 0.0 && self.max_feed_angle_deg <= 180.0) {
+            return Err(OgaError::input("max_feed_angle_deg", format!("must be in (0, 180], got {}", self.max_feed_angle_deg)));
+        }
+        if let Some(h) = self.flank_height {
+            if !h.is_finite() {
+                return Err(OgaError::input("flank_height", "must be finite"));
+            }
+        }
+        Ok(())
+    }
+}
+
+const FP_TOL: f64 = 1e-10; // mm, fixed-point convergence on C_C
+const FP_MAX_ITER: usize = 30;
+
+// ---------------------------------------------------------------- tangents
+
+/// Unit tangent at `p2` of the parabola through p0, p1, p2 parametrised by
+/// chord length (second-order backward difference, non-uniform). Without p0
+/// (first step, or after a standstill): the tangent at p2 of the circular arc
+/// leaving p1 along `f1` (the chord reflected: exact on lines and circles), or
+/// the chord itself when `f1` is unknown. `None` when the last chord is
+/// shorter than `tiny`.
+#[inline(always)]
+fn tangent_back(p0: Option<V3>, p1: V3, p2: V3, f1: Option<V3>, tiny: f64) -> Option<V3> {
+    let d2 = sub(p2, p1);
+    let h2 = norm(d2);
+    if h2.is_nan() || h2 <= tiny {
+        return None;
+    }
+    if let Some(p0) = p0 {
+        let d1 = sub(p1, p0);
+        let h1 = norm(d1);
+        if h1 > tiny {
+            // derivative = (h1+2h2)/(h2(h1+h2)) p2 − (h1+h2)/(h1h2) p1 + h2/(h1(h1+h2)) p0
+            //            = d2·(h1+2h2)/(h2(h1+h2)) − d1·h2/(h1(h1+h2))   (rewritten on chords)
+            let s = h1 + h2;
+            let a = (h1 + 2.0 * h2) / (h2 * s);
+            let b = -h2 / (h1 * s);
+            return unit([a * d2[0] + b * d1[0], a * d2[1] + b * d1[1], a * d2[2] + b * d1[2]], 0.0);
+        }
+    }
+    let c = scale(d2, 1.0 / h2);
+    if let Some(f1) = f1 {
+        let cf = dot(c, f1);
+        if cf > 0.5 {
+            return unit(axpy(scale(c, 2.0 * cf), -1.0, f1), 0.0);
+        }
+    }
+    Some(c)
+}
+
+/// Unit tangent at `p0` of the parabola through p0, p1, p2 (forward difference).
+fn tangent_fwd(p0: V3, p1: V3, p2: Option<V3>, tiny: f64) -> Option<V3> {
+    let d1 = sub(p1, p0);
+    let h1 = norm(d1);
+    if h1.is_nan() || h1 <= tiny {
+        return None;
+    }
+    if let Some(p2) = p2 {
+        let d2 = sub(p2, p1);
+        let h2 = norm(d2);
+        if h2 > tiny {
+            // derivative at p0 = d1·(2h1+h2)/(h1(h1+h2)) − d2·h1/(h2(h1+h2))
+            let s = h1 + h2;
+            let a = (2.0 * h1 + h2) / (h1 * s);
+            let b = -h1 / (h2 * s);
+            return unit([a * d1[0] + b * d2[0], a * d1[1] + b * d2[1], a * d1[2] + b * d2[2]], 0.0);
+        }
+    }
+    Some(scale(d1, 1.0 / h1))
+}
+
+#[inline(always)]
+fn nlerp(a: V3, b: V3, lam: f64) -> V3 {
+    let v = axpy(a, lam, sub(b, a));
+    unit(v, 1e-300).unwrap_or(a)
+}
+
+// ------------------------------------------------------ contact estimation
+
+/// The causal history a contact-point estimate needs: the two previous samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct History {
+    cl: [V3; 2], // [k−2, k−1]
+    cc: [V3; 2],
+    len: u8,
+    /// The step k−2 → k−1 was a real move (not a standstill).
+    prev_ok: bool,
+    /// Exact estimator: f − f_(1.10) of the last sample (zero when unknown). It
+    /// varies slowly along the path, so it starts the next fixed point close to
+    /// its solution: started from the (1.10) value itself, the first iterate can
+    /// move C_C by several sample spacings, where the curvature of the tool
+    /// sphere makes the iteration contract slowly or not at all.
+    fcor: V3,
+    /// Feed vectors of the last sample: of the C_L path ((1.10)) and the one used.
+    f_cl: V3,
+    f: V3,
+}
+
+impl History {
+    pub const EMPTY: History = History { cl: [[0.0; 3]; 2], cc: [[0.0; 3]; 2], len: 0, prev_ok: false, fcor: [0.0; 3], f_cl: [0.0; 3], f: [0.0; 3] };
+
+    #[inline(always)]
+    fn push(&mut self, cl: V3, cc: V3, moved: bool, e: &Estimate) {
+        self.fcor = e.fcor;
+        self.f_cl = e.f_cl;
+        self.f = e.contact.f;
+        self.cl[0] = self.cl[1];
+        self.cc[0] = self.cc[1];
+        self.cl[1] = cl;
+        self.cc[1] = cc;
+        self.prev_ok = moved && self.len >= 1;
+        self.len = (self.len + 1).min(2);
+    }
+}
+
+/// Result of one contact-point estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contact {
+    pub cc: V3,
+    pub n: V3,
+    pub f: V3,
+    /// 0: own tangent, 1: fallback (degenerate motion), 2: exact iteration did not
+    /// converge and the (1.10) value was kept.
+    pub flag: u8,
+}
+
+/// What one estimate hands to the history besides the contact point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Estimate {
+    contact: Contact,
+    /// The C_L step was a real move.
+    moved: bool,
+    /// f − f_(1.10), carried to the next sample (exact estimator).
+    fcor: V3,
+    /// The (1.10) feed of this sample (or the fallback).
+    f_cl: V3,
+}
+
+/// Geometry shared by the reference and actual estimates.
+#[derive(Debug, Clone, Copy)]
+struct Estim {
+    tool: Tool,
+    pose: ToolPose,
+    estimator: Estimator,
+    min_step: f64,
+    cos_max: f64,
+}
+
+impl Estim {
+    #[inline(always)]
+    fn contact_for(&self, cl: V3, u: V3, f: V3) -> Option<(V3, V3)> {
+        let n = self.pose.normal(u, f)?;
+        let d = self.tool.cc_offset(u, n)?;
+        Some((axpy(cl, 1.0, d), n))
+    }
+
+    /// One causal estimate. `fallback`: the feed to use where the motion is
+    /// degenerate (and the reference for the angle guard); `None` for the
+    /// reference path itself (which is never degenerate by construction).
+    #[inline(always)]
+    fn estimate(&self, h: &History, cl: V3, u: V3, fallback2: Option<(V3, V3)>, alpha: Option<f64>) -> Estimate {
+        let fallback = fallback2.map(|f| f.0);
+        const ZERO: V3 = [0.0; 3];
+        let moved = h.len >= 1 && norm(sub(cl, h.cl[1])) >= self.min_step;
+        let mut own = if moved {
+            let p0 = if h.len == 2 && h.prev_ok { Some(h.cl[0]) } else { None };
+            tangent_back(p0, h.cl[1], cl, Some(h.f_cl), 0.0)
+        } else {
+            None
+        };
+        if let (Some(f), Some(fr)) = (own, fallback) {
+            if dot(f, fr) < self.cos_max {
+                own = None;
+            }
+        }
+        let f0 = match (own, fallback) {
+            (Some(f), _) => f,
+            (None, Some(fr)) => fr,
+            (None, None) => [f64::NAN; 3],
+        };
+        let flag0 = if own.is_some() { 0 } else { 1 };
+        // the (1.10) feed handed on: own, else the reference's at the foot point
+        let f_cl_out = match (own, fallback2) {
+            (Some(f), _) => f,
+            (None, Some(fr)) => fr.1,
+            (None, None) => f0,
+        };
+        let done = |contact: Contact, fcor: V3| Estimate { contact, moved, fcor, f_cl: f_cl_out };
+        let (cc0, n0) = match self.contact_for(cl, u, f0) {
+            Some(x) => x,
+            None => {
+                // u ∥ f: no normal can be built from this feed; fall back.
+                let fr = fallback.unwrap_or(f0);
+                let (c, n) = self.contact_for(cl, u, fr).unwrap_or(([f64::NAN; 3], [f64::NAN; 3]));
+                return done(Contact { cc: c, n, f: fr, flag: 1 }, ZERO);
+            }
+        };
+        let c0 = Contact { cc: cc0, n: n0, f: f0, flag: flag0 };
+        if self.estimator == Estimator::Thesis {
+            return done(c0, ZERO);
+        }
+        if own.is_none() {
+            // degenerate: hand on the reference's own correction at the foot point
+            let fc = fallback2.map(|(fr, fr_cl)| sub(fr, fr_cl)).unwrap_or(ZERO);
+            return done(c0, fc);
+        }
+        let t0 = match unit(cross(f0, n0), 1e-12) {
+            Some(t) => t,
+            None => return done(Contact { flag: 2, ..c0 }, ZERO),
+        };
+        let w0 = cross(t0, f0);
+        if let Some(a) = alpha {
+            // actual path: the (1.10) feed turned by the reference's correction
+            let f = scale(axpy(f0, a, w0), 1.0 / (1.0 + a * a).sqrt());
+            return match self.contact_for(cl, u, f) {
+                Some((cc, n)) => done(Contact { cc, n, f, flag: 0 }, ZERO),
+                None => done(Contact { flag: 2, ..c0 }, ZERO),
+            };
+        }
+        // start from the (1.10) value turned by the previous sample's correction
+        let a0 = match unit(add(f0, h.fcor), 1e-12) {
+            Some(v) if dot(v, f0) > 0.1 => dot(v, w0) / dot(v, f0),
+            _ => 0.0,
+        };
+        let p0 = if h.len == 2 && h.prev_ok { Some(h.cc[0]) } else { None };
+        let f_prev = h.f;
+        let step = norm(sub(cl, h.cl[1]));
+        match self.fixed_point(f0, w0, a0, step, |cc| tangent_back(p0, h.cc[1], cc, Some(f_prev), 1e-12), cl, u, fallback) {
+            Some(c) => done(c, sub(c.f, f0)),
+            // keep the last correction: the next sample starts where this one should have
+            None => done(Contact { flag: 2, ..c0 }, h.fcor),
+        }
+    }
+
+    /// Fixed point f → n (1.16) → C_C (1.9) → f = dC_C/ds in the plane (f0, w0):
+    /// f(α) = cos α f0 + sin α w0, solved for G(α) = angle of the new tangent − α
+    /// = 0 by the secant method (a plain iteration contracts slowly when the
+    /// first steps move C_C by more than the sample spacing: the contact point
+    /// then slides on the tool sphere, off the tangent line). `None` when it
+    /// does not converge or leaves the admissible feed directions.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn fixed_point(&self, f0: V3, w0: V3, a_start: f64, step: f64, tangent: impl Fn(V3) -> Option<V3>, cl: V3, u: V3, guard: Option<V3>) -> Option<Contact> {
+        let lever = self.tool.corner_radius() + self.tool.radial_offset() / self.pose.tilt.sin().abs().max(1e-3) + 1.0;
+        let tol = FP_TOL / lever; // rad
+        let eval = |a: f64| -> Option<(f64, Contact)> {
+            // f(a) = (f0 + a w0)/‖·‖, a = tan of the in-plane angle (no trigonometry)
+            let f = scale(axpy(f0, a, w0), 1.0 / (1.0 + a * a).sqrt());
+            let (cc, n) = self.contact_for(cl, u, f)?;
+            let g = tangent(cc)?;
+            let gf = dot(g, f0);
+            // a tangent pointing backwards (C_C behind the previous point) is flagged as a jump
+            let ga = if gf > 1e-3 { dot(g, w0) / gf } else { a + 1e3 };
+            Some((ga - a, Contact { cc, n, f, flag: 0 }))
+        };
+        // intermediate iterates may point anywhere; only the solution is checked
+        let ok = |c: Contact| match guard {
+            Some(fr) if dot(c.f, fr) < self.cos_max => None,
+            _ => Some(c),
+        };
+        if let Some(c) = Self::secant(&eval, a_start, tol) {
+            return ok(c);
+        }
+        // Rare (start-up without a carried correction, strongly curved paths):
+        // scan around the start for a sign change of G and solve inside that
+        // bracket (Illinois). The scan step moves C_C by a fifth of a sample step.
+        let da = (0.2 * step / lever).clamp(1e-7, 0.025);
+
+        let mut prev: Option<(f64, f64)> = None;
+        let mut best: Option<((f64, f64), (f64, f64))> = None;
+        for i in -80..=80 {
+            let a = a_start + da * i as f64;
+            match eval(a) {
+                Some((g, _)) if g.abs() < 1.0 => {
+                    if let Some((pa, pg)) = prev {
+                        if (pg <= 0.0) != (g <= 0.0) {
+                            let d = (0.5 * (pa + a) - a_start).abs();
+                            if best.map_or(true, |((ba, _), (bb, _))| d < (0.5 * (ba + bb) - a_start).abs()) {
+                                best = Some(((pa, pg), (a, g)));
+                            }
+                        }
+                    }
+                    prev = Some((a, g));
+                }
+                _ => prev = None,
+            }
+        }
+        let ((mut a0, mut g0), (mut a1, mut g1)) = best?;
+        let mut side = 0;
+        for _ in 0..60 {
+            let a = (a0 * g1 - a1 * g0) / (g1 - g0);
+            let (g, c) = eval(a)?;
+            if g.abs() <= tol || (a1 - a0).abs() < 1e-15 {
+                return ok(c);
+            }
+            if (g <= 0.0) == (g1 <= 0.0) {
+                a1 = a;
+                g1 = g;
+                if side == -1 {
+                    g0 *= 0.5;
+                }
+                side = -1;
+            } else {
+                a0 = a;
+                g0 = g;
+                if side == 1 {
+                    g1 *= 0.5;
+                }
+                side = 1;
+            }
+        }
+        None
+    }
+
+    /// Secant iteration on G from `a_start`; `None` when it does not converge.
+    #[inline(always)]
+    fn secant(eval: &impl Fn(f64) -> Option<(f64, Contact)>, a_start: f64, tol: f64) -> Option<Contact> {
+        let (mut a0, (mut g0, c0)) = (a_start, eval(a_start)?);
+        if g0.abs() <= tol {
+            return Some(c0);
+        }
+        if g0.abs() > 1.0 {
+            return None; // the start itself is behind the previous contact point
+        }
+        let mut a1 = a0 + g0;
+        let (mut g1, mut c1) = eval(a1)?;
+        let mut tries = 0;
+        while g1.abs() > 1.0 && tries < 20 {
+            a1 = 0.5 * (a0 + a1);
+            (g1, c1) = eval(a1)?;
+            tries += 1;
+        }
+        for _ in 0..FP_MAX_ITER {
+            if g1.abs() <= tol {
+                return Some(c1);
+            }
+            let den = g1 - g0;
+            if den == 0.0 || !den.is_finite() {
+                return None;
+            }
+            let step = (-g1 * (a1 - a0) / den).clamp(-0.2, 0.2);
+            a0 = a1;
+            g0 = g1;
+            a1 += step;
+            (g1, c1) = eval(a1)?;
+            // C_C pushed behind the previous contact point reverses the tangent:
+            // G jumps by about π. Back off towards the last good iterate.
+            let mut tries = 0;
+            while g1.abs() > 1.0 && tries < 20 {
+                a1 = 0.5 * (a0 + a1);
+                (g1, c1) = eval(a1)?;
+                tries += 1;
+            }
+        }
+        None
+    }
+}
+
+// ------------------------------------------------------------- reference
+
+/// The normal (1.16) for the (1.10) feed (zero vector when undefined).
+fn c0_normal(e: &Estim, u: V3, f: V3) -> V3 {
+    e.pose.normal(u, f).unwrap_or([0.0; 3])
+}
+
+/// A reference path with its estimated contact points and normals, built once
+/// and shared read-only by the metric and the searches.
+#[derive(Debug, Clone)]
+pub struct ContourReference {
+    tool: Tool,
+    pose: ToolPose,
+    opts: ContourOptions,
+    est: Estim,
+    // per polyline vertex
+    cl: Vec<V3>,
+    u: Vec<V3>,
+    f_cl: Vec<V3>,
+    cc: Vec<V3>,
+    n: Vec<V3>,
+    f: Vec<V3>,
+    flags: Vec<u8>,
+    /// Exact estimator: in-plane angle from the (1.10) feed to the converged one,
+    /// per vertex; the actual path's (1.10) feed is turned by it (see `step_cc`).
+    alpha: Vec<f64>,
+    // segment caches: direction and 1/|d|² (0 for a zero-length segment)
+    cc_d: Vec<V3>,
+    cc_il2: Vec<f64>,
+    cl_d: Vec<V3>,
+    cl_il2: Vec<f64>,
+    // per sample
+    vertex_of_sample: Vec<u32>,
+    first_sample_of_vertex: Vec<u32>,
+    cl_sample: Vec<V3>,
+}
+
+/// Row `k` of an (N, 6) [x, y, z, i, j, k] array as (C_L, unit u), validated.
+fn read_pose(name: &str, rows: &[f64], k: usize) -> Result<(V3, V3)> {
+    let r = &rows[6 * k..6 * k + 6];
+    if let Some(j) = r.iter().position(|v| !v.is_finite()) {
+        return Err(OgaError::input_at(name, k, format!("non-finite value in column {j}")));
+    }
+    let u = [r[3], r[4], r[5]];
+    let l = norm(u);
+    if (l - 1.0).abs() > 1e-3 {
+        return Err(OgaError::input_at(name, k, format!("tool axis (columns 3..6) must be a unit vector, its norm is {l}")));
+    }
+    Ok(([r[0], r[1], r[2]], scale(u, 1.0 / l)))
+}
+
+fn check_rows(name: &str, rows: &[f64]) -> Result<usize> {
+    if rows.len() % 6 != 0 {
+        return Err(OgaError::input(name, "must have 6 columns [x, y, z, i, j, k]"));
+    }
+    Ok(rows.len() / 6)
+}
+
+impl ContourReference {
+    /// Builds the reference from `ref_clu`, row-major (N, 6) [x, y, z, i, j, k].
+    pub fn new(ref_clu: &[f64], tool: Tool, tilt_deg: f64, yaw_deg: f64, opts: ContourOptions) -> Result<ContourReference> {
+        let tool = tool.validated()?;
+        let pose = ToolPose::from_degrees(tilt_deg, yaw_deg, &tool)?;
+        opts.validate()?;
+        let n_s = check_rows("ref_clu", ref_clu)?;
+        if n_s < 2 {
+            return Err(OgaError::input("ref_clu", format!("needs at least 2 samples, got {n_s}")));
+        }
+        let est = Estim {
+            tool,
+            pose,
+            estimator: opts.estimator,
+            min_step: opts.min_step,
+            cos_max: opts.max_feed_angle_deg.to_radians().cos(),
+        };
+        let mut cl = Vec::with_capacity(n_s);
+        let mut u = Vec::with_capacity(n_s);
+        let mut vertex_of_sample = Vec::with_capacity(n_s);
+        let mut first_sample_of_vertex = Vec::with_capacity(n_s);
+        let mut cl_sample = Vec::with_capacity(n_s);
+        for k in 0..n_s {
+            let (p, uk) = read_pose("ref_clu", ref_clu, k)?;
+            cl_sample.push(p);
+            if let Some(&last) = cl.last() {
+                let step = norm(sub(p, last));
+                if step < opts.min_step {
+                    if !opts.drop_standstill {
+                        return Err(OgaError::input_at(
+                            "ref_clu",
+                            k,
+                            format!(
+                                "zero-length reference segment: C_L moved {step:.3e} mm (< min_step = {:.1e} mm) since the previous sample; \
+                                 drop standstill samples or pass drop_standstill=True",
+                                opts.min_step
+                            ),
+                        ));
+                    }
+                    vertex_of_sample.push((cl.len() - 1) as u32);
+                    continue;
+                }
+            }
+            vertex_of_sample.push(cl.len() as u32);
+            first_sample_of_vertex.push(k as u32);
+            cl.push(p);
+            u.push(uk);
+        }
+        let nv = cl.len();
+        if nv < 2 {
+            return Err(OgaError::input("ref_clu", "the reference does not move (fewer than 2 distinct C_L points)"));
+        }
+        // (1.10) feed of the C_L path, used for the flank plane (1.23)
+        let mut f_cl = Vec::with_capacity(nv);
+        f_cl.push(tangent_fwd(cl[0], cl[1], cl.get(2).copied(), 0.0).unwrap());
+        for i in 1..nv {
+            let p0 = if i >= 2 { Some(cl[i - 2]) } else { None };
+            let prev = f_cl[i - 1];
+            f_cl.push(tangent_back(p0, cl[i - 1], cl[i], Some(prev), 0.0).unwrap());
+        }
+        let mut r = ContourReference {
+            tool,
+            pose,
+            opts,
+            est,
+            cl,
+            u,
+            f_cl,
+            cc: vec![[0.0; 3]; nv],
+            n: vec![[0.0; 3]; nv],
+            f: vec![[0.0; 3]; nv],
+            flags: vec![0; nv],
+            alpha: vec![0.0; nv],
+            cc_d: Vec::new(),
+            cc_il2: Vec::new(),
+            cl_d: Vec::new(),
+            cl_il2: Vec::new(),
+            vertex_of_sample,
+            first_sample_of_vertex,
+            cl_sample,
+        };
+        r.estimate_contacts(tilt_deg, yaw_deg)?;
+        if r.est.estimator == Estimator::Exact && tool.needs_v() && r.n_not_converged() > 0 {
+            // With a flat part the contact point moves by (R − r)/sin θt per radian
+            // of feed error and the fixed point can be ill-posed (the tangent
+            // through C_C(f) follows f). Mixing estimators along one path would be
+            // worse than either: the whole path uses (1.10). See `estimator()`.
+            r.est.estimator = Estimator::Thesis;
+            r.opts.estimator = Estimator::Thesis;
+            r.estimate_contacts(tilt_deg, yaw_deg)?;
+        }
+        let seg = |p: &[V3]| -> (Vec<V3>, Vec<f64>) {
+            let d: Vec<V3> = p.windows(2).map(|w| sub(w[1], w[0])).collect();
+            let il2 = d.iter().map(|d| {
+                let l2 = dot(*d, *d);
+                if l2 > 1e-24 { 1.0 / l2 } else { 0.0 }
+            });
+            let il2 = il2.collect();
+            (d, il2)
+        };
+        (r.cc_d, r.cc_il2) = seg(&r.cc);
+        (r.cl_d, r.cl_il2) = seg(&r.cl);
+        Ok(r)
+    }
+
+    /// Reference contact points, causally vertex by vertex with the same
+    /// function as the actual path. The feed at vertex 0 has no history: for
+    /// (1.10) it is the forward tangent of the C_L path; for the exact estimator
+    /// it comes from a backward pass over the first vertices (the reversed path
+    /// with the tilt negated — the same tool axes — from vertex min(64, N−1)
+    /// down to 0), so that the start-up transient of the causal estimate decays
+    /// before vertex 0 instead of after it.
+    fn estimate_contacts(&mut self, tilt_deg: f64, yaw_deg: f64) -> Result<()> {
+        let nv = self.cl.len();
+        let e = self.est;
+        let fail = |i: usize| {
+            OgaError::input_at(
+                "ref_clu",
+                self.first_sample_of_vertex[i] as usize,
+                "cannot estimate the contact point: no normal (tool axis parallel to the feed, or u = n for a tool with a flat part)",
+            )
+        };
+        let mut f0 = self.f_cl[0];
+        if e.estimator == Estimator::Exact {
+            let rev = Estim { pose: ToolPose::from_degrees(-tilt_deg, yaw_deg, &self.tool)?, ..e };
+            let m = (nv - 1).min(64);
+            let fm = scale(self.f_cl[m], -1.0);
+            let (cc, n) = rev.contact_for(self.cl[m], self.u[m], fm).ok_or_else(|| fail(m))?;
+            let z = [0.0; 3];
+            let mut est = Estimate { contact: Contact { cc, n, f: fm, flag: 0 }, moved: false, fcor: z, f_cl: fm };
+            let mut h = History::EMPTY;
+            h.push(self.cl[m], cc, false, &est);
+            for i in (0..m).rev() {
+                est = rev.estimate(&h, self.cl[i], self.u[i], None, None);
+                h.push(self.cl[i], est.contact.cc, est.moved, &est);
+            }
+            if est.contact.flag == 0 && est.contact.f.iter().all(|v| v.is_finite()) {
+                f0 = scale(est.contact.f, -1.0);
+            }
+        }
+        // Causal pass. Long paths run in chunks of CHUNK vertices in parallel;
+        // each chunk after the first starts WARM vertices early from a cold
+        // (1.10) start whose transient has died out (by orders of magnitude)
+        // when the chunk begins. Chunk bounds do not depend on the thread count.
+        const CHUNK: usize = 16384;
+        const WARM: usize = 64;
+        let cl = &self.cl;
+        let u = &self.u;
+        let f_cl = &self.f_cl;
+        let run = |start: usize, keep: usize, end: usize, f_first: V3| -> Vec<Contact> {
+            let mut out = Vec::with_capacity(end - keep);
+            let mut h = History::EMPTY;
+            for i in start..end {
+                let est = if i == start {
+                    match e.contact_for(cl[i], u[i], f_first) {
+                        Some((cc, n)) => Estimate {
+                            contact: Contact { cc, n, f: f_first, flag: 0 },
+                            moved: false,
+                            fcor: sub(f_first, f_cl[i]),
+                            f_cl: f_cl[i],
+                        },
+                        None => {
+                            let z = [f64::NAN; 3];
+                            Estimate { contact: Contact { cc: z, n: z, f: z, flag: 2 }, moved: false, fcor: [0.0; 3], f_cl: f_cl[i] }
+                        }
+                    }
+                } else {
+                    e.estimate(&h, cl[i], u[i], None, None)
+                };
+                h.push(cl[i], est.contact.cc, i > start, &est);
+                if i >= keep {
+                    out.push(est.contact);
+                }
+            }
+            out
+        };
+        let chunks: Vec<Vec<Contact>> = if e.estimator == Estimator::Exact && nv > 2 * CHUNK {
+            (0..nv.div_ceil(CHUNK))
+                .into_par_iter()
+                .map(|c| {
+                    let keep = c * CHUNK;
+                    let end = (keep + CHUNK).min(nv);
+                    if c == 0 {
+                        run(0, 0, end, f0)
+                    } else {
+                        run(keep - WARM, keep, end, f_cl[keep - WARM])
+                    }
+                })
+                .collect()
+        } else {
+            vec![run(0, 0, nv, f0)]
+        };
+        for (i, c) in chunks.into_iter().flatten().enumerate() {
+            if !c.cc.iter().all(|v| v.is_finite()) {
+                return Err(fail(i));
+            }
+            self.cc[i] = c.cc;
+            self.n[i] = c.n;
+            self.f[i] = c.f;
+            self.flags[i] = c.flag;
+            self.alpha[i] = match unit(cross(self.f_cl[i], c0_normal(&e, self.u[i], self.f_cl[i])), 1e-12) {
+                Some(t) => {
+                    let w = cross(t, self.f_cl[i]);
+                    let x = dot(c.f, self.f_cl[i]);
+                    if x > 0.1 { dot(c.f, w) / x } else { 0.0 }
+                }
+                None => 0.0,
+            };
+        }
+        Ok(())
+    }
+
+    pub fn n_samples(&self) -> usize {
+        self.vertex_of_sample.len()
+    }
+    pub fn n_vertices(&self) -> usize {
+        self.cl.len()
+    }
+    pub fn tool(&self) -> Tool {
+        self.tool
+    }
+    pub fn pose(&self) -> ToolPose {
+        self.pose
+    }
+    pub fn options(&self) -> ContourOptions {
+        self.opts
+    }
+    /// The estimator actually used (the exact one falls back to (1.10) for a
+    /// whole path of a toric/flat tool when its fixed point fails somewhere).
+    pub fn estimator(&self) -> Estimator {
+        self.est.estimator
+    }
+    /// Reference contact points per polyline vertex.
+    pub fn cc(&self) -> &[V3] {
+        &self.cc
+    }
+    pub fn normals(&self) -> &[V3] {
+        &self.n
+    }
+    pub fn feeds(&self) -> &[V3] {
+        &self.f
+    }
+    pub fn tool_axes(&self) -> &[V3] {
+        &self.u
+    }
+    pub fn vertex_of_sample(&self) -> &[u32] {
+        &self.vertex_of_sample
+    }
+    /// Number of reference vertices whose exact iteration was abandoned for (1.10).
+    pub fn n_not_converged(&self) -> usize {
+        self.flags.iter().filter(|&&f| f == 2).count()
+    }
+
+    /// A fresh actual state for sample 0, tracking from segment `segment`.
+    pub fn initial_state(&self, segment: usize) -> ActualState {
+        self.initial_state_at(0, segment)
+    }
+
+    /// A fresh actual state (no motion history) for sample `k`, tracking from
+    /// segment `segment` (a polyline segment index; see `vertex_of_sample`).
+    pub fn initial_state_at(&self, k: usize, segment: usize) -> ActualState {
+        let seg = segment.min(self.cl.len() - 2) as u32;
+        ActualState { k, seg_c: seg, lam_c: 0.0, seg_l: seg, lam_l: 0.0, dv: 0, hist: History::EMPTY }
+    }
+
+    /// Segment range of the reference window (2.21)–(2.22) for sample k.
+    #[inline(always)]
+    fn window(&self, k: usize) -> (usize, usize) {
+        let ns = self.vertex_of_sample.len();
+        let k = k.min(ns - 1);
+        let lo_s = k.saturating_sub(self.opts.window_back);
+        let hi_s = (k + self.opts.window_ahead).min(ns - 1);
+        let nseg = self.cl.len() - 1;
+        let lo = (self.vertex_of_sample[lo_s] as usize).min(nseg - 1);
+        let hi = (self.vertex_of_sample[hi_s] as usize).saturating_sub(1).clamp(lo, nseg - 1);
+        (lo, hi)
+    }
+
+    /// ε_C part of one actual sample (the function the searches call). Updates
+    /// the state; returns (signed ε_C, actual C_C, segment).
+    #[inline(always)]
+    pub fn step_cc(&self, st: &mut ActualState, cl: V3, u: V3) -> (f64, V3, usize) {
+        let j0 = st.seg_c as usize;
+        let (lo, hi) = self.window(st.k);
+        let exact = self.est.estimator == Estimator::Exact;
+        let near = |j: usize, lam: f64| if lam < 0.5 { j } else { j + 1 };
+        let v_prev = near(j0, st.lam_c);
+        // reference feed (fallback and guard) at the vertex nearest to the
+        // previous foot point; the exact estimator's correction at the vertex
+        // predicted from the previous advance, re-evaluated if the match lands
+        // on another vertex (at most 3 passes)
+        let (fr, fr_cl) = (self.f[v_prev], self.f_cl[v_prev]);
+        let mut v = (v_prev + st.dv as usize).min(self.cl.len() - 1);
+        let mut pass = 0;
+        let (est, (j, lam, e)) = loop {
+            let est = self.est.estimate(&st.hist, cl, u, Some((fr, fr_cl)), if exact { Some(self.alpha[v]) } else { None });
+            let m = track(&self.cc, &self.cc_d, &self.cc_il2, j0, lo, hi, est.contact.cc);
+            pass += 1;
+            let v2 = near(m.0, m.1);
+            if !exact || v2 == v || pass == 3 {
+                break (est, m);
+            }
+            v = v2;
+        };
+        st.dv = near(j, lam).saturating_sub(v_prev).min(8) as u8;
+        let c = est.contact;
+        st.hist.push(cl, c.cc, est.moved, &est);
+        // (1.21) with the normal interpolated at the foot point; normalising it
+        // would not change the sign
+        let nf = axpy(self.n[j], lam, sub(self.n[j + 1], self.n[j]));
+        let d = norm(e);
+        let eps = if dot(nf, e) < 0.0 { -d } else { d };
+        st.seg_c = j as u32;
+        st.lam_c = lam;
+        st.k += 1;
+        (eps, c.cc, j)
+    }
+
+    /// All errors of one actual sample.
+    #[inline(always)]
+    pub fn step(&self, st: &mut ActualState, cl: V3, u: V3) -> PointErrors {
+        let k = st.k.min(self.cl_sample.len() - 1);
+        let (eps_c, cc, seg) = self.step_cc(st, cl, u);
+        let (lo, hi) = self.window(k);
+        let (jl, lam, e) = track(&self.cl, &self.cl_d, &self.cl_il2, st.seg_l as usize, lo, hi, cl);
+        st.seg_l = jl as u32;
+        st.lam_l = lam;
+        let ur = nlerp(self.u[jl], self.u[jl + 1], lam);
+        let eps_u = dot(ur, u).clamp(-1.0, 1.0).acos().to_degrees();
+        let e_t = norm(sub(self.cl_sample[k], cl));
+        let (mut eps_fl, mut eps_fh, mut eps_f) = (f64::NAN, f64::NAN, f64::NAN);
+        if let Some(hh) = self.opts.flank_height {
+            let fp = nlerp(self.f_cl[jl], self.f_cl[jl + 1], lam);
+            if let Some(np) = unit(cross(ur, fp), 1e-12) {
+                // e = C_L^a − foot; C_H^a − foot = e + H u^a
+                eps_fl = dot(np, e).abs();
+                eps_fh = dot(np, axpy(e, hh, u)).abs();
+                eps_f = eps_fl.max(eps_fh);
+            }
+        }
+        PointErrors {
+            eps_c,
+            eps_l: norm(e),
+            eps_u,
+            e_t,
+            cc,
+            segment: self.first_sample_of_vertex[seg] as usize,
+            eps_fl,
+            eps_fh,
+            eps_f,
+        }
+    }
+
+    /// Per-sample errors of a whole actual path (row-major (N, 6), N = the
+    /// number of reference samples).
+    pub fn evaluate(&self, act_clu: &[f64]) -> Result<ContourResult> {
+        let n = check_rows("act_clu", act_clu)?;
+        if n != self.n_samples() {
+            return Err(OgaError::input(
+                "act_clu",
+                format!("has {n} samples but the reference has {}: both must be sampled at the same instants", self.n_samples()),
+            ));
+        }
+        let mut poses = Vec::with_capacity(n);
+        for k in 0..n {
+            poses.push(read_pose("act_clu", act_clu, k)?);
+        }
+        let mut st = self.initial_state(0);
+        let mut out = ContourResult::with_capacity(n, self.opts.flank_height.is_some());
+        for (cl, u) in poses {
+            let p = self.step(&mut st, cl, u);
+            out.push(&p);
+        }
+        Ok(out)
+    }
+
+    /// Runs the state through actual samples (history before a horizon).
+    pub fn advance(&self, st: &mut ActualState, act_clu: &[f64]) -> Result<()> {
+        let n = check_rows("history", act_clu)?;
+        for k in 0..n {
+            let (cl, u) = read_pose("history", act_clu, k)?;
+            self.step(st, cl, u);
+        }
+        Ok(())
+    }
+
+    /// Batch entry point for the searches: Σ ε_C² over the horizon for each
+    /// candidate, every candidate starting from the same state `start` (a copy
+    /// of the state after the already simulated samples). `candidates` is
+    /// row-major (n_cand, horizon, 6); `out` gets n_cand sums. No allocation per
+    /// point; rayon over candidates; deterministic (no reduction across
+    /// threads). A candidate with a non-finite value gets +∞. Candidates' tool
+    /// axes are assumed to be unit vectors (FKT output).
+    pub fn sum_sq_batch(&self, start: &ActualState, candidates: &[f64], horizon: usize, out: &mut [f64]) -> Result<()> {
+        if horizon == 0 {
+            out.iter_mut().for_each(|o| *o = 0.0);
+            return Ok(());
+        }
+        let stride = horizon * 6;
+        if candidates.len() != stride * out.len() {
+            return Err(OgaError::input(
+                "candidates",
+                format!("has {} values, expected n_cand·horizon·6 = {}·{}·6", candidates.len(), out.len(), horizon),
+            ));
+        }
+        if start.seg_c as usize + 1 >= self.cl.len() {
+            return Err(OgaError::input("start", "segment index beyond the reference"));
+        }
+        out.par_iter_mut().zip(candidates.par_chunks(stride)).for_each(|(o, c)| {
+            *o = self.sum_sq_one(start, c);
+        });
+        Ok(())
+    }
+
+    /// Σ ε_C² of one candidate (sequential; what `sum_sq_batch` runs per candidate).
+    #[inline]
+    pub fn sum_sq_one(&self, start: &ActualState, cand: &[f64]) -> f64 {
+        let mut st = *start;
+        let mut acc = 0.0;
+        for r in cand.chunks_exact(6) {
+            let cl = [r[0], r[1], r[2]];
+            // normalised exactly as `read_pose` does, so that the sums equal the metric's
+            let u = [r[3], r[4], r[5]];
+            let u = scale(u, 1.0 / norm(u));
+            let (e, _, _) = self.step_cc(&mut st, cl, u);
+            acc += e * e;
+        }
+        if acc.is_finite() {
+            acc
+        } else {
+            f64::INFINITY
+        }
+    }
+}
+
+/// Closest segment by local descent from `j0` inside [lo, hi]; returns
+/// (segment, foot parameter λ ∈ [0, 1], p − foot).
+#[inline(always)]
+fn track(pts: &[V3], d: &[V3], il2: &[f64], j0: usize, lo: usize, hi: usize, p: V3) -> (usize, f64, V3) {
+    #[inline(always)]
+    fn seg(pts: &[V3], d: &[V3], il2: &[f64], j: usize, p: V3) -> (f64, f64, V3) {
+        let w = sub(p, pts[j]);
+        let lam = (dot(w, d[j]) * il2[j]).clamp(0.0, 1.0);
+        let e = axpy(w, -lam, d[j]);
+        (dot(e, e), lam, e)
+    }
+    let mut j = j0.clamp(lo, hi);
+    let mut best = seg(pts, d, il2, j, p);
+    let mut moved = false;
+    // forward, with a look-ahead of two segments (ties at a shared vertex,
+    // zero-length segments)
+    loop {
+        if j < hi {
+            let a = seg(pts, d, il2, j + 1, p);
+            if a.0 < best.0 {
+                j += 1;
+                best = a;
+                moved = true;
+                continue;
+            }
+            if j + 1 < hi {
+                let b = seg(pts, d, il2, j + 2, p);
+                if b.0 < best.0 {
+                    j += 2;
+                    best = b;
+                    moved = true;
+                    continue;
+                }
+            }
+        }
+        break;
+    }
+    if !moved {
+        while j > lo {
+            let a = seg(pts, d, il2, j - 1, p);
+            if a.0 < best.0 {
+                j -= 1;
+                best = a;
+                continue;
+            }
+            if j > lo + 1 {
+                let b = seg(pts, d, il2, j - 2, p);
+                if b.0 < best.0 {
+                    j -= 2;
+                    best = b;
+                    continue;
+                }
+            }
+            break;
+        }
+    }
+    (j, best.1, best.2)
+}
+
+/// State of the actual path after some samples: small and `Copy`, so that a
+/// search snapshots it at instant k and evaluates every candidate from it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActualState {
+    /// Index of the next sample.
+    pub k: usize,
+    /// Reference segment of the last ε_C match and its foot parameter.
+    pub seg_c: u32,
+    pub lam_c: f64,
+    pub seg_l: u32,
+    pub lam_l: f64,
+    /// Vertices advanced by the last match (predicts the next one).
+    dv: u8,
+    hist: History,
+}
+
+impl ActualState {
+    pub fn segment(&self) -> usize {
+        self.seg_c as usize
+    }
+}
+
+/// All errors of one sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointErrors {
+    /// Signed ε_C, mm (+ under-cut, − over-cut), (1.18)–(1.21).
+    pub eps_c: f64,
+    /// ε_L, mm (1.6).
+    pub eps_l: f64,
+    /// ε_u, degrees (1.8).
+    pub eps_u: f64,
+    /// e_t, mm (1.5).
+    pub e_t: f64,
+    /// Actual contact point, mm.
+    pub cc: V3,
+    /// Reference sample index of the start of the ε_C segment.
+    pub segment: usize,
+    /// Flank milling (1.24)–(1.26), mm (NaN without a flank height).
+    pub eps_fl: f64,
+    pub eps_fh: f64,
+    pub eps_f: f64,
+}
+
+/// Per-sample errors, column-wise.
+#[derive(Debug, Clone, Default)]
+pub struct ContourResult {
+    pub eps_c: Vec<f64>,
+    pub eps_l: Vec<f64>,
+    pub eps_u: Vec<f64>,
+    pub e_t: Vec<f64>,
+    pub cc: Vec<V3>,
+    pub segment: Vec<u32>,
+    pub eps_fl: Vec<f64>,
+    pub eps_fh: Vec<f64>,
+    pub eps_f: Vec<f64>,
+}
+
+impl ContourResult {
+    fn with_capacity(n: usize, flank: bool) -> Self {
+        let fl = if flank { n } else { 0 };
+        ContourResult {
+            eps_c: Vec::with_capacity(n),
+            eps_l: Vec::with_capacity(n),
+            eps_u: Vec::with_capacity(n),
+            e_t: Vec::with_capacity(n),
+            cc: Vec::with_capacity(n),
+            segment: Vec::with_capacity(n),
+            eps_fl: Vec::with_capacity(fl),
+            eps_fh: Vec::with_capacity(fl),
+            eps_f: Vec::with_capacity(fl),
+        }
+    }
+    fn push(&mut self, p: &PointErrors) {
+        self.eps_c.push(p.eps_c);
+        self.eps_l.push(p.eps_l);
+        self.eps_u.push(p.eps_u);
+        self.e_t.push(p.e_t);
+        self.cc.push(p.cc);
+        self.segment.push(p.segment as u32);
+        if self.eps_fl.capacity() > 0 {
+            self.eps_fl.push(p.eps_fl);
+            self.eps_fh.push(p.eps_fh);
+            self.eps_f.push(p.eps_f);
+        }
+    }
+}
+
+/// Convenience: per-sample errors of `act_clu` against `ref_clu`.
+pub fn contour_error_cl(
+    ref_clu: &[f64],
+    act_clu: &[f64],
+    tool: Tool,
+    tilt_deg: f64,
+    yaw_deg: f64,
+    opts: ContourOptions,
+) -> Result<ContourResult> {
+    let nr = check_rows("ref_clu", ref_clu)?;
+    let na = check_rows("act_clu", act_clu)?;
+    if nr != na {
+        return Err(OgaError::input(
+            "act_clu",
+            format!("has {na} samples but ref_clu has {nr}: both must be sampled at the same instants"),
+        ));
+    }
+    ContourReference::new(ref_clu, tool, tilt_deg, yaw_deg, opts)?.evaluate(act_clu)
+}
+
+/// Summary statistics of a signed error (mm in, mm out).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ErrorStats {
+    /// Mean |ε|, (3.4).
+    pub mean_abs: f64,
+    pub rms: f64,
+    pub max_abs: f64,
+    /// Largest positive value (under-cut), 0 if none.
+    pub max_under: f64,
+    /// Most negative value (over-cut), 0 if none.
+    pub max_over: f64,
+}
+
+impl ErrorStats {
+    pub fn of(eps: &[f64]) -> ErrorStats {
+        let n = eps.len().max(1) as f64;
+        let mut s = ErrorStats { mean_abs: 0.0, rms: 0.0, max_abs: 0.0, max_under: 0.0, max_over: 0.0 };
+        for &e in eps {
+            s.mean_abs += e.abs();
+            s.rms += e * e;
+            s.max_abs = s.max_abs.max(e.abs());
+            s.max_under = s.max_under.max(e);
+            s.max_over = s.max_over.min(e);
+        }
+        s.mean_abs /= n;
+        s.rms = (s.rms / n).sqrt();
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tool::add;
+
+    /// CAM direction: reference C_L, u from contact points, normals and feeds.
+    fn cam(tool: Tool, tilt: f64, yaw: f64, cc: &[V3], n: &[V3], f: &[V3]) -> Vec<f64> {
+        let pose = ToolPose::from_degrees(tilt, yaw, &tool).unwrap();
+        let mut out = Vec::new();
+        for i in 0..cc.len() {
+            let u = pose.tool_axis(f[i], n[i]);
+            let cl = tool.cl_from_cc(cc[i], u, n[i]).unwrap();
+            out.extend_from_slice(&[cl[0], cl[1], cl[2], u[0], u[1], u[2]]);
+        }
+        out
+    }
+
+    fn line(nk: usize, h: f64) -> (Vec<V3>, Vec<V3>, Vec<V3>) {
+        let cc = (0..nk).map(|k| [1.0, 2.0 + h * k as f64, -3.0]).collect();
+        (cc, vec![[0.0, 0.0, 1.0]; nk], vec![[0.0, 1.0, 0.0]; nk])
+    }
+
+    /// Circle of radius rho in the x–y plane, n outward (convex part).
+    fn circle(nk: usize, rho: f64, dphi: f64) -> (Vec<V3>, Vec<V3>, Vec<V3>) {
+        let mut cc = vec![];
+        let mut n = vec![];
+        let mut f = vec![];
+        for k in 0..nk {
+            let a = dphi * k as f64;
+            cc.push([rho * a.cos(), rho * a.sin(), 0.0]);
+            n.push([a.cos(), a.sin(), 0.0]);
+            f.push([-a.sin(), a.cos(), 0.0]);
+        }
+        (cc, n, f)
+    }
+
+    #[test]
+    fn tangents_are_exact_on_parabolas() {
+        // chord-length parametrisation is exact on straight lines with any spacing
+        let p = |s: f64| [1.0 + 0.6 * s, 2.0 - 0.8 * s, 0.5];
+        let t = tangent_back(Some(p(0.0)), p(0.3), p(1.0), None, 0.0).unwrap();
+        assert!(norm(sub(t, [0.6, -0.8, 0.0])) < 1e-15);
+        let t = tangent_fwd(p(0.0), p(0.1), Some(p(0.7)), 0.0).unwrap();
+        assert!(norm(sub(t, [0.6, -0.8, 0.0])) < 1e-15);
+        // equal chords on a circle: backward 3-point error is O(Δ²)
+        let c = |a: f64| [a.cos(), a.sin(), 0.0];
+        let d = 0.01;
+        let t = tangent_back(Some(c(-2.0 * d)), c(-d), c(0.0), None, 0.0).unwrap();
+        assert!((t[0]).abs() < d * d, "{t:?}");
+    }
+
+    #[test]
+    fn straight_line_offset_eq_1_18_1_21_both_estimators() {
+        for est in [Estimator::Exact, Estimator::Thesis] {
+            for tool in [Tool::ball(5.0).unwrap(), Tool::toric(6.0, 2.0).unwrap(), Tool::flat(4.0).unwrap()] {
+                let (cc, n, f) = line(50, 0.3);
+                let r = cam(tool, 5.0, 0.0, &cc, &n, &f);
+                for delta in [0.01, -0.02, 0.0] {
+                    // actual: the same path shifted along n by delta, lagging 3 samples
+                    let mut act = vec![];
+                    for k in 0..50 {
+                        let j = (k as usize).saturating_sub(3);
+                        let row = &r[6 * j..6 * j + 6];
+                        act.extend_from_slice(&[row[0], row[1], row[2] + delta, row[3], row[4], row[5]]);
+                    }
+                    let opts = ContourOptions { estimator: est, ..Default::default() };
+                    let res = contour_error_cl(&r, &act, tool, 5.0, 0.0, opts).unwrap();
+                    for k in 0..50 {
+                        assert!((res.eps_c[k] - delta).abs() < 1e-9, "{est:?} {tool:?} k={k}: {} vs {delta}", res.eps_c[k]);
+                        assert!((res.eps_l[k] - delta.abs()).abs() < 1e-9);
+                    }
+                    // e_t (1.5) of a 3-sample lag: 0.9 mm along the path (plus the offset)
+                    let et = (0.9f64 * 0.9 + delta * delta).sqrt();
+                    assert!((res.e_t[20] - et).abs() < 1e-9);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn circle_radial_error_eq_1_20_and_1_18() {
+        // a tool with a negligible radius and no tilt: C_C = C_L, n = u, so the
+        // test checks the polyline geometry exactly
+        let tool = Tool::ball(1e-9).unwrap();
+        let (rho, dphi, nk) = (20.0, 0.01, 200);
+        let (cc, n, f) = circle(nk, rho, dphi);
+        let r = cam(tool, 0.0, 0.0, &cc, &n, &f);
+        for delta in [0.05, -0.05] {
+            let (cca, na, fa) = circle(nk, rho + delta, dphi);
+            let a = cam(tool, 0.0, 0.0, &cca, &na, &fa);
+            let res = contour_error_cl(&r, &a, tool, 0.0, 0.0, ContourOptions::default()).unwrap();
+            // outward: region III, distance to the vertex (1.20), positive (under-cut);
+            // inward: perpendicular to a chord (1.18)/(1.19), |δ| cos(Δ/2), negative
+            let expect = if delta > 0.0 { delta } else { delta * (dphi / 2.0).cos() };
+            for k in 1..nk - 1 {
+                assert!((res.eps_c[k] - expect).abs() < 1e-9, "k={k} {} vs {expect}", res.eps_c[k]);
+            }
+        }
+    }
+
+    #[test]
+    fn three_regions_of_fig_1_17() {
+        // reference polyline C0=(0,0) C1=(10,0) C2=(20,10) in the x-y plane, n = +z
+        // (points are given in z to have a sign), small tool: C_C = C_L.
+        let tool = Tool::ball(1e-9).unwrap();
+        let cc = vec![[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [20.0, 10.0, 0.0]];
+        let up = [0.0, 0.0, 1.0];
+        let f = vec![[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5f64.sqrt(), 0.5f64.sqrt(), 0.0]];
+        let r = cam(tool, 0.0, 0.0, &cc, &vec![up; 3], &f);
+        let opts = ContourOptions { drop_standstill: true, ..Default::default() };
+        let reference = ContourReference::new(&r, tool, 0.0, 0.0, opts).unwrap();
+        let eval = |p: V3| {
+            let mut st = reference.initial_state(0);
+            let mut hist = History::EMPTY;
+            let z = [0.0; 3];
+            hist.push(p, p, false, &Estimate { contact: Contact { cc: p, n: up, f: [1.0, 0.0, 0.0], flag: 1 }, moved: false, fcor: z, f_cl: z });
+            st.hist = hist; // no motion: f from the reference
+            st.k = 1;
+            reference.step(&mut st, p, up)
+        };
+        // region I, (1.18): above segment C0C1 at x = 4
+        let e = eval([4.0, -1.0, 2.0]);
+        assert!((e.eps_c - 5f64.sqrt()).abs() < 1e-9 && e.segment == 0);
+        // region II, (1.19): beside segment C1C2
+        let p = [15.0, 5.0 - 3.0, -1.0];
+        let d = [10.0, 10.0, 0.0];
+        let w = sub(p, cc[1]);
+        let cr = cross(d, w);
+        let expect = norm(cr) / norm(d);
+        let e = eval(p);
+        assert!((e.eps_c.abs() - expect).abs() < 1e-9 && e.segment == 1, "{e:?}");
+        assert!(e.eps_c < 0.0); // below the surface: over-cut (1.21)
+        // region III, (1.20): outside the corner, beyond both normal planes at C1
+        let p = [11.0, -2.0, 0.5];
+        let e = eval(p);
+        assert!((e.eps_c - norm(sub(p, cc[1]))).abs() < 1e-9);
+        // before the first and after the last reference point: distance to it
+        let p = [-3.0, 0.0, 4.0];
+        assert!((eval(p).eps_c - 5.0).abs() < 1e-9);
+        let p = add(cc[2], [3.0, 3.0, 0.0]);
+        assert!((eval(p).eps_c - 18f64.sqrt()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn following_with_lag_gives_zero_eps_c_fig_1_15() {
+        for est in [Estimator::Exact, Estimator::Thesis] {
+            let tool = Tool::ball(5.0).unwrap();
+            // circle then helix: reference sampled unevenly
+            let nk = 400;
+            let mut cc = vec![];
+            let mut n = vec![];
+            let mut f = vec![];
+            let mut a = 0.0;
+            for k in 0..nk {
+                a += 0.004 + 0.002 * ((k as f64) * 0.1).sin();
+                let (rho, pitch) = (15.0, 0.8);
+                cc.push([rho * a.cos(), rho * a.sin(), pitch * a]);
+                n.push([a.cos(), a.sin(), 0.0]);
+                f.push(unit([-rho * a.sin(), rho * a.cos(), pitch], 0.0).unwrap());
+            }
+            let r = cam(tool, 5.0, 10.0, &cc, &n, &f);
+            let lag: usize = 7;
+            let mut act = vec![];
+            for k in 0..nk {
+                let j = (k as usize).saturating_sub(lag);
+                act.extend_from_slice(&r[6 * j..6 * j + 6]);
+            }
+            let res = contour_error_cl(&r, &act, tool, 5.0, 10.0, ContourOptions { estimator: est, ..Default::default() }).unwrap();
+            let max = res.eps_c.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+            assert!(max < 1e-9, "{est:?}: max |eps_c| = {max}");
+            assert!(res.e_t[200] > 0.1);
+        }
+    }
+
+    #[test]
+    fn batch_equals_metric_bit_for_bit() {
+        let tool = Tool::ball(5.0).unwrap();
+        let (cc, n, f) = circle(300, 30.0, 0.01);
+        let r = cam(tool, 5.0, 0.0, &cc, &n, &f);
+        let (cca, na, fa) = circle(300, 30.02, 0.0099);
+        let a = cam(tool, 5.0, 0.0, &cca, &na, &fa);
+        let reference = ContourReference::new(&r, tool, 5.0, 0.0, ContourOptions::default()).unwrap();
+        let full = reference.evaluate(&a).unwrap();
+        let (k0, h) = (120, 25);
+        let mut st = reference.initial_state(0);
+        reference.advance(&mut st, &a[..6 * k0]).unwrap();
+        let mut cands = a[6 * k0..6 * (k0 + h)].to_vec();
+        // a second candidate: shifted by 1 µm along z
+        let mut c2 = cands.clone();
+        for row in c2.chunks_exact_mut(6) {
+            row[2] += 1e-3;
+        }
+        cands.extend_from_slice(&c2);
+        let mut out = vec![0.0; 2];
+        reference.sum_sq_batch(&st, &cands, h, &mut out).unwrap();
+        let expect: f64 = full.eps_c[k0..k0 + h].iter().map(|e| e * e).sum();
+        assert_eq!(out[0].to_bits(), expect.to_bits());
+        assert!(out[1] != out[0]);
+    }
+
+    #[test]
+    fn bad_input() {
+        let tool = Tool::ball(5.0).unwrap();
+        let (cc, n, f) = line(10, 0.3);
+        let r = cam(tool, 5.0, 0.0, &cc, &n, &f);
+        let o = ContourOptions::default();
+        let e = contour_error_cl(&r, &r[..54], tool, 5.0, 0.0, o).unwrap_err().to_string();
+        assert!(e.contains("act_clu") && e.contains("9"), "{e}");
+        let mut bad = r.clone();
+        bad[6 * 4 + 1] = f64::NAN;
+        let e = contour_error_cl(&bad, &r, tool, 5.0, 0.0, o).unwrap_err().to_string();
+        assert!(e.contains("ref_clu") && e.contains("sample 4"), "{e}");
+        let e = contour_error_cl(&r, &bad, tool, 5.0, 0.0, o).unwrap_err().to_string();
+        assert!(e.contains("act_clu") && e.contains("sample 4"), "{e}");
+        let mut dup = r.clone();
+        for j in 0..6 {
+            dup[6 * 5 + j] = dup[6 * 4 + j];
+        }
+        let e = contour_error_cl(&dup, &r, tool, 5.0, 0.0, o).unwrap_err().to_string();
+        assert!(e.contains("zero-length") && e.contains("sample 5"), "{e}");
+        assert!(contour_error_cl(&dup, &r, tool, 5.0, 0.0, ContourOptions { drop_standstill: true, ..o }).is_ok());
+        assert!(contour_error_cl(&r, &r, tool, 90.0, 0.0, o).unwrap_err().to_string().contains("tilt_deg"));
+        assert!(contour_error_cl(&r, &r, Tool::Toric { big_r: 1.0, r: 2.0 }, 5.0, 0.0, o).is_err());
+        assert!(contour_error_cl(&r, &r, Tool::Ball { r: 0.0 }, 5.0, 0.0, o).is_err());
+    }
+
+    #[test]
+    fn brute_force_cross_check() {
+        // noisy actual path around a wavy reference: tracked ε_C equals the
+        // brute-force distance to the whole polyline
+        let tool = Tool::ball(5.0).unwrap();
+        let nk = 600;
+        let mut cc = vec![];
+        let mut n = vec![];
+        let mut f = vec![];
+        for k in 0..nk {
+            let y = 0.2 * k as f64;
+            let z = 3.0 * (y / 15.0).sin();
+            let dz = 0.2 * (y / 15.0).cos();
+            let t = unit([0.0, 1.0, dz], 0.0).unwrap();
+            cc.push([0.0, y, z]);
+            f.push(t);
+            n.push([0.0, -t[2], t[1]]);
+        }
+        let r = cam(tool, 5.0, 0.0, &cc, &n, &f);
+        let mut a = vec![];
+        let mut seed = 1u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        for k in 0..nk {
+            let j = (k as usize).saturating_sub(4);
+            let row = &r[6 * j..6 * j + 6];
+            a.extend_from_slice(&[row[0] + 0.01 * rnd(), row[1] + 0.01 * rnd(), row[2] + 0.01 * rnd(), row[3], row[4], row[5]]);
+        }
+        let reference = ContourReference::new(&r, tool, 5.0, 0.0, ContourOptions::default()).unwrap();
+        let res = reference.evaluate(&a).unwrap();
+        let rc = reference.cc();
+        let mut worst = 0.0f64;
+        for k in 0..nk {
+            let p = res.cc[k];
+            let mut best = f64::INFINITY;
+            for j in 0..rc.len() - 1 {
+                let d = sub(rc[j + 1], rc[j]);
+                let w = sub(p, rc[j]);
+                let lam = (dot(w, d) / dot(d, d)).clamp(0.0, 1.0);
+                best = best.min(norm(axpy(w, -lam, d)));
+            }
+            worst = worst.max((best - res.eps_c[k].abs()).abs());
+        }
+        assert!(worst < 1e-12, "worst {worst}");
+    }
+
+    /// A profile like the thesis part in the y–z plane (curvature up to 0.08 mm⁻¹
+    /// with smooth transitions, straight portions), dense CC points.
+    pub(crate) fn thesis_like_profile(h: f64) -> (Vec<V3>, Vec<V3>, Vec<V3>, Vec<f64>) {
+        // (length, curvature at the end of the piece); curvature ramps smoothly
+        let pieces = [(15.0, 0.0), (6.0, 0.08), (8.0, 0.08), (6.0, 0.0), (10.0, 0.0), (6.0, -0.06), (8.0, -0.06), (6.0, 0.0), (15.0, 0.0)];
+        let kappa = |s: f64| -> f64 {
+            let mut s0 = 0.0;
+            let mut k0 = 0.0;
+            for &(l, k1) in &pieces {
+                if s <= s0 + l {
+                    let x = (s - s0) / l;
+                    let w = x * x * x * (10.0 - 15.0 * x + 6.0 * x * x);
+                    return k0 + (k1 - k0) * w;
+                }
+                s0 += l;
+                k0 = k1;
+            }
+            k0
+        };
+        let total: f64 = pieces.iter().map(|p| p.0).sum();
+        let nk = (total / h) as usize;
+        let sub_n = 20;
+        let dh = h / sub_n as f64;
+        let (mut phi, mut y, mut z) = (0.0f64, 0.0f64, 0.0f64);
+        let mut cc = vec![];
+        let mut n = vec![];
+        let mut f = vec![];
+        let mut ks = vec![];
+        let mut s = 0.0;
+        for _ in 0..nk {
+            cc.push([0.0, y, z]);
+            f.push([0.0, phi.cos(), phi.sin()]);
+            n.push([0.0, -phi.sin(), phi.cos()]);
+            ks.push(kappa(s));
+            for _ in 0..sub_n {
+                // RK4 on (phi, y, z)
+                let d = |s: f64, p: f64| (kappa(s), p.cos(), p.sin());
+                let k1 = d(s, phi);
+                let k2 = d(s + dh / 2.0, phi + dh / 2.0 * k1.0);
+                let k3 = d(s + dh / 2.0, phi + dh / 2.0 * k2.0);
+                let k4 = d(s + dh, phi + dh * k3.0);
+                phi += dh / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0);
+                y += dh / 6.0 * (k1.1 + 2.0 * k2.1 + 2.0 * k3.1 + k4.1);
+                z += dh / 6.0 * (k1.2 + 2.0 * k2.2 + 2.0 * k3.2 + k4.2);
+                s += dh;
+            }
+        }
+        (cc, n, f, ks)
+    }
+
+    #[test]
+    fn validation_fig_1_20_recovered_tilt() {
+        let tool = Tool::ball(5.0).unwrap();
+        let (cc, n, f, ks) = thesis_like_profile(0.02);
+        let r = cam(tool, 5.0, 0.0, &cc, &n, &f);
+        for est in [Estimator::Exact, Estimator::Thesis] {
+            let reference = ContourReference::new(&r, tool, 5.0, 0.0, ContourOptions { estimator: est, ..Default::default() }).unwrap();
+            let (mut tilt_straight, mut tilt_all, mut cc_err) = (0.0f64, 0.0f64, 0.0f64);
+            let (mut tmin, mut tmax, mut off) = (90.0f64, 0.0f64, 0.0f64);
+            for i in 2..cc.len() {
+                let t = ToolPose::recovered_tilt_deg(reference.normals()[i], reference.tool_axes()[i]);
+                let dt = (t - 5.0).abs();
+                tilt_all = tilt_all.max(dt);
+                tmin = tmin.min(t);
+                tmax = tmax.max(t);
+                if ks[i] == 0.0 && ks[i - 2] == 0.0 {
+                    tilt_straight = tilt_straight.max(dt);
+                }
+                let e = sub(reference.cc()[i], cc[i]);
+                cc_err = cc_err.max(norm(e));
+                off = off.max(dot(e, n[i]).abs());
+            }
+            eprintln!(
+                "{est:?}: |tilt-5| straight {tilt_straight:.3e} deg, everywhere {tilt_all:.3e} deg (range {tmin:.4}..{tmax:.4}); \
+                 C_C point error {:.4} um, along n {:.4} um",
+                cc_err * 1e3,
+                off * 1e3
+            );
+            assert!(tilt_straight < 1e-4);
+            if est == Estimator::Exact {
+                assert!(tilt_all < 0.05);
+                assert!(cc_err < 1e-4);
+                assert_eq!(reference.n_not_converged(), 0);
+            }
+        }
+    }
+}

@@ -5,6 +5,7 @@
 pub mod best_fixed;
 pub mod constraints;
 pub mod contour;
+pub mod tool;
 pub mod drive;
 pub mod errors;
 pub mod feedrate;
@@ -12,6 +13,7 @@ pub mod gpc;
 pub mod kinematics;
 pub mod linear;
 pub mod machine;
+pub mod objective;
 pub mod oga;
 
 pub use errors::{OgaError, Result};

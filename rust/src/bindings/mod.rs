@@ -7,12 +7,14 @@ use pyo3::prelude::*;
 use crate::errors::OgaError;
 
 mod constraints;
+mod contour;
 mod drive;
-mod gpc;
-mod linear;
 mod feedrate;
+mod gpc;
 mod kinematics;
+mod linear;
 mod machine;
+mod search;
 
 /// Core errors become `ValueError` with the core's message (field, sample...).
 pub(crate) fn to_py_err(e: OgaError) -> PyErr {
@@ -47,5 +49,7 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     gpc::register(m)?;
     kinematics::register(m)?;
     feedrate::register(m)?;
+    contour::register(m)?;
+    search::register(m)?;
     Ok(())
 }
