@@ -1,0 +1,411 @@
+"""Gain-schedule searches (thesis Ch.2 §3.3-3.6, Ch.3, Ch.4 §1-2).
+
+* :func:`best_fixed` - the reference case r0 (best fixed K^P, K^F, Table 3.2);
+* :func:`oga_a` - OGA(a): geometric horizons of Algorithm 1, gain template
+  (2.46)-(2.49), amplitude grid (2.51);
+* :func:`oga_b` - OGA(b): fixed receding horizon N, first-step grid (2.60)-(2.61).
+
+``gains`` selects the case: ``"kp"`` (a1/b1), ``"kf"`` (a2/b2), ``"both"``
+(a3/b3) or ``"global"`` (a4/b4). Initial gains (2.45) default to the best
+fixed gains of Table 3.2; axes listed in ``fixed_axes`` keep their initial
+gains. Every search runs in the Rust core with the GIL released.
+Units: K^P in m/min/mm (rotary rad/min/mrad), K^F and K^global unitless,
+contour errors in µm in the metrics.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import polars as pl
+
+from . import _core
+from .contour import Tool, contour_error, contour_summary
+from .geometry import polyline_curvature, portions
+from .kinematics import fkt
+from .machine import AXES, Machine
+from .simulation import sample_period, simulate, tracking_summary
+
+#: Best fixed gains of Table 3.2 (thesis part): the default initial gains (2.45).
+TABLE_3_2_KP = {"Y": 1.2, "Z": 1.8, "A": 1.0}
+TABLE_3_2_KF = {"Y": 0.9, "Z": 0.8, "A": 0.9}
+
+#: T0 of the best cases of Table 3.8/3.9 (Ra1 = 1, Ra3 = 0.1; Rb2 = 0.05, Rb3 = 0.01, Rb4 = 0.001).
+BEST_T0_A = {"kp": 1.0, "kf": 0.1, "both": 0.1, "global": 1.0}
+BEST_T0_B = {"kp": 0.05, "kf": 0.001, "both": 0.01, "global": 0.05}
+
+GAIN_CASES = ("kp", "kf", "both", "global")
+
+
+@dataclass(frozen=True)
+class OgaConfig:
+    """Search settings; defaults are Table 3.4 (and the best T0 of Table 3.9).
+
+    p0 : number of potential values per gain (2.53); OGA(a) 10, OGA(b) 5.
+    t0 : variation factor T0 (2.55); ``None`` takes the best case of Table 3.9.
+    k_l : length of the sinusoidal part of OGA(a)'s template (2.48), 0.3.
+    horizon : OGA(b)'s fixed horizon N (2.6), 25 samples (0.144 s at 6 ms).
+    c0 : Algorithm 1's linear-portion curvature bound, 0.02 mm^-1.
+    lambda_p, lambda_f : weights of (2.24), 0.
+    kglobal_range : admissible K^global (4.4).
+    """
+
+    p0: int | None = None
+    t0: float | None = None
+    k_l: float = 0.3
+    horizon: int = 25
+    c0: float = 0.02
+    lambda_p: float = 0.0
+    lambda_f: float = 0.0
+    kglobal_range: tuple[float, float] = (0.5, 1.5)
+    friction: bool = True
+    estimator: str = "exact"
+    brute_force: bool = False
+
+
+@dataclass
+class SearchResult:
+    """Outcome of a search: the per-sample gain schedule, the simulated
+    response with it, contour errors, metrics and bookkeeping."""
+
+    method: str
+    gains: str
+    schedule: pl.DataFrame
+    response: pl.DataFrame
+    contour: pl.DataFrame
+    metrics: dict[str, Any]
+    utilisation: pl.DataFrame
+    counts: dict[str, Any]
+    wall_time_s: float
+    config: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def mean_abs_um(self) -> float:
+        """ε̄ of (3.4), µm."""
+        return float(self.metrics["mean_abs_um"])
+
+    def save(self, path: str | Path, *, overwrite: bool = False) -> Path:
+        """Write ``path/`` with schedule/response/contour Parquet files and
+        ``result.json`` (metrics, counts, config). Refuses to replace an
+        existing folder unless ``overwrite=True``."""
+        p = Path(path)
+        if p.exists() and any(p.iterdir()) and not overwrite:
+            raise FileExistsError(f"{p} exists and is not empty; pass overwrite=True")
+        p.mkdir(parents=True, exist_ok=True)
+        self.schedule.write_parquet(p / "schedule.parquet")
+        self.response.write_parquet(p / "response.parquet")
+        self.contour.write_parquet(p / "contour.parquet")
+        self.utilisation.write_parquet(p / "utilisation.parquet")
+        meta = {
+            "format": "oga-rs search result 1",
+            "method": self.method,
+            "gains": self.gains,
+            "metrics": {k: v for k, v in self.metrics.items() if not isinstance(v, (list, np.ndarray))},
+            "counts": self.counts,
+            "wall_time_s": self.wall_time_s,
+            "config": self.config,
+        }
+        tmp = p / "result.json.tmp"
+        tmp.write_text(json.dumps(meta, indent=2, default=float))
+        tmp.replace(p / "result.json")
+        return p
+
+    @classmethod
+    def load(cls, path: str | Path) -> "SearchResult":
+        p = Path(path)
+        meta_path = p / "result.json"
+        if not meta_path.exists():
+            raise FileNotFoundError(f"{p} is not a saved search result (no result.json)")
+        meta = json.loads(meta_path.read_text())
+        return cls(
+            method=meta["method"],
+            gains=meta["gains"],
+            schedule=pl.read_parquet(p / "schedule.parquet"),
+            response=pl.read_parquet(p / "response.parquet"),
+            contour=pl.read_parquet(p / "contour.parquet"),
+            metrics=meta["metrics"],
+            utilisation=pl.read_parquet(p / "utilisation.parquet"),
+            counts=meta["counts"],
+            wall_time_s=meta["wall_time_s"],
+            config=meta["config"],
+        )
+
+
+# ------------------------------------------------------------------ helpers
+def _joints(setpoints: pl.DataFrame) -> np.ndarray:
+    if not isinstance(setpoints, pl.DataFrame):
+        raise TypeError("`setpoints` must be a polars DataFrame (see oga_rs.plan)")
+    missing = [c for c in ("t", *AXES) if c not in setpoints.columns]
+    if missing:
+        raise ValueError(f"`setpoints` lacks column(s) {missing}")
+    q = np.ascontiguousarray(setpoints.select(AXES).to_numpy().astype(np.float64))
+    bad = np.argwhere(~np.isfinite(q))
+    if bad.size:
+        raise ValueError(f"`setpoints.{AXES[bad[0][1]]}` at sample {bad[0][0]}: not finite")
+    return q
+
+
+def moving_axes(setpoints: pl.DataFrame, tol: float = 1e-9) -> tuple[str, ...]:
+    """The axes whose setpoint changes."""
+    return tuple(a for a in AXES if float(setpoints[a].max() - setpoints[a].min()) > tol)
+
+
+def _reference(machine: Machine, q: np.ndarray, tool: Tool, tilt_deg: float, yaw_deg: float, estimator: str):
+    clu = fkt(machine, q)
+    return _core.ContourReference(clu, tool.kind, tool.R, tool.r, float(tilt_deg), float(yaw_deg), estimator=estimator, drop_standstill=True)
+
+
+def _check_kinematic_feasibility(machine: Machine, q: np.ndarray, te: float, axes: Sequence[str]) -> None:
+    """A trajectory whose setpoints already violate Table 2.2 cannot be searched."""
+    for a in axes:
+        i = AXES.index(a)
+        v_max, a_max, j_max = machine.limits_internal(a)
+        x = q[:, i]
+        v = np.diff(x) / te
+        for name, val, lim in (("velocity", v, v_max), ("acceleration", np.diff(v) / te, a_max)):
+            k = np.flatnonzero(np.abs(val) > lim * (1 + 1e-6))
+            if k.size:
+                raise ValueError(
+                    f"setpoints of axis {a} violate the {name} limit at sample {k[0] + 1} "
+                    f"({abs(val[k[0]]):.4g} > {lim:.4g}); plan them with oga_rs.plan first"
+                )
+
+
+def _gain_maps(machine: Machine, axes: Sequence[str], kp: Mapping[str, float] | None, kf: Mapping[str, float] | None):
+    kp = dict(kp or {})
+    kf = dict(kf or {})
+    for name, m in (("initial_kp", kp), ("initial_kf", kf)):
+        unknown = set(m) - set(AXES)
+        if unknown:
+            raise ValueError(f"`{name}`: unknown axis name(s) {sorted(unknown)}")
+    out_p, out_f = {}, {}
+    for a in axes:
+        out_p[a] = float(kp.get(a, TABLE_3_2_KP.get(a, machine.axis(a)["gains"]["kp_nominal"])))
+        out_f[a] = float(kf.get(a, TABLE_3_2_KF.get(a, machine.axis(a)["gains"]["kf_nominal"])))
+    return out_p, out_f
+
+
+def horizon_starts(reference_cc: np.ndarray, c0: float = 0.02) -> list[int]:
+    """Algorithm 1 (Fig 3.10): horizon starts (sample indices) at the
+    boundaries of the linear portions (|κ| ≤ C0) and at the curvature peaks of
+    the reference C_C path, one C_C point per setpoint sample. Standstill
+    samples (repeated points) take the curvature of the last moving sample."""
+    cc = np.asarray(reference_cc, dtype=np.float64)
+    moved = np.concatenate([[True], np.linalg.norm(np.diff(cc, axis=0), axis=1) > 1e-9])
+    idx = np.flatnonzero(moved)
+    kappa_v = polyline_curvature(cc[idx])
+    s_v = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(cc[idx], axis=0), axis=1))])
+    table = portions(kappa_v, s_v, c0=c0)
+    starts = sorted(set(int(idx[i]) for i in table["i_start"].to_list()))
+    if not starts or starts[0] != 0:
+        starts = [0] + starts
+    return starts
+
+
+def _finish(machine, setpoints, q, te, axes, kp_sched, kf_sched, kg_sched, tool, tilt_deg, yaw_deg, estimator, friction):
+    response = simulate(machine, setpoints, kp=kp_sched, kf=kf_sched, kglobal=kg_sched, axes=axes, friction=friction)
+    ce = contour_error(machine, setpoints, response, tool=tool, tilt_deg=tilt_deg, yaw_deg=yaw_deg, estimator=estimator)
+    summary = contour_summary(ce)
+    cols: dict[str, Any] = {"t": setpoints["t"].to_numpy()}
+    if "s" in setpoints.columns:
+        cols["s"] = setpoints["s"].to_numpy()
+    for a in axes:
+        cols[f"kp_{a}"] = np.asarray(kp_sched[a], dtype=np.float64) * np.ones(len(q))
+        cols[f"kf_{a}"] = np.asarray(kf_sched[a], dtype=np.float64) * np.ones(len(q))
+        cols[f"kg_{a}"] = np.asarray(kg_sched[a], dtype=np.float64) * np.ones(len(q))
+    return pl.DataFrame(cols), response, ce, summary, tracking_summary(machine, response, axes)
+
+
+# ----------------------------------------------------------------- searches
+def best_fixed(
+    machine: Machine,
+    setpoints: pl.DataFrame,
+    tool: Tool | None = None,
+    tilt_deg: float = 5.0,
+    yaw_deg: float = 0.0,
+    axes: Sequence[str] | None = None,
+    *,
+    dkp: float = 0.1,
+    dkf: float = 0.01,
+    coarse: tuple[int, int] = (5, 10),
+    exhaustive_limit: int = 200_000,
+    config: OgaConfig = OgaConfig(),
+) -> SearchResult:
+    """Best fixed gains r0 (Ch.3 §1.3): grid ΔK^P = 0.1, ΔK^F = 0.01 over the
+    admissible ranges of Table 3.1, minimum mean |ε_C| (3.4), constraints
+    (2.29)-(2.38) with the relative rule against the nominal gains (Table 3.3).
+    ``result.counts["method"]`` says whether the search was exhaustive or
+    coarse-exhaustive + coordinate descent."""
+    tool = tool or Tool.ball(5.0)
+    q = _joints(setpoints)
+    te = sample_period(setpoints["t"].to_numpy())
+    axes = tuple(axes or moving_axes(setpoints))
+    _check_kinematic_feasibility(machine, q, te, axes)
+    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator)
+    t0 = time.perf_counter()
+    out = _core.search_best_fixed(
+        machine._core,
+        ref,
+        te,
+        q,
+        list(axes),
+        np.array([machine.kp_range(a) for a in axes]),
+        np.array([machine.kf_range(a) for a in axes]),
+        np.array([[machine.axis(a)["gains"]["kp_nominal"], machine.axis(a)["gains"]["kf_nominal"]] for a in axes]),
+        dkp=dkp,
+        dkf=dkf,
+        coarse_kp=coarse[0],
+        coarse_kf=coarse[1],
+        exhaustive_limit=exhaustive_limit,
+        friction=config.friction,
+    )
+    wall = time.perf_counter() - t0
+    kp = dict(zip(axes, out["kp"]))
+    kf = dict(zip(axes, out["kf"]))
+    kg = {a: 1.0 for a in axes}
+    schedule, response, ce, summary, util = _finish(machine, setpoints, q, te, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction)
+    counts = {k: out[k] for k in ("method", "grid_sizes", "admissible_sizes", "simulations", "evaluations", "sweeps")}
+    counts["core_metric_um"] = out["metric"] * 1000.0
+    return SearchResult("r0", "fixed", schedule, response, ce, summary, util, counts, wall,
+                        {"dkp": dkp, "dkf": dkf, "coarse": list(coarse), "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, **_cfg(config)})
+
+
+def _cfg(config: OgaConfig) -> dict[str, Any]:
+    d = asdict(config)
+    d["kglobal_range"] = list(config.kglobal_range)
+    return d
+
+
+def _run_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, fixed_axes, initial_kp, initial_kf, config):
+    if gains not in GAIN_CASES:
+        raise ValueError(f"`gains` must be one of {GAIN_CASES}, got {gains!r}")
+    tool = tool or Tool.ball(5.0)
+    q = _joints(setpoints)
+    te = sample_period(setpoints["t"].to_numpy())
+    axes = tuple(axes or moving_axes(setpoints))
+    if not axes:
+        raise ValueError("no axis moves in these setpoints")
+    for a in (*axes, *fixed_axes):
+        if a not in AXES:
+            raise ValueError(f"unknown axis name {a!r} (expected one of {', '.join(AXES)})")
+    _check_kinematic_feasibility(machine, q, te, axes)
+    p0 = config.p0 if config.p0 is not None else (10 if method == "a" else 5)
+    t0 = config.t0 if config.t0 is not None else (BEST_T0_A if method == "a" else BEST_T0_B)[gains]
+    if p0 < 2:
+        raise ValueError(f"p0 must be >= 2 (2.53), got {p0}")
+    if not (0.0 < t0 <= 1.0):
+        raise ValueError(f"T0 must lie in (0, 1] (2.55), got {t0}")
+    kp0, kf0 = _gain_maps(machine, axes, initial_kp, initial_kf)
+    for a in axes:
+        for name, v, (lo, hi) in (("initial_kp", kp0[a], machine.kp_range(a)), ("initial_kf", kf0[a], machine.kf_range(a))):
+            if not (lo - 1e-12 <= v <= hi + 1e-12):
+                raise ValueError(f"`{name}` for axis {a} = {v} is outside the admissible range [{lo}, {hi}] (Table 3.1)")
+    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator)
+    starts: list[int] = []
+    if method == "a":
+        starts = horizon_starts(np.asarray(ref.contacts()["cc"]), config.c0)
+    elif not (1 <= config.horizon < len(q)):
+        raise ValueError(f"horizon N = {config.horizon} must lie in [1, {len(q)}) samples")
+    tuned = ["none" if a in fixed_axes else gains for a in axes]
+    t_start = time.perf_counter()
+    out = _core.search_oga(
+        machine._core,
+        ref,
+        te,
+        q,
+        list(axes),
+        tuned,
+        np.array([[kp0[a], kf0[a], 1.0] for a in axes]),
+        np.array([machine.kp_range(a) for a in axes]),
+        np.array([machine.kf_range(a) for a in axes]),
+        np.array([config.kglobal_range for _ in axes], dtype=np.float64),
+        np.array([[config.lambda_p, config.lambda_f] for _ in axes], dtype=np.float64),
+        p0,
+        t0,
+        method,
+        horizon=config.horizon,
+        starts=starts,
+        k_l=config.k_l,
+        brute_force=config.brute_force,
+        friction=config.friction,
+    )
+    wall = time.perf_counter() - t_start
+    kp = dict(zip(axes, out["kp"]))
+    kf = dict(zip(axes, out["kf"]))
+    kg = dict(zip(axes, out["kg"]))
+    schedule, response, ce, summary, util = _finish(machine, setpoints, q, te, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction)
+    for a, x in zip(axes, out["x"]):
+        # The search's own trajectory and the straight re-simulation must agree exactly.
+        if not np.array_equal(np.asarray(x), response[a].to_numpy()):
+            raise RuntimeError(f"internal error: search trajectory of axis {a} differs from its re-simulation")
+    counts = {k: out[k] for k in ("simulated_candidates", "evaluated_combinations", "infeasible_hold_instants", "decisions", "total_cost")}
+    counts["horizon_starts"] = starts
+    cfg = {"p0": p0, "t0": t0, "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, "axes": list(axes), "fixed_axes": list(fixed_axes),
+           "initial_kp": kp0, "initial_kf": kf0, **_cfg(config)}
+    return SearchResult(f"OGA({method})", gains, schedule, response, ce, summary, util, counts, wall, cfg)
+
+
+def oga_a(
+    machine: Machine,
+    setpoints: pl.DataFrame,
+    gains: str = "kf",
+    tool: Tool | None = None,
+    tilt_deg: float = 5.0,
+    yaw_deg: float = 0.0,
+    axes: Sequence[str] | None = None,
+    *,
+    fixed_axes: Sequence[str] = (),
+    initial_kp: Mapping[str, float] | None = None,
+    initial_kf: Mapping[str, float] | None = None,
+    config: OgaConfig = OgaConfig(),
+) -> SearchResult:
+    """OGA(a) (§2.3.6.1): Algorithm 1 horizons from the reference curvature,
+    template (2.46)-(2.49) with k_l, amplitude grid U_a (2.51) with p0 and T0."""
+    return _run_oga("a", machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, tuple(fixed_axes), initial_kp, initial_kf, config)
+
+
+def oga_b(
+    machine: Machine,
+    setpoints: pl.DataFrame,
+    gains: str = "both",
+    tool: Tool | None = None,
+    tilt_deg: float = 5.0,
+    yaw_deg: float = 0.0,
+    axes: Sequence[str] | None = None,
+    *,
+    fixed_axes: Sequence[str] = (),
+    initial_kp: Mapping[str, float] | None = None,
+    initial_kf: Mapping[str, float] | None = None,
+    config: OgaConfig = OgaConfig(),
+) -> SearchResult:
+    """OGA(b) (§2.3.6.2): fixed horizon N, first-step candidates W_a (2.60),
+    keep the first gain (2.61), recede by one sample."""
+    return _run_oga("b", machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, tuple(fixed_axes), initial_kp, initial_kf, config)
+
+
+def fixed(
+    machine: Machine,
+    setpoints: pl.DataFrame,
+    kp: Mapping[str, float] | None = None,
+    kf: Mapping[str, float] | None = None,
+    tool: Tool | None = None,
+    tilt_deg: float = 5.0,
+    yaw_deg: float = 0.0,
+    axes: Sequence[str] | None = None,
+    config: OgaConfig = OgaConfig(),
+) -> SearchResult:
+    """Evaluate given fixed gains (no search), e.g. Table 3.2's or Table 3.3's."""
+    tool = tool or Tool.ball(5.0)
+    q = _joints(setpoints)
+    te = sample_period(setpoints["t"].to_numpy())
+    axes = tuple(axes or moving_axes(setpoints))
+    kp0, kf0 = _gain_maps(machine, axes, kp, kf)
+    t0 = time.perf_counter()
+    schedule, response, ce, summary, util = _finish(machine, setpoints, q, te, axes, kp0, kf0, {a: 1.0 for a in axes}, tool, tilt_deg, yaw_deg, config.estimator, config.friction)
+    return SearchResult("fixed", "fixed", schedule, response, ce, summary, util, {}, time.perf_counter() - t0,
+                        {"kp": kp0, "kf": kf0, "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, **_cfg(config)})
