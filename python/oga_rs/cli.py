@@ -23,6 +23,7 @@ from .simulation import simulate, tracking_summary
 
 FIXTURES = Path(__file__).resolve().parents[2] / "fixtures"
 DEMO_SETPOINTS = FIXTURES / "setpoints" / "demo_yza.parquet"
+DEMO_PART = FIXTURES / "parts" / "thesis_like_yza.cl"
 
 # Best fixed gains of Table 3.2 (thesis part): the reference case r0.
 BEST_FIXED_KP = {"Y": 1.2, "Z": 1.8, "A": 1.0}
@@ -92,21 +93,113 @@ def _summary_table(title: str, summary: pl.DataFrame) -> Table:
     return table
 
 
+def _results_table(title: str, rows: list[dict]) -> Table:
+    table = Table(title=title)
+    for head in ("case", "gains", "mean |ε_C| µm", "max |ε_C| µm", "vs r0", "worst V/A/J util", "worst I, ΔI util", "hold-infeasible", "time s"):
+        table.add_column(head, justify="right")
+    for r in rows:
+        kin = max(r["v_util"], r["a_util"], r["j_util"])
+        cur = max(r["i_util"], r["di_util"])
+        style = "red" if kin > 1.0 else "green"
+        table.add_row(
+            r["case"], r["gains"], f"{r['mean_abs_um']:.3f}", f"{r['max_abs_um']:.2f}",
+            "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
+            f"[{style}]{kin:.3f}[/{style}]", f"{cur:.3f}", str(r["hold_infeasible"]), f"{r['time_s']:.2f}",
+        )
+    return table
+
+
+def _row(case: str, res, r0_mean: float | None) -> dict:
+    util = res.utilisation
+    return {
+        "case": case,
+        "gains": res.gains,
+        "mean_abs_um": res.mean_abs_um,
+        "max_abs_um": float(res.metrics["max_abs_um"]),
+        "improvement": None if r0_mean is None else 1.0 - res.mean_abs_um / r0_mean,
+        "v_util": float(util["v_util"].max()),
+        "a_util": float(util["a_util"].max()),
+        "j_util": float(util["j_util"].max()),
+        "i_util": float(util["i_util"].max()),
+        "di_util": float(util["di_util"].max()),
+        "hold_infeasible": int(res.counts.get("infeasible_hold_instants", 0)),
+        "time_s": res.wall_time_s,
+    }
+
+
 def cmd_demo(args: argparse.Namespace, console: Console) -> int:
+    from . import search
+    from .io import read_toolpath
+    from .planning import plan
+
     machine = _load_machine(args.machine)
-    setpoints = _read_setpoints(Path(args.setpoints) if args.setpoints else DEMO_SETPOINTS)
-    axes = ("Y", "Z", "A")
+    part = Path(args.part) if args.part else DEMO_PART
+    if not part.exists():
+        raise UsageError(f"part program not found: {part}")
+    out_dir = Path(args.output)
     t0 = time.perf_counter()
-    response = simulate(machine, setpoints, kp=BEST_FIXED_KP, kf=BEST_FIXED_KF, axes=axes)
-    elapsed = time.perf_counter() - t0
-    summary = tracking_summary(machine, response, axes)
+    setpoints, report = plan(machine, read_toolpath(part), feed=args.feed, return_report=True)
+    t_plan = time.perf_counter() - t0
+    if not args.json:
+        console.print(f"[bold]{machine.name}[/bold], part [bold]{part.name}[/bold]: {setpoints.height} setpoints at "
+                      f"Te = {machine.te * 1e3:g} ms, cycle {report.cycle_time:.2f} s "
+                      f"({report.ratio:.2f}x the V/A lower bound), planned in {t_plan:.2f} s")
+    cases = []
+    with console.status("best fixed gains (r0)...", spinner="dots") if not args.json else _nullcontext():
+        r0 = search.best_fixed(machine, setpoints) if not args.quick else search.fixed(machine, setpoints)
+    cases.append(("r0", r0))
+    with console.status("OGA(a2)...", spinner="dots") if not args.json else _nullcontext():
+        a2 = search.oga_a(machine, setpoints, gains="kf", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"))
+    cases.append(("OGA(a2)", a2))
+    with console.status("OGA(b3)...", spinner="dots") if not args.json else _nullcontext():
+        b3 = search.oga_b(machine, setpoints, gains="both", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"))
+    cases.append(("OGA(b3)", b3))
+    rows = [_row(name, res, None if name == "r0" else r0.mean_abs_um) for name, res in cases]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for name, res in cases:
+        res.save(out_dir / name.replace("(", "_").replace(")", ""), overwrite=True)
+    pl.DataFrame(rows).write_parquet(out_dir / "summary.parquet")
     if args.json:
-        print(json.dumps({"samples": setpoints.height, "seconds": elapsed, "axes": summary.to_dicts()}))
+        print(json.dumps({"part": str(part), "samples": setpoints.height, "cases": rows, "output": str(out_dir)}))
         return 0
-    console.print(f"[bold]{machine.name}[/bold]: {setpoints.height} setpoints at Te = {machine.te * 1e3:g} ms, "
-                  f"best fixed gains of Table 3.2 (K^P = {BEST_FIXED_KP}, K^F = {BEST_FIXED_KF})")
-    console.print(_summary_table("Tracking errors and constraint utilisation (1.0 = at the limit)", summary))
-    console.print(f"simulated {len(axes)} axes with all inner loops in {elapsed * 1e3:.1f} ms")
+    console.print(_results_table("Contour error (3.4) and constraint utilisation (1.0 = at the limit)", rows))
+    console.print(f"r0 gains: K^P = {_gains_of(r0, 'kp')}, K^F = {_gains_of(r0, 'kf')}; results in {out_dir}/")
+    return 0
+
+
+class _nullcontext:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def _gains_of(res, kind: str) -> dict[str, float]:
+    return {c.split("_")[1]: float(res.schedule[c][0]) for c in res.schedule.columns if c.startswith(f"{kind}_")}
+
+
+def cmd_plan(args: argparse.Namespace, console: Console) -> int:
+    from .io import read_toolpath
+    from .planning import plan
+
+    machine = _load_machine(args.machine)
+    part = Path(args.part)
+    if not part.exists():
+        raise UsageError(f"part program not found: {part}")
+    out = Path(args.output)
+    if out.exists() and not args.overwrite:
+        raise UsageError(f"{out} exists; pass --overwrite to replace it")
+    sp, report = plan(machine, read_toolpath(part), feed=args.feed, te=args.te, return_report=True)
+    sp.write_parquet(out)
+    info = {"output": str(out), "samples": report.n_samples, "te": report.te, "cycle_time": report.cycle_time,
+            "lower_bound_time": report.lower_bound_time, "ratio": report.ratio}
+    if args.json:
+        print(json.dumps(info))
+    else:
+        console.print(f"{out}: {report.n_samples} samples at Te = {report.te * 1e3:g} ms, cycle {report.cycle_time:.3f} s "
+                      f"(V/A lower bound {report.lower_bound_time:.3f} s, ratio {report.ratio:.2f})")
+        console.print(report.utilisation)
     return 0
 
 
@@ -135,10 +228,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="machine-readable output")
     sub = p.add_subparsers(dest="command", required=True)
 
-    d = sub.add_parser("demo", help="simulate the bundled Mikron UCP 710 on the bundled setpoints")
+    d = sub.add_parser("demo", help="bundled Mikron UCP 710 + thesis-like part: plan, r0, OGA(a2), OGA(b3)")
     d.add_argument("--machine", help="machine TOML (default: bundled Mikron UCP 710)")
-    d.add_argument("--setpoints", help="setpoints .parquet/.csv (default: bundled)")
+    d.add_argument("--part", help="part program (default: fixtures/parts/thesis_like_yza.cl)")
+    d.add_argument("--feed", type=float, default=3.0, help="programmed feed F_prog, m/min (default 3)")
+    d.add_argument("-o", "--output", default="oga-report", help="result folder (default ./oga-report)")
+    d.add_argument("--quick", action="store_true", help="use Table 3.2's gains as r0 instead of searching them")
     d.set_defaults(func=cmd_demo)
+
+    pp = sub.add_parser("plan", help="part program -> axis setpoints (jerk-limited feedrate planning)")
+    pp.add_argument("part", help="APT/CL, G-code, CSV or Parquet toolpath")
+    pp.add_argument("-o", "--output", required=True, help="setpoints .parquet")
+    pp.add_argument("--machine")
+    pp.add_argument("--feed", type=float, default=3.0, help="F_prog, m/min")
+    pp.add_argument("--te", type=float, default=None, help="sampling period, s (default: the machine's Te)")
+    pp.add_argument("--overwrite", action="store_true")
+    pp.set_defaults(func=cmd_plan)
 
     s = sub.add_parser("simulate", help="simulate axis drives on a setpoint file")
     s.add_argument("setpoints", help="setpoints .parquet or .csv with t, X, Y, Z, A, C")

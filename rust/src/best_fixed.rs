@@ -127,17 +127,11 @@ fn evaluate<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[FixedGri
     metric.metric(&q)
 }
 
-/// Lowest metric; ties (TIE_RTOL) to the lowest flat index: deterministic.
+/// Lowest metric; ties (within TIE_RTOL of the minimum) to the lowest index:
+/// deterministic and independent of the evaluation order.
 fn argmin(values: &[f64]) -> usize {
-    let mut best = 0;
-    for i in 1..values.len() {
-        let (b, v) = (values[best], values[i]);
-        let tie = (v - b).abs() <= TIE_RTOL * b.abs().max(v.abs()).max(f64::MIN_POSITIVE);
-        if !tie && v < b {
-            best = i;
-        }
-    }
-    best
+    let pairs: Vec<(f64, f64)> = values.iter().map(|&v| (v, 0.0)).collect();
+    crate::oga::choose(&pairs)
 }
 
 fn exhaustive<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[FixedGridAxis], grids: &[AxisGrid], lists: &[Vec<usize>]) -> (Vec<usize>, f64, u64) {

@@ -44,6 +44,18 @@ impl HorizonCost for ContourObjective<'_> {
     fn advance(&self, state: &mut ActualState, q: [f64; 5]) {
         self.eps(state, &q);
     }
+
+    fn cost_bounded(&self, state: &ActualState, q: &[[f64; 5]], limit: f64) -> f64 {
+        let mut st = state.clone();
+        let mut sum = 0.0;
+        for p in q {
+            sum += self.eps(&mut st, p).powi(2);
+            if sum > limit {
+                return sum;
+            }
+        }
+        sum
+    }
 }
 
 /// Mean |ε_C| (3.4) over a whole trajectory (samples 0..N).

@@ -17,6 +17,8 @@
 //! starting at instant k covers the gains k..k+N−1 and the positions
 //! x_{k+1}..x_{k+N}.
 
+use std::sync::atomic::{AtomicU64, Ordering as AtomicOrdering};
+
 use rayon::prelude::*;
 
 use crate::constraints::{admissible, window_utilisation, AxisLimits, Utilisation};
@@ -35,6 +37,12 @@ pub trait HorizonCost: Sync {
     fn cost(&self, state: &Self::State, q: &[[f64; 5]]) -> f64;
     /// Moves the state past one actual sample.
     fn advance(&self, state: &mut Self::State, q: [f64; 5]);
+    /// [`HorizonCost::cost`], allowed to stop early and return any value
+    /// greater than `limit` once the partial sum exceeds it (pruning).
+    fn cost_bounded(&self, state: &Self::State, q: &[[f64; 5]], limit: f64) -> f64 {
+        let _ = limit;
+        self.cost(state, q)
+    }
 }
 
 /// Which gains an axis tunes (Fig 2.7 b–d, Ch.4 global gain).
@@ -283,42 +291,68 @@ impl<C: HorizonCost> Runner<'_, C> {
             }
             idx
         };
+        let eval = |idx: &[usize], limit: f64| -> (f64, f64) {
+            let owned: Vec<Vec<f64>>;
+            let pos: Vec<&[f64]> = match self.mode {
+                Mode::Separable => idx.iter().enumerate().map(|(a, &c)| trials[a].positions[c].as_slice()).collect(),
+                Mode::BruteForce => {
+                    // Simulate every axis of this combination afresh.
+                    owned = idx.iter().enumerate().map(|(a, &c)| self.simulate(a, &states[a], k, &trials[a].cands[c].gains).0).collect();
+                    owned.iter().map(|v| v.as_slice()).collect()
+                }
+            };
+            let mut lam = 0.0;
+            let mut change = 0.0;
+            for (a, &c) in idx.iter().enumerate() {
+                let cand = &trials[a].cands[c];
+                lam += self.axes[a].lambda_p * cand.dk2_p + self.axes[a].lambda_f * cand.dk2_f;
+                change += cand.change;
+            }
+            let q = self.joints(k, len, &pos);
+            (lam + self.cost.cost_bounded(cstate, &q, limit - lam), change)
+        };
+        // Bound from the combination that holds every axis's gains, then
+        // prune: a combination is abandoned once its partial cost exceeds the
+        // best complete cost by more than twice the tie tolerance, so no
+        // combination within the tolerance of the optimum is ever pruned and
+        // the choice below is exactly that of the full enumeration.
+        let hold_flat = trials.iter().zip(&sizes).fold(0usize, |acc, (t, &n)| {
+            let h = t.admissible.iter().position(|&c| t.cands[c].hold).expect("holding is always admissible");
+            acc * n + h
+        });
+        let (hold_cost, _) = eval(&decode(hold_flat), f64::INFINITY);
+        let best_bits = AtomicU64::new(hold_cost.max(0.0).to_bits());
+        let slack = 1.0 + 2.0 * TIE_RTOL;
         let costs: Vec<(f64, f64)> = (0..total)
             .into_par_iter()
             .map(|flat| {
-                let idx = decode(flat);
-                let owned: Vec<Vec<f64>>;
-                let pos: Vec<&[f64]> = match self.mode {
-                    Mode::Separable => idx.iter().enumerate().map(|(a, &c)| trials[a].positions[c].as_slice()).collect(),
-                    Mode::BruteForce => {
-                        // Simulate every axis of this combination afresh.
-                        owned = idx.iter().enumerate().map(|(a, &c)| self.simulate(a, &states[a], k, &trials[a].cands[c].gains).0).collect();
-                        owned.iter().map(|v| v.as_slice()).collect()
-                    }
-                };
-                let q = self.joints(k, len, &pos);
-                let mut j = self.cost.cost(cstate, &q);
-                let mut change = 0.0;
-                for (a, &c) in idx.iter().enumerate() {
-                    let cand = &trials[a].cands[c];
-                    j += self.axes[a].lambda_p * cand.dk2_p + self.axes[a].lambda_f * cand.dk2_f;
-                    change += cand.change;
+                let bound = f64::from_bits(best_bits.load(AtomicOrdering::Relaxed));
+                let limit = bound * slack + f64::MIN_POSITIVE;
+                let (j, change) = eval(&decode(flat), limit);
+                if j > limit {
+                    return (f64::INFINITY, change);
                 }
+                best_bits.fetch_min(j.max(0.0).to_bits(), AtomicOrdering::Relaxed);
                 (j, change)
             })
             .collect();
-        // Deterministic choice: lowest cost; within TIE_RTOL, smallest change, then lowest index.
-        let mut best = 0usize;
-        for i in 1..total {
-            let (cb, chb) = costs[best];
-            let (ci, chi) = costs[i];
-            let tie = (ci - cb).abs() <= TIE_RTOL * cb.abs().max(ci.abs()).max(f64::MIN_POSITIVE);
-            if (!tie && ci < cb) || (tie && chi < chb - 1e-12) {
-                best = i;
-            }
-        }
-        (decode(best), costs[best].0, total as u64)
+        (decode(choose(&costs)), costs[choose(&costs)].0, total as u64)
     }
+}
+
+/// The deterministic choice (ARCHITECTURE.md): among the entries whose cost is
+/// within TIE_RTOL of the minimum, the smallest gain change, then the lowest
+/// index. Independent of evaluation order and thread count.
+pub fn choose(costs: &[(f64, f64)]) -> usize {
+    let jmin = costs.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
+    let tol = TIE_RTOL * jmin.abs().max(f64::MIN_POSITIVE);
+    let mut best = usize::MAX;
+    for (i, &(j, ch)) in costs.iter().enumerate() {
+        if j - jmin <= tol && (best == usize::MAX || ch < costs[best].1 - 1e-12) {
+            best = i;
+        }
+    }
+    best
 }
 
 /// Horizon boundaries: OGA(b) decides at every instant with a fixed length;
