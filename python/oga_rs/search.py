@@ -52,7 +52,8 @@ class OgaConfig:
     horizon : OGA(b)'s fixed horizon N (2.6), 25 samples (0.144 s at 6 ms).
     c0 : Algorithm 1's linear-portion curvature bound, 0.02 mm^-1.
     lambda_p, lambda_f : weights of (2.24), 0.
-    kglobal_range : admissible K^global (4.4).
+    kglobal_range : admissible K^global; ``None`` gives (4.4)-(4.5) per axis:
+        [kglobal_min, min(K^P,max / K^P_0, K^F,max / K^F_0)] with the initial gains.
     """
 
     p0: int | None = None
@@ -62,7 +63,8 @@ class OgaConfig:
     c0: float = 0.02
     lambda_p: float = 0.0
     lambda_f: float = 0.0
-    kglobal_range: tuple[float, float] = (0.5, 1.5)
+    kglobal_range: tuple[float, float] | None = None
+    kglobal_min: float = 0.5
     friction: bool = True
     estimator: str = "exact"
     brute_force: bool = False
@@ -190,6 +192,17 @@ def _gain_maps(machine: Machine, axes: Sequence[str], kp: Mapping[str, float] | 
     return out_p, out_f
 
 
+def _kglobal_range(machine: Machine, axis: str, kp0: float, kf0: float, config: OgaConfig) -> tuple[float, float]:
+    """(4.3)-(4.5): K^global,max = min(K^P,max/K^P*, K^F,max/K^F*)."""
+    if config.kglobal_range is not None:
+        return tuple(map(float, config.kglobal_range))
+    hi_p = machine.kp_range(axis)[1] / kp0 if kp0 > 0 else np.inf
+    hi_f = machine.kf_range(axis)[1] / kf0 if kf0 > 0 else np.inf
+    hi = float(min(hi_p, hi_f))
+    lo = min(config.kglobal_min, hi)
+    return lo, hi
+
+
 def horizon_starts(reference_cc: np.ndarray, c0: float = 0.02) -> list[int]:
     """Algorithm 1 (Fig 3.10): horizon starts (sample indices) at the
     boundaries of the linear portions (|κ| ≤ C0) and at the curvature peaks of
@@ -277,7 +290,7 @@ def best_fixed(
 
 def _cfg(config: OgaConfig) -> dict[str, Any]:
     d = asdict(config)
-    d["kglobal_range"] = list(config.kglobal_range)
+    d["kglobal_range"] = None if config.kglobal_range is None else list(config.kglobal_range)
     return d
 
 
@@ -323,7 +336,7 @@ def _run_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, f
         np.array([[kp0[a], kf0[a], 1.0] for a in axes]),
         np.array([machine.kp_range(a) for a in axes]),
         np.array([machine.kf_range(a) for a in axes]),
-        np.array([config.kglobal_range for _ in axes], dtype=np.float64),
+        np.array([_kglobal_range(machine, a, kp0[a], kf0[a], config) for a in axes], dtype=np.float64),
         np.array([[config.lambda_p, config.lambda_f] for _ in axes], dtype=np.float64),
         p0,
         t0,

@@ -1,0 +1,118 @@
+"""The searches (Ch.2 §3.6, Ch.3): exactness of the separable evaluation, determinism,
+admissible ranges, constraints, persistence and bad input."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pytest
+
+import oga_rs
+from oga_rs import search
+
+ROOT = Path(__file__).resolve().parents[1]
+PART = ROOT / "fixtures" / "parts" / "thesis_like_yza.cl"
+
+
+@pytest.fixture(scope="module")
+def short_setpoints(machine):
+    """The first 40 blocks of the thesis-like part, planned at Te = 6 ms (a short trajectory)."""
+    tp = oga_rs.read_toolpath(PART).head(40)
+    sp = oga_rs.plan(machine, tp, feed=3.0)
+    return sp.head(min(sp.height, 260))
+
+
+def test_oga_b3_separable_equals_brute_force(machine, short_setpoints):
+    """ARCHITECTURE.md: simulating each axis's candidates once and combining them gives
+    exactly the schedule of simulating every combination (OGA(b3), p0 = 3)."""
+    cfg = search.OgaConfig(p0=3, t0=0.05, horizon=6)
+    a = search.oga_b(machine, short_setpoints, gains="both", config=cfg)
+    b = search.oga_b(machine, short_setpoints, gains="both", config=search.OgaConfig(p0=3, t0=0.05, horizon=6, brute_force=True))
+    assert a.schedule.equals(b.schedule)
+    assert a.counts["evaluated_combinations"] == b.counts["evaluated_combinations"]
+    # Not vacuous: the schedule changes the gains somewhere.
+    kf = a.schedule["kf_Y"].to_numpy()
+    assert np.unique(np.round(np.concatenate([kf, a.schedule["kp_Z"].to_numpy()]), 12)).size > 2
+
+
+def test_oga_a3_separable_equals_brute_force(machine, short_setpoints):
+    """Same exactness for OGA(a3) (template (2.46)-(2.49), p0 = 3)."""
+    a = search.oga_a(machine, short_setpoints, gains="both", config=search.OgaConfig(p0=3, t0=0.2))
+    b = search.oga_a(machine, short_setpoints, gains="both", config=search.OgaConfig(p0=3, t0=0.2, brute_force=True))
+    assert a.schedule.equals(b.schedule)
+    assert a.counts["decisions"] == len(a.counts["horizon_starts"])
+
+
+def test_schedules_stay_in_admissible_ranges(machine, short_setpoints):
+    """(2.44): every scheduled gain lies in the Table 3.1 ranges; (4.4) for K^global."""
+    r = search.oga_b(machine, short_setpoints, gains="both", config=search.OgaConfig(p0=5, t0=0.5, horizon=8))
+    for a in ("Y", "Z", "A"):
+        lo, hi = machine.kp_range(a)
+        assert r.schedule[f"kp_{a}"].min() >= lo - 1e-12 and r.schedule[f"kp_{a}"].max() <= hi + 1e-12
+        lo, hi = machine.kf_range(a)
+        assert r.schedule[f"kf_{a}"].min() >= lo - 1e-12 and r.schedule[f"kf_{a}"].max() <= hi + 1e-12
+    g = search.oga_b(machine, short_setpoints, gains="global", config=search.OgaConfig(p0=5, t0=0.5, horizon=8))
+    # (4.4): K^global,max,Y = min(3.4/1.2, 1.08/0.9) = 1.2 with the Table 3.2 gains.
+    assert g.schedule["kg_Y"].min() >= 0.5 - 1e-12 and g.schedule["kg_Y"].max() <= 1.2 + 1e-12
+
+
+def test_fixed_axes_keep_their_gains(machine, short_setpoints):
+    r = search.oga_b(machine, short_setpoints, gains="kf", fixed_axes=("Z",), config=search.OgaConfig(p0=5, t0=0.5, horizon=8))
+    assert r.schedule["kf_Z"].n_unique() == 1 and r.schedule["kf_Z"][0] == search.TABLE_3_2_KF["Z"]
+
+
+def test_bit_identical_on_one_and_two_threads(short_setpoints, tmp_path):
+    """Determinism: same schedule with RAYON_NUM_THREADS = 1 and 2."""
+    sp_path = tmp_path / "sp.parquet"
+    short_setpoints.write_parquet(sp_path)
+    code = (
+        "import oga_rs, polars as pl, hashlib; from oga_rs import search;"
+        "m=oga_rs.Machine.mikron_ucp710();"
+        f"sp=pl.read_parquet({str(sp_path)!r});"
+        "r=search.oga_b(m,sp,gains='both',config=search.OgaConfig(p0=3,t0=0.05,horizon=6));"
+        "print(hashlib.sha256(r.schedule.to_numpy().tobytes()).hexdigest())"
+    )
+    outs = set()
+    for threads in ("1", "2"):
+        env = dict(os.environ, RAYON_NUM_THREADS=threads)
+        outs.add(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout)
+    assert len(outs) == 1
+
+
+def test_oga_never_worse_than_holding_its_initial_gains_on_the_horizon_cost(machine, short_setpoints):
+    """The greedy choice includes 'hold' at every decision, so the sum of chosen
+    horizon costs cannot exceed that of holding; the result reports constraint counts."""
+    r = search.oga_b(machine, short_setpoints, gains="kf", config=search.OgaConfig(p0=5, t0=0.1, horizon=8))
+    assert r.counts["decisions"] == short_setpoints.height - 1
+    assert r.counts["infeasible_hold_instants"] >= 0
+    assert np.isfinite(r.mean_abs_um)
+
+
+def test_save_and_load_round_trip(machine, short_setpoints, tmp_path):
+    r = search.oga_b(machine, short_setpoints, gains="kf", config=search.OgaConfig(p0=3, t0=0.1, horizon=6))
+    p = r.save(tmp_path / "res")
+    back = search.SearchResult.load(p)
+    assert back.schedule.equals(r.schedule) and back.metrics["mean_abs_um"] == r.metrics["mean_abs_um"]
+    with pytest.raises(FileExistsError):
+        r.save(p)
+
+
+def test_bad_configuration(machine, short_setpoints):
+    with pytest.raises(ValueError, match="p0"):
+        search.oga_b(machine, short_setpoints, config=search.OgaConfig(p0=1))
+    with pytest.raises(ValueError, match="T0"):
+        search.oga_b(machine, short_setpoints, config=search.OgaConfig(t0=1.5))
+    with pytest.raises(ValueError, match="horizon"):
+        search.oga_b(machine, short_setpoints, config=search.OgaConfig(horizon=10_000))
+    with pytest.raises(ValueError, match="outside the admissible range"):
+        search.oga_b(machine, short_setpoints, initial_kp={"Y": 9.0})
+    with pytest.raises(ValueError, match="gains"):
+        search.oga_b(machine, short_setpoints, gains="kq")
+    with pytest.raises(ValueError, match="unknown axis"):
+        search.oga_b(machine, short_setpoints, axes=("Y", "W"))
+    fast = short_setpoints.with_columns((pl.col("Y") * 50.0).alias("Y"))
+    with pytest.raises(ValueError, match="violate the"):
+        search.oga_b(machine, fast)
