@@ -38,7 +38,10 @@ bench: build
 	$(BIN)/python -m benchmarks
 
 calibrate: build
-	$(BIN)/python fixtures/calibration/calibrate_velocity_loops.py
+	$(BIN)/python fixtures/calibration/calibrate_velocity_loops.py --write
+	$(MAKE) build
+	$(BIN)/python fixtures/calibration/calibrate_kp_max.py --write
+	$(MAKE) build
 
 lint:
 	cargo clippy --quiet -- -D warnings
