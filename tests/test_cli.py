@@ -5,22 +5,44 @@ import subprocess
 import sys
 
 import polars as pl
+import pytest
 
 import oga_rs
 from oga_rs.cli import main
 
 
-def test_demo_prints_table(capsys):
-    assert main(["demo"]) == 0
+@pytest.fixture(scope="module")
+def short_part(tmp_path_factory):
+    """The first 40 blocks of the bundled thesis-like part, as an APT CL file."""
+    tp = oga_rs.read_toolpath(oga_rs.cli.DEMO_PART).head(40)
+    p = tmp_path_factory.mktemp("part") / "short.cl"
+    oga_rs.write_toolpath(tp, p)
+    return p
+
+
+def test_demo_prints_table(short_part, tmp_path, capsys):
+    assert main(["demo", "--part", str(short_part), "--quick", "-o", str(tmp_path / "rep")]) == 0
     out = capsys.readouterr().out
-    assert "Tracking errors" in out and "Y" in out and "J/Jmax" in out
+    assert "OGA(a2)" in out and "OGA(b3)" in out and "mean |ε_C|" in out
+    assert (tmp_path / "rep" / "summary.parquet").exists()
+    assert (tmp_path / "rep" / "OGA_b3" / "result.json").exists()
 
 
-def test_demo_json(capsys):
-    assert main(["--json", "demo"]) == 0
+def test_demo_json(short_part, tmp_path, capsys):
+    assert main(["--json", "demo", "--part", str(short_part), "--quick", "-o", str(tmp_path / "rep")]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert [a["axis"] for a in data["axes"]] == ["Y", "Z", "A"]
-    assert all(a["max_abs_err"] > 0 for a in data["axes"])
+    assert [c["case"] for c in data["cases"]] == ["r0", "OGA(a2)", "OGA(b3)"]
+    assert all(c["mean_abs_um"] >= 0 for c in data["cases"])
+
+
+def test_plan_command(short_part, tmp_path, capsys):
+    out = tmp_path / "sp.parquet"
+    assert main(["--json", "plan", str(short_part), "-o", str(out)]) == 0
+    info = json.loads(capsys.readouterr().out)
+    sp = pl.read_parquet(out)
+    assert sp.height == info["samples"] and {"t", "s", "X", "Y", "Z", "A", "C", "feed"} <= set(sp.columns)
+    assert main(["plan", str(short_part), "-o", str(out)]) == 2
+    assert main(["plan", str(tmp_path / "nope.cl"), "-o", str(tmp_path / "x.parquet")]) == 2
 
 
 def test_simulate_writes_parquet_and_refuses_overwrite(tmp_path, capsys):
