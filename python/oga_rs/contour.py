@@ -115,6 +115,7 @@ def contour_error_cl(
     window_back: int = 100,
     window_ahead: int = 100,
     min_step: float = 1e-6,
+    min_chord: float = 0.02,
     max_feed_angle_deg: float = 45.0,
     drop_standstill: bool = False,
 ) -> pl.DataFrame:
@@ -145,6 +146,7 @@ def contour_error_cl(
         window_back=int(window_back),
         window_ahead=int(window_ahead),
         min_step=float(min_step),
+        min_chord=float(min_chord),
         max_feed_angle_deg=float(max_feed_angle_deg),
         drop_standstill=bool(drop_standstill),
         flank_height=None if flank_height is None else float(flank_height),

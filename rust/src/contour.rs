@@ -97,10 +97,14 @@ pub struct ContourOptions {
     pub window_back: usize,
     /// The window ends `window_ahead` samples after k (100).
     pub window_ahead: usize,
-    /// C_L steps shorter than this (mm) are a standstill.
+    /// Reference C_L steps shorter than this (mm) are a standstill.
     pub min_step: f64,
-    /// Largest angle between the actual and the reference feed vector before the
-    /// actual one is considered degenerate (degrees).
+    /// Exact estimator: shortest chord (C_L arc length, mm) of the finite
+    /// difference giving the tangent of the reference C_C path (0: consecutive
+    /// vertices, the behaviour before this option).
+    pub min_chord: f64,
+    /// Unused since the actual feed is the reference feed at the ε_L foot point
+    /// (kept for compatibility; still validated).
     pub max_feed_angle_deg: f64,
     /// Merge reference standstill samples instead of rejecting them.
     pub drop_standstill: bool,
@@ -115,6 +119,7 @@ impl Default for ContourOptions {
             window_back: 100,
             window_ahead: 100,
             min_step: 1e-6,
+            min_chord: DEFAULT_MIN_CHORD,
             max_feed_angle_deg: 45.0,
             drop_standstill: false,
             flank_height: None,
@@ -127,6 +132,9 @@ impl ContourOptions {
         if !(self.min_step.is_finite() && self.min_step > 0.0) {
             return Err(OgaError::input("min_step", format!("must be > 0 mm, got {}", self.min_step)));
         }
+        if !(self.min_chord.is_finite() && self.min_chord >= 0.0) {
+            return Err(OgaError::input("min_chord", format!("must be >= 0 mm, got {}", self.min_chord)));
+        }
         if !(self.max_feed_angle_deg > 0.0 && self.max_feed_angle_deg <= 180.0) {
             return Err(OgaError::input("max_feed_angle_deg", format!("must be in (0, 180], got {}", self.max_feed_angle_deg)));
         }
@@ -138,6 +146,9 @@ impl ContourOptions {
         Ok(())
     }
 }
+
+/// Default `min_chord`, mm.
+pub const DEFAULT_MIN_CHORD: f64 = 0.02;
 
 const FP_TOL: f64 = 1e-10; // mm, fixed-point convergence on C_C
 const FP_MAX_ITER: usize = 30;
@@ -206,43 +217,19 @@ fn nlerp(a: V3, b: V3, lam: f64) -> V3 {
     unit(v, 1e-300).unwrap_or(a)
 }
 
-// ------------------------------------------------------ contact estimation
-
-/// The causal history a contact-point estimate needs: the two previous samples.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct History {
-    cl: [V3; 2], // [k−2, k−1]
-    cc: [V3; 2],
-    len: u8,
-    /// The step k−2 → k−1 was a real move (not a standstill).
-    prev_ok: bool,
-    /// Exact estimator: f − f_(1.10) of the last sample (zero when unknown). It
-    /// varies slowly along the path, so it starts the next fixed point close to
-    /// its solution: started from the (1.10) value itself, the first iterate can
-    /// move C_C by several sample spacings, where the curvature of the tool
-    /// sphere makes the iteration contract slowly or not at all.
-    fcor: V3,
-    /// Feed vectors of the last sample: of the C_L path ((1.10)) and the one used.
-    f_cl: V3,
-    f: V3,
-}
-
-impl History {
-    pub const EMPTY: History = History { cl: [[0.0; 3]; 2], cc: [[0.0; 3]; 2], len: 0, prev_ok: false, fcor: [0.0; 3], f_cl: [0.0; 3], f: [0.0; 3] };
-
-    #[inline(always)]
-    fn push(&mut self, cl: V3, cc: V3, moved: bool, e: &Estimate) {
-        self.fcor = e.fcor;
-        self.f_cl = e.f_cl;
-        self.f = e.contact.f;
-        self.cl[0] = self.cl[1];
-        self.cc[0] = self.cc[1];
-        self.cl[1] = cl;
-        self.cc[1] = cc;
-        self.prev_ok = moved && self.len >= 1;
-        self.len = (self.len + 1).min(2);
+/// `nlerp` returning the end values themselves at λ = 0 and 1 (bit for bit).
+#[inline(always)]
+fn nlerp_exact(a: V3, b: V3, lam: f64) -> V3 {
+    if lam <= 0.0 {
+        a
+    } else if lam >= 1.0 {
+        b
+    } else {
+        nlerp(a, b, lam)
     }
 }
+
+// ------------------------------------------------------ contact estimation
 
 /// Result of one contact-point estimate.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -250,31 +237,21 @@ pub struct Contact {
     pub cc: V3,
     pub n: V3,
     pub f: V3,
-    /// 0: own tangent, 1: fallback (degenerate motion), 2: exact iteration did not
-    /// converge and the (1.10) value was kept.
+    /// 0: estimated, 2: exact iteration did not converge and the (1.10) value was
+    /// kept (or no normal could be built).
     pub flag: u8,
 }
 
-/// What one estimate hands to the history besides the contact point.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Estimate {
-    contact: Contact,
-    /// The C_L step was a real move.
-    moved: bool,
-    /// f − f_(1.10), carried to the next sample (exact estimator).
-    fcor: V3,
-    /// The (1.10) feed of this sample (or the fallback).
-    f_cl: V3,
-}
+const NAN3: V3 = [f64::NAN; 3];
 
-/// Geometry shared by the reference and actual estimates.
+/// Geometry of the contact-point estimates.
 #[derive(Debug, Clone, Copy)]
 struct Estim {
     tool: Tool,
     pose: ToolPose,
     estimator: Estimator,
-    min_step: f64,
-    cos_max: f64,
+    /// Shortest chord of the exact estimator's tangent (mm), see `pass`.
+    min_chord: f64,
 }
 
 impl Estim {
@@ -285,82 +262,87 @@ impl Estim {
         Some((axpy(cl, 1.0, d), n))
     }
 
-    /// One causal estimate. `fallback`: the feed to use where the motion is
-    /// degenerate (and the reference for the angle guard); `None` for the
-    /// reference path itself (which is never degenerate by construction).
-    #[inline(always)]
-    fn estimate(&self, h: &History, cl: V3, u: V3, fallback2: Option<(V3, V3)>, alpha: Option<f64>) -> Estimate {
-        let fallback = fallback2.map(|f| f.0);
-        const ZERO: V3 = [0.0; 3];
-        let moved = h.len >= 1 && norm(sub(cl, h.cl[1])) >= self.min_step;
-        let mut own = if moved {
-            let p0 = if h.len == 2 && h.prev_ok { Some(h.cl[0]) } else { None };
-            tangent_back(p0, h.cl[1], cl, Some(h.f_cl), 0.0)
-        } else {
-            None
-        };
-        if let (Some(f), Some(fr)) = (own, fallback) {
-            if dot(f, fr) < self.cos_max {
-                own = None;
+    /// Contact points of an ordered run of reference vertices (`cl`, `u`, their
+    /// (1.10) feeds `f_cl`), causally; `f_first` is the feed of the first one.
+    ///
+    /// Exact estimator: the fixed point f → n → C_C → f = tangent of the C_C
+    /// path, the tangent being the parabola through C_C(f) and the two earlier
+    /// contact points found *by arc length*: p1 the latest vertex at least
+    /// `min_chord` of C_L arc length behind, p0 the latest at least `min_chord`
+    /// behind p1 (without p0: the circular arc leaving p1 along its feed). On a
+    /// path whose vertices are `min_chord` apart or more these are the two
+    /// previous vertices. With consecutive vertices a few µm apart (slow feeds,
+    /// stops) a C_C error e perpendicular to the path turns the tangent by e/h
+    /// and moves the next contact point by r·e/h along it: the iteration
+    /// amplifies rounding into mm jumps (seen: recovered tilt up to 66°).
+    fn pass(&self, cl: &[V3], u: &[V3], f_cl: &[V3], f_first: V3) -> Vec<Contact> {
+        let nv = cl.len();
+        let mut out: Vec<Contact> = Vec::with_capacity(nv);
+        let mut s = Vec::with_capacity(nv);
+        let mut acc = 0.0;
+        let mut fcor = [0.0; 3];
+        let (mut j1, mut j0) = (0usize, 0usize);
+        let bad = Contact { cc: NAN3, n: NAN3, f: NAN3, flag: 2 };
+        for i in 0..nv {
+            if i > 0 {
+                acc += norm(sub(cl[i], cl[i - 1]));
             }
-        }
-        let f0 = match (own, fallback) {
-            (Some(f), _) => f,
-            (None, Some(fr)) => fr,
-            (None, None) => [f64::NAN; 3],
-        };
-        let flag0 = if own.is_some() { 0 } else { 1 };
-        // the (1.10) feed handed on: own, else the reference's at the foot point
-        let f_cl_out = match (own, fallback2) {
-            (Some(f), _) => f,
-            (None, Some(fr)) => fr.1,
-            (None, None) => f0,
-        };
-        let done = |contact: Contact, fcor: V3| Estimate { contact, moved, fcor, f_cl: f_cl_out };
-        let (cc0, n0) = match self.contact_for(cl, u, f0) {
-            Some(x) => x,
-            None => {
-                // u ∥ f: no normal can be built from this feed; fall back.
-                let fr = fallback.unwrap_or(f0);
-                let (c, n) = self.contact_for(cl, u, fr).unwrap_or(([f64::NAN; 3], [f64::NAN; 3]));
-                return done(Contact { cc: c, n, f: fr, flag: 1 }, ZERO);
+            s.push(acc);
+            let f0 = f_cl[i];
+            if i == 0 {
+                out.push(match self.contact_for(cl[0], u[0], f_first) {
+                    Some((cc, n)) => Contact { cc, n, f: f_first, flag: 0 },
+                    None => bad,
+                });
+                fcor = sub(f_first, f0);
+                continue;
             }
-        };
-        let c0 = Contact { cc: cc0, n: n0, f: f0, flag: flag0 };
-        if self.estimator == Estimator::Thesis {
-            return done(c0, ZERO);
-        }
-        if own.is_none() {
-            // degenerate: hand on the reference's own correction at the foot point
-            let fc = fallback2.map(|(fr, fr_cl)| sub(fr, fr_cl)).unwrap_or(ZERO);
-            return done(c0, fc);
-        }
-        let t0 = match unit(cross(f0, n0), 1e-12) {
-            Some(t) => t,
-            None => return done(Contact { flag: 2, ..c0 }, ZERO),
-        };
-        let w0 = cross(t0, f0);
-        if let Some(a) = alpha {
-            // actual path: the (1.10) feed turned by the reference's correction
-            let f = scale(axpy(f0, a, w0), 1.0 / (1.0 + a * a).sqrt());
-            return match self.contact_for(cl, u, f) {
-                Some((cc, n)) => done(Contact { cc, n, f, flag: 0 }, ZERO),
-                None => done(Contact { flag: 2, ..c0 }, ZERO),
+            let (cc0, n0) = match self.contact_for(cl[i], u[i], f0) {
+                Some(x) => x,
+                None => {
+                    out.push(bad);
+                    fcor = [0.0; 3];
+                    continue;
+                }
             };
+            let c0 = Contact { cc: cc0, n: n0, f: f0, flag: 0 };
+            if self.estimator == Estimator::Thesis {
+                out.push(c0);
+                continue;
+            }
+            while j1 + 1 < i && s[i] - s[j1 + 1] >= self.min_chord {
+                j1 += 1;
+            }
+            while j0 + 1 < j1 && s[j1] - s[j0 + 1] >= self.min_chord {
+                j0 += 1;
+            }
+            let p0 = if j0 < j1 && s[j1] - s[j0] >= self.min_chord { Some(out[j0].cc) } else { None };
+            let (p1, f1) = (out[j1].cc, out[j1].f);
+            let t0 = match unit(cross(f0, n0), 1e-12) {
+                Some(t) => t,
+                None => {
+                    out.push(Contact { flag: 2, ..c0 });
+                    fcor = [0.0; 3];
+                    continue;
+                }
+            };
+            let w0 = cross(t0, f0);
+            // start from the (1.10) value turned by the previous vertex's correction
+            let a0 = match unit(add(f0, fcor), 1e-12) {
+                Some(v) if dot(v, f0) > 0.1 => dot(v, w0) / dot(v, f0),
+                _ => 0.0,
+            };
+            let step = s[i] - s[j1];
+            match self.fixed_point(f0, w0, a0, step, |cc| tangent_back(p0, p1, cc, Some(f1), 1e-12), cl[i], u[i]) {
+                Some(c) => {
+                    fcor = sub(c.f, f0);
+                    out.push(c);
+                }
+                // keep the last correction: the next vertex starts where this one should have
+                None => out.push(Contact { flag: 2, ..c0 }),
+            }
         }
-        // start from the (1.10) value turned by the previous sample's correction
-        let a0 = match unit(add(f0, h.fcor), 1e-12) {
-            Some(v) if dot(v, f0) > 0.1 => dot(v, w0) / dot(v, f0),
-            _ => 0.0,
-        };
-        let p0 = if h.len == 2 && h.prev_ok { Some(h.cc[0]) } else { None };
-        let f_prev = h.f;
-        let step = norm(sub(cl, h.cl[1]));
-        match self.fixed_point(f0, w0, a0, step, |cc| tangent_back(p0, h.cc[1], cc, Some(f_prev), 1e-12), cl, u, fallback) {
-            Some(c) => done(c, sub(c.f, f0)),
-            // keep the last correction: the next sample starts where this one should have
-            None => done(Contact { flag: 2, ..c0 }, h.fcor),
-        }
+        out
     }
 
     /// Fixed point f → n (1.16) → C_C (1.9) → f = dC_C/ds in the plane (f0, w0):
@@ -371,7 +353,7 @@ impl Estim {
     /// does not converge or leaves the admissible feed directions.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn fixed_point(&self, f0: V3, w0: V3, a_start: f64, step: f64, tangent: impl Fn(V3) -> Option<V3>, cl: V3, u: V3, guard: Option<V3>) -> Option<Contact> {
+    fn fixed_point(&self, f0: V3, w0: V3, a_start: f64, step: f64, tangent: impl Fn(V3) -> Option<V3>, cl: V3, u: V3) -> Option<Contact> {
         let lever = self.tool.corner_radius() + self.tool.radial_offset() / self.pose.tilt.sin().abs().max(1e-3) + 1.0;
         let tol = FP_TOL / lever; // rad
         let eval = |a: f64| -> Option<(f64, Contact)> {
@@ -384,11 +366,7 @@ impl Estim {
             let ga = if gf > 1e-3 { dot(g, w0) / gf } else { a + 1e3 };
             Some((ga - a, Contact { cc, n, f, flag: 0 }))
         };
-        // intermediate iterates may point anywhere; only the solution is checked
-        let ok = |c: Contact| match guard {
-            Some(fr) if dot(c.f, fr) < self.cos_max => None,
-            _ => Some(c),
-        };
+        let ok = Some;
         if let Some(c) = Self::secant(&eval, a_start, tol) {
             return ok(c);
         }
@@ -489,11 +467,6 @@ impl Estim {
 
 // ------------------------------------------------------------- reference
 
-/// The normal (1.16) for the (1.10) feed (zero vector when undefined).
-fn c0_normal(e: &Estim, u: V3, f: V3) -> V3 {
-    e.pose.normal(u, f).unwrap_or([0.0; 3])
-}
-
 /// A reference path with its estimated contact points and normals, built once
 /// and shared read-only by the metric and the searches.
 #[derive(Debug, Clone)]
@@ -510,9 +483,8 @@ pub struct ContourReference {
     n: Vec<V3>,
     f: Vec<V3>,
     flags: Vec<u8>,
-    /// Exact estimator: in-plane angle from the (1.10) feed to the converged one,
-    /// per vertex; the actual path's (1.10) feed is turned by it (see `step_cc`).
-    alpha: Vec<f64>,
+    /// Cumulative C_L arc length per vertex (mm).
+    s_cl: Vec<f64>,
     // segment caches: direction and 1/|d|² (0 for a zero-length segment)
     cc_d: Vec<V3>,
     cc_il2: Vec<f64>,
@@ -559,8 +531,7 @@ impl ContourReference {
             tool,
             pose,
             estimator: opts.estimator,
-            min_step: opts.min_step,
-            cos_max: opts.max_feed_angle_deg.to_radians().cos(),
+            min_chord: opts.min_chord,
         };
         let mut cl = Vec::with_capacity(n_s);
         let mut u = Vec::with_capacity(n_s);
@@ -605,6 +576,14 @@ impl ContourReference {
             let prev = f_cl[i - 1];
             f_cl.push(tangent_back(p0, cl[i - 1], cl[i], Some(prev), 0.0).unwrap());
         }
+        let mut s_cl = Vec::with_capacity(nv);
+        let mut acc = 0.0;
+        for i in 0..nv {
+            if i > 0 {
+                acc += norm(sub(cl[i], cl[i - 1]));
+            }
+            s_cl.push(acc);
+        }
         let mut r = ContourReference {
             tool,
             pose,
@@ -617,7 +596,7 @@ impl ContourReference {
             n: vec![[0.0; 3]; nv],
             f: vec![[0.0; 3]; nv],
             flags: vec![0; nv],
-            alpha: vec![0.0; nv],
+            s_cl,
             cc_d: Vec::new(),
             cc_il2: Vec::new(),
             cl_d: Vec::new(),
@@ -668,59 +647,39 @@ impl ContourReference {
             )
         };
         let mut f0 = self.f_cl[0];
+        // arc length over which a cold start's transient is left to decay: 64
+        // vertices, and at least 64 chords of the exact estimator
+        let decay = 64.0 * e.min_chord;
         if e.estimator == Estimator::Exact {
             let rev = Estim { pose: ToolPose::from_degrees(-tilt_deg, yaw_deg, &self.tool)?, ..e };
-            let m = (nv - 1).min(64);
-            let fm = scale(self.f_cl[m], -1.0);
-            let (cc, n) = rev.contact_for(self.cl[m], self.u[m], fm).ok_or_else(|| fail(m))?;
-            let z = [0.0; 3];
-            let mut est = Estimate { contact: Contact { cc, n, f: fm, flag: 0 }, moved: false, fcor: z, f_cl: fm };
-            let mut h = History::EMPTY;
-            h.push(self.cl[m], cc, false, &est);
-            for i in (0..m).rev() {
-                est = rev.estimate(&h, self.cl[i], self.u[i], None, None);
-                h.push(self.cl[i], est.contact.cc, est.moved, &est);
+            let mut m = (nv - 1).min(64);
+            while m + 1 < nv && self.s_cl[m] < decay {
+                m += 1;
             }
-            if est.contact.flag == 0 && est.contact.f.iter().all(|v| v.is_finite()) {
-                f0 = scale(est.contact.f, -1.0);
+            let rcl: Vec<V3> = (0..=m).rev().map(|i| self.cl[i]).collect();
+            let ru: Vec<V3> = (0..=m).rev().map(|i| self.u[i]).collect();
+            let mut rf: Vec<V3> = Vec::with_capacity(m + 1);
+            rf.push(scale(self.f_cl[m], -1.0));
+            for t in 1..=m {
+                let p0 = if t >= 2 { Some(rcl[t - 2]) } else { None };
+                let prev = rf[t - 1];
+                rf.push(tangent_back(p0, rcl[t - 1], rcl[t], Some(prev), 0.0).unwrap_or(prev));
+            }
+            let back = rev.pass(&rcl, &ru, &rf, rf[0]);
+            if let Some(c) = back.last() {
+                if c.flag == 0 && c.f.iter().all(|v| v.is_finite()) {
+                    f0 = scale(c.f, -1.0);
+                }
             }
         }
         // Causal pass. Long paths run in chunks of CHUNK vertices in parallel;
-        // each chunk after the first starts WARM vertices early from a cold
-        // (1.10) start whose transient has died out (by orders of magnitude)
-        // when the chunk begins. Chunk bounds do not depend on the thread count.
+        // each chunk after the first starts at least WARM vertices (and `decay`
+        // mm) early from a cold (1.10) start whose transient has died out (by
+        // orders of magnitude) when the chunk begins. Chunk bounds do not depend
+        // on the thread count.
         const CHUNK: usize = 16384;
         const WARM: usize = 64;
-        let cl = &self.cl;
-        let u = &self.u;
-        let f_cl = &self.f_cl;
-        let run = |start: usize, keep: usize, end: usize, f_first: V3| -> Vec<Contact> {
-            let mut out = Vec::with_capacity(end - keep);
-            let mut h = History::EMPTY;
-            for i in start..end {
-                let est = if i == start {
-                    match e.contact_for(cl[i], u[i], f_first) {
-                        Some((cc, n)) => Estimate {
-                            contact: Contact { cc, n, f: f_first, flag: 0 },
-                            moved: false,
-                            fcor: sub(f_first, f_cl[i]),
-                            f_cl: f_cl[i],
-                        },
-                        None => {
-                            let z = [f64::NAN; 3];
-                            Estimate { contact: Contact { cc: z, n: z, f: z, flag: 2 }, moved: false, fcor: [0.0; 3], f_cl: f_cl[i] }
-                        }
-                    }
-                } else {
-                    e.estimate(&h, cl[i], u[i], None, None)
-                };
-                h.push(cl[i], est.contact.cc, i > start, &est);
-                if i >= keep {
-                    out.push(est.contact);
-                }
-            }
-            out
-        };
+        let (cl, u, f_cl, s) = (&self.cl, &self.u, &self.f_cl, &self.s_cl);
         let chunks: Vec<Vec<Contact>> = if e.estimator == Estimator::Exact && nv > 2 * CHUNK {
             (0..nv.div_ceil(CHUNK))
                 .into_par_iter()
@@ -728,14 +687,20 @@ impl ContourReference {
                     let keep = c * CHUNK;
                     let end = (keep + CHUNK).min(nv);
                     if c == 0 {
-                        run(0, 0, end, f0)
+                        e.pass(&cl[..end], &u[..end], &f_cl[..end], f0)
                     } else {
-                        run(keep - WARM, keep, end, f_cl[keep - WARM])
+                        let mut start = keep - WARM;
+                        while start > 0 && s[keep] - s[start] < decay {
+                            start -= 1;
+                        }
+                        let mut v = e.pass(&cl[start..end], &u[start..end], &f_cl[start..end], f_cl[start]);
+                        v.drain(..keep - start);
+                        v
                     }
                 })
                 .collect()
         } else {
-            vec![run(0, 0, nv, f0)]
+            vec![e.pass(cl, u, f_cl, f0)]
         };
         for (i, c) in chunks.into_iter().flatten().enumerate() {
             if !c.cc.iter().all(|v| v.is_finite()) {
@@ -745,14 +710,6 @@ impl ContourReference {
             self.n[i] = c.n;
             self.f[i] = c.f;
             self.flags[i] = c.flag;
-            self.alpha[i] = match unit(cross(self.f_cl[i], c0_normal(&e, self.u[i], self.f_cl[i])), 1e-12) {
-                Some(t) => {
-                    let w = cross(t, self.f_cl[i]);
-                    let x = dot(c.f, self.f_cl[i]);
-                    if x > 0.1 { dot(c.f, w) / x } else { 0.0 }
-                }
-                None => 0.0,
-            };
         }
         Ok(())
     }
@@ -803,11 +760,12 @@ impl ContourReference {
         self.initial_state_at(0, segment)
     }
 
-    /// A fresh actual state (no motion history) for sample `k`, tracking from
-    /// segment `segment` (a polyline segment index; see `vertex_of_sample`).
+    /// A fresh actual state for sample `k`, tracking from segment `segment` (a
+    /// polyline segment index; see `vertex_of_sample`). Its first match scans
+    /// the whole reference window (the segment only breaks ties).
     pub fn initial_state_at(&self, k: usize, segment: usize) -> ActualState {
         let seg = segment.min(self.cl.len() - 2) as u32;
-        ActualState { k, seg_c: seg, lam_c: 0.0, seg_l: seg, lam_l: 0.0, dv: 0, hist: History::EMPTY }
+        ActualState { k, seg_c: seg, lam_c: 0.0, seg_l: seg, lam_l: 0.0, fresh: true }
     }
 
     /// Segment range of the reference window (2.21)–(2.22) for sample k.
@@ -823,55 +781,76 @@ impl ContourReference {
         (lo, hi)
     }
 
-    /// ε_C part of one actual sample (the function the searches call). Updates
-    /// the state; returns (signed ε_C, actual C_C, segment).
+    /// The actual contact point of (C_L, u) whose ε_L foot point is at λ on
+    /// reference segment j: (1.9) with n from (1.16) for the actual tool axis and
+    /// the reference feed interpolated at the foot point (see the module docs).
     #[inline(always)]
-    pub fn step_cc(&self, st: &mut ActualState, cl: V3, u: V3) -> (f64, V3, usize) {
-        let j0 = st.seg_c as usize;
+    fn actual_cc(&self, j: usize, lam: f64, cl: V3, u: V3) -> V3 {
+        let f = nlerp_exact(self.f[j], self.f[j + 1], lam);
+        if let Some(d) = self.pose.normal(u, f).and_then(|n| self.tool.cc_offset(u, n)) {
+            return add(cl, d);
+        }
+        // u ∥ f: no normal from this feed; the reference normal at the foot point
+        let n = nlerp_exact(self.n[j], self.n[j + 1], lam);
+        match self.tool.cc_offset(u, n) {
+            Some(d) => add(cl, d),
+            None => NAN3,
+        }
+    }
+
+    /// The matches of one actual sample: (ε_L segment, λ, C_L − foot, actual C_C,
+    /// ε_C segment, λ, C_C − foot). Updates the state.
+    #[inline(always)]
+    fn match_sample(&self, st: &mut ActualState, cl: V3, u: V3) -> (usize, f64, V3, V3, usize, f64, V3) {
         let (lo, hi) = self.window(st.k);
-        let exact = self.est.estimator == Estimator::Exact;
-        let near = |j: usize, lam: f64| if lam < 0.5 { j } else { j + 1 };
-        let v_prev = near(j0, st.lam_c);
-        // reference feed (fallback and guard) at the vertex nearest to the
-        // previous foot point; the exact estimator's correction at the vertex
-        // predicted from the previous advance, re-evaluated if the match lands
-        // on another vertex (at most 3 passes)
-        let (fr, fr_cl) = (self.f[v_prev], self.f_cl[v_prev]);
-        let mut v = (v_prev + st.dv as usize).min(self.cl.len() - 1);
-        let mut pass = 0;
-        let (est, (j, lam, e)) = loop {
-            let est = self.est.estimate(&st.hist, cl, u, Some((fr, fr_cl)), if exact { Some(self.alpha[v]) } else { None });
-            let m = track(&self.cc, &self.cc_d, &self.cc_il2, j0, lo, hi, est.contact.cc);
-            pass += 1;
-            let v2 = near(m.0, m.1);
-            if !exact || v2 == v || pass == 3 {
-                break (est, m);
-            }
-            v = v2;
+        let (jl, laml, el) = if st.fresh {
+            scan(&self.cl, &self.cl_d, &self.cl_il2, st.seg_l as usize, lo, hi, cl)
+        } else {
+            // second seed: the segment leaving the reference vertex of this sample
+            let ns = self.vertex_of_sample.len();
+            let vk = self.vertex_of_sample[st.k.min(ns - 1)] as usize;
+            track(&self.cl, &self.cl_d, &self.cl_il2, st.seg_l as usize, vk, lo, hi, cl)
         };
-        st.dv = near(j, lam).saturating_sub(v_prev).min(8) as u8;
-        let c = est.contact;
-        st.hist.push(cl, c.cc, est.moved, &est);
+        let cc = self.actual_cc(jl, laml, cl, u);
+        // ε_C: from the ε_L match (same vertex numbering), which is independent of C_C
+        let (j, lam, e) = track(&self.cc, &self.cc_d, &self.cc_il2, jl, jl, lo, hi, cc);
+        st.seg_l = jl as u32;
+        st.lam_l = laml;
+        st.seg_c = j as u32;
+        st.lam_c = lam;
+        st.fresh = false;
+        st.k += 1;
+        (jl, laml, el, cc, j, lam, e)
+    }
+
+    /// Signed ε_C (1.21) of C_C − foot `e` at λ on segment j.
+    #[inline(always)]
+    fn signed(&self, j: usize, lam: f64, e: V3) -> f64 {
         // (1.21) with the normal interpolated at the foot point; normalising it
         // would not change the sign
         let nf = axpy(self.n[j], lam, sub(self.n[j + 1], self.n[j]));
         let d = norm(e);
-        let eps = if dot(nf, e) < 0.0 { -d } else { d };
-        st.seg_c = j as u32;
-        st.lam_c = lam;
-        st.k += 1;
-        (eps, c.cc, j)
+        if dot(nf, e) < 0.0 {
+            -d
+        } else {
+            d
+        }
     }
 
-    /// All errors of one actual sample.
+    /// ε_C part of one actual sample (the function the searches call). Updates
+    /// the state; returns (signed ε_C, actual C_C, segment).
+    #[inline(always)]
+    pub fn step_cc(&self, st: &mut ActualState, cl: V3, u: V3) -> (f64, V3, usize) {
+        let (_, _, _, cc, j, lam, e) = self.match_sample(st, cl, u);
+        (self.signed(j, lam, e), cc, j)
+    }
+
+    /// All errors of one actual sample (ε_C exactly as `step_cc` computes it).
     #[inline(always)]
     pub fn step(&self, st: &mut ActualState, cl: V3, u: V3) -> PointErrors {
         let k = st.k.min(self.cl_sample.len() - 1);
-        let (eps_c, cc, seg) = self.step_cc(st, cl, u);
-        let (lo, hi) = self.window(k);
-        let (jl, lam, e) = track(&self.cl, &self.cl_d, &self.cl_il2, st.seg_l as usize, lo, hi, cl);
-        st.seg_l = jl as u32;
-        st.lam_l = lam;
+        let (jl, lam, e, cc, seg, lam_c, e_c) = self.match_sample(st, cl, u);
+        let eps_c = self.signed(seg, lam_c, e_c);
         let ur = nlerp(self.u[jl], self.u[jl + 1], lam);
         let eps_u = dot(ur, u).clamp(-1.0, 1.0).acos().to_degrees();
         let e_t = norm(sub(self.cl_sample[k], cl));
@@ -980,60 +959,94 @@ impl ContourReference {
     }
 }
 
-/// Closest segment by local descent from `j0` inside [lo, hi]; returns
-/// (segment, foot parameter λ ∈ [0, 1], p − foot).
 #[inline(always)]
-fn track(pts: &[V3], d: &[V3], il2: &[f64], j0: usize, lo: usize, hi: usize, p: V3) -> (usize, f64, V3) {
-    #[inline(always)]
-    fn seg(pts: &[V3], d: &[V3], il2: &[f64], j: usize, p: V3) -> (f64, f64, V3) {
-        let w = sub(p, pts[j]);
-        let lam = (dot(w, d[j]) * il2[j]).clamp(0.0, 1.0);
-        let e = axpy(w, -lam, d[j]);
-        (dot(e, e), lam, e)
-    }
-    let mut j = j0.clamp(lo, hi);
-    let mut best = seg(pts, d, il2, j, p);
+fn seg_dist(pts: &[V3], d: &[V3], il2: &[f64], j: usize, p: V3) -> (f64, f64, V3) {
+    let w = sub(p, pts[j]);
+    let lam = (dot(w, d[j]) * il2[j]).clamp(0.0, 1.0);
+    let e = axpy(w, -lam, d[j]);
+    (dot(e, e), lam, e)
+}
+
+/// Segments looked at beyond the current one when descending forward (ties and
+/// zero-length or µm segments near stops) and backward.
+const LOOK_AHEAD: usize = 4;
+const LOOK_BACK: usize = 2;
+
+/// Local descent from `j` inside [lo, hi]: forward while one of the next
+/// `LOOK_AHEAD` segments is closer (the next one also when as close: a point at
+/// a shared vertex moves on), else backward while one of the previous
+/// `LOOK_BACK` is strictly closer. Returns (segment, (d², λ, p − foot)).
+#[inline(always)]
+fn descend(pts: &[V3], d: &[V3], il2: &[f64], j: usize, lo: usize, hi: usize, p: V3) -> (usize, (f64, f64, V3)) {
+    let mut j = j.clamp(lo, hi);
+    let mut best = seg_dist(pts, d, il2, j, p);
     let mut moved = false;
-    // forward, with a look-ahead of two segments (ties at a shared vertex,
-    // zero-length segments)
-    loop {
-        if j < hi {
-            let a = seg(pts, d, il2, j + 1, p);
-            if a.0 < best.0 {
-                j += 1;
+    'fwd: loop {
+        for m in 1..=LOOK_AHEAD {
+            if j + m > hi {
+                break;
+            }
+            let a = seg_dist(pts, d, il2, j + m, p);
+            if a.0 < best.0 || (m == 1 && a.0 <= best.0) {
+                j += m;
                 best = a;
                 moved = true;
-                continue;
-            }
-            if j + 1 < hi {
-                let b = seg(pts, d, il2, j + 2, p);
-                if b.0 < best.0 {
-                    j += 2;
-                    best = b;
-                    moved = true;
-                    continue;
-                }
+                continue 'fwd;
             }
         }
         break;
     }
     if !moved {
-        while j > lo {
-            let a = seg(pts, d, il2, j - 1, p);
-            if a.0 < best.0 {
-                j -= 1;
-                best = a;
-                continue;
-            }
-            if j > lo + 1 {
-                let b = seg(pts, d, il2, j - 2, p);
-                if b.0 < best.0 {
-                    j -= 2;
-                    best = b;
-                    continue;
+        'back: loop {
+            for m in 1..=LOOK_BACK {
+                if j < lo + m {
+                    break;
+                }
+                let a = seg_dist(pts, d, il2, j - m, p);
+                if a.0 < best.0 {
+                    j -= m;
+                    best = a;
+                    continue 'back;
                 }
             }
             break;
+        }
+    }
+    (j, best)
+}
+
+/// Closest segment inside [lo, hi] by local descent from `j0`; when the segment
+/// `j1` (a second seed, e.g. the one of the sample index) is closer than that
+/// result, the descent restarts from it, so that a tracker left behind (or
+/// ahead) on a local minimum is pulled back. Amortised O(1). Returns
+/// (segment, foot parameter λ ∈ [0, 1], p − foot).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn track(pts: &[V3], d: &[V3], il2: &[f64], j0: usize, j1: usize, lo: usize, hi: usize, p: V3) -> (usize, f64, V3) {
+    let (mut j, mut best) = descend(pts, d, il2, j0, lo, hi, p);
+    let j1 = j1.clamp(lo, hi);
+    if j1 != j {
+        let b = seg_dist(pts, d, il2, j1, p);
+        if b.0 < best.0 {
+            let (jb, bb) = descend(pts, d, il2, j1, lo, hi, p);
+            if bb.0 < best.0 {
+                (j, best) = (jb, bb);
+            }
+        }
+    }
+    (j, best.1, best.2)
+}
+
+/// Closest segment of the whole window [lo, hi] (first of equals, starting
+/// with `j0`): the first match of a fresh state.
+fn scan(pts: &[V3], d: &[V3], il2: &[f64], j0: usize, lo: usize, hi: usize, p: V3) -> (usize, f64, V3) {
+    let mut j = j0.clamp(lo, hi);
+    let mut best = seg_dist(pts, d, il2, j, p);
+    for i in lo..=hi {
+        let a = seg_dist(pts, d, il2, i, p);
+        if a.0 < best.0 {
+            j = i;
+            best = a;
         }
     }
     (j, best.1, best.2)
@@ -1050,9 +1063,8 @@ pub struct ActualState {
     pub lam_c: f64,
     pub seg_l: u32,
     pub lam_l: f64,
-    /// Vertices advanced by the last match (predicts the next one).
-    dv: u8,
-    hist: History,
+    /// No sample matched yet: the first match scans the window.
+    fresh: bool,
 }
 
 impl ActualState {
@@ -1289,10 +1301,6 @@ mod tests {
         let reference = ContourReference::new(&r, tool, 0.0, 0.0, opts).unwrap();
         let eval = |p: V3| {
             let mut st = reference.initial_state(0);
-            let mut hist = History::EMPTY;
-            let z = [0.0; 3];
-            hist.push(p, p, false, &Estimate { contact: Contact { cc: p, n: up, f: [1.0, 0.0, 0.0], flag: 1 }, moved: false, fcor: z, f_cl: z });
-            st.hist = hist; // no motion: f from the reference
             st.k = 1;
             reference.step(&mut st, p, up)
         };

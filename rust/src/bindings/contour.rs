@@ -41,7 +41,7 @@ pub struct PyContourReference {
 impl PyContourReference {
     /// Precompute the reference contact points and normals of `ref_clu` (N, 6).
     #[new]
-    #[pyo3(signature = (ref_clu, tool_kind, tool_big_r, tool_r, tilt_deg, yaw_deg, estimator="exact", window_back=100, window_ahead=100, min_step=1e-6, max_feed_angle_deg=45.0, drop_standstill=false, flank_height=None))]
+    #[pyo3(signature = (ref_clu, tool_kind, tool_big_r, tool_r, tilt_deg, yaw_deg, estimator="exact", window_back=100, window_ahead=100, min_step=1e-6, min_chord=crate::contour::DEFAULT_MIN_CHORD, max_feed_angle_deg=45.0, drop_standstill=false, flank_height=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -55,6 +55,7 @@ impl PyContourReference {
         window_back: usize,
         window_ahead: usize,
         min_step: f64,
+        min_chord: f64,
         max_feed_angle_deg: f64,
         drop_standstill: bool,
         flank_height: Option<f64>,
@@ -70,6 +71,7 @@ impl PyContourReference {
                     window_back,
                     window_ahead,
                     min_step,
+                    min_chord,
                     max_feed_angle_deg,
                     drop_standstill,
                     flank_height,
