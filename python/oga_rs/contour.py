@@ -115,7 +115,7 @@ def contour_error_cl(
     window_back: int = 100,
     window_ahead: int = 100,
     min_step: float = 1e-6,
-    min_chord: float = 0.02,
+    min_chord: float = 0.1,
     max_feed_angle_deg: float = 45.0,
     drop_standstill: bool = False,
 ) -> pl.DataFrame:

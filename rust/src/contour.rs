@@ -148,7 +148,7 @@ impl ContourOptions {
 }
 
 /// Default `min_chord`, mm.
-pub const DEFAULT_MIN_CHORD: f64 = 0.02;
+pub const DEFAULT_MIN_CHORD: f64 = 0.1;
 
 const FP_TOL: f64 = 1e-10; // mm, fixed-point convergence on C_C
 const FP_MAX_ITER: usize = 30;
@@ -786,6 +786,19 @@ impl ContourReference {
     /// the reference feed interpolated at the foot point (see the module docs).
     #[inline(always)]
     fn actual_cc(&self, j: usize, lam: f64, cl: V3, u: V3) -> V3 {
+        // Within `min_step` of a vertex the feed is the vertex's own: reference
+        // standstill samples (closer than that) were merged into it, and a short
+        // segment at a corner would otherwise turn the feed by a sizeable part
+        // of the corner angle for a sub-µm offset. Linear in between (continuous).
+        let len = norm(self.cl_d[j]);
+        let m = self.opts.min_step;
+        let lam = if len > 2.0 * m {
+            ((lam * len - m) / (len - 2.0 * m)).clamp(0.0, 1.0)
+        } else if lam < 0.5 {
+            0.0
+        } else {
+            1.0
+        };
         let f = nlerp_exact(self.f[j], self.f[j + 1], lam);
         if let Some(d) = self.pose.normal(u, f).and_then(|n| self.tool.cc_offset(u, n)) {
             return add(cl, d);
