@@ -150,6 +150,10 @@ impl ContourOptions {
 /// Default `min_chord`, mm.
 pub const DEFAULT_MIN_CHORD: f64 = 0.1;
 
+/// Largest feed difference (rad) between the cubic and the parabola solutions
+/// of the exact estimator for the cubic to be kept (see `Estim::pass`).
+const CUBIC_TOL: f64 = 1e-3;
+
 const FP_TOL: f64 = 1e-10; // mm, fixed-point convergence on C_C
 const FP_MAX_ITER: usize = 30;
 
@@ -188,6 +192,43 @@ fn tangent_back(p0: Option<V3>, p1: V3, p2: V3, f1: Option<V3>, tiny: f64) -> Op
         }
     }
     Some(c)
+}
+
+/// Unit tangent at `p3` of the cubic through pa, p0, p1, p2, p3 ... parametrised
+/// by cumulative chord length (third-order backward difference, non-uniform):
+/// the exact estimator's tangent over chords of `min_chord`, long enough for the
+/// second-order error of the parabola to show. `None` when a chord is shorter
+/// than `tiny`.
+#[inline(always)]
+fn tangent_back3(pa: V3, p0: V3, p1: V3, p2: V3, tiny: f64) -> Option<V3> {
+    let (d1, d2, d3) = (sub(p0, pa), sub(p1, p0), sub(p2, p1));
+    let (h1, h2, h3) = (norm(d1), norm(d2), norm(d3));
+    if !(h1 > tiny && h2 > tiny && h3 > tiny) {
+        return None;
+    }
+    // nodes t = −(h1+h2+h3), −(h2+h3), −h3, 0; derivative at 0 of the Lagrange cubic
+    let t = [-(h1 + h2 + h3), -(h2 + h3), -h3, 0.0];
+    let p = [pa, p0, p1, p2];
+    let mut g = [0.0; 3];
+    for i in 0..4 {
+        let w = if i == 3 {
+            (0..3).map(|m| 1.0 / (t[3] - t[m])).sum::<f64>()
+        } else {
+            let mut num = 1.0;
+            let mut den = 1.0;
+            for m in 0..4 {
+                if m != i {
+                    den *= t[i] - t[m];
+                    if m != 3 {
+                        num *= t[3] - t[m];
+                    }
+                }
+            }
+            num / den
+        };
+        g = axpy(g, w, p[i]);
+    }
+    unit(g, 0.0)
 }
 
 /// Unit tangent at `p0` of the parabola through p0, p1, p2 (forward difference).
@@ -281,7 +322,7 @@ impl Estim {
         let mut s = Vec::with_capacity(nv);
         let mut acc = 0.0;
         let mut fcor = [0.0; 3];
-        let (mut j1, mut j0) = (0usize, 0usize);
+        let (mut j1, mut j0, mut ja) = (0usize, 0usize, 0usize);
         let bad = Contact { cc: NAN3, n: NAN3, f: NAN3, flag: 2 };
         for i in 0..nv {
             if i > 0 {
@@ -316,7 +357,12 @@ impl Estim {
             while j0 + 1 < j1 && s[j1] - s[j0 + 1] >= self.min_chord {
                 j0 += 1;
             }
+            while ja + 1 < j0 && s[j0] - s[ja + 1] >= self.min_chord {
+                ja += 1;
+            }
             let p0 = if j0 < j1 && s[j1] - s[j0] >= self.min_chord { Some(out[j0].cc) } else { None };
+            // the cubic only where the vertices are sparser than consecutive ones
+            let pa = if p0.is_some() && j1 + 1 < i && ja < j0 && s[j0] - s[ja] >= self.min_chord { Some(out[ja].cc) } else { None };
             let (p1, f1) = (out[j1].cc, out[j1].f);
             let t0 = match unit(cross(f0, n0), 1e-12) {
                 Some(t) => t,
@@ -333,7 +379,23 @@ impl Estim {
                 _ => 0.0,
             };
             let step = s[i] - s[j1];
-            match self.fixed_point(f0, w0, a0, step, |cc| tangent_back(p0, p1, cc, Some(f1), 1e-12), cl[i], u[i]) {
+            // The parabola over chords of `min_chord` is robust (G1 corners at
+            // stops included) but second order: on a smooth dense path its
+            // tangent is off by ~1e-4 rad (C_C moved along the path by ~1 µm).
+            // The cubic is third order but at corners has spurious solutions:
+            // it is kept only when within CUBIC_TOL of the parabola's solution.
+            let parab = self.fixed_point(f0, w0, a0, step, |cc| tangent_back(p0, p1, cc, Some(f1), 1e-12), cl[i], u[i]);
+            let sol = match (pa, p0, parab) {
+                (Some(pa), Some(p0), Some(cp)) => {
+                    let a_p = dot(cp.f, w0) / dot(cp.f, f0);
+                    match self.fixed_point(f0, w0, a_p, step, |cc| tangent_back3(pa, p0, p1, cc, 1e-12), cl[i], u[i]) {
+                        Some(c3) if norm(sub(c3.f, cp.f)) < CUBIC_TOL => Some(c3),
+                        _ => Some(cp),
+                    }
+                }
+                _ => parab,
+            };
+            match sol {
                 Some(c) => {
                     fcor = sub(c.f, f0);
                     out.push(c);
