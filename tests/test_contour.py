@@ -426,3 +426,83 @@ def test_contour_error_validates_frames():
         oga_rs.contour_error(m, bad, sp)
     with pytest.raises(ValueError, match="response.*4 samples"):
         oga_rs.contour_error(m, sp, sp.head(4))
+
+
+# ------------------------------------------------------------------ dense planned setpoints (regression)
+# The bundled part planned at F = 3 m/min: 14170 samples at 6 ms, stops at the
+# G1 vertices, C_L steps from 0 to 0.3 mm (µm near the stops). On this path the
+# exact estimator's reference tangent over consecutive vertices blew up (tilt up
+# to 66°, C_C jumps of 5 mm), the actual feed from consecutive actual points was
+# noise, and the ε_C tracker stuck: self ε_C reached 5.1 mm, mean |ε_C| of the
+# simulated response 0.49 mm for ε_L 2 µm.
+PART = "fixtures/parts/thesis_like_yza.cl"
+KP_STAR = {"Y": 1.2, "Z": 1.8, "A": 1.0}
+KF_STAR = {"Y": 0.9, "Z": 0.8, "A": 0.9}
+
+
+@pytest.fixture(scope="module")
+def dense_planned():
+    from pathlib import Path
+
+    m = oga_rs.Machine.mikron_ucp710()
+    path = Path(__file__).resolve().parent.parent / PART
+    sp = oga_rs.plan(m, oga_rs.read_toolpath(str(path)), feed=3.0)  # deterministic, ~0.2 s
+    resp = oga_rs.simulate(m, sp, kp=KP_STAR, kf=KF_STAR)
+    return m, sp, resp
+
+
+@pytest.mark.parametrize("lag", [0, 7])
+@pytest.mark.parametrize("estimator", ["exact", "thesis"])
+def test_dense_planned_self_comparison_is_zero(dense_planned, estimator, lag):
+    """actual == reference (lag 0) or the reference delayed by `lag` samples (Fig 1.15)."""
+    m, sp, _ = dense_planned
+    assert len(sp) > 10_000
+    resp = sp.select([pl.col(c).shift(lag).fill_null(strategy="backward") for c in "XYZAC"])
+    df = oga_rs.contour_error(m, sp, resp, tool=Tool.ball(5.0), tilt_deg=5.0, estimator=estimator)
+    # bounded by min_step (1e-6 mm): standstill samples merged into a vertex are that far from it
+    assert np.abs(df["eps_c"].to_numpy()).max() < 1e-6
+    # the matched segment follows the (delayed) sample index: never stuck behind
+    seg = df["segment"].to_numpy()
+    k = np.maximum(np.arange(len(seg)) - lag, 0)
+    assert np.all(np.diff(seg) >= 0)
+    assert np.all(seg <= k)
+    assert np.all(seg >= k - 8)  # merged standstill samples, foot at the end of the previous segment
+
+
+@pytest.mark.parametrize("estimator", ["exact", "thesis"])
+def test_dense_planned_response_eps_c_of_the_order_of_eps_l(dense_planned, estimator):
+    m, sp, resp = dense_planned
+    df = oga_rs.contour_error(m, sp, resp, tool=Tool.ball(5.0), tilt_deg=5.0, estimator=estimator)
+    e = np.abs(df["eps_c"].to_numpy())
+    el = df["eps_l"].to_numpy()
+    assert np.all(np.isfinite(e))
+    # measured: mean 1.98 µm (exact), 1.95 µm (thesis); eps_l mean 2.01 µm; both max 53 µm = max eps_l
+    assert e.mean() < 5e-3 and e.mean() < 2.0 * el.mean()
+    assert e.max() < 0.1 and e.max() < 1.5 * el.max() + 1e-3
+
+
+def test_dense_planned_exact_reference_is_sane(dense_planned):
+    """The exact reference contact points: fixed point converged everywhere and the
+    recovered tilt close to the programmed 5° (it was 2.5…66° before min_chord)."""
+    from oga_rs.kinematics import fkt
+
+    m, sp, _ = dense_planned
+    ref = fkt(m, sp.select(list("XYZAC")).to_numpy())
+    r = ContourReference(ref, "ball", 5.0, 5.0, TILT, 0.0, drop_standstill=True)
+    assert r.n_not_converged == 0
+    tilt = reference_contacts(ref, Tool.ball(5.0), TILT, drop_standstill=True)["tilt_deg"].to_numpy()
+    assert np.abs(tilt - 5.0).max() < 0.5
+
+
+def test_dense_planned_batch_equals_metric(dense_planned):
+    """The searches' Σε² from a snapshot equals the metric's over the same samples."""
+    from oga_rs.kinematics import fkt
+
+    m, sp, resp = dense_planned
+    ref = fkt(m, sp.select(list("XYZAC")).to_numpy())
+    act = fkt(m, resp.select(list("XYZAC")).to_numpy())
+    r = ContourReference(ref, "ball", 5.0, 5.0, TILT, 0.0, drop_standstill=True)
+    full = r.evaluate(act)["eps_c"]
+    k0, h = 9000, 25
+    out = r.sum_sq_batch(act[None, k0 : k0 + h].copy(), history=act[:k0])
+    assert out[0] == np.cumsum(full[k0 : k0 + h] ** 2)[-1]
