@@ -13,10 +13,14 @@ The actual tool contact point C_C is estimated from the actual tool positioning
 * ``segment`` reference sample index of the start of the matched C_C segment;
 * flank milling (``flank_height=H``): ``eps_fl``, ``eps_fh``, ``eps_f`` (1.24)–(1.26), mm.
 
-Feed vector estimators: ``"exact"`` (default) makes f the tangent of the
-estimated C_C path (fixed point); ``"thesis"`` is (1.10), f = tangent of the C_L
-path, which biases the tilt by about r·κ·sin θt (see the Rust docs of
-``contour.rs`` for the exact rules, degenerate motion included).
+Feed vector estimators (of the reference path): ``"exact"`` (default) makes f
+the tangent of the estimated C_C path (fixed point, over chords of at least
+``min_chord`` mm, default 0.1); ``"thesis"`` is (1.10), f = tangent of the C_L
+path, which biases the tilt by about r·κ·sin θt. The actual contact point uses
+the actual tool axis and the reference feed at the ε_L foot point (no
+differentiation of the actual path: robust to slow, stick–slip motion; a path
+that follows the reference with a lag gets ε_C = 0). See the Rust docs of
+``contour.rs`` for the exact rules.
 
 All heavy work is in the Rust core (GIL released); nothing loops over samples here.
 """
@@ -124,9 +128,11 @@ def contour_error_cl(
     ``ref_clu``, ``act_clu``: (N, 6) arrays [x, y, z, i, j, k] in the workpiece
     frame (mm, unit tool axis), sampled at the same instants. ``tool`` defaults
     to ``Tool.ball(5)``; ``tilt_deg`` θt in (−90, 90), ``yaw_deg`` θn, degrees.
-    ``window_back`` is the N^b cap of (2.22); ``min_step`` (mm) the C_L step
-    below which the tool stands still; reference standstill samples are an
-    error unless ``drop_standstill=True`` merges them.
+    ``window_back`` is the N^b cap of (2.22); ``min_step`` (mm) the reference
+    C_L step below which it stands still; reference standstill samples are an
+    error unless ``drop_standstill=True`` merges them. ``min_chord`` (mm) is the
+    shortest chord of the exact estimator's tangent; ``max_feed_angle_deg`` is
+    no longer used (kept for compatibility).
     Returns a DataFrame with ``eps_c, eps_l, eps_u, e_t, cc_x, cc_y, cc_z, segment``
     (+ ``eps_fl, eps_fh, eps_f`` with ``flank_height``).
     """

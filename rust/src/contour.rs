@@ -19,37 +19,52 @@
 //!   diverges whenever h < 1.5·r·tan θt (0.65 mm for r = 5 mm, 5°). In the
 //!   (f, n) plane the loop gain is of order r·κ. This removes the bias of (1.10)
 //!   — its error `−r κ sin θt` along n.
-//!   On the *actual* path the fixed point is not iterated: its (1.10) feed is
-//!   turned, in its (f, n) plane, by the reference's converged correction at the
-//!   matched reference vertex. Iterating on a simulated path would differentiate
-//!   the estimated C_C, whose noise is r/h times that of C_L, and costs ~5
-//!   evaluations per point; the correction is a property of the geometry
-//!   (r κ sin θt), the same for the actual tool as for the reference tool there.
+//!   The tangent is taken over chords of at least `min_chord` of C_L arc
+//!   length (default 0.1 mm; on paths sampled more coarsely: the two previous
+//!   vertices), see `Estim::pass`: with vertices a few µm apart (slow feed,
+//!   stops at G1 vertices) a C_C error e across the path turns a consecutive-
+//!   vertex tangent by e/h and moves the next contact point by r·e/h, and the
+//!   fixed point locks onto spurious solutions (seen on a planned part: tilt
+//!   recovered up to 66°, C_C jumps of 5 mm; 0.02 and 0.05 mm chords still fail
+//!   there, 0.1…0.5 mm do not). Where vertices are skipped, a cubic over the
+//!   same chords is used when its solution lies within `CUBIC_TOL` of the
+//!   parabola's (third order on smooth paths; the parabola alone would move C_C
+//!   by ~1 µm along the path), else the robust parabola.
 //!   For toric/flat tools the contact point moves by (R − r)/sin θt per radian of
 //!   feed error and the fixed point can be ill-posed; if it fails anywhere on a
 //!   reference, the whole path uses (1.10) ([`ContourReference::estimator`]).
 //!
-//! Derivatives are *causal*: f at sample k uses samples k−2, k−1, k (second
-//! order, non-uniform spacing; after a standstill the circular arc leaving the
-//! previous point along its feed). The same functions estimate the reference
-//! and the actual contact points, so a tool that follows the reference exactly,
-//! with any lag, gets exactly the reference contact points (ε_C = 0, Fig 1.15),
-//! and a search that evaluates a horizon from a snapshot of the state computes
-//! bit for bit what the reported metric computes over the same samples. The
-//! first reference feed (no history) comes from a backward pass over the first
-//! 64 vertices; where that fails (seen on a path starting on a concave arc) the
+//! The reference is causal (vertex by vertex); its first feed (no history)
+//! comes from a backward pass over the first max(64 vertices, 64·`min_chord`)
+//! of the path; where that fails (seen on a path starting on a concave arc) the
 //! first few samples carry a start-up transient.
 //!
-//! # Degenerate actual motion
-//! Where the actual tool does not move (C_L step < `min_step`, e.g. an axis
-//! sticks or the tool has not started yet) or where its own tangent points more
-//! than `max_feed_angle_deg` away from the reference feed (settling of a single
-//! axis at a stop), the actual `f` is the reference feed vector at the vertex
-//! nearest to the foot point of the previous sample's ε_C match (at the start:
-//! the first reference point or the given start segment). This rule lives in
-//! `step_cc`, the one function both the metric and the searches call. Reference samples closer than `min_step` to the
-//! previous one are an error, or, with `drop_standstill`, merged into one
-//! polyline vertex (setpoints stand still at the start and the end).
+//! # Actual contact points
+//! The actual C_C is (1.9) with n from (1.16) for the *actual* tool axis u and
+//! the *reference* feed f (of the chosen estimator) interpolated at the ε_L foot
+//! point of the actual C_L on the reference C_L polyline (the vertex's own feed
+//! within `min_step` of a vertex). Nothing is differentiated on the actual
+//! path. Reason: a simulated C_L path moves by a few µm per sample at slow feed
+//! and starts/stops with stick–slip; any feed estimated from its points is
+//! noise, and through C_C = C_L + r(u − n) a feed error δ moves C_C by ~r·δ
+//! (r = 5 mm: mm-size jumps at breakaway, mean |ε_C| 0.5 mm for ε_L 2 µm). The
+//! direction in which the tool happens to move does not change where a tool
+//! touching the part at that place touches it; the feed there is that of the
+//! programmed path (what the CAM used to place u and the tilt). Differences
+//! with an "own" feed are of order r·sin θt·(dε/ds), sub-µm for a path that
+//! follows its reference. The estimate is causal (the current sample and the
+//! reference only) and deterministic; a tool that follows the reference
+//! exactly, with any lag, lands on reference vertices (λ = 0 or 1, exact
+//! endpoint values) and gets exactly the reference contact points (ε_C = 0,
+//! Fig 1.15; merged standstill samples: ≤ `min_step`). The ε_L match does not
+//! depend on C_C, so there is no feedback between the C_C estimate and its
+//! match. It lives in `step_cc`, the one function both the metric and the
+//! searches call, so a search that evaluates a horizon from a snapshot of the
+//! state computes bit for bit what the metric computes over the same samples.
+//! (`max_feed_angle_deg` is no longer used.) Reference samples closer than
+//! `min_step` to the previous one are an error, or, with `drop_standstill`,
+//! merged into one polyline vertex (setpoints stand still at the start and the
+//! end, and at every stop).
 //!
 //! # Contour errors
 //! ε_C is the distance from the actual C_C to the reference C_C polyline by the
@@ -57,9 +72,14 @@
 //! locally closest segment is exactly that rule), signed by (1.21) with the
 //! reference normal interpolated at the foot point (+ under-cut, − over-cut).
 //! Before the first / after the last reference point the distance is to that
-//! point. The closest segment is tracked forward (and backward) from the
-//! previous sample's segment inside the reference window (2.21)–(2.22), amortised
-//! O(1) per sample. ε_L (1.6) the same on the C_L polyline, ε_u (1.8) the angle
+//! point. Matching, inside the reference window (2.21)–(2.22), amortised O(1)
+//! per sample (`track`): local descent that moves forward while one of the
+//! next 4 segments is closer (the next one also on a tie, e.g. at a shared
+//! vertex or µm segments at a stop) and otherwise backward (2 segments); on
+//! C_L from the previous sample's segment, re-started from the segment of the
+//! sample index when that one is closer (a tracker left behind is pulled up);
+//! on C_C from the ε_L segment (both polylines share the vertex numbering). A
+//! fresh state's first match scans the whole window. ε_L (1.6) the same on the C_L polyline, ε_u (1.8) the angle
 //! to the reference tool axis at the ε_L foot point, e_t (1.5) the distance to
 //! the reference C_L of the same sample. Flank milling: C_H = C_L + H·u (1.22),
 //! plane P (1.23) through the ε_L foot point spanned by the interpolated
@@ -691,13 +711,13 @@ impl ContourReference {
         Ok(r)
     }
 
-    /// Reference contact points, causally vertex by vertex with the same
-    /// function as the actual path. The feed at vertex 0 has no history: for
-    /// (1.10) it is the forward tangent of the C_L path; for the exact estimator
-    /// it comes from a backward pass over the first vertices (the reversed path
-    /// with the tilt negated — the same tool axes — from vertex min(64, N−1)
-    /// down to 0), so that the start-up transient of the causal estimate decays
-    /// before vertex 0 instead of after it.
+    /// Reference contact points, causally vertex by vertex (`Estim::pass`). The
+    /// feed at vertex 0 has no history: for (1.10) it is the forward tangent of
+    /// the C_L path; for the exact estimator it comes from a backward pass over
+    /// the first vertices (the reversed path with the tilt negated — the same
+    /// tool axes — from the first vertex m ≥ 64 at ≥ 64·`min_chord` of arc
+    /// length, or N−1, down to 0), so that the start-up transient of the causal
+    /// estimate decays before vertex 0 instead of after it.
     fn estimate_contacts(&mut self, tilt_deg: f64, yaw_deg: f64) -> Result<()> {
         let nv = self.cl.len();
         let e = self.est;
