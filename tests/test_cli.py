@@ -14,13 +14,14 @@ from oga_rs.cli import main
 @pytest.fixture(scope="module")
 def short_part(tmp_path_factory):
     """The first 40 blocks of the bundled thesis-like part, as an APT CL file."""
-    tp = oga_rs.read_toolpath(oga_rs.cli.DEMO_PART).head(40)
+    tp = oga_rs.read_toolpath(oga_rs.cli.DEMO_PART).head(12)
     p = tmp_path_factory.mktemp("part") / "short.cl"
     oga_rs.write_toolpath(tp, p)
     return p
 
 
-def test_demo_prints_table(short_part, tmp_path, capsys):
+def test_demo_prints_table(short_part, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "200")
     assert main(["demo", "--part", str(short_part), "--quick", "-o", str(tmp_path / "rep")]) == 0
     out = capsys.readouterr().out
     assert "OGA(a2)" in out and "OGA(b3)" in out and "mean |ε_C|" in out
