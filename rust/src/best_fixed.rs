@@ -152,6 +152,7 @@ fn exhaustive<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[FixedG
 
 /// Best fixed gains over the grid; `x_ref[a]` are the setpoints of `axes[a]`,
 /// `joints_ref` all five joints (for axes not simulated).
+#[allow(clippy::too_many_arguments)]
 pub fn best_fixed<M: PathMetric>(
     machine: &Machine,
     te: f64,

@@ -37,7 +37,7 @@ impl HorizonCost for ContourObjective<'_> {
     }
 
     fn cost(&self, state: &ActualState, q: &[[f64; 5]]) -> f64 {
-        let mut st = state.clone();
+        let mut st = *state;
         q.iter().map(|p| self.eps(&mut st, p).powi(2)).sum()
     }
 
@@ -46,7 +46,7 @@ impl HorizonCost for ContourObjective<'_> {
     }
 
     fn cost_bounded(&self, state: &ActualState, q: &[[f64; 5]], limit: f64) -> f64 {
-        let mut st = state.clone();
+        let mut st = *state;
         let mut sum = 0.0;
         for p in q {
             sum += self.eps(&mut st, p).powi(2);

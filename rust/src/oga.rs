@@ -130,9 +130,9 @@ pub fn gain_offsets(k_now: f64, range: [f64; 2], grid: Grid) -> Vec<f64> {
     let n = ((n_real + 1e-9).floor().max(0.0) as usize).min(p0 - 1);
     let m = p0 - 1 - n;
     let mut out = Vec::with_capacity(p0);
+    // (2.58): when mδ overshoots K^k − K^min the lowest offsets are clipped to it.
     for j in 0..m {
-        let off = -((m - j) as f64) * delta;
-        out.push(if j == 0 { off.max(kmin - k_now) } else { off.max(kmin - k_now) });
+        out.push((-((m - j) as f64) * delta).max(kmin - k_now));
     }
     out.push(0.0);
     for j in 1..=n {
