@@ -59,6 +59,11 @@ class PlanReport:
     path_length: float
     stops: int
     utilisation: pl.DataFrame = field(repr=False)
+    interpolation: str = "spline"
+    max_deviation: float = 0.0
+    max_axis_deviation: float = 0.0
+    linear_segments: int = 0
+    corners: int = 0
 
     @property
     def ratio(self) -> float:
@@ -133,6 +138,10 @@ def plan(
     *,
     return_report: bool = False,
     margin: float = 0.98,
+    interpolation: str = "spline",
+    tolerance: float | None = None,
+    corner_deg: float | None = None,
+    axis_tolerance_deg: float | None = None,
 ) -> pl.DataFrame | tuple[pl.DataFrame, PlanReport]:
     """Plans the setpoints of a G1 tool path.
 
@@ -175,6 +184,8 @@ def plan(
         raise ValueError(f"toolpath lacks the column(s) {', '.join(missing)} (needs x, y, z, i, j, k; feed optional)")
     if toolpath.height < 2:
         raise ValueError(f"toolpath needs at least 2 blocks, got {toolpath.height}")
+    if interpolation not in ("spline", "linear"):
+        raise ValueError(f'interpolation must be "spline" or "linear", got {interpolation!r}')
     if not (np.isfinite(feed) and feed > 0):
         raise ValueError(f"feed must be > 0 m/min, got {feed}")
     cl_u = toolpath.select([pl.col(c).cast(pl.Float64) for c in _REQUIRED]).to_numpy()
@@ -193,7 +204,18 @@ def plan(
     else:
         f_np = np.full(toolpath.height, np.nan)
     try:
-        out = _core.plan(_core_of(machine), np.ascontiguousarray(cl_u), np.ascontiguousarray(f_np), float(feed), te, margin)
+        out = _core.plan(
+            _core_of(machine),
+            np.ascontiguousarray(cl_u),
+            np.ascontiguousarray(f_np),
+            float(feed),
+            te,
+            margin,
+            interpolation=interpolation,
+            tolerance=tolerance,
+            corner_deg=corner_deg,
+            axis_tolerance_deg=axis_tolerance_deg,
+        )
     except ValueError as e:
         msg = str(e)
         m = re.search(r"sample (\d+)", msg)
@@ -225,5 +247,10 @@ def plan(
         path_length=float(out["path_length"]),
         stops=int(out["stops"]),
         utilisation=_table(out["peaks"], out["limits"]),
+        interpolation=str(out["interpolation"]),
+        max_deviation=float(out["max_deviation"]),
+        max_axis_deviation=float(out["max_axis_deviation"]),
+        linear_segments=int(out["linear_segments"]),
+        corners=int(out["corners"]),
     )
     return df, report

@@ -48,6 +48,25 @@ use rayon::prelude::*;
 use crate::errors::{OgaError, Result};
 use crate::kinematics;
 use crate::machine::{AxisId, Machine};
+use crate::spline::{self, SplineOptions};
+
+/// Geometric interpolation between blocks.
+#[derive(Debug, Clone, Copy)]
+pub enum Interpolation {
+    /// C_L linear, u by slerp (§1.2.4, Fig 1.10): the G1 polyline itself.
+    Linear,
+    /// C² cubic spline through the block points ([`crate::spline`]).
+    Spline(SplineOptions),
+}
+
+impl Interpolation {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Interpolation::Linear => "linear",
+            Interpolation::Spline(_) => "spline",
+        }
+    }
+}
 
 /// mm/s per m/min.
 pub const MM_S_PER_M_MIN: f64 = 1000.0 / 60.0;
@@ -74,11 +93,13 @@ pub struct PlanOptions {
     pub max_iterations: usize,
     /// Candidate FIR lengths, s (empty: [`FILTER_TIMES`]).
     pub filter_times: Vec<f64>,
+    /// Geometric interpolation between blocks (default: spline).
+    pub interpolation: Interpolation,
 }
 
 impl PlanOptions {
     pub fn new(machine: &Machine, feed_m_min: f64) -> Self {
-        PlanOptions { feed: feed_m_min, te: machine.machine.te, margin: 0.98, max_iterations: 80, filter_times: Vec::new() }
+        PlanOptions { feed: feed_m_min, te: machine.machine.te, margin: 0.98, max_iterations: 80, filter_times: Vec::new(), interpolation: Interpolation::Spline(SplineOptions::default()) }
     }
 }
 
@@ -121,11 +142,23 @@ pub struct PlanReport {
     pub utilisation: [AxisUse; 5],
     /// Per axis X..C: V^max, A^max, J^max in axis units per s^n.
     pub limits: [AxisUse; 5],
+    /// "linear" or "spline".
+    pub interpolation: &'static str,
+    /// Max distance of the interpolated C_L from the block chords, mm (0 for linear).
+    pub max_deviation: f64,
+    /// Max angle of the interpolated tool axis from the blocks' linear
+    /// interpolation, deg (0 for linear).
+    pub max_axis_deviation: f64,
+    /// Spline mode: block moves kept linear (spline over the tolerance), and
+    /// corner points where the spline is cut.
+    pub linear_segments: usize,
+    pub corners: usize,
 }
 
 // ------------------------------------------------------------------ geometry
 
-/// The G1 path: C_L polyline with slerped tool axes, parametrised by arc length.
+/// The tool path through the blocks, parametrised by C_L arc length (1.11):
+/// the G1 polyline with slerped tool axes, or the spline of [`crate::spline`].
 #[derive(Debug, Clone)]
 pub struct Path {
     cl: Vec<[f64; 3]>,
@@ -136,6 +169,8 @@ pub struct Path {
     feed: Vec<f64>,
     /// Toolpath row of each vertex (repeated blocks are skipped).
     row: Vec<usize>,
+    /// Spline mode: the fitted spline (`cum` is then its arc length).
+    spline: Option<spline::Spline>,
 }
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -154,7 +189,7 @@ impl Path {
     /// `rows`: [x, y, z, i, j, k] per block (mm, workpiece frame); `feed`: per
     /// block feed in m/min (NaN = programmed), the feed of the move *to* that
     /// block. Errors name the row.
-    pub fn new(rows: &[[f64; 6]], feed: &[f64], programmed_m_min: f64) -> Result<Path> {
+    pub fn new(rows: &[[f64; 6]], feed: &[f64], programmed_m_min: f64, interpolation: Interpolation) -> Result<Path> {
         const NAME: &str = "toolpath";
         if !(programmed_m_min.is_finite() && programmed_m_min > 0.0) {
             return Err(OgaError::input("feed", format!("programmed feed must be > 0 m/min, got {programmed_m_min}")));
@@ -165,7 +200,7 @@ impl Path {
         if rows.len() < 2 {
             return Err(OgaError::input(NAME, format!("needs at least 2 blocks, got {}", rows.len())));
         }
-        let mut p = Path { cl: Vec::new(), u: Vec::new(), theta: Vec::new(), cum: vec![0.0], feed: Vec::new(), row: Vec::new() };
+        let mut p = Path { cl: Vec::new(), u: Vec::new(), theta: Vec::new(), cum: vec![0.0], feed: Vec::new(), row: Vec::new(), spline: None };
         for (r, row) in rows.iter().enumerate() {
             if let Some(n) = row[..3].iter().position(|v| !v.is_finite()) {
                 return Err(OgaError::input_at(NAME, r, format!("C_L coordinate {} is {}", ["x", "y", "z"][n], row[n])));
@@ -203,7 +238,41 @@ impl Path {
         if p.cl.len() < 2 {
             return Err(OgaError::input(NAME, "zero-length path: every block has the same C_L"));
         }
+        if let Interpolation::Spline(o) = interpolation {
+            let ok = |v: f64| v.is_finite() && v >= 0.0;
+            if !(ok(o.tolerance) && ok(o.corner_deg) && ok(o.axis_tolerance_deg)) {
+                return Err(OgaError::input(
+                    "spline",
+                    format!("tolerance (mm), corner angle and axis tolerance (deg) must be finite and >= 0, got {}, {}, {}", o.tolerance, o.corner_deg, o.axis_tolerance_deg),
+                ));
+            }
+            let pts: Vec<[f64; 6]> = p.cl.iter().zip(&p.u).map(|(c, u)| [c[0], c[1], c[2], u[0], u[1], u[2]]).collect();
+            let sp = spline::fit(&pts, &o);
+            let mut cum = Vec::with_capacity(pts.len());
+            cum.push(0.0);
+            for seg in &sp.segments {
+                cum.push(cum.last().unwrap() + seg.len);
+            }
+            p.cum = cum;
+            p.spline = Some(sp);
+        }
         Ok(p)
+    }
+
+    /// Max distance of the interpolated C_L from the block chords, mm.
+    pub fn max_deviation(&self) -> f64 {
+        self.spline.as_ref().map_or(0.0, |s| s.max_deviation)
+    }
+
+    /// Max angle of the interpolated tool axis from the blocks' linear
+    /// interpolation, degrees.
+    pub fn max_axis_deviation(&self) -> f64 {
+        self.spline.as_ref().map_or(0.0, |s| s.max_axis_deviation.to_degrees())
+    }
+
+    /// Vertices where the path may have a kink (every vertex when linear).
+    fn is_break(&self, v: usize) -> bool {
+        self.spline.as_ref().map_or(true, |s| s.breaks[v])
     }
 
     pub fn length(&self) -> f64 {
@@ -230,6 +299,9 @@ impl Path {
     /// [x, y, z, i, j, k] at arc length s on segment `seg`.
     #[inline]
     fn eval(&self, seg: usize, s: f64) -> [f64; 6] {
+        if let Some(sp) = &self.spline {
+            return sp.segments[seg].eval_arc(s - self.cum[seg]);
+        }
         let len = self.cum[seg + 1] - self.cum[seg];
         let t = ((s - self.cum[seg]) / len).clamp(0.0, 1.0);
         let (a, b) = (self.cl[seg], self.cl[seg + 1]);
@@ -714,6 +786,9 @@ fn stop_points(machine: &Machine, path: &Path, opts: &PlanOptions) -> Vec<f64> {
     let te = opts.te;
     let mut out = Vec::new();
     for v in 1..path.cl.len() - 1 {
+        if !path.is_break(v) {
+            continue; // C² inside a spline run: no kink
+        }
         let sc = path.cum[v];
         let (lp, ln) = (path.cum[v] - path.cum[v - 1], path.cum[v + 1] - path.cum[v]);
         let eps = 1e-4 * lp.min(ln).min(1.0);
@@ -746,7 +821,7 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
     if !(opts.margin > 0.0 && opts.margin <= 1.0) {
         return Err(OgaError::input("margin", format!("must lie in (0, 1], got {}", opts.margin)));
     }
-    let path = Path::new(rows, feed, opts.feed)?;
+    let path = Path::new(rows, feed, opts.feed, opts.interpolation)?;
     let lim = limits(machine);
     let tfs: Vec<f64> = if opts.filter_times.is_empty() { FILTER_TIMES.to_vec() } else { opts.filter_times.clone() };
     // Sections between exact stops; their grids chain the IKT branch.
@@ -826,6 +901,11 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
         stops: bounds.len() - 2,
         utilisation: util,
         limits: lim,
+        interpolation: opts.interpolation.name(),
+        max_deviation: path.max_deviation(),
+        max_axis_deviation: path.max_axis_deviation(),
+        linear_segments: path.spline.as_ref().map_or(path.n_seg(), |s| s.linear_segments),
+        corners: path.spline.as_ref().map_or(path.cl.len().saturating_sub(2), |s| s.breaks.iter().filter(|&&b| b).count().saturating_sub(2)),
     };
     Ok((Setpoints { t, s, q, feed }, report))
 }

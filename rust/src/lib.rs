@@ -13,6 +13,7 @@ pub mod kinematics;
 pub mod linear;
 pub mod machine;
 pub mod oga;
+pub mod spline;
 
 pub use errors::{OgaError, Result};
 pub use machine::{AxisId, Machine};

@@ -9,7 +9,8 @@ use pyo3::types::PyDict;
 use super::guard;
 use super::kinematics::{rows, to_array};
 use super::machine::PyMachine;
-use crate::feedrate::{self, AxisUse, PlanOptions};
+use crate::feedrate::{self, AxisUse, Interpolation, PlanOptions};
+use crate::spline::SplineOptions;
 
 fn uses_to_array<'py>(py: Python<'py>, u: &[AxisUse; 5]) -> Bound<'py, numpy::PyArray2<f64>> {
     let flat: Vec<f64> = u.iter().flat_map(|a| [a.v, a.a, a.j]).collect();
@@ -18,9 +19,12 @@ fn uses_to_array<'py>(py: Python<'py>, u: &[AxisUse; 5]) -> Bound<'py, numpy::Py
 
 /// Plans setpoints. `cl_u` (N, 6) [x, y, z, i, j, k] per block (mm, workpiece
 /// frame), `feed` (N,) per-block feed in m/min (NaN = `programmed`), `te` s.
+/// `interpolation`: "spline" (C² cubic spline through the blocks, cut at
+/// corners above `corner_deg`, segments deviating more than `tolerance` mm
+/// from their chord kept linear) or "linear" (the G1 polyline).
 /// Returns a dict: t, s, q (n, 5), feed (m/min) arrays and the report values.
 #[pyfunction]
-#[pyo3(signature = (machine, cl_u, feed, programmed, te=None, margin=0.98, max_iterations=80))]
+#[pyo3(signature = (machine, cl_u, feed, programmed, te=None, margin=0.98, max_iterations=80, interpolation="spline", tolerance=None, corner_deg=None, axis_tolerance_deg=None))]
 #[allow(clippy::too_many_arguments)]
 fn plan<'py>(
     py: Python<'py>,
@@ -31,6 +35,10 @@ fn plan<'py>(
     te: Option<f64>,
     margin: f64,
     max_iterations: usize,
+    interpolation: &str,
+    tolerance: Option<f64>,
+    corner_deg: Option<f64>,
+    axis_tolerance_deg: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let input = rows::<6>(&cl_u, "toolpath")?;
     let feed: Vec<f64> = feed.as_array().to_vec();
@@ -44,6 +52,23 @@ fn plan<'py>(
     }
     opts.margin = margin;
     opts.max_iterations = max_iterations.max(1);
+    opts.interpolation = match interpolation {
+        "spline" => {
+            let mut o = SplineOptions::default();
+            if let Some(t) = tolerance {
+                o.tolerance = t;
+            }
+            if let Some(c) = corner_deg {
+                o.corner_deg = c;
+            }
+            if let Some(c) = axis_tolerance_deg {
+                o.axis_tolerance_deg = c;
+            }
+            Interpolation::Spline(o)
+        }
+        "linear" => Interpolation::Linear,
+        other => return Err(PyValueError::new_err(format!("`interpolation` must be \"spline\" or \"linear\", got {other:?}"))),
+    };
     let (sp, rep) = py.allow_threads(move || guard(move || feedrate::plan(&m, &input, &feed, &opts)))?;
     let d = PyDict::new(py);
     d.set_item("t", sp.t.into_pyarray(py))?;
@@ -60,6 +85,11 @@ fn plan<'py>(
     d.set_item("stops", rep.stops)?;
     d.set_item("peaks", uses_to_array(py, &rep.utilisation))?;
     d.set_item("limits", uses_to_array(py, &rep.limits))?;
+    d.set_item("interpolation", rep.interpolation)?;
+    d.set_item("max_deviation", rep.max_deviation)?;
+    d.set_item("max_axis_deviation", rep.max_axis_deviation)?;
+    d.set_item("linear_segments", rep.linear_segments)?;
+    d.set_item("corners", rep.corners)?;
     Ok(d)
 }
 
