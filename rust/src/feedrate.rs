@@ -76,6 +76,10 @@ pub const ALPHA: f64 = 0.7;
 pub const BETA: f64 = 0.6;
 /// Candidate FIR lengths T_f, s.
 pub const FILTER_TIMES: [f64; 9] = [0.024, 0.048, 0.072, 0.096, 0.12, 0.15, 0.2, 0.26, 0.36];
+/// Candidate arc-length windows L of the b = ṡ² moving average, mm.
+pub const SPACE_WINDOWS: [f64; 7] = [1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0];
+/// Candidate end-rounding FIR lengths with [`SPACE_WINDOWS`], s.
+pub const SPACE_FIR_TIMES: [f64; 3] = [0.024, 0.06, 0.12];
 
 /// Refuse plans longer than this many samples (a repair loop gone wrong).
 pub const MAX_SAMPLES: usize = 50_000_000;
@@ -427,6 +431,35 @@ struct Grid {
     last: [f64; 5],
 }
 
+/// Erosion with a radius per source point: out[i] = min over j with
+/// |i − j| ≤ radius[j] of values[j] (and ≤ values[i]). Painting in increasing
+/// value order with a "next unpainted cell" forest: O(n log n).
+fn erode_variable(values: &[f64], radius: &[usize]) -> Vec<f64> {
+    let n = values.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
+    let mut out = vec![f64::NAN; n];
+    let mut next: Vec<usize> = (0..=n).collect();
+    fn find(next: &mut [usize], mut i: usize) -> usize {
+        while next[i] != i {
+            next[i] = next[next[i]];
+            i = next[i];
+        }
+        i
+    }
+    for &j in &order {
+        let lo = j.saturating_sub(radius[j]);
+        let hi = (j + radius[j]).min(n - 1);
+        let mut i = find(&mut next, lo);
+        while i <= hi {
+            out[i] = values[j];
+            next[i] = i + 1;
+            i = find(&mut next, i + 1);
+        }
+    }
+    out
+}
+
 fn sliding(values: &[f64], r: usize, take_max: bool) -> Vec<f64> {
     // Monotone deque: O(n) sliding max/min over [i−r, i+r].
     let n = values.len();
@@ -554,9 +587,14 @@ impl Grid {
     }
 
     /// Tangential acceleration bound a_t(s) for a FIR of length `tf`.
-    fn tangential(&self, lim: &[AxisUse; 5], margin: f64, tf: f64) -> Vec<f64> {
+    /// `space`: the arc-length window L (mm) of the b = ṡ² moving average, when
+    /// the plan smooths in s (the time FIR of `tf` then only rounds the ends).
+    /// `ends`: grid cells from either end where the time FIR still rounds the
+    /// start/stop jump of s̈ (space mode only).
+    fn tangential(&self, lim: &[AxisUse; 5], margin: f64, tf: f64, space: Option<f64>, ends: usize) -> Vec<f64> {
         (0..self.n)
             .map(|i| {
+                let near_end = i <= ends || i + ends >= self.n;
                 let c = self.cap[i];
                 let mut at = f64::INFINITY;
                 for a in 0..5 {
@@ -566,7 +604,11 @@ impl Grid {
                         at = at.min(rem_a / qs);
                     }
                     let rem_j = margin * lim[a].j - qsss * c * c * c;
-                    let den = 2.0 * qs / tf + 3.0 * qss * c;
+                    let den = match space {
+                        // s⃛ = ṡ b̃''/2 with |b̃''| ≤ 4 a_t / L inside, a_t/T_f at the ends.
+                        Some(l) => qs * if near_end { (2.0 * c / l).max(1.0 / tf) } else { 2.0 * c / l } + 3.0 * qss * c,
+                        None => 2.0 * qs / tf + 3.0 * qss * c,
+                    };
                     if den > 0.0 {
                         at = at.min(rem_j / den);
                     }
@@ -592,6 +634,44 @@ fn va_profile(cap: &[f64], at: &[f64], h: f64) -> Vec<f64> {
         b[i] = b[i].min(b[i + 1] + 2.0 * h * acc);
     }
     b.into_iter().map(f64::sqrt).collect()
+}
+
+/// Moving average of b = ṡ² over ±w grid cells (arc-length window), with the
+/// odd extension of b about both ends (keeps b = 0 there and a linear start
+/// exact); returns ṡ.
+fn smooth_b(v: &[f64], w: usize) -> Vec<f64> {
+    let n = v.len();
+    let b: Vec<f64> = v.iter().map(|x| x * x).collect();
+    let ext = |i: isize| -> f64 {
+        let last = (n - 1) as isize;
+        if i < 0 {
+            -b[((-i).min(last)) as usize]
+        } else if i > last {
+            -b[((2 * last - i).max(0)) as usize]
+        } else {
+            b[i as usize]
+        }
+    };
+    let wi = w as isize;
+    let mut prefix = Vec::with_capacity(n + 2 * w + 1);
+    prefix.push(0.0);
+    for i in -wi..(n as isize + wi) {
+        let p = *prefix.last().unwrap();
+        prefix.push(p + ext(i));
+    }
+    let inv = 1.0 / (2 * w + 1) as f64;
+    (0..n)
+        .map(|i| {
+            // window [i−w, i+w] → prefix indices (i−w+w) .. (i+w+w+1)
+            let sum = prefix[i + 2 * w + 1] - prefix[i];
+            let bb = (sum * inv).max(0.0);
+            if i == 0 || i == n - 1 {
+                0.0
+            } else {
+                bb.sqrt()
+            }
+        })
+        .collect()
 }
 
 /// Samples the piecewise-constant-acceleration profile ṡ(s) at T_e: s₁(kT_e)
@@ -635,6 +715,16 @@ fn fir(s1: &[f64], m: usize) -> Vec<f64> {
         .collect()
 }
 
+/// Jerk limitation of a candidate plan.
+#[derive(Debug, Clone, Copy)]
+enum Filter {
+    /// Time FIR of T_f on s(t).
+    Time(f64),
+    /// Moving average of b = ṡ² over an arc-length window L (mm), then a
+    /// time FIR of T_f (which rounds the start and the stop).
+    Space(f64, f64),
+}
+
 struct Candidate {
     /// Absolute arc lengths of the section's samples (first = s0, last = s0 + length).
     s: Vec<f64>,
@@ -645,15 +735,22 @@ struct Candidate {
 
 /// Plans one section (rest to rest) with a FIR of about `tf_wanted` s; the
 /// verification/repair loop of step 5.
-fn plan_section(machine: &Machine, path: &Path, grid: &Grid, opts: &PlanOptions, tf_wanted: f64) -> Result<Candidate> {
+fn plan_section(machine: &Machine, path: &Path, grid: &Grid, opts: &PlanOptions, filter: Filter) -> Result<Candidate> {
     let te = opts.te;
+    let (tf_wanted, space) = match filter {
+        Filter::Time(tf) => (tf, None),
+        Filter::Space(l, tf) => (tf, Some(l)),
+    };
     let m = ((tf_wanted / te).round() as usize).max(1);
     let tf = m as f64 * te;
     let lim = limits(machine);
-    let at_base = grid.tangential(&lim, opts.margin, tf);
     let h = grid.h;
+    // Half window of the b moving average, grid cells.
+    let w = space.map_or(0, |l| ((l / (2.0 * h)).round() as usize).max(1));
+    let space = space.map(|_| 2.0 * w as f64 * h);
     // Distance the FIR window (plus the (2.30) stencil) can span.
-    let reach = ((grid.fmax * (tf + 3.0 * te)) / h).ceil() as usize + 4;
+    let reach = ((grid.fmax * (tf + 3.0 * te)) / h).ceil() as usize + 4 + w;
+    let at_base = grid.tangential(&lim, opts.margin, tf, space, 2 * reach);
     let mut mult_v = vec![1.0f64; grid.n];
     let mut mult_a = vec![1.0f64; grid.n];
     let mut last_msg = String::new();
@@ -661,9 +758,18 @@ fn plan_section(machine: &Machine, path: &Path, grid: &Grid, opts: &PlanOptions,
     for iteration in 1..=opts.max_iterations {
         let cap: Vec<f64> = grid.cap.iter().zip(&mult_v).map(|(c, m)| c * m).collect();
         let at: Vec<f64> = at_base.iter().zip(&mult_a).map(|(a, m)| a * m).collect();
-        let cap_e = sliding(&cap, reach, false);
-        let at_e = sliding(&at, reach, false);
-        let v = va_profile(&cap_e, &at_e, h);
+        // Erosion: the FIR mixes positions over the distance covered in
+        // T_f + 3T_e at the local speed (≤ cap + a·(T_f + 3T_e), the V/A profile
+        // being acceleration-bounded), the b average over ±w cells.
+        let tw = tf + 3.0 * te;
+        let amax = at.iter().cloned().fold(0.0, f64::max);
+        let radius: Vec<usize> = cap.iter().map(|&c| ((c.min(grid.fmax) + amax * tw).min(grid.fmax) * tw / h).ceil() as usize + 4 + w).collect();
+        let cap_e = erode_variable(&cap, &radius);
+        let at_e = erode_variable(&at, &radius);
+        let mut v = va_profile(&cap_e, &at_e, h);
+        if w > 0 {
+            v = smooth_b(&v, w);
+        }
         let s1 = sample_profile(&v, h, grid.length, te);
         if s1.len() > MAX_SAMPLES {
             return Err(OgaError::input("toolpath", format!("feedrate planning needs more than {MAX_SAMPLES} samples for {:.3} mm from s = {:.3} mm: {last_msg}", grid.length, grid.s0)));
@@ -824,6 +930,14 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
     let path = Path::new(rows, feed, opts.feed, opts.interpolation)?;
     let lim = limits(machine);
     let tfs: Vec<f64> = if opts.filter_times.is_empty() { FILTER_TIMES.to_vec() } else { opts.filter_times.clone() };
+    let mut filters: Vec<Filter> = tfs.iter().map(|&t| Filter::Time(t)).collect();
+    if opts.filter_times.is_empty() {
+        for &l in &SPACE_WINDOWS {
+            for &t in &SPACE_FIR_TIMES {
+                filters.push(Filter::Space(l, t));
+            }
+        }
+    }
     // Sections between exact stops; their grids chain the IKT branch.
     let mut bounds = vec![0.0];
     bounds.extend(stop_points(machine, &path, opts));
@@ -846,7 +960,7 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
     let best: Vec<Candidate> = grids
         .par_iter()
         .map(|g| {
-            let results: Vec<Result<Candidate>> = tfs.par_iter().map(|&tf| plan_section(machine, &path, g, opts, tf)).collect();
+            let results: Vec<Result<Candidate>> = filters.par_iter().map(|&f| plan_section(machine, &path, g, opts, f)).collect();
             let mut best: Option<Candidate> = None;
             let mut first_err = None;
             for r in results {
