@@ -177,6 +177,25 @@ pub struct Path {
     spline: Option<spline::Spline>,
 }
 
+/// Tool axis in the workpiece frame from (A, C) in radians (components 3, 4):
+/// u = (sin A sin C, sin A cos C, cos A) (ARCHITECTURE.md).
+fn axis_of_joints(v: &[f64; 6]) -> [f64; 3] {
+    let (sa, ca) = v[3].sin_cos();
+    let (sc, cc) = v[4].sin_cos();
+    [sa * sc, sa * cc, ca]
+}
+
+/// (A, C) before the first block: a start on the A = 0 singularity takes the
+/// C of the first tilted block, so that the joint path is continuous.
+fn start_pose(kin: &crate::machine::Kinematics, u: &[[f64; 3]]) -> (f64, f64) {
+    if let Some(u) = u.iter().find(|u| (u[0] * u[0] + u[1] * u[1]).sqrt() >= kinematics::SINGULAR_SIN_A) {
+        if let Some((_, c)) = kinematics::rotary_axes(kin, *u, 0.0, 0.0) {
+            return (0.0, c);
+        }
+    }
+    (0.0, 0.0)
+}
+
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
@@ -193,7 +212,7 @@ impl Path {
     /// `rows`: [x, y, z, i, j, k] per block (mm, workpiece frame); `feed`: per
     /// block feed in m/min (NaN = programmed), the feed of the move *to* that
     /// block. Errors name the row.
-    pub fn new(rows: &[[f64; 6]], feed: &[f64], programmed_m_min: f64, interpolation: Interpolation) -> Result<Path> {
+    pub fn new(kin: &crate::machine::Kinematics, rows: &[[f64; 6]], feed: &[f64], programmed_m_min: f64, interpolation: Interpolation) -> Result<Path> {
         const NAME: &str = "toolpath";
         if !(programmed_m_min.is_finite() && programmed_m_min > 0.0) {
             return Err(OgaError::input("feed", format!("programmed feed must be > 0 m/min, got {programmed_m_min}")));
@@ -250,8 +269,21 @@ impl Path {
                     format!("tolerance (mm), corner angle and axis tolerance (deg) must be finite and >= 0, got {}, {}, {}", o.tolerance, o.corner_deg, o.axis_tolerance_deg),
                 ));
             }
-            let pts: Vec<[f64; 6]> = p.cl.iter().zip(&p.u).map(|(c, u)| [c[0], c[1], c[2], u[0], u[1], u[2]]).collect();
-            let sp = spline::fit(&pts, &o);
+            // The orientation is splined in joint space: A and C of the A/C
+            // table (IKT of the block axes, chained, C unwrapped), u = u(A, C).
+            // A spline of the u components would pass beside the A = 0 pole,
+            // where C = atan2(i, j) turns arbitrarily fast.
+            let (mut pa, mut pc) = start_pose(kin, &p.u);
+            let mut pts = Vec::with_capacity(p.cl.len());
+            for (v, (c, u)) in p.cl.iter().zip(&p.u).enumerate() {
+                let (a, cc) = kinematics::rotary_axes(kin, *u, pa, pc).ok_or_else(|| OgaError::Unreachable {
+                    sample: p.row[v],
+                    message: format!("tool axis u = ({:.9}, {:.9}, {:.9}) is outside the A/C ranges", u[0], u[1], u[2]),
+                })?;
+                (pa, pc) = (a, cc);
+                pts.push([c[0], c[1], c[2], a.to_radians(), cc.to_radians(), 0.0]);
+            }
+            let sp = spline::fit(&pts, &o, &axis_of_joints);
             let mut cum = Vec::with_capacity(pts.len());
             cum.push(0.0);
             for seg in &sp.segments {
@@ -304,7 +336,9 @@ impl Path {
     #[inline]
     fn eval(&self, seg: usize, s: f64) -> [f64; 6] {
         if let Some(sp) = &self.spline {
-            return sp.segments[seg].eval_arc(s - self.cum[seg]);
+            let v = sp.segments[seg].eval_arc(s - self.cum[seg]);
+            let u = axis_of_joints(&v);
+            return [v[0], v[1], v[2], u[0], u[1], u[2]];
         }
         let len = self.cum[seg + 1] - self.cum[seg];
         let t = ((s - self.cum[seg]) / len).clamp(0.0, 1.0);
@@ -735,7 +769,7 @@ struct Candidate {
 
 /// Plans one section (rest to rest) with a FIR of about `tf_wanted` s; the
 /// verification/repair loop of step 5.
-fn plan_section(machine: &Machine, path: &Path, grid: &Grid, opts: &PlanOptions, filter: Filter) -> Result<Candidate> {
+fn plan_section(machine: &Machine, path: &Path, grid: &Grid, opts: &PlanOptions, filter: Filter, max_samples: usize) -> Result<Candidate> {
     let te = opts.te;
     let (tf_wanted, space) = match filter {
         Filter::Time(tf) => (tf, None),
@@ -764,15 +798,20 @@ fn plan_section(machine: &Machine, path: &Path, grid: &Grid, opts: &PlanOptions,
         let tw = tf + 3.0 * te;
         let amax = at.iter().cloned().fold(0.0, f64::max);
         let radius: Vec<usize> = cap.iter().map(|&c| ((c.min(grid.fmax) + amax * tw).min(grid.fmax) * tw / h).ceil() as usize + 4 + w).collect();
-        let cap_e = erode_variable(&cap, &radius);
-        let at_e = erode_variable(&at, &radius);
+        let (cap_e, at_e) = if path.spline.is_some() {
+            (erode_variable(&cap, &radius), erode_variable(&at, &radius))
+        } else {
+            // G1 polyline: every vertex is a dip, the local-speed argument is
+            // too optimistic there; erode over the full F_max reach.
+            (sliding(&cap, reach, false), sliding(&at, reach, false))
+        };
         let mut v = va_profile(&cap_e, &at_e, h);
         if w > 0 {
             v = smooth_b(&v, w);
         }
         let s1 = sample_profile(&v, h, grid.length, te);
-        if s1.len() > MAX_SAMPLES {
-            return Err(OgaError::input("toolpath", format!("feedrate planning needs more than {MAX_SAMPLES} samples for {:.3} mm from s = {:.3} mm: {last_msg}", grid.length, grid.s0)));
+        if s1.len() > max_samples.min(MAX_SAMPLES) {
+            return Err(OgaError::input("toolpath", format!("feedrate planning needs more than {} samples for {:.3} mm from s = {:.3} mm: {last_msg}", max_samples.min(MAX_SAMPLES), grid.length, grid.s0)));
         }
         let sl = fir(&s1, m);
         let s: Vec<f64> = sl.iter().map(|x| grid.s0 + x).collect();
@@ -927,11 +966,12 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
     if !(opts.margin > 0.0 && opts.margin <= 1.0) {
         return Err(OgaError::input("margin", format!("must lie in (0, 1], got {}", opts.margin)));
     }
-    let path = Path::new(rows, feed, opts.feed, opts.interpolation)?;
+    let path = Path::new(&machine.kinematics, rows, feed, opts.feed, opts.interpolation)?;
     let lim = limits(machine);
     let tfs: Vec<f64> = if opts.filter_times.is_empty() { FILTER_TIMES.to_vec() } else { opts.filter_times.clone() };
     let mut filters: Vec<Filter> = tfs.iter().map(|&t| Filter::Time(t)).collect();
-    if opts.filter_times.is_empty() {
+    let n_time = filters.len();
+    if opts.filter_times.is_empty() && matches!(opts.interpolation, Interpolation::Spline(_)) {
         for &l in &SPACE_WINDOWS {
             for &t in &SPACE_FIR_TIMES {
                 filters.push(Filter::Space(l, t));
@@ -943,14 +983,7 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
     bounds.extend(stop_points(machine, &path, opts));
     bounds.push(path.length());
     let mut grids = Vec::with_capacity(bounds.len() - 1);
-    // A start on the A = 0 singularity takes the C of the first tilted block,
-    // so that the joint path is continuous from the first sample on.
-    let mut prev = (0.0, 0.0);
-    if let Some(u) = path.u.iter().find(|u| (u[0] * u[0] + u[1] * u[1]).sqrt() >= kinematics::SINGULAR_SIN_A) {
-        if let Some((_, c)) = kinematics::rotary_axes(&machine.kinematics, *u, 0.0, 0.0) {
-            prev = (0.0, c);
-        }
-    }
+    let mut prev = start_pose(&machine.kinematics, &path.u);
     for w in bounds.windows(2) {
         let g = Grid::new(machine, &path, w[0], w[1], prev, opts.te, opts.margin)?;
         prev = (g.last[3], g.last[4]);
@@ -960,10 +993,15 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
     let best: Vec<Candidate> = grids
         .par_iter()
         .map(|g| {
-            let results: Vec<Result<Candidate>> = filters.par_iter().map(|&f| plan_section(machine, &path, g, opts, f)).collect();
+            // Time-FIR candidates first; the arc-length ones may then give up as
+            // soon as they need more samples than the best of those (bounded
+            // work and memory on paths where they would crawl).
+            let first: Vec<Result<Candidate>> = filters[..n_time].par_iter().map(|&f| plan_section(machine, &path, g, opts, f, MAX_SAMPLES)).collect();
+            let budget = first.iter().filter_map(|r| r.as_ref().ok()).map(|c| c.s.len()).min().unwrap_or(MAX_SAMPLES);
+            let rest: Vec<Result<Candidate>> = filters[n_time..].par_iter().map(|&f| plan_section(machine, &path, g, opts, f, budget)).collect();
             let mut best: Option<Candidate> = None;
             let mut first_err = None;
-            for r in results {
+            for r in first.into_iter().chain(rest.into_iter().filter(|r| r.is_ok())) {
                 match r {
                     Ok(c) => {
                         if best.as_ref().map_or(true, |b| c.s.len() < b.s.len()) {
