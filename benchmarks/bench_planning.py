@@ -1,6 +1,10 @@
 """Feedrate-planning benchmark and thesis-like check (thesis §1.4, Fig 3.1).
 
 Run: ``.venv/bin/python benchmarks/bench_planning.py``. Prints:
+* the table of fixtures/parts/README.md: every bundled part at T_e = 6 ms and
+  1 ms with the default spline interpolation (samples, cycle time, V/A lower
+  bound, ratio, spline deviation from the block chords), plus
+  ``thesis_like_yza`` with ``interpolation="linear"`` for comparison;
 * the time to plan a 100 000-block 5-axis G1 path to setpoints (target < 2 s);
 * sample counts of a synthetic thesis-like part (≈101 mm profile along Y,
   ball r = 5 mm, tilt 5°, F = 3 m/min, only Y, Z, A moving) at T_e = 6 ms and
@@ -13,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import polars as pl
@@ -59,8 +64,28 @@ def long_5axis_path(n: int = 100_000, step: float = 0.1) -> pl.DataFrame:
     )
 
 
+PARTS = Path(__file__).resolve().parent.parent / "fixtures" / "parts"
+
+
+def bundled_table(m: "oga_rs.Machine") -> None:
+    print("| part | interpolation | Te (ms) | samples | cycle time (s) | V/A lower bound (s) | ratio | max deviation (mm) | planned in (s) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    cases = [(n, te, "spline") for n in ("thesis_like_yza", "thesis_like_yz_3axis", "freeform_5axis") for te in (0.006, 0.001)]
+    cases.append(("thesis_like_yza", 0.006, "linear"))
+    for name, te, interp in cases:
+        tp = oga_rs.read_toolpath(PARTS / f"{name}.cl")
+        t0 = time.perf_counter()
+        _, rep = oga_rs.plan(m, tp, feed=3.0, te=te, return_report=True, interpolation=interp)
+        dt = time.perf_counter() - t0
+        print(
+            f"| {name} | {interp} | {te * 1000:.0f} | {rep.n_samples} | {rep.cycle_time:.3f} | {rep.lower_bound_time:.3f} | "
+            f"{rep.ratio:.2f} | {rep.max_deviation:.2e} | {dt:.2f} |"
+        )
+
+
 def main() -> None:
     m = oga_rs.Machine.mikron_ucp710()
+    bundled_table(m)
     part = thesis_like_part()
     for te in (0.006, 0.001):
         t0 = time.perf_counter()

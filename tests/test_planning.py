@@ -145,3 +145,98 @@ def test_report_lower_bound():
     assert rep.n_samples == sp.height
     assert rep.cycle_time == pytest.approx((sp.height - 1) * M.te)
     assert 100 / 50 <= rep.lower_bound_time <= rep.cycle_time
+
+
+# --- smooth interpolation and the bundled parts (fixtures/parts/README.md) ---
+
+from pathlib import Path as _Path
+
+PARTS = _Path(__file__).resolve().parent.parent / "fixtures" / "parts"
+BUNDLED = ("thesis_like_yza", "thesis_like_yz_3axis", "freeform_5axis")
+
+
+def _plan_part(name, te, **kw):
+    tp = oga_rs.read_toolpath(PARTS / f"{name}.cl")
+    return oga_rs.plan(M, tp, feed=3.0, te=te, return_report=True, **kw)
+
+
+@pytest.mark.parametrize("te", [0.006, 0.001])
+@pytest.mark.parametrize("name", BUNDLED)
+def test_bundled_parts_respect_every_limit(name, te):
+    """Every sample of every bundled part, by the (2.30) differences (machine at
+    rest before and after), within V^max, A^max, J^max of Table 2.2 and F_prog;
+    the smooth path stays within the CAM chordal tolerance (1e-4 mm, App. B) of
+    the block chords, up to 2e-4 mm (the natural spline ends)."""
+    sp, rep = _plan_part(name, te)
+    assert_limits(sp, te=te)
+    assert rep.interpolation == "spline" and rep.stops == 0 and rep.linear_segments == 0
+    assert 0 < rep.max_deviation <= 2e-4
+    assert rep.n_samples >= math.ceil(rep.lower_bound_time / te)
+
+
+def test_thesis_like_yza_sample_count():
+    """thesis_like_yza at Te = 6 ms (thesis Fig 3.1 / §3: 852 samples with VPOp).
+    Regression band: 1200-1800 samples (measured 1624, 9.74 s, 2.6x the V/A
+    lower bound 3.70 s). The A axis (J^max = 5*2pi rad/s^3, V^max = 15 rpm at
+    |dA/ds| up to 5 deg/mm) and Y's J^max = 5 m/s^3 bind; the thesis count is
+    not reached yet (see test_thesis_like_yza_thesis_band)."""
+    sp, rep = _plan_part("thesis_like_yza", 0.006)
+    assert 1200 <= rep.n_samples <= 1800, rep
+    moving = [c for c in "XYZAC" if float(sp[c].max() - sp[c].min()) > 1e-9]
+    assert moving == ["Y", "Z", "A"]
+
+
+@pytest.mark.xfail(strict=True, reason="jerk-limited parametrisation still ~1.9x slower than VPOp on this part")
+def test_thesis_like_yza_thesis_band():
+    """Thesis 852 samples at 6 ms; accepted band 700-1100 (not met yet)."""
+    _, rep = _plan_part("thesis_like_yza", 0.006)
+    assert 700 <= rep.n_samples <= 1100
+
+
+def test_thesis_like_yz_3axis_one_ms():
+    """thesis_like_yz_3axis at Te = 1 ms (Ch.4 §3: 4965 samples with VPOp for
+    the thesis's 3-axis part). On this part only Y, Z move and no limit binds
+    for long: the plan is within 1.3x of the V/A-only lower bound (measured
+    2479 samples, 2.48 s vs 1.93 s), i.e. about half the thesis count; band
+    2000-3000. 4965 samples would be 2.6x the lower bound of this geometry."""
+    sp, rep = _plan_part("thesis_like_yz_3axis", 0.001)
+    assert 2000 <= rep.n_samples <= 3000, rep
+    assert rep.ratio <= 1.3
+    assert float(sp["A"].abs().max()) == 0.0 and float(sp["C"].abs().max()) == 0.0
+
+
+@pytest.mark.parametrize("te", [0.006, 0.001])
+def test_freeform_5axis_all_axes_move(te):
+    """freeform_5axis: all five axes move, every limit respected (2.30), and the
+    cycle time within 1.3x of the V/A lower bound (measured 1.23 at 6 ms,
+    1.19 at 1 ms)."""
+    sp, rep = _plan_part("freeform_5axis", te)
+    assert_limits(sp, te=te)
+    for c in "XYZAC":
+        assert float(sp[c].max() - sp[c].min()) > 1.0, c
+    assert rep.ratio <= 1.3, rep
+
+
+def test_spline_beats_linear_on_cam_facets():
+    """The G1 facets (sagitta ~1e-4 mm) give a (2.30) jerk ~8*sag/Te^3 with
+    linear interpolation; the spline removes it: far fewer samples, both
+    within every limit."""
+    sp_l, rep_l = _plan_part("thesis_like_yza", 0.006, interpolation="linear")
+    sp_s, rep_s = _plan_part("thesis_like_yza", 0.006)
+    assert_limits(sp_l)
+    assert rep_l.interpolation == "linear" and rep_l.max_deviation == 0.0
+    assert rep_s.n_samples * 4 < rep_l.n_samples
+
+
+def test_spline_keeps_corners_and_rejects_bad_mode():
+    sp, rep = oga_rs.plan(M, path([[0, 0, 0], [0, 30, 0], [0, 30, 30]]), return_report=True)
+    assert rep.corners == 1 and rep.stops == 1 and rep.max_deviation < 1e-12
+    assert_limits(sp)
+    with pytest.raises(ValueError, match="interpolation"):
+        oga_rs.plan(M, path([[0, 0, 0], [0, 30, 0]]), interpolation="nurbs")
+    # a long line next to a fine arc: the line is kept straight within tolerance
+    th = np.linspace(0, 0.8, 60)
+    xyz = np.vstack([[[-40, 0, 0]], np.stack([10 * np.sin(th), 10 * (1 - np.cos(th)), 0 * th], axis=1)])
+    sp, rep = oga_rs.plan(M, path(xyz), return_report=True)
+    assert_limits(sp)
+    assert rep.max_deviation <= 5e-3

@@ -109,10 +109,17 @@ def plan(
     te: float | None = None,
     margin: float = 0.98,
     max_iterations: int = 80,
+    interpolation: str = "spline",
+    tolerance: float | None = None,
+    corner_deg: float | None = None,
+    axis_tolerance_deg: float | None = None,
 ) -> dict[str, object]:
     """Keys: t, s, q (n, 5), feed (m/min), n_samples, te, cycle_time,
     lower_bound_time, filter_time, iterations, path_length, stops,
-    peaks (5, 3), limits (5, 3)."""
+    peaks (5, 3), limits (5, 3), interpolation, max_deviation (mm),
+    max_axis_deviation (deg), linear_segments, corners.
+    `interpolation`: "spline" (default) or "linear"; `tolerance` mm,
+    `corner_deg` and `axis_tolerance_deg` deg (spline only)."""
 
 def axis_utilisation(
     machine: MachineCore,

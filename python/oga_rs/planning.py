@@ -3,8 +3,20 @@
 Thesis §1.2.4, §1.4, (1.11), (1.27), (2.30), Table 2.2. The method is written
 out at the top of ``rust/src/feedrate.rs``; in short:
 
-* C_L is interpolated linearly between blocks, the tool axis u by slerp in the
-  workpiece frame; s is the C_L arc length (1.11); q(s) by the IKT.
+* geometry (``interpolation``): ``"spline"`` (default) is a C² cubic spline
+  through the block C_L points and, with the same chord-length knots, through
+  the block joint angles A, C (u = u(A, C)); it is cut at corners (turning
+  above ``corner_deg``, default 10°) and kept linear on any block where it
+  would leave the chord by more than ``tolerance`` (default 5e-3 mm) or the
+  tool axis would leave the blocks' interpolation by more than
+  ``axis_tolerance_deg`` (default 0.1°). This is how CNCs machine G1 CAM
+  output: linear interpolation of CAM facets (sagitta up to the chordal
+  tolerance δ, 1e-4 mm in App. B) shows a (2.30) jerk ≈ 8δ/T_e³ at every block
+  (≈ 3700 mm/s³ at 6 ms), which only a crawl can respect. On the bundled parts
+  the spline stays within 1.6e-4 mm of the chords (≈ the CAM tolerance).
+  ``"linear"``: C_L linear between blocks, u by slerp in the workpiece frame
+  (§1.2.4, Fig 1.10). s is the C_L arc length (1.11) of the interpolated
+  curve; q(s) by the IKT.
 * pointwise feed bound (1.27) from the joint-path derivatives at the sampling
   scale, a time-optimal V/A forward/backward pass, then a FIR (moving-average)
   jerk limitation of s(t) whose length is chosen per section for the shortest
@@ -48,6 +60,11 @@ class PlanReport:
     :func:`utilisation` for the returned setpoints. ``lower_bound_time`` is the
     time-optimal traversal under F_prog and the axis velocity and acceleration
     limits only (no jerk), on the same path; ``ratio`` = cycle / lower bound.
+    ``max_deviation`` (mm) is the largest distance of the interpolated C_L from
+    the block chords, ``max_axis_deviation`` (deg) that of the tool axis from
+    the blocks' linear interpolation (both 0 for ``"linear"``);
+    ``linear_segments`` counts blocks the spline kept linear, ``corners`` the
+    points where it is cut (``stops`` of them are exact stops).
     """
 
     n_samples: int
@@ -162,6 +179,17 @@ def plan(
     margin : float
         Planning uses ``margin`` × the axis limits; every sample is verified
         against the full limits.
+    interpolation : {"spline", "linear"}
+        Geometry between blocks (see the module docstring).
+    tolerance : float, optional
+        Spline only: max distance from a block's chord, mm (default 5e-3);
+        blocks over it stay linear.
+    corner_deg : float, optional
+        Spline only: turning angle of C_L (or of the tool axis in one block)
+        above which a block point is a corner, deg (default 10).
+    axis_tolerance_deg : float, optional
+        Spline only: max angle of the tool axis from the blocks' interpolation,
+        deg (default 0.1).
 
     Returns
     -------

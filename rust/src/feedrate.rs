@@ -3,11 +3,18 @@
 //! (1.27), (2.30), Table 2.2), sampled at T_e.
 //!
 //! # Method
-//! 1. **Geometry.** C_L is interpolated linearly between blocks; the tool axis u
-//!    by slerp (constant angular rate on the great circle between the two block
-//!    axes) in the workpiece frame (§1.2.4). s is the C_L arc length (1.11).
-//!    The joint path q(s) comes from the IKT (`kinematics`) on a uniform s-grid
-//!    of spacing h = F_max·T_e/4.
+//! 1. **Geometry.** [`Interpolation::Spline`] (default): a C² cubic spline
+//!    through the block C_L points (chord-length knots) and, with the same
+//!    knots, through the block joint angles A, C (IKT of the block axes, C
+//!    unwrapped; u = u(A, C)), cut at corners and kept linear where it would
+//!    leave a chord by more than the tolerance ([`crate::spline`]): the CNC
+//!    way of machining G1 CAM output, whose facets (sagitta up to the CAM
+//!    tolerance, 1e-4 mm in App. B) would otherwise show a (2.30) jerk of
+//!    ≈ 8·sag/T_e³ at every block. [`Interpolation::Linear`]: C_L linear
+//!    between blocks and u by slerp in the workpiece frame (§1.2.4, Fig 1.10).
+//!    s is the C_L arc length (1.11) of the interpolated curve. The joint path
+//!    q(s) comes from the IKT (`kinematics`) on a uniform s-grid of spacing
+//!    h = F_max·T_e/4.
 //! 2. **Geometric derivatives at the sampling scale.** q_s, q_ss, q_sss are the
 //!    central differences of q with a stencil of Δ = 4h = F_max·T_e, i.e. exactly
 //!    the differences (2.30) would see on samples taken at the programmed feed;
@@ -27,8 +34,17 @@
 //!    filtered differences are averages of s₁'s: |ṡ| and |s̈| stay within
 //!    the window's bounds and |s⃛| ≤ 2·a_t/T_f, which the a_t of step 3 budgets.
 //!    Because the filter mixes a window of T_f, caps and a_t are first eroded
-//!    (sliding minimum) over the distance that window can cover. T_f is chosen
-//!    among [`FILTER_TIMES`] (in parallel) for the shortest cycle time.
+//!    over the distance that window can cover: F_max·(T_f + 3T_e) on a G1
+//!    polyline, the local speed bound (cap + a·T) × (T_f + 3T_e) on the
+//!    spline. T_f is chosen among [`FILTER_TIMES`] (in parallel) for the
+//!    shortest cycle time. On the spline a second family of candidates
+//!    smooths in arc length instead: the moving average of b = ṡ² over a
+//!    window L ([`SPACE_WINDOWS`]) keeps |b'| ≤ 2a_t and bounds
+//!    |s⃛| = ṡ|b''|/2 ≤ 2a_t·ṡ/L (the window in time adapts to the speed; its
+//!    erosion is L/2, not F·T_f), followed by a short time FIR
+//!    ([`SPACE_FIR_TIMES`]) that rounds the start and stop, where b'' is
+//!    unbounded. Those candidates stop as soon as they need more samples than
+//!    the best time FIR.
 //! 5. **Verification by (2.30).** The joint setpoints (IKT of the sampled
 //!    C_L, u) are differenced exactly as (2.30), with the machine at rest before
 //!    the first and after the last sample. Any sample over a limit (V, A, J of any
@@ -429,9 +445,10 @@ fn differences(q: &[[f64; 5]], te: f64, at_rest: bool, mut f: impl FnMut(usize, 
     if !at_rest {
         // first samples: the v (k ≥ 1) and a (k ≥ 2) that exist.
         for k in 1..n.min(3) {
+            let (q0, q1) = (&q[k], &q[k - 1]);
             for ax in 0..5 {
-                let v = (q[k][ax] - q[k - 1][ax]) * i1;
-                let a = if k >= 2 { (q[k][ax] - 2.0 * q[k - 1][ax] + q[k - 2][ax]) * i2 } else { 0.0 };
+                let v = (q0[ax] - q1[ax]) * i1;
+                let a = if k >= 2 { (q0[ax] - 2.0 * q1[ax] + q[k - 2][ax]) * i2 } else { 0.0 };
                 f(k, ax, v, a, 0.0);
             }
         }
@@ -501,7 +518,7 @@ fn sliding(values: &[f64], r: usize, take_max: bool) -> Vec<f64> {
     let mut dq: std::collections::VecDeque<usize> = std::collections::VecDeque::new();
     let better = |a: f64, b: f64| if take_max { a >= b } else { a <= b };
     let mut next = 0;
-    for i in 0..n {
+    for (i, o) in out.iter_mut().enumerate() {
         let hi = (i + r).min(n - 1);
         while next <= hi {
             while let Some(&b) = dq.back() {
@@ -521,7 +538,7 @@ fn sliding(values: &[f64], r: usize, take_max: bool) -> Vec<f64> {
                 break;
             }
         }
-        out[i] = values[*dq.front().unwrap()];
+        *o = values[*dq.front().unwrap()];
     }
     out
 }
@@ -631,13 +648,13 @@ impl Grid {
                 let near_end = i <= ends || i + ends >= self.n;
                 let c = self.cap[i];
                 let mut at = f64::INFINITY;
-                for a in 0..5 {
+                for (a, l) in lim.iter().enumerate() {
                     let (qs, qss, qsss) = (self.qs[i][a], self.qss[i][a], self.qsss[i][a]);
-                    let rem_a = margin * lim[a].a - qss * c * c;
+                    let rem_a = margin * l.a - qss * c * c;
                     if qs > 0.0 {
                         at = at.min(rem_a / qs);
                     }
-                    let rem_j = margin * lim[a].j - qsss * c * c * c;
+                    let rem_j = margin * l.j - qsss * c * c * c;
                     let den = match space {
                         // s⃛ = ṡ b̃''/2 with |b̃''| ≤ 4 a_t / L inside, a_t/T_f at the ends.
                         Some(l) => qs * if near_end { (2.0 * c / l).max(1.0 / tf) } else { 2.0 * c / l } + 3.0 * qss * c,

@@ -53,11 +53,11 @@ impl Default for SplineOptions {
 
 /// Gauss–Legendre 5-point nodes and weights on [0, 1].
 const GL_X: [f64; 5] = [
-    0.046_910_077_030_668_0,
+    0.046_910_077_030_668,
     0.230_765_344_947_158_5,
     0.5,
     0.769_234_655_052_841_5,
-    0.953_089_922_969_332_0,
+    0.953_089_922_969_332,
 ];
 const GL_W: [f64; 5] = [
     0.118_463_442_528_094_5,
@@ -243,13 +243,13 @@ pub fn fit(pts: &[[f64; 6]], opts: &SplineOptions, axis: &dyn Fn(&[f64; 6]) -> [
     let mut breaks = vec![false; n];
     breaks[0] = true;
     breaks[n - 1] = true;
-    for i in 1..n - 1 {
+    for (i, b) in breaks.iter_mut().enumerate().take(n - 1).skip(1) {
         let turn = angle(sub(cl(i), cl(i - 1)), sub(cl(i + 1), cl(i)));
         // Tool-axis "corner": the axis turns by more than the corner angle
         // within one block.
         let ut = angle(ua(i - 1), ua(i)).max(angle(ua(i), ua(i + 1)));
         if turn > corner || ut > corner {
-            breaks[i] = true;
+            *b = true;
         }
     }
     let ang_tol = opts.axis_tolerance_deg.to_radians();
@@ -257,8 +257,8 @@ pub fn fit(pts: &[[f64; 6]], opts: &SplineOptions, axis: &dyn Fn(&[f64; 6]) -> [
     let mut linear = vec![false; n - 1];
     loop {
         let mut i0 = 0;
-        for i in 1..n {
-            if breaks[i] {
+        for (i, &b) in breaks.iter().enumerate().skip(1) {
+            if b {
                 fit_run(pts, &d, i0, i, &mut coef);
                 i0 = i;
             }
