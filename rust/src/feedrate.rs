@@ -480,6 +480,8 @@ struct Grid {
     rss: Vec<[f64; 5]>,
     /// Pose at the last grid point.
     last: [f64; 5],
+    /// Arc lengths (section-local) of the vertices where the path may kink.
+    kinks: Vec<f64>,
 }
 
 /// Erosion with a radius per source point: out[i] = min over j with
@@ -634,7 +636,11 @@ impl Grid {
             });
         }
         let last = q[n - 1];
-        Ok(Grid { n, h, s0, length, prev, qs, qss, qsss, cap, feed, fmax, rs, rss, last })
+        let kinks: Vec<f64> = (1..path.cl.len() - 1)
+            .filter(|&v| path.is_break(v) && path.cum[v] > s0 - h && path.cum[v] < s1 + h)
+            .map(|v| path.cum[v] - s0)
+            .collect();
+        Ok(Grid { n, h, s0, length, prev, qs, qss, qsss, cap, feed, fmax, rs, rss, last, kinks })
     }
 
     /// Tangential acceleration bound a_t(s) for a FIR of length `tf`.
@@ -727,7 +733,9 @@ fn smooth_b(v: &[f64], w: usize) -> Vec<f64> {
 
 /// Samples the piecewise-constant-acceleration profile ṡ(s) at T_e: s₁(kT_e)
 /// (local arc length), ending with one sample at exactly `length`.
-fn sample_profile(v: &[f64], h: f64, length: f64, te: f64) -> Vec<f64> {
+/// Stops (returning more than `max_samples` samples) when the profile would
+/// need more, e.g. at a zero interior speed.
+fn sample_profile(v: &[f64], h: f64, length: f64, te: f64, max_samples: usize) -> Vec<f64> {
     let n = v.len();
     let mut out = vec![0.0];
     let mut t0 = 0.0;
@@ -742,6 +750,9 @@ fn sample_profile(v: &[f64], h: f64, length: f64, te: f64) -> Vec<f64> {
             let tau = k as f64 * te - t0;
             out.push((s0 + v0 * tau + 0.5 * ac * tau * tau).clamp(s0, s1));
             k += 1;
+            if out.len() > max_samples {
+                return out;
+            }
         }
         t0 += dt;
     }
@@ -798,6 +809,10 @@ fn plan_section(machine: &Machine, path: &Path, grid: &Grid, opts: &PlanOptions,
     let h = grid.h;
     // Half window of the b moving average, grid cells.
     let w = space.map_or(0, |l| ((l / (2.0 * h)).round() as usize).max(1));
+    if w > 0 && 4 * w + 2 > grid.n {
+        // The b average needs the section to hold two windows.
+        return Err(OgaError::input("toolpath", format!("section of {:.3} mm too short for an arc-length window", grid.length)));
+    }
     let space = space.map(|_| 2.0 * w as f64 * h);
     // Distance the FIR window (plus the (2.30) stencil) can span.
     let reach = ((grid.fmax * (tf + 3.0 * te)) / h).ceil() as usize + 4 + w;
@@ -814,7 +829,17 @@ fn plan_section(machine: &Machine, path: &Path, grid: &Grid, opts: &PlanOptions,
         // being acceleration-bounded), the b average over ±w cells.
         let tw = tf + 3.0 * te;
         let amax = at.iter().cloned().fold(0.0, f64::max);
-        let radius: Vec<usize> = cap.iter().map(|&c| ((c.min(grid.fmax) + amax * tw).min(grid.fmax) * tw / h).ceil() as usize + 4 + w).collect();
+        let mut radius: Vec<usize> = cap.iter().map(|&c| ((c.min(grid.fmax) + amax * tw).min(grid.fmax) * tw / h).ceil() as usize + 4 + w).collect();
+        // Near a kink (corner or linear block of the spline) the speed bound
+        // does not hold over the window: full F_max reach there.
+        for &sk in &grid.kinks {
+            let c = (sk / h).round() as isize;
+            let lo = (c - reach as isize).max(0) as usize;
+            let hi = ((c + reach as isize).max(0) as usize).min(grid.n - 1);
+            for r in &mut radius[lo.min(hi)..=hi] {
+                *r = (*r).max(reach);
+            }
+        }
         let (cap_e, at_e) = if path.spline.is_some() {
             (erode_variable(&cap, &radius), erode_variable(&at, &radius))
         } else {
@@ -826,7 +851,7 @@ fn plan_section(machine: &Machine, path: &Path, grid: &Grid, opts: &PlanOptions,
         if w > 0 {
             v = smooth_b(&v, w);
         }
-        let s1 = sample_profile(&v, h, grid.length, te);
+        let s1 = sample_profile(&v, h, grid.length, te, max_samples.min(MAX_SAMPLES));
         if s1.len() > max_samples.min(MAX_SAMPLES) {
             return Err(OgaError::input("toolpath", format!("feedrate planning needs more than {} samples for {:.3} mm from s = {:.3} mm: {last_msg}", max_samples.min(MAX_SAMPLES), grid.length, grid.s0)));
         }
@@ -1143,6 +1168,28 @@ mod tests {
         check(&m, &sp, opts.te);
         let u = utilisation(&sp.q, opts.te, true);
         assert!(u[3].v > 0.0 && u[4].v > 0.0);
+    }
+
+    #[test]
+    fn spline_zigzag_corners_and_short_sections() {
+        // 2 mm blocks turning by ±5° (spline would leave the tolerance: kept
+        // linear) and ±30° (corners, exact stops, 2 mm sections): every limit
+        // respected, no crawl in the arc-length candidates.
+        let m = machine();
+        for ang in [5.0f64, 30.0] {
+            let mut rows = vec![[0.0, 0.0, 0.0, 0.0, 0.0, 1.0]];
+            for i in 0..40 {
+                let th = if i % 2 == 1 { ang / 2.0 } else { -ang / 2.0 }.to_radians();
+                let p = *rows.last().unwrap();
+                rows.push([0.0, p[1] + 2.0 * th.cos(), p[2] + 2.0 * th.sin(), 0.0, 0.0, 1.0]);
+            }
+            let feed = vec![f64::NAN; rows.len()];
+            let opts = PlanOptions::new(&m, 3.0);
+            let (sp, rep) = plan(&m, &rows, &feed, &opts).unwrap();
+            check(&m, &sp, opts.te);
+            assert!(rep.n_samples < 3000, "{ang}: {}", rep.n_samples);
+            assert!(rep.max_deviation < 1e-12);
+        }
     }
 
     #[test]
