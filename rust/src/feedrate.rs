@@ -3,11 +3,18 @@
 //! (1.27), (2.30), Table 2.2), sampled at T_e.
 //!
 //! # Method
-//! 1. **Geometry.** C_L is interpolated linearly between blocks; the tool axis u
-//!    by slerp (constant angular rate on the great circle between the two block
-//!    axes) in the workpiece frame (§1.2.4). s is the C_L arc length (1.11).
-//!    The joint path q(s) comes from the IKT (`kinematics`) on a uniform s-grid
-//!    of spacing h = F_max·T_e/4.
+//! 1. **Geometry.** [`Interpolation::Spline`] (default): a C² cubic spline
+//!    through the block C_L points (chord-length knots) and, with the same
+//!    knots, through the block joint angles A, C (IKT of the block axes, C
+//!    unwrapped; u = u(A, C)), cut at corners and kept linear where it would
+//!    leave a chord by more than the tolerance ([`crate::spline`]): the CNC
+//!    way of machining G1 CAM output, whose facets (sagitta up to the CAM
+//!    tolerance, 1e-4 mm in App. B) would otherwise show a (2.30) jerk of
+//!    ≈ 8·sag/T_e³ at every block. [`Interpolation::Linear`]: C_L linear
+//!    between blocks and u by slerp in the workpiece frame (§1.2.4, Fig 1.10).
+//!    s is the C_L arc length (1.11) of the interpolated curve. The joint path
+//!    q(s) comes from the IKT (`kinematics`) on a uniform s-grid of spacing
+//!    h = F_max·T_e/4.
 //! 2. **Geometric derivatives at the sampling scale.** q_s, q_ss, q_sss are the
 //!    central differences of q with a stencil of Δ = 4h = F_max·T_e, i.e. exactly
 //!    the differences (2.30) would see on samples taken at the programmed feed;
@@ -27,8 +34,17 @@
 //!    filtered differences are averages of s₁'s: |ṡ| and |s̈| stay within
 //!    the window's bounds and |s⃛| ≤ 2·a_t/T_f, which the a_t of step 3 budgets.
 //!    Because the filter mixes a window of T_f, caps and a_t are first eroded
-//!    (sliding minimum) over the distance that window can cover. T_f is chosen
-//!    among [`FILTER_TIMES`] (in parallel) for the shortest cycle time.
+//!    over the distance that window can cover: F_max·(T_f + 3T_e) on a G1
+//!    polyline, the local speed bound (cap + a·T) × (T_f + 3T_e) on the
+//!    spline. T_f is chosen among [`FILTER_TIMES`] (in parallel) for the
+//!    shortest cycle time. On the spline a second family of candidates
+//!    smooths in arc length instead: the moving average of b = ṡ² over a
+//!    window L ([`SPACE_WINDOWS`]) keeps |b'| ≤ 2a_t and bounds
+//!    |s⃛| = ṡ|b''|/2 ≤ 2a_t·ṡ/L (the window in time adapts to the speed; its
+//!    erosion is L/2, not F·T_f), followed by a short time FIR
+//!    ([`SPACE_FIR_TIMES`]) that rounds the start and stop, where b'' is
+//!    unbounded. Those candidates stop as soon as they need more samples than
+//!    the best time FIR.
 //! 5. **Verification by (2.30).** The joint setpoints (IKT of the sampled
 //!    C_L, u) are differenced exactly as (2.30), with the machine at rest before
 //!    the first and after the last sample. Any sample over a limit (V, A, J of any
@@ -48,6 +64,25 @@ use rayon::prelude::*;
 use crate::errors::{OgaError, Result};
 use crate::kinematics;
 use crate::machine::{AxisId, Machine};
+use crate::spline::{self, SplineOptions};
+
+/// Geometric interpolation between blocks.
+#[derive(Debug, Clone, Copy)]
+pub enum Interpolation {
+    /// C_L linear, u by slerp (§1.2.4, Fig 1.10): the G1 polyline itself.
+    Linear,
+    /// C² cubic spline through the block points ([`crate::spline`]).
+    Spline(SplineOptions),
+}
+
+impl Interpolation {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Interpolation::Linear => "linear",
+            Interpolation::Spline(_) => "spline",
+        }
+    }
+}
 
 /// mm/s per m/min.
 pub const MM_S_PER_M_MIN: f64 = 1000.0 / 60.0;
@@ -57,6 +92,10 @@ pub const ALPHA: f64 = 0.7;
 pub const BETA: f64 = 0.6;
 /// Candidate FIR lengths T_f, s.
 pub const FILTER_TIMES: [f64; 9] = [0.024, 0.048, 0.072, 0.096, 0.12, 0.15, 0.2, 0.26, 0.36];
+/// Candidate arc-length windows L of the b = ṡ² moving average, mm.
+pub const SPACE_WINDOWS: [f64; 7] = [1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0];
+/// Candidate end-rounding FIR lengths with [`SPACE_WINDOWS`], s.
+pub const SPACE_FIR_TIMES: [f64; 3] = [0.024, 0.06, 0.12];
 
 /// Refuse plans longer than this many samples (a repair loop gone wrong).
 pub const MAX_SAMPLES: usize = 50_000_000;
@@ -74,11 +113,13 @@ pub struct PlanOptions {
     pub max_iterations: usize,
     /// Candidate FIR lengths, s (empty: [`FILTER_TIMES`]).
     pub filter_times: Vec<f64>,
+    /// Geometric interpolation between blocks (default: spline).
+    pub interpolation: Interpolation,
 }
 
 impl PlanOptions {
     pub fn new(machine: &Machine, feed_m_min: f64) -> Self {
-        PlanOptions { feed: feed_m_min, te: machine.machine.te, margin: 0.98, max_iterations: 80, filter_times: Vec::new() }
+        PlanOptions { feed: feed_m_min, te: machine.machine.te, margin: 0.98, max_iterations: 80, filter_times: Vec::new(), interpolation: Interpolation::Spline(SplineOptions::default()) }
     }
 }
 
@@ -121,11 +162,23 @@ pub struct PlanReport {
     pub utilisation: [AxisUse; 5],
     /// Per axis X..C: V^max, A^max, J^max in axis units per s^n.
     pub limits: [AxisUse; 5],
+    /// "linear" or "spline".
+    pub interpolation: &'static str,
+    /// Max distance of the interpolated C_L from the block chords, mm (0 for linear).
+    pub max_deviation: f64,
+    /// Max angle of the interpolated tool axis from the blocks' linear
+    /// interpolation, deg (0 for linear).
+    pub max_axis_deviation: f64,
+    /// Spline mode: block moves kept linear (spline over the tolerance), and
+    /// corner points where the spline is cut.
+    pub linear_segments: usize,
+    pub corners: usize,
 }
 
 // ------------------------------------------------------------------ geometry
 
-/// The G1 path: C_L polyline with slerped tool axes, parametrised by arc length.
+/// The tool path through the blocks, parametrised by C_L arc length (1.11):
+/// the G1 polyline with slerped tool axes, or the spline of [`crate::spline`].
 #[derive(Debug, Clone)]
 pub struct Path {
     cl: Vec<[f64; 3]>,
@@ -136,6 +189,27 @@ pub struct Path {
     feed: Vec<f64>,
     /// Toolpath row of each vertex (repeated blocks are skipped).
     row: Vec<usize>,
+    /// Spline mode: the fitted spline (`cum` is then its arc length).
+    spline: Option<spline::Spline>,
+}
+
+/// Tool axis in the workpiece frame from (A, C) in radians (components 3, 4):
+/// u = (sin A sin C, sin A cos C, cos A) (ARCHITECTURE.md).
+fn axis_of_joints(v: &[f64; 6]) -> [f64; 3] {
+    let (sa, ca) = v[3].sin_cos();
+    let (sc, cc) = v[4].sin_cos();
+    [sa * sc, sa * cc, ca]
+}
+
+/// (A, C) before the first block: a start on the A = 0 singularity takes the
+/// C of the first tilted block, so that the joint path is continuous.
+fn start_pose(kin: &crate::machine::Kinematics, u: &[[f64; 3]]) -> (f64, f64) {
+    if let Some(u) = u.iter().find(|u| (u[0] * u[0] + u[1] * u[1]).sqrt() >= kinematics::SINGULAR_SIN_A) {
+        if let Some((_, c)) = kinematics::rotary_axes(kin, *u, 0.0, 0.0) {
+            return (0.0, c);
+        }
+    }
+    (0.0, 0.0)
 }
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -154,7 +228,7 @@ impl Path {
     /// `rows`: [x, y, z, i, j, k] per block (mm, workpiece frame); `feed`: per
     /// block feed in m/min (NaN = programmed), the feed of the move *to* that
     /// block. Errors name the row.
-    pub fn new(rows: &[[f64; 6]], feed: &[f64], programmed_m_min: f64) -> Result<Path> {
+    pub fn new(kin: &crate::machine::Kinematics, rows: &[[f64; 6]], feed: &[f64], programmed_m_min: f64, interpolation: Interpolation) -> Result<Path> {
         const NAME: &str = "toolpath";
         if !(programmed_m_min.is_finite() && programmed_m_min > 0.0) {
             return Err(OgaError::input("feed", format!("programmed feed must be > 0 m/min, got {programmed_m_min}")));
@@ -165,7 +239,7 @@ impl Path {
         if rows.len() < 2 {
             return Err(OgaError::input(NAME, format!("needs at least 2 blocks, got {}", rows.len())));
         }
-        let mut p = Path { cl: Vec::new(), u: Vec::new(), theta: Vec::new(), cum: vec![0.0], feed: Vec::new(), row: Vec::new() };
+        let mut p = Path { cl: Vec::new(), u: Vec::new(), theta: Vec::new(), cum: vec![0.0], feed: Vec::new(), row: Vec::new(), spline: None };
         for (r, row) in rows.iter().enumerate() {
             if let Some(n) = row[..3].iter().position(|v| !v.is_finite()) {
                 return Err(OgaError::input_at(NAME, r, format!("C_L coordinate {} is {}", ["x", "y", "z"][n], row[n])));
@@ -203,7 +277,54 @@ impl Path {
         if p.cl.len() < 2 {
             return Err(OgaError::input(NAME, "zero-length path: every block has the same C_L"));
         }
+        if let Interpolation::Spline(o) = interpolation {
+            let ok = |v: f64| v.is_finite() && v >= 0.0;
+            if !(ok(o.tolerance) && ok(o.corner_deg) && ok(o.axis_tolerance_deg)) {
+                return Err(OgaError::input(
+                    "spline",
+                    format!("tolerance (mm), corner angle and axis tolerance (deg) must be finite and >= 0, got {}, {}, {}", o.tolerance, o.corner_deg, o.axis_tolerance_deg),
+                ));
+            }
+            // The orientation is splined in joint space: A and C of the A/C
+            // table (IKT of the block axes, chained, C unwrapped), u = u(A, C).
+            // A spline of the u components would pass beside the A = 0 pole,
+            // where C = atan2(i, j) turns arbitrarily fast.
+            let (mut pa, mut pc) = start_pose(kin, &p.u);
+            let mut pts = Vec::with_capacity(p.cl.len());
+            for (v, (c, u)) in p.cl.iter().zip(&p.u).enumerate() {
+                let (a, cc) = kinematics::rotary_axes(kin, *u, pa, pc).ok_or_else(|| OgaError::Unreachable {
+                    sample: p.row[v],
+                    message: format!("tool axis u = ({:.9}, {:.9}, {:.9}) is outside the A/C ranges", u[0], u[1], u[2]),
+                })?;
+                (pa, pc) = (a, cc);
+                pts.push([c[0], c[1], c[2], a.to_radians(), cc.to_radians(), 0.0]);
+            }
+            let sp = spline::fit(&pts, &o, &axis_of_joints);
+            let mut cum = Vec::with_capacity(pts.len());
+            cum.push(0.0);
+            for seg in &sp.segments {
+                cum.push(cum.last().unwrap() + seg.len);
+            }
+            p.cum = cum;
+            p.spline = Some(sp);
+        }
         Ok(p)
+    }
+
+    /// Max distance of the interpolated C_L from the block chords, mm.
+    pub fn max_deviation(&self) -> f64 {
+        self.spline.as_ref().map_or(0.0, |s| s.max_deviation)
+    }
+
+    /// Max angle of the interpolated tool axis from the blocks' linear
+    /// interpolation, degrees.
+    pub fn max_axis_deviation(&self) -> f64 {
+        self.spline.as_ref().map_or(0.0, |s| s.max_axis_deviation.to_degrees())
+    }
+
+    /// Vertices where the path may have a kink (every vertex when linear).
+    fn is_break(&self, v: usize) -> bool {
+        self.spline.as_ref().map_or(true, |s| s.breaks[v])
     }
 
     pub fn length(&self) -> f64 {
@@ -230,6 +351,11 @@ impl Path {
     /// [x, y, z, i, j, k] at arc length s on segment `seg`.
     #[inline]
     fn eval(&self, seg: usize, s: f64) -> [f64; 6] {
+        if let Some(sp) = &self.spline {
+            let v = sp.segments[seg].eval_arc(s - self.cum[seg]);
+            let u = axis_of_joints(&v);
+            return [v[0], v[1], v[2], u[0], u[1], u[2]];
+        }
         let len = self.cum[seg + 1] - self.cum[seg];
         let t = ((s - self.cum[seg]) / len).clamp(0.0, 1.0);
         let (a, b) = (self.cl[seg], self.cl[seg + 1]);
@@ -319,9 +445,10 @@ fn differences(q: &[[f64; 5]], te: f64, at_rest: bool, mut f: impl FnMut(usize, 
     if !at_rest {
         // first samples: the v (k ≥ 1) and a (k ≥ 2) that exist.
         for k in 1..n.min(3) {
+            let (q0, q1) = (&q[k], &q[k - 1]);
             for ax in 0..5 {
-                let v = (q[k][ax] - q[k - 1][ax]) * i1;
-                let a = if k >= 2 { (q[k][ax] - 2.0 * q[k - 1][ax] + q[k - 2][ax]) * i2 } else { 0.0 };
+                let v = (q0[ax] - q1[ax]) * i1;
+                let a = if k >= 2 { (q0[ax] - 2.0 * q1[ax] + q[k - 2][ax]) * i2 } else { 0.0 };
                 f(k, ax, v, a, 0.0);
             }
         }
@@ -353,6 +480,37 @@ struct Grid {
     rss: Vec<[f64; 5]>,
     /// Pose at the last grid point.
     last: [f64; 5],
+    /// Arc lengths (section-local) of the vertices where the path may kink.
+    kinks: Vec<f64>,
+}
+
+/// Erosion with a radius per source point: out[i] = min over j with
+/// |i − j| ≤ radius[j] of values[j] (and ≤ values[i]). Painting in increasing
+/// value order with a "next unpainted cell" forest: O(n log n).
+fn erode_variable(values: &[f64], radius: &[usize]) -> Vec<f64> {
+    let n = values.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
+    let mut out = vec![f64::NAN; n];
+    let mut next: Vec<usize> = (0..=n).collect();
+    fn find(next: &mut [usize], mut i: usize) -> usize {
+        while next[i] != i {
+            next[i] = next[next[i]];
+            i = next[i];
+        }
+        i
+    }
+    for &j in &order {
+        let lo = j.saturating_sub(radius[j]);
+        let hi = (j + radius[j]).min(n - 1);
+        let mut i = find(&mut next, lo);
+        while i <= hi {
+            out[i] = values[j];
+            next[i] = i + 1;
+            i = find(&mut next, i + 1);
+        }
+    }
+    out
 }
 
 fn sliding(values: &[f64], r: usize, take_max: bool) -> Vec<f64> {
@@ -362,7 +520,7 @@ fn sliding(values: &[f64], r: usize, take_max: bool) -> Vec<f64> {
     let mut dq: std::collections::VecDeque<usize> = std::collections::VecDeque::new();
     let better = |a: f64, b: f64| if take_max { a >= b } else { a <= b };
     let mut next = 0;
-    for i in 0..n {
+    for (i, o) in out.iter_mut().enumerate() {
         let hi = (i + r).min(n - 1);
         while next <= hi {
             while let Some(&b) = dq.back() {
@@ -382,7 +540,7 @@ fn sliding(values: &[f64], r: usize, take_max: bool) -> Vec<f64> {
                 break;
             }
         }
-        out[i] = values[*dq.front().unwrap()];
+        *o = values[*dq.front().unwrap()];
     }
     out
 }
@@ -478,23 +636,36 @@ impl Grid {
             });
         }
         let last = q[n - 1];
-        Ok(Grid { n, h, s0, length, prev, qs, qss, qsss, cap, feed, fmax, rs, rss, last })
+        let kinks: Vec<f64> = (1..path.cl.len() - 1)
+            .filter(|&v| path.is_break(v) && path.cum[v] > s0 - h && path.cum[v] < s1 + h)
+            .map(|v| path.cum[v] - s0)
+            .collect();
+        Ok(Grid { n, h, s0, length, prev, qs, qss, qsss, cap, feed, fmax, rs, rss, last, kinks })
     }
 
     /// Tangential acceleration bound a_t(s) for a FIR of length `tf`.
-    fn tangential(&self, lim: &[AxisUse; 5], margin: f64, tf: f64) -> Vec<f64> {
+    /// `space`: the arc-length window L (mm) of the b = ṡ² moving average, when
+    /// the plan smooths in s (the time FIR of `tf` then only rounds the ends).
+    /// `ends`: grid cells from either end where the time FIR still rounds the
+    /// start/stop jump of s̈ (space mode only).
+    fn tangential(&self, lim: &[AxisUse; 5], margin: f64, tf: f64, space: Option<f64>, ends: usize) -> Vec<f64> {
         (0..self.n)
             .map(|i| {
+                let near_end = i <= ends || i + ends >= self.n;
                 let c = self.cap[i];
                 let mut at = f64::INFINITY;
-                for a in 0..5 {
+                for (a, l) in lim.iter().enumerate() {
                     let (qs, qss, qsss) = (self.qs[i][a], self.qss[i][a], self.qsss[i][a]);
-                    let rem_a = margin * lim[a].a - qss * c * c;
+                    let rem_a = margin * l.a - qss * c * c;
                     if qs > 0.0 {
                         at = at.min(rem_a / qs);
                     }
-                    let rem_j = margin * lim[a].j - qsss * c * c * c;
-                    let den = 2.0 * qs / tf + 3.0 * qss * c;
+                    let rem_j = margin * l.j - qsss * c * c * c;
+                    let den = match space {
+                        // s⃛ = ṡ b̃''/2 with |b̃''| ≤ 4 a_t / L inside, a_t/T_f at the ends.
+                        Some(l) => qs * if near_end { (2.0 * c / l).max(1.0 / tf) } else { 2.0 * c / l } + 3.0 * qss * c,
+                        None => 2.0 * qs / tf + 3.0 * qss * c,
+                    };
                     if den > 0.0 {
                         at = at.min(rem_j / den);
                     }
@@ -522,9 +693,49 @@ fn va_profile(cap: &[f64], at: &[f64], h: f64) -> Vec<f64> {
     b.into_iter().map(f64::sqrt).collect()
 }
 
+/// Moving average of b = ṡ² over ±w grid cells (arc-length window), with the
+/// odd extension of b about both ends (keeps b = 0 there and a linear start
+/// exact); returns ṡ.
+fn smooth_b(v: &[f64], w: usize) -> Vec<f64> {
+    let n = v.len();
+    let b: Vec<f64> = v.iter().map(|x| x * x).collect();
+    let ext = |i: isize| -> f64 {
+        let last = (n - 1) as isize;
+        if i < 0 {
+            -b[((-i).min(last)) as usize]
+        } else if i > last {
+            -b[((2 * last - i).max(0)) as usize]
+        } else {
+            b[i as usize]
+        }
+    };
+    let wi = w as isize;
+    let mut prefix = Vec::with_capacity(n + 2 * w + 1);
+    prefix.push(0.0);
+    for i in -wi..(n as isize + wi) {
+        let p = *prefix.last().unwrap();
+        prefix.push(p + ext(i));
+    }
+    let inv = 1.0 / (2 * w + 1) as f64;
+    (0..n)
+        .map(|i| {
+            // window [i−w, i+w] → prefix indices (i−w+w) .. (i+w+w+1)
+            let sum = prefix[i + 2 * w + 1] - prefix[i];
+            let bb = (sum * inv).max(0.0);
+            if i == 0 || i == n - 1 {
+                0.0
+            } else {
+                bb.sqrt()
+            }
+        })
+        .collect()
+}
+
 /// Samples the piecewise-constant-acceleration profile ṡ(s) at T_e: s₁(kT_e)
 /// (local arc length), ending with one sample at exactly `length`.
-fn sample_profile(v: &[f64], h: f64, length: f64, te: f64) -> Vec<f64> {
+/// Stops (returning more than `max_samples` samples) when the profile would
+/// need more, e.g. at a zero interior speed.
+fn sample_profile(v: &[f64], h: f64, length: f64, te: f64, max_samples: usize) -> Vec<f64> {
     let n = v.len();
     let mut out = vec![0.0];
     let mut t0 = 0.0;
@@ -539,6 +750,9 @@ fn sample_profile(v: &[f64], h: f64, length: f64, te: f64) -> Vec<f64> {
             let tau = k as f64 * te - t0;
             out.push((s0 + v0 * tau + 0.5 * ac * tau * tau).clamp(s0, s1));
             k += 1;
+            if out.len() > max_samples {
+                return out;
+            }
         }
         t0 += dt;
     }
@@ -563,6 +777,16 @@ fn fir(s1: &[f64], m: usize) -> Vec<f64> {
         .collect()
 }
 
+/// Jerk limitation of a candidate plan.
+#[derive(Debug, Clone, Copy)]
+enum Filter {
+    /// Time FIR of T_f on s(t).
+    Time(f64),
+    /// Moving average of b = ṡ² over an arc-length window L (mm), then a
+    /// time FIR of T_f (which rounds the start and the stop).
+    Space(f64, f64),
+}
+
 struct Candidate {
     /// Absolute arc lengths of the section's samples (first = s0, last = s0 + length).
     s: Vec<f64>,
@@ -573,15 +797,26 @@ struct Candidate {
 
 /// Plans one section (rest to rest) with a FIR of about `tf_wanted` s; the
 /// verification/repair loop of step 5.
-fn plan_section(machine: &Machine, path: &Path, grid: &Grid, opts: &PlanOptions, tf_wanted: f64) -> Result<Candidate> {
+fn plan_section(machine: &Machine, path: &Path, grid: &Grid, opts: &PlanOptions, filter: Filter, max_samples: usize) -> Result<Candidate> {
     let te = opts.te;
+    let (tf_wanted, space) = match filter {
+        Filter::Time(tf) => (tf, None),
+        Filter::Space(l, tf) => (tf, Some(l)),
+    };
     let m = ((tf_wanted / te).round() as usize).max(1);
     let tf = m as f64 * te;
     let lim = limits(machine);
-    let at_base = grid.tangential(&lim, opts.margin, tf);
     let h = grid.h;
+    // Half window of the b moving average, grid cells.
+    let w = space.map_or(0, |l| ((l / (2.0 * h)).round() as usize).max(1));
+    if w > 0 && 4 * w + 2 > grid.n {
+        // The b average needs the section to hold two windows.
+        return Err(OgaError::input("toolpath", format!("section of {:.3} mm too short for an arc-length window", grid.length)));
+    }
+    let space = space.map(|_| 2.0 * w as f64 * h);
     // Distance the FIR window (plus the (2.30) stencil) can span.
-    let reach = ((grid.fmax * (tf + 3.0 * te)) / h).ceil() as usize + 4;
+    let reach = ((grid.fmax * (tf + 3.0 * te)) / h).ceil() as usize + 4 + w;
+    let at_base = grid.tangential(&lim, opts.margin, tf, space, 2 * reach);
     let mut mult_v = vec![1.0f64; grid.n];
     let mut mult_a = vec![1.0f64; grid.n];
     let mut last_msg = String::new();
@@ -589,12 +824,36 @@ fn plan_section(machine: &Machine, path: &Path, grid: &Grid, opts: &PlanOptions,
     for iteration in 1..=opts.max_iterations {
         let cap: Vec<f64> = grid.cap.iter().zip(&mult_v).map(|(c, m)| c * m).collect();
         let at: Vec<f64> = at_base.iter().zip(&mult_a).map(|(a, m)| a * m).collect();
-        let cap_e = sliding(&cap, reach, false);
-        let at_e = sliding(&at, reach, false);
-        let v = va_profile(&cap_e, &at_e, h);
-        let s1 = sample_profile(&v, h, grid.length, te);
-        if s1.len() > MAX_SAMPLES {
-            return Err(OgaError::input("toolpath", format!("feedrate planning needs more than {MAX_SAMPLES} samples for {:.3} mm from s = {:.3} mm: {last_msg}", grid.length, grid.s0)));
+        // Erosion: the FIR mixes positions over the distance covered in
+        // T_f + 3T_e at the local speed (≤ cap + a·(T_f + 3T_e), the V/A profile
+        // being acceleration-bounded), the b average over ±w cells.
+        let tw = tf + 3.0 * te;
+        let amax = at.iter().cloned().fold(0.0, f64::max);
+        let mut radius: Vec<usize> = cap.iter().map(|&c| ((c.min(grid.fmax) + amax * tw).min(grid.fmax) * tw / h).ceil() as usize + 4 + w).collect();
+        // Near a kink (corner or linear block of the spline) the speed bound
+        // does not hold over the window: full F_max reach there.
+        for &sk in &grid.kinks {
+            let c = (sk / h).round() as isize;
+            let lo = (c - reach as isize).max(0) as usize;
+            let hi = ((c + reach as isize).max(0) as usize).min(grid.n - 1);
+            for r in &mut radius[lo.min(hi)..=hi] {
+                *r = (*r).max(reach);
+            }
+        }
+        let (cap_e, at_e) = if path.spline.is_some() {
+            (erode_variable(&cap, &radius), erode_variable(&at, &radius))
+        } else {
+            // G1 polyline: every vertex is a dip, the local-speed argument is
+            // too optimistic there; erode over the full F_max reach.
+            (sliding(&cap, reach, false), sliding(&at, reach, false))
+        };
+        let mut v = va_profile(&cap_e, &at_e, h);
+        if w > 0 {
+            v = smooth_b(&v, w);
+        }
+        let s1 = sample_profile(&v, h, grid.length, te, max_samples.min(MAX_SAMPLES));
+        if s1.len() > max_samples.min(MAX_SAMPLES) {
+            return Err(OgaError::input("toolpath", format!("feedrate planning needs more than {} samples for {:.3} mm from s = {:.3} mm: {last_msg}", max_samples.min(MAX_SAMPLES), grid.length, grid.s0)));
         }
         let sl = fir(&s1, m);
         let s: Vec<f64> = sl.iter().map(|x| grid.s0 + x).collect();
@@ -714,6 +973,9 @@ fn stop_points(machine: &Machine, path: &Path, opts: &PlanOptions) -> Vec<f64> {
     let te = opts.te;
     let mut out = Vec::new();
     for v in 1..path.cl.len() - 1 {
+        if !path.is_break(v) {
+            continue; // C² inside a spline run: no kink
+        }
         let sc = path.cum[v];
         let (lp, ln) = (path.cum[v] - path.cum[v - 1], path.cum[v + 1] - path.cum[v]);
         let eps = 1e-4 * lp.min(ln).min(1.0);
@@ -746,22 +1008,24 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
     if !(opts.margin > 0.0 && opts.margin <= 1.0) {
         return Err(OgaError::input("margin", format!("must lie in (0, 1], got {}", opts.margin)));
     }
-    let path = Path::new(rows, feed, opts.feed)?;
+    let path = Path::new(&machine.kinematics, rows, feed, opts.feed, opts.interpolation)?;
     let lim = limits(machine);
     let tfs: Vec<f64> = if opts.filter_times.is_empty() { FILTER_TIMES.to_vec() } else { opts.filter_times.clone() };
+    let mut filters: Vec<Filter> = tfs.iter().map(|&t| Filter::Time(t)).collect();
+    let n_time = filters.len();
+    if opts.filter_times.is_empty() && matches!(opts.interpolation, Interpolation::Spline(_)) {
+        for &l in &SPACE_WINDOWS {
+            for &t in &SPACE_FIR_TIMES {
+                filters.push(Filter::Space(l, t));
+            }
+        }
+    }
     // Sections between exact stops; their grids chain the IKT branch.
     let mut bounds = vec![0.0];
     bounds.extend(stop_points(machine, &path, opts));
     bounds.push(path.length());
     let mut grids = Vec::with_capacity(bounds.len() - 1);
-    // A start on the A = 0 singularity takes the C of the first tilted block,
-    // so that the joint path is continuous from the first sample on.
-    let mut prev = (0.0, 0.0);
-    if let Some(u) = path.u.iter().find(|u| (u[0] * u[0] + u[1] * u[1]).sqrt() >= kinematics::SINGULAR_SIN_A) {
-        if let Some((_, c)) = kinematics::rotary_axes(&machine.kinematics, *u, 0.0, 0.0) {
-            prev = (0.0, c);
-        }
-    }
+    let mut prev = start_pose(&machine.kinematics, &path.u);
     for w in bounds.windows(2) {
         let g = Grid::new(machine, &path, w[0], w[1], prev, opts.te, opts.margin)?;
         prev = (g.last[3], g.last[4]);
@@ -771,10 +1035,15 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
     let best: Vec<Candidate> = grids
         .par_iter()
         .map(|g| {
-            let results: Vec<Result<Candidate>> = tfs.par_iter().map(|&tf| plan_section(machine, &path, g, opts, tf)).collect();
+            // Time-FIR candidates first; the arc-length ones may then give up as
+            // soon as they need more samples than the best of those (bounded
+            // work and memory on paths where they would crawl).
+            let first: Vec<Result<Candidate>> = filters[..n_time].par_iter().map(|&f| plan_section(machine, &path, g, opts, f, MAX_SAMPLES)).collect();
+            let budget = first.iter().filter_map(|r| r.as_ref().ok()).map(|c| c.s.len()).min().unwrap_or(MAX_SAMPLES);
+            let rest: Vec<Result<Candidate>> = filters[n_time..].par_iter().map(|&f| plan_section(machine, &path, g, opts, f, budget)).collect();
             let mut best: Option<Candidate> = None;
             let mut first_err = None;
-            for r in results {
+            for r in first.into_iter().chain(rest.into_iter().filter(|r| r.is_ok())) {
                 match r {
                     Ok(c) => {
                         if best.as_ref().map_or(true, |b| c.s.len() < b.s.len()) {
@@ -826,6 +1095,11 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
         stops: bounds.len() - 2,
         utilisation: util,
         limits: lim,
+        interpolation: opts.interpolation.name(),
+        max_deviation: path.max_deviation(),
+        max_axis_deviation: path.max_axis_deviation(),
+        linear_segments: path.spline.as_ref().map_or(path.n_seg(), |s| s.linear_segments),
+        corners: path.spline.as_ref().map_or(path.cl.len().saturating_sub(2), |s| s.breaks.iter().filter(|&&b| b).count().saturating_sub(2)),
     };
     Ok((Setpoints { t, s, q, feed }, report))
 }
@@ -894,6 +1168,28 @@ mod tests {
         check(&m, &sp, opts.te);
         let u = utilisation(&sp.q, opts.te, true);
         assert!(u[3].v > 0.0 && u[4].v > 0.0);
+    }
+
+    #[test]
+    fn spline_zigzag_corners_and_short_sections() {
+        // 2 mm blocks turning by ±5° (spline would leave the tolerance: kept
+        // linear) and ±30° (corners, exact stops, 2 mm sections): every limit
+        // respected, no crawl in the arc-length candidates.
+        let m = machine();
+        for ang in [5.0f64, 30.0] {
+            let mut rows = vec![[0.0, 0.0, 0.0, 0.0, 0.0, 1.0]];
+            for i in 0..40 {
+                let th = if i % 2 == 1 { ang / 2.0 } else { -ang / 2.0 }.to_radians();
+                let p = *rows.last().unwrap();
+                rows.push([0.0, p[1] + 2.0 * th.cos(), p[2] + 2.0 * th.sin(), 0.0, 0.0, 1.0]);
+            }
+            let feed = vec![f64::NAN; rows.len()];
+            let opts = PlanOptions::new(&m, 3.0);
+            let (sp, rep) = plan(&m, &rows, &feed, &opts).unwrap();
+            check(&m, &sp, opts.te);
+            assert!(rep.n_samples < 3000, "{ang}: {}", rep.n_samples);
+            assert!(rep.max_deviation < 1e-12);
+        }
     }
 
     #[test]
