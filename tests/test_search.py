@@ -116,3 +116,18 @@ def test_bad_configuration(machine, short_setpoints):
     fast = short_setpoints.with_columns((pl.col("Y") * 50.0).alias("Y"))
     with pytest.raises(ValueError, match="violate the"):
         search.oga_b(machine, fast)
+
+
+def test_algorithm_1_gives_nine_horizons_on_the_thesis_like_part(machine):
+    """Algorithm 1 with C0 = 0.02 mm^-1 on the reference C_C of the planned thesis-like part:
+    nine horizons whose lengths match the Δs^h,k listed under Table 3.4
+    (8.3126 ... 8.7577 mm) within 0.2 mm (the part was generated with those portions)."""
+    sp = oga_rs.plan(machine, oga_rs.read_toolpath(PART), feed=3.0)
+    q = sp.select(oga_rs.AXES).to_numpy()
+    ref = search._reference(machine, q, oga_rs.Tool.ball(5.0), 5.0, 0.0, "exact")
+    starts = search.horizon_starts(np.asarray(ref.contacts()["cc"]))
+    assert len(starts) == 9
+    s = sp["s"].to_numpy()
+    lengths = np.diff(s[starts + [sp.height - 1]])
+    thesis = [8.3126, 10.7076, 12.9685, 17.1182, 13.5307, 11.2934, 9.5413, 8.8023, 8.7577]
+    np.testing.assert_allclose(lengths, thesis, atol=0.2)

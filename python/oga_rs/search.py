@@ -203,18 +203,21 @@ def _kglobal_range(machine: Machine, axis: str, kp0: float, kf0: float, config: 
     return lo, hi
 
 
-def horizon_starts(reference_cc: np.ndarray, c0: float = 0.02) -> list[int]:
+def horizon_starts(reference_cc: np.ndarray, c0: float = 0.02, min_length: float = 0.5) -> list[int]:
     """Algorithm 1 (Fig 3.10): horizon starts (sample indices) at the
     boundaries of the linear portions (|κ| ≤ C0) and at the curvature peaks of
     the reference C_C path, one C_C point per setpoint sample. Standstill
-    samples (repeated points) take the curvature of the last moving sample."""
+    samples (repeated points) take the curvature of the last moving sample.
+    Portions shorter than ``min_length`` mm (the curvature of the few µm-long
+    steps of a final deceleration is noise) are merged into the previous one."""
     cc = np.asarray(reference_cc, dtype=np.float64)
     moved = np.concatenate([[True], np.linalg.norm(np.diff(cc, axis=0), axis=1) > 1e-9])
     idx = np.flatnonzero(moved)
     kappa_v = polyline_curvature(cc[idx])
     s_v = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(cc[idx], axis=0), axis=1))])
     table = portions(kappa_v, s_v, c0=c0)
-    starts = sorted(set(int(idx[i]) for i in table["i_start"].to_list()))
+    starts = [int(idx[i]) for i, length in zip(table["i_start"].to_list(), table["length"].to_list()) if length >= min_length]
+    starts = sorted(set(starts))
     if not starts or starts[0] != 0:
         starts = [0] + starts
     return starts
