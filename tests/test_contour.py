@@ -446,7 +446,7 @@ def dense_planned():
 
     m = oga_rs.Machine.mikron_ucp710()
     path = Path(__file__).resolve().parent.parent / PART
-    sp = oga_rs.plan(m, oga_rs.read_toolpath(str(path)), feed=3.0)  # deterministic, ~0.2 s
+    sp = oga_rs.plan(m, oga_rs.read_toolpath(str(path)), feed=3.0, interpolation="linear")  # the dense G1 case (14170 samples), deterministic
     resp = oga_rs.simulate(m, sp, kp=KP_STAR, kf=KF_STAR)
     return m, sp, resp
 

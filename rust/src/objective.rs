@@ -7,6 +7,7 @@ use crate::contour::{ActualState, ContourReference};
 use crate::kinematics::fkt_one;
 use crate::machine::Kinematics;
 use crate::oga::HorizonCost;
+use crate::tool::{norm, scale};
 
 pub struct ContourObjective<'a> {
     kin: &'a Kinematics,
@@ -23,7 +24,11 @@ impl<'a> ContourObjective<'a> {
     #[inline]
     fn eps(&self, st: &mut ActualState, q: &[f64; 5]) -> f64 {
         let p = fkt_one(self.kin, q);
-        self.reference.step_cc(st, [p[0], p[1], p[2]], [p[3], p[4], p[5]]).0
+        // Normalised exactly as the metric's `read_pose` does, so the search
+        // sees bit for bit the error the report shows.
+        let u = [p[3], p[4], p[5]];
+        let u = scale(u, 1.0 / norm(u));
+        self.reference.step_cc(st, [p[0], p[1], p[2]], u).0
     }
 }
 
