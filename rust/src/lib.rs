@@ -15,6 +15,7 @@ pub mod linear;
 pub mod machine;
 pub mod objective;
 pub mod oga;
+pub mod optimise;
 pub mod spline;
 
 pub use errors::{OgaError, Result};
