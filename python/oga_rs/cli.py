@@ -221,6 +221,58 @@ def cmd_simulate(args: argparse.Namespace, console: Console) -> int:
     return 0
 
 
+def cmd_batch(args: argparse.Namespace, console: Console) -> int:
+    from .batch import BatchInterrupted, last_run_counts, load_settings, run_batch
+
+    lib = Path(args.library)
+    if not lib.is_dir():
+        raise UsageError(f"library folder not found: {lib}")
+    if args.job is not None and not Path(args.job).is_file():
+        raise UsageError(f"job file not found: {args.job}")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    if args.scheduler is not None and args.engine != "dask":
+        raise UsageError("--scheduler needs --engine dask")
+    try:
+        settings = load_settings(args.job)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    out = Path(args.output)
+    try:
+        df = run_batch(lib, settings, out_dir=out, engine=args.engine, scheduler=args.scheduler,
+                       workers=args.workers, progress=not args.json)
+    except RuntimeError as e:  # e.g. dask.distributed missing, scheduler unreachable
+        console.print(f"[red]error:[/red] {e}", highlight=False)
+        return 1
+    except BatchInterrupted as e:
+        console.print(f"[yellow]interrupted[/yellow]: {e.table['part'].n_unique()} part(s) finished, "
+                      f"table in {out / 'batch_results.parquet'}; re-run to resume")
+        return 1
+    counts = last_run_counts()
+    failed = df.filter(pl.col("status") != "ok")
+    if args.json:
+        print(json.dumps({"output": str(out / "batch_results.parquet"), **counts, "rows": df.to_dicts()}))
+    else:
+        table = Table(title=f"batch {lib} ({counts['parts']} parts, {counts['skipped']} skipped as done)")
+        for head in ("part", "case", "samples", "mean |ε_C| µm", "max |ε_C| µm", "vs first", "time s", "status"):
+            table.add_column(head, justify="right")
+        for r in df.iter_rows(named=True):
+            ok = r["status"] == "ok"
+            table.add_row(
+                r["part"], r["case"] or "-", "-" if r["samples"] is None else str(r["samples"]),
+                f"{r['mean_abs_um']:.3f}" if ok else "-", f"{r['max_abs_um']:.2f}" if ok else "-",
+                "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
+                f"{r['time_s']:.2f}", "[green]ok[/green]" if ok else f"[red]error[/red] {r['error']}",
+            )
+        console.print(table)
+        console.print(f"results: {out / 'batch_results.parquet'}")
+    if failed.height:
+        if not args.json:
+            console.print(f"[red]{failed.height} part(s) failed[/red] (status error in the table)", highlight=False)
+        return 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="oga", description="Variable-gain contouring control (OGA) for 5-axis machine tools.")
     p.add_argument("--version", action="version", version=f"oga-rs {__version__}")
@@ -256,6 +308,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-friction", action="store_true")
     s.add_argument("--overwrite", action="store_true")
     s.set_defaults(func=cmd_simulate)
+
+    b = sub.add_parser("batch", help="run a folder of part programs (local processes or Dask)")
+    b.add_argument("library", help="folder of part programs (*.cl, *.apt, *.nc, *.gcode, *.mpf, *.csv, *.parquet)")
+    b.add_argument("--job", help="TOML job file: machine, feed, tool, tilt, yaw, cases, [config]")
+    b.add_argument("--engine", choices=("local", "dask"), default="local")
+    b.add_argument("--scheduler", help="dask scheduler address (default: a LocalCluster)")
+    b.add_argument("--workers", type=int, default=None, help="processes / LocalCluster workers")
+    b.add_argument("-o", "--output", default="oga-batch", help="result folder (default ./oga-batch)")
+    b.set_defaults(func=cmd_batch)
     return p
 
 

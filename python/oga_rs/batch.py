@@ -1,0 +1,597 @@
+"""Batch runs over part libraries (``oga batch``).
+
+A *library* is a folder of part programs (``*.cl``, ``*.cls``, ``*.apt``,
+``*.nc``, ``*.ngc``, ``*.gcode``, ``*.mpf``, ``*.csv``, ``*.parquet``; only the
+top level is scanned), each optionally with an override file
+``<stem>.job.toml`` whose keys replace the batch settings for that part.
+
+One task per part: plan the setpoints, run the cases, save every
+:class:`~oga_rs.search.SearchResult` under ``out_dir/<part>/<case>/``, and
+write ``out_dir/<part>/done.json`` (the rows of that part, written atomically
+after the part finished). All rows go to one table
+``out_dir/batch_results.parquet`` (written to a temporary file, then
+``os.replace``-d). A re-run skips parts whose marker matches the part file and
+the settings (same SHA-256); parts that failed are retried.
+
+Engines: ``"local"`` (a :class:`concurrent.futures.ProcessPoolExecutor`) and
+``"dask"`` (one ``dask.distributed`` task per part, on a ``LocalCluster`` when no
+scheduler address is given).
+
+Settings (a dict, or the keys of a TOML job file; defaults in
+:data:`DEFAULT_SETTINGS`):
+
+``machine``  ``"mikron_ucp710"`` (bundled) or a machine TOML path
+``feed``     programmed feed, m/min (3.0)
+``tool``     ``{kind = "ball"|"toric"|"flat", r = mm, R = mm}`` (ball, r = 5 mm)
+``tilt``     tilt angle, deg (5.0); ``yaw``: yaw angle, deg (0.0)
+``cases``    list of case names (``["r0", "b2"]``): ``"r0"`` = Table 3.2's fixed
+             gains (:func:`~oga_rs.search.fixed`), ``"r0*"`` = best fixed gains
+             (:func:`~oga_rs.search.best_fixed`), ``"a1".."a4"`` / ``"b1".."b4"`` =
+             OGA(a)/OGA(b) on gains kp / kf / both / global, started from the
+             gains of the r0 case when one precedes them
+``config``   :class:`~oga_rs.search.OgaConfig` overrides, e.g. ``{p0 = 3, horizon = 6}``
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import copy
+import hashlib
+import json
+import math
+import multiprocessing
+import os
+import tempfile
+import time
+import tomllib
+import traceback
+from dataclasses import fields
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import polars as pl
+
+__all__ = ["DEFAULT_SETTINGS", "PART_SUFFIXES", "find_parts", "load_settings", "run_batch", "validate_settings"]
+
+PART_SUFFIXES = (".cl", ".cls", ".apt", ".nc", ".ngc", ".gcode", ".mpf", ".csv", ".parquet", ".pq")
+RESULTS_NAME = "batch_results.parquet"
+MARKER_NAME = "done.json"
+
+DEFAULT_SETTINGS: dict[str, Any] = {
+    "machine": "mikron_ucp710",
+    "feed": 3.0,
+    "tool": {"kind": "ball", "r": 5.0},
+    "tilt": 5.0,
+    "yaw": 0.0,
+    "cases": ["r0", "b2"],
+    "config": {},
+}
+
+_GAINS = {"1": "kp", "2": "kf", "3": "both", "4": "global"}
+_CONFIG_KEYS = None  # filled lazily from OgaConfig's fields
+
+SCHEMA = {
+    "part": pl.String,
+    "file": pl.String,
+    "case": pl.String,
+    "samples": pl.Int64,
+    "mean_abs_um": pl.Float64,
+    "max_abs_um": pl.Float64,
+    "improvement": pl.Float64,
+    "time_s": pl.Float64,
+    "status": pl.String,
+    "error": pl.String,
+    "result_path": pl.String,
+}
+
+
+# ----------------------------------------------------------------- settings
+
+def _config_keys() -> set[str]:
+    global _CONFIG_KEYS
+    if _CONFIG_KEYS is None:
+        from .search import OgaConfig
+
+        _CONFIG_KEYS = {f.name for f in fields(OgaConfig)}
+    return _CONFIG_KEYS
+
+
+def _check_case(name: Any) -> str:
+    if not isinstance(name, str):
+        raise ValueError(f"case names are strings, got {name!r}")
+    if name in ("r0", "r0*"):
+        return name
+    if len(name) == 2 and name[0] in "ab" and name[1] in _GAINS:
+        return name
+    raise ValueError(f"unknown case {name!r} (use r0, r0*, a1..a4, b1..b4)")
+
+
+def validate_settings(settings: Mapping[str, Any], base_dir: Path | None = None) -> dict[str, Any]:
+    """Check ``settings`` (already merged with the defaults) and normalise it:
+    numbers become floats, a relative machine path is resolved against
+    ``base_dir``. Raises ``ValueError`` with one readable line."""
+    s = dict(settings)
+    unknown = set(s) - set(DEFAULT_SETTINGS)
+    if unknown:
+        raise ValueError(f"unknown setting(s) {sorted(unknown)} (known: {sorted(DEFAULT_SETTINGS)})")
+    machine = s["machine"]
+    if not isinstance(machine, str) or not machine:
+        raise ValueError(f"`machine` must be 'mikron_ucp710' or a TOML path, got {machine!r}")
+    if machine != "mikron_ucp710":
+        p = Path(machine).expanduser()
+        if not p.is_absolute() and base_dir is not None:
+            p = base_dir / p
+        if not p.is_file():
+            raise ValueError(f"machine file not found: {p}")
+        s["machine"] = str(p.resolve())
+    for key in ("feed", "tilt", "yaw"):
+        v = s[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"`{key}` must be a finite number, got {v!r}")
+        s[key] = float(v)
+    if s["feed"] <= 0:
+        raise ValueError(f"`feed` must be > 0 m/min, got {s['feed']}")
+    tool = s["tool"]
+    if not isinstance(tool, Mapping):
+        raise ValueError(f"`tool` must be a table {{kind, r, R}}, got {tool!r}")
+    bad = set(tool) - {"kind", "r", "R"}
+    if bad:
+        raise ValueError(f"`tool`: unknown key(s) {sorted(bad)} (known: kind, r, R)")
+    s["tool"] = dict(tool)
+    _make_tool(s["tool"])  # raises on a bad tool
+    cases = s["cases"]
+    if isinstance(cases, str) or not isinstance(cases, (list, tuple)) or not cases:
+        raise ValueError(f"`cases` must be a non-empty list, got {cases!r}")
+    s["cases"] = [_check_case(c) for c in cases]
+    if len(set(s["cases"])) != len(s["cases"]):
+        raise ValueError(f"`cases` has duplicates: {s['cases']}")
+    cfg = s["config"]
+    if not isinstance(cfg, Mapping):
+        raise ValueError(f"`config` must be a table, got {cfg!r}")
+    bad = set(cfg) - _config_keys()
+    if bad:
+        raise ValueError(f"`config`: unknown key(s) {sorted(bad)} (known: {sorted(_config_keys())})")
+    s["config"] = dict(cfg)
+    _make_config(s["config"])  # raises on bad values
+    return s
+
+
+def merge_settings(base: Mapping[str, Any], override: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``base`` with the keys of ``override`` replaced (``config`` and ``tool``
+    tables are merged key by key)."""
+    out = copy.deepcopy(dict(base))
+    for k, v in (override or {}).items():
+        if k in ("config", "tool") and isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            if k == "tool" and "kind" in v:
+                out[k] = dict(v)  # a new tool kind replaces the whole table
+            else:
+                out[k] = {**out[k], **v}
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def load_settings(path: str | os.PathLike[str] | None = None, settings: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Batch settings: the defaults, then the job file ``path`` (TOML), then
+    ``settings``. Relative machine paths in the job file are relative to it."""
+    merged = copy.deepcopy(DEFAULT_SETTINGS)
+    base_dir = None
+    if path is not None:
+        p = Path(path)
+        if not p.is_file():
+            raise FileNotFoundError(f"job file not found: {p}")
+        try:
+            job = tomllib.loads(p.read_text())
+        except tomllib.TOMLDecodeError as e:
+            raise ValueError(f"{p}: malformed TOML: {e}") from None
+        base_dir = p.parent
+        merged = merge_settings(merged, job)
+        try:
+            merged = validate_settings(merged, base_dir)
+        except ValueError as e:
+            raise ValueError(f"{p}: {e}") from None
+    merged = merge_settings(merged, settings)
+    return validate_settings(merged, base_dir or Path.cwd())
+
+
+def _make_tool(tool: Mapping[str, Any]):
+    from .contour import Tool
+
+    kind = tool.get("kind", "ball")
+    try:
+        if kind == "ball":
+            return Tool.ball(float(tool.get("r", tool.get("R", 5.0))))
+        if kind == "toric":
+            return Tool.toric(float(tool["R"]), float(tool["r"]))
+        if kind == "flat":
+            return Tool.flat(float(tool["R"]))
+    except KeyError as e:
+        raise ValueError(f"`tool`: a {kind} tool needs {e.args[0]!r}") from None
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"`tool`: {e}") from None
+    raise ValueError(f"`tool.kind` must be 'ball', 'toric' or 'flat', got {kind!r}")
+
+
+def _make_config(cfg: Mapping[str, Any]):
+    from .search import OgaConfig
+
+    c = dict(cfg)
+    if c.get("kglobal_range") is not None:
+        c["kglobal_range"] = tuple(c["kglobal_range"])
+    try:
+        return OgaConfig(**c)
+    except TypeError as e:
+        raise ValueError(f"`config`: {e}") from None
+
+
+# ----------------------------------------------------------------- library
+
+def find_parts(library_dir: str | os.PathLike[str]) -> list[tuple[str, Path]]:
+    """``(part name, path)`` for the part programs in ``library_dir`` (sorted).
+    The name is the file stem, or stem + suffix when two files share a stem."""
+    lib = Path(library_dir)
+    if not lib.is_dir():
+        raise FileNotFoundError(f"library folder not found: {lib}")
+    files = sorted(p for p in lib.iterdir() if p.is_file() and p.suffix.lower() in PART_SUFFIXES and not p.name.startswith("."))
+    stems: dict[str, int] = {}
+    for p in files:
+        stems[p.stem] = stems.get(p.stem, 0) + 1
+    return [(p.stem if stems[p.stem] == 1 else f"{p.stem}_{p.suffix.lstrip('.').lower()}", p) for p in files]
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _settings_key(settings: Mapping[str, Any]) -> str:
+    return _sha256(json.dumps(settings, sort_keys=True, default=str).encode())
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _error_row(name: str, path: Path, msg: str, time_s: float) -> dict[str, Any]:
+    return {"part": name, "file": str(path), "case": None, "samples": None, "mean_abs_um": None, "max_abs_um": None,
+            "improvement": None, "time_s": time_s, "status": "error", "error": msg, "result_path": None}
+
+
+# ----------------------------------------------------------------- one part
+
+def _initial_gains(res) -> tuple[dict[str, float], dict[str, float]]:
+    sched = res.schedule
+    kp = {c[3:]: float(sched[c][0]) for c in sched.columns if c.startswith("kp_")}
+    kf = {c[3:]: float(sched[c][0]) for c in sched.columns if c.startswith("kf_")}
+    return kp, kf
+
+
+def run_part(name: str, path: str, settings: Mapping[str, Any], out_dir: str, key: str) -> list[dict[str, Any]]:
+    """One batch task: plan → cases → saved results → rows (also written to
+    ``out_dir/<name>/done.json``). Never raises for a part failure: the part
+    gets one row with ``status = "error"``."""
+    from . import search
+    from .io import read_toolpath
+    from .machine import Machine
+    from .planning import plan
+
+    t_start = time.perf_counter()
+    part_path = Path(path)
+    part_dir = Path(out_dir) / name
+    try:
+        s = dict(settings)
+        override = part_path.with_name(part_path.stem + ".job.toml")
+        if override.is_file():
+            try:
+                job = tomllib.loads(override.read_text())
+            except tomllib.TOMLDecodeError as e:
+                raise ValueError(f"{override.name}: malformed TOML: {e}") from None
+            try:
+                s = validate_settings(merge_settings(s, job), override.parent)
+            except ValueError as e:
+                raise ValueError(f"{override.name}: {e}") from None
+        machine = Machine.mikron_ucp710() if s["machine"] == "mikron_ucp710" else Machine.from_toml(s["machine"])
+        tool = _make_tool(s["tool"])
+        config = _make_config(s["config"])
+        setpoints = plan(machine, read_toolpath(part_path), feed=s["feed"])
+        common = dict(tool=tool, tilt_deg=s["tilt"], yaw_deg=s["yaw"], config=config)
+        rows: list[dict[str, Any]] = []
+        initial: dict[str, Any] = {}
+        first_mean = None
+        for case in s["cases"]:
+            t0 = time.perf_counter()
+            if case == "r0":
+                res = search.fixed(machine, setpoints, **common)
+            elif case == "r0*":
+                res = search.best_fixed(machine, setpoints, **common)
+            else:
+                fn = search.oga_a if case[0] == "a" else search.oga_b
+                res = fn(machine, setpoints, gains=_GAINS[case[1]], **common, **initial)
+            if case in ("r0", "r0*") and not initial:
+                kp, kf = _initial_gains(res)
+                initial = {"initial_kp": kp, "initial_kf": kf}
+            dt = time.perf_counter() - t0
+            rdir = part_dir / case.replace("*", "_star")
+            res.save(rdir, overwrite=True)
+            mean = res.mean_abs_um
+            if first_mean is None:
+                first_mean = mean
+            rows.append({
+                "part": name, "file": str(part_path), "case": case, "samples": int(setpoints.height),
+                "mean_abs_um": float(mean), "max_abs_um": float(res.metrics["max_abs_um"]),
+                "improvement": None if not rows or first_mean == 0 else 1.0 - mean / first_mean,
+                "time_s": dt, "status": "ok", "error": None, "result_path": str(rdir),
+            })
+    except Exception as e:  # recorded, not raised: one failing part must not stop the batch
+        msg = f"{type(e).__name__}: {e}".splitlines()[0]
+        rows = [_error_row(name, part_path, msg, time.perf_counter() - t_start)]
+        detail = traceback.format_exc()
+    else:
+        detail = None
+    marker = {"format": "oga-rs batch part 1", "part": name, "file": str(part_path), "key": key,
+              "status": rows[0]["status"], "rows": rows, "traceback": detail}
+    _atomic_write_bytes(part_dir / MARKER_NAME, json.dumps(marker, indent=1).encode())
+    return rows
+
+
+def _worker_init() -> None:
+    # One part per process: keep the Rust core's thread pool to one thread so
+    # N workers do not oversubscribe N cores.
+    os.environ.setdefault("RAYON_NUM_THREADS", "1")
+
+
+# ----------------------------------------------------------------- driver
+
+def _part_key(path: Path, settings: Mapping[str, Any]) -> str:
+    """SHA-256 of the part file, its override file (if any) and the settings."""
+    h = hashlib.sha256(path.read_bytes())
+    override = path.with_name(path.stem + ".job.toml")
+    if override.is_file():
+        h.update(b"\0override\0" + override.read_bytes())
+    h.update(b"\0settings\0" + _settings_key(settings).encode())
+    return h.hexdigest()
+
+
+def _read_marker(out_dir: Path, name: str, key: str) -> list[dict[str, Any]] | None:
+    p = out_dir / name / MARKER_NAME
+    try:
+        m = json.loads(p.read_text())
+    except (OSError, ValueError):
+        return None
+    if m.get("key") != key or m.get("status") != "ok":
+        return None
+    rows = m.get("rows") or []
+    if not all(r.get("result_path") and (Path(r["result_path"]) / "result.json").exists() for r in rows):
+        return None
+    return rows
+
+
+def _write_table(rows: list[dict[str, Any]], path: Path, order: list[str], cases: list[str]) -> pl.DataFrame:
+    rank = {n: i for i, n in enumerate(order)}
+    crank = {c: i for i, c in enumerate(cases)}
+    rows = sorted(rows, key=lambda r: (rank.get(r["part"], len(rank)), crank.get(r["case"], -1)))
+    df = pl.DataFrame(rows, schema=SCHEMA) if rows else pl.DataFrame(schema=SCHEMA)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        df.write_parquet(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return df
+
+
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a batch; ``table`` holds the rows of the finished parts
+    (also written to ``batch_results.parquet``)."""
+
+    def __init__(self, table: pl.DataFrame):
+        super().__init__("batch interrupted")
+        self.table = table
+
+
+def run_batch(
+    library_dir: str | os.PathLike[str],
+    settings: Mapping[str, Any] | None = None,
+    out_dir: str | os.PathLike[str] | None = None,
+    engine: str = "local",
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    *,
+    job: str | os.PathLike[str] | None = None,
+    on_part: Callable[[str, list[dict[str, Any]]], None] | None = None,
+) -> pl.DataFrame:
+    """Run every part of ``library_dir`` through planning and the cases.
+
+    Parameters
+    ----------
+    library_dir : path
+        Folder of part programs (see :data:`PART_SUFFIXES`), each optionally
+        with ``<stem>.job.toml`` overrides.
+    settings : dict, optional
+        Batch settings over :data:`DEFAULT_SETTINGS` (and over ``job``).
+    out_dir : path, optional
+        Result folder (default ``./oga-batch``): ``batch_results.parquet`` and
+        ``<part>/<case>/`` saved search results, ``<part>/done.json`` markers.
+    engine : ``"local"`` | ``"dask"``
+        Local process pool, or ``dask.distributed``.
+    scheduler : str, optional
+        Dask scheduler address; without it a ``LocalCluster`` of ``workers``
+        (default 2) single-threaded worker processes is started and closed.
+    workers : int, optional
+        Local processes (default ``os.cpu_count()``) or LocalCluster workers.
+    progress : bool
+        Show a rich progress bar of parts done.
+    job : path, optional
+        TOML job file with the settings keys.
+    on_part : callable, optional
+        Called as ``on_part(name, rows)`` in this process when a part finishes.
+
+    Returns
+    -------
+    polars.DataFrame
+        One row per part and case (``part, file, case, samples, mean_abs_um,
+        max_abs_um, improvement`` (vs the first case), ``time_s`` (s),
+        ``status, error, result_path``); a failing part has one ``error`` row.
+        Also ``df.attrs``-free: the counts of run/skipped parts are in
+        ``out_dir/batch_results.parquet``'s sibling markers; see
+        :func:`last_run_counts`.
+
+    Ctrl-C cancels the pending parts, shuts the pool/cluster down, writes the
+    table of the finished parts and raises :class:`BatchInterrupted`.
+    """
+    if engine not in ("local", "dask"):
+        raise ValueError(f"engine must be 'local' or 'dask', got {engine!r}")
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    s = load_settings(job, settings)
+    parts = find_parts(library_dir)
+    out = Path(out_dir) if out_dir is not None else Path.cwd() / "oga-batch"
+    out.mkdir(parents=True, exist_ok=True)
+    names = [n for n, _ in parts]
+
+    done_rows: list[dict[str, Any]] = []
+    todo: list[tuple[str, Path, str]] = []
+    for name, path in parts:
+        key = _part_key(path, s)
+        rows = _read_marker(out, name, key)
+        if rows is None:
+            todo.append((name, path, key))
+        else:
+            done_rows.extend(rows)
+    global LAST_RUN
+    LAST_RUN = {"parts": len(parts), "skipped": len(parts) - len(todo), "run": 0, "failed": 0}
+
+    results: list[dict[str, Any]] = list(done_rows)
+    table_path = out / RESULTS_NAME
+
+    def finished(name: str, rows: list[dict[str, Any]]) -> None:
+        results.extend(rows)
+        LAST_RUN["run"] += 1
+        LAST_RUN["failed"] += int(any(r["status"] != "ok" for r in rows))
+        if on_part is not None:
+            on_part(name, rows)
+
+    bar = _progress(progress, len(parts), len(parts) - len(todo))
+    try:
+        with bar as (advance):
+            if todo:
+                if engine == "local":
+                    _run_local(todo, s, out, workers, finished, advance)
+                else:
+                    _run_dask(todo, s, out, scheduler, workers, finished, advance)
+    except KeyboardInterrupt:
+        table = _write_table(results, table_path, names, s["cases"])
+        raise BatchInterrupted(table) from None
+    return _write_table(results, table_path, names, s["cases"])
+
+
+LAST_RUN: dict[str, int] = {}
+"""Counts of the last :func:`run_batch` in this process: parts, skipped, run, failed."""
+
+
+def last_run_counts() -> dict[str, int]:
+    """``{"parts", "skipped", "run", "failed"}`` of the last :func:`run_batch`."""
+    return dict(LAST_RUN)
+
+
+class _progress:
+    def __init__(self, enabled: bool, total: int, completed: int):
+        self.enabled, self.total, self.completed = enabled, total, completed
+        self._p = None
+
+    def __enter__(self):
+        if not self.enabled:
+            return lambda name: None
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self._p = Progress(TextColumn("[bold]batch[/bold] {task.description}"), BarColumn(), MofNCompleteColumn(),
+                           TimeElapsedColumn(), transient=False)
+        self._p.__enter__()
+        task = self._p.add_task("parts", total=self.total, completed=self.completed)
+        return lambda name: self._p.update(task, advance=1, description=name)
+
+    def __exit__(self, *exc):
+        if self._p is not None:
+            self._p.__exit__(*exc)
+        return False
+
+
+def _run_local(todo, s, out, workers, finished, advance) -> None:
+    n = min(workers or os.cpu_count() or 1, len(todo))
+    # spawn, not fork: the parent holds Polars/Rayon thread pools.
+    pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_init)
+    futures = {}
+    try:
+        futures = {pool.submit(run_part, name, str(path), s, str(out), key): (name, path) for name, path, key in todo}
+        for fut in cf.as_completed(futures):
+            name, path = futures[fut]
+            try:
+                rows = fut.result()
+            except Exception as e:  # the worker process died (crash, OOM kill)
+                rows = [_error_row(name, path, f"{type(e).__name__}: {e}".splitlines()[0], 0.0)]
+            finished(name, rows)
+            advance(name)
+    except BaseException:
+        for f in futures:
+            f.cancel()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    else:
+        pool.shutdown(wait=True)
+
+
+def _run_dask(todo, s, out, scheduler, workers, finished, advance) -> None:
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise RuntimeError("engine 'dask' needs dask.distributed: pip install 'oga-rs[dask]'") from None
+    import logging
+
+    cluster = None
+    client = None
+    futures = []
+    try:
+        if scheduler is None:
+            logging.getLogger("distributed").setLevel(logging.WARNING)
+            cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, env={"RAYON_NUM_THREADS": "1"})
+            client = Client(cluster)
+        else:
+            client = Client(scheduler)
+        # pure=False: a re-submitted part is recomputed, never served from a cache.
+        futures = [client.submit(run_part, name, str(path), s, str(out), key, key=f"oga-part-{name}-{key[:16]}", pure=False)
+                   for name, path, key in todo]
+        meta = {f.key: (name, path) for f, (name, path, _) in zip(futures, todo)}
+        for fut in as_completed(futures):
+            name, path = meta[fut.key]
+            try:
+                rows = fut.result()
+            except Exception as e:  # the worker died or the task was lost
+                rows = [_error_row(name, path, f"{type(e).__name__}: {e}".splitlines()[0], 0.0)]
+            finished(name, rows)
+            advance(name)
+    except BaseException:
+        if client is not None and futures:
+            try:
+                client.cancel(futures)
+            except Exception:
+                pass
+        raise
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
