@@ -169,3 +169,60 @@ def test_cli_batch_usage_errors(argv, needle, library, tmp_path, capsys):
     text = cap.out + cap.err
     assert needle in text
     assert "Traceback" not in text
+
+
+@pytest.mark.parametrize("engine", ["local", "dask"])
+def test_interrupt_keeps_finished_parts_and_resumes(engine, library, tmp_path):
+    """Ctrl-C (here: raised from the per-part callback, in the driver like a
+    real SIGINT) cancels the rest, keeps the finished parts, and a re-run
+    completes the batch."""
+    if engine == "dask":
+        pytest.importorskip("distributed")
+    out = tmp_path / "out"
+    seen = []
+
+    def stop_after_first(name, rows):
+        seen.append(name)
+        raise KeyboardInterrupt
+
+    with pytest.raises(batch.BatchInterrupted) as exc:
+        batch.run_batch(library, SETTINGS, out_dir=out, engine=engine, workers=1, progress=False, on_part=stop_after_first)
+    table = pl.read_parquet(out / "batch_results.parquet")
+    assert table.equals(exc.value.table)
+    assert seen and set(table["part"]) >= set(seen)
+    df = batch.run_batch(library, SETTINGS, out_dir=out, engine=engine, workers=2, progress=False)
+    counts = batch.last_run_counts()
+    assert counts["parts"] == 4 and counts["run"] + counts["skipped"] == 4
+    assert counts["skipped"] >= (0 if seen == ["broken"] else 1)
+    assert df.filter(pl.col("status") == "ok").height == 6
+
+
+@pytest.mark.parametrize("engine", ["local", "dask"])
+def test_cli_sigint_exits_cleanly(engine, library, tmp_path):
+    """A real SIGINT to `oga batch` once the first part is done: exit 1, one
+    readable line, the finished part in the table, no worker left behind."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    if engine == "dask":
+        pytest.importorskip("distributed")
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    for i in range(12):
+        (lib / f"p{i:02d}.cl").write_bytes((library / "yza.cl").read_bytes())
+    job = tmp_path / "job.toml"
+    job.write_text("cases = ['r0', 'b2']\n[config]\np0 = 3\nhorizon = 6\n")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "oga_rs.cli", "batch", str(lib), "--job", str(job), "--engine", engine,
+                             "--workers", "1", "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    t0 = time.monotonic()
+    while not list(out.glob("*/done.json")) and time.monotonic() - t0 < 60 and proc.poll() is None:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    text, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 1, text
+    assert "interrupted" in text and "Traceback" not in text
+    table = pl.read_parquet(out / "batch_results.parquet")
+    assert 1 <= table["part"].n_unique() < 12 and (table["status"] == "ok").all()

@@ -345,8 +345,12 @@ def run_part(name: str, path: str, settings: Mapping[str, Any], out_dir: str, ke
 
 def _worker_init() -> None:
     # One part per process: keep the Rust core's thread pool to one thread so
-    # N workers do not oversubscribe N cores.
+    # N workers do not oversubscribe N cores. Ctrl-C is the parent's business
+    # (it cancels and terminates the pool); workers ignore SIGINT.
+    import signal
+
     os.environ.setdefault("RAYON_NUM_THREADS", "1")
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 # ----------------------------------------------------------------- driver
@@ -445,9 +449,8 @@ def run_batch(
         One row per part and case (``part, file, case, samples, mean_abs_um,
         max_abs_um, improvement`` (vs the first case), ``time_s`` (s),
         ``status, error, result_path``); a failing part has one ``error`` row.
-        Also ``df.attrs``-free: the counts of run/skipped parts are in
-        ``out_dir/batch_results.parquet``'s sibling markers; see
-        :func:`last_run_counts`.
+        The same table is in ``out_dir/batch_results.parquet``;
+        :func:`last_run_counts` gives the parts run, skipped and failed.
 
     Ctrl-C cancels the pending parts, shuts the pool/cluster down, writes the
     table of the finished parts and raises :class:`BatchInterrupted`.
@@ -493,6 +496,12 @@ def run_batch(
                 else:
                     _run_dask(todo, s, out, scheduler, workers, finished, advance)
     except KeyboardInterrupt:
+        # Parts whose worker wrote the marker before the driver saw the result
+        # are finished too.
+        have = {r["part"] for r in results}
+        for name, _, key in todo:
+            if name not in have and (rows := _read_marker(out, name, key)) is not None:
+                results.extend(rows)
         table = _write_table(results, table_path, names, s["cases"])
         raise BatchInterrupted(table) from None
     return _write_table(results, table_path, names, s["cases"])
@@ -547,7 +556,13 @@ def _run_local(todo, s, out, workers, finished, advance) -> None:
     except BaseException:
         for f in futures:
             f.cancel()
+        procs = list(getattr(pool, "_processes", {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
+        for p in procs:  # parts in flight are dropped (no marker: a re-run redoes them)
+            if p.is_alive():
+                p.terminate()
+        for p in procs:
+            p.join(timeout=5)
         raise
     else:
         pool.shutdown(wait=True)
@@ -565,9 +580,9 @@ def _run_dask(todo, s, out, scheduler, workers, finished, advance) -> None:
     futures = []
     try:
         if scheduler is None:
-            logging.getLogger("distributed").setLevel(logging.WARNING)
             cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, env={"RAYON_NUM_THREADS": "1"})
+                                   dashboard_address=None, silence_logs=logging.ERROR,
+                                   env={"RAYON_NUM_THREADS": "1"})
             client = Client(cluster)
         else:
             client = Client(scheduler)
