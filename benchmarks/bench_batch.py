@@ -4,7 +4,7 @@
 free-form parts), cases r0 + OGA(b2) with p0 = 3, horizon = 6; fresh output
 folders (nothing skipped). Also times the resumed re-run (all 20 skipped).
 
-    .venv/bin/python benchmarks/bench_batch.py [--workers N] [--parts 20]
+    .venv/bin/python benchmarks/bench_batch.py [--workers N] [--parts 20] [--scale K]
 """
 
 from __future__ import annotations
@@ -23,11 +23,11 @@ FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "parts"
 SETTINGS = {"cases": ["r0", "b2"], "config": {"p0": 3, "horizon": 6}}
 
 
-def make_library(lib: Path, n: int) -> None:
+def make_library(lib: Path, n: int, scale: int = 1) -> None:
     yza = oga_rs.read_toolpath(FIXTURES / "thesis_like_yza.cl")
     free = oga_rs.read_toolpath(FIXTURES / "freeform_5axis.cl")
     for i in range(n):
-        src, size, name = (yza, 12, "yza") if i % 2 == 0 else (free, 15, "free")
+        src, size, name = (yza, 12 * scale, "yza") if i % 2 == 0 else (free, 15 * scale, "free")
         start = (i // 2) * 3
         oga_rs.write_toolpath(src.slice(start, size), lib / f"{name}_{i:02d}.cl")
 
@@ -36,12 +36,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--parts", type=int, default=20)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 2)
+    ap.add_argument("--scale", type=int, default=1, help="blocks per part x this (default 1: 12-15 blocks)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         lib = Path(tmp) / "lib"
         lib.mkdir()
-        make_library(lib, args.parts)
-        print(f"{args.parts} parts, cases {SETTINGS['cases']}, workers {args.workers}, "
+        make_library(lib, args.parts, args.scale)
+        print(f"{args.parts} parts (x{args.scale} blocks), cases {SETTINGS['cases']}, workers {args.workers}, "
               f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs")
         timings = {}
         frames = {}
