@@ -131,3 +131,19 @@ def test_algorithm_1_gives_nine_horizons_on_the_thesis_like_part(machine):
     lengths = np.diff(s[starts + [sp.height - 1]])
     thesis = [8.3126, 10.7076, 12.9685, 17.1182, 13.5307, 11.2934, 9.5413, 8.8023, 8.7577]
     np.testing.assert_allclose(lengths, thesis, atol=0.2)
+
+
+def test_optimise_never_worse_than_warm_start_and_stays_in_range(machine, short_setpoints):
+    """Issue 8 optimiser: the pattern search only accepts improving, admissible moves, so
+    the result is never worse than its warm start; knot schedules stay in Table 3.1's ranges;
+    the windowed re-simulation equals a straight re-simulation (checked inside `optimise`)."""
+    warm = search.fixed(machine, short_setpoints)
+    r = search.optimise(machine, short_setpoints, gains="both", warm_start=warm, knots=4, transition=5, max_evaluations=200)
+    assert r.mean_abs_um <= warm.mean_abs_um + 1e-12
+    assert r.counts["history_um"] == sorted(r.counts["history_um"], reverse=True)
+    for a in ("Y", "Z", "A"):
+        lo, hi = machine.kf_range(a)
+        assert lo - 1e-12 <= r.schedule[f"kf_{a}"].min() and r.schedule[f"kf_{a}"].max() <= hi + 1e-12
+        lo, hi = machine.kp_range(a)
+        assert lo - 1e-12 <= r.schedule[f"kp_{a}"].min() and r.schedule[f"kp_{a}"].max() <= hi + 1e-12
+    assert {row["gain"] for row in r.counts["knots"]} == {"kp", "kf"}

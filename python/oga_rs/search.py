@@ -425,3 +425,83 @@ def fixed(
     schedule, response, ce, summary, util = _finish(machine, setpoints, q, te, axes, kp0, kf0, {a: 1.0 for a in axes}, tool, tilt_deg, yaw_deg, config.estimator, config.friction)
     return SearchResult("fixed", "fixed", schedule, response, ce, summary, util, {}, time.perf_counter() - t0,
                         {"kp": kp0, "kf": kf0, "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, **_cfg(config)})
+
+
+def optimise(
+    machine: Machine,
+    setpoints: pl.DataFrame,
+    gains: str = "kf",
+    tool: Tool | None = None,
+    tilt_deg: float = 5.0,
+    yaw_deg: float = 0.0,
+    axes: Sequence[str] | None = None,
+    *,
+    warm_start: "SearchResult | None" = None,
+    knots: int = 12,
+    transition: int = 20,
+    step: float = 0.1,
+    min_step: float = 0.002,
+    max_evaluations: int = 4000,
+    fixed_axes: Sequence[str] = (),
+    config: OgaConfig = OgaConfig(),
+) -> SearchResult:
+    """Whole-trajectory optimisation of smooth knot schedules (beyond the thesis).
+
+    Each tuned gain is piecewise constant between ``knots`` knots at equal arc
+    length, with raised-cosine transitions of ``transition`` samples; the knot
+    values minimise the full-trajectory mean |ε_C| (3.4) by a deterministic
+    pattern search (``step`` and ``min_step`` as fractions of the admissible
+    range, at most ``max_evaluations`` trajectory evaluations). ``warm_start``
+    (r0, OGA(a) or OGA(b) result) gives the initial schedule; default: Table
+    3.2's gains. Constraints: relative rule against the warm start. Never
+    returns a worse metric than its warm start.
+    """
+    if gains not in GAIN_CASES:
+        raise ValueError(f"`gains` must be one of {GAIN_CASES}, got {gains!r}")
+    tool = tool or Tool.ball(5.0)
+    q = _joints(setpoints)
+    te = sample_period(setpoints["t"].to_numpy())
+    axes = tuple(axes or moving_axes(setpoints))
+    _check_kinematic_feasibility(machine, q, te, axes)
+    n = len(q)
+    if warm_start is not None:
+        sch = warm_start.schedule
+        missing = [c for a in axes for c in (f"kp_{a}", f"kf_{a}", f"kg_{a}") if c not in sch.columns]
+        if missing or sch.height != n:
+            raise ValueError(f"`warm_start` does not match these setpoints (missing {missing}, {sch.height} vs {n} samples)")
+        warm = [np.ascontiguousarray(sch.select(f"kp_{a}", f"kf_{a}", f"kg_{a}").to_numpy(), dtype=np.float64) for a in axes]
+    else:
+        kp0, kf0 = _gain_maps(machine, axes, None, None)
+        warm = [np.tile([kp0[a], kf0[a], 1.0], (n, 1)).astype(np.float64) for a in axes]
+    s = setpoints["s"].to_numpy() if "s" in setpoints.columns else np.arange(n, dtype=np.float64)
+    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator)
+    kg_ranges = [_kglobal_range(machine, a, float(w[0, 0]), float(w[0, 1]), config) for a, w in zip(axes, warm)]
+    t0 = time.perf_counter()
+    out = _core.search_optimise(
+        machine._core, ref, te, q, [float(v) for v in s], list(axes),
+        ["none" if a in fixed_axes else gains for a in axes], warm,
+        np.array([machine.kp_range(a) for a in axes]), np.array([machine.kf_range(a) for a in axes]),
+        np.array(kg_ranges, dtype=np.float64),
+        knots=knots, transition=transition, step=step, min_step=min_step, max_evaluations=max_evaluations,
+        friction=config.friction,
+    )
+    wall = time.perf_counter() - t0
+    kp = dict(zip(axes, out["kp"]))
+    kf = dict(zip(axes, out["kf"]))
+    kg = dict(zip(axes, out["kg"]))
+    schedule, response, ce, summary, util = _finish(machine, setpoints, q, te, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction)
+    for a, x in zip(axes, out["x"]):
+        if not np.array_equal(np.asarray(x), response[a].to_numpy()):
+            raise RuntimeError(f"internal error: optimised trajectory of axis {a} differs from its re-simulation")
+    names = ("kp", "kf", "kg")
+    knot_table = [
+        {"axis": axes[a], "gain": names[w], "knot": j, "sample": int(out["knot_samples"][j]), "value": float(v)}
+        for a, w, vals in zip(out["knot_axes"], out["knot_which"], out["knot_values"])
+        for j, v in enumerate(vals)
+    ]
+    counts = {k: out[k] for k in ("evaluations", "iterations")}
+    counts.update({"initial_metric_um": out["initial_metric"] * 1000.0, "metric_um": out["metric"] * 1000.0, "knots": knot_table,
+                   "history_um": [h * 1000.0 for h in out["history"]]})
+    cfg = {"knots": knots, "transition": transition, "step": step, "min_step": min_step, "max_evaluations": max_evaluations,
+           "warm_start": None if warm_start is None else warm_start.method, "tool": asdict(tool), "tilt_deg": tilt_deg, **_cfg(config)}
+    return SearchResult("optimise", gains, schedule, response, ce, summary, util, counts, wall, cfg)

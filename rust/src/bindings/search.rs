@@ -14,6 +14,7 @@ use crate::errors::OgaError;
 use crate::machine::AxisId;
 use crate::objective::ContourObjective;
 use crate::oga::{oga_a, oga_b, Grid, Mode, SearchAxis, Tuned};
+use crate::optimise::{optimise, OptimiseConfig};
 
 fn joints(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 5]>> {
     let v = a.as_array();
@@ -187,7 +188,83 @@ fn search_best_fixed<'py>(
     Ok(d)
 }
 
+/// Whole-trajectory knot-schedule optimisation (rust/src/optimise.rs).
+#[pyfunction]
+#[pyo3(signature = (machine, reference, te, joints_ref, s, axes, tuned, warm, kp_range, kf_range, kg_range, knots=12, transition=20, step=0.1, min_step=0.002, max_evaluations=4000, friction=true, saturate_current=true, gravity=true))]
+#[allow(clippy::too_many_arguments)]
+fn search_optimise<'py>(
+    py: Python<'py>,
+    machine: &PyMachine,
+    reference: &PyContourReference,
+    te: f64,
+    joints_ref: PyReadonlyArray2<'py, f64>,
+    s: Vec<f64>,
+    axes: Vec<String>,
+    tuned: Vec<String>,
+    warm: Vec<PyReadonlyArray2<'py, f64>>,
+    kp_range: PyReadonlyArray2<'py, f64>,
+    kf_range: PyReadonlyArray2<'py, f64>,
+    kg_range: PyReadonlyArray2<'py, f64>,
+    knots: usize,
+    transition: usize,
+    step: f64,
+    min_step: f64,
+    max_evaluations: usize,
+    friction: bool,
+    saturate_current: bool,
+    gravity: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let q = joints("joints_ref", &joints_ref)?;
+    let n = q.len();
+    let na = axes.len();
+    if tuned.len() != na || warm.len() != na {
+        return Err(pyo3::exceptions::PyValueError::new_err("`tuned` and `warm` need one entry per axis"));
+    }
+    let ids: Vec<AxisId> = axes.iter().map(|a| AxisId::parse(a)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
+    let tunes: Vec<Tuned> = tuned.iter().map(|t| tuned_of(t)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
+    let kpr = rows::<2>("kp_range", &kp_range, na)?;
+    let kfr = rows::<2>("kf_range", &kf_range, na)?;
+    let kgr = rows::<2>("kg_range", &kg_range, na)?;
+    let warm_g: Vec<Vec<Gains>> = warm
+        .iter()
+        .map(|w| rows::<3>("warm", w, n).map(|r| r.into_iter().map(|g| Gains { kp: g[0], kf: g[1], kg: g[2] }).collect()))
+        .collect::<PyResult<_>>()?;
+    let search_axes: Vec<SearchAxis> = (0..na)
+        .map(|a| SearchAxis { axis: ids[a], tuned: tunes[a], initial: warm_g[a][0], kp_range: kpr[a], kf_range: kfr[a], kg_range: kgr[a], lambda_p: 0.0, lambda_f: 0.0 })
+        .collect();
+    let x_ref: Vec<Vec<f64>> = ids.iter().map(|id| q.iter().map(|p| p[id.index()]).collect()).collect();
+    let m = machine.inner.clone();
+    let r = reference.inner.clone();
+    let options = DriveOptions { friction, saturate_current, gravity };
+    let cfg = OptimiseConfig { knots, transition, step, min_step, max_evaluations };
+    let out = py.allow_threads(move || {
+        guard(move || {
+            if r.n_samples() != n {
+                return Err(OgaError::input("reference", format!("has {} samples, the setpoints {}", r.n_samples(), n)));
+            }
+            let objective = ContourObjective::new(&m.kinematics, &r, q[0]);
+            optimise(&m, te, &x_ref, &q, &s, &search_axes, &warm_g, cfg, &objective, options)
+        })
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("kp", out.kp.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
+    d.set_item("kf", out.kf.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
+    d.set_item("kg", out.kg.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
+    d.set_item("x", out.x.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
+    d.set_item("knot_samples", out.knot_samples)?;
+    d.set_item("knot_axes", out.gains.iter().map(|g| g.axis).collect::<Vec<_>>())?;
+    d.set_item("knot_which", out.gains.iter().map(|g| g.which).collect::<Vec<_>>())?;
+    d.set_item("knot_values", out.gains.iter().map(|g| g.values.clone()).collect::<Vec<_>>())?;
+    d.set_item("initial_metric", out.initial_metric)?;
+    d.set_item("metric", out.metric)?;
+    d.set_item("evaluations", out.evaluations)?;
+    d.set_item("iterations", out.iterations)?;
+    d.set_item("history", out.history)?;
+    Ok(d)
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(search_optimise, m)?)?;
     m.add_function(wrap_pyfunction!(search_oga, m)?)?;
     m.add_function(wrap_pyfunction!(search_best_fixed, m)?)?;
     Ok(())
