@@ -11,7 +11,7 @@ STAMP  := $(VENV)/.deps-stamp
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet "maturin>=1.7,<2" "numpy>=1.26,<3" "polars>=1.20,<2" "rich>=13,<15" "pytest>=8" "hypothesis>=6.100"
+	$(BIN)/pip install --quiet "maturin>=1.7,<2" "numpy>=1.26,<3" "polars>=1.20,<2" "rich>=13,<15" "pytest>=8" "hypothesis>=6.100" "matplotlib>=3.8"
 	touch $(STAMP)
 
 venv: $(STAMP)

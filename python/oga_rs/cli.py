@@ -159,11 +159,140 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
     for name, res in cases:
         res.save(out_dir / name.replace("(", "_").replace(")", ""), overwrite=True)
     pl.DataFrame(rows).write_parquet(out_dir / "summary.parquet")
+    report_path = _demo_report(dict(cases), out_dir, machine, console, args.json)
     if args.json:
-        print(json.dumps({"part": str(part), "samples": setpoints.height, "cases": rows, "output": str(out_dir)}))
+        print(json.dumps({"part": str(part), "samples": setpoints.height, "cases": rows, "output": str(out_dir),
+                          "report": None if report_path is None else str(report_path)}))
         return 0
     console.print(_results_table("Contour error (3.4) and constraint utilisation (1.0 = at the limit)", rows))
-    console.print(f"r0 gains: K^P = {_gains_of(r0, 'kp')}, K^F = {_gains_of(r0, 'kf')}; results in {out_dir}/")
+    console.print(f"r0 gains: K^P = {_gains_of(r0, 'kp')}, K^F = {_gains_of(r0, 'kf')}; results in {out_dir}/"
+                  + ("" if report_path is None else f", report {report_path}"))
+    return 0
+
+
+def _demo_report(cases: dict, out_dir: Path, machine: Machine, console: Console, quiet: bool) -> Path | None:
+    """The demo's HTML report; skipped with a note when matplotlib is missing."""
+    try:
+        from .report import write_report
+
+        with console.status("report...", spinner="dots") if not quiet else _nullcontext():
+            return write_report(cases, out_dir, machine, overwrite=True)
+    except ImportError as e:
+        if not quiet:
+            console.print(f"[yellow]no report:[/yellow] {e}")
+        return None
+
+
+# ------------------------------------------------------------ report / export / run
+def _result_path(path: str) -> Path:
+    p = Path(path)
+    if not p.exists():
+        raise UsageError(f"result not found: {p}")
+    return p
+
+
+def cmd_report(args: argparse.Namespace, console: Console) -> int:
+    from .report import load_results, write_report
+
+    paths = [_result_path(r) for r in args.results]
+    try:
+        cases = load_results(paths if len(paths) > 1 else paths[0])
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    machine = _load_machine(args.machine)
+    out = Path(args.output) if args.output else (paths[0] if len(paths) == 1 and paths[0].is_dir() else Path("oga-report"))
+    index = write_report(cases, out, machine, overwrite=args.overwrite)
+    figures = sorted(str(f) for f in out.glob("fig*.png"))
+    if args.json:
+        print(json.dumps({"report": str(index), "cases": list(cases), "figures": figures}))
+    else:
+        console.print(f"report of {', '.join(cases)}: {index} ({len(figures)} figures)")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace, console: Console) -> int:
+    from .export import export_gains
+    from .report import load_results
+
+    p = _result_path(args.result)
+    try:
+        cases = load_results(p)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    if len(cases) != 1:
+        if not args.case:
+            raise UsageError(f"{p} holds {len(cases)} results ({', '.join(cases)}); pick one with --case")
+        if args.case not in cases:
+            raise UsageError(f"no case {args.case!r} in {p} (cases: {', '.join(cases)})")
+        name, res = args.case, cases[args.case]
+    else:
+        name, res = next(iter(cases.items()))
+    axes = None
+    if args.axes:
+        from .machine import AXES
+
+        axes = [a.strip() for a in args.axes.split(",") if a.strip()]
+        for a in axes:
+            if a not in AXES:
+                raise UsageError(f"unknown axis {a!r} in --axes (expected one of {', '.join(AXES)})")
+        have = [c[3:] for c in res.schedule.columns if c.startswith("kp_")]
+        missing = [a for a in axes if a not in have]
+        if missing:
+            raise UsageError(f"axis {', '.join(missing)} has no gain schedule in {name} (scheduled: {', '.join(have)})")
+    if args.output is None:
+        text = export_gains(res, None, args.format, axes=axes, case=name)
+        sys.stdout.write(text if text.endswith("\n") else text + "\n")
+        return 0
+    out = Path(args.output)
+    if out.exists() and not args.overwrite:
+        raise UsageError(f"{out} exists; pass --overwrite to replace it")
+    export_gains(res, out, args.format, axes=axes, overwrite=args.overwrite, case=name)
+    n = res.schedule.height
+    if args.json:
+        print(json.dumps({"output": str(out), "case": name, "format": args.format, "samples": n}))
+    else:
+        console.print(f"{out}: gain schedule of {name}, {n} samples ({args.format})")
+    return 0
+
+
+def cmd_run(args: argparse.Namespace, console: Console) -> int:
+    from .job import JobError, default_template, load_job, run_job
+
+    if args.print_default:
+        sys.stdout.write(default_template())
+        return 0
+    if not args.job:
+        raise UsageError("give a job file (oga run JOB.toml) or --print-default")
+    jp = Path(args.job)
+    if not jp.exists():
+        raise UsageError(f"job file not found: {jp}")
+    try:
+        job = load_job(jp)
+    except JobError as e:
+        raise UsageError(str(e)) from None
+    if args.output:
+        job.output = Path(args.output)
+    if args.overwrite:
+        job.overwrite = True
+    if not job.part.exists():
+        raise UsageError(f"{jp}: part program not found: {job.part}")
+    if job.machine not in ("mikron_ucp710", "mikron") and not Path(job.machine).exists():
+        raise UsageError(f"{jp}: machine file not found: {job.machine}")
+    if job.output.exists() and any(job.output.iterdir()) and not job.overwrite:
+        raise UsageError(f"{job.output} exists and is not empty; pass --overwrite or set outputs.overwrite = true")
+    if args.json:
+        out = run_job(job)
+    else:
+        with console.status("planning...", spinner="dots") as status:
+            out = run_job(job, progress=lambda msg: status.update(f"{msg}..."))
+    rows = out["rows"]
+    if args.json:
+        print(json.dumps({"job": str(jp), "part": str(job.part), "samples": out["samples"], "te": out["te"],
+                          "cycle_time_s": out["cycle_time_s"], "cases": rows, "paths": out["paths"]}, default=float))
+        return 0
+    console.print(f"{job.part.name}: {out['samples']} setpoints at Te = {out['te'] * 1e3:g} ms, cycle {out['cycle_time_s']:.2f} s")
+    console.print(_results_table("Contour error (3.4) and constraint utilisation (1.0 = at the limit)", rows))
+    console.print(f"results in {job.output}/" + (f", report {out['paths']['report']}" if "report" in out["paths"] else ""))
     return 0
 
 
@@ -256,6 +385,29 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-friction", action="store_true")
     s.add_argument("--overwrite", action="store_true")
     s.set_defaults(func=cmd_simulate)
+
+    r = sub.add_parser("report", help="HTML report + PNG figures of saved results")
+    r.add_argument("results", nargs="+", metavar="RESULT", help="saved result folder(s), or a folder of results (oga demo / oga run output)")
+    r.add_argument("-o", "--output", help="report folder (default: the RESULT folder when one is given)")
+    r.add_argument("--machine", help="machine TOML for limits and identification (default: bundled Mikron UCP 710)")
+    r.add_argument("--overwrite", action="store_true", help="replace an existing report")
+    r.set_defaults(func=cmd_report)
+
+    e = sub.add_parser("export", help="per-sample gain table (one row per position-loop sample) for a CNC")
+    e.add_argument("result", metavar="RESULT", help="saved result folder (or a folder of results with --case)")
+    e.add_argument("--format", choices=("csv", "json"), default="csv")
+    e.add_argument("-o", "--output", help="output file (default: standard output)")
+    e.add_argument("--case", help="case name when RESULT holds several results")
+    e.add_argument("--axes", help="comma-separated axes to export (default: all scheduled axes)")
+    e.add_argument("--overwrite", action="store_true")
+    e.set_defaults(func=cmd_export)
+
+    j = sub.add_parser("run", help="run a job file: plan, cases, results, report, export")
+    j.add_argument("job", nargs="?", metavar="JOB.toml")
+    j.add_argument("--print-default", action="store_true", help="print a commented job template and exit")
+    j.add_argument("-o", "--output", help="result folder (overrides outputs.directory)")
+    j.add_argument("--overwrite", action="store_true", help="replace existing results (overrides outputs.overwrite)")
+    j.set_defaults(func=cmd_run)
     return p
 
 
@@ -276,7 +428,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         console.print("[yellow]interrupted[/yellow]")
         return 1
-    except (ValueError, OSError) as e:
+    except (ValueError, OSError, ImportError) as e:
         if args.debug:
             raise
         console.print(f"[red]error:[/red] {e}\nhint: run with --debug for the traceback", highlight=False)
