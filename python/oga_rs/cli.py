@@ -423,7 +423,7 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as e:
         if args.debug:
             raise
-        console.print(f"[red]error:[/red] {e}\nhint: oga {args.command} --help", highlight=False)
+        console.print(f"[red]error:[/red] {e}\nhint: oga {args.command} --help", highlight=False, soft_wrap=True)
         return 2
     except KeyboardInterrupt:
         console.print("[yellow]interrupted[/yellow]")
@@ -431,7 +431,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError, ImportError) as e:
         if args.debug:
             raise
-        console.print(f"[red]error:[/red] {e}\nhint: run with --debug for the traceback", highlight=False)
+        console.print(f"[red]error:[/red] {e}\nhint: run with --debug for the traceback", highlight=False, soft_wrap=True)
         return 1
 
 

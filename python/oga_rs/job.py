@@ -16,6 +16,7 @@ working directory.
 
 from __future__ import annotations
 
+import re
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -249,7 +250,12 @@ def parse_job(text: str, source: str | Path = "<job>", base_dir: Path | None = N
     try:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise JobError(f"{src}: malformed TOML: {e}") from None
+        msg = str(e)
+        if not re.search(r"line \d+", msg):
+            # tomllib says "(at end of document)" for unclosed constructs: name the last line
+            n = text.count("\n") + (0 if text.endswith("\n") else 1)
+            msg += f" (line {max(n, 1)}, the end of the file)"
+        raise JobError(f"{src}: malformed TOML: {msg}") from None
     top = {"machine", "part", "feed", "te", "tilt_deg", "yaw_deg", "controller", "tool", "gains", "cases", "constraints", "outputs"}
     ctx.check_keys(d, top, "")
     if "part" not in d:
