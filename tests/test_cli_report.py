@@ -226,7 +226,8 @@ def test_export_json_selected_axes(run_output, tmp_path, capsys):
     meta, rows = data["metadata"], data["samples"]
     res = SearchResult.load(out / "OGA_b3")
     assert meta["te_s"] == pytest.approx(0.006) and meta["samples"] == len(rows) == res.schedule.height
-    assert meta["axes"] == ["Y", "A"] and "kp" in meta["units"]["kp_Y"] or "m/min/mm" in meta["units"]["kp_Y"]
+    assert meta["axes"] == ["Y", "A"]
+    assert "m/min/mm" in meta["units"]["kp_Y"] and meta["units"]["t"] == "s"
     assert list(rows[0]) == ["k", "t", "kp_Y", "kf_Y", "kg_Y", "kp_A", "kf_A", "kg_A"]
     assert [r["kp_Y"] for r in rows] == res.schedule["kp_Y"].to_list()
 

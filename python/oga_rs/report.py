@@ -333,11 +333,18 @@ def _fig_contour3d(plt, name, res):
     e = ce["eps_c"].to_numpy() * 1e3
     fig = plt.figure(figsize=(8, 6.5))
     ax = fig.add_subplot(projection="3d")
-    lim = float(np.nanmax(np.abs(e))) if e.size and np.isfinite(e).any() else 1.0
+    # colour scale: the 99th percentile of |ε_C| (isolated spikes would wash out the rest)
+    lim = float(np.nanpercentile(np.abs(e), 99)) if e.size and np.isfinite(e).any() else 1.0
     lim = lim if lim > 0 else 1.0
-    sc = ax.scatter(x, y, z, c=e, cmap="coolwarm", vmin=-lim, vmax=lim, s=6)
-    ax.plot(x, y, z, color="grey", lw=0.3)
-    fig.colorbar(sc, ax=ax, shrink=0.7, label="ε_C (µm), > 0 undercut")
+    sc = ax.scatter(x, y, z, c=e, cmap="turbo", vmin=-lim, vmax=lim, s=9, depthshade=False)
+    # equal scales: a path in a plane must not be stretched along the flat direction
+    finite = np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
+    if finite.any():
+        span = max(float(np.ptp(v[finite])) for v in (x, y, z)) or 1.0
+        for setter, v in ((ax.set_xlim, x), (ax.set_ylim, y), (ax.set_zlim, z)):
+            c = 0.5 * (float(v[finite].min()) + float(v[finite].max()))
+            setter(c - 0.55 * span, c + 0.55 * span)
+    fig.colorbar(sc, ax=ax, shrink=0.7, pad=0.12, extend="both", label="ε_C (µm), > 0 undercut; scale ±p99 |ε_C|")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.set_zlabel("z (mm)")
