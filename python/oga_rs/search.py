@@ -361,8 +361,8 @@ def _run_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, f
             raise RuntimeError(f"internal error: search trajectory of axis {a} differs from its re-simulation")
     counts = {k: out[k] for k in ("simulated_candidates", "evaluated_combinations", "infeasible_hold_instants", "decisions", "total_cost")}
     counts["horizon_starts"] = starts
-    cfg = {"p0": p0, "t0": t0, "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, "axes": list(axes), "fixed_axes": list(fixed_axes),
-           "initial_kp": kp0, "initial_kf": kf0, **_cfg(config)}
+    cfg = {**_cfg(config), "p0": p0, "t0": t0, "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, "axes": list(axes),
+           "fixed_axes": list(fixed_axes), "initial_kp": kp0, "initial_kf": kf0}
     return SearchResult(f"OGA({method})", gains, schedule, response, ce, summary, util, counts, wall, cfg)
 
 
