@@ -15,6 +15,8 @@
 //! with brute force on a reduced grid. [`BestFixedOutcome::method`] says
 //! which was used ("exhaustive" when the product is small enough).
 
+use std::sync::atomic::{AtomicU64, Ordering as AtomicOrdering};
+
 use rayon::prelude::*;
 
 use crate::constraints::{admissible, window_utilisation, AxisLimits, Utilisation};
@@ -26,6 +28,12 @@ use crate::oga::TIE_RTOL;
 /// A whole-trajectory metric on joint trajectories (mean |ε_C| (3.4) in practice).
 pub trait PathMetric: Sync {
     fn metric(&self, q: &[[f64; 5]]) -> f64;
+    /// [`PathMetric::metric`], allowed to stop early and return any value
+    /// greater than `limit` once the result is known to exceed it (pruning).
+    fn metric_bounded(&self, q: &[[f64; 5]], limit: f64) -> f64 {
+        let _ = limit;
+        self.metric(q)
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -115,6 +123,10 @@ fn simulate_grid(machine: &Machine, te: f64, x_ref: &[f64], ax: &FixedGridAxis, 
 }
 
 fn evaluate<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[FixedGridAxis], grids: &[AxisGrid], idx: &[usize]) -> f64 {
+    evaluate_bounded(metric, joints_ref, axes, grids, idx, f64::INFINITY)
+}
+
+fn evaluate_bounded<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[FixedGridAxis], grids: &[AxisGrid], idx: &[usize], limit: f64) -> f64 {
     let q: Vec<[f64; 5]> = (0..joints_ref.len())
         .map(|k| {
             let mut p = joints_ref[k];
@@ -124,7 +136,28 @@ fn evaluate<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[FixedGri
             p
         })
         .collect();
-    metric.metric(&q)
+    metric.metric_bounded(&q, limit)
+}
+
+/// Evaluates many index tuples in parallel with exact pruning: an entry is
+/// abandoned (reported as +∞) once it provably exceeds the best complete value
+/// by more than twice the tie tolerance, so `argmin` gives the same answer as
+/// full evaluation.
+fn evaluate_all<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[FixedGridAxis], grids: &[AxisGrid], tuples: &[Vec<usize>], seed: f64) -> Vec<f64> {
+    let best = AtomicU64::new(seed.max(0.0).to_bits());
+    let slack = 1.0 + 2.0 * TIE_RTOL;
+    tuples
+        .par_iter()
+        .map(|idx| {
+            let limit = f64::from_bits(best.load(AtomicOrdering::Relaxed)) * slack + f64::MIN_POSITIVE;
+            let v = evaluate_bounded(metric, joints_ref, axes, grids, idx, limit);
+            if v > limit {
+                return f64::INFINITY;
+            }
+            best.fetch_min(v.max(0.0).to_bits(), AtomicOrdering::Relaxed);
+            v
+        })
+        .collect()
 }
 
 /// Lowest metric; ties (within TIE_RTOL of the minimum) to the lowest index:
@@ -145,7 +178,8 @@ fn exhaustive<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[FixedG
         }
         idx
     };
-    let values: Vec<f64> = (0..total).into_par_iter().map(|f| evaluate(metric, joints_ref, axes, grids, &decode(f))).collect();
+    let tuples: Vec<Vec<usize>> = (0..total).map(decode).collect();
+    let values = evaluate_all(metric, joints_ref, axes, grids, &tuples, f64::INFINITY);
     let b = argmin(&values);
     (decode(b), values[b], total as u64)
 }
@@ -208,14 +242,15 @@ pub fn best_fixed<M: PathMetric>(
             sweeps += 1;
             let mut changed = false;
             for a in 0..axes.len() {
-                let values: Vec<f64> = full_lists[a]
-                    .par_iter()
+                let tuples: Vec<Vec<usize>> = full_lists[a]
+                    .iter()
                     .map(|&c| {
                         let mut t = idx.clone();
                         t[a] = c;
-                        evaluate(metric, joints_ref, axes, &grids, &t)
+                        t
                     })
                     .collect();
+                let values = evaluate_all(metric, joints_ref, axes, &grids, &tuples, v);
                 evaluations += values.len() as u64;
                 let b = argmin(&values);
                 let better = values[b] < v * (1.0 - TIE_RTOL);

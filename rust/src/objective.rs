@@ -70,4 +70,18 @@ impl PathMetric for ContourObjective<'_> {
         let s: f64 = q.iter().map(|p| self.eps(&mut st, p).abs()).sum();
         s / q.len() as f64
     }
+
+    fn metric_bounded(&self, q: &[[f64; 5]], limit: f64) -> f64 {
+        let mut st = self.reference.initial_state(0);
+        let n = q.len() as f64;
+        let cap = limit * n;
+        let mut s = 0.0;
+        for p in q {
+            s += self.eps(&mut st, p).abs();
+            if s > cap {
+                return s / n;
+            }
+        }
+        s / n
+    }
 }
