@@ -119,7 +119,7 @@ impl Schedule<'_> {
         }
     }
 
-    fn validate(&self, name: &str, n: usize) -> Result<()> {
+    pub(crate) fn validate(&self, name: &str, n: usize) -> Result<()> {
         match self {
             Schedule::Const(v) => check_gain(name, None, *v),
             Schedule::PerSample(s) => {
@@ -346,6 +346,17 @@ impl AxisDrive {
     pub fn step_traced<S: CurrentSink>(&self, st: &mut DriveState, x_ref: f64, g: Gains, stats: &mut CurrentStats, sink: &mut S) -> f64 {
         let vff = (x_ref - st.ref_prev) / self.te;
         let u = g.kg * (g.kp * KP_TO_PER_SECOND * (x_ref - st.x) + g.kf * vff);
+        self.apply_command(st, u, stats, sink);
+        st.ref_prev = x_ref;
+        u
+    }
+
+    /// Runs the interval (k·Te, (k+1)·Te] with the velocity command `u`
+    /// (units/s) computed by any position controller at instant k: the
+    /// command ramps from the previous one over the fine-interpolation time.
+    /// Sets `st.u_prev = u`; `st.ref_prev` is left to the caller.
+    #[inline]
+    pub fn apply_command<S: CurrentSink>(&self, st: &mut DriveState, u: f64, stats: &mut CurrentStats, sink: &mut S) {
         let u0 = st.u_prev;
         let inv = 1.0 / self.ramp_steps as f64;
         for m in 1..=self.n_vel {
@@ -353,8 +364,6 @@ impl AxisDrive {
             self.velocity_step(st, u0 + (u - u0) * frac, stats, sink);
         }
         st.u_prev = u;
-        st.ref_prev = x_ref;
-        u
     }
 
     /// Simulates samples `k0..k0+positions.len()` from `st`, writing actual

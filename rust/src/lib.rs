@@ -2,6 +2,7 @@
 //! (T. Q. Duong, 2018). Pure Rust; the PyO3 layer lives in `bindings` and is
 //! compiled only with the `python` feature (maturin builds it).
 
+pub mod admissible;
 pub mod best_fixed;
 pub mod constraints;
 pub mod contour;
@@ -15,6 +16,7 @@ pub mod linear;
 pub mod machine;
 pub mod objective;
 pub mod oga;
+pub mod position_controller;
 pub mod spline;
 
 pub use errors::{OgaError, Result};

@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 
 use crate::errors::OgaError;
 
+mod admissible;
 mod constraints;
 mod contour;
 mod drive;
@@ -45,6 +46,7 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     machine::register(m)?;
     drive::register(m)?;
     constraints::register(m)?;
+    admissible::register(m)?;
     linear::register(m)?;
     gpc::register(m)?;
     kinematics::register(m)?;

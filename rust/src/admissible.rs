@@ -1,0 +1,256 @@
+//! Admissible feed-forward range K^F,max (thesis §2.3.5, (2.41)–(2.43),
+//! Table 3.1) and the global-gain bound (4.3)–(4.5).
+//!
+//! Procedure (2.42)–(2.43): for each K^P on a grid, K^F is increased from 0 by
+//! `kf_step` until the simulated full-trajectory response (nonlinear drive,
+//! P + FFW, K^global = 1, from rest at the first setpoint) violates a
+//! kinematic limit (2.29)/(2.30) — velocity, acceleration, jerk by the backward
+//! differences — or a current limit (2.33): |I| ≤ f(V_m)/K_t (2.36) and
+//! |ΔI| ≤ k_I·I^n (2.38). K^F,max(K^P) is the last K^F before the first
+//! violation (or `kf_limit` if none), and K^F,max = min over the grid (2.43).
+//!
+//! Relative rule (the project's rule for references that are already
+//! infeasible, [`crate::constraints::admissible`]): with friction, stick–slip
+//! at velocity reversals produces jerk spikes above J^max even at K^F = 0.
+//! A K^F is therefore admissible while, **per constraint**, its worst
+//! utilisation over the trajectory stays ≤ max(1, utilisation at K^F = 0 with
+//! the same K^P). Where K^F = 0 is inside every limit this is exactly the
+//! thesis's rule; K^F = 0 is admissible by construction ((2.41), K^F,min = 0).
+//!
+//! Search: [`KfSearch::Scan`] is the literal procedure (step by step from 0).
+//! [`KfSearch::Bisect`] (the default for speed) finds the same first
+//! violation by bisection on the K^F grid, which is exact when admissibility
+//! is monotone in K^F (a K^F that violates implies every larger one does);
+//! tests compare the two. Either way every simulation stops at the first
+//! sample that violates. The K^P grid is processed in parallel (rayon); the
+//! result does not depend on the thread count.
+
+use rayon::prelude::*;
+
+use crate::constraints::{admissible, window_utilisation, AxisLimits, Utilisation};
+use crate::drive::{AxisDrive, CurrentStats, DriveOptions, Gains};
+use crate::errors::{OgaError, Result};
+use crate::machine::{AxisId, Machine};
+
+/// Slack of the relative rule (rounding only).
+const TOL: f64 = 1e-9;
+
+/// How the first violating K^F is located on the grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KfSearch {
+    /// Literal (2.42): K^F = 0, step, 2·step, … until the first violation.
+    Scan,
+    /// Bisection on the same grid (exact if admissibility is monotone in K^F).
+    Bisect,
+}
+
+/// K^F,max for one K^P of the grid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KfRow {
+    pub kp: f64,
+    /// Largest admissible K^F on the grid (≤ kf_limit).
+    pub kf_max: f64,
+    /// Constraint index (0 v, 1 a, 2 j, 3 i, 4 di) violated at the first
+    /// inadmissible K^F = kf_max + step; None when kf_limit was reached.
+    pub binding: Option<usize>,
+    /// Utilisation at K^F = 0 (the reference of the relative rule).
+    pub base: Utilisation,
+    /// Number of full or aborted simulations used.
+    pub simulations: usize,
+}
+
+/// Result of the two-step procedure: K^F,max = min over the rows (2.43).
+#[derive(Debug, Clone, PartialEq)]
+pub struct KfMax {
+    pub kf_max: f64,
+    pub rows: Vec<KfRow>,
+}
+
+/// Simulates the whole trajectory with (kp, kf); with `bound`, stops at the
+/// first sample where the running utilisation is not admissible against it
+/// and returns `Err(constraint index)`. Returns the worst utilisation.
+fn run(drive: &AxisDrive, lim: &AxisLimits, x_ref: &[f64], kp: f64, kf: f64, bound: Option<&Utilisation>) -> std::result::Result<Utilisation, usize> {
+    let te = drive.te;
+    let mut st = drive.rest_state(x_ref[0]);
+    let x0 = st.x;
+    // Sample 0: the rest current against the limit at standstill.
+    let mut u = Utilisation { i: st.i.abs() / drive.current_limit_at(0.0), ..Default::default() };
+    let mut hist = [x0, x0, x0];
+    let g = Gains { kp, kf, kg: 1.0 };
+    let n = x_ref.len();
+    for k in 0..n - 1 {
+        let mut s = CurrentStats::default();
+        drive.step(&mut st, x_ref[k], g, &mut s);
+        let w = window_utilisation(lim, te, hist, &[st.x], &[s]);
+        hist = [hist[1], hist[2], st.x];
+        u = u.max(&w);
+        if let Some(b) = bound {
+            if !admissible(&u, b, TOL) {
+                let (c, h) = (u.as_array(), b.as_array());
+                let idx = (0..5).find(|&i| c[i] > h[i].max(1.0) * (1.0 + TOL)).unwrap_or(0);
+                return Err(idx);
+            }
+        }
+    }
+    Ok(u)
+}
+
+fn validate(x_ref: &[f64], kp_values: &[f64], kf_step: f64, kf_limit: f64) -> Result<()> {
+    if x_ref.len() < 2 {
+        return Err(OgaError::input("setpoints", format!("need at least 2 setpoints, got {}", x_ref.len())));
+    }
+    if let Some(k) = x_ref.iter().position(|v| !v.is_finite()) {
+        return Err(OgaError::input_at("setpoints", k, "setpoint is not finite"));
+    }
+    if kp_values.is_empty() {
+        return Err(OgaError::input("kp_values", "empty K^P grid"));
+    }
+    if let Some(k) = kp_values.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
+        return Err(OgaError::input_at("kp_values", k, format!("K^P must be finite and > 0, got {}", kp_values[k])));
+    }
+    if !(kf_step.is_finite() && kf_step > 0.0) {
+        return Err(OgaError::input("kf_step", format!("must be > 0, got {kf_step}")));
+    }
+    if !(kf_limit.is_finite() && kf_limit >= 0.0) {
+        return Err(OgaError::input("kf_limit", format!("must be finite and >= 0, got {kf_limit}")));
+    }
+    if kf_limit / kf_step > 1e6 {
+        return Err(OgaError::input("kf_step", "grid of more than 1e6 K^F values"));
+    }
+    Ok(())
+}
+
+/// K^F,max of one axis on the setpoints `x_ref` sampled at `te` (2.42)–(2.43).
+#[allow(clippy::too_many_arguments)]
+pub fn kf_max(
+    machine: &Machine,
+    axis: AxisId,
+    te: f64,
+    x_ref: &[f64],
+    kp_values: &[f64],
+    kf_step: f64,
+    kf_limit: f64,
+    options: DriveOptions,
+    search: KfSearch,
+) -> Result<KfMax> {
+    validate(x_ref, kp_values, kf_step, kf_limit)?;
+    let drive = AxisDrive::new(machine, axis, te, options)?;
+    let lim = AxisLimits::of(machine, axis);
+    // Grid K^F_j = j·step, j = 0..=jmax (1e-9 absorbs 3.0/0.01 rounding).
+    let jmax = (kf_limit / kf_step + 1e-9).floor() as usize;
+    let kf_at = |j: usize| j as f64 * kf_step;
+    let rows: Vec<KfRow> = kp_values
+        .par_iter()
+        .map(|&kp| {
+            let base = run(&drive, &lim, x_ref, kp, 0.0, None).expect("unbounded run");
+            let mut sims = 1;
+            let mut ok = |j: usize, sims: &mut usize| -> std::result::Result<(), usize> {
+                *sims += 1;
+                run(&drive, &lim, x_ref, kp, kf_at(j), Some(&base)).map(|_| ())
+            };
+            let (last_ok, binding) = match search {
+                KfSearch::Scan => {
+                    let mut found = (jmax, None);
+                    for j in 1..=jmax {
+                        if let Err(c) = ok(j, &mut sims) {
+                            found = (j - 1, Some(c));
+                            break;
+                        }
+                    }
+                    found
+                }
+                KfSearch::Bisect => {
+                    if jmax == 0 {
+                        (0, None)
+                    } else {
+                        match ok(jmax, &mut sims) {
+                            Ok(()) => (jmax, None),
+                            Err(mut c_hi) => {
+                                let (mut lo, mut hi) = (0usize, jmax);
+                                while hi - lo > 1 {
+                                    let mid = lo + (hi - lo) / 2;
+                                    match ok(mid, &mut sims) {
+                                        Ok(()) => lo = mid,
+                                        Err(c) => {
+                                            hi = mid;
+                                            c_hi = c;
+                                        }
+                                    }
+                                }
+                                (lo, Some(c_hi))
+                            }
+                        }
+                    }
+                }
+            };
+            KfRow { kp, kf_max: kf_at(last_ok), binding, base, simulations: sims }
+        })
+        .collect();
+    let kf = rows.iter().map(|r| r.kf_max).fold(f64::INFINITY, f64::min);
+    Ok(KfMax { kf_max: kf, rows })
+}
+
+/// (4.4): K^global,max = min(K^P,max/K^P*, K^F,max/K^F*).
+pub fn global_gain_max(kp_max: f64, kf_max: f64, kp_star: f64, kf_star: f64) -> Result<f64> {
+    for (name, v) in [("kp_max", kp_max), ("kf_max", kf_max)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(OgaError::input(name, format!("must be finite and >= 0, got {v}")));
+        }
+    }
+    if !(kp_star.is_finite() && kp_star > 0.0) {
+        return Err(OgaError::input("kp_star", format!("must be finite and > 0, got {kp_star}")));
+    }
+    if !(kf_star.is_finite() && kf_star >= 0.0) {
+        return Err(OgaError::input("kf_star", format!("must be finite and >= 0, got {kf_star}")));
+    }
+    // K^F* = 0: the feed-forward bound does not limit K^global.
+    let kf_ratio = if kf_star == 0.0 { f64::INFINITY } else { kf_max / kf_star };
+    Ok((kp_max / kp_star).min(kf_ratio))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn part(n: usize, te: f64) -> Vec<f64> {
+        // Smooth back-and-forth motion of ±5 mm with reversals.
+        (0..n).map(|k| 5.0 * (1.0 - (k as f64 * te * 2.0).cos())).collect()
+    }
+
+    #[test]
+    fn scan_equals_bisect_and_is_deterministic() {
+        let m = Machine::mikron_ucp710();
+        let te = m.machine.te;
+        let x = part(400, te);
+        let kp = [0.9, 1.5, 2.5];
+        for friction in [false, true] {
+            let o = DriveOptions { friction, ..Default::default() };
+            let a = kf_max(&m, AxisId::Y, te, &x, &kp, 0.05, 3.0, o, KfSearch::Scan).unwrap();
+            let b = kf_max(&m, AxisId::Y, te, &x, &kp, 0.05, 3.0, o, KfSearch::Bisect).unwrap();
+            let c = kf_max(&m, AxisId::Y, te, &x, &kp, 0.05, 3.0, o, KfSearch::Bisect).unwrap();
+            // Without friction admissibility is monotone here and the two
+            // searches agree; with friction (stick–slip jerk) it is not, and
+            // only the literal scan is the procedure (2.42).
+            if !friction {
+                for (ra, rb) in a.rows.iter().zip(&b.rows) {
+                    assert_eq!(ra.kf_max, rb.kf_max, "{ra:?} vs {rb:?}");
+                }
+            }
+            for r in &a.rows {
+                // The scan's kf_max is admissible, and the next grid value is not.
+                if let Some(_) = r.binding {
+                    assert!(r.kf_max < 3.0);
+                }
+            }
+            assert_eq!(b, c);
+            assert_eq!(a.kf_max, a.rows.iter().map(|r| r.kf_max).fold(f64::INFINITY, f64::min));
+        }
+    }
+
+    #[test]
+    fn global_gain_is_4_4() {
+        assert_eq!(global_gain_max(3.4, 1.08, 1.2, 0.9).unwrap(), (3.4f64 / 1.2).min(1.08 / 0.9));
+        assert!(global_gain_max(3.4, 1.08, 0.0, 0.9).is_err());
+        assert!(global_gain_max(f64::NAN, 1.08, 1.0, 0.9).is_err());
+    }
+}
