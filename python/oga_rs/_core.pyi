@@ -166,3 +166,35 @@ class ContourReference:
         start_segment: int = 0,
         start_sample: int = 0,
     ) -> npt.NDArray[np.float64]: ...
+
+# --- admissible ranges (rust/src/bindings/admissible.rs) ---
+def kf_max(
+    machine: MachineCore,
+    axis: str,
+    te: float,
+    x_ref: npt.NDArray[np.float64],
+    kp_values: npt.NDArray[np.float64],
+    kf_step: float,
+    kf_limit: float,
+    friction: bool = True,
+    saturate_current: bool = True,
+    gravity: bool = True,
+    search: str = "bisect",
+) -> tuple[float, dict[str, object]]: ...
+def global_gain_max(kp_max: float, kf_max: float, kp_star: float, kf_star: float) -> float: ...
+
+# --- RST position controller in the nonlinear drive (rust/src/bindings/drive.rs) ---
+def simulate_axes_rst(
+    machine: MachineCore,
+    te: float,
+    axes: list[str],
+    x_refs: list[npt.NDArray[np.float64]],
+    rst_r: list[npt.NDArray[np.float64]],
+    rst_s: list[npt.NDArray[np.float64]],
+    rst_t: list[npt.NDArray[np.float64]],
+    t_first_power: list[int],
+    kg: list[npt.NDArray[np.float64]],
+    friction: bool = True,
+    saturate_current: bool = True,
+    gravity: bool = True,
+) -> list[dict[str, npt.NDArray[np.float64]]]: ...

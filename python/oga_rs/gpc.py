@@ -44,6 +44,7 @@ __all__ = [
     "margins",
     "max_global_gain",
     "simulate",
+    "simulate_nonlinear",
     "step",
 ]
 
@@ -184,3 +185,121 @@ def lambda_sweep(
     )
     names = ["lam", "gm_db", "pm_deg", "w_gm", "w_pm", "stable", "r1", "t1"]
     return pl.DataFrame(dict(zip(names, cols)))
+
+
+def simulate_nonlinear(
+    machine,
+    setpoints,
+    rst,
+    axes=("Y", "Z"),
+    kglobal=1.0,
+    friction: bool = True,
+    *,
+    saturate_current: bool = True,
+    gravity: bool = True,
+):
+    """Nonlinear axis drives with the RST position controller (Fig 4.14, Fig 4.15).
+
+    At each instant k, S(q⁻¹)u(k) = T(q)w(k) − R(q⁻¹)y(k) with w the setpoints
+    (T's positive powers of q read future setpoints; held at both ends) and y
+    the actual position sampled at Te; the velocity command is
+    U(k) = K^global(k)·u(k), then the drive (fine interpolation, velocity and
+    current loops, friction) runs to k+1 exactly as in :func:`oga_rs.simulate`.
+    Positions enter relative to the first setpoint (the axis starts at rest
+    there). u and y are in mm (deg) and mm/s (deg/s), as (4.10) is.
+
+    ``rst``: one :class:`RST` for every axis, or a mapping ``{"Y": rst_y, "Z": rst_z}``.
+    ``kglobal``: a number, or a mapping axis → number / per-sample schedule.
+
+    Returns a DataFrame with the columns of :func:`oga_rs.simulate`; ``kp_a``
+    and ``kf_a`` are NaN (no P + FFW gains), ``kg_a`` the global gain.
+    ``ValueError`` for empty/non-finite polynomials or s[0] = 0.
+    """
+    from collections.abc import Mapping
+
+    import polars as pl
+
+    from .machine import AXES
+    from .simulation import SETPOINT_COLUMNS, _gain_arrays, sample_period
+
+    if not isinstance(setpoints, pl.DataFrame):
+        raise TypeError(f"`setpoints` must be a polars DataFrame, got {type(setpoints).__name__}")
+    missing = [c for c in SETPOINT_COLUMNS if c not in setpoints.columns]
+    if missing:
+        raise ValueError(f"`setpoints` lacks column(s) {missing}")
+    axes = list(axes)
+    for a in axes:
+        if a not in AXES:
+            raise ValueError(f"unknown axis name {a!r} (expected one of {', '.join(AXES)})")
+    if len(set(axes)) != len(axes):
+        raise ValueError(f"`axes` repeats an axis: {axes}")
+    if isinstance(rst, Mapping):
+        unknown = set(rst) - set(axes)
+        if unknown:
+            raise ValueError(f"`rst` names axes that are not simulated: {sorted(unknown)}")
+        lacking = [a for a in axes if a not in rst]
+        if lacking:
+            raise ValueError(f"`rst` has no controller for axis/axes {lacking}")
+        laws = {a: rst[a] for a in axes}
+    else:
+        laws = {a: rst for a in axes}
+    args = {}
+    for a, law in laws.items():
+        if not isinstance(law, RST):
+            raise ValueError(f"`rst` for axis {a} must be an oga_rs.gpc.RST, got {type(law).__name__}")
+        r, s_, t_, tfp = (np.asarray(law.r, dtype=np.float64).ravel(), np.asarray(law.s, dtype=np.float64).ravel(),
+                          np.asarray(law.t, dtype=np.float64).ravel(), int(law.t_first_power))
+        for name, p in (("r", r), ("s", s_), ("t", t_)):
+            if p.size == 0:
+                raise ValueError(f"`rst.{name}` for axis {a}: polynomial is empty")
+            if not np.all(np.isfinite(p)):
+                raise ValueError(f"`rst.{name}` for axis {a}: coefficient {int(np.flatnonzero(~np.isfinite(p))[0])} is not finite")
+        if s_[0] == 0.0:
+            raise ValueError(f"`rst.s` for axis {a}: s[0] = 0, the controller is improper")
+        args[a] = (np.ascontiguousarray(r), np.ascontiguousarray(s_), np.ascontiguousarray(t_), tfp)
+    t = setpoints["t"].cast(pl.Float64).to_numpy()
+    te = sample_period(t)
+    n = t.size
+    refs = {}
+    for a in AXES:
+        arr = setpoints[a].cast(pl.Float64).to_numpy()
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            raise ValueError(f"`setpoints.{a}` at sample {bad[0]}: not finite ({arr[bad[0]]})")
+        refs[a] = np.ascontiguousarray(arr)
+    kgs = _gain_arrays(kglobal, "kglobal", axes, n, {a: 1.0 for a in AXES})
+    results = _core.simulate_axes_rst(
+        machine._core,
+        te,
+        axes,
+        [refs[a] for a in axes],
+        [args[a][0] for a in axes],
+        [args[a][1] for a in axes],
+        [args[a][2] for a in axes],
+        [args[a][3] for a in axes],
+        [kgs[a] for a in axes],
+        friction=bool(friction),
+        saturate_current=bool(saturate_current),
+        gravity=bool(gravity),
+    )
+    cols: dict = {"t": t}
+    if "s" in setpoints.columns:
+        cols["s"] = setpoints["s"].cast(pl.Float64).to_numpy()
+    for a in AXES:
+        cols[a] = refs[a]
+    nan = np.full(n, np.nan)
+    for a, res in zip(axes, results):
+        cols[a] = res["x"]
+        cols[f"{a}_ref"] = refs[a]
+        cols[f"{a}_err"] = refs[a] - res["x"]
+        cols[f"{a}_vel"] = res["vel"]
+        cols[f"{a}_acc"] = res["acc"]
+        cols[f"{a}_jerk"] = res["jerk"]
+        cols[f"{a}_cmd"] = res["command"]
+        cols[f"{a}_i_max"] = res["i_abs_max"]
+        cols[f"{a}_di_max"] = res["di_abs_max"]
+        cols[f"{a}_i_util"] = res["i_util_max"]
+        cols[f"kp_{a}"] = nan
+        cols[f"kf_{a}"] = nan
+        cols[f"kg_{a}"] = kgs[a]
+    return pl.DataFrame(cols)

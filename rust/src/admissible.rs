@@ -238,7 +238,7 @@ mod tests {
             }
             for r in &a.rows {
                 // The scan's kf_max is admissible, and the next grid value is not.
-                if let Some(_) = r.binding {
+                if r.binding.is_some() {
                     assert!(r.kf_max < 3.0);
                 }
             }
