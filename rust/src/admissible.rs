@@ -77,10 +77,9 @@ fn run(drive: &AxisDrive, lim: &AxisLimits, x_ref: &[f64], kp: f64, kf: f64, bou
     let mut u = Utilisation { i: st.i.abs() / drive.current_limit_at(0.0), ..Default::default() };
     let mut hist = [x0, x0, x0];
     let g = Gains { kp, kf, kg: 1.0 };
-    let n = x_ref.len();
-    for k in 0..n - 1 {
+    for &xr in &x_ref[..x_ref.len() - 1] {
         let mut s = CurrentStats::default();
-        drive.step(&mut st, x_ref[k], g, &mut s);
+        drive.step(&mut st, xr, g, &mut s);
         let w = window_utilisation(lim, te, hist, &[st.x], &[s]);
         hist = [hist[1], hist[2], st.x];
         u = u.max(&w);
@@ -144,7 +143,7 @@ pub fn kf_max(
         .map(|&kp| {
             let base = run(&drive, &lim, x_ref, kp, 0.0, None).expect("unbounded run");
             let mut sims = 1;
-            let mut ok = |j: usize, sims: &mut usize| -> std::result::Result<(), usize> {
+            let ok = |j: usize, sims: &mut usize| -> std::result::Result<(), usize> {
                 *sims += 1;
                 run(&drive, &lim, x_ref, kp, kf_at(j), Some(&base)).map(|_| ())
             };
