@@ -122,10 +122,6 @@ fn simulate_grid(machine: &Machine, te: f64, x_ref: &[f64], ax: &FixedGridAxis, 
     Ok(AxisGrid { gains, x, ok })
 }
 
-fn evaluate<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[FixedGridAxis], grids: &[AxisGrid], idx: &[usize]) -> f64 {
-    evaluate_bounded(metric, joints_ref, axes, grids, idx, f64::INFINITY)
-}
-
 fn evaluate_bounded<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[FixedGridAxis], grids: &[AxisGrid], idx: &[usize], limit: f64) -> f64 {
     let q: Vec<[f64; 5]> = (0..joints_ref.len())
         .map(|k| {
