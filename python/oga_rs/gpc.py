@@ -217,22 +217,11 @@ def simulate_nonlinear(
     """
     from collections.abc import Mapping
 
-    import polars as pl
-
     from .machine import AXES
-    from .simulation import SETPOINT_COLUMNS, _gain_arrays, sample_period
+    from .simulation import _gain_arrays, response_frame, setpoint_arrays
 
-    if not isinstance(setpoints, pl.DataFrame):
-        raise TypeError(f"`setpoints` must be a polars DataFrame, got {type(setpoints).__name__}")
-    missing = [c for c in SETPOINT_COLUMNS if c not in setpoints.columns]
-    if missing:
-        raise ValueError(f"`setpoints` lacks column(s) {missing}")
-    axes = list(axes)
-    for a in axes:
-        if a not in AXES:
-            raise ValueError(f"unknown axis name {a!r} (expected one of {', '.join(AXES)})")
-    if len(set(axes)) != len(axes):
-        raise ValueError(f"`axes` repeats an axis: {axes}")
+    axes, t, te, refs = setpoint_arrays(setpoints, axes)
+    n = t.size
     if isinstance(rst, Mapping):
         unknown = set(rst) - set(axes)
         if unknown:
@@ -257,16 +246,6 @@ def simulate_nonlinear(
         if s_[0] == 0.0:
             raise ValueError(f"`rst.s` for axis {a}: s[0] = 0, the controller is improper")
         args[a] = (np.ascontiguousarray(r), np.ascontiguousarray(s_), np.ascontiguousarray(t_), tfp)
-    t = setpoints["t"].cast(pl.Float64).to_numpy()
-    te = sample_period(t)
-    n = t.size
-    refs = {}
-    for a in AXES:
-        arr = setpoints[a].cast(pl.Float64).to_numpy()
-        bad = np.flatnonzero(~np.isfinite(arr))
-        if bad.size:
-            raise ValueError(f"`setpoints.{a}` at sample {bad[0]}: not finite ({arr[bad[0]]})")
-        refs[a] = np.ascontiguousarray(arr)
     kgs = _gain_arrays(kglobal, "kglobal", axes, n, {a: 1.0 for a in AXES})
     results = _core.simulate_axes_rst(
         machine._core,
@@ -282,24 +261,5 @@ def simulate_nonlinear(
         saturate_current=bool(saturate_current),
         gravity=bool(gravity),
     )
-    cols: dict = {"t": t}
-    if "s" in setpoints.columns:
-        cols["s"] = setpoints["s"].cast(pl.Float64).to_numpy()
-    for a in AXES:
-        cols[a] = refs[a]
-    nan = np.full(n, np.nan)
-    for a, res in zip(axes, results):
-        cols[a] = res["x"]
-        cols[f"{a}_ref"] = refs[a]
-        cols[f"{a}_err"] = refs[a] - res["x"]
-        cols[f"{a}_vel"] = res["vel"]
-        cols[f"{a}_acc"] = res["acc"]
-        cols[f"{a}_jerk"] = res["jerk"]
-        cols[f"{a}_cmd"] = res["command"]
-        cols[f"{a}_i_max"] = res["i_abs_max"]
-        cols[f"{a}_di_max"] = res["di_abs_max"]
-        cols[f"{a}_i_util"] = res["i_util_max"]
-        cols[f"kp_{a}"] = nan
-        cols[f"kf_{a}"] = nan
-        cols[f"kg_{a}"] = kgs[a]
-    return pl.DataFrame(cols)
+    nan = {a: np.full(n, np.nan) for a in axes}  # no P + FFW gains in an RST loop
+    return response_frame(setpoints, t, refs, axes, results, nan, nan, kgs)

@@ -70,6 +70,56 @@ def _gain_arrays(spec: GainSpec, name: str, axes: Sequence[str], n: int, default
     return out
 
 
+
+def setpoint_arrays(setpoints: pl.DataFrame, axes: Sequence[str]) -> tuple[list[str], np.ndarray, float, dict[str, np.ndarray]]:
+    """Validated inputs of a simulation: the axis list, time column, its
+    period Te and the five joint setpoint arrays. Errors name the column and sample."""
+    if not isinstance(setpoints, pl.DataFrame):
+        raise TypeError(f"`setpoints` must be a polars DataFrame, got {type(setpoints).__name__}")
+    missing = [c for c in SETPOINT_COLUMNS if c not in setpoints.columns]
+    if missing:
+        raise ValueError(f"`setpoints` lacks column(s) {missing}")
+    axes = list(axes)
+    for a in axes:
+        if a not in AXES:
+            raise ValueError(f"unknown axis name {a!r} (expected one of {', '.join(AXES)})")
+    if len(set(axes)) != len(axes):
+        raise ValueError(f"`axes` repeats an axis: {axes}")
+    t = setpoints["t"].cast(pl.Float64).to_numpy()
+    te = sample_period(t)
+    refs = {}
+    for a in AXES:
+        arr = setpoints[a].cast(pl.Float64).to_numpy()
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            raise ValueError(f"`setpoints.{a}` at sample {bad[0]}: not finite ({arr[bad[0]]})")
+        refs[a] = np.ascontiguousarray(arr)
+    return axes, t, te, refs
+
+
+def response_frame(setpoints, t, refs, axes, results, kps, kfs, kgs) -> pl.DataFrame:
+    """The response DataFrame of :func:`simulate` from the core's per-axis arrays."""
+    cols: dict[str, np.ndarray] = {"t": t}
+    if "s" in setpoints.columns:
+        cols["s"] = setpoints["s"].cast(pl.Float64).to_numpy()
+    for a in AXES:
+        cols[a] = refs[a]
+    for a, r in zip(axes, results):
+        cols[a] = r["x"]
+        cols[f"{a}_ref"] = refs[a]
+        cols[f"{a}_err"] = refs[a] - r["x"]
+        cols[f"{a}_vel"] = r["vel"]
+        cols[f"{a}_acc"] = r["acc"]
+        cols[f"{a}_jerk"] = r["jerk"]
+        cols[f"{a}_cmd"] = r["command"]
+        cols[f"{a}_i_max"] = r["i_abs_max"]
+        cols[f"{a}_di_max"] = r["di_abs_max"]
+        cols[f"{a}_i_util"] = r["i_util_max"]
+        cols[f"kp_{a}"] = kps[a]
+        cols[f"kf_{a}"] = kfs[a]
+        cols[f"kg_{a}"] = kgs[a]
+    return pl.DataFrame(cols)
+
 def simulate(
     machine: Machine,
     setpoints: pl.DataFrame,
@@ -110,27 +160,8 @@ def simulate(
     ``currents`` has ``t`` at the current-loop period T'_e (2.31) and one
     column ``I_a`` (A) per simulated axis.
     """
-    if not isinstance(setpoints, pl.DataFrame):
-        raise TypeError(f"`setpoints` must be a polars DataFrame, got {type(setpoints).__name__}")
-    missing = [c for c in SETPOINT_COLUMNS if c not in setpoints.columns]
-    if missing:
-        raise ValueError(f"`setpoints` lacks column(s) {missing}")
-    axes = list(axes)
-    for a in axes:
-        if a not in AXES:
-            raise ValueError(f"unknown axis name {a!r} (expected one of {', '.join(AXES)})")
-    if len(set(axes)) != len(axes):
-        raise ValueError(f"`axes` repeats an axis: {axes}")
-    t = setpoints["t"].cast(pl.Float64).to_numpy()
-    te = sample_period(t)
+    axes, t, te, refs = setpoint_arrays(setpoints, axes)
     n = t.size
-    refs = {}
-    for a in AXES:
-        arr = setpoints[a].cast(pl.Float64).to_numpy()
-        bad = np.flatnonzero(~np.isfinite(arr))
-        if bad.size:
-            raise ValueError(f"`setpoints.{a}` at sample {bad[0]}: not finite ({arr[bad[0]]})")
-        refs[a] = np.ascontiguousarray(arr)
 
     nominal_kp = {a: machine.axis(a)["gains"]["kp_nominal"] for a in AXES}
     nominal_kf = {a: machine.axis(a)["gains"]["kf_nominal"] for a in AXES}
@@ -152,26 +183,7 @@ def simulate(
         gravity=gravity,
         record_currents=return_currents,
     )
-    cols: dict[str, np.ndarray] = {"t": t}
-    if "s" in setpoints.columns:
-        cols["s"] = setpoints["s"].cast(pl.Float64).to_numpy()
-    for a in AXES:
-        cols[a] = refs[a]
-    for a, r in zip(axes, results):
-        cols[a] = r["x"]
-        cols[f"{a}_ref"] = refs[a]
-        cols[f"{a}_err"] = refs[a] - r["x"]
-        cols[f"{a}_vel"] = r["vel"]
-        cols[f"{a}_acc"] = r["acc"]
-        cols[f"{a}_jerk"] = r["jerk"]
-        cols[f"{a}_cmd"] = r["command"]
-        cols[f"{a}_i_max"] = r["i_abs_max"]
-        cols[f"{a}_di_max"] = r["di_abs_max"]
-        cols[f"{a}_i_util"] = r["i_util_max"]
-        cols[f"kp_{a}"] = kps[a]
-        cols[f"kf_{a}"] = kfs[a]
-        cols[f"kg_{a}"] = kgs[a]
-    response = pl.DataFrame(cols)
+    response = response_frame(setpoints, t, refs, axes, results, kps, kfs, kgs)
     if not return_currents:
         return response
     tc = machine.data["machine"]["current_loop_period"]
