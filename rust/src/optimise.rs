@@ -108,6 +108,7 @@ struct AxisTrack {
     stats: Vec<CurrentStats>,
 }
 
+#[allow(clippy::too_many_arguments)]
 fn simulate_from(drive: &AxisDrive, x_ref: &[f64], sched: &[Gains], start: usize, st0: DriveState, states: &mut [DriveState], x: &mut [f64], stats: &mut [CurrentStats]) {
     let n = x_ref.len();
     let mut st = st0;
@@ -139,7 +140,8 @@ pub fn optimise<M: PathMetric>(
     if na == 0 || x_ref.len() != na || warm.len() != na || warm.iter().any(|w| w.len() != n) || s.len() != n {
         return Err(OgaError::input("optimise", "one setpoint sequence and one warm-start schedule per axis, of the trajectory length"));
     }
-    if cfg.knots == 0 || !(cfg.step > 0.0) || !(cfg.min_step > 0.0) {
+    // Written so that NaN steps are rejected too.
+    if cfg.knots == 0 || cfg.step.is_nan() || cfg.step <= 0.0 || cfg.min_step.is_nan() || cfg.min_step <= 0.0 {
         return Err(OgaError::input("optimise", "knots must be >= 1 and steps > 0"));
     }
     // Knots at equal arc length, the first after the start.

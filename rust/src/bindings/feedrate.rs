@@ -93,6 +93,8 @@ fn plan<'py>(
     Ok(d)
 }
 
+type ArrayPair<'py> = (Bound<'py, numpy::PyArray2<f64>>, Bound<'py, numpy::PyArray2<f64>>);
+
 /// Peak |v|, |a|, |j| per axis by (2.30) of joint setpoints `q` (N, 5) at
 /// period `te`, with rest before/after when `at_rest`. Returns (peaks (5, 3),
 /// limits (5, 3)) in mm or deg per s, s^2, s^3.
@@ -104,7 +106,7 @@ fn axis_utilisation<'py>(
     q: PyReadonlyArray2<'py, f64>,
     te: f64,
     at_rest: bool,
-) -> PyResult<(Bound<'py, numpy::PyArray2<f64>>, Bound<'py, numpy::PyArray2<f64>>)> {
+) -> PyResult<ArrayPair<'py>> {
     let input = rows::<5>(&q, "q")?;
     if !(te.is_finite() && te > 0.0) {
         return Err(PyValueError::new_err(format!("`te` must be > 0 s, got {te}")));

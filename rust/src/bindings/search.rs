@@ -32,6 +32,17 @@ fn rows<const W: usize>(name: &str, a: &PyReadonlyArray2<'_, f64>, n: usize) -> 
     Ok(v.rows().into_iter().map(|r| std::array::from_fn(|i| r[i])).collect())
 }
 
+fn parse_axes(axes: &[String], tuned: &[String]) -> PyResult<(Vec<AxisId>, Vec<Tuned>)> {
+    let ids = axes.iter().map(|a| AxisId::parse(a)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
+    let tunes = tuned.iter().map(|t| tuned_of(t)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
+    Ok((ids, tunes))
+}
+
+/// The setpoint sequence of each axis, from the (N, 5) joint rows.
+fn axis_columns(ids: &[AxisId], q: &[[f64; 5]]) -> Vec<Vec<f64>> {
+    ids.iter().map(|id| q.iter().map(|p| p[id.index()]).collect()).collect()
+}
+
 fn tuned_of(s: &str) -> crate::Result<Tuned> {
     match s {
         "none" => Ok(Tuned::None),
@@ -76,8 +87,7 @@ fn search_oga<'py>(
     if tuned.len() != na {
         return Err(pyo3::exceptions::PyValueError::new_err("`tuned` needs one entry per axis"));
     }
-    let ids: Vec<AxisId> = axes.iter().map(|a| AxisId::parse(a)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
-    let tunes: Vec<Tuned> = tuned.iter().map(|t| tuned_of(t)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
+    let (ids, tunes) = parse_axes(&axes, &tuned)?;
     let init = rows::<3>("initial", &initial, na)?;
     let kpr = rows::<2>("kp_range", &kp_range, na)?;
     let kfr = rows::<2>("kf_range", &kf_range, na)?;
@@ -95,7 +105,7 @@ fn search_oga<'py>(
             lambda_f: lam[a][1],
         })
         .collect();
-    let x_ref: Vec<Vec<f64>> = ids.iter().map(|id| q.iter().map(|p| p[id.index()]).collect()).collect();
+    let x_ref = axis_columns(&ids, &q);
     let m = machine.inner.clone();
     let r = reference.inner.clone();
     let method = method.to_owned();
@@ -161,7 +171,7 @@ fn search_best_fixed<'py>(
     let kfr = rows::<2>("kf_range", &kf_range, na)?;
     let refg = rows::<2>("reference_gains", &reference_gains, na)?;
     let grid_axes: Vec<FixedGridAxis> = (0..na).map(|a| FixedGridAxis { axis: ids[a], kp_range: kpr[a], kf_range: kfr[a], reference: (refg[a][0], refg[a][1]) }).collect();
-    let x_ref: Vec<Vec<f64>> = ids.iter().map(|id| q.iter().map(|p| p[id.index()]).collect()).collect();
+    let x_ref = axis_columns(&ids, &q);
     let m = machine.inner.clone();
     let r = reference.inner.clone();
     let cfg = FixedGridConfig { dkp, dkf, coarse_kp: coarse_kp.max(1), coarse_kf: coarse_kf.max(1), exhaustive_limit };
@@ -220,8 +230,7 @@ fn search_optimise<'py>(
     if tuned.len() != na || warm.len() != na {
         return Err(pyo3::exceptions::PyValueError::new_err("`tuned` and `warm` need one entry per axis"));
     }
-    let ids: Vec<AxisId> = axes.iter().map(|a| AxisId::parse(a)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
-    let tunes: Vec<Tuned> = tuned.iter().map(|t| tuned_of(t)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
+    let (ids, tunes) = parse_axes(&axes, &tuned)?;
     let kpr = rows::<2>("kp_range", &kp_range, na)?;
     let kfr = rows::<2>("kf_range", &kf_range, na)?;
     let kgr = rows::<2>("kg_range", &kg_range, na)?;
@@ -232,7 +241,7 @@ fn search_optimise<'py>(
     let search_axes: Vec<SearchAxis> = (0..na)
         .map(|a| SearchAxis { axis: ids[a], tuned: tunes[a], initial: warm_g[a][0], kp_range: kpr[a], kf_range: kfr[a], kg_range: kgr[a], lambda_p: 0.0, lambda_f: 0.0 })
         .collect();
-    let x_ref: Vec<Vec<f64>> = ids.iter().map(|id| q.iter().map(|p| p[id.index()]).collect()).collect();
+    let x_ref = axis_columns(&ids, &q);
     let m = machine.inner.clone();
     let r = reference.inner.clone();
     let options = DriveOptions { friction, saturate_current, gravity };
