@@ -147,3 +147,37 @@ def test_optimise_never_worse_than_warm_start_and_stays_in_range(machine, short_
         lo, hi = machine.kp_range(a)
         assert lo - 1e-12 <= r.schedule[f"kp_{a}"].min() and r.schedule[f"kp_{a}"].max() <= hi + 1e-12
     assert {row["gain"] for row in r.counts["knots"]} == {"kp", "kf"}
+
+
+def test_cancel_stops_a_running_search(machine):
+    """Ctrl-C support: `_core.cancel()` makes a running search stop at its next decision
+    and raise KeyboardInterrupt; the progress counter has advanced but not finished."""
+    import threading
+    import time
+
+    from oga_rs import _core
+
+    sp = oga_rs.plan(machine, oga_rs.read_toolpath(PART), feed=3.0)
+    t0 = time.perf_counter()
+    timer = threading.Timer(1.5, _core.cancel)
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        search.oga_b(machine, sp, gains="both")
+    timer.cancel()
+    done, total = _core.progress()
+    assert 0 < done < total
+    assert time.perf_counter() - t0 < 10.0  # the full search takes ~15 s
+
+
+def test_sigint_interrupts_the_cli_cleanly(tmp_path):
+    """A real SIGINT to `oga demo`: exit code 1, no traceback, well before the demo would end."""
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "oga_rs.cli", "demo", "-o", str(tmp_path / "rep")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 1, (out, err)
+    assert "Traceback" not in err and "interrupted" in out

@@ -145,14 +145,12 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
                       f"Te = {machine.te * 1e3:g} ms, cycle {report.cycle_time:.2f} s "
                       f"({report.ratio:.2f}x the V/A lower bound), planned in {t_plan:.2f} s")
     cases = []
-    with console.status("best fixed gains (r0)...", spinner="dots") if not args.json else _nullcontext():
-        r0 = search.best_fixed(machine, setpoints) if not args.quick else search.fixed(machine, setpoints)
+    search.SHOW_PROGRESS = not args.json and console.is_terminal
+    r0 = search.best_fixed(machine, setpoints) if not args.quick else search.fixed(machine, setpoints)
     cases.append(("r0", r0))
-    with console.status("OGA(a2)...", spinner="dots") if not args.json else _nullcontext():
-        a2 = search.oga_a(machine, setpoints, gains="kf", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"))
+    a2 = search.oga_a(machine, setpoints, gains="kf", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"))
     cases.append(("OGA(a2)", a2))
-    with console.status("OGA(b3)...", spinner="dots") if not args.json else _nullcontext():
-        b3 = search.oga_b(machine, setpoints, gains="both", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"))
+    b3 = search.oga_b(machine, setpoints, gains="both", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"))
     cases.append(("OGA(b3)", b3))
     rows = [_row(name, res, None if name == "r0" else r0.mean_abs_um) for name, res in cases]
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -138,6 +138,52 @@ class SearchResult:
         )
 
 
+
+#: Show a progress bar (fed by the Rust core's counter) during searches.
+SHOW_PROGRESS = False
+
+
+def _run_core(label: str, fn, *args, **kwargs):
+    """Run a core search in a worker thread (the core releases the GIL) while
+    this thread polls the core's progress counter; Ctrl-C asks the core to
+    stop at its next decision and re-raises KeyboardInterrupt."""
+    import threading
+
+    box: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            box["out"] = fn(*args, **kwargs)
+        except BaseException as e:  # re-raised in the calling thread
+            box["err"] = e
+
+    worker = threading.Thread(target=target, name=f"oga-{label}", daemon=True)
+    worker.start()
+    progress_bar = None
+    task = None
+    try:
+        if SHOW_PROGRESS:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            progress_bar = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(), transient=True)
+            progress_bar.start()
+            task = progress_bar.add_task(label, total=None)
+        while worker.is_alive():
+            worker.join(0.1)
+            if progress_bar is not None:
+                done, total = _core.progress()
+                progress_bar.update(task, completed=done, total=total or None)
+    except KeyboardInterrupt:
+        _core.cancel()
+        worker.join()
+        raise
+    finally:
+        if progress_bar is not None:
+            progress_bar.stop()
+    if "err" in box:
+        raise box["err"]
+    return box["out"]
+
 # ------------------------------------------------------------------ helpers
 def _joints(setpoints: pl.DataFrame) -> np.ndarray:
     if not isinstance(setpoints, pl.DataFrame):
@@ -264,7 +310,9 @@ def best_fixed(
     _check_kinematic_feasibility(machine, q, te, axes)
     ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator)
     t0 = time.perf_counter()
-    out = _core.search_best_fixed(
+    out = _run_core(
+        "best fixed gains (r0)",
+        _core.search_best_fixed,
         machine._core,
         ref,
         te,
@@ -329,7 +377,9 @@ def _run_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, f
         raise ValueError(f"horizon N = {config.horizon} must lie in [1, {len(q)}) samples")
     tuned = ["none" if a in fixed_axes else gains for a in axes]
     t_start = time.perf_counter()
-    out = _core.search_oga(
+    out = _run_core(
+        f"OGA({method}{'1234'[GAIN_CASES.index(gains)]})",
+        _core.search_oga,
         machine._core,
         ref,
         te,
@@ -477,7 +527,9 @@ def optimise(
     ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator)
     kg_ranges = [_kglobal_range(machine, a, float(w[0, 0]), float(w[0, 1]), config) for a, w in zip(axes, warm)]
     t0 = time.perf_counter()
-    out = _core.search_optimise(
+    out = _run_core(
+        "whole-trajectory optimisation",
+        _core.search_optimise,
         machine._core, ref, te, q, [float(v) for v in s], list(axes),
         ["none" if a in fixed_axes else gains for a in axes], warm,
         np.array([machine.kp_range(a) for a in axes]), np.array([machine.kf_range(a) for a in axes]),

@@ -206,7 +206,15 @@ pub fn best_fixed<M: PathMetric>(
             }
         }
     }
-    let grids: Vec<AxisGrid> = axes.iter().zip(x_ref).map(|(ax, x)| simulate_grid(machine, te, x, ax, &cfg, options)).collect::<Result<_>>()?;
+    crate::progress::start(axes.len() as u64 + 1);
+    let mut grids: Vec<AxisGrid> = Vec::with_capacity(axes.len());
+    for (ax, x) in axes.iter().zip(x_ref) {
+        grids.push(simulate_grid(machine, te, x, ax, &cfg, options)?);
+        crate::progress::advance(1);
+        if crate::progress::cancelled() {
+            return Err(OgaError::Cancelled);
+        }
+    }
     let simulations = grids.iter().map(|g| g.gains.len() as u64 + 1).sum();
     let product: u64 = grids.iter().map(|g| g.ok.len() as u64).product();
     let full_lists: Vec<Vec<usize>> = grids.iter().map(|g| g.ok.clone()).collect();

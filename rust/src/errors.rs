@@ -19,6 +19,10 @@ pub enum OgaError {
     #[error("{}", format_input(name, *sample, message))]
     Input { name: String, sample: Option<usize>, message: String },
 
+    /// The computation was cancelled (Ctrl-C) through `progress::request_cancel`.
+    #[error("cancelled")]
+    Cancelled,
+
     /// A pose cannot be reached inside the axis ranges.
     #[error("sample {sample}: {message}")]
     Unreachable { sample: usize, message: String },

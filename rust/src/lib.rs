@@ -18,6 +18,7 @@ pub mod objective;
 pub mod oga;
 pub mod optimise;
 pub mod position_controller;
+pub mod progress;
 pub mod spline;
 
 pub use errors::{OgaError, Result};

@@ -434,6 +434,7 @@ fn run<C: HorizonCost>(
     };
     // Gains are decided for instants 0..n−2 (instant n−1 shapes nothing).
     let last = n - 1;
+    crate::progress::start(last as u64);
     let mut k = 0usize;
     let mut horizon_index = 0usize;
     while k < last {
@@ -471,6 +472,10 @@ fn run<C: HorizonCost>(
         }
         k += keep;
         horizon_index += 1;
+        crate::progress::advance(keep as u64);
+        if crate::progress::cancelled() {
+            return Err(OgaError::Cancelled);
+        }
     }
     for a in 0..na {
         let lastg = *sched[a].last().unwrap_or(&axes[a].initial);

@@ -209,7 +209,11 @@ pub fn optimise<M: PathMetric>(
     let mut steps: Vec<f64> = gains.iter().map(|g| cfg.step * (g.range[1] - g.range[0])).collect();
     let mut evaluations = 1usize;
     let mut iterations = 0usize;
+    crate::progress::start(cfg.max_evaluations as u64);
     while evaluations < cfg.max_evaluations {
+        if crate::progress::cancelled() {
+            return Err(OgaError::Cancelled);
+        }
         iterations += 1;
         // Candidate moves: (gain index, knot, new value).
         let mut moves: Vec<(usize, usize, f64)> = Vec::new();
@@ -253,6 +257,7 @@ pub fn optimise<M: PathMetric>(
             })
             .collect();
         evaluations += moves.len();
+        crate::progress::advance(moves.len() as u64);
         let i = choose(&results);
         if results[i].0 < best * (1.0 - 1e-12) {
             let (gi, j, v) = moves[i];

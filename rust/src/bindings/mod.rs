@@ -17,9 +17,25 @@ mod linear;
 mod machine;
 mod search;
 
-/// Core errors become `ValueError` with the core's message (field, sample...).
+/// Core errors become `ValueError` with the core's message (field, sample...);
+/// a cancelled computation becomes `KeyboardInterrupt`.
 pub(crate) fn to_py_err(e: OgaError) -> PyErr {
-    PyValueError::new_err(e.to_string())
+    match e {
+        OgaError::Cancelled => pyo3::exceptions::PyKeyboardInterrupt::new_err("cancelled"),
+        other => PyValueError::new_err(other.to_string()),
+    }
+}
+
+/// (done, total) steps of the running search (polled from Python).
+#[pyfunction]
+fn progress() -> (u64, u64) {
+    crate::progress::get()
+}
+
+/// Asks the running search to stop at its next decision.
+#[pyfunction]
+fn cancel() {
+    crate::progress::request_cancel()
 }
 
 /// Runs `f`, turning a Rust panic into a Python `RuntimeError` so that no panic
@@ -43,6 +59,8 @@ pub(crate) fn guard<T>(f: impl FnOnce() -> crate::Result<T> + std::panic::Unwind
 #[pyo3(name = "_core")]
 fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_function(wrap_pyfunction!(progress, m)?)?;
+    m.add_function(wrap_pyfunction!(cancel, m)?)?;
     machine::register(m)?;
     drive::register(m)?;
     constraints::register(m)?;
