@@ -306,6 +306,16 @@ def _gains_of(res, kind: str) -> dict[str, float]:
     return {c.split("_")[1]: float(res.schedule[c][0]) for c in res.schedule.columns if c.startswith(f"{kind}_")}
 
 
+def cmd_bench(args: argparse.Namespace, console: Console) -> int:
+    """Run every benchmark suite (benchmarks/__main__.py) of the source tree."""
+    import subprocess
+
+    root = FIXTURES.parent
+    if not (root / "benchmarks" / "__main__.py").exists():
+        raise UsageError("the benchmarks live in the oga-rs source tree; run `oga bench` from an editable install of it")
+    return subprocess.call([sys.executable, "-m", "benchmarks"], cwd=root)
+
+
 def cmd_plan(args: argparse.Namespace, console: Console) -> int:
     from .io import read_toolpath
     from .planning import plan
@@ -414,6 +424,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("-o", "--output", default="oga-report", help="result folder (default ./oga-report)")
     d.add_argument("--quick", action="store_true", help="use Table 3.2's gains as r0 instead of searching them")
     d.set_defaults(func=cmd_demo)
+
+    bb = sub.add_parser("bench", help="run the reproducible benchmark suites -> benchmarks/results/RESULTS.md")
+    bb.set_defaults(func=cmd_bench)
 
     pp = sub.add_parser("plan", help="part program -> axis setpoints (jerk-limited feedrate planning)")
     pp.add_argument("part", help="APT/CL, G-code, CSV or Parquet toolpath")
