@@ -202,3 +202,75 @@ def simulate_axes_rst(
 # --- progress and cancellation of the searches (rust/src/progress.rs) ---
 def progress() -> tuple[int, int]: ...
 def cancel() -> None: ...
+
+# --- searches (rust/src/oga.rs, best_fixed.rs, optimise.rs) ---
+def search_oga(
+    machine: MachineCore,
+    reference: ContourReference,
+    te: float,
+    joints_ref: npt.NDArray[np.float64],
+    axes: Sequence[str],
+    tuned: Sequence[str],
+    initial: npt.NDArray[np.float64],
+    kp_range: npt.NDArray[np.float64],
+    kf_range: npt.NDArray[np.float64],
+    kg_range: npt.NDArray[np.float64],
+    lambdas: npt.NDArray[np.float64],
+    p0: int,
+    t0: float,
+    method: str,
+    horizon: int = 25,
+    starts: Sequence[int] = ...,
+    k_l: float = 0.3,
+    brute_force: bool = False,
+    friction: bool = True,
+    saturate_current: bool = True,
+    gravity: bool = True,
+) -> dict[str, object]:
+    """OGA(a) (method "a", horizon `starts`) or OGA(b) (method "b", `horizon`). Keys: kp, kf, kg, x
+    (lists of per-axis arrays), simulated_candidates, evaluated_combinations, infeasible_hold_instants,
+    decisions, total_cost."""
+
+def search_best_fixed(
+    machine: MachineCore,
+    reference: ContourReference,
+    te: float,
+    joints_ref: npt.NDArray[np.float64],
+    axes: Sequence[str],
+    kp_range: npt.NDArray[np.float64],
+    kf_range: npt.NDArray[np.float64],
+    reference_gains: npt.NDArray[np.float64],
+    dkp: float = 0.1,
+    dkf: float = 0.01,
+    coarse_kp: int = 5,
+    coarse_kf: int = 10,
+    exhaustive_limit: int = 200000,
+    friction: bool = True,
+    saturate_current: bool = True,
+    gravity: bool = True,
+) -> dict[str, object]:
+    """Keys: kp, kf (per axis), metric (mm), method, grid_sizes, admissible_sizes, simulations, evaluations, sweeps."""
+
+def search_optimise(
+    machine: MachineCore,
+    reference: ContourReference,
+    te: float,
+    joints_ref: npt.NDArray[np.float64],
+    s: Sequence[float],
+    axes: Sequence[str],
+    tuned: Sequence[str],
+    warm: Sequence[npt.NDArray[np.float64]],
+    kp_range: npt.NDArray[np.float64],
+    kf_range: npt.NDArray[np.float64],
+    kg_range: npt.NDArray[np.float64],
+    knots: int = 12,
+    transition: int = 20,
+    step: float = 0.1,
+    min_step: float = 0.002,
+    max_evaluations: int = 4000,
+    friction: bool = True,
+    saturate_current: bool = True,
+    gravity: bool = True,
+) -> dict[str, object]:
+    """Keys: kp, kf, kg, x, knot_samples, knot_axes, knot_which, knot_values, initial_metric, metric,
+    evaluations, iterations, history."""
