@@ -181,3 +181,11 @@ def test_sigint_interrupts_the_cli_cleanly(tmp_path):
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 1, (out, err)
     assert "Traceback" not in err and "interrupted" in out
+
+
+def test_results_record_their_machine(machine, short_setpoints, tmp_path):
+    """A saved result carries the machine it was computed with, so reports reuse it."""
+    m2 = machine.with_values({"axes.Y.limits.j_max": 7.0})
+    r = search.fixed(m2, short_setpoints)
+    back = search.SearchResult.load(r.save(tmp_path / "res"))
+    assert oga_rs.Machine.from_toml_text(back.config["machine_toml"]) == m2

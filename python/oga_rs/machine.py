@@ -44,6 +44,11 @@ class Machine:
         return cls(core, source=str(p))
 
     @classmethod
+    def from_toml_text(cls, text: str, source: str | None = None) -> "Machine":
+        """Parse a machine TOML text (as recorded in saved results)."""
+        return cls(_core.MachineCore.from_toml_str(text), source=source or "TOML text")
+
+    @classmethod
     def mikron_ucp710(cls) -> "Machine":
         """The bundled Mikron UCP 710 (``fixtures/machines/mikron_ucp710.toml``)."""
         return cls(_core.MachineCore.mikron_ucp710(), source="mikron_ucp710 (bundled)")

@@ -468,8 +468,8 @@ def write_report(
     ``results``: a SearchResult, ``{name: SearchResult or folder}``, a saved
     result folder, a folder of saved results (``oga demo``'s output) or a list
     of folders. ``machine`` gives the limits, kinematics and the identified
-    loops (default: the bundled Mikron UCP 710; results do not record their
-    machine). Existing files of the report are replaced only with
+    loops (default: the machine recorded in the first result, else the
+    bundled Mikron UCP 710). Existing files of the report are replaced only with
     ``overwrite=True`` (``FileExistsError`` otherwise, before anything is
     written); other files in ``out_dir`` are never touched. Returns the path
     of ``index.html``.
@@ -483,7 +483,9 @@ def write_report(
         raise ImportError("reports need matplotlib: pip install 'oga-rs[plot]'") from None
 
     cases = load_results(results)
-    machine = machine or Machine.mikron_ucp710()
+    if machine is None:
+        recorded = next((r.config.get("machine_toml") for r in cases.values() if r.config.get("machine_toml")), None)
+        machine = Machine.from_toml_text(recorded) if recorded else Machine.mikron_ucp710()
     out = Path(out_dir)
     targets = ["index.html", *figure_names(cases)]
     if len({_slug(n) for n in cases}) != len(cases):

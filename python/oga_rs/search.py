@@ -336,7 +336,12 @@ def best_fixed(
     counts = {k: out[k] for k in ("method", "grid_sizes", "admissible_sizes", "simulations", "evaluations", "sweeps")}
     counts["core_metric_um"] = out["metric"] * 1000.0
     return SearchResult("r0", "fixed", schedule, response, ce, summary, util, counts, wall,
-                        {"dkp": dkp, "dkf": dkf, "coarse": list(coarse), "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, **_cfg(config)})
+                        {"dkp": dkp, "dkf": dkf, "coarse": list(coarse), "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, **_cfg(config), **_machine_record(machine)})
+
+
+def _machine_record(machine: Machine) -> dict[str, Any]:
+    """The machine a result was computed with (reports and re-runs reuse it)."""
+    return {"machine": machine.name, "machine_source": machine.source, "machine_toml": machine._core.to_toml_str()}
 
 
 def _cfg(config: OgaConfig) -> dict[str, Any]:
@@ -411,7 +416,7 @@ def _run_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, f
             raise RuntimeError(f"internal error: search trajectory of axis {a} differs from its re-simulation")
     counts = {k: out[k] for k in ("simulated_candidates", "evaluated_combinations", "infeasible_hold_instants", "decisions", "total_cost")}
     counts["horizon_starts"] = starts
-    cfg = {**_cfg(config), "p0": p0, "t0": t0, "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, "axes": list(axes),
+    cfg = {**_cfg(config), **_machine_record(machine), "p0": p0, "t0": t0, "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, "axes": list(axes),
            "fixed_axes": list(fixed_axes), "initial_kp": kp0, "initial_kf": kf0}
     return SearchResult(f"OGA({method})", gains, schedule, response, ce, summary, util, counts, wall, cfg)
 
@@ -474,7 +479,7 @@ def fixed(
     t0 = time.perf_counter()
     schedule, response, ce, summary, util = _finish(machine, setpoints, q, te, axes, kp0, kf0, {a: 1.0 for a in axes}, tool, tilt_deg, yaw_deg, config.estimator, config.friction)
     return SearchResult("fixed", "fixed", schedule, response, ce, summary, util, {}, time.perf_counter() - t0,
-                        {"kp": kp0, "kf": kf0, "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, **_cfg(config)})
+                        {"kp": kp0, "kf": kf0, "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, **_cfg(config), **_machine_record(machine)})
 
 
 def optimise(
@@ -555,5 +560,5 @@ def optimise(
     counts.update({"initial_metric_um": out["initial_metric"] * 1000.0, "metric_um": out["metric"] * 1000.0, "knots": knot_table,
                    "history_um": [h * 1000.0 for h in out["history"]]})
     cfg = {"knots": knots, "transition": transition, "step": step, "min_step": min_step, "max_evaluations": max_evaluations,
-           "warm_start": None if warm_start is None else warm_start.method, "tool": asdict(tool), "tilt_deg": tilt_deg, **_cfg(config)}
+           "warm_start": None if warm_start is None else warm_start.method, "tool": asdict(tool), "tilt_deg": tilt_deg, **_cfg(config), **_machine_record(machine)}
     return SearchResult("optimise", gains, schedule, response, ce, summary, util, counts, wall, cfg)
