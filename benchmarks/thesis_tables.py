@@ -35,6 +35,44 @@ THESIS_3_8 = {
 GAINS = {"1": "kp", "2": "kf", "3": "both", "4": "global"}
 
 
+def table_4_7() -> list[str]:
+    """Table 4.7 analogue: 3-axis part at Te = 1 ms, P+FFW (r0 and + OGA(a4)) vs GPC (RST of (4.11))."""
+    import json
+    from functools import reduce
+
+    import numpy as np
+
+    from oga_rs import gpc, linear
+
+    m = oga_rs.Machine.mikron_ucp710()
+    sp = oga_rs.plan(m, oga_rs.read_toolpath(ROOT / "fixtures" / "parts" / "thesis_like_yz_3axis.cl"), feed=3.0, te=0.001)
+    tool = oga_rs.Tool.ball(5.0)
+    models = json.loads((ROOT / "fixtures" / "expected" / "linear_models.json").read_text())["eq_4_10"]
+    c = reduce(np.convolve, json.loads((ROOT / "fixtures" / "expected" / "gpc_4_11.json").read_text())["design"]["c_factors"])
+    a_int = linear.force_integrator(np.array(models["a"]), "ls")
+    b = np.array(models["b"])
+    rst = {"Y": gpc.design(a_int, b, c, 1, 12, 1, 0.0002), "Z": gpc.design(a_int, b, c, 1, 12, 1, 0.001)}  # λ* of Table 4.5
+    rows = ["## Table 4.7 analogue: P+FFW vs GPC, 3-axis part at Te = 1 ms", "",
+            f"{sp.height} samples (thesis 4965), vertical tool (tilt 0), friction on.", "",
+            "| case | thesis (µm) | oga-rs (µm) | time (s) |", "|---|---|---|---|"]
+    t = time.perf_counter()
+    f1a = search.best_fixed(m, sp, tilt_deg=0.0, axes=("Y", "Z"))
+    rows.append(f"| f1a P+FFW, best fixed gains (searched: K^P {', '.join(f'{f1a.schedule[c][0]:g}' for c in ('kp_Y', 'kp_Z'))}, "
+                f"K^F {', '.join(f'{f1a.schedule[c][0]:g}' for c in ('kf_Y', 'kf_Z'))}) | 0.46 | {f1a.mean_abs_um:.3f} | {time.perf_counter() - t:.2f} |")
+    kp0 = {a: float(f1a.schedule[f"kp_{a}"][0]) for a in ("Y", "Z")}
+    kf0 = {a: float(f1a.schedule[f"kf_{a}"][0]) for a in ("Y", "Z")}
+    t = time.perf_counter()
+    f1b = search.oga_a(m, sp, gains="global", tilt_deg=0.0, axes=("Y", "Z"), initial_kp=kp0, initial_kf=kf0, config=search.OgaConfig(t0=1.0))
+    rows.append(f"| f1b P+FFW + OGA(a4), T0 = 1 | 0.38 | {f1b.mean_abs_um:.3f} | {time.perf_counter() - t:.2f} |")
+    t = time.perf_counter()
+    resp = gpc.simulate_nonlinear(m, sp, rst, axes=("Y", "Z"))
+    ce = oga_rs.contour_error(m, sp, resp, tool=tool, tilt_deg=0.0)
+    f2a = oga_rs.contour_summary(ce)["mean_abs_um"]
+    rows.append(f"| f2a GPC (RST from (4.10), Table 4.5) | 0.23 | {f2a:.3f} | {time.perf_counter() - t:.2f} |")
+    rows.append("")
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
@@ -98,7 +136,17 @@ def main(argv: list[str] | None = None) -> int:
             res, dt = run(method, "global", t0=t0v)
             out.append(f"| OGA({method}4) | {t0v} | {res.mean_abs_um:.3f} | {(1 - res.mean_abs_um / r0_mean) * 100:+.1f} % | {dt:.2f} |")
         out.append("")
-    out += ["Not reproduced yet: Table 3.12 (λ sweep) and Table 4.7 (GPC in the nonlinear loop at 1 ms).", ""]
+    if not args.quick:
+        out += ["## Table 3.12 analogue: weighting factor λ^F", "", "| case | λ^F | thesis | oga-rs | vs r0 | time (s) |", "|---|---|---|---|---|---|"]
+        thesis_w = {("a", 0.0): 1.4, ("a", 1e-4): 3.0, ("a", 1e-3): 5.8, ("b", 0.0): 6.3, ("b", 1e-4): 4.7, ("b", 1e-3): 4.7}
+        for method, t0v in (("a", 0.1), ("b", 0.01)):
+            for lam in (0.0, 1e-4, 1e-3):
+                res, dt = run(method, "kf", t0=t0v, lambda_f=lam)
+                out.append(f"| OGA({method}2) | {lam:g} | {thesis_w[(method, lam)]} | {res.mean_abs_um:.3f} | "
+                           f"{(1 - res.mean_abs_um / r0_mean) * 100:+.1f} % | {dt:.2f} |")
+        out.append("")
+        out += table_4_7()
+    out += ["Not reproduced yet: GPC + OGA(a4) (f2b of Table 4.7; the searches drive the P+FFW loop only).", ""]
     dest = ROOT / "benchmarks" / "results" / ("thesis_tables_quick.md" if args.quick else "thesis_tables.md")
     dest.parent.mkdir(exist_ok=True)
     dest.write_text("\n".join(out))

@@ -209,6 +209,13 @@ def _joints(df: Any, name: str) -> np.ndarray:
     return q
 
 
+def default_window(te: float) -> int:
+    """Reference window (2.21)-(2.22) in samples: N^b = 100 at Te = 6 ms is
+    0.6 s of motion; keep those 0.6 s at other periods (600 samples at 1 ms),
+    so that a lagging tool is still matched against the right part of the path."""
+    return max(100, int(round(0.6 / te))) if te > 0 else 100
+
+
 def contour_error(
     machine: Any,
     setpoints: pl.DataFrame,
@@ -241,6 +248,10 @@ def contour_error(
     ref = fkt(machine, qr)
     act = fkt(machine, qa)
     options.setdefault("drop_standstill", True)
+    if "t" in setpoints.columns and setpoints.height > 1:
+        w = default_window(float(setpoints["t"][1] - setpoints["t"][0]))
+        options.setdefault("window_back", w)
+        options.setdefault("window_ahead", w)
     return contour_error_cl(ref, act, tool, tilt_deg, yaw_deg, estimator, **options)
 
 

@@ -25,7 +25,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
-from .contour import Tool, contour_error, contour_summary
+from .contour import Tool, contour_error, contour_summary, default_window
 from .geometry import polyline_curvature, portions
 from .kinematics import fkt
 from .machine import AXES, Machine
@@ -203,9 +203,12 @@ def moving_axes(setpoints: pl.DataFrame, tol: float = 1e-9) -> tuple[str, ...]:
     return tuple(a for a in AXES if float(setpoints[a].max() - setpoints[a].min()) > tol)
 
 
-def _reference(machine: Machine, q: np.ndarray, tool: Tool, tilt_deg: float, yaw_deg: float, estimator: str):
+def _reference(machine: Machine, q: np.ndarray, tool: Tool, tilt_deg: float, yaw_deg: float, estimator: str, te: float):
+    """The contour reference with exactly the options `contour_error` uses."""
     clu = fkt(machine, q)
-    return _core.ContourReference(clu, tool.kind, tool.R, tool.r, float(tilt_deg), float(yaw_deg), estimator=estimator, drop_standstill=True)
+    w = default_window(te)
+    return _core.ContourReference(clu, tool.kind, tool.R, tool.r, float(tilt_deg), float(yaw_deg), estimator=estimator,
+                                  drop_standstill=True, window_back=w, window_ahead=w)
 
 
 def _check_kinematic_feasibility(machine: Machine, q: np.ndarray, te: float, axes: Sequence[str]) -> None:
@@ -308,7 +311,7 @@ def best_fixed(
     te = sample_period(setpoints["t"].to_numpy())
     axes = tuple(axes or moving_axes(setpoints))
     _check_kinematic_feasibility(machine, q, te, axes)
-    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator)
+    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te)
     t0 = time.perf_counter()
     out = _run_core(
         "best fixed gains (r0)",
@@ -374,7 +377,7 @@ def _run_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, f
         for name, v, (lo, hi) in (("initial_kp", kp0[a], machine.kp_range(a)), ("initial_kf", kf0[a], machine.kf_range(a))):
             if not (lo - 1e-12 <= v <= hi + 1e-12):
                 raise ValueError(f"`{name}` for axis {a} = {v} is outside the admissible range [{lo}, {hi}] (Table 3.1)")
-    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator)
+    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te)
     starts: list[int] = []
     if method == "a":
         starts = horizon_starts(np.asarray(ref.contacts()["cc"]), config.c0)
@@ -529,7 +532,7 @@ def optimise(
         kp0, kf0 = _gain_maps(machine, axes, None, None)
         warm = [np.tile([kp0[a], kf0[a], 1.0], (n, 1)).astype(np.float64) for a in axes]
     s = setpoints["s"].to_numpy() if "s" in setpoints.columns else np.arange(n, dtype=np.float64)
-    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator)
+    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te)
     kg_ranges = [_kglobal_range(machine, a, float(w[0, 0]), float(w[0, 1]), config) for a, w in zip(axes, warm)]
     t0 = time.perf_counter()
     out = _run_core(

@@ -25,6 +25,9 @@ use crate::errors::{OgaError, Result};
 use crate::machine::{AxisId, Machine};
 use crate::oga::TIE_RTOL;
 
+/// Absolute tie tolerance of a mean |ε| metric, mm (1 nm).
+pub const METRIC_ATOL: f64 = 1e-6;
+
 /// A whole-trajectory metric on joint trajectories (mean |ε_C| (3.4) in practice).
 pub trait PathMetric: Sync {
     fn metric(&self, q: &[[f64; 5]]) -> f64;
@@ -142,10 +145,11 @@ fn evaluate_bounded<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[
 fn evaluate_all<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[FixedGridAxis], grids: &[AxisGrid], tuples: &[Vec<usize>], seed: f64) -> Vec<f64> {
     let best = AtomicU64::new(seed.max(0.0).to_bits());
     let slack = 1.0 + 2.0 * TIE_RTOL;
+    let atol = 2.0 * METRIC_ATOL;
     tuples
         .par_iter()
         .map(|idx| {
-            let limit = f64::from_bits(best.load(AtomicOrdering::Relaxed)) * slack + f64::MIN_POSITIVE;
+            let limit = f64::from_bits(best.load(AtomicOrdering::Relaxed)) * slack + atol + f64::MIN_POSITIVE;
             let v = evaluate_bounded(metric, joints_ref, axes, grids, idx, limit);
             if v > limit {
                 return f64::INFINITY;
@@ -160,7 +164,7 @@ fn evaluate_all<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[Fixe
 /// deterministic and independent of the evaluation order.
 fn argmin(values: &[f64]) -> usize {
     let pairs: Vec<(f64, f64)> = values.iter().map(|&v| (v, 0.0)).collect();
-    crate::oga::choose(&pairs)
+    crate::oga::choose(&pairs, METRIC_ATOL)
 }
 
 fn exhaustive<M: PathMetric>(metric: &M, joints_ref: &[[f64; 5]], axes: &[FixedGridAxis], grids: &[AxisGrid], lists: &[Vec<usize>]) -> (Vec<usize>, f64, u64) {
@@ -257,7 +261,7 @@ pub fn best_fixed<M: PathMetric>(
                 let values = evaluate_all(metric, joints_ref, axes, &grids, &tuples, v);
                 evaluations += values.len() as u64;
                 let b = argmin(&values);
-                let better = values[b] < v * (1.0 - TIE_RTOL);
+                let better = values[b] < v * (1.0 - TIE_RTOL) - METRIC_ATOL;
                 if better && full_lists[a][b] != idx[a] {
                     idx[a] = full_lists[a][b];
                     v = values[b];

@@ -114,6 +114,12 @@ pub struct SearchOutcome {
 /// Relative tolerance for cost ties (ARCHITECTURE.md).
 pub const TIE_RTOL: f64 = 1e-9;
 
+/// Absolute tie tolerance per evaluated point: contour errors that differ by
+/// less than 1 nm RMS are indistinguishable (on a straight portion every lag
+/// along the path gives ε_C ≈ 0, and rounding noise must not pick the gain).
+/// Σε² is in mm², so (1e-6 mm)² per point.
+pub const TIE_ATOL_PER_POINT: f64 = 1e-12;
+
 /// Gain offsets of (2.51) with δ of (2.56), n of (2.57) and m of (2.58):
 /// `[-m δ, …, 0, …, n δ]`, the most negative clipped to K^k − K^min.
 pub fn gain_offsets(k_now: f64, range: [f64; 2], grid: Grid) -> Vec<f64> {
@@ -323,11 +329,12 @@ impl<C: HorizonCost> Runner<'_, C> {
         let (hold_cost, _) = eval(&decode(hold_flat), f64::INFINITY);
         let best_bits = AtomicU64::new(hold_cost.max(0.0).to_bits());
         let slack = 1.0 + 2.0 * TIE_RTOL;
+        let atol = TIE_ATOL_PER_POINT * len as f64;
         let costs: Vec<(f64, f64)> = (0..total)
             .into_par_iter()
             .map(|flat| {
                 let bound = f64::from_bits(best_bits.load(AtomicOrdering::Relaxed));
-                let limit = bound * slack + f64::MIN_POSITIVE;
+                let limit = bound * slack + 2.0 * atol + f64::MIN_POSITIVE;
                 let (j, change) = eval(&decode(flat), limit);
                 if j > limit {
                     return (f64::INFINITY, change);
@@ -336,16 +343,18 @@ impl<C: HorizonCost> Runner<'_, C> {
                 (j, change)
             })
             .collect();
-        (decode(choose(&costs)), costs[choose(&costs)].0, total as u64)
+        let best = choose(&costs, atol);
+        (decode(best), costs[best].0, total as u64)
     }
 }
 
 /// The deterministic choice (ARCHITECTURE.md): among the entries whose cost is
-/// within TIE_RTOL of the minimum, the smallest gain change, then the lowest
-/// index. Independent of evaluation order and thread count.
-pub fn choose(costs: &[(f64, f64)]) -> usize {
+/// within TIE_RTOL (relative) + `atol` (absolute) of the minimum, the smallest
+/// gain change, then the lowest index. Independent of evaluation order and
+/// thread count.
+pub fn choose(costs: &[(f64, f64)], atol: f64) -> usize {
     let jmin = costs.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
-    let tol = TIE_RTOL * jmin.abs().max(f64::MIN_POSITIVE);
+    let tol = TIE_RTOL * jmin.abs() + atol.max(f64::MIN_POSITIVE);
     let mut best = usize::MAX;
     for (i, &(j, ch)) in costs.iter().enumerate() {
         if j - jmin <= tol && (best == usize::MAX || ch < costs[best].1 - 1e-12) {

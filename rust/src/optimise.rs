@@ -258,8 +258,8 @@ pub fn optimise<M: PathMetric>(
             .collect();
         evaluations += moves.len();
         crate::progress::advance(moves.len() as u64);
-        let i = choose(&results);
-        if results[i].0 < best * (1.0 - 1e-12) {
+        let i = choose(&results, crate::best_fixed::METRIC_ATOL);
+        if results[i].0 < best * (1.0 - 1e-12) - crate::best_fixed::METRIC_ATOL {
             let (gi, j, v) = moves[i];
             gains[gi].values[j] = v;
             let a = gains[gi].axis;
