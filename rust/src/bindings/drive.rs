@@ -54,21 +54,7 @@ fn simulate_axes<'py>(
     })?;
     responses
         .into_iter()
-        .map(|r| {
-            let d = PyDict::new(py);
-            d.set_item("x", r.x.into_pyarray(py))?;
-            d.set_item("vel", r.vel.into_pyarray(py))?;
-            d.set_item("acc", r.acc.into_pyarray(py))?;
-            d.set_item("jerk", r.jerk.into_pyarray(py))?;
-            d.set_item("command", r.command.into_pyarray(py))?;
-            d.set_item("i_abs_max", r.i_abs_max.into_pyarray(py))?;
-            d.set_item("di_abs_max", r.di_abs_max.into_pyarray(py))?;
-            d.set_item("i_util_max", r.i_util_max.into_pyarray(py))?;
-            if let Some(trace) = r.current_trace {
-                d.set_item("current", trace.into_pyarray(py))?;
-            }
-            Ok(d)
-        })
+        .map(|r| response_dict(py, r))
         .collect()
 }
 
@@ -104,6 +90,9 @@ fn response_dict<'py>(py: Python<'py>, r: drive::AxisResponse) -> PyResult<Bound
     d.set_item("i_abs_max", r.i_abs_max.into_pyarray(py))?;
     d.set_item("di_abs_max", r.di_abs_max.into_pyarray(py))?;
     d.set_item("i_util_max", r.i_util_max.into_pyarray(py))?;
+    if let Some(trace) = r.current_trace {
+        d.set_item("current", trace.into_pyarray(py))?;
+    }
     Ok(d)
 }
 

@@ -43,6 +43,15 @@ fn axis_columns(ids: &[AxisId], q: &[[f64; 5]]) -> Vec<Vec<f64>> {
     ids.iter().map(|id| q.iter().map(|p| p[id.index()]).collect()).collect()
 }
 
+/// The per-axis schedules and positions every search returns, as NumPy arrays.
+fn schedule_dict<'py>(py: Python<'py>, kp: Vec<Vec<f64>>, kf: Vec<Vec<f64>>, kg: Vec<Vec<f64>>, x: Vec<Vec<f64>>) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (key, v) in [("kp", kp), ("kf", kf), ("kg", kg), ("x", x)] {
+        d.set_item(key, v.into_iter().map(|a| a.into_pyarray(py)).collect::<Vec<_>>())?;
+    }
+    Ok(d)
+}
+
 fn tuned_of(s: &str) -> crate::Result<Tuned> {
     match s {
         "none" => Ok(Tuned::None),
@@ -128,11 +137,7 @@ fn search_oga<'py>(
             }
         })
     })?;
-    let d = PyDict::new(py);
-    d.set_item("kp", out.kp.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
-    d.set_item("kf", out.kf.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
-    d.set_item("kg", out.kg.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
-    d.set_item("x", out.x.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
+    let d = schedule_dict(py, out.kp, out.kf, out.kg, out.x)?;
     d.set_item("simulated_candidates", out.simulated_candidates)?;
     d.set_item("evaluated_combinations", out.evaluated_combinations)?;
     d.set_item("infeasible_hold_instants", out.infeasible_hold_instants)?;
@@ -166,7 +171,7 @@ fn search_best_fixed<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let q = joints("joints_ref", &joints_ref)?;
     let na = axes.len();
-    let ids: Vec<AxisId> = axes.iter().map(|a| AxisId::parse(a)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
+    let (ids, _) = parse_axes(&axes, &[])?;
     let kpr = rows::<2>("kp_range", &kp_range, na)?;
     let kfr = rows::<2>("kf_range", &kf_range, na)?;
     let refg = rows::<2>("reference_gains", &reference_gains, na)?;
@@ -255,11 +260,7 @@ fn search_optimise<'py>(
             optimise(&m, te, &x_ref, &q, &s, &search_axes, &warm_g, cfg, &objective, options)
         })
     })?;
-    let d = PyDict::new(py);
-    d.set_item("kp", out.kp.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
-    d.set_item("kf", out.kf.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
-    d.set_item("kg", out.kg.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
-    d.set_item("x", out.x.into_iter().map(|v| v.into_pyarray(py)).collect::<Vec<_>>())?;
+    let d = schedule_dict(py, out.kp, out.kf, out.kg, out.x)?;
     d.set_item("knot_samples", out.knot_samples)?;
     d.set_item("knot_axes", out.gains.iter().map(|g| g.axis).collect::<Vec<_>>())?;
     d.set_item("knot_which", out.gains.iter().map(|g| g.which).collect::<Vec<_>>())?;
