@@ -571,7 +571,10 @@ def optimise(
     refine: int = 0,
     refine_fraction: float = 1.0,
     min_gap: int = 4,
+    stages: int = 1,
     level_step: float = 0.5,
+    expand: float = 1.0,
+    screen: float = 0.0,
     rule: str = "per_sample",
     neighbourhood: int = 0,
     objective: str = "mean_abs",
@@ -597,10 +600,22 @@ def optimise(
     convergence, ``refine`` times, the ``refine_fraction`` of knot intervals
     with the largest error are split (no interval shorter than ``min_gap``
     samples) and the search restarts with the step times ``level_step``.
+    ``stages`` > 1 runs that many knot layouts in turn: stage L starts from the
+    schedule stage L-1 ended with, with ``knots``·2^L fresh knots (at most
+    n / ``min_gap``) at zero offset; the constraint allowance stays the warm
+    start's throughout, so a later stage never admits more than the first.
+    The knot table's ``stage`` column tells the layouts apart (each stage's
+    offsets are relative to the schedule it started from).
 
     Constraints (2.29)-(2.38), hard: ``rule="per_sample"`` admits a schedule iff
     at every sample each utilisation is <= max(1, the warm start's utilisation
     at that sample, or its worst over +-``neighbourhood`` samples);
+    ``rule="reversal"`` is the per-sample rule except that, inside each run of
+    reversal instants of the warm start's response (a velocity zero or sign
+    change plus the friction settling time, as for K^F,max (2.42)), a
+    kinematic limit the warm start violates in that run may be reached
+    anywhere in the run up to the warm start's worst there (a stick-slip spike
+    whose timing moves with the gains); currents stay per sample.
     ``rule="whole"`` compares with the warm start's worst over the trajectory.
 
     ``warm_start`` (an r0, OGA(a) or OGA(b) result on the same setpoints) gives
@@ -631,8 +646,8 @@ def optimise(
     kg_ranges = [_kglobal_range(machine, a, float(w[0, 0]), float(w[0, 1]), config) for a, w in zip(axes, warm)]
     options = {"knots": knots, "placement": placement, "transition": transition, "reversal_knots": reversal_knots,
                "reversal_spacing": reversal_spacing, "step": step, "min_step": min_step,
-               "max_evaluations": max_evaluations, "refine": refine, "refine_fraction": refine_fraction, "min_gap": min_gap,
-               "level_step": level_step, "rule": rule, "neighbourhood": neighbourhood, "objective": objective, "smooth": smooth}
+               "max_evaluations": max_evaluations, "refine": refine, "refine_fraction": refine_fraction, "min_gap": min_gap, "stages": stages,
+               "level_step": level_step, "expand": expand, "screen": screen, "rule": rule, "neighbourhood": neighbourhood, "objective": objective, "smooth": smooth}
     t0 = time.perf_counter()
     out = _run_core(
         "whole-trajectory optimisation",
@@ -655,14 +670,14 @@ def optimise(
     names = ("kp", "kf", "kg")
     sched = {"kp": kp, "kf": kf, "kg": kg}
     knot_table = []
-    for a, w, samples, offsets in zip(out["knot_axes"], out["knot_which"], out["knot_samples"], out["knot_values"]):
+    for st, a, w, samples, offsets in zip(out["knot_stages"], out["knot_axes"], out["knot_which"], out["knot_samples"], out["knot_values"]):
         col = np.asarray(sched[names[w]][axes[a]])
         for j, (k, off) in enumerate(zip(samples, offsets)):
             # The gain the knot holds once its transition is over (or at the next knot).
             nxt = samples[j + 1] - 1 if j + 1 < len(samples) else n - 1
             held = float(col[min(int(k) + transition, nxt)])
-            knot_table.append({"axis": axes[a], "gain": names[w], "knot": j, "sample": int(k), "offset": float(off), "value": held})
-    counts = {k: out[k] for k in ("evaluations", "iterations", "accepted", "inadmissible", "levels")}
+            knot_table.append({"stage": st, "axis": axes[a], "gain": names[w], "knot": j, "sample": int(k), "offset": float(off), "value": held})
+    counts = {k: out[k] for k in ("evaluations", "iterations", "accepted", "inadmissible", "levels", "screen_undone")}
     counts["inadmissible_by"] = dict(zip(("v", "a", "j", "i", "di"), out["violated"]))
     counts.update({"initial_metric": out["initial_metric"], "metric": out["metric"], "knots": knot_table,
                    "memory_samples": dict(out["memory"]), "history": list(out["history"])})

@@ -234,7 +234,7 @@ fn search_best_fixed<'py>(
 
 /// Whole-trajectory knot-schedule optimisation (rust/src/optimise/).
 #[pyfunction]
-#[pyo3(signature = (machine, reference, te, joints_ref, s, axes, tuned, warm, kp_range, kf_range, kg_range, knots=48, placement="arc", transition=20, reversal_knots=8, reversal_spacing=3, step=0.1, min_step=0.002, max_evaluations=20000, refine=0, refine_fraction=1.0, min_gap=4, level_step=0.5, rule="per_sample", neighbourhood=0, objective="mean_abs", smooth=0.0, friction=true, saturate_current=true, gravity=true))]
+#[pyo3(signature = (machine, reference, te, joints_ref, s, axes, tuned, warm, kp_range, kf_range, kg_range, knots=48, placement="arc", transition=20, reversal_knots=8, reversal_spacing=3, step=0.1, min_step=0.002, max_evaluations=20000, refine=0, refine_fraction=1.0, min_gap=4, stages=1, level_step=0.5, expand=1.0, screen=0.0, rule="per_sample", neighbourhood=0, objective="mean_abs", smooth=0.0, friction=true, saturate_current=true, gravity=true))]
 #[allow(clippy::too_many_arguments)]
 fn search_optimise<'py>(
     py: Python<'py>,
@@ -260,7 +260,10 @@ fn search_optimise<'py>(
     refine: usize,
     refine_fraction: f64,
     min_gap: usize,
+    stages: usize,
     level_step: f64,
+    expand: f64,
+    screen: f64,
     rule: &str,
     neighbourhood: usize,
     objective: &str,
@@ -294,8 +297,9 @@ fn search_optimise<'py>(
     };
     let rule = match rule {
         "per_sample" => Rule::PerSample { neighbourhood },
+        "reversal" => Rule::Reversal,
         "whole" => Rule::Whole,
-        other => return Err(bad("rule", format!("must be \"per_sample\" or \"whole\", got {other:?}"))),
+        other => return Err(bad("rule", format!("must be \"per_sample\", \"reversal\" or \"whole\", got {other:?}"))),
     };
     let term = match objective {
         "mean_abs" => Term::MeanAbs,
@@ -306,7 +310,7 @@ fn search_optimise<'py>(
     let m = machine.inner.clone();
     let r = reference.inner.clone();
     let options = DriveOptions { friction, saturate_current, gravity };
-    let cfg = OptimiseConfig { knots, placement, transition, reversal_knots, reversal_spacing, step, min_step, max_evaluations, refine, refine_fraction, min_gap, level_step, rule, term, smooth };
+    let cfg = OptimiseConfig { knots, placement, transition, reversal_knots, reversal_spacing, step, min_step, max_evaluations, refine, refine_fraction, min_gap, stages, level_step, expand, screen, rule, term, smooth };
     let out = py.allow_threads(move || {
         guard(move || {
             if r.n_samples() != n {
@@ -317,6 +321,7 @@ fn search_optimise<'py>(
         })
     })?;
     let d = schedule_dict(py, out.kp, out.kf, out.kg, out.x)?;
+    d.set_item("knot_stages", out.gains.iter().map(|g| g.stage).collect::<Vec<_>>())?;
     d.set_item("knot_axes", out.gains.iter().map(|g| g.axis).collect::<Vec<_>>())?;
     d.set_item("knot_which", out.gains.iter().map(|g| g.which).collect::<Vec<_>>())?;
     d.set_item("knot_samples", out.gains.iter().map(|g| g.samples.clone()).collect::<Vec<_>>())?;
@@ -329,6 +334,7 @@ fn search_optimise<'py>(
     d.set_item("inadmissible", out.inadmissible)?;
     d.set_item("violated", out.violated.to_vec())?;
     d.set_item("levels", out.levels)?;
+    d.set_item("screen_undone", out.screen_undone)?;
     d.set_item("history", out.history)?;
     let mem = PyDict::new(py);
     let ms = &out.memory;

@@ -87,10 +87,30 @@ pub struct OptimiseConfig {
     /// Fraction of each gain's knot intervals split per level (those with
     /// the largest Σ of metric terms), in (0, 1].
     pub refine_fraction: f64,
-    /// No refined interval shorter than this many samples.
+    /// No refined interval shorter than this many samples; also caps the knot
+    /// count of later stages at n / min_gap.
     pub min_gap: usize,
+    /// Knot layouts run one after the other (1 = one layout). Stage L > 0
+    /// starts from the schedule stage L−1 ended with, with fresh knots
+    /// (`knots`·2^L, at most n / `min_gap`) at zero offset; the rule's
+    /// allowance stays the one of the warm start (a later stage can never
+    /// admit more than the first). Coarse knots move long stretches of the
+    /// schedule at once; finer ones then shape the events (reversals,
+    /// start-up) without the coarse search's local minima.
+    pub stages: usize,
     /// Initial step of level L is `step · level_step^L`.
     pub level_step: f64,
+    /// Factor on a knot's step after an accepted move (1 = keep the step;
+    /// 2 = the classic expanding pattern search), capped by the level's step.
+    pub expand: f64,
+    /// Screening tolerance of the trials (state units: mm or deg, rad/s, A,
+    /// V). 0: every trial re-simulates until the drive state is bit-identical
+    /// to the stored one (exact Δ). > 0: a trial stops once the state is
+    /// within `screen` of the stored one (about 3× shorter windows at 1e-9);
+    /// an accepted move is then applied exactly and re-checked against the
+    /// rule and the objective, and undone if either fails, so the result stays
+    /// exact and admissible; only the choice of moves is approximate.
+    pub screen: f64,
     pub rule: Rule,
     pub term: Term,
     /// Weight of Σ over knots of ((offset_j − offset_{j−1}) / range width)²,
@@ -112,7 +132,10 @@ impl Default for OptimiseConfig {
             refine: 0,
             refine_fraction: 1.0,
             min_gap: 4,
+            stages: 1,
             level_step: 0.5,
+            expand: 1.0,
+            screen: 0.0,
             rule: Rule::PerSample { neighbourhood: 0 },
             term: Term::MeanAbs,
             smooth: 0.0,
@@ -122,9 +145,11 @@ impl Default for OptimiseConfig {
 
 /// One optimised gain: axis index (into the search axes), which gain
 /// (0 = K^P, 1 = K^F, 2 = K^global), its admissible range, knot samples and
-/// knot offsets (added to the warm start).
+/// knot offsets (added to the schedule the stage started from: the warm
+/// start for stage 0, the previous stage's result after it; then clipped).
 #[derive(Debug, Clone, PartialEq)]
 pub struct KnotGain {
+    pub stage: usize,
     pub axis: usize,
     pub which: usize,
     pub range: [f64; 2],
@@ -167,8 +192,10 @@ pub struct OptimiseOutcome {
     pub inadmissible: usize,
     /// Rejected trials by the first constraint they violate: v, a, j, I, ΔI.
     pub violated: [usize; 5],
-    /// Levels run (1 + refinements).
+    /// Levels run, over all stages (each stage: 1 + refinements).
     pub levels: usize,
+    /// Screened moves undone by the exact re-check (see `OptimiseConfig::screen`).
+    pub screen_undone: usize,
     /// Metric after each round that accepted moves.
     pub history: Vec<f64>,
     pub memory: MemoryStats,
@@ -324,7 +351,7 @@ impl<'a, M: SampleMetric> Search<'a, M> {
         }
         let gain_end = kj + scr.gains.len();
         let track = &self.tracks[a];
-        let end = track.window(&self.drives[a], &self.x_ref[a], &self.sched[a], kj, &scr.gains, &mut scr.x, &mut scr.stats, None);
+        let end = track.window(&self.drives[a], &self.x_ref[a], &self.sched[a], kj, &scr.gains, &mut scr.x, &mut scr.stats, None, self.cfg.screen);
         // Samples kj+1..=last were re-simulated; from `end` on they are the stored ones.
         let last = end.min(n - 1);
         let memory = Some((end.saturating_sub(gain_end), end - kj, end < n));
@@ -345,8 +372,18 @@ impl<'a, M: SampleMetric> Search<'a, M> {
         Trial { delta, admissible: true, violated: 5, lo, hi: cend.max(end + 3).max(gend).min(n), memory }
     }
 
-    /// Writes an accepted move into the knots, offsets, schedule and tracks.
-    fn apply(&mut self, mv: &Move, scr: &mut Scratch) {
+    /// The first constraint violated by the stored track of axis `a` on
+    /// samples `from..=to` (the rule as in `trial`), or None.
+    fn violation_on(&self, a: usize, from: usize, to: usize) -> Option<usize> {
+        let t = &self.tracks[a];
+        let to = to.min(self.n - 1);
+        (from.max(1)..=to).find_map(|k| rule::violation(&rule::sample_utilisation(&self.limits[a], self.te, |i| t.x[i], &t.stats[k], k), &self.allowed[a][k]))
+    }
+
+    /// Writes an accepted move into the knots, offsets, schedule and tracks;
+    /// returns the samples it changed, (axis, first, end) with the trajectory
+    /// changed on first+1..end (None: the schedule did not change).
+    fn apply(&mut self, mv: &Move, scr: &mut Scratch) -> Option<(usize, usize, usize)> {
         let (gend, changed) = self.move_gains(mv, scr);
         let gi = mv.gi;
         let a = self.gains[gi].axis;
@@ -355,13 +392,13 @@ impl<'a, M: SampleMetric> Search<'a, M> {
         self.gains[gi].values[mv.j] = mv.value;
         self.off[gi][kj..gend].copy_from_slice(&scr.off[..gend - kj]);
         if !changed {
-            return;
+            return None;
         }
         for (i, gk) in scr.gains.iter().enumerate() {
             self.sched[a][kj + i] = *gk;
         }
         let mut states = Vec::new();
-        let end = self.tracks[a].window(&self.drives[a], &self.x_ref[a], &self.sched[a], kj, &scr.gains, &mut scr.x, &mut scr.stats, Some(&mut states));
+        let end = self.tracks[a].window(&self.drives[a], &self.x_ref[a], &self.sched[a], kj, &scr.gains, &mut scr.x, &mut scr.stats, Some(&mut states), 0.0);
         self.tracks[a].splice(kj, &scr.x, &scr.stats, &states);
         let metric = self.metric;
         let term = self.cfg.term;
@@ -377,6 +414,7 @@ impl<'a, M: SampleMetric> Search<'a, M> {
             q
         };
         self.terms.apply(metric, term, kj + 1, end, joint);
+        Some((a, kj, end))
     }
 
     /// Offset bounds of each knot: beyond them the clamp saturates over the
@@ -422,6 +460,9 @@ fn prepare<'a, M: SampleMetric>(
     if cfg.knots == 0 || !positive(cfg.step) || !positive(cfg.min_step) {
         return Err(OgaError::input("optimise", "knots must be >= 1 and steps > 0"));
     }
+    if cfg.stages == 0 {
+        return Err(OgaError::input("stages", "must be >= 1"));
+    }
     if cfg.reversal_knots > 0 && cfg.reversal_spacing == 0 {
         return Err(OgaError::input("reversal_spacing", "must be >= 1 sample"));
     }
@@ -430,6 +471,12 @@ fn prepare<'a, M: SampleMetric>(
     }
     if !(cfg.level_step > 0.0 && cfg.level_step <= 1.0) {
         return Err(OgaError::input("level_step", format!("must lie in (0, 1], got {}", cfg.level_step)));
+    }
+    if !(cfg.screen >= 0.0 && cfg.screen.is_finite()) {
+        return Err(OgaError::input("screen", format!("must be a finite tolerance >= 0, got {}", cfg.screen)));
+    }
+    if !(cfg.expand >= 1.0 && cfg.expand.is_finite()) {
+        return Err(OgaError::input("expand", format!("must be a finite factor >= 1, got {}", cfg.expand)));
     }
     if !(cfg.smooth >= 0.0 && cfg.smooth.is_finite()) {
         return Err(OgaError::input("smooth", format!("must be >= 0, got {}", cfg.smooth)));
@@ -467,7 +514,7 @@ fn prepare<'a, M: SampleMetric>(
             if let Some(k) = warm[a].iter().position(|g| !(pick(*g, w) >= range[0] - 1e-12 && pick(*g, w) <= range[1] + 1e-12)) {
                 return Err(OgaError::input_at(&field, k, format!("warm-start gain {} is outside the admissible range [{}, {}]", pick(warm[a][k], w), range[0], range[1])));
             }
-            gains.push(KnotGain { axis: a, which: w, range, samples: samples_a.clone(), values: vec![0.0; samples_a.len()] });
+            gains.push(KnotGain { stage: 0, axis: a, which: w, range, samples: samples_a.clone(), values: vec![0.0; samples_a.len()] });
         }
     }
     for (a, w) in warm.iter().enumerate() {
@@ -498,7 +545,8 @@ fn prepare<'a, M: SampleMetric>(
             for (k, row) in u.iter_mut().enumerate().skip(1) {
                 *row = rule::sample_utilisation(&limits[a], te, |i| t.x[i], &t.stats[k], k);
             }
-            rule::allowed(cfg.rule, &u)
+            let kp = &warm_cols[a][0];
+            rule::allowed(cfg.rule, &rule::WarmAxis { util: &u, x: &t.x, kp, te })
         })
         .collect();
     let joint0 = |k: usize| {
@@ -555,22 +603,47 @@ pub fn optimise<M: SampleMetric>(
     let initial_metric = search.objective();
     let mut run = Run { best: initial_metric, history: vec![initial_metric], ..Default::default() };
     crate::progress::start(cfg.max_evaluations as u64);
-    for level in 0..=cfg.refine {
-        run.levels = level + 1;
-        if level > 0 {
-            search.refine();
+    let n = joints_ref.len();
+    let mut tables: Vec<KnotGain> = Vec::new();
+    'stages: for stage in 0..cfg.stages {
+        if stage > 0 {
+            let knots = cfg.knots.saturating_mul(1 << stage.min(20)).min(n / cfg.min_gap.max(1)).max(1);
+            let next_cfg = OptimiseConfig { knots, ..cfg };
+            let before = search.terms.total() / n as f64;
+            let mut next = prepare(machine, te, x_ref, joints_ref, s, axes, &search.sched, next_cfg, metric, options)?;
+            // The rule stays the warm start's; the schedule (and so the
+            // objective, by the windowed == full property) is unchanged.
+            next.allowed = std::mem::take(&mut search.allowed);
+            tables.append(&mut search.gains);
+            search = next;
+            search.gains.iter_mut().for_each(|g| g.stage = stage);
+            // A fresh full evaluation of the same schedule: equal to the
+            // incrementally kept sums up to their rounding.
+            let after = search.terms.total() / n as f64;
+            if (after - before).abs() > 1e-12 * before.abs().max(f64::MIN_POSITIVE) {
+                return Err(OgaError::input("optimise", format!("stage {stage} does not start from the previous result ({after} vs {before})")));
+            }
+            // The smoothness penalty is on the current stage's offsets only.
+            run.best = search.objective();
         }
-        if !run.level(&mut search, cfg.step * cfg.level_step.powi(level as i32))? {
-            break;
+        for level in 0..=cfg.refine {
+            run.levels += 1;
+            if level > 0 {
+                search.refine();
+            }
+            if !run.level(&mut search, cfg.step * cfg.level_step.powi(level as i32))? {
+                break 'stages;
+            }
         }
     }
+    tables.append(&mut search.gains);
     let memory = run.memory_stats();
     Ok(OptimiseOutcome {
         kp: search.sched.iter().map(|s| s.iter().map(|g| g.kp).collect()).collect(),
         kf: search.sched.iter().map(|s| s.iter().map(|g| g.kf).collect()).collect(),
         kg: search.sched.iter().map(|s| s.iter().map(|g| g.kg).collect()).collect(),
         x: search.tracks.into_iter().map(|t| t.x).collect(),
-        gains: search.gains,
+        gains: tables,
         initial_metric,
         metric: run.best,
         evaluations: run.evaluations,
@@ -579,6 +652,7 @@ pub fn optimise<M: SampleMetric>(
         inadmissible: run.inadmissible,
         violated: run.violated,
         levels: run.levels,
+        screen_undone: run.screen_undone,
         history: run.history,
         memory,
     })
@@ -595,6 +669,8 @@ struct Run {
     inadmissible: usize,
     violated: [usize; 5],
     levels: usize,
+    /// Screened moves undone because their exact window broke the rule.
+    screen_undone: usize,
     memories: Vec<u32>,
     to_end: usize,
     window_sum: f64,
@@ -675,6 +751,7 @@ impl Run {
         let mut steps: Vec<f64> = widths.iter().map(|w| step0 * w).collect();
         let active = |i: usize, steps: &[f64]| widths[i] > 0.0 && steps[i] >= cfg.min_step * widths[i];
         let mut scratch = Scratch::default();
+        let cfg_expand = cfg.expand;
         loop {
             let mut queue: std::collections::VecDeque<usize> = order.iter().copied().filter(|&i| active(i, &steps)).collect();
             if queue.is_empty() {
@@ -720,24 +797,34 @@ impl Run {
                     let accepted = match best {
                         Some(&(mv, t)) => {
                             let before = search.snapshot();
-                            search.apply(mv, &mut scratch);
-                            if search.objective() < self.best - tol {
+                            let span = search.apply(mv, &mut scratch);
+                            // A screened trial saw a shortened window: the exact
+                            // one must respect the rule too (samples whose (2.30)
+                            // differences see the change: first+1 ..= end+2).
+                            let exact_ok = cfg.screen == 0.0 || span.is_none_or(|(a, k0, end)| search.violation_on(a, k0 + 1, end + 2).is_none());
+                            if exact_ok && search.objective() < self.best - tol {
                                 self.best = search.objective();
                                 self.history.push(self.best);
                                 self.accepted += 1;
-                                changed.push((t.lo, t.hi));
+                                let (lo, hi) = span.map_or((t.lo, t.hi), |(_, k0, end)| (k0.saturating_sub(3).min(t.lo), (end + 3).max(t.hi)));
+                                changed.push((lo, hi));
                                 true
                             } else {
-                                // Rounding made the move a non-improvement: undo it.
+                                // Rounding (or, screened, the exact window) made the
+                                // move a non-improvement or inadmissible: undo it.
+                                if !exact_ok {
+                                    self.screen_undone += 1;
+                                }
                                 search.restore(before);
                                 false
                             }
                         }
                         None => false,
                     };
-                    if !accepted {
-                        steps[i] *= 0.5;
-                    }
+                    // Pattern-search step control: halve on failure; on success
+                    // double (up to the level's initial step), so that a knot far
+                    // from its optimum gets there in few moves after its step shrank.
+                    steps[i] = if accepted { (steps[i] * cfg_expand).min(step0 * widths[i]) } else { steps[i] * 0.5 };
                 }
                 for &i in stale.iter().rev() {
                     queue.push_front(i);

@@ -10,20 +10,61 @@
 //! stick–slip jerk spikes at reversals — and must respect the limit
 //! elsewhere). `neighbourhood` w > 0 takes the warm start's worst utilisation
 //! over samples k−w..k+w instead, so that a stick–slip spike that moves by a
-//! sample or two is not rejected for its timing alone. [`Rule::Whole`] is
-//! the looser whole-trajectory rule (any sample may reach the warm start's
-//! worst utilisation of that constraint), kept for comparison.
+//! sample or two is not rejected for its timing alone. [`Rule::Reversal`]
+//! is the reversal rule of the admissible ranges (`constraints::split_violation`,
+//! K^F,max (2.42)) carried over to a whole schedule: inside each run of
+//! reversal instants of the warm start's response (a velocity zero or sign
+//! change, plus the friction settling time), a *kinematic* limit that the warm
+//! start violates somewhere in that run may be reached anywhere in the run up
+//! to the warm start's worst utilisation there; the stick–slip spike belongs
+//! to its reversal, and its timing moves with the gains. Outside the runs, and
+//! for the currents always, the strict per-sample rule applies.
+//! [`Rule::Whole`] is the looser whole-trajectory rule (any sample may reach
+//! the warm start's worst utilisation of that constraint), kept for comparison.
 
-use crate::constraints::AxisLimits;
+use crate::constraints::{is_reversal_instant, reversal_settle_s, reversal_span, AxisLimits};
 use crate::drive::CurrentStats;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Rule {
     /// Per sample against the warm start's utilisation over ±`neighbourhood` samples.
     PerSample { neighbourhood: usize },
+    /// Per sample, except kinematic limits inside the warm start's reversal runs
+    /// (see the module docs).
+    Reversal,
     /// Against the warm start's worst utilisation over the whole trajectory.
     Whole,
 }
+
+/// The warm start of one axis as the rules need it: per-sample utilisation,
+/// response positions and K^P schedule (the reversal runs' settling time).
+pub struct WarmAxis<'a> {
+    pub util: &'a [[f64; 5]],
+    pub x: &'a [f64],
+    pub kp: &'a [f64],
+    pub te: f64,
+}
+
+/// Maximal runs [lo, hi] of reversal instants of `x` (samples ≥ 1): the span
+/// after a reversal uses the K^P of the warm schedule at that sample.
+pub fn reversal_runs(w: &WarmAxis) -> Vec<(usize, usize)> {
+    let n = w.x.len();
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    for k in 1..n {
+        let span = reversal_span(w.te, reversal_settle_s(Some(w.kp[k])));
+        if !is_reversal_instant(w.x, k, span) {
+            continue;
+        }
+        match runs.last_mut() {
+            Some(r) if r.1 + 1 == k => r.1 = k,
+            _ => runs.push((k, k)),
+        }
+    }
+    runs
+}
+
+/// Kinematic constraints (v, a, j): the ones the reversal rule may relax.
+const KINEMATIC: usize = 3;
 
 /// Relative slack for rounding when comparing utilisations.
 pub const RULE_TOL: f64 = 1e-9;
@@ -51,10 +92,24 @@ pub fn sample_utilisation(lim: &AxisLimits, te: f64, x: impl Fn(usize) -> f64, s
 
 /// The allowed utilisation of each sample (already including max(1, ·) and
 /// the rounding slack), from the warm start's per-sample utilisation.
-pub fn allowed(rule: Rule, warm: &[[f64; 5]]) -> Vec<[f64; 5]> {
+pub fn allowed(rule: Rule, w: &WarmAxis) -> Vec<[f64; 5]> {
+    let warm = w.util;
     let n = warm.len();
     let cap = |u: [f64; 5]| u.map(|v| v.max(1.0) * (1.0 + RULE_TOL));
     match rule {
+        Rule::Reversal => {
+            let mut out: Vec<[f64; 5]> = warm.iter().map(|u| cap(*u)).collect();
+            for (lo, hi) in reversal_runs(w) {
+                for c in 0..KINEMATIC {
+                    let worst = warm[lo..=hi].iter().fold(0.0f64, |m, u| m.max(u[c]));
+                    if worst > 1.0 {
+                        let allow = worst * (1.0 + RULE_TOL);
+                        out[lo..=hi].iter_mut().for_each(|a| a[c] = allow);
+                    }
+                }
+            }
+            out
+        }
         Rule::Whole => {
             let worst = warm.iter().fold([0.0f64; 5], |m, u| std::array::from_fn(|c| m[c].max(u[c])));
             vec![cap(worst); n]
@@ -112,9 +167,11 @@ mod tests {
     fn per_sample_rule_is_stricter_than_whole_trajectory_rule() {
         // Warm start: jerk 3× the limit at sample 2 only (a stick–slip spike).
         let warm = vec![[0.5, 0.5, 0.2, 0.1, 0.1], [0.5, 0.5, 0.4, 0.1, 0.1], [0.5, 0.5, 3.0, 0.1, 0.1], [0.5, 0.5, 0.3, 0.1, 0.1], [0.5, 0.5, 0.2, 0.1, 0.1]];
-        let strict = allowed(Rule::PerSample { neighbourhood: 0 }, &warm);
-        let near = allowed(Rule::PerSample { neighbourhood: 1 }, &warm);
-        let whole = allowed(Rule::Whole, &warm);
+        let (x, kp) = ([0.0, 1.0, 2.0, 3.0, 4.0], [1.0; 5]);
+        let w = WarmAxis { util: &warm, x: &x, kp: &kp, te: 0.006 };
+        let strict = allowed(Rule::PerSample { neighbourhood: 0 }, &w);
+        let near = allowed(Rule::PerSample { neighbourhood: 1 }, &w);
+        let whole = allowed(Rule::Whole, &w);
         let spike_moved = [0.5, 0.5, 2.5, 0.1, 0.1];
         // The spike may stay where it was, at most as high ...
         assert!(within(&spike_moved, &strict[2]) && !within(&[0.5, 0.5, 3.1, 0.1, 0.1], &strict[2]));
@@ -125,5 +182,46 @@ mod tests {
         assert!(within(&spike_moved, &whole[0]) && within(&spike_moved, &whole[4]));
         // Below the limit the allowance is the limit itself: 1.0 (plus rounding slack).
         assert!(within(&[1.0, 1.0, 1.0, 1.0, 1.0], &strict[0]) && !within(&[1.0 + 1e-6, 0.5, 0.2, 0.1, 0.1], &strict[0]));
+    }
+
+    #[test]
+    fn reversal_rule_lets_a_stick_slip_spike_move_within_its_reversal_run_only() {
+        // An axis that moves forward, reverses at sample 100 and moves back; the
+        // warm start's jerk spikes to 3 J^max two samples after the reversal.
+        let te = 0.006;
+        let n = 300;
+        let x: Vec<f64> = (0..n).map(|k| { let t = k as f64 - 100.0; -t * t * 1e-4 }).collect();
+        let mut util = vec![[0.5, 0.5, 0.5, 0.5, 0.5]; n];
+        util[102][2] = 3.0;
+        util[102][3] = 2.0; // a current over its limit is never relaxed
+        let kp = vec![1.0; n];
+        let w = WarmAxis { util: &util, x: &x, kp: &kp, te };
+        let runs = reversal_runs(&w);
+        // The start from rest (d_0 = 0) and the reversal at 100 are the runs; the
+        // span after each: 3 + ceil((0.05 + 3/(1·1000/60))/0.006) = 3 + 39 samples.
+        let span = reversal_span(te, reversal_settle_s(Some(1.0)));
+        assert_eq!(span, 42);
+        assert_eq!(runs, vec![(1, 1 + span), (100, 101 + span)]);
+        let (lo, hi) = runs[1];
+        let rev = allowed(Rule::Reversal, &w);
+        let strict = allowed(Rule::PerSample { neighbourhood: 0 }, &w);
+        for k in 0..n {
+            let inside = (lo..=hi).contains(&k);
+            // jerk: the spike's size anywhere in its run, the plain limit elsewhere
+            let want = if inside { 3.0 } else { 1.0 };
+            assert!((rev[k][2] / (1.0 + RULE_TOL) - want).abs() < 1e-12, "sample {k}: {}", rev[k][2]);
+            // velocity and acceleration never violated by the warm start: strict
+            assert_eq!(rev[k][0], strict[k][0]);
+            assert_eq!(rev[k][1], strict[k][1]);
+            // currents stay per sample
+            assert_eq!(rev[k][3], strict[k][3]);
+        }
+        // The rule is looser than the strict one and never looser than the whole-trajectory one.
+        let whole = allowed(Rule::Whole, &w);
+        for k in 0..n {
+            for c in 0..5 {
+                assert!(strict[k][c] <= rev[k][c] && rev[k][c] <= whole[k][c]);
+            }
+        }
     }
 }

@@ -39,6 +39,31 @@ pub fn same_state(a: &DriveState, b: &DriveState) -> bool {
         && a.u_prev.to_bits() == b.u_prev.to_bits()
         && a.ref_prev.to_bits() == b.ref_prev.to_bits()
         && a.stuck == b.stuck
+        // the delayed speed actual values (velocity-PI feedback dead time) are
+        // state too: without them a rejoin could be declared one sample early
+        && a.speed_slot == b.speed_slot
+        && a.speed_history.iter().zip(&b.speed_history).all(|(p, q)| p.to_bits() == q.to_bits())
+}
+
+/// Two drive states that differ by at most `atol` in every continuous
+/// component (in its own unit: mm or deg, rad/s, A, V) and not at all in
+/// the discrete ones. The screening window of a trial stops there: what is
+/// left of the perturbation is below anything the metric or the rule can
+/// resolve, except at a stick–slip bifurcation, which the exact re-check of
+/// an accepted move catches.
+#[inline]
+pub fn close_state(a: &DriveState, b: &DriveState, atol: f64) -> bool {
+    let near = |p: f64, q: f64| (p - q).abs() <= atol;
+    a.stuck == b.stuck
+        && a.speed_slot == b.speed_slot
+        && a.ref_prev.to_bits() == b.ref_prev.to_bits()
+        && near(a.x, b.x)
+        && near(a.omega, b.omega)
+        && near(a.i, b.i)
+        && near(a.vel_int, b.vel_int)
+        && near(a.cur_int, b.cur_int)
+        && near(a.u_prev, b.u_prev)
+        && a.speed_history.iter().zip(&b.speed_history).all(|(p, q)| near(*p, *q))
 }
 
 /// One axis's stored trajectory for the current schedule.
@@ -76,6 +101,8 @@ impl AxisTrack {
     /// If the states never rejoin, returns n (the whole rest has changed).
     /// Writes x, the statistics (and the states when given) of samples
     /// start+1..=min(k, n − 1) into `x[i − start − 1]` etc.
+    /// `screen` > 0 stops instead at the first such k whose state is within
+    /// `screen` of the stored one ([`close_state`]): an approximate window.
     #[allow(clippy::too_many_arguments)]
     pub fn window(
         &self,
@@ -87,6 +114,7 @@ impl AxisTrack {
         x: &mut Vec<f64>,
         stats: &mut Vec<CurrentStats>,
         mut states: Option<&mut Vec<DriveState>>,
+        screen: f64,
     ) -> usize {
         let n = x_ref.len();
         let gain_end = start + gains.len();
@@ -105,8 +133,12 @@ impl AxisTrack {
             if let Some(v) = states.as_deref_mut() {
                 v.push(st);
             }
-            if k + 1 >= gain_end && same_state(&st, &self.states[k + 1]) {
-                return k + 1;
+            if k + 1 >= gain_end {
+                let stored = &self.states[k + 1];
+                let done = if screen > 0.0 { close_state(&st, stored, screen) } else { same_state(&st, stored) };
+                if done {
+                    return k + 1;
+                }
             }
         }
         n
