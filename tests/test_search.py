@@ -156,11 +156,33 @@ def test_optimise_never_worse_than_warm_start_and_stays_in_range(machine, short_
     assert {row["gain"] for row in r.counts["knots"]} == {"kp", "kf"}
 
 
+def test_optimise_default_stages_refine_the_knots_and_keep_the_warm_start_rule(machine, short_setpoints):
+    """Issue 8 optimiser with its defaults (three knot layouts 100/200/400 capped at
+    n / min_gap, screened trials re-checked exactly): every stage appears in the knot table
+    with more knots than the one before, the result is never worse than the warm start,
+    and the utilisation the result reports stays within max(1, the warm start's) per axis
+    and constraint (the per-sample rule implies it for the maxima); the reversal rule runs too."""
+    warm = search.fixed(machine, short_setpoints)
+    r = search.optimise(machine, short_setpoints, gains="both", warm_start=warm, knots=8, reversal_knots=0, max_evaluations=20000)
+    assert r.mean_abs_um < warm.mean_abs_um
+    per_stage = {st: sum(1 for row in r.counts["knots"] if row["stage"] == st) for st in (0, 1, 2)}
+    assert 0 < per_stage[0] < per_stage[1] < per_stage[2], per_stage
+    # stage 2 holds at most n / min_gap knots (+ reversal clusters) per gain and axis
+    assert per_stage == {0: 6 * 8, 1: 6 * 16, 2: 6 * 32}, per_stage
+    assert r.counts["screen_undone"] >= 0 and r.config["screen"] == 1e-7
+    for col in ("v_util", "a_util", "j_util", "i_util", "di_util"):
+        got = r.utilisation[col].to_numpy()
+        ref = warm.utilisation[col].to_numpy()
+        assert np.all(got <= np.maximum(ref, 1.0) * (1 + 1e-9)), (col, got, ref)
+    rev = search.optimise(machine, short_setpoints, gains="both", warm_start=warm, rule="reversal", max_evaluations=2000)
+    assert rev.mean_abs_um < warm.mean_abs_um
+
+
 def test_optimise_bad_options_name_the_field_and_reversal_knots_are_dense(machine, short_setpoints):
     """Issue 8 optimiser: an unknown option string is a ValueError naming the option (no Rust
     panic crosses into Python); with ``reversal_knots`` the knot table holds, at each velocity
     reversal of an axis's setpoints, knots ``reversal_spacing`` samples apart."""
-    for field, value in (("rule", "bogus"), ("placement", "nowhere"), ("objective", "max")):
+    for field, value in (("rule", "bogus"), ("placement", "nowhere"), ("objective", "max"), ("stages", 0), ("screen", -1.0), ("expand", 0.5)):
         with pytest.raises(ValueError, match=field):
             search.optimise(machine, short_setpoints, gains="kf", **{field: value}, max_evaluations=10)
     r = search.optimise(machine, short_setpoints, gains="kf", knots=2, reversal_knots=4, reversal_spacing=3, max_evaluations=50)
@@ -168,7 +190,7 @@ def test_optimise_bad_options_name_the_field_and_reversal_knots_are_dense(machin
     x = short_setpoints[a].to_numpy()
     d = np.diff(x)
     assert (d[1:] * d[:-1] < 0).any(), "the short part has an A reversal"
-    samples = sorted(row["sample"] for row in r.counts["knots"] if row["axis"] == a)
+    samples = sorted(row["sample"] for row in r.counts["knots"] if row["axis"] == a and row["stage"] == 0)
     assert len(samples) > 2 and 3 in np.diff(samples)
 
 

@@ -560,21 +560,21 @@ def optimise(
     axes: Sequence[str] | None = None,
     *,
     warm_start: "SearchResult | None" = None,
-    knots: int = 48,
-    placement: str = "arc",
-    transition: int = 20,
+    knots: int = 100,
+    placement: str = "time",
+    transition: int | None = None,
     reversal_knots: int = 8,
-    reversal_spacing: int = 3,
+    reversal_spacing: int | None = None,
     step: float = 0.1,
-    min_step: float = 0.002,
-    max_evaluations: int = 20000,
+    min_step: float = 1e-4,
+    max_evaluations: int = 200_000,
     refine: int = 0,
     refine_fraction: float = 1.0,
-    min_gap: int = 4,
-    stages: int = 1,
+    min_gap: int = 2,
+    stages: int = 3,
     level_step: float = 0.5,
     expand: float = 1.0,
-    screen: float = 0.0,
+    screen: float = 1e-7,
     rule: str = "per_sample",
     neighbourhood: int = 0,
     objective: str = "mean_abs",
@@ -587,9 +587,11 @@ def optimise(
     Each tuned gain is the warm-start schedule plus a piecewise-constant offset
     with ``knots`` knots (``placement``: equal ``"arc"`` length or equal
     ``"time"``), joined by raised-cosine transitions of ``transition`` samples
-    (capped by the knot spacing), clipped to the admissible range.
+    (capped by the knot spacing; default: 36 ms worth of samples), clipped to
+    the admissible range.
     ``reversal_knots`` > 0 adds, at each velocity reversal of an axis's
-    setpoints, that many knots every ``reversal_spacing`` samples from two
+    setpoints, that many knots every ``reversal_spacing`` samples (default:
+    18 ms worth) from two
     spacings before the reversal: the short gain pulses that reduce the
     stick-slip error after a reversal. The offsets minimise the full-trajectory
     ``objective`` (``"mean_abs"``: mean |ε_C| (3.4); ``"mean_square"``: mean ε_C²)
@@ -606,6 +608,13 @@ def optimise(
     start's throughout, so a later stage never admits more than the first.
     The knot table's ``stage`` column tells the layouts apart (each stage's
     offsets are relative to the schedule it started from).
+
+    ``screen`` > 0 shortens each trial's re-simulation: it stops once the
+    drive state is within ``screen`` (mm or deg, rad/s, A, V) of the stored
+    one instead of bit-identical; an accepted move is applied exactly and
+    re-checked against the rule and the objective (undone if either fails;
+    ``counts["screen_undone"]``), so the result is exact and admissible and
+    only the choice of moves is approximate. ``screen=0``: exact trials.
 
     Constraints (2.29)-(2.38), hard: ``rule="per_sample"`` admits a schedule iff
     at every sample each utilisation is <= max(1, the warm start's utilisation
@@ -641,6 +650,9 @@ def optimise(
     else:
         kp0, kf0 = _gain_maps(machine, axes, None, None)
         warm = [np.tile([kp0[a], kf0[a], 1.0], (n, 1)).astype(np.float64) for a in axes]
+    # Durations of the defaults (measured at Te = 6 ms: 6 and 3 samples) kept at any Te.
+    transition = max(1, round(0.036 / te)) if transition is None else transition
+    reversal_spacing = max(1, round(0.018 / te)) if reversal_spacing is None else reversal_spacing
     s = setpoints["s"].to_numpy() if "s" in setpoints.columns else np.arange(n, dtype=np.float64)
     ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te)
     kg_ranges = [_kglobal_range(machine, a, float(w[0, 0]), float(w[0, 1]), config) for a, w in zip(axes, warm)]

@@ -120,22 +120,25 @@ pub struct OptimiseConfig {
 
 impl Default for OptimiseConfig {
     fn default() -> Self {
+        // Defaults measured on the thesis-like part at Te = 6 ms (issue 8 note):
+        // 100 → 200 → 400 time knots, steps down to 1e-4 of the range, trials
+        // screened at 1e-7 (state units).
         OptimiseConfig {
-            knots: 48,
-            placement: Placement::Arc,
-            transition: 20,
+            knots: 100,
+            placement: Placement::Time,
+            transition: 6,
             reversal_knots: 8,
             reversal_spacing: 3,
             step: 0.1,
-            min_step: 0.002,
-            max_evaluations: 20000,
+            min_step: 1e-4,
+            max_evaluations: 200_000,
             refine: 0,
             refine_fraction: 1.0,
-            min_gap: 4,
-            stages: 1,
+            min_gap: 2,
+            stages: 3,
             level_step: 0.5,
             expand: 1.0,
-            screen: 0.0,
+            screen: 1e-7,
             rule: Rule::PerSample { neighbourhood: 0 },
             term: Term::MeanAbs,
             smooth: 0.0,
@@ -947,7 +950,8 @@ mod tests {
     }
 
     fn cfg() -> OptimiseConfig {
-        OptimiseConfig { knots: 8, transition: 6, reversal_knots: 5, step: 0.1, min_step: 0.01, max_evaluations: 600, ..Default::default() }
+        // one exact stage of arc-length knots (the tests of the mechanism)
+        OptimiseConfig { knots: 8, placement: Placement::Arc, transition: 6, reversal_knots: 5, step: 0.1, min_step: 0.01, max_evaluations: 600, min_gap: 4, stages: 1, screen: 0.0, ..Default::default() }
     }
 
     #[test]
@@ -1002,17 +1006,16 @@ mod tests {
         assert!(admissible >= 3, "{admissible} of 6 moves admissible");
     }
 
-    #[test]
-    fn optimiser_never_worse_in_range_and_constraints_hold_per_sample() {
-        let n = 400;
-        let c = case(n, Tuned::Both);
-        let obj = ContourObjective::new(&c.m.kinematics, &c.reference, c.joints[0]);
-        for shaped in [false, true] {
-            let warm = warm_of(&c, n, shaped);
-            let out = optimise(&c.m, 0.006, &c.x, &c.joints, &c.s, &c.axes, &warm, cfg(), &obj, DriveOptions::default()).unwrap();
-            // The warm start's own metric is the initial one, and the result is no worse.
-            let warm_x: Vec<Vec<f64>> = (0..2).map(|a| full_x(&c, a, &warm[a])).collect();
-            assert_eq!(out.initial_metric, direct_metric(&c, &obj, &warm_x));
+    /// The done-means of issue 8 on one outcome: initial metric = the warm
+    /// start's, strictly better result, monotone history, the returned
+    /// trajectory = a full re-simulation of the returned schedule, gains in
+    /// range, (2.29)–(2.38) per sample under the relative rule against the
+    /// *warm start* (whatever the stages and screening did), metric = a direct
+    /// evaluation.
+    fn check_outcome(c: &Case, obj: &ContourObjective, warm: &[Vec<Gains>], out: &OptimiseOutcome, n: usize) {
+        {
+            let warm_x: Vec<Vec<f64>> = (0..2).map(|a| full_x(c, a, &warm[a])).collect();
+            assert_eq!(out.initial_metric, direct_metric(c, obj, &warm_x));
             assert!(out.metric < out.initial_metric * 0.99, "{} vs {}", out.metric, out.initial_metric);
             assert!(out.history.windows(2).all(|w| w[1] < w[0]));
             assert!(out.accepted > 0 && out.memory.rejoined > 0);
@@ -1035,8 +1038,53 @@ mod tests {
                     }
                 }
             }
-            assert_eq!(out.metric, direct_metric(&c, &obj, &out.x));
+            assert_eq!(out.metric, direct_metric(c, obj, &out.x));
         }
+    }
+
+    #[test]
+    fn optimiser_never_worse_in_range_and_constraints_hold_per_sample() {
+        let n = 400;
+        let c = case(n, Tuned::Both);
+        let obj = ContourObjective::new(&c.m.kinematics, &c.reference, c.joints[0]);
+        for shaped in [false, true] {
+            let warm = warm_of(&c, n, shaped);
+            let out = optimise(&c.m, 0.006, &c.x, &c.joints, &c.s, &c.axes, &warm, cfg(), &obj, DriveOptions::default()).unwrap();
+            check_outcome(&c, &obj, &warm, &out, n);
+        }
+    }
+
+    #[test]
+    fn stages_and_screened_trials_keep_the_result_exact_and_the_warm_start_rule() {
+        // Stages restart from the previous stage's schedule with twice the
+        // knots; the rule stays the warm start's. Screened trials stop their
+        // re-simulation early; accepted moves are re-checked exactly. Both
+        // must leave every done-means of `check_outcome` intact.
+        let n = 400;
+        let c = case(n, Tuned::Both);
+        let obj = ContourObjective::new(&c.m.kinematics, &c.reference, c.joints[0]);
+        let warm = warm_of(&c, n, true);
+        let one = optimise(&c.m, 0.006, &c.x, &c.joints, &c.s, &c.axes, &warm, OptimiseConfig { max_evaluations: 100_000, ..cfg() }, &obj, DriveOptions::default()).unwrap();
+        assert!(one.evaluations < 100_000, "stage 0 converges within the budget");
+        let staged_cfg = OptimiseConfig { stages: 3, max_evaluations: 100_000, ..cfg() };
+        let staged = optimise(&c.m, 0.006, &c.x, &c.joints, &c.s, &c.axes, &warm, staged_cfg, &obj, DriveOptions::default()).unwrap();
+        check_outcome(&c, &obj, &warm, &staged, n);
+        // Stage 0 is the single-stage run; later stages only improve on it.
+        assert!(staged.metric < one.metric, "{} vs {}", staged.metric, one.metric);
+        assert_eq!(staged.levels, 3);
+        let count = |st: usize| staged.gains.iter().filter(|g| g.stage == st).map(|g| g.samples.len()).sum::<usize>();
+        assert!(count(0) > 0 && count(1) > count(0) && count(2) > count(1), "{} {} {}", count(0), count(1), count(2));
+        // Screened: exact and admissible all the same, and shorter trial windows.
+        let screened_cfg = OptimiseConfig { screen: 1e-7, ..staged_cfg };
+        let screened = optimise(&c.m, 0.006, &c.x, &c.joints, &c.s, &c.axes, &warm, screened_cfg, &obj, DriveOptions::default()).unwrap();
+        check_outcome(&c, &obj, &warm, &screened, n);
+        assert!(screened.memory.mean_window < staged.memory.mean_window, "{} vs {}", screened.memory.mean_window, staged.memory.mean_window);
+        // Deterministic on 1 and 2 threads with screening and stages.
+        let run = |threads| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| optimise(&c.m, 0.006, &c.x, &c.joints, &c.s, &c.axes, &warm, screened_cfg, &obj, DriveOptions::default()).unwrap())
+        };
+        assert_eq!(run(1), run(2));
     }
 
     #[test]
