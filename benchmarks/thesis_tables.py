@@ -243,6 +243,17 @@ def main(argv: list[str] | None = None) -> int:
                            f"{(1 - res.mean_abs_um / r0_mean) * 100:+.1f} % | {dt:.2f} |")
         out.append("")
         out += table_4_7()
+    if not args.quick:
+        # Issue 8: the whole-trajectory optimiser next to r0, OGA(a2/a3), OGA(b2/b3) on all three bundled parts.
+        from benchmarks.bench_optimise import PARTS as OPT_PARTS
+        from benchmarks.bench_optimise import run_part
+
+        out += ["## Beyond the thesis: whole-trajectory optimiser (issue 8) on the three bundled parts", "",
+                "Defaults of `search.optimise` (three stages of equally timed knots, per-sample rule against the warm "
+                "start); the reversal-rule row is the K^F,max rule of the admissible ranges carried over. "
+                "Target: at least 90 % below r0 and below OGA(b3) on the thesis-like part, under 30 s.", ""]
+        for part in OPT_PARTS:
+            out += run_part(m, part, "best")
     out += [f"Generated in {time.perf_counter() - t_start:.0f} s; {_load()} at the end (times are wall-clock and noisy when other "
             "processes share the cores).", ""]
     dest = ROOT / "benchmarks" / "results" / ("thesis_tables_quick.md" if args.quick else "thesis_tables.md")

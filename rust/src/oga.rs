@@ -126,6 +126,13 @@ pub const TIE_RTOL: f64 = 1e-9;
 /// Σε² is in mm², so (1e-6 mm)² per point.
 pub const TIE_ATOL_PER_POINT: f64 = 1e-12;
 
+/// Most axis-candidate combinations one decision may enumerate. OGA(a3)/(b3)
+/// on five axes reach (p0²)⁵ ≈ 3.5e9 combinations per decision: hours of
+/// work and a cost vector of tens of GB (it aborted the process with an
+/// allocation failure before this limit). Beyond it the search stops with an
+/// error that names the way out.
+pub const MAX_COMBINATIONS: usize = 20_000_000;
+
 /// Gain offsets of (2.51) with δ of (2.56), n of (2.57) and m of (2.58):
 /// `[-m δ, …, 0, …, n δ]`, the most negative clipped to K^k − K^min.
 pub fn gain_offsets(k_now: f64, range: [f64; 2], grid: Grid) -> Vec<f64> {
@@ -297,9 +304,18 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
     }
 
     /// Chooses the best combination; returns the chosen candidate index per axis and its cost.
-    fn decide(&self, k: usize, len: usize, states: &[L::State], trials: &[AxisTrials], cstate: &C::State) -> (Vec<usize>, f64, u64) {
+    fn decide(&self, k: usize, len: usize, states: &[L::State], trials: &[AxisTrials], cstate: &C::State) -> Result<(Vec<usize>, f64, u64)> {
         let sizes: Vec<usize> = trials.iter().map(|t| t.admissible.len()).collect();
-        let total: usize = sizes.iter().product();
+        let total = sizes.iter().try_fold(1usize, |acc, &s| acc.checked_mul(s)).filter(|&t| t <= MAX_COMBINATIONS).ok_or_else(|| {
+            OgaError::input(
+                "axes",
+                format!(
+                    "decision at sample {k}: {} combinations of the axes' admissible candidates {sizes:?} exceed {MAX_COMBINATIONS}; \
+                     tune fewer axes at once (`axes=`), one gain per axis (gains=\"kp\" or \"kf\"), or a smaller p0",
+                    sizes.iter().map(|&s| s as f64).product::<f64>()
+                ),
+            )
+        })?;
         let decode = |mut flat: usize| -> Vec<usize> {
             let mut idx = vec![0; sizes.len()];
             for a in (0..sizes.len()).rev() {
@@ -355,7 +371,7 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
             })
             .collect();
         let best = choose(&costs, atol);
-        (decode(best), costs[best].0, total as u64)
+        Ok((decode(best), costs[best].0, total as u64))
     }
 }
 
@@ -486,7 +502,7 @@ fn run<C: HorizonCost, L: AxisLoop>(
         if trials.iter().any(|t| t.hold_infeasible) {
             out.infeasible_hold_instants += 1;
         }
-        let (choice, j, combos) = runner.decide(k, len, &states, &trials, &cstate);
+        let (choice, j, combos) = runner.decide(k, len, &states, &trials, &cstate)?;
         out.evaluated_combinations += combos;
         out.total_cost += j;
         out.decisions += 1;
