@@ -804,7 +804,7 @@ impl Run {
                             // A screened trial saw a shortened window: the exact
                             // one must respect the rule too (samples whose (2.30)
                             // differences see the change: first+1 ..= end+2).
-                            let exact_ok = cfg.screen == 0.0 || span.is_none_or(|(a, k0, end)| search.violation_on(a, k0 + 1, end + 2).is_none());
+                            let exact_ok = cfg.screen == 0.0 || span.map_or(true, |(a, k0, end)| search.violation_on(a, k0 + 1, end + 2).is_none());
                             if exact_ok && search.objective() < self.best - tol {
                                 self.best = search.objective();
                                 self.history.push(self.best);

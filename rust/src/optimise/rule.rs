@@ -131,7 +131,9 @@ pub fn within(u: &[f64; 5], allowed: &[f64; 5]) -> bool {
 }
 
 /// The first constraint (0 = v, 1 = a, 2 = j, 3 = I, 4 = ΔI) over its allowance.
+/// Written as `!(u <= allowed)` so that a NaN utilisation counts as a violation.
 #[inline]
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn violation(u: &[f64; 5], allowed: &[f64; 5]) -> Option<usize> {
     (0..5).find(|&c| !(u[c] <= allowed[c]))
 }
