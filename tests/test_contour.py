@@ -517,15 +517,15 @@ def _brute_force_chunked(points, poly, chunk=200):
     "part, tilt, axes",
     [
         ("thesis_like_yza.cl", 5.0, ("Y", "Z", "A")),
-        pytest.param(
-            "freeform_5axis.cl",
-            12.0,
-            ("X", "Y", "Z", "A", "C"),
-            # measured: samples 9-14 of 1500 (start from rest, µm reference steps),
-            # the tracker stops on a local minimum 5-10 segments ahead of the global
-            # one; |tracked - brute force| up to 1.84e-4 mm. Open point for the lead.
-            marks=pytest.mark.xfail(strict=True, reason="local minimum of the ε_C tracker at the start-up of freeform_5axis"),
-        ),
+        # Was xfail: at samples 9-13 the brute force found segments 0-2, 7-11
+        # segments behind the tracker, up to 4e-4 mm closer. Those segments were
+        # a spike of the reference C_C polyline (vertices 1-2 87 µm off, a fold
+        # of 179.5°): the exact estimator's fixed point over the µm C_L steps of
+        # the start from rest did not converge there and kept the (1.10) contact
+        # (1° off in tilt on this part). Fixed in the estimator (the first
+        # vertices take the backward pass's feeds), see
+        # test_freeform_5axis_exact_reference_contacts.
+        ("freeform_5axis.cl", 12.0, ("X", "Y", "Z", "A", "C")),
     ],
 )
 def test_brute_force_cross_check_on_bundled_parts(part, tilt, axes, capsys):
@@ -555,3 +555,39 @@ def test_brute_force_cross_check_on_bundled_parts(part, tilt, axes, capsys):
               f"max |tracked - brute force| {diff:.2e} mm")
     assert eps.mean() > 1e-5  # a real response, not the reference itself
     assert diff < 1e-9
+
+
+def test_freeform_5axis_exact_reference_contacts(capsys):
+    """Fig 1.20 on the bundled 5-axis part planned from rest (C_L steps from
+    0.6 µm): the exact estimator converges at every vertex, recovers the
+    programmed 12° tilt within 0.05° everywhere (the start included: vertices
+    1-2 were 1° off, not converged) and puts C_C on the part surface
+    z = h(x, y) of the generator within 1 µm (distance along the surface normal)."""
+    import sys
+    from pathlib import Path
+
+    from oga_rs.kinematics import fkt
+
+    parts = Path(__file__).resolve().parent.parent / "fixtures" / "parts"
+    spec = importlib.util.spec_from_file_location("generate_parts", parts / "generate_parts.py")
+    gen = importlib.util.module_from_spec(spec)
+    sys.modules["generate_parts"] = gen  # dataclasses look their module up
+    spec.loader.exec_module(gen)
+    m = oga_rs.Machine.mikron_ucp710()
+    sp = oga_rs.plan(m, oga_rs.read_toolpath(str(parts / "freeform_5axis.cl")), feed=3.0)
+    ref = fkt(m, sp.select(list("XYZAC")).to_numpy())
+    steps = np.linalg.norm(np.diff(ref[:, :3], axis=0), axis=1)
+    assert steps[0] < 1e-3  # a start from rest: µm steps, far below min_chord
+    tool = Tool.ball(5.0)
+    r = ContourReference(ref, "ball", 5.0, 5.0, gen.TILT_5AX, 0.0, drop_standstill=True)
+    assert r.estimator == "exact" and r.n_not_converged == 0
+    rc = reference_contacts(ref, tool, gen.TILT_5AX, drop_standstill=True)
+    tilt_err = np.abs(rc["tilt_deg"].to_numpy() - gen.TILT_5AX)
+    x, y, z = rc.select(["cc_x", "cc_y", "cc_z"]).to_numpy().T
+    h, (hx, hy), _ = gen._surface(x, y)
+    off = np.abs(z - h) / np.sqrt(1 + hx**2 + hy**2)
+    with capsys.disabled():
+        print(f"\nfreeform_5axis exact reference: |θt−12°| max {tilt_err.max():.4f}° (first 20 vertices {tilt_err[:20].max():.4f}°), "
+              f"C_C off the surface max {off.max() * 1e3:.3f} µm")
+    assert tilt_err.max() < 0.05
+    assert off.max() < 1e-3

@@ -34,10 +34,13 @@
 //!   feed error and the fixed point can be ill-posed; if it fails anywhere on a
 //!   reference, the whole path uses (1.10) ([`ContourReference::estimator`]).
 //!
-//! The reference is causal (vertex by vertex); its first feed (no history)
-//! comes from a backward pass over the first max(64 vertices, 64·`min_chord`)
-//! of the path; where that fails (seen on a path starting on a concave arc) the
-//! first few samples carry a start-up transient.
+//! The reference is causal (vertex by vertex); its first feeds (no history)
+//! come from a backward pass over the first max(64 vertices, 64·`min_chord`)
+//! of the path: vertex 0's, and those of all the vertices within `min_chord`
+//! of arc length of vertex 0 (a path starting from rest has µm steps there:
+//! with no chord of `min_chord` behind them the fixed point is ill-posed, see
+//! `Estim::pass`). Where the backward pass fails (seen on a path starting on a
+//! concave arc) the first few samples carry a start-up transient.
 //!
 //! # Actual contact points
 //! The actual C_C is (1.9) with n from (1.16) for the *actual* tool axis u and
@@ -329,7 +332,8 @@ impl Estim {
     }
 
     /// Contact points of an ordered run of reference vertices (`cl`, `u`, their
-    /// (1.10) feeds `f_cl`), causally; `f_first` is the feed of the first one.
+    /// (1.10) feeds `f_cl`), causally; `head` holds the feeds of the first
+    /// vertices (at least one: vertex 0's).
     ///
     /// Exact estimator: the fixed point f → n → C_C → f = tangent of the C_C
     /// path, the tangent being the parabola through C_C(f) and the two earlier
@@ -341,7 +345,7 @@ impl Estim {
     /// stops) a C_C error e perpendicular to the path turns the tangent by e/h
     /// and moves the next contact point by r·e/h along it: the iteration
     /// amplifies rounding into mm jumps (seen: recovered tilt up to 66°).
-    fn pass(&self, cl: &[V3], u: &[V3], f_cl: &[V3], f_first: V3) -> Vec<Contact> {
+    fn pass(&self, cl: &[V3], u: &[V3], f_cl: &[V3], head: &[V3]) -> Vec<Contact> {
         let nv = cl.len();
         let mut out: Vec<Contact> = Vec::with_capacity(nv);
         let mut s = Vec::with_capacity(nv);
@@ -355,12 +359,14 @@ impl Estim {
             }
             s.push(acc);
             let f0 = f_cl[i];
-            if i == 0 {
-                out.push(match self.contact_for(cl[0], u[0], f_first) {
-                    Some((cc, n)) => Contact { cc, n, f: f_first, flag: 0 },
+            if i < head.len().max(1) {
+                // the given feeds of the first vertices (at least vertex 0's)
+                let fh = head[i];
+                out.push(match self.contact_for(cl[i], u[i], fh) {
+                    Some((cc, n)) => Contact { cc, n, f: fh, flag: 0 },
                     None => bad,
                 });
-                fcor = sub(f_first, f0);
+                fcor = sub(fh, f0);
                 continue;
             }
             let (cc0, n0) = match self.contact_for(cl[i], u[i], f0) {
@@ -378,6 +384,27 @@ impl Estim {
             }
             while j1 + 1 < i && s[i] - s[j1 + 1] >= self.min_chord {
                 j1 += 1;
+            }
+            if s[i] - s[j1] < self.min_chord {
+                // No vertex `min_chord` behind (the first vertices of a pass; a
+                // path starting from rest has µm steps there): over a chord h ≪
+                // r·δf the fixed point is ill-posed — C_C(f) slides along the
+                // path by r·δ for a feed error δ, so the chord follows f and
+                // spurious solutions appear (seen on freeform_5axis: vertices 1–2
+                // 1° off in tilt, C_C 87 µm off the surface, a fold of the C_C
+                // polyline that the ε_C tracker cannot see past). The feed is the
+                // (1.10) one turned by the correction of the pass's first vertex
+                // (for the forward pass: from the backward pass, whose chords
+                // there are long), which varies over 0.1 mm by ~r·sinθt·Δκ.
+                let f = match unit(add(f0, fcor), 1e-12) {
+                    Some(v) if dot(v, f0) > 0.1 => v,
+                    _ => f0,
+                };
+                out.push(match self.contact_for(cl[i], u[i], f) {
+                    Some((cc, n)) => Contact { cc, n, f, flag: 0 },
+                    None => Contact { flag: 2, ..c0 },
+                });
+                continue;
             }
             while j0 + 1 < j1 && s[j1] - s[j0 + 1] >= self.min_chord {
                 j0 += 1;
@@ -608,6 +635,33 @@ fn check_rows(name: &str, rows: &[f64]) -> Result<usize> {
 impl ContourReference {
     /// Builds the reference from `ref_clu`, row-major (N, 6) [x, y, z, i, j, k].
     pub fn new(ref_clu: &[f64], tool: Tool, tilt_deg: f64, yaw_deg: f64, opts: ContourOptions) -> Result<ContourReference> {
+        Self::build(ref_clu, tool, tilt_deg, yaw_deg, opts, None)
+    }
+
+    /// The reference with the contact points given instead of estimated: the
+    /// oracle comparisons feed both engines the same contacts, so that the
+    /// matching and the errors are compared bit for bit independently of the
+    /// changes of the estimator (`oracle::tests`).
+    #[cfg(test)]
+    pub(crate) fn with_contacts(
+        ref_clu: &[f64],
+        tool: Tool,
+        tilt_deg: f64,
+        yaw_deg: f64,
+        opts: ContourOptions,
+        given: GivenContacts<'_>,
+    ) -> Result<ContourReference> {
+        Self::build(ref_clu, tool, tilt_deg, yaw_deg, opts, Some(given))
+    }
+
+    fn build(
+        ref_clu: &[f64],
+        tool: Tool,
+        tilt_deg: f64,
+        yaw_deg: f64,
+        opts: ContourOptions,
+        given: Option<GivenContacts<'_>>,
+    ) -> Result<ContourReference> {
         let tool = tool.validated()?;
         let pose = ToolPose::from_degrees(tilt_deg, yaw_deg, &tool)?;
         opts.validate()?;
@@ -691,8 +745,15 @@ impl ContourReference {
             first_sample_of_vertex,
             cl_sample,
         };
-        r.estimate_contacts(tilt_deg, yaw_deg)?;
-        if r.est.estimator == Estimator::Exact && tool.needs_v() && r.n_not_converged() > 0 {
+        if let Some(g) = given {
+            assert!(g.cc.len() == nv && g.n.len() == nv && g.f.len() == nv && g.flags.len() == nv, "given contacts: one per vertex");
+            r.est.estimator = g.estimator;
+            r.opts.estimator = g.estimator;
+            (r.cc, r.n, r.f, r.flags) = (g.cc.to_vec(), g.n.to_vec(), g.f.to_vec(), g.flags.to_vec());
+        } else {
+            r.estimate_contacts(tilt_deg, yaw_deg)?;
+        }
+        if given.is_none() && r.est.estimator == Estimator::Exact && tool.needs_v() && r.n_not_converged() > 0 {
             // With a flat part the contact point moves by (R − r)/sin θt per radian
             // of feed error and the fixed point can be ill-posed (the tangent
             // through C_C(f) follows f). Mixing estimators along one path would be
@@ -712,7 +773,9 @@ impl ContourReference {
     /// the first vertices (the reversed path with the tilt negated — the same
     /// tool axes — from the first vertex m ≥ 64 at ≥ 64·`min_chord` of arc
     /// length, or N−1, down to 0), so that the start-up transient of the causal
-    /// estimate decays before vertex 0 instead of after it.
+    /// estimate decays before vertex 0 instead of after it. The vertices within
+    /// `min_chord` of vertex 0 take their feeds from that pass too (it reaches
+    /// them with chords of at least `min_chord`).
     fn estimate_contacts(&mut self, tilt_deg: f64, yaw_deg: f64) -> Result<()> {
         let nv = self.cl.len();
         let e = self.est;
@@ -723,7 +786,9 @@ impl ContourReference {
                 "cannot estimate the contact point: no normal (tool axis parallel to the feed, or u = n for a tool with a flat part)",
             )
         };
-        let mut f0 = self.f_cl[0];
+        // feeds of the first vertices: vertex 0's, and those of the vertices
+        // without a chord of `min_chord` behind them (see `Estim::pass`)
+        let mut head = vec![self.f_cl[0]];
         // arc length over which a cold start's transient is left to decay: 64
         // vertices, and at least 64 chords of the exact estimator
         let decay = 64.0 * e.min_chord;
@@ -742,10 +807,20 @@ impl ContourReference {
                 let prev = rf[t - 1];
                 rf.push(tangent_back(p0, rcl[t - 1], rcl[t], Some(prev), 0.0).unwrap_or(prev));
             }
-            let back = rev.pass(&rcl, &ru, &rf, rf[0]);
-            if let Some(c) = back.last() {
-                if c.flag == 0 && c.f.iter().all(|v| v.is_finite()) {
-                    f0 = scale(c.f, -1.0);
+            let back = rev.pass(&rcl, &ru, &rf, &rf[..1]);
+            // The backward pass's contacts at the first vertices use chords of
+            // at least `min_chord` on their far side, where the causal pass has
+            // none: its feeds there, as long as it converged.
+            for i in 0..=m {
+                let c = back[m - i];
+                if (i > 0 && self.s_cl[i] >= e.min_chord) || c.flag != 0 || !c.f.iter().all(|v| v.is_finite()) {
+                    break;
+                }
+                let f = scale(c.f, -1.0);
+                if i == 0 {
+                    head[0] = f;
+                } else {
+                    head.push(f);
                 }
             }
         }
@@ -764,20 +839,20 @@ impl ContourReference {
                     let keep = c * CHUNK;
                     let end = (keep + CHUNK).min(nv);
                     if c == 0 {
-                        e.pass(&cl[..end], &u[..end], &f_cl[..end], f0)
+                        e.pass(&cl[..end], &u[..end], &f_cl[..end], &head)
                     } else {
                         let mut start = keep - WARM;
                         while start > 0 && s[keep] - s[start] < decay {
                             start -= 1;
                         }
-                        let mut v = e.pass(&cl[start..end], &u[start..end], &f_cl[start..end], f_cl[start]);
+                        let mut v = e.pass(&cl[start..end], &u[start..end], &f_cl[start..end], &f_cl[start..=start]);
                         v.drain(..keep - start);
                         v
                     }
                 })
                 .collect()
         } else {
-            vec![e.pass(cl, u, f_cl, f0)]
+            vec![e.pass(cl, u, f_cl, &head)]
         };
         for (i, c) in chunks.into_iter().flatten().enumerate() {
             if !c.cc.iter().all(|v| v.is_finite()) {
@@ -1048,6 +1123,16 @@ impl ContourReference {
             f64::INFINITY
         }
     }
+}
+
+/// Contact points per vertex given to `ContourReference::with_contacts`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct GivenContacts<'a> {
+    pub estimator: Estimator,
+    pub cc: &'a [V3],
+    pub n: &'a [V3],
+    pub f: &'a [V3],
+    pub flags: &'a [u8],
 }
 
 /// State of the actual path after some samples: small and `Copy`, so that a
@@ -1454,6 +1539,55 @@ mod tests {
             worst = worst.max((best - res.eps_c[k].abs()).abs());
         }
         assert!(worst < 1e-12, "worst {worst}");
+    }
+
+    #[test]
+    fn rest_start_contacts_stay_on_the_generated_cc() {
+        // A path starting from rest (C_L steps 0.6 µm, 1.7 µm, … up to 0.3 mm,
+        // as planned setpoints do) with 10 pm of deterministic noise on C_L:
+        // the vertices of the first 0.1 mm have no chord of `min_chord` behind
+        // them. Fig 1.20 accuracy of the exact estimator's contact points
+        // (1.9)/(1.16): within 0.1 µm of the generated CC points everywhere;
+        // and the vertices of the first `min_chord` are no further off than
+        // vertex 0 (whose feed comes from the backward pass over long chords).
+        // A fixed point over the µm chords there amplified the noise (the
+        // frozen oracle fails the second check: vertex 1 is 3–4 times as far
+        // off as vertex 0; on freeform_5axis it did not converge at vertices
+        // 1–2 and left an 87 µm spike in the C_C polyline).
+        let amp = [1e-8, -0.5e-8, 1e-8];
+        for (rho, tilt) in [(12.5f64, 5.0), (40.0, 12.0), (1e6, 12.0)] {
+            let tool = Tool::ball(5.0).unwrap();
+            let pose = ToolPose::from_degrees(tilt, 0.0, &tool).unwrap();
+            let mut s = vec![0.0];
+            for k in 0..400 {
+                let v = (1.15e-3 * (k as f64 + 0.5)).min(0.3);
+                s.push(s[k] + v);
+            }
+            let (mut r, mut truth) = (vec![], vec![]);
+            for (k, &si) in s.iter().enumerate() {
+                let a = si / rho;
+                let p = [rho * a.sin(), rho - rho * a.cos(), 0.0];
+                let f = [a.cos(), a.sin(), 0.0];
+                let n = [a.sin(), -a.cos(), 0.0]; // away from the centre: convex
+                let u = pose.tool_axis(f, n);
+                let cl = add(tool.cl_from_cc(p, u, n).unwrap(), scale(amp, (k as f64 * 1.3).sin()));
+                r.extend_from_slice(&[cl[0], cl[1], cl[2], u[0], u[1], u[2]]);
+                truth.push(p);
+            }
+            let n_start = s.iter().filter(|&&x| x < DEFAULT_MIN_CHORD).count();
+            assert!(n_start > 10, "the start has µm steps");
+            let err = |cc: &[V3]| -> Vec<f64> { truth.iter().zip(cc).map(|(p, c)| norm(sub(*c, *p))).collect() };
+            let reference = ContourReference::new(&r, tool, tilt, 0.0, ContourOptions::default()).unwrap();
+            assert_eq!(reference.n_not_converged(), 0);
+            let e = err(reference.cc());
+            let worst = e.iter().cloned().fold(0.0, f64::max);
+            let start = e[1..n_start].iter().cloned().fold(0.0, f64::max);
+            eprintln!("rho {rho} tilt {tilt}: C_C error max {worst:.3e} mm, first 0.1 mm {start:.3e} mm, vertex 0 {:.3e} mm", e[0]);
+            assert!(worst < 1e-4, "rho {rho} tilt {tilt}: C_C {worst:.3e} mm off");
+            assert!(start <= e[0], "rho {rho} tilt {tilt}: start vertices {start:.3e} mm off, vertex 0 {:.3e} mm", e[0]);
+            let eo = err(super::oracle::OracleReference::new(&r, tool, tilt, 0.0, ContourOptions::default()).unwrap().cc());
+            assert!(eo[1..n_start].iter().cloned().fold(0.0, f64::max) > eo[0], "the oracle's start is not worse: the check is vacuous");
+        }
     }
 
     /// A profile like the thesis part in the y–z plane (curvature up to 0.08 mm⁻¹

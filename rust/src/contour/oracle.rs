@@ -1022,6 +1022,10 @@ mod tests {
     use crate::contour::ContourReference;
 
     const TOL: f64 = 1e-12;
+    /// Reference contact points: the fixed point is solved to FP_TOL (1e-10 mm
+    /// on C_C); the same equation solved from a history that differs by
+    /// rounding, or by another iteration, lands within a few FP_TOL.
+    const REF_TOL: f64 = 10.0 * FP_TOL;
 
     /// CAM direction: (C_L, u) rows from a curve `c(s)` (its unit tangent is the
     /// feed), the normal being the part of `up` orthogonal to the feed.
@@ -1084,9 +1088,38 @@ mod tests {
         assert_eq!(old.estimator(), expect_est, "{name}: oracle estimator");
         assert_eq!(new.n_vertices(), old.n_vertices(), "{name}");
         assert_eq!(new.vertex_of_sample(), old.vertex_of_sample(), "{name}");
-        assert_eq!(new.n_not_converged(), old.n_not_converged(), "{name}");
-        let d_ref = max_diff3(new.cc(), old.cc()).max(max_diff3(new.normals(), old.normals())).max(max_diff3(new.feeds(), old.feeds()));
-        assert!(d_ref <= TOL, "{name}: reference contact points differ by {d_ref:e}");
+        // The reference contact points. Two intended changes of the estimator
+        // since the oracle was frozen:
+        // * the first vertices of a path without a chord of `min_chord` behind
+        //   them (a path starting with steps < min_chord) take the backward
+        //   pass's feeds instead of an ill-posed fixed point over the short
+        //   chord (`Estim::pass`); until the start-up difference has decayed
+        //   (the first `decay` = 64·min_chord mm) they are not compared here —
+        //   exact-answer tests cover them (`rest_start_*` in contour.rs, the
+        //   freeform_5axis tests in tests/test_contour.py);
+        // * elsewhere the fixed point is the same equation solved to the same
+        //   tolerance FP_TOL, so the points may move by a few FP_TOL.
+        let nv = old.n_vertices();
+        let decay = 64.0 * opts.min_chord;
+        let changed_start = nv > 1 && old.s_cl[1] < opts.min_chord && old.estimator() == Estimator::Exact;
+        let from = if changed_start { old.s_cl.iter().position(|&x| x >= decay).unwrap_or(nv) } else { 0 };
+        assert!(from < nv / 2, "{name}: the compared part of the reference is too short");
+        let d_ref = max_diff3(&new.cc()[from..], &old.cc()[from..])
+            .max(max_diff3(&new.normals()[from..], &old.normals()[from..]))
+            .max(max_diff3(&new.feeds()[from..], &old.feeds()[from..]));
+        assert!(d_ref <= REF_TOL, "{name}: reference contact points differ by {d_ref:e} (from vertex {from})");
+        if changed_start {
+            assert!(new.n_not_converged() <= old.n_not_converged(), "{name}: vertices not converged");
+        } else {
+            assert_eq!(new.n_not_converged(), old.n_not_converged(), "{name}: vertices not converged");
+        }
+        eprintln!("{name}: reference contacts within {d_ref:e} mm of the oracle's from vertex {from} of {nv}");
+
+        // Everything downstream of the contact points, bit for bit: the new
+        // engine built on the oracle's contact points.
+        let given = crate::contour::GivenContacts { estimator: old.estimator(), cc: old.cc(), n: old.normals(), f: old.feeds(), flags: &old.flags };
+        let new = ContourReference::with_contacts(r, tool, tilt, yaw, opts, given).unwrap();
+        assert_eq!(max_diff3(new.cc(), old.cc()), 0.0, "{name}: given contacts");
 
         let (rn, ro) = (new.evaluate(a).unwrap(), old.evaluate(a).unwrap());
         assert_eq!(rn.segment, ro.segment, "{name}: ε_C segments");
