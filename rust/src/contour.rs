@@ -222,6 +222,63 @@ fn tangent_back(p0: Option<V3>, p1: V3, p2: V3, f1: Option<V3>, tiny: f64) -> Op
     Some(c)
 }
 
+/// `tangent_back(p0, p1, ·, f1, tiny)` as the fixed point reads it: a positive
+/// multiple of the same tangent (the fixed point uses only its direction), with
+/// what does not depend on p2 computed once per vertex. The parabola's
+/// coefficients multiplied by h2·(h1 + h2) and the arc rule by h2²: one square
+/// root per evaluation (h2) instead of three, no division.
+#[derive(Clone, Copy)]
+struct BackTangent {
+    p1: V3,
+    d1: V3,
+    /// h1 of the parabola, 0 without p0 (or with h1 ≤ tiny: the arc rule).
+    h1: f64,
+    ih1: f64,
+    f1: Option<V3>,
+    tiny2: f64,
+}
+
+impl BackTangent {
+    #[inline(always)]
+    fn new(p0: Option<V3>, p1: V3, f1: Option<V3>, tiny: f64) -> BackTangent {
+        let (d1, h1) = match p0 {
+            Some(p0) => {
+                let d1 = sub(p1, p0);
+                let h1 = norm(d1);
+                if h1 > tiny {
+                    (d1, h1)
+                } else {
+                    ([0.0; 3], 0.0)
+                }
+            }
+            None => ([0.0; 3], 0.0),
+        };
+        BackTangent { p1, d1, h1, ih1: if h1 > 0.0 { 1.0 / h1 } else { 0.0 }, f1, tiny2: tiny * tiny }
+    }
+
+    #[inline(always)]
+    fn dir(&self, p2: V3) -> Option<V3> {
+        let d2 = sub(p2, self.p1);
+        let q2 = dot(d2, d2);
+        if !(q2 > self.tiny2) {
+            return None; // h2 ≤ tiny or NaN
+        }
+        if self.h1 > 0.0 {
+            // (h1 + 2h2)·d2 − (h2²/h1)·d1
+            let h2 = q2.sqrt();
+            return Some(axpy(scale(d2, self.h1 + 2.0 * h2), -q2 * self.ih1, self.d1));
+        }
+        if let Some(f1) = self.f1 {
+            // c = d2/h2, c·f1 > 0.5: 2(c·f1)c − f1, times h2²
+            let df = dot(d2, f1);
+            if df > 0.0 && df * df > 0.25 * q2 {
+                return Some(axpy(scale(d2, 2.0 * df), -q2, f1));
+            }
+        }
+        Some(d2)
+    }
+}
+
 /// Unit tangent at `p3` of the cubic through pa, p0, p1, p2, p3 ... parametrised
 /// by cumulative chord length (third-order backward difference, non-uniform):
 /// the exact estimator's tangent over chords of `min_chord`, long enough for the
@@ -351,6 +408,9 @@ impl Estim {
         let mut s = Vec::with_capacity(nv);
         let mut acc = 0.0;
         let mut fcor = [0.0; 3];
+        // dG/da of the previous vertex's secant (G varies slowly along the path):
+        // the first secant step of the next vertex (−1: a plain fixed-point step)
+        let mut slope = -1.0;
         let (mut j1, mut j0, mut ja) = (0usize, 0usize, 0usize);
         let bad = Contact { cc: NAN3, n: NAN3, f: NAN3, flag: 2 };
         for i in 0..nv {
@@ -436,16 +496,20 @@ impl Estim {
             // tangent is off by ~1e-4 rad (C_C moved along the path by ~1 µm).
             // The cubic is third order but at corners has spurious solutions:
             // it is kept only when within CUBIC_TOL of the parabola's solution.
-            let parab = self.fixed_point(f0, w0, a0, step, |cc| tangent_back(p0, p1, cc, Some(f1), 1e-12), cl[i], u[i]);
+            let bt = BackTangent::new(p0, p1, Some(f1), 1e-12);
+            let parab = self.fixed_point(f0, w0, a0, slope, step, |cc| bt.dir(cc), cl[i], u[i]);
+            if let Some((_, sl)) = parab {
+                slope = sl;
+            }
             let sol = match (pa, p0, parab) {
-                (Some(pa), Some(p0), Some(cp)) => {
+                (Some(pa), Some(p0), Some((cp, sl))) => {
                     let a_p = dot(cp.f, w0) / dot(cp.f, f0);
-                    match self.fixed_point(f0, w0, a_p, step, |cc| tangent_back3(pa, p0, p1, cc, 1e-12), cl[i], u[i]) {
-                        Some(c3) if norm(sub(c3.f, cp.f)) < CUBIC_TOL => Some(c3),
+                    match self.fixed_point(f0, w0, a_p, sl, step, |cc| tangent_back3(pa, p0, p1, cc, 1e-12), cl[i], u[i]) {
+                        Some((c3, _)) if norm(sub(c3.f, cp.f)) < CUBIC_TOL => Some(c3),
                         _ => Some(cp),
                     }
                 }
-                _ => parab,
+                _ => parab.map(|(c, _)| c),
             };
             match sol {
                 Some(c) => {
@@ -463,11 +527,23 @@ impl Estim {
     /// f(α) = cos α f0 + sin α w0, solved for G(α) = angle of the new tangent − α
     /// = 0 by the secant method (a plain iteration contracts slowly when the
     /// first steps move C_C by more than the sample spacing: the contact point
-    /// then slides on the tool sphere, off the tangent line). `None` when it
-    /// does not converge or leaves the admissible feed directions.
+    /// then slides on the tool sphere, off the tangent line), its first step
+    /// along `slope`, the dG/da of the previous vertex. `tangent` returns any
+    /// positive multiple of the tangent. `None` when it does not converge or
+    /// leaves the admissible feed directions; else the contact and dG/da.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn fixed_point(&self, f0: V3, w0: V3, a_start: f64, step: f64, tangent: impl Fn(V3) -> Option<V3>, cl: V3, u: V3) -> Option<Contact> {
+    fn fixed_point(
+        &self,
+        f0: V3,
+        w0: V3,
+        a_start: f64,
+        slope: f64,
+        step: f64,
+        tangent: impl Fn(V3) -> Option<V3>,
+        cl: V3,
+        u: V3,
+    ) -> Option<(Contact, f64)> {
         let lever = self.tool.corner_radius() + self.tool.radial_offset() / self.pose.tilt.sin().abs().max(1e-3) + 1.0;
         let tol = FP_TOL / lever; // rad
         let eval = |a: f64| -> Option<(f64, Contact)> {
@@ -476,13 +552,14 @@ impl Estim {
             let (cc, n) = self.contact_for(cl, u, f)?;
             let g = tangent(cc)?;
             let gf = dot(g, f0);
-            // a tangent pointing backwards (C_C behind the previous point) is flagged as a jump
-            let ga = if gf > 1e-3 { dot(g, w0) / gf } else { a + 1e3 };
+            // a tangent pointing backwards (C_C behind the previous point: gf < 1e-3
+            // for the unit tangent) is flagged as a jump
+            let ga = if gf > 0.0 && gf * gf > 1e-6 * dot(g, g) { dot(g, w0) / gf } else { a + 1e3 };
             Some((ga - a, Contact { cc, n, f, flag: 0 }))
         };
-        let ok = Some;
-        if let Some(c) = Self::secant(&eval, a_start, tol) {
-            return ok(c);
+        let ok = |c: Contact| Some((c, slope));
+        if let Some(r) = Self::secant(&eval, a_start, slope, tol) {
+            return Some(r);
         }
         // Rare (start-up without a carried correction, strongly curved paths):
         // scan around the start for a sign change of G and solve inside that
@@ -535,17 +612,20 @@ impl Estim {
         None
     }
 
-    /// Secant iteration on G from `a_start`; `None` when it does not converge.
+    /// Secant iteration on G from `a_start`, first step along `slope` (the
+    /// previous vertex's dG/da; −1 is a plain fixed-point step); `None` when it
+    /// does not converge, else the contact and the last secant slope.
     #[inline(always)]
-    fn secant(eval: &impl Fn(f64) -> Option<(f64, Contact)>, a_start: f64, tol: f64) -> Option<Contact> {
+    fn secant(eval: &impl Fn(f64) -> Option<(f64, Contact)>, a_start: f64, slope: f64, tol: f64) -> Option<(Contact, f64)> {
         let (mut a0, (mut g0, c0)) = (a_start, eval(a_start)?);
         if g0.abs() <= tol {
-            return Some(c0);
+            return Some((c0, slope));
         }
         if g0.abs() > 1.0 {
             return None; // the start itself is behind the previous contact point
         }
-        let mut a1 = a0 + g0;
+        let slope = if slope.is_finite() && (0.05..=20.0).contains(&slope.abs()) { slope } else { -1.0 };
+        let mut a1 = a0 + (-g0 / slope).clamp(-0.2, 0.2);
         let (mut g1, mut c1) = eval(a1)?;
         let mut tries = 0;
         while g1.abs() > 1.0 && tries < 20 {
@@ -554,10 +634,11 @@ impl Estim {
             tries += 1;
         }
         for _ in 0..FP_MAX_ITER {
-            if g1.abs() <= tol {
-                return Some(c1);
-            }
             let den = g1 - g0;
+            if g1.abs() <= tol {
+                let sl = den / (a1 - a0);
+                return Some((c1, if sl.is_finite() { sl } else { slope }));
+            }
             if den == 0.0 || !den.is_finite() {
                 return None;
             }
