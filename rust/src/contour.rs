@@ -1032,6 +1032,21 @@ impl ContourReference {
         } else {
             1.0
         };
+        if self.pose.yaw_free() {
+            // (1.17) with the interpolated feed F unnormalised: n ∝ u − (u·F)F/|F|²
+            // is the same normal as from F/|F|, one division instead of a square
+            // root and a division on the sample's critical path (ε_L match →
+            // C_C → ε_C match), ~10 % of the batch's time. At λ = 0 or 1, F is the
+            // vertex's feed itself (C_C within rounding of the reference's).
+            let (fa, fb) = (self.f[j], self.f[j + 1]);
+            let big = if lam <= 0.0 { fa } else if lam >= 1.0 { fb } else { axpy(fa, lam, sub(fb, fa)) };
+            let q = dot(big, big);
+            if q > 1e-200 {
+                if let Some(d) = unit(axpy(u, -dot(u, big) / q, big), 1e-12).and_then(|n| self.tool.cc_offset(u, n)) {
+                    return add(cl, d);
+                }
+            }
+        }
         let f = nlerp_exact(self.f[j], self.f[j + 1], lam);
         if let Some(d) = self.pose.normal(u, f).and_then(|n| self.tool.cc_offset(u, n)) {
             return add(cl, d);

@@ -215,6 +215,12 @@ impl ToolPose {
         Some(axpy(scale(p, self.psi_c), -self.psi_s, cross(f, p)))
     }
 
+    /// θn = 0: the normal is the closed form (1.17).
+    #[inline(always)]
+    pub fn yaw_free(&self) -> bool {
+        self.psi_s == 0.0
+    }
+
     /// Tilt recovered from (f, n, u) as in the validation of Fig 1.20: the angle
     /// between `n` and `u`, degrees.
     pub fn recovered_tilt_deg(n: V3, u: V3) -> f64 {
