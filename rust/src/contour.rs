@@ -548,8 +548,17 @@ impl Estim {
         let tol = FP_TOL / lever; // rad
         let eval = |a: f64| -> Option<(f64, Contact)> {
             // f(a) = (f0 + a w0)/‖·‖, a = tan of the in-plane angle (no trigonometry)
-            let f = scale(axpy(f0, a, w0), 1.0 / (1.0 + a * a).sqrt());
-            let (cc, n) = self.contact_for(cl, u, f)?;
+            let big = axpy(f0, a, w0);
+            let q = 1.0 + a * a; // |f0 + a w0|², f0 ⊥ w0 unit
+            let f = scale(big, 1.0 / q.sqrt());
+            // θn = 0: (1.17) from the unnormalised feed, n ∝ u − (u·F)F/|F|² (f is
+            // then off the critical path f → n → C_C → tangent → G)
+            let (cc, n) = if self.pose.yaw_free() {
+                let n = unit(axpy(u, -dot(u, big) / q, big), 1e-12)?;
+                (axpy(cl, 1.0, self.tool.cc_offset(u, n)?), n)
+            } else {
+                self.contact_for(cl, u, f)?
+            };
             let g = tangent(cc)?;
             let gf = dot(g, f0);
             // a tangent pointing backwards (C_C behind the previous point: gf < 1e-3
