@@ -546,29 +546,29 @@ impl Estim {
     ) -> Option<(Contact, f64)> {
         let lever = self.tool.corner_radius() + self.tool.radial_offset() / self.pose.tilt.sin().abs().max(1e-3) + 1.0;
         let tol = FP_TOL / lever; // rad
-        let eval = |a: f64| -> Option<(f64, Contact)> {
-            // f(a) = (f0 + a w0)/‖·‖, a = tan of the in-plane angle (no trigonometry)
-            let big = axpy(f0, a, w0);
-            let q = 1.0 + a * a; // |f0 + a w0|², f0 ⊥ w0 unit
-            let f = scale(big, 1.0 / q.sqrt());
-            // θn = 0: (1.17) from the unnormalised feed, n ∝ u − (u·F)F/|F|² (f is
-            // then off the critical path f → n → C_C → tangent → G)
+        // f(a) = (f0 + a w0)/‖·‖, a = tan of the in-plane angle (no trigonometry)
+        let feed = |a: f64| scale(axpy(f0, a, w0), 1.0 / (1.0 + a * a).sqrt());
+        // G(a) with the C_C and n of f(a); f itself is built once, for the result
+        let eval = |a: f64| -> Option<(f64, V3, V3)> {
+            // θn = 0: (1.17) from the unnormalised feed F, n ∝ u − (u·F)F/|F|²
+            // (|F|² = 1 + a², f0 ⊥ w0 unit): no square root before n
             let (cc, n) = if self.pose.yaw_free() {
-                let n = unit(axpy(u, -dot(u, big) / q, big), 1e-12)?;
+                let big = axpy(f0, a, w0);
+                let n = unit(axpy(u, -dot(u, big) / (1.0 + a * a), big), 1e-12)?;
                 (axpy(cl, 1.0, self.tool.cc_offset(u, n)?), n)
             } else {
-                self.contact_for(cl, u, f)?
+                self.contact_for(cl, u, feed(a))?
             };
             let g = tangent(cc)?;
             let gf = dot(g, f0);
             // a tangent pointing backwards (C_C behind the previous point: gf < 1e-3
             // for the unit tangent) is flagged as a jump
             let ga = if gf > 0.0 && gf * gf > 1e-6 * dot(g, g) { dot(g, w0) / gf } else { a + 1e3 };
-            Some((ga - a, Contact { cc, n, f, flag: 0 }))
+            Some((ga - a, cc, n))
         };
-        let ok = |c: Contact| Some((c, slope));
-        if let Some(r) = Self::secant(&eval, a_start, slope, tol) {
-            return Some(r);
+        let contact = |a: f64, cc: V3, n: V3| Contact { cc, n, f: feed(a), flag: 0 };
+        if let Some((a, cc, n, sl)) = Self::secant(&eval, a_start, slope, tol) {
+            return Some((contact(a, cc, n), sl));
         }
         // Rare (start-up without a carried correction, strongly curved paths):
         // scan around the start for a sign change of G and solve inside that
@@ -580,7 +580,7 @@ impl Estim {
         for i in -80..=80 {
             let a = a_start + da * i as f64;
             match eval(a) {
-                Some((g, _)) if g.abs() < 1.0 => {
+                Some((g, _, _)) if g.abs() < 1.0 => {
                     if let Some((pa, pg)) = prev {
                         if (pg <= 0.0) != (g <= 0.0) {
                             let d = (0.5 * (pa + a) - a_start).abs();
@@ -598,9 +598,9 @@ impl Estim {
         let mut side = 0;
         for _ in 0..60 {
             let a = (a0 * g1 - a1 * g0) / (g1 - g0);
-            let (g, c) = eval(a)?;
+            let (g, cc, n) = eval(a)?;
             if g.abs() <= tol || (a1 - a0).abs() < 1e-15 {
-                return ok(c);
+                return Some((contact(a, cc, n), slope));
             }
             if (g <= 0.0) == (g1 <= 0.0) {
                 a1 = a;
@@ -623,30 +623,30 @@ impl Estim {
 
     /// Secant iteration on G from `a_start`, first step along `slope` (the
     /// previous vertex's dG/da; −1 is a plain fixed-point step); `None` when it
-    /// does not converge, else the contact and the last secant slope.
+    /// does not converge, else a, the C_C and n there, and the last secant slope.
     #[inline(always)]
-    fn secant(eval: &impl Fn(f64) -> Option<(f64, Contact)>, a_start: f64, slope: f64, tol: f64) -> Option<(Contact, f64)> {
-        let (mut a0, (mut g0, c0)) = (a_start, eval(a_start)?);
+    fn secant(eval: &impl Fn(f64) -> Option<(f64, V3, V3)>, a_start: f64, slope: f64, tol: f64) -> Option<(f64, V3, V3, f64)> {
+        let (mut a0, (mut g0, cc0, n0)) = (a_start, eval(a_start)?);
         if g0.abs() <= tol {
-            return Some((c0, slope));
+            return Some((a0, cc0, n0, slope));
         }
         if g0.abs() > 1.0 {
             return None; // the start itself is behind the previous contact point
         }
         let slope = if slope.is_finite() && (0.05..=20.0).contains(&slope.abs()) { slope } else { -1.0 };
         let mut a1 = a0 + (-g0 / slope).clamp(-0.2, 0.2);
-        let (mut g1, mut c1) = eval(a1)?;
+        let (mut g1, mut cc1, mut n1) = eval(a1)?;
         let mut tries = 0;
         while g1.abs() > 1.0 && tries < 20 {
             a1 = 0.5 * (a0 + a1);
-            (g1, c1) = eval(a1)?;
+            (g1, cc1, n1) = eval(a1)?;
             tries += 1;
         }
         for _ in 0..FP_MAX_ITER {
             let den = g1 - g0;
             if g1.abs() <= tol {
                 let sl = den / (a1 - a0);
-                return Some((c1, if sl.is_finite() { sl } else { slope }));
+                return Some((a1, cc1, n1, if sl.is_finite() { sl } else { slope }));
             }
             if den == 0.0 || !den.is_finite() {
                 return None;
@@ -655,13 +655,13 @@ impl Estim {
             a0 = a1;
             g0 = g1;
             a1 += step;
-            (g1, c1) = eval(a1)?;
+            (g1, cc1, n1) = eval(a1)?;
             // C_C pushed behind the previous contact point reverses the tangent:
             // G jumps by about π. Back off towards the last good iterate.
             let mut tries = 0;
             while g1.abs() > 1.0 && tries < 20 {
                 a1 = 0.5 * (a0 + a1);
-                (g1, c1) = eval(a1)?;
+                (g1, cc1, n1) = eval(a1)?;
                 tries += 1;
             }
         }
