@@ -446,16 +446,17 @@ impl Estim {
                 j1 += 1;
             }
             if s[i] - s[j1] < self.min_chord {
-                // No vertex `min_chord` behind (the first vertices of a pass; a
-                // path starting from rest has µm steps there): over a chord h ≪
-                // r·δf the fixed point is ill-posed — C_C(f) slides along the
-                // path by r·δ for a feed error δ, so the chord follows f and
-                // spurious solutions appear (seen on freeform_5axis: vertices 1–2
-                // 1° off in tilt, C_C 87 µm off the surface, a fold of the C_C
-                // polyline that the ε_C tracker cannot see past). The feed is the
-                // (1.10) one turned by the correction of the pass's first vertex
-                // (for the forward pass: from the backward pass, whose chords
-                // there are long), which varies over 0.1 mm by ~r·sinθt·Δκ.
+                // No vertex `min_chord` behind and no feed given in `head` (the
+                // first vertices of the backward pass or of a chunk's warm-up,
+                // or where the backward pass failed). Over a chord h ≪ min_chord
+                // the fixed point is ill-posed: a feed error δ slides C_C along
+                // the path by ~r·δ, the chord follows f, and spurious solutions
+                // appear or none (freeform_5axis, from rest with 0.6 µm steps:
+                // vertices 1–2 did not converge and kept the (1.10) contact, 1°
+                // off in tilt there — an 87 µm spike of the C_C polyline along
+                // the path, which the brute-force ε_C found closer than the true
+                // match). Keep the (1.10) feed turned by the last correction,
+                // which varies over 0.1 mm by ~r·sinθt·Δκ.
                 let f = match unit(add(f0, fcor), 1e-12) {
                     Some(v) if dot(v, f0) > 0.1 => v,
                     _ => f0,

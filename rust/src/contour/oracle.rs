@@ -1,7 +1,7 @@
 //! The contour-error engine as it was before the speed work of issue 4
 //! (commit 869fb33), frozen: the slow, straightforward oracle that the tests
-//! compare the optimised `ContourReference` against (results within 1e-12 mm;
-//! see `tests` below). Test-only; do not optimise or fix this file — a change
+//! compare the optimised `ContourReference` against (see `tests` below for
+//! what is compared how closely). Test-only; do not optimise or fix this file — a change
 //! of behaviour belongs in `contour.rs` and in these tests' expectations.
 #![allow(dead_code)]
 
@@ -1012,12 +1012,19 @@ impl OracleState {
 
 #[cfg(test)]
 mod tests {
-    //! The optimised engine against this frozen one: reference contact points
-    //! (1.9)/(1.16) of both estimators, ε_C (1.18)–(1.21), ε_L (1.6), ε_u (1.8),
-    //! e_t (1.5), flank ε_F (1.24)–(1.26) and the searches' Σε_C², within
-    //! 1e-12 mm (1e-12 deg for ε_u), on paths that exercise every branch: the
-    //! chunked parallel reference pass, the cubic tangent, yaw, toric and flat
-    //! tools, merged standstill samples, fresh starts and trackers pulled back.
+    //! The optimised engine against this frozen one, on paths that exercise
+    //! every branch: the chunked parallel reference pass, the cubic tangent,
+    //! yaw, toric and flat tools, merged standstill samples, fresh starts and
+    //! trackers pulled back.
+    //! * Reference contact points (1.9)/(1.16) of both estimators: within
+    //!   REF_TOL = 10·FP_TOL (the exact estimator's fixed point is solved
+    //!   differently since, to the same tolerance), except the first 64·min_chord
+    //!   mm of a path starting with steps < min_chord, where the estimator was
+    //!   changed on purpose (see `compare`).
+    //! * Given the same contact points (`ContourReference::with_contacts`):
+    //!   ε_C (1.18)–(1.21) with the same segments, ε_L (1.6), ε_u (1.8), e_t
+    //!   (1.5), flank ε_F (1.24)–(1.26), the actual C_C and the searches' Σε_C²,
+    //!   within 1e-12 mm (1e-12 deg for ε_u).
     use super::*;
     use crate::contour::ContourReference;
 
