@@ -260,7 +260,7 @@ impl BackTangent {
     fn dir(&self, p2: V3) -> Option<V3> {
         let d2 = sub(p2, self.p1);
         let q2 = dot(d2, d2);
-        if !(q2 > self.tiny2) {
+        if q2.is_nan() || q2 <= self.tiny2 {
             return None; // h2 ≤ tiny or NaN
         }
         if self.h1 > 0.0 {
@@ -420,8 +420,9 @@ impl Estim {
             s.push(acc);
             let f0 = f_cl[i];
             if i < head.len().max(1) {
-                // the given feeds of the first vertices (at least vertex 0's)
-                let fh = head[i];
+                // the given feeds of the first vertices (vertex 0: its (1.10)
+                // feed when none is given)
+                let fh = head.get(i).copied().unwrap_or(f0);
                 out.push(match self.contact_for(cl[i], u[i], fh) {
                     Some((cc, n)) => Contact { cc, n, f: fh, flag: 0 },
                     None => bad,
