@@ -34,10 +34,13 @@
 //!   feed error and the fixed point can be ill-posed; if it fails anywhere on a
 //!   reference, the whole path uses (1.10) ([`ContourReference::estimator`]).
 //!
-//! The reference is causal (vertex by vertex); its first feed (no history)
-//! comes from a backward pass over the first max(64 vertices, 64·`min_chord`)
-//! of the path; where that fails (seen on a path starting on a concave arc) the
-//! first few samples carry a start-up transient.
+//! The reference is causal (vertex by vertex); its first feeds (no history)
+//! come from a backward pass over the first max(64 vertices, 64·`min_chord`)
+//! of the path: vertex 0's, and those of all the vertices within `min_chord`
+//! of arc length of vertex 0 (a path starting from rest has µm steps there:
+//! with no chord of `min_chord` behind them the fixed point is ill-posed, see
+//! `Estim::pass`). Where the backward pass fails (seen on a path starting on a
+//! concave arc) the first few samples carry a start-up transient.
 //!
 //! # Actual contact points
 //! The actual C_C is (1.9) with n from (1.16) for the *actual* tool axis u and
@@ -219,6 +222,63 @@ fn tangent_back(p0: Option<V3>, p1: V3, p2: V3, f1: Option<V3>, tiny: f64) -> Op
     Some(c)
 }
 
+/// `tangent_back(p0, p1, ·, f1, tiny)` as the fixed point reads it: a positive
+/// multiple of the same tangent (the fixed point uses only its direction), with
+/// what does not depend on p2 computed once per vertex. The parabola's
+/// coefficients multiplied by h2·(h1 + h2) and the arc rule by h2²: one square
+/// root per evaluation (h2) instead of three, no division.
+#[derive(Clone, Copy)]
+struct BackTangent {
+    p1: V3,
+    d1: V3,
+    /// h1 of the parabola, 0 without p0 (or with h1 ≤ tiny: the arc rule).
+    h1: f64,
+    ih1: f64,
+    f1: Option<V3>,
+    tiny2: f64,
+}
+
+impl BackTangent {
+    #[inline(always)]
+    fn new(p0: Option<V3>, p1: V3, f1: Option<V3>, tiny: f64) -> BackTangent {
+        let (d1, h1) = match p0 {
+            Some(p0) => {
+                let d1 = sub(p1, p0);
+                let h1 = norm(d1);
+                if h1 > tiny {
+                    (d1, h1)
+                } else {
+                    ([0.0; 3], 0.0)
+                }
+            }
+            None => ([0.0; 3], 0.0),
+        };
+        BackTangent { p1, d1, h1, ih1: if h1 > 0.0 { 1.0 / h1 } else { 0.0 }, f1, tiny2: tiny * tiny }
+    }
+
+    #[inline(always)]
+    fn dir(&self, p2: V3) -> Option<V3> {
+        let d2 = sub(p2, self.p1);
+        let q2 = dot(d2, d2);
+        if q2.is_nan() || q2 <= self.tiny2 {
+            return None; // h2 ≤ tiny or NaN
+        }
+        if self.h1 > 0.0 {
+            // (h1 + 2h2)·d2 − (h2²/h1)·d1
+            let h2 = q2.sqrt();
+            return Some(axpy(scale(d2, self.h1 + 2.0 * h2), -q2 * self.ih1, self.d1));
+        }
+        if let Some(f1) = self.f1 {
+            // c = d2/h2, c·f1 > 0.5: 2(c·f1)c − f1, times h2²
+            let df = dot(d2, f1);
+            if df > 0.0 && df * df > 0.25 * q2 {
+                return Some(axpy(scale(d2, 2.0 * df), -q2, f1));
+            }
+        }
+        Some(d2)
+    }
+}
+
 /// Unit tangent at `p3` of the cubic through pa, p0, p1, p2, p3 ... parametrised
 /// by cumulative chord length (third-order backward difference, non-uniform):
 /// the exact estimator's tangent over chords of `min_chord`, long enough for the
@@ -329,7 +389,8 @@ impl Estim {
     }
 
     /// Contact points of an ordered run of reference vertices (`cl`, `u`, their
-    /// (1.10) feeds `f_cl`), causally; `f_first` is the feed of the first one.
+    /// (1.10) feeds `f_cl`), causally; `head` holds the feeds of the first
+    /// vertices (at least one: vertex 0's).
     ///
     /// Exact estimator: the fixed point f → n → C_C → f = tangent of the C_C
     /// path, the tangent being the parabola through C_C(f) and the two earlier
@@ -341,12 +402,15 @@ impl Estim {
     /// stops) a C_C error e perpendicular to the path turns the tangent by e/h
     /// and moves the next contact point by r·e/h along it: the iteration
     /// amplifies rounding into mm jumps (seen: recovered tilt up to 66°).
-    fn pass(&self, cl: &[V3], u: &[V3], f_cl: &[V3], f_first: V3) -> Vec<Contact> {
+    fn pass(&self, cl: &[V3], u: &[V3], f_cl: &[V3], head: &[V3]) -> Vec<Contact> {
         let nv = cl.len();
         let mut out: Vec<Contact> = Vec::with_capacity(nv);
         let mut s = Vec::with_capacity(nv);
         let mut acc = 0.0;
         let mut fcor = [0.0; 3];
+        // dG/da of the previous vertex's secant (G varies slowly along the path):
+        // the first secant step of the next vertex (−1: a plain fixed-point step)
+        let mut slope = -1.0;
         let (mut j1, mut j0, mut ja) = (0usize, 0usize, 0usize);
         let bad = Contact { cc: NAN3, n: NAN3, f: NAN3, flag: 2 };
         for i in 0..nv {
@@ -355,12 +419,15 @@ impl Estim {
             }
             s.push(acc);
             let f0 = f_cl[i];
-            if i == 0 {
-                out.push(match self.contact_for(cl[0], u[0], f_first) {
-                    Some((cc, n)) => Contact { cc, n, f: f_first, flag: 0 },
+            if i < head.len().max(1) {
+                // the given feeds of the first vertices (vertex 0: its (1.10)
+                // feed when none is given)
+                let fh = head.get(i).copied().unwrap_or(f0);
+                out.push(match self.contact_for(cl[i], u[i], fh) {
+                    Some((cc, n)) => Contact { cc, n, f: fh, flag: 0 },
                     None => bad,
                 });
-                fcor = sub(f_first, f0);
+                fcor = sub(fh, f0);
                 continue;
             }
             let (cc0, n0) = match self.contact_for(cl[i], u[i], f0) {
@@ -378,6 +445,28 @@ impl Estim {
             }
             while j1 + 1 < i && s[i] - s[j1 + 1] >= self.min_chord {
                 j1 += 1;
+            }
+            if s[i] - s[j1] < self.min_chord {
+                // No vertex `min_chord` behind and no feed given in `head` (the
+                // first vertices of the backward pass or of a chunk's warm-up,
+                // or where the backward pass failed). Over a chord h ≪ min_chord
+                // the fixed point is ill-posed: a feed error δ slides C_C along
+                // the path by ~r·δ, the chord follows f, and spurious solutions
+                // appear or none (freeform_5axis, from rest with 0.6 µm steps:
+                // vertices 1–2 did not converge and kept the (1.10) contact, 1°
+                // off in tilt there — an 87 µm spike of the C_C polyline along
+                // the path, which the brute-force ε_C found closer than the true
+                // match). Keep the (1.10) feed turned by the last correction,
+                // which varies over 0.1 mm by ~r·sinθt·Δκ.
+                let f = match unit(add(f0, fcor), 1e-12) {
+                    Some(v) if dot(v, f0) > 0.1 => v,
+                    _ => f0,
+                };
+                out.push(match self.contact_for(cl[i], u[i], f) {
+                    Some((cc, n)) => Contact { cc, n, f, flag: 0 },
+                    None => Contact { flag: 2, ..c0 },
+                });
+                continue;
             }
             while j0 + 1 < j1 && s[j1] - s[j0 + 1] >= self.min_chord {
                 j0 += 1;
@@ -409,16 +498,20 @@ impl Estim {
             // tangent is off by ~1e-4 rad (C_C moved along the path by ~1 µm).
             // The cubic is third order but at corners has spurious solutions:
             // it is kept only when within CUBIC_TOL of the parabola's solution.
-            let parab = self.fixed_point(f0, w0, a0, step, |cc| tangent_back(p0, p1, cc, Some(f1), 1e-12), cl[i], u[i]);
+            let bt = BackTangent::new(p0, p1, Some(f1), 1e-12);
+            let parab = self.fixed_point(f0, w0, a0, slope, step, |cc| bt.dir(cc), cl[i], u[i]);
+            if let Some((_, sl)) = parab {
+                slope = sl;
+            }
             let sol = match (pa, p0, parab) {
-                (Some(pa), Some(p0), Some(cp)) => {
+                (Some(pa), Some(p0), Some((cp, sl))) => {
                     let a_p = dot(cp.f, w0) / dot(cp.f, f0);
-                    match self.fixed_point(f0, w0, a_p, step, |cc| tangent_back3(pa, p0, p1, cc, 1e-12), cl[i], u[i]) {
-                        Some(c3) if norm(sub(c3.f, cp.f)) < CUBIC_TOL => Some(c3),
+                    match self.fixed_point(f0, w0, a_p, sl, step, |cc| tangent_back3(pa, p0, p1, cc, 1e-12), cl[i], u[i]) {
+                        Some((c3, _)) if norm(sub(c3.f, cp.f)) < CUBIC_TOL => Some(c3),
                         _ => Some(cp),
                     }
                 }
-                _ => parab,
+                _ => parab.map(|(c, _)| c),
             };
             match sol {
                 Some(c) => {
@@ -436,26 +529,48 @@ impl Estim {
     /// f(α) = cos α f0 + sin α w0, solved for G(α) = angle of the new tangent − α
     /// = 0 by the secant method (a plain iteration contracts slowly when the
     /// first steps move C_C by more than the sample spacing: the contact point
-    /// then slides on the tool sphere, off the tangent line). `None` when it
-    /// does not converge or leaves the admissible feed directions.
+    /// then slides on the tool sphere, off the tangent line), its first step
+    /// along `slope`, the dG/da of the previous vertex. `tangent` returns any
+    /// positive multiple of the tangent. `None` when it does not converge or
+    /// leaves the admissible feed directions; else the contact and dG/da.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn fixed_point(&self, f0: V3, w0: V3, a_start: f64, step: f64, tangent: impl Fn(V3) -> Option<V3>, cl: V3, u: V3) -> Option<Contact> {
+    fn fixed_point(
+        &self,
+        f0: V3,
+        w0: V3,
+        a_start: f64,
+        slope: f64,
+        step: f64,
+        tangent: impl Fn(V3) -> Option<V3>,
+        cl: V3,
+        u: V3,
+    ) -> Option<(Contact, f64)> {
         let lever = self.tool.corner_radius() + self.tool.radial_offset() / self.pose.tilt.sin().abs().max(1e-3) + 1.0;
         let tol = FP_TOL / lever; // rad
-        let eval = |a: f64| -> Option<(f64, Contact)> {
-            // f(a) = (f0 + a w0)/‖·‖, a = tan of the in-plane angle (no trigonometry)
-            let f = scale(axpy(f0, a, w0), 1.0 / (1.0 + a * a).sqrt());
-            let (cc, n) = self.contact_for(cl, u, f)?;
+        // f(a) = (f0 + a w0)/‖·‖, a = tan of the in-plane angle (no trigonometry)
+        let feed = |a: f64| scale(axpy(f0, a, w0), 1.0 / (1.0 + a * a).sqrt());
+        // G(a) with the C_C and n of f(a); f itself is built once, for the result
+        let eval = |a: f64| -> Option<(f64, V3, V3)> {
+            // θn = 0: (1.17) from the unnormalised feed F, n ∝ u − (u·F)F/|F|²
+            // (|F|² = 1 + a², f0 ⊥ w0 unit): no square root before n
+            let (cc, n) = if self.pose.yaw_free() {
+                let big = axpy(f0, a, w0);
+                let n = unit(axpy(u, -dot(u, big) / (1.0 + a * a), big), 1e-12)?;
+                (axpy(cl, 1.0, self.tool.cc_offset(u, n)?), n)
+            } else {
+                self.contact_for(cl, u, feed(a))?
+            };
             let g = tangent(cc)?;
             let gf = dot(g, f0);
-            // a tangent pointing backwards (C_C behind the previous point) is flagged as a jump
-            let ga = if gf > 1e-3 { dot(g, w0) / gf } else { a + 1e3 };
-            Some((ga - a, Contact { cc, n, f, flag: 0 }))
+            // a tangent pointing backwards (C_C behind the previous point: gf < 1e-3
+            // for the unit tangent) is flagged as a jump
+            let ga = if gf > 0.0 && gf * gf > 1e-6 * dot(g, g) { dot(g, w0) / gf } else { a + 1e3 };
+            Some((ga - a, cc, n))
         };
-        let ok = Some;
-        if let Some(c) = Self::secant(&eval, a_start, tol) {
-            return ok(c);
+        let contact = |a: f64, cc: V3, n: V3| Contact { cc, n, f: feed(a), flag: 0 };
+        if let Some((a, cc, n, sl)) = Self::secant(&eval, a_start, slope, tol) {
+            return Some((contact(a, cc, n), sl));
         }
         // Rare (start-up without a carried correction, strongly curved paths):
         // scan around the start for a sign change of G and solve inside that
@@ -467,7 +582,7 @@ impl Estim {
         for i in -80..=80 {
             let a = a_start + da * i as f64;
             match eval(a) {
-                Some((g, _)) if g.abs() < 1.0 => {
+                Some((g, _, _)) if g.abs() < 1.0 => {
                     if let Some((pa, pg)) = prev {
                         if (pg <= 0.0) != (g <= 0.0) {
                             let d = (0.5 * (pa + a) - a_start).abs();
@@ -485,9 +600,9 @@ impl Estim {
         let mut side = 0;
         for _ in 0..60 {
             let a = (a0 * g1 - a1 * g0) / (g1 - g0);
-            let (g, c) = eval(a)?;
+            let (g, cc, n) = eval(a)?;
             if g.abs() <= tol || (a1 - a0).abs() < 1e-15 {
-                return ok(c);
+                return Some((contact(a, cc, n), slope));
             }
             if (g <= 0.0) == (g1 <= 0.0) {
                 a1 = a;
@@ -508,29 +623,33 @@ impl Estim {
         None
     }
 
-    /// Secant iteration on G from `a_start`; `None` when it does not converge.
+    /// Secant iteration on G from `a_start`, first step along `slope` (the
+    /// previous vertex's dG/da; −1 is a plain fixed-point step); `None` when it
+    /// does not converge, else a, the C_C and n there, and the last secant slope.
     #[inline(always)]
-    fn secant(eval: &impl Fn(f64) -> Option<(f64, Contact)>, a_start: f64, tol: f64) -> Option<Contact> {
-        let (mut a0, (mut g0, c0)) = (a_start, eval(a_start)?);
+    fn secant(eval: &impl Fn(f64) -> Option<(f64, V3, V3)>, a_start: f64, slope: f64, tol: f64) -> Option<(f64, V3, V3, f64)> {
+        let (mut a0, (mut g0, cc0, n0)) = (a_start, eval(a_start)?);
         if g0.abs() <= tol {
-            return Some(c0);
+            return Some((a0, cc0, n0, slope));
         }
         if g0.abs() > 1.0 {
             return None; // the start itself is behind the previous contact point
         }
-        let mut a1 = a0 + g0;
-        let (mut g1, mut c1) = eval(a1)?;
+        let slope = if slope.is_finite() && (0.05..=20.0).contains(&slope.abs()) { slope } else { -1.0 };
+        let mut a1 = a0 + (-g0 / slope).clamp(-0.2, 0.2);
+        let (mut g1, mut cc1, mut n1) = eval(a1)?;
         let mut tries = 0;
         while g1.abs() > 1.0 && tries < 20 {
             a1 = 0.5 * (a0 + a1);
-            (g1, c1) = eval(a1)?;
+            (g1, cc1, n1) = eval(a1)?;
             tries += 1;
         }
         for _ in 0..FP_MAX_ITER {
-            if g1.abs() <= tol {
-                return Some(c1);
-            }
             let den = g1 - g0;
+            if g1.abs() <= tol {
+                let sl = den / (a1 - a0);
+                return Some((a1, cc1, n1, if sl.is_finite() { sl } else { slope }));
+            }
             if den == 0.0 || !den.is_finite() {
                 return None;
             }
@@ -538,13 +657,13 @@ impl Estim {
             a0 = a1;
             g0 = g1;
             a1 += step;
-            (g1, c1) = eval(a1)?;
+            (g1, cc1, n1) = eval(a1)?;
             // C_C pushed behind the previous contact point reverses the tangent:
             // G jumps by about π. Back off towards the last good iterate.
             let mut tries = 0;
             while g1.abs() > 1.0 && tries < 20 {
                 a1 = 0.5 * (a0 + a1);
-                (g1, c1) = eval(a1)?;
+                (g1, cc1, n1) = eval(a1)?;
                 tries += 1;
             }
         }
@@ -608,6 +727,33 @@ fn check_rows(name: &str, rows: &[f64]) -> Result<usize> {
 impl ContourReference {
     /// Builds the reference from `ref_clu`, row-major (N, 6) [x, y, z, i, j, k].
     pub fn new(ref_clu: &[f64], tool: Tool, tilt_deg: f64, yaw_deg: f64, opts: ContourOptions) -> Result<ContourReference> {
+        Self::build(ref_clu, tool, tilt_deg, yaw_deg, opts, None)
+    }
+
+    /// The reference with the contact points given instead of estimated: the
+    /// oracle comparisons feed both engines the same contacts, so that the
+    /// matching and the errors are compared bit for bit independently of the
+    /// changes of the estimator (`oracle::tests`).
+    #[cfg(test)]
+    pub(crate) fn with_contacts(
+        ref_clu: &[f64],
+        tool: Tool,
+        tilt_deg: f64,
+        yaw_deg: f64,
+        opts: ContourOptions,
+        given: GivenContacts<'_>,
+    ) -> Result<ContourReference> {
+        Self::build(ref_clu, tool, tilt_deg, yaw_deg, opts, Some(given))
+    }
+
+    fn build(
+        ref_clu: &[f64],
+        tool: Tool,
+        tilt_deg: f64,
+        yaw_deg: f64,
+        opts: ContourOptions,
+        given: Option<GivenContacts<'_>>,
+    ) -> Result<ContourReference> {
         let tool = tool.validated()?;
         let pose = ToolPose::from_degrees(tilt_deg, yaw_deg, &tool)?;
         opts.validate()?;
@@ -691,8 +837,15 @@ impl ContourReference {
             first_sample_of_vertex,
             cl_sample,
         };
-        r.estimate_contacts(tilt_deg, yaw_deg)?;
-        if r.est.estimator == Estimator::Exact && tool.needs_v() && r.n_not_converged() > 0 {
+        if let Some(g) = given {
+            assert!(g.cc.len() == nv && g.n.len() == nv && g.f.len() == nv && g.flags.len() == nv, "given contacts: one per vertex");
+            r.est.estimator = g.estimator;
+            r.opts.estimator = g.estimator;
+            (r.cc, r.n, r.f, r.flags) = (g.cc.to_vec(), g.n.to_vec(), g.f.to_vec(), g.flags.to_vec());
+        } else {
+            r.estimate_contacts(tilt_deg, yaw_deg)?;
+        }
+        if given.is_none() && r.est.estimator == Estimator::Exact && tool.needs_v() && r.n_not_converged() > 0 {
             // With a flat part the contact point moves by (R − r)/sin θt per radian
             // of feed error and the fixed point can be ill-posed (the tangent
             // through C_C(f) follows f). Mixing estimators along one path would be
@@ -712,7 +865,9 @@ impl ContourReference {
     /// the first vertices (the reversed path with the tilt negated — the same
     /// tool axes — from the first vertex m ≥ 64 at ≥ 64·`min_chord` of arc
     /// length, or N−1, down to 0), so that the start-up transient of the causal
-    /// estimate decays before vertex 0 instead of after it.
+    /// estimate decays before vertex 0 instead of after it. The vertices within
+    /// `min_chord` of vertex 0 take their feeds from that pass too (it reaches
+    /// them with chords of at least `min_chord`).
     fn estimate_contacts(&mut self, tilt_deg: f64, yaw_deg: f64) -> Result<()> {
         let nv = self.cl.len();
         let e = self.est;
@@ -723,7 +878,9 @@ impl ContourReference {
                 "cannot estimate the contact point: no normal (tool axis parallel to the feed, or u = n for a tool with a flat part)",
             )
         };
-        let mut f0 = self.f_cl[0];
+        // feeds of the first vertices: vertex 0's, and those of the vertices
+        // without a chord of `min_chord` behind them (see `Estim::pass`)
+        let mut head = vec![self.f_cl[0]];
         // arc length over which a cold start's transient is left to decay: 64
         // vertices, and at least 64 chords of the exact estimator
         let decay = 64.0 * e.min_chord;
@@ -742,10 +899,20 @@ impl ContourReference {
                 let prev = rf[t - 1];
                 rf.push(tangent_back(p0, rcl[t - 1], rcl[t], Some(prev), 0.0).unwrap_or(prev));
             }
-            let back = rev.pass(&rcl, &ru, &rf, rf[0]);
-            if let Some(c) = back.last() {
-                if c.flag == 0 && c.f.iter().all(|v| v.is_finite()) {
-                    f0 = scale(c.f, -1.0);
+            let back = rev.pass(&rcl, &ru, &rf, &rf[..1]);
+            // The backward pass's contacts at the first vertices use chords of
+            // at least `min_chord` on their far side, where the causal pass has
+            // none: its feeds there, as long as it converged.
+            for i in 0..=m {
+                let c = back[m - i];
+                if (i > 0 && self.s_cl[i] >= e.min_chord) || c.flag != 0 || !c.f.iter().all(|v| v.is_finite()) {
+                    break;
+                }
+                let f = scale(c.f, -1.0);
+                if i == 0 {
+                    head[0] = f;
+                } else {
+                    head.push(f);
                 }
             }
         }
@@ -764,20 +931,20 @@ impl ContourReference {
                     let keep = c * CHUNK;
                     let end = (keep + CHUNK).min(nv);
                     if c == 0 {
-                        e.pass(&cl[..end], &u[..end], &f_cl[..end], f0)
+                        e.pass(&cl[..end], &u[..end], &f_cl[..end], &head)
                     } else {
                         let mut start = keep - WARM;
                         while start > 0 && s[keep] - s[start] < decay {
                             start -= 1;
                         }
-                        let mut v = e.pass(&cl[start..end], &u[start..end], &f_cl[start..end], f_cl[start]);
+                        let mut v = e.pass(&cl[start..end], &u[start..end], &f_cl[start..end], &f_cl[start..=start]);
                         v.drain(..keep - start);
                         v
                     }
                 })
                 .collect()
         } else {
-            vec![e.pass(cl, u, f_cl, f0)]
+            vec![e.pass(cl, u, f_cl, &head)]
         };
         for (i, c) in chunks.into_iter().flatten().enumerate() {
             if !c.cc.iter().all(|v| v.is_finite()) {
@@ -876,6 +1043,21 @@ impl ContourReference {
         } else {
             1.0
         };
+        if self.pose.yaw_free() {
+            // (1.17) with the interpolated feed F unnormalised: n ∝ u − (u·F)F/|F|²
+            // is the same normal as from F/|F|, one division instead of a square
+            // root and a division on the sample's critical path (ε_L match →
+            // C_C → ε_C match), ~10 % of the batch's time. At λ = 0 or 1, F is the
+            // vertex's feed itself (C_C within rounding of the reference's).
+            let (fa, fb) = (self.f[j], self.f[j + 1]);
+            let big = if lam <= 0.0 { fa } else if lam >= 1.0 { fb } else { axpy(fa, lam, sub(fb, fa)) };
+            let q = dot(big, big);
+            if q > 1e-200 {
+                if let Some(d) = unit(axpy(u, -dot(u, big) / q, big), 1e-12).and_then(|n| self.tool.cc_offset(u, n)) {
+                    return add(cl, d);
+                }
+            }
+        }
         let f = nlerp_exact(self.f[j], self.f[j + 1], lam);
         if let Some(d) = self.pose.normal(u, f).and_then(|n| self.tool.cc_offset(u, n)) {
             return add(cl, d);
@@ -1048,6 +1230,16 @@ impl ContourReference {
             f64::INFINITY
         }
     }
+}
+
+/// Contact points per vertex given to `ContourReference::with_contacts`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct GivenContacts<'a> {
+    pub estimator: Estimator,
+    pub cc: &'a [V3],
+    pub n: &'a [V3],
+    pub f: &'a [V3],
+    pub flags: &'a [u8],
 }
 
 /// State of the actual path after some samples: small and `Copy`, so that a
@@ -1454,6 +1646,55 @@ mod tests {
             worst = worst.max((best - res.eps_c[k].abs()).abs());
         }
         assert!(worst < 1e-12, "worst {worst}");
+    }
+
+    #[test]
+    fn rest_start_contacts_stay_on_the_generated_cc() {
+        // A path starting from rest (C_L steps 0.6 µm, 1.7 µm, … up to 0.3 mm,
+        // as planned setpoints do) with 10 pm of deterministic noise on C_L:
+        // the vertices of the first 0.1 mm have no chord of `min_chord` behind
+        // them. Fig 1.20 accuracy of the exact estimator's contact points
+        // (1.9)/(1.16): within 0.1 µm of the generated CC points everywhere;
+        // and the vertices of the first `min_chord` are no further off than
+        // vertex 0 (whose feed comes from the backward pass over long chords).
+        // A fixed point over the µm chords there amplified the noise (the
+        // frozen oracle fails the second check: vertex 1 is 3–4 times as far
+        // off as vertex 0; on freeform_5axis it did not converge at vertices
+        // 1–2 and left an 87 µm spike in the C_C polyline).
+        let amp = [1e-8, -0.5e-8, 1e-8];
+        for (rho, tilt) in [(12.5f64, 5.0), (40.0, 12.0), (1e6, 12.0)] {
+            let tool = Tool::ball(5.0).unwrap();
+            let pose = ToolPose::from_degrees(tilt, 0.0, &tool).unwrap();
+            let mut s = vec![0.0];
+            for k in 0..400 {
+                let v = (1.15e-3 * (k as f64 + 0.5)).min(0.3);
+                s.push(s[k] + v);
+            }
+            let (mut r, mut truth) = (vec![], vec![]);
+            for (k, &si) in s.iter().enumerate() {
+                let a = si / rho;
+                let p = [rho * a.sin(), rho - rho * a.cos(), 0.0];
+                let f = [a.cos(), a.sin(), 0.0];
+                let n = [a.sin(), -a.cos(), 0.0]; // away from the centre: convex
+                let u = pose.tool_axis(f, n);
+                let cl = add(tool.cl_from_cc(p, u, n).unwrap(), scale(amp, (k as f64 * 1.3).sin()));
+                r.extend_from_slice(&[cl[0], cl[1], cl[2], u[0], u[1], u[2]]);
+                truth.push(p);
+            }
+            let n_start = s.iter().filter(|&&x| x < DEFAULT_MIN_CHORD).count();
+            assert!(n_start > 10, "the start has µm steps");
+            let err = |cc: &[V3]| -> Vec<f64> { truth.iter().zip(cc).map(|(p, c)| norm(sub(*c, *p))).collect() };
+            let reference = ContourReference::new(&r, tool, tilt, 0.0, ContourOptions::default()).unwrap();
+            assert_eq!(reference.n_not_converged(), 0);
+            let e = err(reference.cc());
+            let worst = e.iter().cloned().fold(0.0, f64::max);
+            let start = e[1..n_start].iter().cloned().fold(0.0, f64::max);
+            eprintln!("rho {rho} tilt {tilt}: C_C error max {worst:.3e} mm, first 0.1 mm {start:.3e} mm, vertex 0 {:.3e} mm", e[0]);
+            assert!(worst < 1e-4, "rho {rho} tilt {tilt}: C_C {worst:.3e} mm off");
+            assert!(start <= e[0], "rho {rho} tilt {tilt}: start vertices {start:.3e} mm off, vertex 0 {:.3e} mm", e[0]);
+            let eo = err(super::oracle::OracleReference::new(&r, tool, tilt, 0.0, ContourOptions::default()).unwrap().cc());
+            assert!(eo[1..n_start].iter().cloned().fold(0.0, f64::max) > eo[0], "the oracle's start is not worse: the check is vacuous");
+        }
     }
 
     /// A profile like the thesis part in the y–z plane (curvature up to 0.08 mm⁻¹
