@@ -169,7 +169,7 @@ def test_optimise_default_stages_refine_the_knots_and_keep_the_warm_start_rule(m
     assert 0 < per_stage[0] < per_stage[1] < per_stage[2], per_stage
     # stage 2 holds at most n / min_gap knots (+ reversal clusters) per gain and axis
     assert per_stage == {0: 6 * 8, 1: 6 * 16, 2: 6 * 32}, per_stage
-    assert r.counts["screen_undone"] >= 0 and r.config["screen"] == 1e-7
+    assert r.counts["screen_undone"] >= 0 and r.config["screen"] == 1e-6
     for col in ("v_util", "a_util", "j_util", "i_util", "di_util"):
         got = r.utilisation[col].to_numpy()
         ref = warm.utilisation[col].to_numpy()

@@ -574,7 +574,7 @@ def optimise(
     stages: int = 3,
     level_step: float = 0.5,
     expand: float = 1.0,
-    screen: float = 1e-7,
+    screen: float = 1e-6,
     rule: str = "per_sample",
     neighbourhood: int = 0,
     objective: str = "mean_abs",

@@ -106,7 +106,7 @@ pub struct OptimiseConfig {
     /// Screening tolerance of the trials (state units: mm or deg, rad/s, A,
     /// V). 0: every trial re-simulates until the drive state is bit-identical
     /// to the stored one (exact Δ). > 0: a trial stops once the state is
-    /// within `screen` of the stored one (about 3× shorter windows at 1e-9);
+    /// within `screen` of the stored one (median screened window 69 samples at 1e-6 against about 240 to the bitwise rejoin on the thesis-like part);
     /// an accepted move is then applied exactly and re-checked against the
     /// rule and the objective, and undone if either fails, so the result stays
     /// exact and admissible; only the choice of moves is approximate.
@@ -122,7 +122,7 @@ impl Default for OptimiseConfig {
     fn default() -> Self {
         // Defaults measured on the thesis-like part at Te = 6 ms (issue 8 note):
         // 100 → 200 → 400 time knots, steps down to 1e-4 of the range, trials
-        // screened at 1e-7 (state units).
+        // screened at 1e-6 (state units).
         OptimiseConfig {
             knots: 100,
             placement: Placement::Time,
@@ -138,7 +138,7 @@ impl Default for OptimiseConfig {
             stages: 3,
             level_step: 0.5,
             expand: 1.0,
-            screen: 1e-7,
+            screen: 1e-6,
             rule: Rule::PerSample { neighbourhood: 0 },
             term: Term::MeanAbs,
             smooth: 0.0,
