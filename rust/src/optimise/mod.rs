@@ -754,7 +754,6 @@ impl Run {
         let mut steps: Vec<f64> = widths.iter().map(|w| step0 * w).collect();
         let active = |i: usize, steps: &[f64]| widths[i] > 0.0 && steps[i] >= cfg.min_step * widths[i];
         let mut scratch = Scratch::default();
-        let cfg_expand = cfg.expand;
         loop {
             let mut queue: std::collections::VecDeque<usize> = order.iter().copied().filter(|&i| active(i, &steps)).collect();
             if queue.is_empty() {
@@ -825,9 +824,9 @@ impl Run {
                         None => false,
                     };
                     // Pattern-search step control: halve on failure; on success
-                    // double (up to the level's initial step), so that a knot far
-                    // from its optimum gets there in few moves after its step shrank.
-                    steps[i] = if accepted { (steps[i] * cfg_expand).min(step0 * widths[i]) } else { steps[i] * 0.5 };
+                    // multiply by `expand` (1: keep the step; 2: the classic
+                    // expanding search), at most back to the level's initial step.
+                    steps[i] = if accepted { (steps[i] * cfg.expand).min(step0 * widths[i]) } else { steps[i] * 0.5 };
                 }
                 for &i in stale.iter().rev() {
                     queue.push_front(i);
