@@ -24,7 +24,7 @@ def test_demo_prints_table(short_part, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "200")
     assert main(["demo", "--part", str(short_part), "--quick", "-o", str(tmp_path / "rep")]) == 0
     out = capsys.readouterr().out
-    assert "OGA(a2)" in out and "OGA(b3)" in out and "mean |ε_C|" in out
+    assert "OGA(a2)" in out and "OGA(b3)" in out and "optimise" in out and "mean |ε_C|" in out
     assert (tmp_path / "rep" / "summary.parquet").exists()
     assert (tmp_path / "rep" / "OGA_b3" / "result.json").exists()
 
@@ -32,8 +32,11 @@ def test_demo_prints_table(short_part, tmp_path, capsys, monkeypatch):
 def test_demo_json(short_part, tmp_path, capsys):
     assert main(["--json", "demo", "--part", str(short_part), "--quick", "-o", str(tmp_path / "rep")]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert [c["case"] for c in data["cases"]] == ["r0", "OGA(a2)", "OGA(b3)"]
+    assert [c["case"] for c in data["cases"]] == ["r0", "OGA(a2)", "OGA(b3)", "optimise"]
     assert all(c["mean_abs_um"] >= 0 for c in data["cases"])
+    # the optimiser is warm-started from r0 and never returns a worse schedule (issue 8)
+    mean = {c["case"]: c["mean_abs_um"] for c in data["cases"]}
+    assert mean["optimise"] <= mean["r0"]
 
 
 def test_plan_command(short_part, tmp_path, capsys):

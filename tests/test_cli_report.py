@@ -266,4 +266,4 @@ def test_demo_writes_report(workdir, tmp_path, capsys):
     assert (tmp_path / "demo" / "fig3_13_gains_OGA_a2.png").exists()
     # and `oga report` re-reads the demo folder, in the demo's case order
     assert main(["--json", "report", str(tmp_path / "demo"), "--overwrite"]) == 0
-    assert json.loads(capsys.readouterr().out)["cases"] == ["r0", "OGA(a2)", "OGA(b3)"]
+    assert json.loads(capsys.readouterr().out)["cases"] == ["r0", "OGA(a2)", "OGA(b3)", "optimise"]

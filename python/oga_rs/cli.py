@@ -152,6 +152,10 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
     cases.append(("OGA(a2)", a2))
     b3 = search.oga_b(machine, setpoints, gains="both", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"))
     cases.append(("OGA(b3)", b3))
+    # Beyond the thesis (issue 8): the whole-trajectory optimiser from r0; a
+    # small trial budget in --quick mode.
+    opt = search.optimise(machine, setpoints, gains="both", warm_start=r0, **({"max_evaluations": 3000} if args.quick else {}))
+    cases.append(("optimise", opt))
     rows = [_row(name, res, None if name == "r0" else r0.mean_abs_um) for name, res in cases]
     out_dir.mkdir(parents=True, exist_ok=True)
     for name, res in cases:
@@ -417,7 +421,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="machine-readable output")
     sub = p.add_subparsers(dest="command", required=True)
 
-    d = sub.add_parser("demo", help="bundled Mikron UCP 710 + thesis-like part: plan, r0, OGA(a2), OGA(b3)")
+    d = sub.add_parser("demo", help="bundled Mikron UCP 710 + thesis-like part: plan, r0, OGA(a2), OGA(b3), optimise")
     d.add_argument("--machine", help="machine TOML (default: bundled Mikron UCP 710)")
     d.add_argument("--part", help="part program (default: fixtures/parts/thesis_like_yza.cl)")
     d.add_argument("--feed", type=float, default=3.0, help="programmed feed F_prog, m/min (default 3)")
