@@ -1430,6 +1430,31 @@ mod tests {
     }
 
     #[test]
+    fn back_tangent_direction_equals_tangent_back() {
+        // The fixed point's tangent (`BackTangent::dir`, unnormalised) must point
+        // along `tangent_back` in every branch: parabola (p0 given), arc rule
+        // (no p0, f1 within 60° of the chord), plain chord (f1 far off or
+        // absent), a p0 closer than `tiny`, and a last chord shorter than `tiny`.
+        let tiny = 1e-12;
+        let f1 = unit([1.0, 0.2, 0.0], 0.0);
+        let cases: [(Option<V3>, V3, V3, Option<V3>); 6] = [
+            (Some([0.0, 0.0, 0.0]), [0.3, 0.05, 0.01], [0.7, 0.2, 0.03], f1),
+            (Some([0.0, 0.0, 0.0]), [1e-3, 2e-4, 0.0], [5e-3, 1.5e-3, 1e-4], None),
+            (None, [0.0, 0.0, 0.0], [0.5, 0.2, 0.0], f1),
+            (None, [0.0, 0.0, 0.0], [-0.1, 0.5, 0.0], f1),
+            (Some([0.0, 0.0, 0.0]), [1e-14, 0.0, 0.0], [0.4, 0.1, 0.0], f1),
+            (None, [0.0, 0.0, 0.0], [0.2, -0.3, 0.1], None),
+        ];
+        for (i, (p0, p1, p2, f)) in cases.into_iter().enumerate() {
+            let want = tangent_back(p0, p1, p2, f, tiny).unwrap();
+            let got = unit(BackTangent::new(p0, p1, f, tiny).dir(p2).unwrap(), 0.0).unwrap();
+            assert!(norm(sub(got, want)) < 1e-14, "case {i}: {got:?} vs {want:?}");
+        }
+        assert!(tangent_back(None, [0.0; 3], [1e-13, 0.0, 0.0], f1, tiny).is_none());
+        assert!(BackTangent::new(None, [0.0; 3], f1, tiny).dir([1e-13, 0.0, 0.0]).is_none());
+    }
+
+    #[test]
     fn straight_line_offset_eq_1_18_1_21_both_estimators() {
         for est in [Estimator::Exact, Estimator::Thesis] {
             for tool in [Tool::ball(5.0).unwrap(), Tool::toric(6.0, 2.0).unwrap(), Tool::flat(4.0).unwrap()] {
