@@ -35,7 +35,8 @@ PARTS = {
 }
 
 
-def run_part(m: oga_rs.Machine, name: str, r0_mode: str) -> list[str]:
+def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult | None = None) -> list[str]:
+    """Rows of one part; `r0` (best fixed gains on the same setpoints) is reused when given."""
     te, tilt, axes, too_slow = PARTS[name]
     if "best_fixed" in too_slow:
         r0_mode = "table"
@@ -43,9 +44,11 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str) -> list[str]:
     kw = {"tilt_deg": tilt, "axes": axes}
     rows = [f"### {name}: {sp.height} samples at Te = {te * 1e3:g} ms, tilt {tilt:g}°", "",
             "| case | mean abs eps_C (µm) | vs r0 | time (s) | notes |", "|---|---|---|---|---|"]
-    t = time.perf_counter()
-    r0 = search.best_fixed(m, sp, **kw) if r0_mode == "best" else search.fixed(m, sp, **kw)
-    t_r0 = time.perf_counter() - t
+    if r0 is None:
+        r0 = search.best_fixed(m, sp, **kw) if r0_mode == "best" else search.fixed(m, sp, **kw)
+    elif r0.schedule.height != sp.height:
+        raise ValueError(f"the given r0 has {r0.schedule.height} samples, the {name} setpoints {sp.height}")
+    t_r0 = r0.wall_time_s
     kp0 = {c.split("_")[1]: float(r0.schedule[c][0]) for c in r0.schedule.columns if c.startswith("kp_")}
     kf0 = {c.split("_")[1]: float(r0.schedule[c][0]) for c in r0.schedule.columns if c.startswith("kf_")}
 

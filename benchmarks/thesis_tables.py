@@ -253,7 +253,8 @@ def main(argv: list[str] | None = None) -> int:
                 "start); the reversal-rule row is the K^F,max rule of the admissible ranges carried over. "
                 "Target: at least 90 % below r0 and below OGA(b3) on the thesis-like part, under 30 s.", ""]
         for part in OPT_PARTS:
-            out += run_part(m, part, "best")
+            # the thesis-like part's r0 is the one above (same setpoints, tool and tilt)
+            out += run_part(m, part, "best", r0 if part == "thesis_like_yza" else None)
     out += [f"Generated in {time.perf_counter() - t_start:.0f} s; {_load()} at the end (times are wall-clock and noisy when other "
             "processes share the cores).", ""]
     dest = ROOT / "benchmarks" / "results" / ("thesis_tables_quick.md" if args.quick else "thesis_tables.md")
