@@ -120,9 +120,42 @@ fn main() {
                 std::hint::black_box(reference.evaluate(&a).unwrap());
             }
         }
+        "batch-ab" => {
+            // The batch against the plain per-sample loop over `step_cc` (the
+            // reference implementation), alternated in one process, best of 40
+            // each: the ratio is what counts on a shared machine. Run with
+            // RAYON_NUM_THREADS=1 for one core. The sums must agree bit for bit.
+            let reference = build(&r, Estimator::Exact);
+            let mut st = reference.initial_state_at(k0 - 200, k0 - 210);
+            reference.advance(&mut st, &a[6 * (k0 - 200)..6 * k0]).unwrap();
+            let (mut out, mut check) = (vec![0.0; m], vec![0.0; m]);
+            let (mut t_new, mut t_ref) = (f64::INFINITY, f64::INFINITY);
+            for _ in 0..40 {
+                let t0 = Instant::now();
+                reference.sum_sq_batch(&st, &cands, h, &mut out).unwrap();
+                t_new = t_new.min(t0.elapsed().as_secs_f64());
+                let t0 = Instant::now();
+                for (o, c) in check.iter_mut().zip(cands.chunks_exact(6 * h)) {
+                    let mut s = st;
+                    let mut acc = 0.0;
+                    for row in c.chunks_exact(6) {
+                        let l = (row[3] * row[3] + row[4] * row[4] + row[5] * row[5]).sqrt();
+                        let u = [row[3] * (1.0 / l), row[4] * (1.0 / l), row[5] * (1.0 / l)];
+                        acc += reference.step_cc(&mut s, [row[0], row[1], row[2]], u).0.powi(2);
+                    }
+                    *o = acc;
+                }
+                t_ref = t_ref.min(t0.elapsed().as_secs_f64());
+            }
+            let same = out.iter().zip(&check).filter(|(x, y)| x.to_bits() == y.to_bits()).count();
+            assert_eq!(same, m, "batch differs from the step_cc loop");
+            let pts = (m * h) as f64;
+            println!("[{threads} thr] batch {:.1} M/s, step_cc loop {:.1} M/s, ratio {:.2}", pts / t_new / 1e6, pts / t_ref / 1e6, t_ref / t_new);
+        }
         "batch" => {
             let reference = build(&r, Estimator::Exact);
-            batch(&reference, 300);
+            let reps = std::env::var("BATCH_REPS").ok().and_then(|v| v.parse().ok()).unwrap_or(300);
+            batch(&reference, reps);
         }
         _ => {
             for est in [Estimator::Exact, Estimator::Thesis] {

@@ -90,6 +90,8 @@
 
 use rayon::prelude::*;
 
+mod lane;
+mod lanes;
 #[cfg(test)]
 mod oracle;
 mod polyline;
@@ -1030,33 +1032,9 @@ impl ContourReference {
     /// the reference feed interpolated at the foot point (see the module docs).
     #[inline(always)]
     fn actual_cc(&self, j: usize, lam: f64, cl: V3, u: V3) -> V3 {
-        // Within `min_step` of a vertex the feed is the vertex's own: reference
-        // standstill samples (closer than that) were merged into it, and a short
-        // segment at a corner would otherwise turn the feed by a sizeable part
-        // of the corner angle for a sub-µm offset. Linear in between (continuous).
-        let len = self.cl_line.seg_len(j);
-        let m = self.opts.min_step;
-        let lam = if len > 2.0 * m {
-            ((lam * len - m) / (len - 2.0 * m)).clamp(0.0, 1.0)
-        } else if lam < 0.5 {
-            0.0
-        } else {
-            1.0
-        };
-        if self.pose.yaw_free() {
-            // (1.17) with the interpolated feed F unnormalised: n ∝ u − (u·F)F/|F|²
-            // is the same normal as from F/|F|, one division instead of a square
-            // root and a division on the sample's critical path (ε_L match →
-            // C_C → ε_C match), ~10 % of the batch's time. At λ = 0 or 1, F is the
-            // vertex's feed itself (C_C within rounding of the reference's).
-            let (fa, fb) = (self.f[j], self.f[j + 1]);
-            let big = if lam <= 0.0 { fa } else if lam >= 1.0 { fb } else { axpy(fa, lam, sub(fb, fa)) };
-            let q = dot(big, big);
-            if q > 1e-200 {
-                if let Some(d) = unit(axpy(u, -dot(u, big) / q, big), 1e-12).and_then(|n| self.tool.cc_offset(u, n)) {
-                    return add(cl, d);
-                }
-            }
+        let lam = self.feed_param(j, lam);
+        if let Some(c) = self.cc_interpolated_feed(j, lam, cl, u) {
+            return c;
         }
         let f = nlerp_exact(self.f[j], self.f[j + 1], lam);
         if let Some(d) = self.pose.normal(u, f).and_then(|n| self.tool.cc_offset(u, n)) {
@@ -1070,10 +1048,52 @@ impl ContourReference {
         }
     }
 
-    /// The matches of one actual sample: (ε_L match of C_L, actual C_C, ε_C match
-    /// of C_C). Updates the state.
+    /// Where on segment j the feed is interpolated for a foot point at λ.
     #[inline(always)]
-    fn match_sample(&self, st: &mut ActualState, cl: V3, u: V3) -> (Match, V3, Match) {
+    fn feed_param(&self, j: usize, lam: f64) -> f64 {
+        // Within `min_step` of a vertex the feed is the vertex's own: reference
+        // standstill samples (closer than that) were merged into it, and a short
+        // segment at a corner would otherwise turn the feed by a sizeable part
+        // of the corner angle for a sub-µm offset. Linear in between (continuous).
+        let len = self.cl_line.seg_len(j);
+        let m = self.opts.min_step;
+        if len > 2.0 * m {
+            ((lam * len - m) / (len - 2.0 * m)).clamp(0.0, 1.0)
+        } else if lam < 0.5 {
+            0.0
+        } else {
+            1.0
+        }
+    }
+
+    /// C_C by (1.9) with n from (1.17) for θn = 0 and the feed interpolated at
+    /// `lam` on segment j (`None` with yaw, or when that gives no normal).
+    #[inline(always)]
+    fn cc_interpolated_feed(&self, j: usize, lam: f64, cl: V3, u: V3) -> Option<V3> {
+        if !self.pose.yaw_free() {
+            return None;
+        }
+        // (1.17) with the interpolated feed F unnormalised: n ∝ u − (u·F)F/|F|²
+        // is the same normal as from F/|F|, one division instead of a square
+        // root and a division on the sample's critical path (ε_L match →
+        // C_C → ε_C match), ~10 % of the batch's time. At λ = 0 or 1, F is the
+        // vertex's feed itself (C_C within rounding of the reference's).
+        let (fa, fb) = (self.f[j], self.f[j + 1]);
+        let big = if lam <= 0.0 { fa } else if lam >= 1.0 { fb } else { axpy(fa, lam, sub(fb, fa)) };
+        let q = dot(big, big);
+        if q > 1e-200 {
+            if let Some(d) = unit(axpy(u, -dot(u, big) / q, big), 1e-12).and_then(|n| self.tool.cc_offset(u, n)) {
+                return Some(add(cl, d));
+            }
+        }
+        None
+    }
+
+    /// ε_L match of one actual C_L (the first stage of a sample: it depends on
+    /// the state and C_L only, not on u or C_C). Advances the state's sample
+    /// index and ε_L segment; returns the match and the sample's window.
+    #[inline(always)]
+    fn match_l(&self, st: &mut ActualState, cl: V3) -> (Match, (usize, usize)) {
         let (lo, hi) = self.window(st.k);
         let ml = if st.fresh {
             self.cl_line.scan(st.seg_l as usize, lo, hi, cl)
@@ -1083,15 +1103,34 @@ impl ContourReference {
             let vk = self.vertex_of_sample[st.k.min(ns - 1)] as usize;
             self.cl_line.track(st.seg_l as usize, vk, lo, hi, cl)
         };
-        let cc = self.actual_cc(ml.j, ml.lam, cl, u);
-        // ε_C: from the ε_L match (same vertex numbering), which is independent of C_C
-        let mc = self.cc_line.track(ml.j, ml.j, lo, hi, cc);
         st.seg_l = ml.j as u32;
         st.lam_l = ml.lam;
-        st.seg_c = mc.j as u32;
-        st.lam_c = mc.lam;
         st.fresh = false;
         st.k += 1;
+        (ml, (lo, hi))
+    }
+
+    /// The rest of a sample given its ε_L match: the actual C_C and its ε_C
+    /// match (from the ε_L segment: same vertex numbering). Depends on nothing
+    /// carried from sample to sample, which is why the block loops below run it
+    /// as a separate pass: consecutive samples' long arithmetic chains (three
+    /// divisions and two square roots) then overlap instead of queuing behind
+    /// each sample's tracker branches.
+    #[inline(always)]
+    fn match_c(&self, ml: &Match, win: (usize, usize), cl: V3, u: V3) -> (V3, Match) {
+        let cc = self.actual_cc(ml.j, ml.lam, cl, u);
+        let mc = self.cc_line.track(ml.j, ml.j, win.0, win.1, cc);
+        (cc, mc)
+    }
+
+    /// The matches of one actual sample: (ε_L match of C_L, actual C_C, ε_C match
+    /// of C_C). Updates the state.
+    #[inline(always)]
+    fn match_sample(&self, st: &mut ActualState, cl: V3, u: V3) -> (Match, V3, Match) {
+        let (ml, win) = self.match_l(st, cl);
+        let (cc, mc) = self.match_c(&ml, win, cl, u);
+        st.seg_c = mc.j as u32;
+        st.lam_c = mc.lam;
         (ml, cc, mc)
     }
 
@@ -1205,8 +1244,17 @@ impl ContourReference {
         if start.seg_c as usize + 1 >= self.n_vertices() {
             return Err(OgaError::input("start", "segment index beyond the reference"));
         }
-        out.par_iter_mut().zip(candidates.par_chunks(stride)).for_each(|(o, c)| {
-            *o = self.sum_sq_one(start, c);
+        // four candidates per kernel call (`lanes`), the rest one by one: each
+        // sum is bit for bit `sum_sq_one`'s, whatever the grouping
+        out.par_chunks_mut(lanes::LANES).zip(candidates.par_chunks(lanes::LANES * stride)).for_each(|(o, c)| {
+            if o.len() == lanes::LANES {
+                let cands: [&[f64]; lanes::LANES] = std::array::from_fn(|l| &c[l * stride..(l + 1) * stride]);
+                o.copy_from_slice(&self.sum_sq_four(start, cands));
+            } else {
+                for (o, c) in o.iter_mut().zip(c.chunks_exact(stride)) {
+                    *o = self.sum_sq_one(start, c);
+                }
+            }
         });
         Ok(())
     }

@@ -14,6 +14,7 @@
 //! (the usual case: the compared distance is the contour error, the vertices
 //! are a sample step apart) one bound replaces four or two segment tests.
 
+use super::lane::{self, L, M, P};
 use crate::tool::{axpy, dot, sub, V3};
 
 /// Segments looked at beyond the current one when descending forward (ties and
@@ -101,10 +102,27 @@ impl Polyline {
         self.seg[j].len
     }
 
+    // Unchecked reads for the trackers, whose indices are proven in range once
+    // per call (`track`, `scan`: the window [lo, hi] lies inside the segments;
+    // every index below is a segment of [lo, hi] or its end vertex). The bounds
+    // checks they replace were ~15 % of a batch point's instructions.
+    #[inline(always)]
+    fn seg_at(&self, i: usize) -> &Seg {
+        debug_assert!(i < self.seg.len());
+        // SAFETY: i < seg.len() (see above)
+        unsafe { self.seg.get_unchecked(i) }
+    }
+    #[inline(always)]
+    fn pt(&self, i: usize) -> V3 {
+        debug_assert!(i < self.pts.len());
+        // SAFETY: i ≤ seg.len() = pts.len() − 1 (see above)
+        unsafe { *self.pts.get_unchecked(i) }
+    }
+
     #[inline(always)]
     fn seg_dist(&self, j: usize, p: V3) -> (f64, f64, V3) {
-        let g = &self.seg[j];
-        let w = sub(p, self.pts[j]);
+        let g = self.seg_at(j);
+        let w = sub(p, self.pt(j));
         let lam = (dot(w, g.d) * g.il2).clamp(0.0, 1.0);
         let e = axpy(w, -lam, g.d);
         (dot(e, e), lam, e)
@@ -122,23 +140,23 @@ impl Polyline {
     /// point q of them, |q − p| ≥ (q − p)·t ≥ (v_i − p)·t + mu.
     #[inline(always)]
     fn ahead_bound(&self, i: usize, p: V3, best: f64) -> bool {
-        let s = &self.seg[i];
-        self.skip(dot(sub(self.pts[i], p), s.d) * s.il + s.mu, best)
+        let s = self.seg_at(i);
+        self.skip(dot(sub(self.pt(i), p), s.d) * s.il + s.mu, best)
     }
 
     /// Segments i+1−LOOK_BACK..=i cannot be closer to p than `best`: for any
     /// point q of them, |q − p| ≥ (p − q)·t ≥ (p − v_{i+1})·t − nu.
     #[inline(always)]
     fn behind_bound(&self, i: usize, p: V3, best: f64) -> bool {
-        let s = &self.seg[i];
-        self.skip(dot(sub(p, self.pts[i + 1]), s.d) * s.il - s.nu, best)
+        let s = self.seg_at(i);
+        self.skip(dot(sub(p, self.pt(i + 1)), s.d) * s.il - s.nu, best)
     }
 
     /// Segment i alone cannot be closer to p than `best` (p is beyond its end).
     #[inline(always)]
     fn behind_bound_one(&self, i: usize, p: V3, best: f64) -> bool {
-        let s = &self.seg[i];
-        self.skip(dot(sub(p, self.pts[i + 1]), s.d) * s.il, best)
+        let s = self.seg_at(i);
+        self.skip(dot(sub(p, self.pt(i + 1)), s.d) * s.il, best)
     }
 
     /// Local descent from `j` inside [lo, hi]: forward while one of the next
@@ -202,6 +220,8 @@ impl Polyline {
     /// behind (or ahead) on a local minimum is pulled back.
     #[inline(always)]
     pub(super) fn track(&self, j0: usize, j1: usize, lo: usize, hi: usize, p: V3) -> Match {
+        // the one check that keeps every read of the descent in range
+        assert!(lo <= hi && hi < self.seg.len(), "track window [{lo}, {hi}] outside the {} segments", self.seg.len());
         let (mut j, mut best) = self.descend(j0, lo, hi, p);
         let j1 = j1.clamp(lo, hi);
         if j1 != j {
@@ -216,9 +236,124 @@ impl Polyline {
         Match { j, d2: best.0, lam: best.1, e: best.2 }
     }
 
+    // ---- four points in lockstep (the batch kernel, `lanes`) ----
+    //
+    // `seg_dist4` … `behind_bound_one4` are the scalar functions above lane by
+    // lane, the same expressions over `lane::P` (structure of arrays, the
+    // segment data broadcast); `descend4`/`track4` are `descend`/`track` with
+    // each decision taken for the four points at once.
+
+    #[inline(always)]
+    fn seg_dist4(&self, j: usize, p: &P) -> (L, L, P) {
+        let g = self.seg_at(j);
+        let w = lane::sub_pp(*p, lane::splat3(self.pt(j)));
+        let d = lane::splat3(g.d);
+        let lam = (lane::dot_pp(w, d) * lane::splat(g.il2)).clamp(0.0, 1.0);
+        let e = lane::axpy_p(w, -lam, d);
+        (lane::dot_pp(e, e), lam, e)
+    }
+
+    #[inline(always)]
+    fn skip4(&self, g: L, best: L) -> M {
+        let lb = g - lane::splat(self.margin) * (best + lane::splat(1.0));
+        lane::and(lb.gt(lane::splat(0.0)), (lb * lb).gt(best * lane::splat(1.0 + 1e-9)))
+    }
+
+    #[inline(always)]
+    fn ahead_bound4(&self, i: usize, p: &P, best: L) -> M {
+        let s = self.seg_at(i);
+        let g = lane::dot_pp(lane::sub_pp(lane::splat3(self.pt(i)), *p), lane::splat3(s.d)) * lane::splat(s.il) + lane::splat(s.mu);
+        self.skip4(g, best)
+    }
+
+    #[inline(always)]
+    fn behind_bound4(&self, i: usize, p: &P, best: L) -> M {
+        let s = self.seg_at(i);
+        let g = lane::dot_pp(lane::sub_pp(*p, lane::splat3(self.pt(i + 1))), lane::splat3(s.d)) * lane::splat(s.il) - lane::splat(s.nu);
+        self.skip4(g, best)
+    }
+
+    #[inline(always)]
+    fn behind_bound_one4(&self, i: usize, p: &P, best: L) -> M {
+        let s = self.seg_at(i);
+        let g = lane::dot_pp(lane::sub_pp(*p, lane::splat3(self.pt(i + 1))), lane::splat3(s.d)) * lane::splat(s.il);
+        self.skip4(g, best)
+    }
+
+    /// `descend` of four points in lockstep: the same loop, each decision
+    /// taken for the four at once; `None` as soon as they disagree on one (the
+    /// caller then runs `descend` per point). Else every value and decision is
+    /// `descend`'s for each point: the result is bit for bit `descend`'s.
+    #[inline(always)]
+    fn descend4(&self, j: usize, lo: usize, hi: usize, p: &P) -> Option<(usize, (L, L, P))> {
+        let mut j = j.clamp(lo, hi);
+        let mut best = self.seg_dist4(j, p);
+        let mut moved = false;
+        'fwd: loop {
+            for m in 1..=LOOK_AHEAD {
+                if j + m > hi {
+                    break;
+                }
+                if m <= 2 && lane::uniform(self.ahead_bound4(j + m, p, best.0))? {
+                    break;
+                }
+                let a = self.seg_dist4(j + m, p);
+                let closer = if m == 1 { a.0.le(best.0) } else { a.0.lt(best.0) };
+                if lane::uniform(closer)? {
+                    j += m;
+                    best = a;
+                    moved = true;
+                    continue 'fwd;
+                }
+            }
+            break;
+        }
+        if !moved {
+            'back: loop {
+                for m in 1..=LOOK_BACK {
+                    if j < lo + m {
+                        break;
+                    }
+                    if m == 1 && lane::uniform(self.behind_bound4(j - 1, p, best.0))? {
+                        break;
+                    }
+                    if m == 2 && lane::uniform(self.behind_bound_one4(j - 2, p, best.0))? {
+                        break;
+                    }
+                    let a = self.seg_dist4(j - m, p);
+                    if lane::uniform(a.0.lt(best.0))? {
+                        j -= m;
+                        best = a;
+                        continue 'back;
+                    }
+                }
+                break;
+            }
+        }
+        Some((j, best))
+    }
+
+    /// `track(j0, j1, lo, hi, ·)` of four points in lockstep (see
+    /// `descend4`): the common segment and, per point, (d², λ, p − foot), or
+    /// `None` when the four disagree on a decision.
+    #[inline(always)]
+    pub(super) fn track4(&self, j0: usize, j1: usize, lo: usize, hi: usize, p: &P) -> Option<(usize, (L, L, P))> {
+        assert!(lo <= hi && hi < self.seg.len(), "track window [{lo}, {hi}] outside the {} segments", self.seg.len());
+        let (mut j, mut best) = self.descend4(j0, lo, hi, p)?;
+        let j1 = j1.clamp(lo, hi);
+        if j1 != j && lane::uniform(self.seg_dist4(j1, p).0.lt(best.0))? {
+            let (jb, bb) = self.descend4(j1, lo, hi, p)?;
+            if lane::uniform(bb.0.lt(best.0))? {
+                (j, best) = (jb, bb);
+            }
+        }
+        Some((j, best))
+    }
+
     /// Closest segment of the whole window [lo, hi] (first of equals, starting
     /// with `j0`): the first match of a fresh state.
     pub(super) fn scan(&self, j0: usize, lo: usize, hi: usize, p: V3) -> Match {
+        assert!(lo <= hi && hi < self.seg.len(), "scan window [{lo}, {hi}] outside the {} segments", self.seg.len());
         let mut j = j0.clamp(lo, hi);
         let mut best = self.seg_dist(j, p);
         for i in lo..=hi {

@@ -1,0 +1,255 @@
+//! Σ ε_C² of four search candidates at once (the batch entry point's kernel).
+//!
+//! The candidates of one search decision are perturbations of one trajectory
+//! (other gains over a short horizon): at a given sample they nearly always
+//! sit on the same reference segments and take the same path through the
+//! trackers. For such a sample the four are evaluated together, lane by lane
+//! over arrays, which the compiler turns into vector instructions (the segment
+//! data is loaded once for four points; with AVX2 one instruction computes a
+//! value for all four). Every value is computed by the same expressions as in
+//! `step_cc`, and the common path is taken only where `step_cc` would take it
+//! for each candidate, so the sums are bit for bit those of `sum_sq_one`. Any
+//! other sample (lanes on different segments, a fresh state, a tracker that
+//! moves further or is pulled to its second seed, a degenerate normal) is run
+//! through `step_cc` candidate by candidate: the definition itself.
+
+use super::lane::{self, L, P};
+use super::{ActualState, ContourReference};
+
+/// Candidates per kernel call.
+pub(super) const LANES: usize = lane::N;
+
+impl ContourReference {
+    /// `sum_sq_one` of four candidates (each row-major (horizon, 6), equal
+    /// lengths), bit for bit.
+    pub(super) fn sum_sq_four(&self, start: &ActualState, cands: [&[f64]; LANES]) -> [f64; LANES] {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2 (checked just above)
+                return unsafe { self.sum_sq_four_avx2(start, cands) };
+            }
+        }
+        self.sum_sq_four_lanes(start, cands)
+    }
+
+    /// The same code compiled for AVX2 (4 doubles per instruction; baseline
+    /// x86-64 has 2). No FMA: the results stay those of the scalar code.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn sum_sq_four_avx2(&self, start: &ActualState, cands: [&[f64]; LANES]) -> [f64; LANES] {
+        self.sum_sq_four_lanes(start, cands)
+    }
+
+    #[inline(always)]
+    fn sum_sq_four_lanes(&self, start: &ActualState, cands: [&[f64]; LANES]) -> [f64; LANES] {
+        let h = cands[0].len() / 6;
+        let mut st = [*start; LANES];
+        let mut acc = [0.0; LANES];
+        // the common branch of `actual_cc` exists for θn = 0 only, and is
+        // written here for the ball (no v of (1.3))
+        let lockstep = self.pose.yaw_free() && !self.tool.needs_v();
+        for i in 0..h {
+            let col = |c: usize| L(std::array::from_fn(|l| cands[l][6 * i + c]));
+            let cl: P = [col(0), col(1), col(2)];
+            // normalised exactly as `sum_sq_one` (and `read_pose`) does
+            let u: P = [col(3), col(4), col(5)];
+            let u = lane::scale_p(u, lane::splat(1.0) / lane::dot_pp(u, u).sqrt());
+            if !(lockstep && self.step_four(&mut st, &cl, &u, &mut acc)) {
+                for l in 0..LANES {
+                    let (e, _, _) = self.step_cc(&mut st[l], lane::lane(&cl, l), lane::lane(&u, l));
+                    acc[l] += e * e;
+                }
+            }
+        }
+        acc.map(|a| if a.is_finite() { a } else { f64::INFINITY })
+    }
+
+    /// One sample of four candidates in lockstep: `step_cc` of each, with its
+    /// ε_C² added to `acc`. `false` (states and sums untouched) when the four
+    /// are not on the same ε_L segment, or disagree on a decision.
+    #[inline(always)]
+    fn step_four(&self, st: &mut [ActualState; LANES], cl: &P, u: &P, acc: &mut [f64; LANES]) -> bool {
+        let s0 = st[0];
+        if s0.fresh || st.iter().any(|s| s.seg_l != s0.seg_l || s.k != s0.k || s.fresh) {
+            return false;
+        }
+        // `match_l` (a fresh state's window scan is left to `step_cc`)
+        let (lo, hi) = self.window(s0.k);
+        let ns = self.vertex_of_sample.len();
+        let vk = self.vertex_of_sample[s0.k.min(ns - 1)] as usize;
+        let Some((j, (_, lam_l, _))) = self.cl_line.track4(s0.seg_l as usize, vk, lo, hi, cl) else {
+            return false;
+        };
+        // `match_c`
+        let Some(cc) = self.actual_cc_ball4(j, lam_l, cl, u) else {
+            return false;
+        };
+        let Some((jc, (d2, lam_c, e))) = self.cc_line.track4(j, j, lo, hi, &cc) else {
+            return false;
+        };
+        // `signed`: the sign of (1.21) with the normal interpolated at the foot
+        let (na, nb) = (self.n[jc], self.n[jc + 1]);
+        let nf = lane::axpy_p(lane::splat3(na), lam_c, lane::splat3(crate::tool::sub(nb, na)));
+        let below = lane::dot_pp(nf, e).lt(lane::splat(0.0));
+        let d = d2.sqrt();
+        let eps = d.select(below, -d);
+        for l in 0..LANES {
+            acc[l] += eps.0[l] * eps.0[l];
+            let s = &mut st[l];
+            s.seg_l = j as u32;
+            s.lam_l = lam_l.0[l];
+            s.fresh = false;
+            s.k += 1;
+            s.seg_c = jc as u32;
+            s.lam_c = lam_c.0[l];
+        }
+        true
+    }
+
+    /// `actual_cc` of four points on ε_L segment j where it takes its common
+    /// branch (`feed_param`, then `cc_interpolated_feed` with a ball), by the
+    /// same expressions lane by lane; `None` when any lane would not.
+    #[inline(always)]
+    fn actual_cc_ball4(&self, j: usize, lam: L, cl: &P, u: &P) -> Option<P> {
+        // `feed_param`
+        let len = self.cl_line.seg_len(j);
+        let m = self.opts.min_step;
+        let lam = if len > 2.0 * m {
+            ((lam * lane::splat(len) - lane::splat(m)) / lane::splat(len - 2.0 * m)).clamp(0.0, 1.0)
+        } else {
+            lane::splat(1.0).select(lam.lt(lane::splat(0.5)), lane::splat(0.0))
+        };
+        // `cc_interpolated_feed`
+        let (fa, fb) = (self.f[j], self.f[j + 1]);
+        let (pa, pb) = (lane::splat3(fa), lane::splat3(fb));
+        let mid = lane::axpy_p(pa, lam, lane::splat3(crate::tool::sub(fb, fa)));
+        let big = lane::select_p(lane::select_p(mid, lam.le(lane::splat(0.0)), pa), lam.ge_one(), pb);
+        let q = lane::dot_pp(big, big);
+        if !lane::all(q.gt(lane::splat(1e-200))) {
+            return None;
+        }
+        let a = lane::axpy_p(*u, -lane::dot_pp(*u, big) / q, big);
+        // `unit(·, 1e-12)`
+        let l = lane::dot_pp(a, a).sqrt();
+        if !lane::all(lane::and(l.gt(lane::splat(1e-12)), l.is_finite())) {
+            return None;
+        }
+        let n = lane::scale_p(a, lane::splat(1.0) / l);
+        // `Tool::cc_offset` of a ball: −r (n − u)
+        let d = lane::scale_p(lane::sub_pp(n, *u), lane::splat(-self.tool.corner_radius()));
+        Some(lane::add_pp(*cl, d))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{ContourOptions, ContourReference, Estimator, Tool};
+    use super::*;
+    use crate::tool::{norm, scale};
+
+    /// The wavy y–z profile of benchmarks/bench_contour.py (curvature up to
+    /// ~0.08 mm⁻¹, 0.3 mm samples, tilt 5°) as (C_L, u) rows, and an actual path
+    /// lagging it by 4.3 samples with ±2 µm of deterministic noise.
+    fn wavy(n: usize, tool_r: f64) -> (Vec<f64>, Vec<f64>) {
+        let t = 5f64.to_radians();
+        let row = |s: f64| {
+            let z = 3.0 * (s / 12.0).sin() + (s / 4.0).sin();
+            let dz = 0.25 * (s / 12.0).cos() + 0.25 * (s / 4.0).cos();
+            let l = (1.0 + dz * dz).sqrt();
+            let f = [0.0, 1.0 / l, dz / l];
+            let nr = [0.0, -f[2], f[1]];
+            let u = [0.0, t.cos() * nr[1] + t.sin() * f[1], t.cos() * nr[2] + t.sin() * f[2]];
+            [tool_r * (nr[0] - u[0]), s + tool_r * (nr[1] - u[1]), z + tool_r * (nr[2] - u[2]), u[0], u[1], u[2]]
+        };
+        let r: Vec<f64> = (0..n).flat_map(|k| row(0.3 * k as f64)).collect();
+        let a: Vec<f64> = (0..n)
+            .flat_map(|k| {
+                let mut p = row(0.3 * (k as f64 - 4.3).max(0.0));
+                let w = ((k * 7919) % 13) as f64 / 13.0 - 0.5;
+                p[2] += 0.004 * w;
+                p[0] += 0.002 * w * w;
+                p
+            })
+            .collect();
+        (r, a)
+    }
+
+    /// Candidates for samples k0..k0+h: the actual path with small z offsets
+    /// (lanes in lockstep), and every 5th with 50 µm jumps on some samples
+    /// (lanes that disagree: the per-candidate fallback).
+    fn candidates(a: &[f64], k0: usize, h: usize, m: usize) -> Vec<f64> {
+        let mut c = Vec::with_capacity(m * h * 6);
+        for i in 0..m {
+            for (s, row) in a[6 * k0..6 * (k0 + h)].chunks_exact(6).enumerate() {
+                let mut r = [row[0], row[1], row[2], row[3], row[4], row[5]];
+                r[2] += if i % 2 == 0 { 1e-4 } else { -1e-4 } * i as f64;
+                if i % 5 == 4 && s % 3 == 1 {
+                    r[1] += 0.05;
+                }
+                c.extend_from_slice(&r);
+            }
+        }
+        c
+    }
+
+    fn check(reference: &ContourReference, a: &[f64], expect_lockstep: bool) {
+        let full = reference.evaluate(a).unwrap();
+        let (h, m) = (25, 11); // two groups of four and three candidates one by one
+        for k0 in [30, 211, 377] {
+            let mut st = reference.initial_state(0);
+            reference.advance(&mut st, &a[..6 * k0]).unwrap();
+            let cands = candidates(a, k0, h, m);
+            let mut out = vec![0.0; m];
+            reference.sum_sq_batch(&st, &cands, h, &mut out).unwrap();
+            for (i, c) in cands.chunks_exact(6 * h).enumerate() {
+                let one = reference.sum_sq_one(&st, c);
+                assert_eq!(out[i].to_bits(), one.to_bits(), "candidate {i} at {k0}: {} vs {one}", out[i]);
+            }
+            // candidate 0 is the actual path itself: the metric's own sum
+            let metric: f64 = full.eps_c[k0..k0 + h].iter().map(|e| e * e).sum();
+            assert_eq!(out[0].to_bits(), metric.to_bits(), "at {k0}");
+            // lockstep taken or not, one sample of the first four candidates
+            let mut four = [st; LANES];
+            let col = |l: usize, c: usize| cands[l * 6 * h + c];
+            let cl: P = std::array::from_fn(|c| L(std::array::from_fn(|l| col(l, c))));
+            let u: P = std::array::from_fn(|c| L(std::array::from_fn(|l| col(l, 3 + c))));
+            let u = lane::scale_p(u, lane::splat(1.0) / lane::dot_pp(u, u).sqrt());
+            let mut acc = [0.0; LANES];
+            let taken = self_step_four(reference, &mut four, &cl, &u, &mut acc);
+            assert_eq!(taken, expect_lockstep, "lockstep at {k0}");
+            if taken {
+                for l in 0..LANES {
+                    let mut s = st;
+                    let r = &cands[l * 6 * h..l * 6 * h + 6];
+                    let uu = [r[3], r[4], r[5]];
+                    let (e, _, _) = reference.step_cc(&mut s, [r[0], r[1], r[2]], scale(uu, 1.0 / norm(uu)));
+                    assert_eq!(four[l], s, "lane {l} state at {k0}");
+                    assert_eq!(acc[l].to_bits(), (e * e).to_bits(), "lane {l} at {k0}");
+                }
+            }
+        }
+    }
+
+    fn self_step_four(r: &ContourReference, st: &mut [ActualState; LANES], cl: &P, u: &P, acc: &mut [f64; LANES]) -> bool {
+        r.pose.yaw_free() && !r.tool.needs_v() && r.step_four(st, cl, u, acc)
+    }
+
+    #[test]
+    fn batch_of_four_equals_one_by_one_bit_for_bit() {
+        // ball, both estimators: the lockstep path (Σ ε_C² of (1.18)–(1.21))
+        let (r, a) = wavy(600, 5.0);
+        for est in [Estimator::Exact, Estimator::Thesis] {
+            let opts = ContourOptions { estimator: est, ..Default::default() };
+            let reference = ContourReference::new(&r, Tool::ball(5.0).unwrap(), 5.0, 0.0, opts).unwrap();
+            check(&reference, &a, true);
+        }
+        // yaw θn ≠ 0 (1.16) and a toric tool (1.2): no lockstep, one by one
+        let reference = ContourReference::new(&r, Tool::ball(5.0).unwrap(), 5.0, 10.0, ContourOptions::default()).unwrap();
+        check(&reference, &a, false);
+        let (r, a) = wavy(600, 3.0);
+        let opts = ContourOptions { estimator: Estimator::Thesis, ..Default::default() };
+        let reference = ContourReference::new(&r, Tool::toric(5.0, 3.0).unwrap(), 5.0, 0.0, opts).unwrap();
+        check(&reference, &a, false);
+    }
+}
