@@ -7,6 +7,10 @@ point evaluations per second per core. Prints numbers, asserts nothing.
     RAYON_NUM_THREADS=1 .venv/bin/python benchmarks/bench_contour.py --child
     CPU=1 RAYON_NUM_THREADS=1 .venv/bin/python benchmarks/bench_contour.py --child   # process CPU time
 
+Ratios against the per-sample reference loops (`step`, `step_cc`) in one
+process, bit-for-bit checked: `cargo run --release --example bench_contour --
+eval-ab` and `-- batch-ab` (RAYON_NUM_THREADS=1 for one core).
+
 Path: a wavy y–z profile (curvature up to ~0.08 mm⁻¹) extended to 10⁶ samples at
 0.3 mm (3 m/min at 6 ms), ball r = 5 mm, tilt 5°, the actual path lagging by 4
 samples with 5 µm noise.
@@ -76,6 +80,15 @@ def run(label: str) -> None:
         t_b, _ = best_of(lambda: r.sum_sq_batch(cands, history=hist, start_segment=k0 - 210, start_sample=k0 - 200), repeat=5)
         rate = m * h / t_b
         print(f"[{label}] {est:6s} batch {m} candidates x {h}: {t_b * 1e3:.2f} ms, {rate / 1e6:.1f} M point evaluations/s")
+        # Candidates that differ by independent 20 µm noise per sample (not
+        # one z offset each): neighbouring candidates then sit on different
+        # reference segments more often, and the four-candidate kernel falls
+        # back to one by one there.
+        rng = np.random.default_rng(1)
+        rough = np.ascontiguousarray(cands.copy())
+        rough[:, :, :3] += rng.normal(scale=0.02, size=(m, h, 3))
+        t_r, _ = best_of(lambda: r.sum_sq_batch(rough, history=hist, start_segment=k0 - 210, start_sample=k0 - 200), repeat=5)
+        print(f"[{label}] {est:6s} batch, candidates with independent 20 um noise: {m * h / t_r / 1e6:.1f} M point evaluations/s")
 
 
 def main() -> None:

@@ -120,6 +120,41 @@ fn main() {
                 std::hint::black_box(reference.evaluate(&a).unwrap());
             }
         }
+        "eval-ab" => {
+            // `evaluate` against the plain loop over `step` (the reference
+            // implementation), alternated in one process, best of 8 wall times
+            // each; the errors must agree bit for bit.
+            let reference = build(&r, Estimator::Exact);
+            let (mut t_new, mut t_ref) = (f64::INFINITY, f64::INFINITY);
+            let (mut new, mut old) = (None, None);
+            for _ in 0..8 {
+                let t0 = Instant::now();
+                new = Some(reference.evaluate(&a).unwrap());
+                t_new = t_new.min(t0.elapsed().as_secs_f64());
+                let t0 = Instant::now();
+                let mut st = reference.initial_state(0);
+                let mut eps = Vec::with_capacity(n);
+                for row in a.chunks_exact(6) {
+                    let l = (row[3] * row[3] + row[4] * row[4] + row[5] * row[5]).sqrt();
+                    let u = [row[3] * (1.0 / l), row[4] * (1.0 / l), row[5] * (1.0 / l)];
+                    let p = reference.step(&mut st, [row[0], row[1], row[2]], u);
+                    eps.push((p.eps_c, p.eps_l, p.eps_u, p.e_t, p.cc, p.segment));
+                }
+                old = Some(eps);
+                t_ref = t_ref.min(t0.elapsed().as_secs_f64());
+            }
+            let (new, old) = (new.unwrap(), old.unwrap());
+            for (k, o) in old.iter().enumerate() {
+                let same = new.eps_c[k].to_bits() == o.0.to_bits()
+                    && new.eps_l[k].to_bits() == o.1.to_bits()
+                    && new.eps_u[k].to_bits() == o.2.to_bits()
+                    && new.e_t[k].to_bits() == o.3.to_bits()
+                    && new.cc[k] == o.4
+                    && new.segment[k] as usize == o.5;
+                assert!(same, "evaluate differs from the step loop at sample {k}");
+            }
+            println!("[{threads} thr] evaluate {n} samples {:.3} s, step loop {:.3} s, ratio {:.2}", t_new, t_ref, t_ref / t_new);
+        }
         "batch-ab" => {
             // The batch against the plain per-sample loop over `step_cc` (the
             // reference implementation), alternated in one process, best of 40

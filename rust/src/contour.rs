@@ -711,12 +711,19 @@ fn read_pose(name: &str, rows: &[f64], k: usize) -> Result<(V3, V3)> {
     if let Some(j) = r.iter().position(|v| !v.is_finite()) {
         return Err(OgaError::input_at(name, k, format!("non-finite value in column {j}")));
     }
-    let u = [r[3], r[4], r[5]];
-    let l = norm(u);
+    let l = norm([r[3], r[4], r[5]]);
     if (l - 1.0).abs() > 1e-3 {
         return Err(OgaError::input_at(name, k, format!("tool axis (columns 3..6) must be a unit vector, its norm is {l}")));
     }
-    Ok(([r[0], r[1], r[2]], scale(u, 1.0 / l)))
+    Ok(pose_of(rows, k))
+}
+
+/// Row `k` as (C_L, unit u), not validated (`read_pose` once checked it).
+#[inline(always)]
+fn pose_of(rows: &[f64], k: usize) -> (V3, V3) {
+    let r = &rows[6 * k..6 * k + 6];
+    let u = [r[3], r[4], r[5]];
+    ([r[0], r[1], r[2]], scale(u, 1.0 / norm(u)))
 }
 
 fn check_rows(name: &str, rows: &[f64]) -> Result<usize> {
@@ -1160,8 +1167,20 @@ impl ContourReference {
     /// All errors of one actual sample (ε_C exactly as `step_cc` computes it).
     #[inline(always)]
     pub fn step(&self, st: &mut ActualState, cl: V3, u: V3) -> PointErrors {
-        let k = st.k.min(self.cl_sample.len() - 1);
-        let (ml, cc, mc) = self.match_sample(st, cl, u);
+        let k = st.k;
+        let (ml, win) = self.match_l(st, cl);
+        let (p, mc) = self.errors_after_l(k, &ml, win, cl, u);
+        st.seg_c = mc.j as u32;
+        st.lam_c = mc.lam;
+        p
+    }
+
+    /// The errors of sample k given its ε_L match `ml` (all of `step` after
+    /// `match_l`, which carries nothing to the next sample); also the ε_C match.
+    #[inline(always)]
+    fn errors_after_l(&self, k: usize, ml: &Match, win: (usize, usize), cl: V3, u: V3) -> (PointErrors, Match) {
+        let k = k.min(self.cl_sample.len() - 1);
+        let (cc, mc) = self.match_c(ml, win, cl, u);
         let eps_c = self.signed(&mc);
         let (jl, lam, e, seg) = (ml.j, ml.lam, ml.e, mc.j);
         let ur = nlerp(self.u[jl], self.u[jl + 1], lam);
@@ -1177,7 +1196,7 @@ impl ContourReference {
                 eps_f = eps_fl.max(eps_fh);
             }
         }
-        PointErrors {
+        let p = PointErrors {
             eps_c,
             eps_l: ml.d2.sqrt(),
             eps_u,
@@ -1187,11 +1206,19 @@ impl ContourReference {
             eps_fl,
             eps_fh,
             eps_f,
-        }
+        };
+        (p, mc)
     }
 
     /// Per-sample errors of a whole actual path (row-major (N, 6), N = the
-    /// number of reference samples).
+    /// number of reference samples): bit for bit `step` from `initial_state(0)`
+    /// over all samples, in two passes. The ε_L tracker is the only stage
+    /// carried from sample to sample: pass 1 runs it, sequentially, keeping the
+    /// segment of each match. The rest of a sample depends on that segment only
+    /// (the match itself is recomputed from it: the tracker's match *is*
+    /// `Polyline::match_on` of its segment): pass 2, in chunks of samples
+    /// spawned as pass 1 finishes them, so that the other threads work while
+    /// pass 1 goes on. Chunk bounds do not depend on the thread count.
     pub fn evaluate(&self, act_clu: &[f64]) -> Result<ContourResult> {
         let n = check_rows("act_clu", act_clu)?;
         if n != self.n_samples() {
@@ -1200,14 +1227,44 @@ impl ContourReference {
                 format!("has {n} samples but the reference has {}: both must be sampled at the same instants", self.n_samples()),
             ));
         }
-        // one pass: a bad sample returns its error (the partial result is
-        // dropped), without an (N, 2) copy of the poses first
-        let mut st = self.initial_state(0);
-        let mut out = ContourResult::with_capacity(n, self.opts.flank_height.is_some());
-        for k in 0..n {
-            let (cl, u) = read_pose("act_clu", act_clu, k)?;
-            let p = self.step(&mut st, cl, u);
-            out.push(&p);
+        const CHUNK: usize = 16384;
+        let flank = self.opts.flank_height.is_some();
+        let parts: Vec<std::sync::OnceLock<ContourResult>> = (0..n.div_ceil(CHUNK)).map(|_| std::sync::OnceLock::new()).collect();
+        // a bad sample stops pass 1 with its error (the partial result is dropped)
+        let mut bad = None;
+        rayon::scope(|scope| {
+            let mut st = self.initial_state(0);
+            for (c, part) in parts.iter().enumerate() {
+                let k0 = c * CHUNK;
+                let mut segs: Vec<u32> = Vec::with_capacity(CHUNK);
+                for k in k0..(k0 + CHUNK).min(n) {
+                    match read_pose("act_clu", act_clu, k) {
+                        Ok((cl, _)) => segs.push(self.match_l(&mut st, cl).0.j as u32),
+                        Err(e) => {
+                            bad = Some(e);
+                            return;
+                        }
+                    }
+                }
+                scope.spawn(move |_| {
+                    let mut out = ContourResult::with_capacity(segs.len(), flank);
+                    for (i, &j) in segs.iter().enumerate() {
+                        let k = k0 + i;
+                        let (cl, u) = pose_of(act_clu, k); // validated in pass 1
+                        let ml = self.cl_line.match_on(j as usize, cl);
+                        let (p, _) = self.errors_after_l(k, &ml, self.window(k), cl, u);
+                        out.push(&p);
+                    }
+                    let _ = part.set(out);
+                });
+            }
+        });
+        if let Some(e) = bad {
+            return Err(e);
+        }
+        let mut out = ContourResult::with_capacity(n, flank);
+        for p in parts {
+            out.append(&p.into_inner().unwrap_or_default());
         }
         Ok(out)
     }
@@ -1360,6 +1417,17 @@ impl ContourResult {
             eps_fh: Vec::with_capacity(fl),
             eps_f: Vec::with_capacity(fl),
         }
+    }
+    fn append(&mut self, o: &ContourResult) {
+        self.eps_c.extend_from_slice(&o.eps_c);
+        self.eps_l.extend_from_slice(&o.eps_l);
+        self.eps_u.extend_from_slice(&o.eps_u);
+        self.e_t.extend_from_slice(&o.e_t);
+        self.cc.extend_from_slice(&o.cc);
+        self.segment.extend_from_slice(&o.segment);
+        self.eps_fl.extend_from_slice(&o.eps_fl);
+        self.eps_fh.extend_from_slice(&o.eps_fh);
+        self.eps_f.extend_from_slice(&o.eps_f);
     }
     fn push(&mut self, p: &PointErrors) {
         self.eps_c.push(p.eps_c);
@@ -1671,6 +1739,50 @@ mod tests {
         assert!(contour_error_cl(&r, &r, tool, 90.0, 0.0, o).unwrap_err().to_string().contains("tilt_deg"));
         assert!(contour_error_cl(&r, &r, Tool::Toric { big_r: 1.0, r: 2.0 }, 5.0, 0.0, o).is_err());
         assert!(contour_error_cl(&r, &r, Tool::Ball { r: 0.0 }, 5.0, 0.0, o).is_err());
+    }
+
+    #[test]
+    fn evaluate_in_chunks_equals_the_step_loop_bit_for_bit() {
+        // (1.18)–(1.21), (1.5)–(1.8) on a circle of 40 000 samples (three chunks
+        // of the two-pass `evaluate`), the actual path 2 µm outside with a lag:
+        // every column equals the plain loop over `step`, on 1 and 2 threads.
+        let tool = Tool::ball(5.0).unwrap();
+        let nk = 40_000;
+        let (cc, n, f) = circle(nk, 3000.0, 1e-4);
+        let r = cam(tool, 5.0, 0.0, &cc, &n, &f);
+        let (cca, na, fa) = circle(nk, 3000.002, 1e-4);
+        let mut a = cam(tool, 5.0, 0.0, &cca, &na, &fa);
+        a.rotate_right(6 * 3);
+        let reference = ContourReference::new(&r, tool, 5.0, 0.0, ContourOptions::default()).unwrap();
+        let mut st = reference.initial_state(0);
+        let steps: Vec<PointErrors> = a
+            .chunks_exact(6)
+            .map(|row| {
+                let (cl, u) = pose_of(row, 0);
+                reference.step(&mut st, cl, u)
+            })
+            .collect();
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let res = pool.install(|| reference.evaluate(&a).unwrap());
+            assert_eq!(res.eps_c.len(), nk);
+            for (k, p) in steps.iter().enumerate() {
+                let same = res.eps_c[k].to_bits() == p.eps_c.to_bits()
+                    && res.eps_l[k].to_bits() == p.eps_l.to_bits()
+                    && res.eps_u[k].to_bits() == p.eps_u.to_bits()
+                    && res.e_t[k].to_bits() == p.e_t.to_bits()
+                    && res.cc[k] == p.cc
+                    && res.segment[k] as usize == p.segment;
+                assert!(same, "sample {k} on {threads} threads");
+            }
+            // 2 µm radial error outside a convex arc: under-cut, + (1.21)
+            assert!(res.eps_c[1000..].iter().all(|e| (e - 0.002).abs() < 1e-6), "{threads} threads");
+        }
+        // a bad sample in a later chunk is named, as in one pass
+        let mut bad = a.clone();
+        bad[6 * 33_333 + 4] = f64::NAN;
+        let e = reference.evaluate(&bad).unwrap_err().to_string();
+        assert!(e.contains("act_clu") && e.contains("sample 33333"), "{e}");
     }
 
     #[test]

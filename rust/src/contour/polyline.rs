@@ -350,6 +350,14 @@ impl Polyline {
         Some((j, best))
     }
 
+    /// The match of p on segment j, as the trackers return it when they end on j.
+    #[inline(always)]
+    pub(super) fn match_on(&self, j: usize, p: V3) -> Match {
+        assert!(j < self.seg.len(), "segment {j} of {}", self.seg.len());
+        let (d2, lam, e) = self.seg_dist(j, p);
+        Match { j, d2, lam, e }
+    }
+
     /// Closest segment of the whole window [lo, hi] (first of equals, starting
     /// with `j0`): the first match of a fresh state.
     pub(super) fn scan(&self, j0: usize, lo: usize, hi: usize, p: V3) -> Match {
