@@ -378,9 +378,87 @@ struct Estim {
     estimator: Estimator,
     /// Shortest chord of the exact estimator's tangent (mm), see `pass`.
     min_chord: f64,
+    /// mm of C_C motion per radian of feed (corner radius plus the flat part
+    /// seen through the tilt, + 1 mm): turns FP_TOL on C_C into a feed angle.
+    lever: f64,
+}
+
+/// Where `Estim::pass` writes the contacts of its run: vertices `skip..` into
+/// `cc`, `n`, `f`, `flags` (indexed from `skip`); the first `skip` (a chunk's
+/// warm-up, whose vertices the previous chunk owns) into `warm_cc` and
+/// `warm_f` only, the history the pass reads back.
+struct Sink<'a> {
+    skip: usize,
+    warm_cc: &'a mut [V3],
+    warm_f: &'a mut [V3],
+    cc: &'a mut [V3],
+    n: &'a mut [V3],
+    f: &'a mut [V3],
+    flags: &'a mut [u8],
+}
+
+impl Sink<'_> {
+    #[inline(always)]
+    fn put(&mut self, i: usize, c: Contact) {
+        if i < self.skip {
+            self.warm_cc[i] = c.cc;
+            self.warm_f[i] = c.f;
+        } else {
+            let k = i - self.skip;
+            self.cc[k] = c.cc;
+            self.n[k] = c.n;
+            self.f[k] = c.f;
+            self.flags[k] = c.flag;
+        }
+    }
+
+    #[inline(always)]
+    fn cc(&self, i: usize) -> V3 {
+        if i < self.skip {
+            self.warm_cc[i]
+        } else {
+            self.cc[i - self.skip]
+        }
+    }
+
+    #[inline(always)]
+    fn f(&self, i: usize) -> V3 {
+        if i < self.skip {
+            self.warm_f[i]
+        } else {
+            self.f[i - self.skip]
+        }
+    }
 }
 
 impl Estim {
+    fn new(tool: Tool, pose: ToolPose, estimator: Estimator, min_chord: f64) -> Estim {
+        let lever = tool.corner_radius() + tool.radial_offset() / pose.tilt.sin().abs().max(1e-3) + 1.0;
+        Estim { tool, pose, estimator, min_chord, lever }
+    }
+
+    /// The (1.10) contact point of every vertex into `out` (elementwise: in
+    /// parallel); a vertex without a normal gets NaN and flag 2.
+    fn contacts_1_10(&self, cl: &[V3], u: &[V3], f_cl: &[V3], out: Sink<'_>) {
+        const PAR: usize = 4096;
+        let Sink { cc, n, f, flags, .. } = out;
+        cc.par_chunks_mut(PAR)
+            .zip(n.par_chunks_mut(PAR))
+            .zip(f.par_chunks_mut(PAR))
+            .zip(flags.par_chunks_mut(PAR))
+            .enumerate()
+            .for_each(|(c, (((cc, n), f), flags))| {
+                let o = c * PAR;
+                for k in 0..cc.len() {
+                    let i = o + k;
+                    (cc[k], n[k], f[k], flags[k]) = match self.contact_for(cl[i], u[i], f_cl[i]) {
+                        Some((p, nn)) => (p, nn, f_cl[i], 0),
+                        None => (NAN3, NAN3, NAN3, 2),
+                    };
+                }
+            });
+    }
+
     #[inline(always)]
     fn contact_for(&self, cl: V3, u: V3, f: V3) -> Option<(V3, V3)> {
         let n = self.pose.normal(u, f)?;
@@ -402,11 +480,10 @@ impl Estim {
     /// stops) a C_C error e perpendicular to the path turns the tangent by e/h
     /// and moves the next contact point by r·e/h along it: the iteration
     /// amplifies rounding into mm jumps (seen: recovered tilt up to 66°).
-    fn pass(&self, cl: &[V3], u: &[V3], f_cl: &[V3], head: &[V3]) -> Vec<Contact> {
+    /// `s` is the C_L arc length of the vertices (any origin).
+    fn pass(&self, cl: &[V3], u: &[V3], f_cl: &[V3], s: &[f64], head: &[V3], out: &mut Sink<'_>) {
+        debug_assert!(self.estimator == Estimator::Exact && s.len() == cl.len());
         let nv = cl.len();
-        let mut out: Vec<Contact> = Vec::with_capacity(nv);
-        let mut s = Vec::with_capacity(nv);
-        let mut acc = 0.0;
         let mut fcor = [0.0; 3];
         // dG/da of the previous vertex's secant (G varies slowly along the path):
         // the first secant step of the next vertex (−1: a plain fixed-point step)
@@ -414,16 +491,12 @@ impl Estim {
         let (mut j1, mut j0, mut ja) = (0usize, 0usize, 0usize);
         let bad = Contact { cc: NAN3, n: NAN3, f: NAN3, flag: 2 };
         for i in 0..nv {
-            if i > 0 {
-                acc += norm(sub(cl[i], cl[i - 1]));
-            }
-            s.push(acc);
             let f0 = f_cl[i];
             if i < head.len().max(1) {
                 // the given feeds of the first vertices (vertex 0: its (1.10)
                 // feed when none is given)
                 let fh = head.get(i).copied().unwrap_or(f0);
-                out.push(match self.contact_for(cl[i], u[i], fh) {
+                out.put(i, match self.contact_for(cl[i], u[i], fh) {
                     Some((cc, n)) => Contact { cc, n, f: fh, flag: 0 },
                     None => bad,
                 });
@@ -433,16 +506,12 @@ impl Estim {
             let (cc0, n0) = match self.contact_for(cl[i], u[i], f0) {
                 Some(x) => x,
                 None => {
-                    out.push(bad);
+                    out.put(i, bad);
                     fcor = [0.0; 3];
                     continue;
                 }
             };
             let c0 = Contact { cc: cc0, n: n0, f: f0, flag: 0 };
-            if self.estimator == Estimator::Thesis {
-                out.push(c0);
-                continue;
-            }
             while j1 + 1 < i && s[i] - s[j1 + 1] >= self.min_chord {
                 j1 += 1;
             }
@@ -462,7 +531,7 @@ impl Estim {
                     Some(v) if dot(v, f0) > 0.1 => v,
                     _ => f0,
                 };
-                out.push(match self.contact_for(cl[i], u[i], f) {
+                out.put(i, match self.contact_for(cl[i], u[i], f) {
                     Some((cc, n)) => Contact { cc, n, f, flag: 0 },
                     None => Contact { flag: 2, ..c0 },
                 });
@@ -474,14 +543,14 @@ impl Estim {
             while ja + 1 < j0 && s[j0] - s[ja + 1] >= self.min_chord {
                 ja += 1;
             }
-            let p0 = if j0 < j1 && s[j1] - s[j0] >= self.min_chord { Some(out[j0].cc) } else { None };
+            let p0 = if j0 < j1 && s[j1] - s[j0] >= self.min_chord { Some(out.cc(j0)) } else { None };
             // the cubic only where the vertices are sparser than consecutive ones
-            let pa = if p0.is_some() && j1 + 1 < i && ja < j0 && s[j0] - s[ja] >= self.min_chord { Some(out[ja].cc) } else { None };
-            let (p1, f1) = (out[j1].cc, out[j1].f);
+            let pa = if p0.is_some() && j1 + 1 < i && ja < j0 && s[j0] - s[ja] >= self.min_chord { Some(out.cc(ja)) } else { None };
+            let (p1, f1) = (out.cc(j1), out.f(j1));
             let t0 = match unit(cross(f0, n0), 1e-12) {
                 Some(t) => t,
                 None => {
-                    out.push(Contact { flag: 2, ..c0 });
+                    out.put(i, Contact { flag: 2, ..c0 });
                     fcor = [0.0; 3];
                     continue;
                 }
@@ -516,13 +585,12 @@ impl Estim {
             match sol {
                 Some(c) => {
                     fcor = sub(c.f, f0);
-                    out.push(c);
+                    out.put(i, c);
                 }
                 // keep the last correction: the next vertex starts where this one should have
-                None => out.push(Contact { flag: 2, ..c0 }),
+                None => out.put(i, Contact { flag: 2, ..c0 }),
             }
         }
-        out
     }
 
     /// Fixed point f → n (1.16) → C_C (1.9) → f = dC_C/ds in the plane (f0, w0):
@@ -546,7 +614,7 @@ impl Estim {
         cl: V3,
         u: V3,
     ) -> Option<(Contact, f64)> {
-        let lever = self.tool.corner_radius() + self.tool.radial_offset() / self.pose.tilt.sin().abs().max(1e-3) + 1.0;
+        let lever = self.lever;
         let tol = FP_TOL / lever; // rad
         // f(a) = (f0 + a w0)/‖·‖, a = tan of the in-plane angle (no trigonometry)
         let feed = |a: f64| scale(axpy(f0, a, w0), 1.0 / (1.0 + a * a).sqrt());
@@ -761,20 +829,29 @@ impl ContourReference {
         if n_s < 2 {
             return Err(OgaError::input("ref_clu", format!("needs at least 2 samples, got {n_s}")));
         }
-        let est = Estim {
-            tool,
-            pose,
-            estimator: opts.estimator,
-            min_chord: opts.min_chord,
-        };
-        let mut cl = Vec::with_capacity(n_s);
+        let est = Estim::new(tool, pose, opts.estimator, opts.min_chord);
+        // The rows, validated in parallel; an invalid row gets a NaN tool axis and
+        // its error is raised by the sequential merge below when it reaches it, so
+        // that the first error in sample order is the one reported.
+        let mut cl_sample = Vec::with_capacity(n_s);
         let mut u = Vec::with_capacity(n_s);
+        (0..n_s)
+            .into_par_iter()
+            .map(|k| read_pose("ref_clu", ref_clu, k).unwrap_or((NAN3, NAN3)))
+            .unzip_into_vecs(&mut cl_sample, &mut u);
+        // Standstill merge (sequential: a sample is compared with the last kept
+        // vertex). The tool axes are compacted in place (a vertex's sample is at
+        // or after its index); the C_L arc length accumulates the kept steps.
+        let mut cl = Vec::with_capacity(n_s);
+        let mut s_cl = Vec::with_capacity(n_s);
         let mut vertex_of_sample = Vec::with_capacity(n_s);
         let mut first_sample_of_vertex = Vec::with_capacity(n_s);
-        let mut cl_sample = Vec::with_capacity(n_s);
+        let mut acc = 0.0;
         for k in 0..n_s {
-            let (p, uk) = read_pose("ref_clu", ref_clu, k)?;
-            cl_sample.push(p);
+            let (p, uk) = (cl_sample[k], u[k]);
+            if uk[0].is_nan() {
+                read_pose("ref_clu", ref_clu, k)?;
+            }
             if let Some(&last) = cl.last() {
                 let step = norm(sub(p, last));
                 if step < opts.min_step {
@@ -792,32 +869,34 @@ impl ContourReference {
                     vertex_of_sample.push((cl.len() - 1) as u32);
                     continue;
                 }
+                acc += step;
             }
+            u[cl.len()] = uk;
             vertex_of_sample.push(cl.len() as u32);
             first_sample_of_vertex.push(k as u32);
+            s_cl.push(acc);
             cl.push(p);
-            u.push(uk);
         }
         let nv = cl.len();
+        u.truncate(nv);
         if nv < 2 {
             return Err(OgaError::input("ref_clu", "the reference does not move (fewer than 2 distinct C_L points)"));
         }
-        // (1.10) feed of the C_L path, used for the flank plane (1.23)
+        // (1.10) feed of the C_L path, used for the flank plane (1.23). From
+        // vertex 2 on it is the parabola through the last three vertices, whose
+        // chords are ≥ min_step > 0: the arc rule (the only use of the previous
+        // feed) never applies there, so the feeds are independent (parallel).
+        let f_first = tangent_fwd(cl[0], cl[1], cl.get(2).copied(), 0.0).unwrap();
         let mut f_cl = Vec::with_capacity(nv);
-        f_cl.push(tangent_fwd(cl[0], cl[1], cl.get(2).copied(), 0.0).unwrap());
-        for i in 1..nv {
-            let p0 = if i >= 2 { Some(cl[i - 2]) } else { None };
-            let prev = f_cl[i - 1];
-            f_cl.push(tangent_back(p0, cl[i - 1], cl[i], Some(prev), 0.0).unwrap());
-        }
-        let mut s_cl = Vec::with_capacity(nv);
-        let mut acc = 0.0;
-        for i in 0..nv {
-            if i > 0 {
-                acc += norm(sub(cl[i], cl[i - 1]));
-            }
-            s_cl.push(acc);
-        }
+        (0..nv)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|i| match i {
+                0 => f_first,
+                1 => tangent_back(None, cl[0], cl[1], Some(f_first), 0.0).unwrap(),
+                _ => tangent_back(Some(cl[i - 2]), cl[i - 1], cl[i], None, 0.0).unwrap(),
+            })
+            .collect_into_vec(&mut f_cl);
         let mut r = ContourReference {
             tool,
             pose,
@@ -826,10 +905,10 @@ impl ContourReference {
             cl,
             u,
             f_cl,
-            cc: vec![[0.0; 3]; nv],
-            n: vec![[0.0; 3]; nv],
-            f: vec![[0.0; 3]; nv],
-            flags: vec![0; nv],
+            cc: Vec::new(),
+            n: Vec::new(),
+            f: Vec::new(),
+            flags: Vec::new(),
             s_cl,
             cc_line: Polyline::default(),
             cl_line: Polyline::default(),
@@ -871,44 +950,72 @@ impl ContourReference {
     fn estimate_contacts(&mut self, tilt_deg: f64, yaw_deg: f64) -> Result<()> {
         let nv = self.cl.len();
         let e = self.est;
-        let fail = |i: usize| {
-            OgaError::input_at(
+        let (mut cc, mut n, mut f, mut flags) = (vec![[0.0; 3]; nv], vec![[0.0; 3]; nv], vec![[0.0; 3]; nv], vec![0u8; nv]);
+        if e.estimator == Estimator::Thesis {
+            e.contacts_1_10(&self.cl, &self.u, &self.f_cl, Sink { skip: 0, warm_cc: &mut [], warm_f: &mut [], cc: &mut cc, n: &mut n, f: &mut f, flags: &mut flags });
+        } else {
+            self.exact_contacts(tilt_deg, yaw_deg, Sink { skip: 0, warm_cc: &mut [], warm_f: &mut [], cc: &mut cc, n: &mut n, f: &mut f, flags: &mut flags })?;
+        }
+        if let Some(i) = cc.par_iter().position_first(|c| !c.iter().all(|v| v.is_finite())) {
+            return Err(OgaError::input_at(
                 "ref_clu",
                 self.first_sample_of_vertex[i] as usize,
                 "cannot estimate the contact point: no normal (tool axis parallel to the feed, or u = n for a tool with a flat part)",
-            )
-        };
+            ));
+        }
+        (self.cc, self.n, self.f, self.flags) = (cc, n, f, flags);
+        Ok(())
+    }
+
+    /// The exact estimator's contacts of all the vertices into `out`: the
+    /// backward pass for the first feeds (see `estimate_contacts`), then the
+    /// causal pass.
+    fn exact_contacts(&self, tilt_deg: f64, yaw_deg: f64, out: Sink<'_>) -> Result<()> {
+        let nv = self.cl.len();
+        let e = self.est;
+        let (cl, u, f_cl, s) = (&self.cl, &self.u, &self.f_cl, &self.s_cl);
         // feeds of the first vertices: vertex 0's, and those of the vertices
         // without a chord of `min_chord` behind them (see `Estim::pass`)
-        let mut head = vec![self.f_cl[0]];
+        let mut head = vec![f_cl[0]];
         // arc length over which a cold start's transient is left to decay: 64
         // vertices, and at least 64 chords of the exact estimator
         let decay = 64.0 * e.min_chord;
-        if e.estimator == Estimator::Exact {
-            let rev = Estim { pose: ToolPose::from_degrees(-tilt_deg, yaw_deg, &self.tool)?, ..e };
+        {
+            let rev = Estim::new(self.tool, ToolPose::from_degrees(-tilt_deg, yaw_deg, &self.tool)?, e.estimator, e.min_chord);
             let mut m = (nv - 1).min(64);
-            while m + 1 < nv && self.s_cl[m] < decay {
+            while m + 1 < nv && s[m] < decay {
                 m += 1;
             }
-            let rcl: Vec<V3> = (0..=m).rev().map(|i| self.cl[i]).collect();
-            let ru: Vec<V3> = (0..=m).rev().map(|i| self.u[i]).collect();
+            let rcl: Vec<V3> = (0..=m).rev().map(|i| cl[i]).collect();
+            let ru: Vec<V3> = (0..=m).rev().map(|i| u[i]).collect();
             let mut rf: Vec<V3> = Vec::with_capacity(m + 1);
-            rf.push(scale(self.f_cl[m], -1.0));
+            rf.push(scale(f_cl[m], -1.0));
             for t in 1..=m {
                 let p0 = if t >= 2 { Some(rcl[t - 2]) } else { None };
                 let prev = rf[t - 1];
                 rf.push(tangent_back(p0, rcl[t - 1], rcl[t], Some(prev), 0.0).unwrap_or(prev));
             }
-            let back = rev.pass(&rcl, &ru, &rf, &rf[..1]);
+            // arc length along the reversed run, accumulated in its own order
+            let mut rs = Vec::with_capacity(m + 1);
+            let mut acc = 0.0;
+            for t in 0..=m {
+                if t > 0 {
+                    acc += norm(sub(rcl[t], rcl[t - 1]));
+                }
+                rs.push(acc);
+            }
+            let (mut bcc, mut bn, mut bf, mut bflags) = (vec![[0.0; 3]; m + 1], vec![[0.0; 3]; m + 1], vec![[0.0; 3]; m + 1], vec![0u8; m + 1]);
+            let mut sink = Sink { skip: 0, warm_cc: &mut [], warm_f: &mut [], cc: &mut bcc, n: &mut bn, f: &mut bf, flags: &mut bflags };
+            rev.pass(&rcl, &ru, &rf, &rs, &rf[..1], &mut sink);
             // The backward pass's contacts at the first vertices use chords of
             // at least `min_chord` on their far side, where the causal pass has
             // none: its feeds there, as long as it converged.
             for i in 0..=m {
-                let c = back[m - i];
-                if (i > 0 && self.s_cl[i] >= e.min_chord) || c.flag != 0 || !c.f.iter().all(|v| v.is_finite()) {
+                let (cf, flag) = (bf[m - i], bflags[m - i]);
+                if (i > 0 && s[i] >= e.min_chord) || flag != 0 || !cf.iter().all(|v| v.is_finite()) {
                     break;
                 }
-                let f = scale(c.f, -1.0);
+                let f = scale(cf, -1.0);
                 if i == 0 {
                     head[0] = f;
                 } else {
@@ -920,41 +1027,33 @@ impl ContourReference {
         // each chunk after the first starts at least WARM vertices (and `decay`
         // mm) early from a cold (1.10) start whose transient has died out (by
         // orders of magnitude) when the chunk begins. Chunk bounds do not depend
-        // on the thread count.
+        // on the thread count. Each chunk writes its own vertices' contacts in
+        // place; its warm-up goes to scratch.
         const CHUNK: usize = 16384;
         const WARM: usize = 64;
-        let (cl, u, f_cl, s) = (&self.cl, &self.u, &self.f_cl, &self.s_cl);
-        let chunks: Vec<Vec<Contact>> = if e.estimator == Estimator::Exact && nv > 2 * CHUNK {
-            (0..nv.div_ceil(CHUNK))
-                .into_par_iter()
-                .map(|c| {
-                    let keep = c * CHUNK;
-                    let end = (keep + CHUNK).min(nv);
-                    if c == 0 {
-                        e.pass(&cl[..end], &u[..end], &f_cl[..end], &head)
-                    } else {
-                        let mut start = keep - WARM;
-                        while start > 0 && s[keep] - s[start] < decay {
-                            start -= 1;
-                        }
-                        let mut v = e.pass(&cl[start..end], &u[start..end], &f_cl[start..end], &f_cl[start..=start]);
-                        v.drain(..keep - start);
-                        v
+        let Sink { cc, n, f, flags, .. } = out;
+        let size = if nv > 2 * CHUNK { CHUNK } else { nv };
+        cc.par_chunks_mut(size)
+            .zip(n.par_chunks_mut(size))
+            .zip(f.par_chunks_mut(size))
+            .zip(flags.par_chunks_mut(size))
+            .enumerate()
+            .for_each(|(c, (((cc, n), f), flags))| {
+                let keep = c * size;
+                let end = keep + cc.len();
+                if c == 0 {
+                    let mut sink = Sink { skip: 0, warm_cc: &mut [], warm_f: &mut [], cc, n, f, flags };
+                    e.pass(&cl[..end], &u[..end], &f_cl[..end], &s[..end], &head, &mut sink);
+                } else {
+                    let mut start = keep - WARM;
+                    while start > 0 && s[keep] - s[start] < decay {
+                        start -= 1;
                     }
-                })
-                .collect()
-        } else {
-            vec![e.pass(cl, u, f_cl, &head)]
-        };
-        for (i, c) in chunks.into_iter().flatten().enumerate() {
-            if !c.cc.iter().all(|v| v.is_finite()) {
-                return Err(fail(i));
-            }
-            self.cc[i] = c.cc;
-            self.n[i] = c.n;
-            self.f[i] = c.f;
-            self.flags[i] = c.flag;
-        }
+                    let (mut wcc, mut wf) = (vec![[0.0; 3]; keep - start], vec![[0.0; 3]; keep - start]);
+                    let mut sink = Sink { skip: keep - start, warm_cc: &mut wcc, warm_f: &mut wf, cc, n, f, flags };
+                    e.pass(&cl[start..end], &u[start..end], &f_cl[start..end], &s[start..end], &f_cl[start..=start], &mut sink);
+                }
+            });
         Ok(())
     }
 
@@ -1623,6 +1722,52 @@ mod tests {
         assert!(contour_error_cl(&r, &r, tool, 90.0, 0.0, o).unwrap_err().to_string().contains("tilt_deg"));
         assert!(contour_error_cl(&r, &r, Tool::Toric { big_r: 1.0, r: 2.0 }, 5.0, 0.0, o).is_err());
         assert!(contour_error_cl(&r, &r, Tool::Ball { r: 0.0 }, 5.0, 0.0, o).is_err());
+    }
+
+    #[test]
+    fn reference_is_the_same_on_1_and_2_threads() {
+        // > 2 chunks of the causal pass (chunk bounds must not depend on the
+        // thread count), dense stretches (cubic tangent) between sparse ones
+        // (parabola), merged standstill samples; both estimators, bit for bit
+        let tool = Tool::ball(5.0).unwrap();
+        let (mut cc, mut n, mut f) = (vec![], vec![], vec![]);
+        let mut y = 0.0f64;
+        for k in 0..45_000 {
+            let h = if (k / 3000) % 2 == 0 { 0.3 } else { 0.03 };
+            if k % 7919 != 5 {
+                y += h;
+            }
+            let z = 3.0 * (y / 15.0).sin() + (y / 4.0).sin();
+            let dz = 0.2 * (y / 15.0).cos() + 0.25 * (y / 4.0).cos();
+            let t = unit([0.0, 1.0, dz], 0.0).unwrap();
+            cc.push([0.1 * (y / 7.0).sin(), y, z]);
+            f.push(t);
+            n.push([0.0, -t[2], t[1]]);
+        }
+        let r = cam(tool, 5.0, 0.0, &cc, &n, &f);
+        for est in [Estimator::Exact, Estimator::Thesis] {
+            let opts = ContourOptions { estimator: est, drop_standstill: true, ..Default::default() };
+            let build = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                pool.install(|| ContourReference::new(&r, tool, 5.0, 0.0, opts).unwrap())
+            };
+            let (a, b) = (build(1), build(2));
+            assert!(a.n_vertices() < 45_000 && a.n_vertices() > 2 * 16384);
+            let bits = |x: &ContourReference| -> Vec<u64> {
+                let mut v: Vec<u64> = Vec::new();
+                for p in [x.cc(), x.normals(), x.feeds(), x.tool_axes(), x.cl_line.pts()] {
+                    v.extend(p.iter().flatten().map(|c| c.to_bits()));
+                }
+                v.extend(x.s_cl.iter().map(|c| c.to_bits()));
+                v
+            };
+            assert!(bits(&a) == bits(&b), "{est:?}: the reference differs between 1 and 2 threads");
+            assert_eq!(a.flags, b.flags);
+            assert_eq!(a.vertex_of_sample(), b.vertex_of_sample());
+            let act: Vec<f64> = r.iter().enumerate().map(|(i, v)| if i % 6 == 2 { v + 0.003 * ((i / 6) as f64 * 0.7).sin() } else { *v }).collect();
+            let (ea, eb) = (a.evaluate(&act).unwrap(), b.evaluate(&act).unwrap());
+            assert!(ea.eps_c.iter().zip(&eb.eps_c).all(|(x, y)| x.to_bits() == y.to_bits()), "{est:?}: eps_c");
+        }
     }
 
     #[test]

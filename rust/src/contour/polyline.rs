@@ -14,6 +14,8 @@
 //! (the usual case: the compared distance is the contour error, the vertices
 //! are a sample step apart) one bound replaces four or two segment tests.
 
+use rayon::prelude::*;
+
 use crate::tool::{axpy, dot, sub, V3};
 
 /// Segments looked at beyond the current one when descending forward (ties and
@@ -42,6 +44,39 @@ struct Seg {
     nu: f64,
 }
 
+impl Seg {
+    /// Segment i of the polyline through `pts`.
+    #[inline(always)]
+    fn new(pts: &[V3], i: usize) -> Seg {
+        let n = pts.len() - 1;
+        let d = sub(pts[i + 1], pts[i]);
+        let l2 = dot(d, d);
+        let l = l2.sqrt(); // = norm(d)
+        let il = if l > 1e-12 && l.is_finite() { 1.0 / l } else { 0.0 };
+        // mu and nu fold their vertices in the same order (from 0) away from the
+        // ends (fixed-size windows, no bounds checks) as near them
+        let (mut mu, mut nu) = (0.0f64, 0.0f64);
+        if i >= LOOK_BACK - 1 && i + LOOK_AHEAD <= n {
+            let w: &[V3; LOOK_BACK + LOOK_AHEAD] = pts[i + 1 - LOOK_BACK..=i + LOOK_AHEAD].try_into().unwrap();
+            let (p, q) = (w[LOOK_BACK - 1], w[LOOK_BACK]); // v_i, v_{i+1}
+            for v in &w[LOOK_BACK..] {
+                mu = mu.min(dot(sub(*v, p), d) * il);
+            }
+            for v in &w[..LOOK_BACK] {
+                nu = nu.max(dot(sub(*v, q), d) * il);
+            }
+        } else {
+            for v in &pts[i + 1..=(i + LOOK_AHEAD).min(n)] {
+                mu = mu.min(dot(sub(*v, pts[i]), d) * il);
+            }
+            for v in &pts[(i + 1).saturating_sub(LOOK_BACK)..=i] {
+                nu = nu.max(dot(sub(*v, pts[i + 1]), d) * il);
+            }
+        }
+        Seg { d, il2: if l2 > 1e-24 { 1.0 / l2 } else { 0.0 }, il, len: l, mu, nu }
+    }
+}
+
 #[derive(Debug, Clone, Default)]
 pub(super) struct Polyline {
     pts: Vec<V3>,
@@ -60,28 +95,14 @@ pub(super) struct Match {
 }
 
 impl Polyline {
-    /// The polyline through `pts` (at least 2 points), which it keeps.
+    /// The polyline through `pts` (at least 2 points), which it keeps. The
+    /// segments are independent of each other: built in parallel.
     pub(super) fn new(pts: Vec<V3>) -> Polyline {
         let n = pts.len() - 1;
-        let mut max_len = 0.0f64;
-        let seg: Vec<Seg> = (0..n)
-            .map(|i| {
-                let d = sub(pts[i + 1], pts[i]);
-                let l2 = dot(d, d);
-                let l = l2.sqrt(); // = norm(d)
-                max_len = max_len.max(l);
-                let il = if l > 1e-12 && l.is_finite() { 1.0 / l } else { 0.0 };
-                let mut mu = 0.0f64;
-                for v in &pts[i + 1..=(i + LOOK_AHEAD).min(n)] {
-                    mu = mu.min(dot(sub(*v, pts[i]), d) * il);
-                }
-                let mut nu = 0.0f64;
-                for v in &pts[(i + 1).saturating_sub(LOOK_BACK)..=i] {
-                    nu = nu.max(dot(sub(*v, pts[i + 1]), d) * il);
-                }
-                Seg { d, il2: if l2 > 1e-24 { 1.0 / l2 } else { 0.0 }, il, len: l, mu, nu }
-            })
-            .collect();
+        let mut seg = Vec::with_capacity(n);
+        (0..n).into_par_iter().with_min_len(4096).map(|i| Seg::new(&pts, i)).collect_into_vec(&mut seg);
+        // f64::max ignores NaN and is exact: the same maximum in any order
+        let max_len = seg.par_iter().with_min_len(4096).map(|g| g.len).reduce(|| 0.0, f64::max);
         // The rounding errors of a bound and of the distances it stands for are
         // a few ulps of the distances from the point to the vertices involved,
         // which are below √best + (LOOK_AHEAD + LOOK_BACK + 2)·max_len; √best <
