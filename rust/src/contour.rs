@@ -284,7 +284,7 @@ impl BackTangent {
 /// the exact estimator's tangent over chords of `min_chord`, long enough for the
 /// second-order error of the parabola to show. `None` when a chord is shorter
 /// than `tiny`.
-#[inline(always)]
+#[cfg(test)]
 fn tangent_back3(pa: V3, p0: V3, p1: V3, p2: V3, tiny: f64) -> Option<V3> {
     let (d1, d2, d3) = (sub(p0, pa), sub(p1, p0), sub(p2, p1));
     let (h1, h2, h3) = (norm(d1), norm(d2), norm(d3));
@@ -314,6 +314,56 @@ fn tangent_back3(pa: V3, p0: V3, p1: V3, p2: V3, tiny: f64) -> Option<V3> {
         g = axpy(g, w, p[i]);
     }
     unit(g, 0.0)
+}
+
+/// `tangent_back3(pa, p0, p1, ·, tiny)` as the fixed point reads it: a positive
+/// multiple of the same tangent, the Lagrange weights in closed form over the
+/// node spacings (times the product of their denominators: no division), with
+/// what does not depend on the last point computed once per vertex.
+#[derive(Clone, Copy)]
+struct BackTangent3 {
+    p1: V3,
+    /// pa − p1, p0 − p1
+    a: V3,
+    b: V3,
+    h2: f64,
+    h12: f64,
+    /// h1·h2·(h1 + h2)
+    k: f64,
+    tiny2: f64,
+    /// false when a chord pa–p0 or p0–p1 is shorter than tiny (no tangent)
+    ok: bool,
+}
+
+impl BackTangent3 {
+    #[inline(always)]
+    fn new(pa: V3, p0: V3, p1: V3, tiny: f64) -> BackTangent3 {
+        let (h1, h2) = (norm(sub(p0, pa)), norm(sub(p1, p0)));
+        let h12 = h1 + h2;
+        BackTangent3 { p1, a: sub(pa, p1), b: sub(p0, p1), h2, h12, k: h1 * h2 * h12, tiny2: tiny * tiny, ok: h1 > tiny && h2 > tiny }
+    }
+
+    #[inline(always)]
+    fn dir(&self, p3: V3) -> Option<V3> {
+        let d3 = sub(p3, self.p1);
+        let q3 = dot(d3, d3);
+        if !(self.ok && q3 > self.tiny2) {
+            return None; // a chord ≤ tiny, or NaN
+        }
+        // nodes −T1, −T2, −T3, 0 (T3 = h3, T2 = h2 + h3, T1 = h1 + h2 + h3); the
+        // weights of pa, p0, p3 times D = h1 h2 (h1+h2) T1 T2 T3 (they sum to 0:
+        // taken relative to p1): −h2 T2² T3², (h1+h2) T1² T3², h1 h2 (h1+h2)(T2T3 + T1T3 + T1T2)
+        let h3 = q3.sqrt();
+        let (t1, t2) = (self.h12 + h3, self.h2 + h3);
+        let wa = -self.h2 * t2 * t2 * q3;
+        let wb = self.h12 * t1 * t1 * q3;
+        let w3 = self.k * (t2 * h3 + t1 * h3 + t1 * t2);
+        Some([
+            wa * self.a[0] + wb * self.b[0] + w3 * d3[0],
+            wa * self.a[1] + wb * self.b[1] + w3 * d3[1],
+            wa * self.a[2] + wb * self.b[2] + w3 * d3[2],
+        ])
+    }
 }
 
 /// Unit tangent at `p0` of the parabola through p0, p1, p2 (forward difference).
@@ -489,9 +539,15 @@ impl Estim {
         // the first secant step of the next vertex (−1: a plain fixed-point step)
         let mut slope = -1.0;
         let (mut j1, mut j0, mut ja) = (0usize, 0usize, 0usize);
+        // (s, a) of the fixed-point solutions of the last vertices (latest
+        // first), the last `run` of them at consecutive vertices up to this one
+        let mut sol_hist = [(0.0f64, 0.0f64); 4];
+        let mut run = 0usize;
         let bad = Contact { cc: NAN3, n: NAN3, f: NAN3, flag: 2 };
         for i in 0..nv {
             let f0 = f_cl[i];
+            let solved_run = run;
+            run = 0;
             if i < head.len().max(1) {
                 // the given feeds of the first vertices (vertex 0: its (1.10)
                 // feed when none is given)
@@ -557,34 +613,34 @@ impl Estim {
             };
             let w0 = cross(t0, f0);
             // start from the (1.10) value turned by the previous vertex's correction
-            let a0 = match unit(add(f0, fcor), 1e-12) {
+            let a_carry = match unit(add(f0, fcor), 1e-12) {
                 Some(v) if dot(v, f0) > 0.1 => dot(v, w0) / dot(v, f0),
                 _ => 0.0,
             };
+            let a0 = if solved_run >= 4 { extrapolate(&sol_hist, s[i], a_carry) } else { a_carry };
             let step = s[i] - s[j1];
-            // The parabola over chords of `min_chord` is robust (G1 corners at
-            // stops included) but second order: on a smooth dense path its
-            // tangent is off by ~1e-4 rad (C_C moved along the path by ~1 µm).
-            // The cubic is third order but at corners has spurious solutions:
-            // it is kept only when within CUBIC_TOL of the parabola's solution.
+            let pl = Plane { e: self, f0, w0, cl: cl[i], u: u[i] };
             let bt = BackTangent::new(p0, p1, Some(f1), 1e-12);
-            let parab = self.fixed_point(f0, w0, a0, slope, step, |cc| bt.dir(cc), cl[i], u[i]);
-            if let Some((_, sl)) = parab {
-                slope = sl;
-            }
-            let sol = match (pa, p0, parab) {
-                (Some(pa), Some(p0), Some((cp, sl))) => {
-                    let a_p = dot(cp.f, w0) / dot(cp.f, f0);
-                    match self.fixed_point(f0, w0, a_p, sl, step, |cc| tangent_back3(pa, p0, p1, cc, 1e-12), cl[i], u[i]) {
-                        Some((c3, _)) if norm(sub(c3.f, cp.f)) < CUBIC_TOL => Some(c3),
-                        _ => Some(cp),
-                    }
+            let parabola = |cc: V3| bt.dir(cc);
+            let sol = match (pa, p0) {
+                (Some(pa), Some(p0)) => {
+                    let bt3 = BackTangent3::new(pa, p0, p1, 1e-12);
+                    pl.cubic_or_parabola(a0, &mut slope, step, |cc| bt3.dir(cc), parabola)
                 }
-                _ => parab.map(|(c, _)| c),
+                _ => {
+                    let r = pl.solve(a0, slope, step, &parabola);
+                    if let Some(x) = r {
+                        slope = x.slope;
+                    }
+                    r
+                }
             };
             match sol {
-                Some(c) => {
+                Some(x) => {
+                    let c = Contact { cc: x.cc, n: x.n, f: pl.feed(x.a), flag: 0 };
                     fcor = sub(c.f, f0);
+                    sol_hist = [(s[i], x.a), sol_hist[0], sol_hist[1], sol_hist[2]];
+                    run = solved_run + 1;
                     out.put(i, c);
                 }
                 // keep the last correction: the next vertex starts where this one should have
@@ -592,53 +648,153 @@ impl Estim {
             }
         }
     }
+}
 
-    /// Fixed point f → n (1.16) → C_C (1.9) → f = dC_C/ds in the plane (f0, w0):
-    /// f(α) = cos α f0 + sin α w0, solved for G(α) = angle of the new tangent − α
-    /// = 0 by the secant method (a plain iteration contracts slowly when the
-    /// first steps move C_C by more than the sample spacing: the contact point
-    /// then slides on the tool sphere, off the tangent line), its first step
-    /// along `slope`, the dG/da of the previous vertex. `tangent` returns any
-    /// positive multiple of the tangent. `None` when it does not converge or
-    /// leaves the admissible feed directions; else the contact and dG/da.
+/// Start of the fixed point of the vertex at arc length `x` from the solutions
+/// (s, a) of the previous four (latest first, consecutive vertices): their cubic
+/// extrapolation. The carried correction `a_carry` alone is first order in the
+/// sample spacing h (on the bench path, 0.3 mm: G ≈ 3e-3 rad at the start, four
+/// evaluations per vertex); the cubic is fourth order (G ≈ 3e-6, three). Only on
+/// near-uniform spacing (the weights stay ≤ 6) and when it stays close to the
+/// carried value (corners, stops: `a_carry`).
+#[inline(always)]
+fn extrapolate(h: &[(f64, f64); 4], x: f64, a_carry: f64) -> f64 {
+    let d = [x - h[0].0, h[0].0 - h[1].0, h[1].0 - h[2].0, h[2].0 - h[3].0];
+    let (lo, hi) = (d[0].min(d[1]).min(d[2]).min(d[3]), d[0].max(d[1]).max(d[2]).max(d[3]));
+    if !(lo > 0.0 && hi <= 1.5 * lo) {
+        return a_carry;
+    }
+    // Newton's divided differences on the nodes s1 > s2 > s3 > s4
+    let ((s1, a1), (s2, a2), (s3, a3), (s4, a4)) = (h[0], h[1], h[2], h[3]);
+    let (c1, c2, c3) = ((a1 - a2) / d[1], (a2 - a3) / d[2], (a3 - a4) / d[3]);
+    let (q1, q2) = ((c1 - c2) / (s1 - s3), (c2 - c3) / (s2 - s4));
+    let q = (q1 - q2) / (s1 - s4);
+    let e = a1 + (x - s1) * (c1 + (x - s2) * (q1 + (x - s3) * q));
+    if (e - a_carry).abs() <= 1e-2 {
+        e
+    } else {
+        a_carry
+    }
+}
+
+/// A solution of the fixed point of one vertex: a, the C_C and n of f(a), and
+/// the last secant slope dG/da (the next vertex's first step).
+#[derive(Clone, Copy)]
+struct Sol {
+    a: f64,
+    cc: V3,
+    n: V3,
+    slope: f64,
+}
+
+/// The fixed point of one vertex (`cl`, `u`) in the plane (f0, w0) of its (1.10)
+/// feed: f(a) = (f0 + a w0)/‖·‖, a = tan of the in-plane angle (no trigonometry).
+struct Plane<'e> {
+    e: &'e Estim,
+    f0: V3,
+    w0: V3,
+    cl: V3,
+    u: V3,
+}
+
+impl Plane<'_> {
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn fixed_point(
-        &self,
-        f0: V3,
-        w0: V3,
-        a_start: f64,
-        slope: f64,
-        step: f64,
-        tangent: impl Fn(V3) -> Option<V3>,
-        cl: V3,
-        u: V3,
-    ) -> Option<(Contact, f64)> {
-        let lever = self.lever;
-        let tol = FP_TOL / lever; // rad
-        // f(a) = (f0 + a w0)/‖·‖, a = tan of the in-plane angle (no trigonometry)
-        let feed = |a: f64| scale(axpy(f0, a, w0), 1.0 / (1.0 + a * a).sqrt());
-        // G(a) with the C_C and n of f(a); f itself is built once, for the result
-        let eval = |a: f64| -> Option<(f64, V3, V3)> {
-            // θn = 0: (1.17) from the unnormalised feed F, n ∝ u − (u·F)F/|F|²
-            // (|F|² = 1 + a², f0 ⊥ w0 unit): no square root before n
-            let (cc, n) = if self.pose.yaw_free() {
-                let big = axpy(f0, a, w0);
-                let n = unit(axpy(u, -dot(u, big) / (1.0 + a * a), big), 1e-12)?;
-                (axpy(cl, 1.0, self.tool.cc_offset(u, n)?), n)
-            } else {
-                self.contact_for(cl, u, feed(a))?
-            };
-            let g = tangent(cc)?;
-            let gf = dot(g, f0);
-            // a tangent pointing backwards (C_C behind the previous point: gf < 1e-3
-            // for the unit tangent) is flagged as a jump
-            let ga = if gf > 0.0 && gf * gf > 1e-6 * dot(g, g) { dot(g, w0) / gf } else { a + 1e3 };
-            Some((ga - a, cc, n))
+    fn feed(&self, a: f64) -> V3 {
+        scale(axpy(self.f0, a, self.w0), 1.0 / (1.0 + a * a).sqrt())
+    }
+
+    /// G from the tangent `g` (any positive multiple) of the C_C path at f(a):
+    /// the angle of the tangent in the plane − a. A tangent pointing backwards
+    /// (C_C behind the previous point: g·f0 < 1e-3 for the unit tangent) is
+    /// flagged as a jump (G ≈ 1e3).
+    #[inline(always)]
+    fn g_of(&self, a: f64, g: V3) -> f64 {
+        let gf = dot(g, self.f0);
+        let ga = if gf > 0.0 && gf * gf > 1e-6 * dot(g, g) { dot(g, self.w0) / gf } else { a + 1e3 };
+        ga - a
+    }
+
+    /// G(a) with the C_C and n of f(a); f itself is built once, for the result.
+    #[inline(always)]
+    fn eval(&self, a: f64, tangent: &impl Fn(V3) -> Option<V3>) -> Option<(f64, V3, V3)> {
+        let (f0, w0, cl, u) = (self.f0, self.w0, self.cl, self.u);
+        // θn = 0: (1.17) from the unnormalised feed F, n ∝ u − (u·F)F/|F|²
+        // (|F|² = 1 + a², f0 ⊥ w0 unit): no square root before n
+        let (cc, n) = if self.e.pose.yaw_free() {
+            let big = axpy(f0, a, w0);
+            let n = unit(axpy(u, -dot(u, big) / (1.0 + a * a), big), 1e-12)?;
+            (axpy(cl, 1.0, self.e.tool.cc_offset(u, n)?), n)
+        } else {
+            self.e.contact_for(cl, u, self.feed(a))?
         };
-        let contact = |a: f64, cc: V3, n: V3| Contact { cc, n, f: feed(a), flag: 0 };
-        if let Some((a, cc, n, sl)) = Self::secant(&eval, a_start, slope, tol) {
-            return Some((contact(a, cc, n), sl));
+        Some((self.g_of(a, tangent(cc)?), cc, n))
+    }
+
+    /// The cubic tangent's solution where it lies within CUBIC_TOL of the
+    /// parabola's, else the parabola's (see `Estim::pass`); `slope` carries the
+    /// last secant slope from vertex to vertex.
+    ///
+    /// The cubic is solved first, from `a0`; the parabola's solution near it
+    /// comes from one secant step on the parabola's G from the cubic's (G at the
+    /// cubic's C_C needs no new contact point): its error, of the order of the
+    /// product of the two residuals, is far below CUBIC_TOL. Only when that
+    /// estimate is not clearly within CUBIC_TOL (or anything fails) are both
+    /// solved in full as they were before: the parabola from `a0`, then the
+    /// cubic from the parabola's solution.
+    #[inline(always)]
+    fn cubic_or_parabola(
+        &self,
+        a0: f64,
+        slope: &mut f64,
+        step: f64,
+        cubic: impl Fn(V3) -> Option<V3>,
+        parabola: impl Fn(V3) -> Option<V3>,
+    ) -> Option<Sol> {
+        let tol = FP_TOL / self.e.lever;
+        if let Some(c3) = self.solve(a0, *slope, step, &cubic) {
+            if let Some(g0) = parabola(c3.cc).map(|g| self.g_of(c3.a, g)) {
+                let ap = if g0.abs() <= tol {
+                    Some(c3.a)
+                } else {
+                    let sl = if (0.05..=20.0).contains(&c3.slope.abs()) { c3.slope } else { -1.0 };
+                    let a1 = c3.a + (-g0 / sl).clamp(-0.2, 0.2);
+                    match self.eval(a1, &parabola) {
+                        Some((g1, _, _)) if g1.abs() < 0.5 * g0.abs() => Some(a1 - g1 * (a1 - c3.a) / (g1 - g0)),
+                        _ => None,
+                    }
+                };
+                if let Some(ap) = ap {
+                    if norm(sub(self.feed(c3.a), self.feed(ap))) < 0.99 * CUBIC_TOL {
+                        *slope = c3.slope;
+                        return Some(c3);
+                    }
+                }
+            }
+        }
+        let cp = self.solve(a0, *slope, step, &parabola)?;
+        *slope = cp.slope;
+        let fp = self.feed(cp.a);
+        match self.solve(dot(fp, self.w0) / dot(fp, self.f0), cp.slope, step, &cubic) {
+            Some(c3) if norm(sub(self.feed(c3.a), fp)) < CUBIC_TOL => Some(c3),
+            _ => Some(cp),
+        }
+    }
+
+    /// Fixed point f → n (1.16) → C_C (1.9) → f = dC_C/ds in the plane (f0, w0),
+    /// solved for G(a) = angle of the new tangent − a = 0 by the secant method
+    /// (a plain iteration contracts slowly when the first steps move C_C by more
+    /// than the sample spacing: the contact point then slides on the tool
+    /// sphere, off the tangent line), its first step along `slope`, the dG/da of
+    /// the previous vertex. `tangent` returns any positive multiple of the
+    /// tangent. `None` when it does not converge or leaves the admissible feed
+    /// directions.
+    #[inline(always)]
+    fn solve(&self, a_start: f64, slope: f64, step: f64, tangent: &impl Fn(V3) -> Option<V3>) -> Option<Sol> {
+        let lever = self.e.lever;
+        let tol = FP_TOL / lever; // rad
+        let eval = |a: f64| self.eval(a, tangent);
+        if let Some(x) = Self::secant(&eval, a_start, slope, tol) {
+            return Some(x);
         }
         // Rare (start-up without a carried correction, strongly curved paths):
         // scan around the start for a sign change of G and solve inside that
@@ -670,7 +826,7 @@ impl Estim {
             let a = (a0 * g1 - a1 * g0) / (g1 - g0);
             let (g, cc, n) = eval(a)?;
             if g.abs() <= tol || (a1 - a0).abs() < 1e-15 {
-                return Some((contact(a, cc, n), slope));
+                return Some(Sol { a, cc, n, slope });
             }
             if (g <= 0.0) == (g1 <= 0.0) {
                 a1 = a;
@@ -695,10 +851,10 @@ impl Estim {
     /// previous vertex's dG/da; −1 is a plain fixed-point step); `None` when it
     /// does not converge, else a, the C_C and n there, and the last secant slope.
     #[inline(always)]
-    fn secant(eval: &impl Fn(f64) -> Option<(f64, V3, V3)>, a_start: f64, slope: f64, tol: f64) -> Option<(f64, V3, V3, f64)> {
+    fn secant(eval: &impl Fn(f64) -> Option<(f64, V3, V3)>, a_start: f64, slope: f64, tol: f64) -> Option<Sol> {
         let (mut a0, (mut g0, cc0, n0)) = (a_start, eval(a_start)?);
         if g0.abs() <= tol {
-            return Some((a0, cc0, n0, slope));
+            return Some(Sol { a: a0, cc: cc0, n: n0, slope });
         }
         if g0.abs() > 1.0 {
             return None; // the start itself is behind the previous contact point
@@ -716,7 +872,7 @@ impl Estim {
             let den = g1 - g0;
             if g1.abs() <= tol {
                 let sl = den / (a1 - a0);
-                return Some((a1, cc1, n1, if sl.is_finite() { sl } else { slope }));
+                return Some(Sol { a: a1, cc: cc1, n: n1, slope: if sl.is_finite() { sl } else { slope } });
             }
             if den == 0.0 || !den.is_finite() {
                 return None;
@@ -1551,6 +1707,34 @@ mod tests {
         }
         assert!(tangent_back(None, [0.0; 3], [1e-13, 0.0, 0.0], f1, tiny).is_none());
         assert!(BackTangent::new(None, [0.0; 3], f1, tiny).dir([1e-13, 0.0, 0.0]).is_none());
+    }
+
+    #[test]
+    fn back_tangent3_direction_equals_tangent_back3() {
+        // `BackTangent3::dir` (closed-form weights, unnormalised) points along
+        // the Lagrange cubic's `tangent_back3`, on uneven and µm chords; none
+        // when a chord is shorter than `tiny`.
+        let tiny = 1e-12;
+        let cases: [[V3; 4]; 4] = [
+            [[0.0, 0.0, 0.0], [0.1, 0.01, 0.0], [0.2, 0.04, 0.01], [0.3, 0.09, 0.03]],
+            [[0.0, 0.0, 0.0], [0.05, 0.0, 0.002], [0.3, 0.02, 0.0], [0.41, 0.05, -0.01]],
+            [[1.0, 2.0, 3.0], [1.0 + 2e-6, 2.0, 3.0], [1.0 + 3e-6, 2.0 + 1e-6, 3.0], [1.0 + 5e-6, 2.0 + 1.5e-6, 3.0]],
+            [[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.1, 0.1, 0.0], [0.0, 0.1, 0.0]],
+        ];
+        for (i, [pa, p0, p1, p2]) in cases.into_iter().enumerate() {
+            let want = tangent_back3(pa, p0, p1, p2, tiny).unwrap();
+            let got = unit(BackTangent3::new(pa, p0, p1, tiny).dir(p2).unwrap(), 0.0).unwrap();
+            // case 2: µm chords 3.7 mm from the origin; tangent_back3 sums the
+            // weighted points themselves (weights ~1/h: ~1e-9 of cancellation
+            // error), BackTangent3 their offsets from p1 (exact in z here)
+            let tol = if i == 2 { 1e-8 } else { 1e-12 };
+            assert!(norm(sub(got, want)) < tol, "case {i}: {got:?} vs {want:?}");
+        }
+        let got = BackTangent3::new(cases[2][0], cases[2][1], cases[2][2], tiny).dir(cases[2][3]).unwrap();
+        assert!(got[2] == 0.0);
+        let (pa, p0, p1) = ([0.0; 3], [0.1, 0.0, 0.0], [0.2, 0.0, 0.0]);
+        assert!(BackTangent3::new(pa, p0, p1, tiny).dir([0.2 + 1e-13, 0.0, 0.0]).is_none());
+        assert!(BackTangent3::new(pa, pa, p1, tiny).dir([0.3, 0.0, 0.0]).is_none());
     }
 
     #[test]
