@@ -718,11 +718,13 @@ impl Plane<'_> {
     #[inline(always)]
     fn eval(&self, a: f64, tangent: &impl Fn(V3) -> Option<V3>) -> Option<(f64, V3, V3)> {
         let (f0, w0, cl, u) = (self.f0, self.w0, self.cl, self.u);
-        // θn = 0: (1.17) from the unnormalised feed F, n ∝ u − (u·F)F/|F|²
-        // (|F|² = 1 + a², f0 ⊥ w0 unit): no square root before n
+        // θn = 0: (1.17) from the unnormalised feed F, n ∝ |F|²u − (u·F)F
+        // (|F|² = 1 + a², f0 ⊥ w0 unit): no square root before n, and one
+        // division (the normalisation) on the evaluation's critical path
         let (cc, n) = if self.e.pose.yaw_free() {
             let big = axpy(f0, a, w0);
-            let n = unit(axpy(u, -dot(u, big) / (1.0 + a * a), big), 1e-12)?;
+            let q = 1.0 + a * a;
+            let n = unit(axpy(scale(u, q), -dot(u, big), big), 1e-12 * q)?;
             (axpy(cl, 1.0, self.e.tool.cc_offset(u, n)?), n)
         } else {
             self.e.contact_for(cl, u, self.feed(a))?
