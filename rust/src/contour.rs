@@ -622,6 +622,11 @@ impl Estim {
             let pl = Plane { e: self, f0, w0, cl: cl[i], u: u[i] };
             let bt = BackTangent::new(p0, p1, Some(f1), 1e-12);
             let parabola = |cc: V3| bt.dir(cc);
+            // The parabola over chords of `min_chord` is robust (G1 corners at
+            // stops included) but second order: on a smooth dense path its
+            // tangent is off by ~1e-4 rad (C_C moved along the path by ~1 µm).
+            // The cubic is third order but at corners has spurious solutions:
+            // it is kept only when within CUBIC_TOL of the parabola's solution.
             let sol = match (pa, p0) {
                 (Some(pa), Some(p0)) => {
                     let bt3 = BackTangent3::new(pa, p0, p1, 1e-12);
