@@ -286,7 +286,7 @@ impl BackTangent {
 /// the exact estimator's tangent over chords of `min_chord`, long enough for the
 /// second-order error of the parabola to show. `None` when a chord is shorter
 /// than `tiny`.
-#[inline(always)]
+#[cfg(test)]
 fn tangent_back3(pa: V3, p0: V3, p1: V3, p2: V3, tiny: f64) -> Option<V3> {
     let (d1, d2, d3) = (sub(p0, pa), sub(p1, p0), sub(p2, p1));
     let (h1, h2, h3) = (norm(d1), norm(d2), norm(d3));
@@ -316,6 +316,56 @@ fn tangent_back3(pa: V3, p0: V3, p1: V3, p2: V3, tiny: f64) -> Option<V3> {
         g = axpy(g, w, p[i]);
     }
     unit(g, 0.0)
+}
+
+/// `tangent_back3(pa, p0, p1, ·, tiny)` as the fixed point reads it: a positive
+/// multiple of the same tangent, the Lagrange weights in closed form over the
+/// node spacings (times the product of their denominators: no division), with
+/// what does not depend on the last point computed once per vertex.
+#[derive(Clone, Copy)]
+struct BackTangent3 {
+    p1: V3,
+    /// pa − p1, p0 − p1
+    a: V3,
+    b: V3,
+    h2: f64,
+    h12: f64,
+    /// h1·h2·(h1 + h2)
+    k: f64,
+    tiny2: f64,
+    /// false when a chord pa–p0 or p0–p1 is shorter than tiny (no tangent)
+    ok: bool,
+}
+
+impl BackTangent3 {
+    #[inline(always)]
+    fn new(pa: V3, p0: V3, p1: V3, tiny: f64) -> BackTangent3 {
+        let (h1, h2) = (norm(sub(p0, pa)), norm(sub(p1, p0)));
+        let h12 = h1 + h2;
+        BackTangent3 { p1, a: sub(pa, p1), b: sub(p0, p1), h2, h12, k: h1 * h2 * h12, tiny2: tiny * tiny, ok: h1 > tiny && h2 > tiny }
+    }
+
+    #[inline(always)]
+    fn dir(&self, p3: V3) -> Option<V3> {
+        let d3 = sub(p3, self.p1);
+        let q3 = dot(d3, d3);
+        if !(self.ok && q3 > self.tiny2) {
+            return None; // a chord ≤ tiny, or NaN
+        }
+        // nodes −T1, −T2, −T3, 0 (T3 = h3, T2 = h2 + h3, T1 = h1 + h2 + h3); the
+        // weights of pa, p0, p3 times D = h1 h2 (h1+h2) T1 T2 T3 (they sum to 0:
+        // taken relative to p1): −h2 T2² T3², (h1+h2) T1² T3², h1 h2 (h1+h2)(T2T3 + T1T3 + T1T2)
+        let h3 = q3.sqrt();
+        let (t1, t2) = (self.h12 + h3, self.h2 + h3);
+        let wa = -self.h2 * t2 * t2 * q3;
+        let wb = self.h12 * t1 * t1 * q3;
+        let w3 = self.k * (t2 * h3 + t1 * h3 + t1 * t2);
+        Some([
+            wa * self.a[0] + wb * self.b[0] + w3 * d3[0],
+            wa * self.a[1] + wb * self.b[1] + w3 * d3[1],
+            wa * self.a[2] + wb * self.b[2] + w3 * d3[2],
+        ])
+    }
 }
 
 /// Unit tangent at `p0` of the parabola through p0, p1, p2 (forward difference).
@@ -380,9 +430,87 @@ struct Estim {
     estimator: Estimator,
     /// Shortest chord of the exact estimator's tangent (mm), see `pass`.
     min_chord: f64,
+    /// mm of C_C motion per radian of feed (corner radius plus the flat part
+    /// seen through the tilt, + 1 mm): turns FP_TOL on C_C into a feed angle.
+    lever: f64,
+}
+
+/// Where `Estim::pass` writes the contacts of its run: vertices `skip..` into
+/// `cc`, `n`, `f`, `flags` (indexed from `skip`); the first `skip` (a chunk's
+/// warm-up, whose vertices the previous chunk owns) into `warm_cc` and
+/// `warm_f` only, the history the pass reads back.
+struct Sink<'a> {
+    skip: usize,
+    warm_cc: &'a mut [V3],
+    warm_f: &'a mut [V3],
+    cc: &'a mut [V3],
+    n: &'a mut [V3],
+    f: &'a mut [V3],
+    flags: &'a mut [u8],
+}
+
+impl Sink<'_> {
+    #[inline(always)]
+    fn put(&mut self, i: usize, c: Contact) {
+        if i < self.skip {
+            self.warm_cc[i] = c.cc;
+            self.warm_f[i] = c.f;
+        } else {
+            let k = i - self.skip;
+            self.cc[k] = c.cc;
+            self.n[k] = c.n;
+            self.f[k] = c.f;
+            self.flags[k] = c.flag;
+        }
+    }
+
+    #[inline(always)]
+    fn cc(&self, i: usize) -> V3 {
+        if i < self.skip {
+            self.warm_cc[i]
+        } else {
+            self.cc[i - self.skip]
+        }
+    }
+
+    #[inline(always)]
+    fn f(&self, i: usize) -> V3 {
+        if i < self.skip {
+            self.warm_f[i]
+        } else {
+            self.f[i - self.skip]
+        }
+    }
 }
 
 impl Estim {
+    fn new(tool: Tool, pose: ToolPose, estimator: Estimator, min_chord: f64) -> Estim {
+        let lever = tool.corner_radius() + tool.radial_offset() / pose.tilt.sin().abs().max(1e-3) + 1.0;
+        Estim { tool, pose, estimator, min_chord, lever }
+    }
+
+    /// The (1.10) contact point of every vertex into `out` (elementwise: in
+    /// parallel); a vertex without a normal gets NaN and flag 2.
+    fn contacts_1_10(&self, cl: &[V3], u: &[V3], f_cl: &[V3], out: Sink<'_>) {
+        const PAR: usize = 4096;
+        let Sink { cc, n, f, flags, .. } = out;
+        cc.par_chunks_mut(PAR)
+            .zip(n.par_chunks_mut(PAR))
+            .zip(f.par_chunks_mut(PAR))
+            .zip(flags.par_chunks_mut(PAR))
+            .enumerate()
+            .for_each(|(c, (((cc, n), f), flags))| {
+                let o = c * PAR;
+                for k in 0..cc.len() {
+                    let i = o + k;
+                    (cc[k], n[k], f[k], flags[k]) = match self.contact_for(cl[i], u[i], f_cl[i]) {
+                        Some((p, nn)) => (p, nn, f_cl[i], 0),
+                        None => (NAN3, NAN3, NAN3, 2),
+                    };
+                }
+            });
+    }
+
     #[inline(always)]
     fn contact_for(&self, cl: V3, u: V3, f: V3) -> Option<(V3, V3)> {
         let n = self.pose.normal(u, f)?;
@@ -404,28 +532,29 @@ impl Estim {
     /// stops) a C_C error e perpendicular to the path turns the tangent by e/h
     /// and moves the next contact point by r·e/h along it: the iteration
     /// amplifies rounding into mm jumps (seen: recovered tilt up to 66°).
-    fn pass(&self, cl: &[V3], u: &[V3], f_cl: &[V3], head: &[V3]) -> Vec<Contact> {
+    /// `s` is the C_L arc length of the vertices (any origin).
+    fn pass(&self, cl: &[V3], u: &[V3], f_cl: &[V3], s: &[f64], head: &[V3], out: &mut Sink<'_>) {
+        debug_assert!(self.estimator == Estimator::Exact && s.len() == cl.len());
         let nv = cl.len();
-        let mut out: Vec<Contact> = Vec::with_capacity(nv);
-        let mut s = Vec::with_capacity(nv);
-        let mut acc = 0.0;
         let mut fcor = [0.0; 3];
         // dG/da of the previous vertex's secant (G varies slowly along the path):
         // the first secant step of the next vertex (−1: a plain fixed-point step)
         let mut slope = -1.0;
         let (mut j1, mut j0, mut ja) = (0usize, 0usize, 0usize);
+        // (s, a) of the fixed-point solutions of the last vertices (latest
+        // first), the last `run` of them at consecutive vertices up to this one
+        let mut sol_hist = [(0.0f64, 0.0f64); 4];
+        let mut run = 0usize;
         let bad = Contact { cc: NAN3, n: NAN3, f: NAN3, flag: 2 };
         for i in 0..nv {
-            if i > 0 {
-                acc += norm(sub(cl[i], cl[i - 1]));
-            }
-            s.push(acc);
             let f0 = f_cl[i];
+            let solved_run = run;
+            run = 0;
             if i < head.len().max(1) {
                 // the given feeds of the first vertices (vertex 0: its (1.10)
                 // feed when none is given)
                 let fh = head.get(i).copied().unwrap_or(f0);
-                out.push(match self.contact_for(cl[i], u[i], fh) {
+                out.put(i, match self.contact_for(cl[i], u[i], fh) {
                     Some((cc, n)) => Contact { cc, n, f: fh, flag: 0 },
                     None => bad,
                 });
@@ -435,16 +564,12 @@ impl Estim {
             let (cc0, n0) = match self.contact_for(cl[i], u[i], f0) {
                 Some(x) => x,
                 None => {
-                    out.push(bad);
+                    out.put(i, bad);
                     fcor = [0.0; 3];
                     continue;
                 }
             };
             let c0 = Contact { cc: cc0, n: n0, f: f0, flag: 0 };
-            if self.estimator == Estimator::Thesis {
-                out.push(c0);
-                continue;
-            }
             while j1 + 1 < i && s[i] - s[j1 + 1] >= self.min_chord {
                 j1 += 1;
             }
@@ -464,7 +589,7 @@ impl Estim {
                     Some(v) if dot(v, f0) > 0.1 => v,
                     _ => f0,
                 };
-                out.push(match self.contact_for(cl[i], u[i], f) {
+                out.put(i, match self.contact_for(cl[i], u[i], f) {
                     Some((cc, n)) => Contact { cc, n, f, flag: 0 },
                     None => Contact { flag: 2, ..c0 },
                 });
@@ -476,103 +601,209 @@ impl Estim {
             while ja + 1 < j0 && s[j0] - s[ja + 1] >= self.min_chord {
                 ja += 1;
             }
-            let p0 = if j0 < j1 && s[j1] - s[j0] >= self.min_chord { Some(out[j0].cc) } else { None };
+            let p0 = if j0 < j1 && s[j1] - s[j0] >= self.min_chord { Some(out.cc(j0)) } else { None };
             // the cubic only where the vertices are sparser than consecutive ones
-            let pa = if p0.is_some() && j1 + 1 < i && ja < j0 && s[j0] - s[ja] >= self.min_chord { Some(out[ja].cc) } else { None };
-            let (p1, f1) = (out[j1].cc, out[j1].f);
+            let pa = if p0.is_some() && j1 + 1 < i && ja < j0 && s[j0] - s[ja] >= self.min_chord { Some(out.cc(ja)) } else { None };
+            let (p1, f1) = (out.cc(j1), out.f(j1));
             let t0 = match unit(cross(f0, n0), 1e-12) {
                 Some(t) => t,
                 None => {
-                    out.push(Contact { flag: 2, ..c0 });
+                    out.put(i, Contact { flag: 2, ..c0 });
                     fcor = [0.0; 3];
                     continue;
                 }
             };
             let w0 = cross(t0, f0);
             // start from the (1.10) value turned by the previous vertex's correction
-            let a0 = match unit(add(f0, fcor), 1e-12) {
+            let a_carry = match unit(add(f0, fcor), 1e-12) {
                 Some(v) if dot(v, f0) > 0.1 => dot(v, w0) / dot(v, f0),
                 _ => 0.0,
             };
+            let a0 = if solved_run >= 4 { extrapolate(&sol_hist, s[i], a_carry) } else { a_carry };
             let step = s[i] - s[j1];
+            let pl = Plane { e: self, f0, w0, cl: cl[i], u: u[i] };
+            let bt = BackTangent::new(p0, p1, Some(f1), 1e-12);
+            let parabola = |cc: V3| bt.dir(cc);
             // The parabola over chords of `min_chord` is robust (G1 corners at
             // stops included) but second order: on a smooth dense path its
             // tangent is off by ~1e-4 rad (C_C moved along the path by ~1 µm).
             // The cubic is third order but at corners has spurious solutions:
             // it is kept only when within CUBIC_TOL of the parabola's solution.
-            let bt = BackTangent::new(p0, p1, Some(f1), 1e-12);
-            let parab = self.fixed_point(f0, w0, a0, slope, step, |cc| bt.dir(cc), cl[i], u[i]);
-            if let Some((_, sl)) = parab {
-                slope = sl;
-            }
-            let sol = match (pa, p0, parab) {
-                (Some(pa), Some(p0), Some((cp, sl))) => {
-                    let a_p = dot(cp.f, w0) / dot(cp.f, f0);
-                    match self.fixed_point(f0, w0, a_p, sl, step, |cc| tangent_back3(pa, p0, p1, cc, 1e-12), cl[i], u[i]) {
-                        Some((c3, _)) if norm(sub(c3.f, cp.f)) < CUBIC_TOL => Some(c3),
-                        _ => Some(cp),
-                    }
+            let sol = match (pa, p0) {
+                (Some(pa), Some(p0)) => {
+                    let bt3 = BackTangent3::new(pa, p0, p1, 1e-12);
+                    pl.cubic_or_parabola(a0, &mut slope, step, |cc| bt3.dir(cc), parabola)
                 }
-                _ => parab.map(|(c, _)| c),
+                _ => {
+                    let r = pl.solve(a0, slope, step, &parabola);
+                    if let Some(x) = r {
+                        slope = x.slope;
+                    }
+                    r
+                }
             };
             match sol {
-                Some(c) => {
+                Some(x) => {
+                    let c = Contact { cc: x.cc, n: x.n, f: pl.feed(x.a), flag: 0 };
                     fcor = sub(c.f, f0);
-                    out.push(c);
+                    sol_hist = [(s[i], x.a), sol_hist[0], sol_hist[1], sol_hist[2]];
+                    run = solved_run + 1;
+                    out.put(i, c);
                 }
                 // keep the last correction: the next vertex starts where this one should have
-                None => out.push(Contact { flag: 2, ..c0 }),
+                None => out.put(i, Contact { flag: 2, ..c0 }),
             }
         }
-        out
+    }
+}
+
+/// Start of the fixed point of the vertex at arc length `x` from the solutions
+/// (s, a) of the previous four (latest first, consecutive vertices): their cubic
+/// extrapolation. The carried correction `a_carry` alone is first order in the
+/// sample spacing h (on the bench path, 0.3 mm: G ≈ 3e-3 rad at the start, four
+/// evaluations per vertex); the cubic is fourth order (G ≈ 3e-6, three). Only on
+/// near-uniform spacing (the weights stay ≤ 6) and when it stays close to the
+/// carried value (corners, stops: `a_carry`).
+#[inline(always)]
+fn extrapolate(h: &[(f64, f64); 4], x: f64, a_carry: f64) -> f64 {
+    let d = [x - h[0].0, h[0].0 - h[1].0, h[1].0 - h[2].0, h[2].0 - h[3].0];
+    let (lo, hi) = (d[0].min(d[1]).min(d[2]).min(d[3]), d[0].max(d[1]).max(d[2]).max(d[3]));
+    if !(lo > 0.0 && hi <= 1.5 * lo) {
+        return a_carry;
+    }
+    // Newton's divided differences on the nodes s1 > s2 > s3 > s4
+    let ((s1, a1), (s2, a2), (s3, a3), (s4, a4)) = (h[0], h[1], h[2], h[3]);
+    let (c1, c2, c3) = ((a1 - a2) / d[1], (a2 - a3) / d[2], (a3 - a4) / d[3]);
+    let (q1, q2) = ((c1 - c2) / (s1 - s3), (c2 - c3) / (s2 - s4));
+    let q = (q1 - q2) / (s1 - s4);
+    let e = a1 + (x - s1) * (c1 + (x - s2) * (q1 + (x - s3) * q));
+    if (e - a_carry).abs() <= 1e-2 {
+        e
+    } else {
+        a_carry
+    }
+}
+
+/// A solution of the fixed point of one vertex: a, the C_C and n of f(a), and
+/// the last secant slope dG/da (the next vertex's first step).
+#[derive(Clone, Copy)]
+struct Sol {
+    a: f64,
+    cc: V3,
+    n: V3,
+    slope: f64,
+}
+
+/// The fixed point of one vertex (`cl`, `u`) in the plane (f0, w0) of its (1.10)
+/// feed: f(a) = (f0 + a w0)/‖·‖, a = tan of the in-plane angle (no trigonometry).
+struct Plane<'e> {
+    e: &'e Estim,
+    f0: V3,
+    w0: V3,
+    cl: V3,
+    u: V3,
+}
+
+impl Plane<'_> {
+    #[inline(always)]
+    fn feed(&self, a: f64) -> V3 {
+        scale(axpy(self.f0, a, self.w0), 1.0 / (1.0 + a * a).sqrt())
     }
 
-    /// Fixed point f → n (1.16) → C_C (1.9) → f = dC_C/ds in the plane (f0, w0):
-    /// f(α) = cos α f0 + sin α w0, solved for G(α) = angle of the new tangent − α
-    /// = 0 by the secant method (a plain iteration contracts slowly when the
-    /// first steps move C_C by more than the sample spacing: the contact point
-    /// then slides on the tool sphere, off the tangent line), its first step
-    /// along `slope`, the dG/da of the previous vertex. `tangent` returns any
-    /// positive multiple of the tangent. `None` when it does not converge or
-    /// leaves the admissible feed directions; else the contact and dG/da.
+    /// G from the tangent `g` (any positive multiple) of the C_C path at f(a):
+    /// the angle of the tangent in the plane − a. A tangent pointing backwards
+    /// (C_C behind the previous point: g·f0 < 1e-3 for the unit tangent) is
+    /// flagged as a jump (G ≈ 1e3).
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn fixed_point(
-        &self,
-        f0: V3,
-        w0: V3,
-        a_start: f64,
-        slope: f64,
-        step: f64,
-        tangent: impl Fn(V3) -> Option<V3>,
-        cl: V3,
-        u: V3,
-    ) -> Option<(Contact, f64)> {
-        let lever = self.tool.corner_radius() + self.tool.radial_offset() / self.pose.tilt.sin().abs().max(1e-3) + 1.0;
-        let tol = FP_TOL / lever; // rad
-        // f(a) = (f0 + a w0)/‖·‖, a = tan of the in-plane angle (no trigonometry)
-        let feed = |a: f64| scale(axpy(f0, a, w0), 1.0 / (1.0 + a * a).sqrt());
-        // G(a) with the C_C and n of f(a); f itself is built once, for the result
-        let eval = |a: f64| -> Option<(f64, V3, V3)> {
-            // θn = 0: (1.17) from the unnormalised feed F, n ∝ u − (u·F)F/|F|²
-            // (|F|² = 1 + a², f0 ⊥ w0 unit): no square root before n
-            let (cc, n) = if self.pose.yaw_free() {
-                let big = axpy(f0, a, w0);
-                let n = unit(axpy(u, -dot(u, big) / (1.0 + a * a), big), 1e-12)?;
-                (axpy(cl, 1.0, self.tool.cc_offset(u, n)?), n)
-            } else {
-                self.contact_for(cl, u, feed(a))?
-            };
-            let g = tangent(cc)?;
-            let gf = dot(g, f0);
-            // a tangent pointing backwards (C_C behind the previous point: gf < 1e-3
-            // for the unit tangent) is flagged as a jump
-            let ga = if gf > 0.0 && gf * gf > 1e-6 * dot(g, g) { dot(g, w0) / gf } else { a + 1e3 };
-            Some((ga - a, cc, n))
+    fn g_of(&self, a: f64, g: V3) -> f64 {
+        let gf = dot(g, self.f0);
+        let ga = if gf > 0.0 && gf * gf > 1e-6 * dot(g, g) { dot(g, self.w0) / gf } else { a + 1e3 };
+        ga - a
+    }
+
+    /// G(a) with the C_C and n of f(a); f itself is built once, for the result.
+    #[inline(always)]
+    fn eval(&self, a: f64, tangent: &impl Fn(V3) -> Option<V3>) -> Option<(f64, V3, V3)> {
+        let (f0, w0, cl, u) = (self.f0, self.w0, self.cl, self.u);
+        // θn = 0: (1.17) from the unnormalised feed F, n ∝ |F|²u − (u·F)F
+        // (|F|² = 1 + a², f0 ⊥ w0 unit): no square root before n, and one
+        // division (the normalisation) on the evaluation's critical path
+        let (cc, n) = if self.e.pose.yaw_free() {
+            let big = axpy(f0, a, w0);
+            let q = 1.0 + a * a;
+            let n = unit(axpy(scale(u, q), -dot(u, big), big), 1e-12 * q)?;
+            (axpy(cl, 1.0, self.e.tool.cc_offset(u, n)?), n)
+        } else {
+            self.e.contact_for(cl, u, self.feed(a))?
         };
-        let contact = |a: f64, cc: V3, n: V3| Contact { cc, n, f: feed(a), flag: 0 };
-        if let Some((a, cc, n, sl)) = Self::secant(&eval, a_start, slope, tol) {
-            return Some((contact(a, cc, n), sl));
+        Some((self.g_of(a, tangent(cc)?), cc, n))
+    }
+
+    /// The cubic tangent's solution where it lies within CUBIC_TOL of the
+    /// parabola's, else the parabola's (see `Estim::pass`); `slope` carries the
+    /// last secant slope from vertex to vertex.
+    ///
+    /// The cubic is solved first, from `a0`; the parabola's solution near it
+    /// comes from one secant step on the parabola's G from the cubic's (G at the
+    /// cubic's C_C needs no new contact point): its error, of the order of the
+    /// product of the two residuals, is far below CUBIC_TOL. Only when that
+    /// estimate is not clearly within CUBIC_TOL (or anything fails) are both
+    /// solved in full as they were before: the parabola from `a0`, then the
+    /// cubic from the parabola's solution.
+    #[inline(always)]
+    fn cubic_or_parabola(
+        &self,
+        a0: f64,
+        slope: &mut f64,
+        step: f64,
+        cubic: impl Fn(V3) -> Option<V3>,
+        parabola: impl Fn(V3) -> Option<V3>,
+    ) -> Option<Sol> {
+        let tol = FP_TOL / self.e.lever;
+        if let Some(c3) = self.solve(a0, *slope, step, &cubic) {
+            if let Some(g0) = parabola(c3.cc).map(|g| self.g_of(c3.a, g)) {
+                let ap = if g0.abs() <= tol {
+                    Some(c3.a)
+                } else {
+                    let sl = if (0.05..=20.0).contains(&c3.slope.abs()) { c3.slope } else { -1.0 };
+                    let a1 = c3.a + (-g0 / sl).clamp(-0.2, 0.2);
+                    match self.eval(a1, &parabola) {
+                        Some((g1, _, _)) if g1.abs() < 0.5 * g0.abs() => Some(a1 - g1 * (a1 - c3.a) / (g1 - g0)),
+                        _ => None,
+                    }
+                };
+                if let Some(ap) = ap {
+                    if norm(sub(self.feed(c3.a), self.feed(ap))) < 0.99 * CUBIC_TOL {
+                        *slope = c3.slope;
+                        return Some(c3);
+                    }
+                }
+            }
+        }
+        let cp = self.solve(a0, *slope, step, &parabola)?;
+        *slope = cp.slope;
+        let fp = self.feed(cp.a);
+        match self.solve(dot(fp, self.w0) / dot(fp, self.f0), cp.slope, step, &cubic) {
+            Some(c3) if norm(sub(self.feed(c3.a), fp)) < CUBIC_TOL => Some(c3),
+            _ => Some(cp),
+        }
+    }
+
+    /// Fixed point f → n (1.16) → C_C (1.9) → f = dC_C/ds in the plane (f0, w0),
+    /// solved for G(a) = angle of the new tangent − a = 0 by the secant method
+    /// (a plain iteration contracts slowly when the first steps move C_C by more
+    /// than the sample spacing: the contact point then slides on the tool
+    /// sphere, off the tangent line), its first step along `slope`, the dG/da of
+    /// the previous vertex. `tangent` returns any positive multiple of the
+    /// tangent. `None` when it does not converge or leaves the admissible feed
+    /// directions.
+    #[inline(always)]
+    fn solve(&self, a_start: f64, slope: f64, step: f64, tangent: &impl Fn(V3) -> Option<V3>) -> Option<Sol> {
+        let lever = self.e.lever;
+        let tol = FP_TOL / lever; // rad
+        let eval = |a: f64| self.eval(a, tangent);
+        if let Some(x) = Self::secant(&eval, a_start, slope, tol) {
+            return Some(x);
         }
         // Rare (start-up without a carried correction, strongly curved paths):
         // scan around the start for a sign change of G and solve inside that
@@ -604,7 +835,7 @@ impl Estim {
             let a = (a0 * g1 - a1 * g0) / (g1 - g0);
             let (g, cc, n) = eval(a)?;
             if g.abs() <= tol || (a1 - a0).abs() < 1e-15 {
-                return Some((contact(a, cc, n), slope));
+                return Some(Sol { a, cc, n, slope });
             }
             if (g <= 0.0) == (g1 <= 0.0) {
                 a1 = a;
@@ -629,10 +860,10 @@ impl Estim {
     /// previous vertex's dG/da; −1 is a plain fixed-point step); `None` when it
     /// does not converge, else a, the C_C and n there, and the last secant slope.
     #[inline(always)]
-    fn secant(eval: &impl Fn(f64) -> Option<(f64, V3, V3)>, a_start: f64, slope: f64, tol: f64) -> Option<(f64, V3, V3, f64)> {
+    fn secant(eval: &impl Fn(f64) -> Option<(f64, V3, V3)>, a_start: f64, slope: f64, tol: f64) -> Option<Sol> {
         let (mut a0, (mut g0, cc0, n0)) = (a_start, eval(a_start)?);
         if g0.abs() <= tol {
-            return Some((a0, cc0, n0, slope));
+            return Some(Sol { a: a0, cc: cc0, n: n0, slope });
         }
         if g0.abs() > 1.0 {
             return None; // the start itself is behind the previous contact point
@@ -650,7 +881,7 @@ impl Estim {
             let den = g1 - g0;
             if g1.abs() <= tol {
                 let sl = den / (a1 - a0);
-                return Some((a1, cc1, n1, if sl.is_finite() { sl } else { slope }));
+                return Some(Sol { a: a1, cc: cc1, n: n1, slope: if sl.is_finite() { sl } else { slope } });
             }
             if den == 0.0 || !den.is_finite() {
                 return None;
@@ -770,20 +1001,29 @@ impl ContourReference {
         if n_s < 2 {
             return Err(OgaError::input("ref_clu", format!("needs at least 2 samples, got {n_s}")));
         }
-        let est = Estim {
-            tool,
-            pose,
-            estimator: opts.estimator,
-            min_chord: opts.min_chord,
-        };
-        let mut cl = Vec::with_capacity(n_s);
+        let est = Estim::new(tool, pose, opts.estimator, opts.min_chord);
+        // The rows, validated in parallel; an invalid row gets a NaN tool axis and
+        // its error is raised by the sequential merge below when it reaches it, so
+        // that the first error in sample order is the one reported.
+        let mut cl_sample = Vec::with_capacity(n_s);
         let mut u = Vec::with_capacity(n_s);
+        (0..n_s)
+            .into_par_iter()
+            .map(|k| read_pose("ref_clu", ref_clu, k).unwrap_or((NAN3, NAN3)))
+            .unzip_into_vecs(&mut cl_sample, &mut u);
+        // Standstill merge (sequential: a sample is compared with the last kept
+        // vertex). The tool axes are compacted in place (a vertex's sample is at
+        // or after its index); the C_L arc length accumulates the kept steps.
+        let mut cl = Vec::with_capacity(n_s);
+        let mut s_cl = Vec::with_capacity(n_s);
         let mut vertex_of_sample = Vec::with_capacity(n_s);
         let mut first_sample_of_vertex = Vec::with_capacity(n_s);
-        let mut cl_sample = Vec::with_capacity(n_s);
+        let mut acc = 0.0;
         for k in 0..n_s {
-            let (p, uk) = read_pose("ref_clu", ref_clu, k)?;
-            cl_sample.push(p);
+            let (p, uk) = (cl_sample[k], u[k]);
+            if uk[0].is_nan() {
+                read_pose("ref_clu", ref_clu, k)?;
+            }
             if let Some(&last) = cl.last() {
                 let step = norm(sub(p, last));
                 if step < opts.min_step {
@@ -801,32 +1041,34 @@ impl ContourReference {
                     vertex_of_sample.push((cl.len() - 1) as u32);
                     continue;
                 }
+                acc += step;
             }
+            u[cl.len()] = uk;
             vertex_of_sample.push(cl.len() as u32);
             first_sample_of_vertex.push(k as u32);
+            s_cl.push(acc);
             cl.push(p);
-            u.push(uk);
         }
         let nv = cl.len();
+        u.truncate(nv);
         if nv < 2 {
             return Err(OgaError::input("ref_clu", "the reference does not move (fewer than 2 distinct C_L points)"));
         }
-        // (1.10) feed of the C_L path, used for the flank plane (1.23)
+        // (1.10) feed of the C_L path, used for the flank plane (1.23). From
+        // vertex 2 on it is the parabola through the last three vertices, whose
+        // chords are ≥ min_step > 0: the arc rule (the only use of the previous
+        // feed) never applies there, so the feeds are independent (parallel).
+        let f_first = tangent_fwd(cl[0], cl[1], cl.get(2).copied(), 0.0).unwrap();
         let mut f_cl = Vec::with_capacity(nv);
-        f_cl.push(tangent_fwd(cl[0], cl[1], cl.get(2).copied(), 0.0).unwrap());
-        for i in 1..nv {
-            let p0 = if i >= 2 { Some(cl[i - 2]) } else { None };
-            let prev = f_cl[i - 1];
-            f_cl.push(tangent_back(p0, cl[i - 1], cl[i], Some(prev), 0.0).unwrap());
-        }
-        let mut s_cl = Vec::with_capacity(nv);
-        let mut acc = 0.0;
-        for i in 0..nv {
-            if i > 0 {
-                acc += norm(sub(cl[i], cl[i - 1]));
-            }
-            s_cl.push(acc);
-        }
+        (0..nv)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|i| match i {
+                0 => f_first,
+                1 => tangent_back(None, cl[0], cl[1], Some(f_first), 0.0).unwrap(),
+                _ => tangent_back(Some(cl[i - 2]), cl[i - 1], cl[i], None, 0.0).unwrap(),
+            })
+            .collect_into_vec(&mut f_cl);
         let mut r = ContourReference {
             tool,
             pose,
@@ -835,10 +1077,10 @@ impl ContourReference {
             cl,
             u,
             f_cl,
-            cc: vec![[0.0; 3]; nv],
-            n: vec![[0.0; 3]; nv],
-            f: vec![[0.0; 3]; nv],
-            flags: vec![0; nv],
+            cc: Vec::new(),
+            n: Vec::new(),
+            f: Vec::new(),
+            flags: Vec::new(),
             s_cl,
             cc_line: Polyline::default(),
             cl_line: Polyline::default(),
@@ -880,44 +1122,72 @@ impl ContourReference {
     fn estimate_contacts(&mut self, tilt_deg: f64, yaw_deg: f64) -> Result<()> {
         let nv = self.cl.len();
         let e = self.est;
-        let fail = |i: usize| {
-            OgaError::input_at(
+        let (mut cc, mut n, mut f, mut flags) = (vec![[0.0; 3]; nv], vec![[0.0; 3]; nv], vec![[0.0; 3]; nv], vec![0u8; nv]);
+        if e.estimator == Estimator::Thesis {
+            e.contacts_1_10(&self.cl, &self.u, &self.f_cl, Sink { skip: 0, warm_cc: &mut [], warm_f: &mut [], cc: &mut cc, n: &mut n, f: &mut f, flags: &mut flags });
+        } else {
+            self.exact_contacts(tilt_deg, yaw_deg, Sink { skip: 0, warm_cc: &mut [], warm_f: &mut [], cc: &mut cc, n: &mut n, f: &mut f, flags: &mut flags })?;
+        }
+        if let Some(i) = cc.par_iter().position_first(|c| !c.iter().all(|v| v.is_finite())) {
+            return Err(OgaError::input_at(
                 "ref_clu",
                 self.first_sample_of_vertex[i] as usize,
                 "cannot estimate the contact point: no normal (tool axis parallel to the feed, or u = n for a tool with a flat part)",
-            )
-        };
+            ));
+        }
+        (self.cc, self.n, self.f, self.flags) = (cc, n, f, flags);
+        Ok(())
+    }
+
+    /// The exact estimator's contacts of all the vertices into `out`: the
+    /// backward pass for the first feeds (see `estimate_contacts`), then the
+    /// causal pass.
+    fn exact_contacts(&self, tilt_deg: f64, yaw_deg: f64, out: Sink<'_>) -> Result<()> {
+        let nv = self.cl.len();
+        let e = self.est;
+        let (cl, u, f_cl, s) = (&self.cl, &self.u, &self.f_cl, &self.s_cl);
         // feeds of the first vertices: vertex 0's, and those of the vertices
         // without a chord of `min_chord` behind them (see `Estim::pass`)
-        let mut head = vec![self.f_cl[0]];
+        let mut head = vec![f_cl[0]];
         // arc length over which a cold start's transient is left to decay: 64
         // vertices, and at least 64 chords of the exact estimator
         let decay = 64.0 * e.min_chord;
-        if e.estimator == Estimator::Exact {
-            let rev = Estim { pose: ToolPose::from_degrees(-tilt_deg, yaw_deg, &self.tool)?, ..e };
+        {
+            let rev = Estim::new(self.tool, ToolPose::from_degrees(-tilt_deg, yaw_deg, &self.tool)?, e.estimator, e.min_chord);
             let mut m = (nv - 1).min(64);
-            while m + 1 < nv && self.s_cl[m] < decay {
+            while m + 1 < nv && s[m] < decay {
                 m += 1;
             }
-            let rcl: Vec<V3> = (0..=m).rev().map(|i| self.cl[i]).collect();
-            let ru: Vec<V3> = (0..=m).rev().map(|i| self.u[i]).collect();
+            let rcl: Vec<V3> = (0..=m).rev().map(|i| cl[i]).collect();
+            let ru: Vec<V3> = (0..=m).rev().map(|i| u[i]).collect();
             let mut rf: Vec<V3> = Vec::with_capacity(m + 1);
-            rf.push(scale(self.f_cl[m], -1.0));
+            rf.push(scale(f_cl[m], -1.0));
             for t in 1..=m {
                 let p0 = if t >= 2 { Some(rcl[t - 2]) } else { None };
                 let prev = rf[t - 1];
                 rf.push(tangent_back(p0, rcl[t - 1], rcl[t], Some(prev), 0.0).unwrap_or(prev));
             }
-            let back = rev.pass(&rcl, &ru, &rf, &rf[..1]);
+            // arc length along the reversed run, accumulated in its own order
+            let mut rs = Vec::with_capacity(m + 1);
+            let mut acc = 0.0;
+            for t in 0..=m {
+                if t > 0 {
+                    acc += norm(sub(rcl[t], rcl[t - 1]));
+                }
+                rs.push(acc);
+            }
+            let (mut bcc, mut bn, mut bf, mut bflags) = (vec![[0.0; 3]; m + 1], vec![[0.0; 3]; m + 1], vec![[0.0; 3]; m + 1], vec![0u8; m + 1]);
+            let mut sink = Sink { skip: 0, warm_cc: &mut [], warm_f: &mut [], cc: &mut bcc, n: &mut bn, f: &mut bf, flags: &mut bflags };
+            rev.pass(&rcl, &ru, &rf, &rs, &rf[..1], &mut sink);
             // The backward pass's contacts at the first vertices use chords of
             // at least `min_chord` on their far side, where the causal pass has
             // none: its feeds there, as long as it converged.
             for i in 0..=m {
-                let c = back[m - i];
-                if (i > 0 && self.s_cl[i] >= e.min_chord) || c.flag != 0 || !c.f.iter().all(|v| v.is_finite()) {
+                let (cf, flag) = (bf[m - i], bflags[m - i]);
+                if (i > 0 && s[i] >= e.min_chord) || flag != 0 || !cf.iter().all(|v| v.is_finite()) {
                     break;
                 }
-                let f = scale(c.f, -1.0);
+                let f = scale(cf, -1.0);
                 if i == 0 {
                     head[0] = f;
                 } else {
@@ -929,41 +1199,33 @@ impl ContourReference {
         // each chunk after the first starts at least WARM vertices (and `decay`
         // mm) early from a cold (1.10) start whose transient has died out (by
         // orders of magnitude) when the chunk begins. Chunk bounds do not depend
-        // on the thread count.
+        // on the thread count. Each chunk writes its own vertices' contacts in
+        // place; its warm-up goes to scratch.
         const CHUNK: usize = 16384;
         const WARM: usize = 64;
-        let (cl, u, f_cl, s) = (&self.cl, &self.u, &self.f_cl, &self.s_cl);
-        let chunks: Vec<Vec<Contact>> = if e.estimator == Estimator::Exact && nv > 2 * CHUNK {
-            (0..nv.div_ceil(CHUNK))
-                .into_par_iter()
-                .map(|c| {
-                    let keep = c * CHUNK;
-                    let end = (keep + CHUNK).min(nv);
-                    if c == 0 {
-                        e.pass(&cl[..end], &u[..end], &f_cl[..end], &head)
-                    } else {
-                        let mut start = keep - WARM;
-                        while start > 0 && s[keep] - s[start] < decay {
-                            start -= 1;
-                        }
-                        let mut v = e.pass(&cl[start..end], &u[start..end], &f_cl[start..end], &f_cl[start..=start]);
-                        v.drain(..keep - start);
-                        v
+        let Sink { cc, n, f, flags, .. } = out;
+        let size = if nv > 2 * CHUNK { CHUNK } else { nv };
+        cc.par_chunks_mut(size)
+            .zip(n.par_chunks_mut(size))
+            .zip(f.par_chunks_mut(size))
+            .zip(flags.par_chunks_mut(size))
+            .enumerate()
+            .for_each(|(c, (((cc, n), f), flags))| {
+                let keep = c * size;
+                let end = keep + cc.len();
+                if c == 0 {
+                    let mut sink = Sink { skip: 0, warm_cc: &mut [], warm_f: &mut [], cc, n, f, flags };
+                    e.pass(&cl[..end], &u[..end], &f_cl[..end], &s[..end], &head, &mut sink);
+                } else {
+                    let mut start = keep - WARM;
+                    while start > 0 && s[keep] - s[start] < decay {
+                        start -= 1;
                     }
-                })
-                .collect()
-        } else {
-            vec![e.pass(cl, u, f_cl, &head)]
-        };
-        for (i, c) in chunks.into_iter().flatten().enumerate() {
-            if !c.cc.iter().all(|v| v.is_finite()) {
-                return Err(fail(i));
-            }
-            self.cc[i] = c.cc;
-            self.n[i] = c.n;
-            self.f[i] = c.f;
-            self.flags[i] = c.flag;
-        }
+                    let (mut wcc, mut wf) = (vec![[0.0; 3]; keep - start], vec![[0.0; 3]; keep - start]);
+                    let mut sink = Sink { skip: keep - start, warm_cc: &mut wcc, warm_f: &mut wf, cc, n, f, flags };
+                    e.pass(&cl[start..end], &u[start..end], &f_cl[start..end], &s[start..end], &f_cl[start..=start], &mut sink);
+                }
+            });
         Ok(())
     }
 
@@ -1571,6 +1833,34 @@ mod tests {
     }
 
     #[test]
+    fn back_tangent3_direction_equals_tangent_back3() {
+        // `BackTangent3::dir` (closed-form weights, unnormalised) points along
+        // the Lagrange cubic's `tangent_back3`, on uneven and µm chords; none
+        // when a chord is shorter than `tiny`.
+        let tiny = 1e-12;
+        let cases: [[V3; 4]; 4] = [
+            [[0.0, 0.0, 0.0], [0.1, 0.01, 0.0], [0.2, 0.04, 0.01], [0.3, 0.09, 0.03]],
+            [[0.0, 0.0, 0.0], [0.05, 0.0, 0.002], [0.3, 0.02, 0.0], [0.41, 0.05, -0.01]],
+            [[1.0, 2.0, 3.0], [1.0 + 2e-6, 2.0, 3.0], [1.0 + 3e-6, 2.0 + 1e-6, 3.0], [1.0 + 5e-6, 2.0 + 1.5e-6, 3.0]],
+            [[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.1, 0.1, 0.0], [0.0, 0.1, 0.0]],
+        ];
+        for (i, [pa, p0, p1, p2]) in cases.into_iter().enumerate() {
+            let want = tangent_back3(pa, p0, p1, p2, tiny).unwrap();
+            let got = unit(BackTangent3::new(pa, p0, p1, tiny).dir(p2).unwrap(), 0.0).unwrap();
+            // case 2: µm chords 3.7 mm from the origin; tangent_back3 sums the
+            // weighted points themselves (weights ~1/h: ~1e-9 of cancellation
+            // error), BackTangent3 their offsets from p1 (exact in z here)
+            let tol = if i == 2 { 1e-8 } else { 1e-12 };
+            assert!(norm(sub(got, want)) < tol, "case {i}: {got:?} vs {want:?}");
+        }
+        let got = BackTangent3::new(cases[2][0], cases[2][1], cases[2][2], tiny).dir(cases[2][3]).unwrap();
+        assert!(got[2] == 0.0);
+        let (pa, p0, p1) = ([0.0; 3], [0.1, 0.0, 0.0], [0.2, 0.0, 0.0]);
+        assert!(BackTangent3::new(pa, p0, p1, tiny).dir([0.2 + 1e-13, 0.0, 0.0]).is_none());
+        assert!(BackTangent3::new(pa, pa, p1, tiny).dir([0.3, 0.0, 0.0]).is_none());
+    }
+
+    #[test]
     fn straight_line_offset_eq_1_18_1_21_both_estimators() {
         for est in [Estimator::Exact, Estimator::Thesis] {
             for tool in [Tool::ball(5.0).unwrap(), Tool::toric(6.0, 2.0).unwrap(), Tool::flat(4.0).unwrap()] {
@@ -1783,6 +2073,52 @@ mod tests {
         bad[6 * 33_333 + 4] = f64::NAN;
         let e = reference.evaluate(&bad).unwrap_err().to_string();
         assert!(e.contains("act_clu") && e.contains("sample 33333"), "{e}");
+    }
+
+    #[test]
+    fn reference_is_the_same_on_1_and_2_threads() {
+        // > 2 chunks of the causal pass (chunk bounds must not depend on the
+        // thread count), dense stretches (cubic tangent) between sparse ones
+        // (parabola), merged standstill samples; both estimators, bit for bit
+        let tool = Tool::ball(5.0).unwrap();
+        let (mut cc, mut n, mut f) = (vec![], vec![], vec![]);
+        let mut y = 0.0f64;
+        for k in 0..45_000 {
+            let h = if (k / 3000) % 2 == 0 { 0.3 } else { 0.03 };
+            if k % 7919 != 5 {
+                y += h;
+            }
+            let z = 3.0 * (y / 15.0).sin() + (y / 4.0).sin();
+            let dz = 0.2 * (y / 15.0).cos() + 0.25 * (y / 4.0).cos();
+            let t = unit([0.0, 1.0, dz], 0.0).unwrap();
+            cc.push([0.1 * (y / 7.0).sin(), y, z]);
+            f.push(t);
+            n.push([0.0, -t[2], t[1]]);
+        }
+        let r = cam(tool, 5.0, 0.0, &cc, &n, &f);
+        for est in [Estimator::Exact, Estimator::Thesis] {
+            let opts = ContourOptions { estimator: est, drop_standstill: true, ..Default::default() };
+            let build = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                pool.install(|| ContourReference::new(&r, tool, 5.0, 0.0, opts).unwrap())
+            };
+            let (a, b) = (build(1), build(2));
+            assert!(a.n_vertices() < 45_000 && a.n_vertices() > 2 * 16384);
+            let bits = |x: &ContourReference| -> Vec<u64> {
+                let mut v: Vec<u64> = Vec::new();
+                for p in [x.cc(), x.normals(), x.feeds(), x.tool_axes(), x.cl_line.pts()] {
+                    v.extend(p.iter().flatten().map(|c| c.to_bits()));
+                }
+                v.extend(x.s_cl.iter().map(|c| c.to_bits()));
+                v
+            };
+            assert!(bits(&a) == bits(&b), "{est:?}: the reference differs between 1 and 2 threads");
+            assert_eq!(a.flags, b.flags);
+            assert_eq!(a.vertex_of_sample(), b.vertex_of_sample());
+            let act: Vec<f64> = r.iter().enumerate().map(|(i, v)| if i % 6 == 2 { v + 0.003 * ((i / 6) as f64 * 0.7).sin() } else { *v }).collect();
+            let (ea, eb) = (a.evaluate(&act).unwrap(), b.evaluate(&act).unwrap());
+            assert!(ea.eps_c.iter().zip(&eb.eps_c).all(|(x, y)| x.to_bits() == y.to_bits()), "{est:?}: eps_c");
+        }
     }
 
     #[test]
