@@ -164,6 +164,18 @@ fn main() {
             let mut st = reference.initial_state_at(k0 - 200, k0 - 210);
             reference.advance(&mut st, &a[6 * (k0 - 200)..6 * k0]).unwrap();
             let (mut out, mut check) = (vec![0.0; m], vec![0.0; m]);
+            // ROUGH=1: every candidate perturbed by its own ±20 µm per sample
+            // (neighbouring candidates on different segments more often)
+            let mut cands = cands.clone();
+            if std::env::var("ROUGH").is_ok_and(|v| v == "1") {
+                let mut seed = 11u64;
+                for (i, v) in cands.iter_mut().enumerate() {
+                    if i % 6 < 3 {
+                        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                        *v += 0.04 * (((seed >> 11) as f64) / (1u64 << 53) as f64 - 0.5);
+                    }
+                }
+            }
             let (mut t_new, mut t_ref) = (f64::INFINITY, f64::INFINITY);
             for _ in 0..40 {
                 let t0 = Instant::now();

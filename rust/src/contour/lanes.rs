@@ -15,6 +15,7 @@
 
 use super::lane::{self, L, P};
 use super::{ActualState, ContourReference};
+use crate::tool::{norm, scale};
 
 /// Candidates per kernel call.
 pub(super) const LANES: usize = lane::N;
@@ -49,17 +50,35 @@ impl ContourReference {
         // the common branch of `actual_cc` exists for θn = 0 only, and is
         // written here for the ball (no v of (1.3))
         let lockstep = self.pose.yaw_free() && !self.tool.needs_v();
-        for i in 0..h {
+        // Candidates that disagree tend to go on disagreeing, and a failed
+        // try costs up to a lockstep sample on top of the four scalar ones:
+        // after two failures in a row the rest of the horizon goes candidate
+        // by candidate (as `sum_sq_one`, from the states reached). Only the
+        // speed depends on that: both ways give the same bits.
+        let mut misses = 0;
+        let mut i = 0;
+        while i < h && lockstep && misses < 2 {
             let col = |c: usize| L(std::array::from_fn(|l| cands[l][6 * i + c]));
             let cl: P = [col(0), col(1), col(2)];
             // normalised exactly as `sum_sq_one` (and `read_pose`) does
             let u: P = [col(3), col(4), col(5)];
             let u = lane::scale_p(u, lane::splat(1.0) / lane::dot_pp(u, u).sqrt());
-            if !(lockstep && self.step_four(&mut st, &cl, &u, &mut acc)) {
+            if self.step_four(&mut st, &cl, &u, &mut acc) {
+                misses = 0;
+            } else {
+                misses += 1;
                 for l in 0..LANES {
                     let (e, _, _) = self.step_cc(&mut st[l], lane::lane(&cl, l), lane::lane(&u, l));
                     acc[l] += e * e;
                 }
+            }
+            i += 1;
+        }
+        for l in 0..LANES {
+            for r in cands[l][6 * i..].chunks_exact(6) {
+                let u = [r[3], r[4], r[5]];
+                let (e, _, _) = self.step_cc(&mut st[l], [r[0], r[1], r[2]], scale(u, 1.0 / norm(u)));
+                acc[l] += e * e;
             }
         }
         acc.map(|a| if a.is_finite() { a } else { f64::INFINITY })
