@@ -195,8 +195,9 @@ mod tests {
     }
 
     /// Candidates for samples k0..k0+h: the actual path with small z offsets
-    /// (lanes in lockstep), and every 5th with 50 µm jumps on some samples
-    /// (lanes that disagree: the per-candidate fallback).
+    /// (lanes in lockstep), every 5th with 50 µm jumps on some samples (lanes
+    /// that disagree: samples one by one), and one zigzagging (the rest of the
+    /// horizon one by one).
     fn candidates(a: &[f64], k0: usize, h: usize, m: usize) -> Vec<f64> {
         let mut c = Vec::with_capacity(m * h * 6);
         for i in 0..m {
@@ -205,6 +206,11 @@ mod tests {
                 r[2] += if i % 2 == 0 { 1e-4 } else { -1e-4 } * i as f64;
                 if i % 5 == 4 && s % 3 == 1 {
                     r[1] += 0.05;
+                }
+                // from sample 10 on, zigzag by ±30 µm along the path: the group
+                // disagrees sample after sample and finishes one by one
+                if i == 6 && s >= 10 {
+                    r[1] += if s % 2 == 0 { 0.03 } else { -0.03 };
                 }
                 c.extend_from_slice(&r);
             }
