@@ -80,16 +80,47 @@ def run(label: str) -> None:
         t_b, _ = best_of(lambda: r.sum_sq_batch(cands, history=hist, start_segment=k0 - 210, start_sample=k0 - 200), repeat=5)
         rate = m * h / t_b
         print(f"[{label}] {est:6s} batch {m} candidates x {h}: {t_b * 1e3:.2f} ms, {rate / 1e6:.1f} M point evaluations/s")
-        # Candidates that differ by independent 20 µm noise per sample (not
-        # one z offset each): neighbouring candidates then sit on different
-        # reference segments more often, and the four-candidate kernel falls
-        # back to one by one there.
-        rng = np.random.default_rng(1)
-        rough = np.ascontiguousarray(cands.copy())
-        rough[:, :, :3] += rng.normal(scale=0.02, size=(m, h, 3))
-        t_r, _ = best_of(lambda: r.sum_sq_batch(rough, history=hist, start_segment=k0 - 210, start_sample=k0 - 200), repeat=5)
-        print(f"[{label}] {est:6s} batch, candidates with independent 20 um noise: {m * h / t_r / 1e6:.1f} M point evaluations/s")
+        # Other candidate sets (same reference, same start). Candidates that
+        # differ smoothly, as the responses to other gains do: each its own
+        # 3-D offset curve of up to 10 µm over the horizon. With the 4-sample
+        # lag above every actual point sits at a reference vertex, where a few
+        # µm along the path decide between two segments and neighbouring
+        # candidates disagree (the four-candidate kernel then goes one by
+        # one); a drive's lag is not a whole number of samples: also at 4.37.
+        rng = np.random.default_rng(2)
+        ph = rng.uniform(0, 2 * np.pi, size=(m, 1, 3))
+        amp = rng.uniform(-0.01, 0.01, size=(m, 1, 3))
+        wave = amp * np.sin(2 * np.pi * np.arange(h)[None, :, None] / h + ph)
+        frac = lagged(ref, act, 4.37)
+        rough = cands.copy()
+        rough[:, :, :3] += np.random.default_rng(1).normal(scale=0.02, size=(m, h, 3))
+        for name, base, c in [
+            ("own smooth 10 um offsets, lag 4", act, act[None, k0 : k0 + h]),
+            ("own smooth 10 um offsets, lag 4.37", frac, frac[None, k0 : k0 + h]),
+            ("independent 20 um noise per sample, lag 4", act, None),
+        ]:
+            if c is None:
+                c = rough
+            else:
+                c = np.repeat(c, m, axis=0)
+                c[:, :, :3] += wave
+            c = np.ascontiguousarray(c)
+            hb = base[k0 - 200 : k0]
+            t_c, _ = best_of(lambda: r.sum_sq_batch(c, history=hb, start_segment=k0 - 210, start_sample=k0 - 200), repeat=5)
+            print(f"[{label}] {est:6s} batch, candidates with {name}: {m * h / t_c / 1e6:.1f} M point evaluations/s")
 
+
+def lagged(ref, act, lag: float):
+    """The actual path with a fractional lag: the reference interpolated at
+    k − lag (tool axes renormalised), plus the same noise as `act`."""
+    n = len(ref)
+    k = np.arange(n) - lag
+    i0 = np.clip(np.floor(k).astype(int), 0, n - 2)
+    w = np.clip(k - i0, 0.0, 1.0)[:, None]
+    a = ref[i0] * (1.0 - w) + ref[i0 + 1] * w
+    a[:, 3:] /= np.linalg.norm(a[:, 3:], axis=1, keepdims=True)
+    a[:, :3] += act[:, :3] - ref[np.maximum(np.arange(n) - 4, 0), :3]
+    return np.ascontiguousarray(a)
 
 def main() -> None:
     if "--child" in sys.argv:

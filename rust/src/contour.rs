@@ -1489,8 +1489,19 @@ impl ContourReference {
                 format!("has {n} samples but the reference has {}: both must be sampled at the same instants", self.n_samples()),
             ));
         }
-        const CHUNK: usize = 16384;
         let flank = self.opts.flank_height.is_some();
+        if rayon::current_num_threads() == 1 {
+            // one pass (the same values: pass 2 only recomputes what pass 1
+            // knew, ~15 % more work that only pays with a second thread)
+            let mut st = self.initial_state(0);
+            let mut out = ContourResult::with_capacity(n, flank);
+            for k in 0..n {
+                let (cl, u) = read_pose("act_clu", act_clu, k)?;
+                out.push(&self.step(&mut st, cl, u));
+            }
+            return Ok(out);
+        }
+        const CHUNK: usize = 16384;
         let parts: Vec<std::sync::OnceLock<ContourResult>> = (0..n.div_ceil(CHUNK)).map(|_| std::sync::OnceLock::new()).collect();
         // a bad sample stops pass 1 with its error (the partial result is dropped)
         let mut bad = None;
