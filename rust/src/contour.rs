@@ -98,6 +98,7 @@ mod polyline;
 use polyline::{Match, Polyline};
 
 use crate::errors::{OgaError, Result};
+use crate::memory;
 pub use crate::tool::{Tool, ToolPose, V3};
 use crate::tool::{add, axpy, cross, dot, norm, scale, sub, unit};
 
@@ -1005,8 +1006,8 @@ impl ContourReference {
         // The rows, validated in parallel; an invalid row gets a NaN tool axis and
         // its error is raised by the sequential merge below when it reaches it, so
         // that the first error in sample order is the one reported.
-        let mut cl_sample = Vec::with_capacity(n_s);
-        let mut u = Vec::with_capacity(n_s);
+        let mut cl_sample = memory::vec_with_capacity(n_s);
+        let mut u = memory::vec_with_capacity(n_s);
         (0..n_s)
             .into_par_iter()
             .map(|k| read_pose("ref_clu", ref_clu, k).unwrap_or((NAN3, NAN3)))
@@ -1014,10 +1015,10 @@ impl ContourReference {
         // Standstill merge (sequential: a sample is compared with the last kept
         // vertex). The tool axes are compacted in place (a vertex's sample is at
         // or after its index); the C_L arc length accumulates the kept steps.
-        let mut cl = Vec::with_capacity(n_s);
-        let mut s_cl = Vec::with_capacity(n_s);
-        let mut vertex_of_sample = Vec::with_capacity(n_s);
-        let mut first_sample_of_vertex = Vec::with_capacity(n_s);
+        let mut cl = memory::vec_with_capacity(n_s);
+        let mut s_cl = memory::vec_with_capacity(n_s);
+        let mut vertex_of_sample = memory::vec_with_capacity(n_s);
+        let mut first_sample_of_vertex = memory::vec_with_capacity(n_s);
         let mut acc = 0.0;
         for k in 0..n_s {
             let (p, uk) = (cl_sample[k], u[k]);
@@ -1059,7 +1060,7 @@ impl ContourReference {
         // chords are ≥ min_step > 0: the arc rule (the only use of the previous
         // feed) never applies there, so the feeds are independent (parallel).
         let f_first = tangent_fwd(cl[0], cl[1], cl.get(2).copied(), 0.0).unwrap();
-        let mut f_cl = Vec::with_capacity(nv);
+        let mut f_cl = memory::vec_with_capacity(nv);
         (0..nv)
             .into_par_iter()
             .with_min_len(4096)
@@ -1122,7 +1123,12 @@ impl ContourReference {
     fn estimate_contacts(&mut self, tilt_deg: f64, yaw_deg: f64) -> Result<()> {
         let nv = self.cl.len();
         let e = self.est;
-        let (mut cc, mut n, mut f, mut flags) = (vec![[0.0; 3]; nv], vec![[0.0; 3]; nv], vec![[0.0; 3]; nv], vec![0u8; nv]);
+        let zeros = || -> Vec<V3> {
+            let mut v = memory::vec_with_capacity(nv);
+            v.resize(nv, [0.0; 3]);
+            v
+        };
+        let (mut cc, mut n, mut f, mut flags) = (zeros(), zeros(), zeros(), vec![0u8; nv]);
         if e.estimator == Estimator::Thesis {
             e.contacts_1_10(&self.cl, &self.u, &self.f_cl, Sink { skip: 0, warm_cc: &mut [], warm_f: &mut [], cc: &mut cc, n: &mut n, f: &mut f, flags: &mut flags });
         } else {
@@ -1680,15 +1686,15 @@ impl ContourResult {
     fn with_capacity(n: usize, flank: bool) -> Self {
         let fl = if flank { n } else { 0 };
         ContourResult {
-            eps_c: Vec::with_capacity(n),
-            eps_l: Vec::with_capacity(n),
-            eps_u: Vec::with_capacity(n),
-            e_t: Vec::with_capacity(n),
-            cc: Vec::with_capacity(n),
-            segment: Vec::with_capacity(n),
-            eps_fl: Vec::with_capacity(fl),
-            eps_fh: Vec::with_capacity(fl),
-            eps_f: Vec::with_capacity(fl),
+            eps_c: memory::vec_with_capacity(n),
+            eps_l: memory::vec_with_capacity(n),
+            eps_u: memory::vec_with_capacity(n),
+            e_t: memory::vec_with_capacity(n),
+            cc: memory::vec_with_capacity(n),
+            segment: memory::vec_with_capacity(n),
+            eps_fl: memory::vec_with_capacity(fl),
+            eps_fh: memory::vec_with_capacity(fl),
+            eps_f: memory::vec_with_capacity(fl),
         }
     }
     fn append(&mut self, o: &ContourResult) {

@@ -16,6 +16,7 @@ pub mod jerk_lp;
 pub mod kinematics;
 pub mod linear;
 pub mod machine;
+pub mod memory;
 pub mod objective;
 pub mod oga;
 pub mod optimise;

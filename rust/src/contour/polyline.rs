@@ -100,7 +100,7 @@ impl Polyline {
     /// segments are independent of each other: built in parallel.
     pub(super) fn new(pts: Vec<V3>) -> Polyline {
         let n = pts.len() - 1;
-        let mut seg = Vec::with_capacity(n);
+        let mut seg = crate::memory::vec_with_capacity(n);
         (0..n).into_par_iter().with_min_len(4096).map(|i| Seg::new(&pts, i)).collect_into_vec(&mut seg);
         // f64::max ignores NaN and is exact: the same maximum in any order
         let max_len = seg.par_iter().with_min_len(4096).map(|g| g.len).reduce(|| 0.0, f64::max);
