@@ -143,7 +143,7 @@ impl PyContourReference {
         let res = py.allow_threads(|| guard(|| r.evaluate(&rows)))?;
         let d = PyDict::new(py);
         let m = res.eps_c.len();
-        let cc: Vec<f64> = res.cc.iter().flat_map(|c| c.iter().copied()).collect();
+        let cc: Vec<f64> = res.cc.into_flattened(); // no copy: [f64; 3] rows are contiguous
         d.set_item("eps_c", res.eps_c.into_pyarray(py))?;
         d.set_item("eps_l", res.eps_l.into_pyarray(py))?;
         d.set_item("eps_u", res.eps_u.into_pyarray(py))?;
