@@ -1,128 +1,273 @@
 //! Four doubles evaluated together (`L`), and points of four (`P`, structure
 //! of arrays), for the batch kernel of four candidates (`lanes`).
 //!
-//! Every operation is the scalar IEEE operation applied lane by lane, written
-//! over contiguous arrays so that the compiler emits one vector instruction
-//! for the four lanes (two with baseline SSE2, one with AVX2). No fused
-//! multiply-add and no reassociation: a lane's value is bit for bit the value
-//! the scalar expression of the same shape gives (`tool::dot` is
-//! `(a0·b0 + a1·b1) + a2·b2`, and so is `dot_pv` here).
+//! Every operation is the scalar IEEE operation applied lane by lane: no fused
+//! multiply-add and no reassociation, so a lane's value is bit for bit the
+//! value the scalar expression of the same shape gives (`tool::dot` is
+//! `(a0·b0 + a1·b1) + a2·b2`, and so is `dot_pp` here).
+//!
+//! On x86-64 `L` is one AVX register and its methods are AVX instructions
+//! (written with intrinsics: left to itself the compiler vectorised this code
+//! at 128 bits only). They may run only where AVX2 was detected: the one
+//! caller is the AVX2 kernel of `lanes` (and its test, which checks first).
+//! Elsewhere `L` is an array of four doubles.
 
 use crate::tool::V3;
 
-pub(super) const N: usize = 4;
+#[cfg(target_arch = "x86_64")]
+mod imp {
+    use std::arch::x86_64::*;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(super) struct L(pub [f64; N]);
+    /// Four doubles in one AVX register.
+    #[derive(Debug, Clone, Copy)]
+    pub struct L(__m256d);
+
+    /// A decision per lane (all-ones or all-zeros lanes).
+    #[derive(Debug, Clone, Copy)]
+    pub struct M(__m256d);
+
+    // SAFETY (every `unsafe` block below): AVX instructions on registers and
+    // on local arrays of four doubles; the module docs say where they may run.
+    impl L {
+        #[inline(always)]
+        pub fn splat(v: f64) -> L {
+            unsafe { L(_mm256_set1_pd(v)) }
+        }
+        #[inline(always)]
+        pub fn from_array(a: [f64; 4]) -> L {
+            unsafe { L(_mm256_loadu_pd(a.as_ptr())) }
+        }
+        #[inline(always)]
+        pub fn to_array(self) -> [f64; 4] {
+            let mut a = [0.0; 4];
+            unsafe { _mm256_storeu_pd(a.as_mut_ptr(), self.0) };
+            a
+        }
+        #[inline(always)]
+        pub fn sqrt(self) -> L {
+            unsafe { L(_mm256_sqrt_pd(self.0)) }
+        }
+        /// `f64::clamp` lane by lane (NaN stays NaN).
+        #[inline(always)]
+        pub fn clamp(self, lo: f64, hi: f64) -> L {
+            let (lo, hi) = (L::splat(lo), L::splat(hi));
+            let x = self.select(self.lt(lo), lo);
+            x.select(x.gt(hi), hi)
+        }
+        #[inline(always)]
+        pub fn lt(self, b: L) -> M {
+            unsafe { M(_mm256_cmp_pd::<_CMP_LT_OQ>(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub fn le(self, b: L) -> M {
+            unsafe { M(_mm256_cmp_pd::<_CMP_LE_OQ>(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub fn gt(self, b: L) -> M {
+            unsafe { M(_mm256_cmp_pd::<_CMP_GT_OQ>(self.0, b.0)) }
+        }
+        /// `self >= 1` lane by lane.
+        #[inline(always)]
+        pub fn ge_one(self) -> M {
+            unsafe { M(_mm256_cmp_pd::<_CMP_GE_OQ>(self.0, _mm256_set1_pd(1.0))) }
+        }
+        /// `f64::is_finite` lane by lane: |x| < ∞ (false for NaN).
+        #[inline(always)]
+        pub fn is_finite(self) -> M {
+            unsafe {
+                let abs = _mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0);
+                M(_mm256_cmp_pd::<_CMP_LT_OQ>(abs, _mm256_set1_pd(f64::INFINITY)))
+            }
+        }
+        /// `if m { a } else { self }` lane by lane.
+        #[inline(always)]
+        pub fn select(self, m: M, a: L) -> L {
+            unsafe { L(_mm256_blendv_pd(self.0, a.0, m.0)) }
+        }
+    }
+
+    macro_rules! op {
+        ($tr:ident, $f:ident, $intr:ident) => {
+            impl std::ops::$tr for L {
+                type Output = L;
+                #[inline(always)]
+                fn $f(self, b: L) -> L {
+                    unsafe { L($intr(self.0, b.0)) }
+                }
+            }
+        };
+    }
+    op!(Add, add, _mm256_add_pd);
+    op!(Sub, sub, _mm256_sub_pd);
+    op!(Mul, mul, _mm256_mul_pd);
+    op!(Div, div, _mm256_div_pd);
+
+    impl std::ops::Neg for L {
+        type Output = L;
+        /// The sign bit flipped, as scalar `-x`.
+        #[inline(always)]
+        fn neg(self) -> L {
+            unsafe { L(_mm256_xor_pd(self.0, _mm256_set1_pd(-0.0))) }
+        }
+    }
+
+    impl M {
+        #[inline(always)]
+        fn bits(self) -> i32 {
+            unsafe { _mm256_movemask_pd(self.0) }
+        }
+        #[inline(always)]
+        pub fn and(self, b: M) -> M {
+            unsafe { M(_mm256_and_pd(self.0, b.0)) }
+        }
+        #[inline(always)]
+        pub fn all(self) -> bool {
+            self.bits() == 0b1111
+        }
+        /// The common value of the four decisions, `None` when they differ.
+        #[inline(always)]
+        pub fn uniform(self) -> Option<bool> {
+            match self.bits() {
+                0 => Some(false),
+                0b1111 => Some(true),
+                _ => None,
+            }
+        }
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+mod imp {
+    /// Four doubles (the compiler vectorises what it can).
+    #[derive(Debug, Clone, Copy)]
+    pub struct L([f64; 4]);
+
+    /// A decision per lane.
+    #[derive(Debug, Clone, Copy)]
+    pub struct M([bool; 4]);
+
+    #[inline(always)]
+    fn zip(a: L, b: L, f: impl Fn(f64, f64) -> f64) -> L {
+        L(std::array::from_fn(|i| f(a.0[i], b.0[i])))
+    }
+
+    impl L {
+        #[inline(always)]
+        pub fn splat(v: f64) -> L {
+            L([v; 4])
+        }
+        #[inline(always)]
+        pub fn from_array(a: [f64; 4]) -> L {
+            L(a)
+        }
+        #[inline(always)]
+        pub fn to_array(self) -> [f64; 4] {
+            self.0
+        }
+        #[inline(always)]
+        pub fn sqrt(self) -> L {
+            L(self.0.map(f64::sqrt))
+        }
+        #[inline(always)]
+        pub fn clamp(self, lo: f64, hi: f64) -> L {
+            L(self.0.map(|x| x.clamp(lo, hi)))
+        }
+        #[inline(always)]
+        pub fn lt(self, b: L) -> M {
+            M(std::array::from_fn(|i| self.0[i] < b.0[i]))
+        }
+        #[inline(always)]
+        pub fn le(self, b: L) -> M {
+            M(std::array::from_fn(|i| self.0[i] <= b.0[i]))
+        }
+        #[inline(always)]
+        pub fn gt(self, b: L) -> M {
+            M(std::array::from_fn(|i| self.0[i] > b.0[i]))
+        }
+        #[inline(always)]
+        pub fn ge_one(self) -> M {
+            M(std::array::from_fn(|i| self.0[i] >= 1.0))
+        }
+        #[inline(always)]
+        pub fn is_finite(self) -> M {
+            M(std::array::from_fn(|i| self.0[i].is_finite()))
+        }
+        #[inline(always)]
+        pub fn select(self, m: M, a: L) -> L {
+            L(std::array::from_fn(|i| if m.0[i] { a.0[i] } else { self.0[i] }))
+        }
+    }
+
+    macro_rules! op {
+        ($tr:ident, $f:ident, $o:tt) => {
+            impl std::ops::$tr for L {
+                type Output = L;
+                #[inline(always)]
+                fn $f(self, b: L) -> L {
+                    zip(self, b, |x, y| x $o y)
+                }
+            }
+        };
+    }
+    op!(Add, add, +);
+    op!(Sub, sub, -);
+    op!(Mul, mul, *);
+    op!(Div, div, /);
+
+    impl std::ops::Neg for L {
+        type Output = L;
+        #[inline(always)]
+        fn neg(self) -> L {
+            L(self.0.map(|x| -x))
+        }
+    }
+
+    impl M {
+        #[inline(always)]
+        pub fn and(self, b: M) -> M {
+            M(std::array::from_fn(|i| self.0[i] & b.0[i]))
+        }
+        #[inline(always)]
+        pub fn all(self) -> bool {
+            self.0.iter().all(|&b| b)
+        }
+        #[inline(always)]
+        pub fn uniform(self) -> Option<bool> {
+            if self.0.iter().all(|&b| b == self.0[0]) {
+                Some(self.0[0])
+            } else {
+                None
+            }
+        }
+    }
+}
+
+pub(super) use imp::{L, M};
+
+pub(super) const N: usize = 4;
 
 /// A point per lane: x, y, z of the four lanes.
 pub(super) type P = [L; 3];
 
-/// A decision per lane.
-pub(super) type M = [bool; N];
-
 #[inline(always)]
 pub(super) fn splat(v: f64) -> L {
-    L([v; N])
-}
-
-#[inline(always)]
-fn zip(a: L, b: L, f: impl Fn(f64, f64) -> f64) -> L {
-    L(std::array::from_fn(|i| f(a.0[i], b.0[i])))
-}
-
-impl std::ops::Add for L {
-    type Output = L;
-    #[inline(always)]
-    fn add(self, b: L) -> L {
-        zip(self, b, |x, y| x + y)
-    }
-}
-impl std::ops::Sub for L {
-    type Output = L;
-    #[inline(always)]
-    fn sub(self, b: L) -> L {
-        zip(self, b, |x, y| x - y)
-    }
-}
-impl std::ops::Mul for L {
-    type Output = L;
-    #[inline(always)]
-    fn mul(self, b: L) -> L {
-        zip(self, b, |x, y| x * y)
-    }
-}
-impl std::ops::Div for L {
-    type Output = L;
-    #[inline(always)]
-    fn div(self, b: L) -> L {
-        zip(self, b, |x, y| x / y)
-    }
-}
-impl std::ops::Neg for L {
-    type Output = L;
-    #[inline(always)]
-    fn neg(self) -> L {
-        L(self.0.map(|x| -x))
-    }
-}
-
-impl L {
-    #[inline(always)]
-    pub(super) fn sqrt(self) -> L {
-        L(self.0.map(f64::sqrt))
-    }
-    /// `f64::clamp` lane by lane (same NaN behaviour).
-    #[inline(always)]
-    pub(super) fn clamp(self, lo: f64, hi: f64) -> L {
-        L(self.0.map(|x| x.clamp(lo, hi)))
-    }
-    #[inline(always)]
-    pub(super) fn lt(self, b: L) -> M {
-        std::array::from_fn(|i| self.0[i] < b.0[i])
-    }
-    #[inline(always)]
-    pub(super) fn le(self, b: L) -> M {
-        std::array::from_fn(|i| self.0[i] <= b.0[i])
-    }
-    #[inline(always)]
-    pub(super) fn gt(self, b: L) -> M {
-        std::array::from_fn(|i| self.0[i] > b.0[i])
-    }
-    /// `self >= 1` lane by lane.
-    #[inline(always)]
-    pub(super) fn ge_one(self) -> M {
-        std::array::from_fn(|i| self.0[i] >= 1.0)
-    }
-    #[inline(always)]
-    pub(super) fn is_finite(self) -> M {
-        std::array::from_fn(|i| self.0[i].is_finite())
-    }
-    /// `if m { a } else { self }` lane by lane.
-    #[inline(always)]
-    pub(super) fn select(self, m: M, a: L) -> L {
-        L(std::array::from_fn(|i| if m[i] { a.0[i] } else { self.0[i] }))
-    }
+    L::splat(v)
 }
 
 #[inline(always)]
 pub(super) fn and(a: M, b: M) -> M {
-    std::array::from_fn(|i| a[i] & b[i])
+    a.and(b)
 }
 
 #[inline(always)]
 pub(super) fn all(m: M) -> bool {
-    m[0] & m[1] & m[2] & m[3]
+    m.all()
 }
 
 /// The common value of four decisions, `None` when they differ.
 #[inline(always)]
 pub(super) fn uniform(m: M) -> Option<bool> {
-    if m[1] == m[0] && m[2] == m[0] && m[3] == m[0] {
-        Some(m[0])
-    } else {
-        None
-    }
+    m.uniform()
 }
 
 #[inline(always)]
@@ -166,8 +311,9 @@ pub(super) fn select_p(a: P, m: M, b: P) -> P {
     [a[0].select(m, b[0]), a[1].select(m, b[1]), a[2].select(m, b[2])]
 }
 
-/// Lane `i` of a point.
+/// The four lanes of a point, one `V3` each.
 #[inline(always)]
-pub(super) fn lane(p: &P, i: usize) -> V3 {
-    [p[0].0[i], p[1].0[i], p[2].0[i]]
+pub(super) fn lanes(p: &P) -> [V3; N] {
+    let (x, y, z) = (p[0].to_array(), p[1].to_array(), p[2].to_array());
+    std::array::from_fn(|i| [x[i], y[i], z[i]])
 }

@@ -30,12 +30,15 @@ impl ContourReference {
                 // SAFETY: the CPU has AVX2 (checked just above)
                 return unsafe { self.sum_sq_four_avx2(start, cands) };
             }
+            // `lane::L` is AVX here: without it, one by one
+            cands.map(|c| self.sum_sq_one(start, c))
         }
+        #[cfg(not(target_arch = "x86_64"))]
         self.sum_sq_four_lanes(start, cands)
     }
 
-    /// The same code compiled for AVX2 (4 doubles per instruction; baseline
-    /// x86-64 has 2). No FMA: the results stay those of the scalar code.
+    /// The kernel compiled for AVX2, where `lane::L` may run. No FMA: the
+    /// results stay those of the scalar code.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn sum_sq_four_avx2(&self, start: &ActualState, cands: [&[f64]; LANES]) -> [f64; LANES] {
@@ -58,7 +61,7 @@ impl ContourReference {
         let mut misses = 0;
         let mut i = 0;
         while i < h && lockstep && misses < 2 {
-            let col = |c: usize| L(std::array::from_fn(|l| cands[l][6 * i + c]));
+            let col = |c: usize| L::from_array(std::array::from_fn(|l| cands[l][6 * i + c]));
             let cl: P = [col(0), col(1), col(2)];
             // normalised exactly as `sum_sq_one` (and `read_pose`) does
             let u: P = [col(3), col(4), col(5)];
@@ -67,8 +70,9 @@ impl ContourReference {
                 misses = 0;
             } else {
                 misses += 1;
+                let (cl, u) = (lane::lanes(&cl), lane::lanes(&u));
                 for l in 0..LANES {
-                    let (e, _, _) = self.step_cc(&mut st[l], lane::lane(&cl, l), lane::lane(&u, l));
+                    let (e, _, _) = self.step_cc(&mut st[l], cl[l], u[l]);
                     acc[l] += e * e;
                 }
             }
@@ -112,16 +116,17 @@ impl ContourReference {
         let nf = lane::axpy_p(lane::splat3(na), lam_c, lane::splat3(crate::tool::sub(nb, na)));
         let below = lane::dot_pp(nf, e).lt(lane::splat(0.0));
         let d = d2.sqrt();
-        let eps = d.select(below, -d);
+        let eps = d.select(below, -d).to_array();
+        let (lam_l, lam_c) = (lam_l.to_array(), lam_c.to_array());
         for l in 0..LANES {
-            acc[l] += eps.0[l] * eps.0[l];
+            acc[l] += eps[l] * eps[l];
             let s = &mut st[l];
             s.seg_l = j as u32;
-            s.lam_l = lam_l.0[l];
+            s.lam_l = lam_l[l];
             s.fresh = false;
             s.k += 1;
             s.seg_c = jc as u32;
-            s.lam_c = lam_c.0[l];
+            s.lam_c = lam_c[l];
         }
         true
     }
@@ -231,14 +236,26 @@ mod tests {
                 let one = reference.sum_sq_one(&st, c);
                 assert_eq!(out[i].to_bits(), one.to_bits(), "candidate {i} at {k0}: {} vs {one}", out[i]);
             }
+            // candidates on the reference samples themselves, 4.0 samples
+            // behind: every point sits on a vertex, at distance 0 of both its
+            // segments (the tie rule of `descend`), Fig 1.15's ε_C = 0
+            let on: Vec<f64> = (0..8).flat_map(|_| reference_rows(reference, k0 - 4, h)).collect();
+            let mut out8 = vec![0.0; 8];
+            reference.sum_sq_batch(&st, &on, h, &mut out8).unwrap();
+            for (i, c) in on.chunks_exact(6 * h).enumerate() {
+                assert_eq!(out8[i].to_bits(), reference.sum_sq_one(&st, c).to_bits(), "on the reference, {i} at {k0}");
+            }
             // candidate 0 is the actual path itself: the metric's own sum
             let metric: f64 = full.eps_c[k0..k0 + h].iter().map(|e| e * e).sum();
             assert_eq!(out[0].to_bits(), metric.to_bits(), "at {k0}");
             // lockstep taken or not, one sample of the first four candidates
+            if !lanes_can_run() {
+                continue;
+            }
             let mut four = [st; LANES];
             let col = |l: usize, c: usize| cands[l * 6 * h + c];
-            let cl: P = std::array::from_fn(|c| L(std::array::from_fn(|l| col(l, c))));
-            let u: P = std::array::from_fn(|c| L(std::array::from_fn(|l| col(l, 3 + c))));
+            let cl: P = std::array::from_fn(|c| L::from_array(std::array::from_fn(|l| col(l, c))));
+            let u: P = std::array::from_fn(|c| L::from_array(std::array::from_fn(|l| col(l, 3 + c))));
             let u = lane::scale_p(u, lane::splat(1.0) / lane::dot_pp(u, u).sqrt());
             let mut acc = [0.0; LANES];
             let taken = self_step_four(reference, &mut four, &cl, &u, &mut acc);
@@ -256,8 +273,27 @@ mod tests {
         }
     }
 
+    /// Rows k..k+h of the reference (C_L, u) as the reference holds them.
+    fn reference_rows(r: &ContourReference, k: usize, h: usize) -> Vec<f64> {
+        (k..k + h)
+            .flat_map(|i| {
+                let v = r.vertex_of_sample()[i] as usize;
+                let (p, u) = (r.cl_line.pts()[v], r.tool_axes()[v]);
+                [p[0], p[1], p[2], u[0], u[1], u[2]]
+            })
+            .collect()
+    }
+
     fn self_step_four(r: &ContourReference, st: &mut [ActualState; LANES], cl: &P, u: &P, acc: &mut [f64; LANES]) -> bool {
         r.pose.yaw_free() && !r.tool.needs_v() && r.step_four(st, cl, u, acc)
+    }
+
+    /// `lane::L` is AVX on x86-64: the direct calls of the test need the CPU's AVX2.
+    fn lanes_can_run() -> bool {
+        #[cfg(target_arch = "x86_64")]
+        return std::arch::is_x86_feature_detected!("avx2");
+        #[cfg(not(target_arch = "x86_64"))]
+        true
     }
 
     #[test]
