@@ -1014,9 +1014,9 @@ fn plan_section_lp(machine: &Machine, path: &Path, grid: &Grid, opts: &PlanOptio
     let u0_fine: Vec<f64> = (0..grid.n)
         .map(|i| {
             let mut c = grid.feed[i];
-            for a in 0..5 {
-                if grid.qs[i][a] > 0.0 {
-                    c = c.min(margin * lim[a].v / grid.qs[i][a]);
+            for (l, &q) in lim.iter().zip(&grid.qs[i]) {
+                if q > 0.0 {
+                    c = c.min(margin * l.v / q);
                 }
             }
             (c * c).min(va[i])

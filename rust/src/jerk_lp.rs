@@ -187,12 +187,11 @@ fn solve_once(p: &Problem, u: &[f64]) -> Result<Vec<f64>> {
     // and the jerk coefficients ~10⁵).
     let scale = u.iter().cloned().fold(0.0, f64::max).max(1e-12);
     // 0 ≤ b_i ≤ U_i
-    for i in 1..n - 1 {
-        let c = i - 1;
+    for (c, &ui) in u[1..n - 1].iter().enumerate() {
         rows.push(r);
         cols.push(c);
         vals.push(1.0);
-        rhs.push(u[i] / scale);
+        rhs.push(ui / scale);
         r += 1;
         rows.push(r);
         cols.push(c);
