@@ -450,7 +450,19 @@ struct Sink<'a> {
     flags: &'a mut [u8],
 }
 
-impl Sink<'_> {
+impl<'a> Sink<'a> {
+    /// The sink cut into runs of `size` vertices (the last one shorter), with
+    /// their indices, for parallel writers; no warm-up.
+    fn par_chunks(self, size: usize) -> impl IndexedParallelIterator<Item = (usize, Sink<'a>)> {
+        let Sink { cc, n, f, flags, .. } = self;
+        cc.par_chunks_mut(size)
+            .zip(n.par_chunks_mut(size))
+            .zip(f.par_chunks_mut(size))
+            .zip(flags.par_chunks_mut(size))
+            .enumerate()
+            .map(|(c, (((cc, n), f), flags))| (c, Sink { skip: 0, warm_cc: &mut [], warm_f: &mut [], cc, n, f, flags }))
+    }
+
     #[inline(always)]
     fn put(&mut self, i: usize, c: Contact) {
         if i < self.skip {
@@ -494,22 +506,16 @@ impl Estim {
     /// parallel); a vertex without a normal gets NaN and flag 2.
     fn contacts_1_10(&self, cl: &[V3], u: &[V3], f_cl: &[V3], out: Sink<'_>) {
         const PAR: usize = 4096;
-        let Sink { cc, n, f, flags, .. } = out;
-        cc.par_chunks_mut(PAR)
-            .zip(n.par_chunks_mut(PAR))
-            .zip(f.par_chunks_mut(PAR))
-            .zip(flags.par_chunks_mut(PAR))
-            .enumerate()
-            .for_each(|(c, (((cc, n), f), flags))| {
-                let o = c * PAR;
-                for k in 0..cc.len() {
-                    let i = o + k;
-                    (cc[k], n[k], f[k], flags[k]) = match self.contact_for(cl[i], u[i], f_cl[i]) {
-                        Some((p, nn)) => (p, nn, f_cl[i], 0),
-                        None => (NAN3, NAN3, NAN3, 2),
-                    };
-                }
-            });
+        out.par_chunks(PAR).for_each(|(c, Sink { cc, n, f, flags, .. })| {
+            let o = c * PAR;
+            for k in 0..cc.len() {
+                let i = o + k;
+                (cc[k], n[k], f[k], flags[k]) = match self.contact_for(cl[i], u[i], f_cl[i]) {
+                    Some((p, nn)) => (p, nn, f_cl[i], 0),
+                    None => (NAN3, NAN3, NAN3, 2),
+                };
+            }
+        });
     }
 
     #[inline(always)]
@@ -1209,29 +1215,22 @@ impl ContourReference {
         // place; its warm-up goes to scratch.
         const CHUNK: usize = 16384;
         const WARM: usize = 64;
-        let Sink { cc, n, f, flags, .. } = out;
         let size = if nv > 2 * CHUNK { CHUNK } else { nv };
-        cc.par_chunks_mut(size)
-            .zip(n.par_chunks_mut(size))
-            .zip(f.par_chunks_mut(size))
-            .zip(flags.par_chunks_mut(size))
-            .enumerate()
-            .for_each(|(c, (((cc, n), f), flags))| {
-                let keep = c * size;
-                let end = keep + cc.len();
-                if c == 0 {
-                    let mut sink = Sink { skip: 0, warm_cc: &mut [], warm_f: &mut [], cc, n, f, flags };
-                    e.pass(&cl[..end], &u[..end], &f_cl[..end], &s[..end], &head, &mut sink);
-                } else {
-                    let mut start = keep - WARM;
-                    while start > 0 && s[keep] - s[start] < decay {
-                        start -= 1;
-                    }
-                    let (mut wcc, mut wf) = (vec![[0.0; 3]; keep - start], vec![[0.0; 3]; keep - start]);
-                    let mut sink = Sink { skip: keep - start, warm_cc: &mut wcc, warm_f: &mut wf, cc, n, f, flags };
-                    e.pass(&cl[start..end], &u[start..end], &f_cl[start..end], &s[start..end], &f_cl[start..=start], &mut sink);
+        out.par_chunks(size).for_each(|(c, mut sink)| {
+            let keep = c * size;
+            let end = keep + sink.cc.len();
+            if c == 0 {
+                e.pass(&cl[..end], &u[..end], &f_cl[..end], &s[..end], &head, &mut sink);
+            } else {
+                let mut start = keep - WARM;
+                while start > 0 && s[keep] - s[start] < decay {
+                    start -= 1;
                 }
-            });
+                let (mut wcc, mut wf) = (vec![[0.0; 3]; keep - start], vec![[0.0; 3]; keep - start]);
+                let mut sink = Sink { skip: keep - start, warm_cc: &mut wcc, warm_f: &mut wf, ..sink };
+                e.pass(&cl[start..end], &u[start..end], &f_cl[start..end], &s[start..end], &f_cl[start..=start], &mut sink);
+            }
+        });
         Ok(())
     }
 

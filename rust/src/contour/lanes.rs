@@ -50,9 +50,7 @@ impl ContourReference {
         let h = cands[0].len() / 6;
         let mut st = [*start; LANES];
         let mut acc = [0.0; LANES];
-        // the common branch of `actual_cc` exists for θn = 0 only, and is
-        // written here for the ball (no v of (1.3))
-        let lockstep = self.pose.yaw_free() && !self.tool.needs_v();
+        let lockstep = self.lockstep_applies();
         // Candidates that disagree tend to go on disagreeing, and a failed
         // try costs up to a lockstep sample on top of the four scalar ones:
         // after two failures in a row the rest of the horizon goes candidate
@@ -88,13 +86,19 @@ impl ContourReference {
         acc.map(|a| if a.is_finite() { a } else { f64::INFINITY })
     }
 
+    /// The common branch of `actual_cc` exists for θn = 0 only, and is
+    /// written here for the ball (no v of (1.3)).
+    fn lockstep_applies(&self) -> bool {
+        self.pose.yaw_free() && !self.tool.needs_v()
+    }
+
     /// One sample of four candidates in lockstep: `step_cc` of each, with its
     /// ε_C² added to `acc`. `false` (states and sums untouched) when the four
     /// are not on the same ε_L segment, or disagree on a decision.
     #[inline(always)]
     fn step_four(&self, st: &mut [ActualState; LANES], cl: &P, u: &P, acc: &mut [f64; LANES]) -> bool {
         let s0 = st[0];
-        if s0.fresh || st.iter().any(|s| s.seg_l != s0.seg_l || s.k != s0.k || s.fresh) {
+        if st.iter().any(|s| s.fresh || s.seg_l != s0.seg_l || s.k != s0.k) {
             return false;
         }
         // `match_l` (a fresh state's window scan is left to `step_cc`)
@@ -285,7 +289,7 @@ mod tests {
     }
 
     fn self_step_four(r: &ContourReference, st: &mut [ActualState; LANES], cl: &P, u: &P, acc: &mut [f64; LANES]) -> bool {
-        r.pose.yaw_free() && !r.tool.needs_v() && r.step_four(st, cl, u, acc)
+        r.lockstep_applies() && r.step_four(st, cl, u, acc)
     }
 
     /// `lane::L` is AVX on x86-64: the direct calls of the test need the CPU's AVX2.
