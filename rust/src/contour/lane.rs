@@ -86,6 +86,30 @@ mod imp {
         }
     }
 
+    /// The tool positions of four candidate rows (C_L, u) as points of four:
+    /// two loads per row and a transposition in registers.
+    #[inline(always)]
+    pub fn rows(r: [&[f64; 6]; 4]) -> ([L; 3], [L; 3]) {
+        unsafe {
+            let a: [__m256d; 4] = std::array::from_fn(|l| _mm256_loadu_pd(r[l].as_ptr()));
+            let b: [__m128d; 4] = std::array::from_fn(|l| _mm_loadu_pd(r[l].as_ptr().add(4)));
+            // x0 x1 z0 z1 | y0 y1 ux0 ux1 | x2 x3 z2 z3 | y2 y3 ux2 ux3
+            let (t0, t1) = (_mm256_unpacklo_pd(a[0], a[1]), _mm256_unpackhi_pd(a[0], a[1]));
+            let (t2, t3) = (_mm256_unpacklo_pd(a[2], a[3]), _mm256_unpackhi_pd(a[2], a[3]));
+            // uy0 uz0 uy2 uz2 | uy1 uz1 uy3 uz3
+            let b02 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(b[0]), b[2]);
+            let b13 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(b[1]), b[3]);
+            (
+                [
+                    L(_mm256_permute2f128_pd::<0x20>(t0, t2)),
+                    L(_mm256_permute2f128_pd::<0x20>(t1, t3)),
+                    L(_mm256_permute2f128_pd::<0x31>(t0, t2)),
+                ],
+                [L(_mm256_permute2f128_pd::<0x31>(t1, t3)), L(_mm256_unpacklo_pd(b02, b13)), L(_mm256_unpackhi_pd(b02, b13))],
+            )
+        }
+    }
+
     macro_rules! op {
         ($tr:ident, $f:ident, $intr:ident) => {
             impl std::ops::$tr for L {
@@ -198,6 +222,13 @@ mod imp {
         }
     }
 
+    /// The tool positions of four candidate rows (C_L, u) as points of four.
+    #[inline(always)]
+    pub fn rows(r: [&[f64; 6]; 4]) -> ([L; 3], [L; 3]) {
+        let col = |c: usize| L(std::array::from_fn(|l| r[l][c]));
+        ([col(0), col(1), col(2)], [col(3), col(4), col(5)])
+    }
+
     macro_rules! op {
         ($tr:ident, $f:ident, $o:tt) => {
             impl std::ops::$tr for L {
@@ -242,7 +273,7 @@ mod imp {
     }
 }
 
-pub(super) use imp::{L, M};
+pub(super) use imp::{rows, L, M};
 
 pub(super) const N: usize = 4;
 
@@ -311,7 +342,8 @@ pub(super) fn select_p(a: P, m: M, b: P) -> P {
     [a[0].select(m, b[0]), a[1].select(m, b[1]), a[2].select(m, b[2])]
 }
 
-/// The four lanes of a point, one `V3` each.
+/// The four lanes of a point, one `V3` each (for tests).
+#[cfg(test)]
 #[inline(always)]
 pub(super) fn lanes(p: &P) -> [V3; N] {
     let (x, y, z) = (p[0].to_array(), p[1].to_array(), p[2].to_array());

@@ -20,6 +20,39 @@ use crate::tool::{norm, scale};
 /// Candidates per kernel call.
 pub(super) const LANES: usize = lane::N;
 
+/// Four `ActualState`s that share their sample index and ε_L segment (and are
+/// not fresh), the foot parameters lane by lane: the states of a lockstep run.
+/// (The ε_C segment and foot are outputs of a sample, never read by the next:
+/// they are taken from the run's samples.)
+#[derive(Clone, Copy)]
+struct Four {
+    k: usize,
+    seg_l: u32,
+    lam_l: L,
+    seg_c: u32,
+    lam_c: L,
+}
+
+impl Four {
+    #[inline(always)]
+    fn of(st: &[ActualState; LANES]) -> Option<Four> {
+        let s0 = st[0];
+        if st.iter().any(|s| s.fresh || s.seg_l != s0.seg_l || s.k != s0.k) {
+            return None;
+        }
+        let lam = |f: fn(&ActualState) -> f64| L::from_array(std::array::from_fn(|l| f(&st[l])));
+        Some(Four { k: s0.k, seg_l: s0.seg_l, lam_l: lam(|s| s.lam_l), seg_c: s0.seg_c, lam_c: lam(|s| s.lam_c) })
+    }
+
+    #[inline(always)]
+    fn store(&self, st: &mut [ActualState; LANES]) {
+        let (lam_l, lam_c) = (self.lam_l.to_array(), self.lam_c.to_array());
+        for (l, s) in st.iter_mut().enumerate() {
+            *s = ActualState { k: self.k, seg_l: self.seg_l, lam_l: lam_l[l], seg_c: self.seg_c, lam_c: lam_c[l], fresh: false };
+        }
+    }
+}
+
 impl ContourReference {
     /// `sum_sq_one` of four candidates (each row-major (horizon, 6), equal
     /// lengths), bit for bit.
@@ -48,6 +81,10 @@ impl ContourReference {
     #[inline(always)]
     fn sum_sq_four_lanes(&self, start: &ActualState, cands: [&[f64]; LANES]) -> [f64; LANES] {
         let h = cands[0].len() / 6;
+        // the one check that keeps the row reads below in range
+        assert!(cands.iter().all(|c| c.len() == 6 * h), "candidates of unequal length");
+        // SAFETY: i < h and every candidate holds h rows of 6 (checked above)
+        let row = |l: usize, i: usize| -> &[f64; 6] { unsafe { &*(cands[l].as_ptr().add(6 * i) as *const [f64; 6]) } };
         let mut st = [*start; LANES];
         let mut acc = [0.0; LANES];
         let lockstep = self.lockstep_applies();
@@ -59,20 +96,36 @@ impl ContourReference {
         let mut misses = 0;
         let mut i = 0;
         while i < h && lockstep && misses < 2 {
-            let col = |c: usize| L::from_array(std::array::from_fn(|l| cands[l][6 * i + c]));
-            let cl: P = [col(0), col(1), col(2)];
-            // normalised exactly as `sum_sq_one` (and `read_pose`) does
-            let u: P = [col(3), col(4), col(5)];
-            let u = lane::scale_p(u, lane::splat(1.0) / lane::dot_pp(u, u).sqrt());
-            if self.step_four(&mut st, &cl, &u, &mut acc) {
-                misses = 0;
-            } else {
-                misses += 1;
-                let (cl, u) = (lane::lanes(&cl), lane::lanes(&u));
-                for l in 0..LANES {
-                    let (e, _, _) = self.step_cc(&mut st[l], cl[l], u[l]);
-                    acc[l] += e * e;
+            if let Some(mut four) = Four::of(&st) {
+                // a run of lockstep samples, the states and sums in registers
+                // (each lane's sum gets the same additions in the same order)
+                let mut sum = L::from_array(acc);
+                while i < h {
+                    let (cl, u) = lane::rows(std::array::from_fn(|l| row(l, i)));
+                    // normalised exactly as `sum_sq_one` (and `read_pose`) does
+                    let u = lane::scale_p(u, lane::splat(1.0) / lane::dot_pp(u, u).sqrt());
+                    let Some(eps) = self.step_four(&mut four, &cl, &u) else {
+                        break;
+                    };
+                    sum = sum + eps * eps;
+                    misses = 0;
+                    i += 1;
                 }
+                acc = sum.to_array();
+                if four.k != st[0].k {
+                    four.store(&mut st);
+                }
+                if i == h {
+                    break;
+                }
+            }
+            // sample i candidate by candidate
+            misses += 1;
+            for l in 0..LANES {
+                let r = row(l, i);
+                let u = [r[3], r[4], r[5]];
+                let (e, _, _) = self.step_cc(&mut st[l], [r[0], r[1], r[2]], scale(u, 1.0 / norm(u)));
+                acc[l] += e * e;
             }
             i += 1;
         }
@@ -92,47 +145,26 @@ impl ContourReference {
         self.pose.yaw_free() && !self.tool.needs_v()
     }
 
-    /// One sample of four candidates in lockstep: `step_cc` of each, with its
-    /// ε_C² added to `acc`. `false` (states and sums untouched) when the four
-    /// are not on the same ε_L segment, or disagree on a decision.
+    /// One sample of four candidates in lockstep: `step_cc` of each, returning
+    /// the four signed ε_C. `None` (state untouched) when the four are not on
+    /// the same ε_L segment, or disagree on a decision.
     #[inline(always)]
-    fn step_four(&self, st: &mut [ActualState; LANES], cl: &P, u: &P, acc: &mut [f64; LANES]) -> bool {
-        let s0 = st[0];
-        if st.iter().any(|s| s.fresh || s.seg_l != s0.seg_l || s.k != s0.k) {
-            return false;
-        }
+    fn step_four(&self, four: &mut Four, cl: &P, u: &P) -> Option<L> {
         // `match_l` (a fresh state's window scan is left to `step_cc`)
-        let (lo, hi) = self.window(s0.k);
+        let (lo, hi) = self.window(four.k);
         let ns = self.vertex_of_sample.len();
-        let vk = self.vertex_of_sample[s0.k.min(ns - 1)] as usize;
-        let Some((j, (_, lam_l, _))) = self.cl_line.track4(s0.seg_l as usize, vk, lo, hi, cl) else {
-            return false;
-        };
+        let vk = self.vertex_of_sample[four.k.min(ns - 1)] as usize;
+        let (j, (_, lam_l, _)) = self.cl_line.track4(four.seg_l as usize, vk, lo, hi, cl)?;
         // `match_c`
-        let Some(cc) = self.actual_cc_ball4(j, lam_l, cl, u) else {
-            return false;
-        };
-        let Some((jc, (d2, lam_c, e))) = self.cc_line.track4(j, j, lo, hi, &cc) else {
-            return false;
-        };
+        let cc = self.actual_cc_ball4(j, lam_l, cl, u)?;
+        let (jc, (d2, lam_c, e)) = self.cc_line.track4(j, j, lo, hi, &cc)?;
         // `signed`: the sign of (1.21) with the normal interpolated at the foot
         let (na, nb) = (self.n[jc], self.n[jc + 1]);
         let nf = lane::axpy_p(lane::splat3(na), lam_c, lane::splat3(crate::tool::sub(nb, na)));
         let below = lane::dot_pp(nf, e).lt(lane::splat(0.0));
         let d = d2.sqrt();
-        let eps = d.select(below, -d).to_array();
-        let (lam_l, lam_c) = (lam_l.to_array(), lam_c.to_array());
-        for l in 0..LANES {
-            acc[l] += eps[l] * eps[l];
-            let s = &mut st[l];
-            s.seg_l = j as u32;
-            s.lam_l = lam_l[l];
-            s.fresh = false;
-            s.k += 1;
-            s.seg_c = jc as u32;
-            s.lam_c = lam_c[l];
-        }
-        true
+        *four = Four { k: four.k + 1, seg_l: j as u32, lam_l, seg_c: jc as u32, lam_c };
+        Some(d.select(below, -d))
     }
 
     /// `actual_cc` of four points on ε_L segment j where it takes its common
@@ -260,6 +292,9 @@ mod tests {
             let col = |l: usize, c: usize| cands[l * 6 * h + c];
             let cl: P = std::array::from_fn(|c| L::from_array(std::array::from_fn(|l| col(l, c))));
             let u: P = std::array::from_fn(|c| L::from_array(std::array::from_fn(|l| col(l, 3 + c))));
+            // the kernel's row loads and transposition give the same points
+            let (rc, ru) = lane::rows(std::array::from_fn(|l| cands[l * 6 * h..l * 6 * h + 6].try_into().unwrap()));
+            assert_eq!((lane::lanes(&rc), lane::lanes(&ru)), (lane::lanes(&cl), lane::lanes(&u)), "rows at {k0}");
             let u = lane::scale_p(u, lane::splat(1.0) / lane::dot_pp(u, u).sqrt());
             let mut acc = [0.0; LANES];
             let taken = self_step_four(reference, &mut four, &cl, &u, &mut acc);
@@ -289,7 +324,21 @@ mod tests {
     }
 
     fn self_step_four(r: &ContourReference, st: &mut [ActualState; LANES], cl: &P, u: &P, acc: &mut [f64; LANES]) -> bool {
-        r.lockstep_applies() && r.step_four(st, cl, u, acc)
+        if !r.lockstep_applies() {
+            return false;
+        }
+        let Some(mut four) = Four::of(st) else {
+            return false;
+        };
+        let Some(eps) = r.step_four(&mut four, cl, u) else {
+            return false;
+        };
+        four.store(st);
+        let eps = eps.to_array();
+        for l in 0..LANES {
+            acc[l] += eps[l] * eps[l];
+        }
+        true
     }
 
     /// `lane::L` is AVX on x86-64: the direct calls of the test need the CPU's AVX2.
