@@ -1579,16 +1579,17 @@ impl ContourReference {
         if start.seg_c as usize + 1 >= self.n_vertices() {
             return Err(OgaError::input("start", "segment index beyond the reference"));
         }
-        // four candidates per kernel call (`lanes`), the rest one by one: each
-        // sum is bit for bit `sum_sq_one`'s, whatever the grouping
+        // groups of `LANES` candidates per kernel call (`lanes`); a last,
+        // shorter group is padded with copies of its last candidate (a copy
+        // agrees with it on every decision), a single one goes alone. Each sum
+        // is bit for bit `sum_sq_one`'s, whatever the grouping.
         out.par_chunks_mut(lanes::LANES).zip(candidates.par_chunks(lanes::LANES * stride)).for_each(|(o, c)| {
-            if o.len() == lanes::LANES {
-                let cands: [&[f64]; lanes::LANES] = std::array::from_fn(|l| &c[l * stride..(l + 1) * stride]);
-                o.copy_from_slice(&self.sum_sq_four(start, cands));
+            if o.len() >= 2 {
+                let last = o.len() - 1;
+                let cands: [&[f64]; lanes::LANES] = std::array::from_fn(|l| &c[l.min(last) * stride..(l.min(last) + 1) * stride]);
+                o.copy_from_slice(&self.sum_sq_group(start, cands)[..o.len()]);
             } else {
-                for (o, c) in o.iter_mut().zip(c.chunks_exact(stride)) {
-                    *o = self.sum_sq_one(start, c);
-                }
+                o[0] = self.sum_sq_one(start, c);
             }
         });
         Ok(())

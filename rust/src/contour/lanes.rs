@@ -1,12 +1,14 @@
-//! Σ ε_C² of four search candidates at once (the batch entry point's kernel).
+//! Σ ε_C² of a group of search candidates at once (the batch entry point's
+//! kernel; `LANES` = 8 candidates per group).
 //!
 //! The candidates of one search decision are perturbations of one trajectory
 //! (other gains over a short horizon): at a given sample they nearly always
 //! sit on the same reference segments and take the same path through the
-//! trackers. For such a sample the four are evaluated together, lane by lane
-//! over arrays, which the compiler turns into vector instructions (the segment
-//! data is loaded once for four points; with AVX2 one instruction computes a
-//! value for all four). Every value is computed by the same expressions as in
+//! trackers. For such a sample the group is evaluated together, lane by lane
+//! (`lane::L`: on x86-64 two AVX registers, one instruction computing a value
+//! for four candidates and the two halves' latencies overlapping; the segment
+//! data is loaded once for the group, and the trackers' decisions are taken
+//! once for it). Every value is computed by the same expressions as in
 //! `step_cc`, and the common path is taken only where `step_cc` would take it
 //! for each candidate, so the sums are bit for bit those of `sum_sq_one`. Any
 //! other sample (lanes on different segments, a fresh state, a tracker that
@@ -20,12 +22,12 @@ use crate::tool::{norm, scale};
 /// Candidates per kernel call.
 pub(super) const LANES: usize = lane::N;
 
-/// Four `ActualState`s that share their sample index and ε_L segment (and are
+/// The `ActualState`s of a group that share their sample index and ε_L segment (and are
 /// not fresh), the foot parameters lane by lane: the states of a lockstep run.
 /// (The ε_C segment and foot are outputs of a sample, never read by the next:
 /// they are taken from the run's samples.)
 #[derive(Clone, Copy)]
-struct Four {
+struct Group {
     k: usize,
     seg_l: u32,
     lam_l: L,
@@ -33,15 +35,15 @@ struct Four {
     lam_c: L,
 }
 
-impl Four {
+impl Group {
     #[inline(always)]
-    fn of(st: &[ActualState; LANES]) -> Option<Four> {
+    fn of(st: &[ActualState; LANES]) -> Option<Group> {
         let s0 = st[0];
         if st.iter().any(|s| s.fresh || s.seg_l != s0.seg_l || s.k != s0.k) {
             return None;
         }
         let lam = |f: fn(&ActualState) -> f64| L::from_array(std::array::from_fn(|l| f(&st[l])));
-        Some(Four { k: s0.k, seg_l: s0.seg_l, lam_l: lam(|s| s.lam_l), seg_c: s0.seg_c, lam_c: lam(|s| s.lam_c) })
+        Some(Group { k: s0.k, seg_l: s0.seg_l, lam_l: lam(|s| s.lam_l), seg_c: s0.seg_c, lam_c: lam(|s| s.lam_c) })
     }
 
     #[inline(always)]
@@ -54,32 +56,32 @@ impl Four {
 }
 
 impl ContourReference {
-    /// `sum_sq_one` of four candidates (each row-major (horizon, 6), equal
+    /// `sum_sq_one` of a group of candidates (each row-major (horizon, 6), equal
     /// lengths), bit for bit.
-    pub(super) fn sum_sq_four(&self, start: &ActualState, cands: [&[f64]; LANES]) -> [f64; LANES] {
+    pub(super) fn sum_sq_group(&self, start: &ActualState, cands: [&[f64]; LANES]) -> [f64; LANES] {
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: the CPU has AVX2 (checked just above)
-                return unsafe { self.sum_sq_four_avx2(start, cands) };
+                return unsafe { self.sum_sq_group_avx2(start, cands) };
             }
             // `lane::L` is AVX here: without it, one by one
             cands.map(|c| self.sum_sq_one(start, c))
         }
         #[cfg(not(target_arch = "x86_64"))]
-        self.sum_sq_four_lanes(start, cands)
+        self.sum_sq_group_lanes(start, cands)
     }
 
     /// The kernel compiled for AVX2, where `lane::L` may run. No FMA: the
     /// results stay those of the scalar code.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn sum_sq_four_avx2(&self, start: &ActualState, cands: [&[f64]; LANES]) -> [f64; LANES] {
-        self.sum_sq_four_lanes(start, cands)
+    unsafe fn sum_sq_group_avx2(&self, start: &ActualState, cands: [&[f64]; LANES]) -> [f64; LANES] {
+        self.sum_sq_group_lanes(start, cands)
     }
 
     #[inline(always)]
-    fn sum_sq_four_lanes(&self, start: &ActualState, cands: [&[f64]; LANES]) -> [f64; LANES] {
+    fn sum_sq_group_lanes(&self, start: &ActualState, cands: [&[f64]; LANES]) -> [f64; LANES] {
         let h = cands[0].len() / 6;
         // the one check that keeps the row reads below in range
         assert!(cands.iter().all(|c| c.len() == 6 * h), "candidates of unequal length");
@@ -89,14 +91,14 @@ impl ContourReference {
         let mut acc = [0.0; LANES];
         let lockstep = self.lockstep_applies();
         // Candidates that disagree tend to go on disagreeing, and a failed
-        // try costs up to a lockstep sample on top of the four scalar ones:
+        // try costs up to a lockstep sample on top of the scalar ones:
         // after two failures in a row the rest of the horizon goes candidate
         // by candidate (as `sum_sq_one`, from the states reached). Only the
         // speed depends on that: both ways give the same bits.
         let mut misses = 0;
         let mut i = 0;
         while i < h && lockstep && misses < 2 {
-            if let Some(mut four) = Four::of(&st) {
+            if let Some(mut group) = Group::of(&st) {
                 // a run of lockstep samples, the states and sums in registers
                 // (each lane's sum gets the same additions in the same order)
                 let mut sum = L::from_array(acc);
@@ -104,7 +106,7 @@ impl ContourReference {
                     let (cl, u) = lane::rows(std::array::from_fn(|l| row(l, i)));
                     // normalised exactly as `sum_sq_one` (and `read_pose`) does
                     let u = lane::scale_p(u, lane::splat(1.0) / lane::dot_pp(u, u).sqrt());
-                    let Some(eps) = self.step_four(&mut four, &cl, &u) else {
+                    let Some(eps) = self.step_group(&mut group, &cl, &u) else {
                         break;
                     };
                     sum = sum + eps * eps;
@@ -112,8 +114,8 @@ impl ContourReference {
                     i += 1;
                 }
                 acc = sum.to_array();
-                if four.k != st[0].k {
-                    four.store(&mut st);
+                if group.k != st[0].k {
+                    group.store(&mut st);
                 }
                 if i == h {
                     break;
@@ -145,33 +147,33 @@ impl ContourReference {
         self.pose.yaw_free() && !self.tool.needs_v()
     }
 
-    /// One sample of four candidates in lockstep: `step_cc` of each, returning
-    /// the four signed ε_C. `None` (state untouched) when the four are not on
+    /// One sample of a group in lockstep: `step_cc` of each candidate, returning
+    /// their signed ε_C. `None` (state untouched) when they are not on
     /// the same ε_L segment, or disagree on a decision.
     #[inline(always)]
-    fn step_four(&self, four: &mut Four, cl: &P, u: &P) -> Option<L> {
+    fn step_group(&self, group: &mut Group, cl: &P, u: &P) -> Option<L> {
         // `match_l` (a fresh state's window scan is left to `step_cc`)
-        let (lo, hi) = self.window(four.k);
+        let (lo, hi) = self.window(group.k);
         let ns = self.vertex_of_sample.len();
-        let vk = self.vertex_of_sample[four.k.min(ns - 1)] as usize;
-        let (j, (_, lam_l, _)) = self.cl_line.track4(four.seg_l as usize, vk, lo, hi, cl)?;
+        let vk = self.vertex_of_sample[group.k.min(ns - 1)] as usize;
+        let (j, (_, lam_l, _)) = self.cl_line.track_lanes(group.seg_l as usize, vk, lo, hi, cl)?;
         // `match_c`
-        let cc = self.actual_cc_ball4(j, lam_l, cl, u)?;
-        let (jc, (d2, lam_c, e)) = self.cc_line.track4(j, j, lo, hi, &cc)?;
+        let cc = self.actual_cc_ball_lanes(j, lam_l, cl, u)?;
+        let (jc, (d2, lam_c, e)) = self.cc_line.track_lanes(j, j, lo, hi, &cc)?;
         // `signed`: the sign of (1.21) with the normal interpolated at the foot
         let (na, nb) = (self.n[jc], self.n[jc + 1]);
         let nf = lane::axpy_p(lane::splat3(na), lam_c, lane::splat3(crate::tool::sub(nb, na)));
         let below = lane::dot_pp(nf, e).lt(lane::splat(0.0));
         let d = d2.sqrt();
-        *four = Four { k: four.k + 1, seg_l: j as u32, lam_l, seg_c: jc as u32, lam_c };
+        *group = Group { k: group.k + 1, seg_l: j as u32, lam_l, seg_c: jc as u32, lam_c };
         Some(d.select(below, -d))
     }
 
-    /// `actual_cc` of four points on ε_L segment j where it takes its common
+    /// `actual_cc` of the group's points on ε_L segment j where it takes its common
     /// branch (`feed_param`, then `cc_interpolated_feed` with a ball), by the
     /// same expressions lane by lane; `None` when any lane would not.
     #[inline(always)]
-    fn actual_cc_ball4(&self, j: usize, lam: L, cl: &P, u: &P) -> Option<P> {
+    fn actual_cc_ball_lanes(&self, j: usize, lam: L, cl: &P, u: &P) -> Option<P> {
         // `feed_param`
         let len = self.cl_line.seg_len(j);
         let m = self.opts.min_step;
@@ -261,54 +263,92 @@ mod tests {
 
     fn check(reference: &ContourReference, a: &[f64], expect_lockstep: bool) {
         let full = reference.evaluate(a).unwrap();
-        let (h, m) = (25, 11); // two groups of four and three candidates one by one
+        let h = 25;
         for k0 in [30, 211, 377] {
             let mut st = reference.initial_state(0);
             reference.advance(&mut st, &a[..6 * k0]).unwrap();
+            // two groups and one candidate alone; one group and a short one
+            // (padded with copies of its last candidate)
+            for m in [2 * LANES + 1, LANES + 3] {
+                let cands = candidates(a, k0, h, m);
+                let mut out = vec![0.0; m];
+                reference.sum_sq_batch(&st, &cands, h, &mut out).unwrap();
+                for (i, c) in cands.chunks_exact(6 * h).enumerate() {
+                    let one = reference.sum_sq_one(&st, c);
+                    assert_eq!(out[i].to_bits(), one.to_bits(), "candidate {i} of {m} at {k0}: {} vs {one}", out[i]);
+                }
+            }
+            let m = LANES + 3;
             let cands = candidates(a, k0, h, m);
             let mut out = vec![0.0; m];
             reference.sum_sq_batch(&st, &cands, h, &mut out).unwrap();
-            for (i, c) in cands.chunks_exact(6 * h).enumerate() {
-                let one = reference.sum_sq_one(&st, c);
-                assert_eq!(out[i].to_bits(), one.to_bits(), "candidate {i} at {k0}: {} vs {one}", out[i]);
-            }
             // candidates on the reference samples themselves, 4.0 samples
             // behind: every point sits on a vertex, at distance 0 of both its
             // segments (the tie rule of `descend`), Fig 1.15's ε_C = 0
-            let on: Vec<f64> = (0..8).flat_map(|_| reference_rows(reference, k0 - 4, h)).collect();
-            let mut out8 = vec![0.0; 8];
-            reference.sum_sq_batch(&st, &on, h, &mut out8).unwrap();
+            let on: Vec<f64> = (0..LANES + 2).flat_map(|_| reference_rows(reference, k0 - 4, h)).collect();
+            let mut out_on = vec![0.0; LANES + 2];
+            reference.sum_sq_batch(&st, &on, h, &mut out_on).unwrap();
             for (i, c) in on.chunks_exact(6 * h).enumerate() {
-                assert_eq!(out8[i].to_bits(), reference.sum_sq_one(&st, c).to_bits(), "on the reference, {i} at {k0}");
+                assert_eq!(out_on[i].to_bits(), reference.sum_sq_one(&st, c).to_bits(), "on the reference, {i} at {k0}");
             }
             // candidate 0 is the actual path itself: the metric's own sum
             let metric: f64 = full.eps_c[k0..k0 + h].iter().map(|e| e * e).sum();
             assert_eq!(out[0].to_bits(), metric.to_bits(), "at {k0}");
-            // lockstep taken or not, one sample of the first four candidates
-            if !lanes_can_run() {
-                continue;
+            if lanes_can_run() {
+                step_by_step(reference, a, &st, k0, h, expect_lockstep);
             }
-            let mut four = [st; LANES];
-            let col = |l: usize, c: usize| cands[l * 6 * h + c];
-            let cl: P = std::array::from_fn(|c| L::from_array(std::array::from_fn(|l| col(l, c))));
-            let u: P = std::array::from_fn(|c| L::from_array(std::array::from_fn(|l| col(l, 3 + c))));
-            // the kernel's row loads and transposition give the same points
-            let (rc, ru) = lane::rows(std::array::from_fn(|l| cands[l * 6 * h..l * 6 * h + 6].try_into().unwrap()));
-            assert_eq!((lane::lanes(&rc), lane::lanes(&ru)), (lane::lanes(&cl), lane::lanes(&u)), "rows at {k0}");
+        }
+    }
+
+    /// One group of candidates with z offsets of both signs (over- and
+    /// under-cut lanes side by side, up to ±10 µm) walked through the horizon
+    /// sample by sample: every lockstep sample must give each lane the signed
+    /// ε_C (1.21) and the state of `step_cc`; the others go through `step_cc`.
+    fn step_by_step(reference: &ContourReference, a: &[f64], st: &ActualState, k0: usize, h: usize, expect_lockstep: bool) {
+        let cands: Vec<f64> = (0..LANES)
+            .flat_map(|l| {
+                let dz = 0.02 * (((l * 5) % 7) as f64 / 6.0 - 0.5);
+                a[6 * k0..6 * (k0 + h)].chunks_exact(6).flat_map(move |r| [r[0], r[1], r[2] + dz, r[3], r[4], r[5]])
+            })
+            .collect();
+        let mut group = [*st; LANES];
+        let (mut taken, mut mixed) = (0, 0);
+        for i in 0..h {
+            let rows: [&[f64; 6]; LANES] = std::array::from_fn(|l| cands[6 * (l * h + i)..6 * (l * h + i) + 6].try_into().unwrap());
+            let (cl, u) = lane::rows(rows);
+            // the row loads and the transposition give the rows' own values
+            let (lc, lu) = (lane::lanes(&cl), lane::lanes(&u));
+            for (l, r) in rows.iter().enumerate() {
+                assert_eq!((lc[l], lu[l]), ([r[0], r[1], r[2]], [r[3], r[4], r[5]]), "row {l} of sample {i} at {k0}");
+            }
             let u = lane::scale_p(u, lane::splat(1.0) / lane::dot_pp(u, u).sqrt());
-            let mut acc = [0.0; LANES];
-            let taken = self_step_four(reference, &mut four, &cl, &u, &mut acc);
-            assert_eq!(taken, expect_lockstep, "lockstep at {k0}");
-            if taken {
-                for l in 0..LANES {
-                    let mut s = st;
-                    let r = &cands[l * 6 * h..l * 6 * h + 6];
-                    let uu = [r[3], r[4], r[5]];
-                    let (e, _, _) = reference.step_cc(&mut s, [r[0], r[1], r[2]], scale(uu, 1.0 / norm(uu)));
-                    assert_eq!(four[l], s, "lane {l} state at {k0}");
-                    assert_eq!(acc[l].to_bits(), (e * e).to_bits(), "lane {l} at {k0}");
+            let mut scalar = group;
+            let e: [f64; LANES] = std::array::from_fn(|l| {
+                let r = rows[l];
+                let uu = [r[3], r[4], r[5]];
+                reference.step_cc(&mut scalar[l], [r[0], r[1], r[2]], scale(uu, 1.0 / norm(uu))).0
+            });
+            let lock = if reference.lockstep_applies() { Group::of(&group) } else { None };
+            if let Some(mut g) = lock {
+                if let Some(eps) = reference.step_group(&mut g, &cl, &u) {
+                    g.store(&mut group);
+                    let eps = eps.to_array();
+                    for l in 0..LANES {
+                        assert_eq!(eps[l].to_bits(), e[l].to_bits(), "lane {l} of sample {i} at {k0}: {} vs {}", eps[l], e[l]);
+                        assert_eq!(group[l], scalar[l], "lane {l} state after sample {i} at {k0}");
+                    }
+                    taken += 1;
+                    mixed += (eps.iter().any(|&x| x > 0.0) && eps.iter().any(|&x| x < 0.0)) as usize;
+                    continue;
                 }
             }
+            group = scalar;
+        }
+        if expect_lockstep {
+            assert!(taken >= h - 2, "lockstep on {taken} of {h} samples at {k0}");
+            assert!(mixed > 0, "no sample with over- and under-cut lanes at {k0}");
+        } else {
+            assert_eq!(taken, 0, "lockstep taken at {k0}");
         }
     }
 
@@ -323,24 +363,6 @@ mod tests {
             .collect()
     }
 
-    fn self_step_four(r: &ContourReference, st: &mut [ActualState; LANES], cl: &P, u: &P, acc: &mut [f64; LANES]) -> bool {
-        if !r.lockstep_applies() {
-            return false;
-        }
-        let Some(mut four) = Four::of(st) else {
-            return false;
-        };
-        let Some(eps) = r.step_four(&mut four, cl, u) else {
-            return false;
-        };
-        four.store(st);
-        let eps = eps.to_array();
-        for l in 0..LANES {
-            acc[l] += eps[l] * eps[l];
-        }
-        true
-    }
-
     /// `lane::L` is AVX on x86-64: the direct calls of the test need the CPU's AVX2.
     fn lanes_can_run() -> bool {
         #[cfg(target_arch = "x86_64")]
@@ -350,7 +372,7 @@ mod tests {
     }
 
     #[test]
-    fn batch_of_four_equals_one_by_one_bit_for_bit() {
+    fn batch_in_groups_equals_one_by_one_bit_for_bit() {
         // ball, both estimators: the lockstep path (Σ ε_C² of (1.18)–(1.21))
         let (r, a) = wavy(600, 5.0);
         for est in [Estimator::Exact, Estimator::Thesis] {

@@ -257,15 +257,15 @@ impl Polyline {
         Match { j, d2: best.0, lam: best.1, e: best.2 }
     }
 
-    // ---- four points in lockstep (the batch kernel, `lanes`) ----
+    // ---- a group of points in lockstep (the batch kernel, `lanes`) ----
     //
-    // `seg_dist4` … `behind_bound_one4` are the scalar functions above lane by
+    // `seg_dist_lanes` … `behind_bound_one_lanes` are the scalar functions above lane by
     // lane, the same expressions over `lane::P` (structure of arrays, the
-    // segment data broadcast); `descend4`/`track4` are `descend`/`track` with
-    // each decision taken for the four points at once.
+    // segment data broadcast); `descend_lanes`/`track_lanes` are `descend`/`track` with
+    // each decision taken for the group at once.
 
     #[inline(always)]
-    fn seg_dist4(&self, j: usize, p: &P) -> (L, L, P) {
+    fn seg_dist_lanes(&self, j: usize, p: &P) -> (L, L, P) {
         let g = self.seg_at(j);
         let w = lane::sub_pp(*p, lane::splat3(self.pt(j)));
         let d = lane::splat3(g.d);
@@ -275,50 +275,50 @@ impl Polyline {
     }
 
     #[inline(always)]
-    fn skip4(&self, g: L, best: L) -> M {
+    fn skip_lanes(&self, g: L, best: L) -> M {
         let lb = g - lane::splat(self.margin) * (best + lane::splat(1.0));
         lane::and(lb.gt(lane::splat(0.0)), (lb * lb).gt(best * lane::splat(1.0 + 1e-9)))
     }
 
     #[inline(always)]
-    fn ahead_bound4(&self, i: usize, p: &P, best: L) -> M {
+    fn ahead_bound_lanes(&self, i: usize, p: &P, best: L) -> M {
         let s = self.seg_at(i);
         let g = lane::dot_pp(lane::sub_pp(lane::splat3(self.pt(i)), *p), lane::splat3(s.d)) * lane::splat(s.il) + lane::splat(s.mu);
-        self.skip4(g, best)
+        self.skip_lanes(g, best)
     }
 
     #[inline(always)]
-    fn behind_bound4(&self, i: usize, p: &P, best: L) -> M {
+    fn behind_bound_lanes(&self, i: usize, p: &P, best: L) -> M {
         let s = self.seg_at(i);
         let g = lane::dot_pp(lane::sub_pp(*p, lane::splat3(self.pt(i + 1))), lane::splat3(s.d)) * lane::splat(s.il) - lane::splat(s.nu);
-        self.skip4(g, best)
+        self.skip_lanes(g, best)
     }
 
     #[inline(always)]
-    fn behind_bound_one4(&self, i: usize, p: &P, best: L) -> M {
+    fn behind_bound_one_lanes(&self, i: usize, p: &P, best: L) -> M {
         let s = self.seg_at(i);
         let g = lane::dot_pp(lane::sub_pp(*p, lane::splat3(self.pt(i + 1))), lane::splat3(s.d)) * lane::splat(s.il);
-        self.skip4(g, best)
+        self.skip_lanes(g, best)
     }
 
-    /// `descend` of four points in lockstep: the same loop, each decision
-    /// taken for the four at once; `None` as soon as they disagree on one (the
+    /// `descend` of a group of points in lockstep: the same loop, each decision
+    /// taken for the group at once; `None` as soon as they disagree on one (the
     /// caller then runs `descend` per point). Else every value and decision is
     /// `descend`'s for each point: the result is bit for bit `descend`'s.
     #[inline(always)]
-    fn descend4(&self, j: usize, lo: usize, hi: usize, p: &P) -> Option<(usize, (L, L, P))> {
+    fn descend_lanes(&self, j: usize, lo: usize, hi: usize, p: &P) -> Option<(usize, (L, L, P))> {
         let mut j = j.clamp(lo, hi);
-        let mut best = self.seg_dist4(j, p);
+        let mut best = self.seg_dist_lanes(j, p);
         let mut moved = false;
         'fwd: loop {
             for m in 1..=LOOK_AHEAD {
                 if j + m > hi {
                     break;
                 }
-                if m <= 2 && lane::uniform(self.ahead_bound4(j + m, p, best.0))? {
+                if m <= 2 && lane::uniform(self.ahead_bound_lanes(j + m, p, best.0))? {
                     break;
                 }
-                let a = self.seg_dist4(j + m, p);
+                let a = self.seg_dist_lanes(j + m, p);
                 let closer = if m == 1 { a.0.le(best.0) } else { a.0.lt(best.0) };
                 if lane::uniform(closer)? {
                     j += m;
@@ -335,13 +335,13 @@ impl Polyline {
                     if j < lo + m {
                         break;
                     }
-                    if m == 1 && lane::uniform(self.behind_bound4(j - 1, p, best.0))? {
+                    if m == 1 && lane::uniform(self.behind_bound_lanes(j - 1, p, best.0))? {
                         break;
                     }
-                    if m == 2 && lane::uniform(self.behind_bound_one4(j - 2, p, best.0))? {
+                    if m == 2 && lane::uniform(self.behind_bound_one_lanes(j - 2, p, best.0))? {
                         break;
                     }
-                    let a = self.seg_dist4(j - m, p);
+                    let a = self.seg_dist_lanes(j - m, p);
                     if lane::uniform(a.0.lt(best.0))? {
                         j -= m;
                         best = a;
@@ -354,16 +354,16 @@ impl Polyline {
         Some((j, best))
     }
 
-    /// `track(j0, j1, lo, hi, ·)` of four points in lockstep (see
-    /// `descend4`): the common segment and, per point, (d², λ, p − foot), or
-    /// `None` when the four disagree on a decision.
+    /// `track(j0, j1, lo, hi, ·)` of a group of points in lockstep (see
+    /// `descend_lanes`): the common segment and, per point, (d², λ, p − foot), or
+    /// `None` when they disagree on a decision.
     #[inline(always)]
-    pub(super) fn track4(&self, j0: usize, j1: usize, lo: usize, hi: usize, p: &P) -> Option<(usize, (L, L, P))> {
+    pub(super) fn track_lanes(&self, j0: usize, j1: usize, lo: usize, hi: usize, p: &P) -> Option<(usize, (L, L, P))> {
         assert!(lo <= hi && hi < self.seg.len(), "track window [{lo}, {hi}] outside the {} segments", self.seg.len());
-        let (mut j, mut best) = self.descend4(j0, lo, hi, p)?;
+        let (mut j, mut best) = self.descend_lanes(j0, lo, hi, p)?;
         let j1 = j1.clamp(lo, hi);
-        if j1 != j && lane::uniform(self.seg_dist4(j1, p).0.lt(best.0))? {
-            let (jb, bb) = self.descend4(j1, lo, hi, p)?;
+        if j1 != j && lane::uniform(self.seg_dist_lanes(j1, p).0.lt(best.0))? {
+            let (jb, bb) = self.descend_lanes(j1, lo, hi, p)?;
             if lane::uniform(bb.0.lt(best.0))? {
                 (j, best) = (jb, bb);
             }
