@@ -1507,13 +1507,18 @@ impl ContourReference {
             return Ok(out);
         }
         const CHUNK: usize = 16384;
-        let parts: Vec<std::sync::OnceLock<ContourResult>> = (0..n.div_ceil(CHUNK)).map(|_| std::sync::OnceLock::new()).collect();
-        // a bad sample stops pass 1 with its error (the partial result is dropped)
+        // Chunks write their samples in place: no per-chunk buffers to fault
+        // in and copy. A bad sample stops pass 1 with its error (the partial
+        // result is dropped).
+        let mut out = ContourResult::zeroed(n, flank);
         let mut bad = None;
         rayon::scope(|scope| {
             let mut st = self.initial_state(0);
-            for (c, part) in parts.iter().enumerate() {
+            let mut rest = out.slots();
+            for c in 0..n.div_ceil(CHUNK) {
                 let k0 = c * CHUNK;
+                let (mut mine, r) = rest.split_at(CHUNK.min(n - k0));
+                rest = r;
                 let mut segs: Vec<u32> = Vec::with_capacity(CHUNK);
                 for k in k0..(k0 + CHUNK).min(n) {
                     match read_pose("act_clu", act_clu, k) {
@@ -1525,26 +1530,20 @@ impl ContourReference {
                     }
                 }
                 scope.spawn(move |_| {
-                    let mut out = ContourResult::with_capacity(segs.len(), flank);
                     for (i, &j) in segs.iter().enumerate() {
                         let k = k0 + i;
                         let (cl, u) = pose_of(act_clu, k); // validated in pass 1
                         let ml = self.cl_line.match_on(j as usize, cl);
                         let (p, _) = self.errors_after_l(k, &ml, self.window(k), cl, u);
-                        out.push(&p);
+                        mine.put(i, &p);
                     }
-                    let _ = part.set(out);
                 });
             }
         });
-        if let Some(e) = bad {
-            return Err(e);
+        match bad {
+            Some(e) => Err(e),
+            None => Ok(out),
         }
-        let mut out = ContourResult::with_capacity(n, flank);
-        for p in parts {
-            out.append(&p.into_inner().unwrap_or_default());
-        }
-        Ok(out)
     }
 
     /// Runs the state through actual samples (history before a horizon).
@@ -1697,16 +1696,35 @@ impl ContourResult {
             eps_f: memory::vec_with_capacity(fl),
         }
     }
-    fn append(&mut self, o: &ContourResult) {
-        self.eps_c.extend_from_slice(&o.eps_c);
-        self.eps_l.extend_from_slice(&o.eps_l);
-        self.eps_u.extend_from_slice(&o.eps_u);
-        self.e_t.extend_from_slice(&o.e_t);
-        self.cc.extend_from_slice(&o.cc);
-        self.segment.extend_from_slice(&o.segment);
-        self.eps_fl.extend_from_slice(&o.eps_fl);
-        self.eps_fh.extend_from_slice(&o.eps_fh);
-        self.eps_f.extend_from_slice(&o.eps_f);
+    /// n samples of zeros, to be overwritten in place (`slots`). The zeros
+    /// cost nothing up front: the arrays are fresh zero pages, faulted in by
+    /// the writers.
+    fn zeroed(n: usize, flank: bool) -> Self {
+        let fl = if flank { n } else { 0 };
+        ContourResult {
+            eps_c: memory::zeroed(n),
+            eps_l: memory::zeroed(n),
+            eps_u: memory::zeroed(n),
+            e_t: memory::zeroed(n),
+            cc: memory::zeroed(n),
+            segment: memory::zeroed(n),
+            eps_fl: memory::zeroed(fl),
+            eps_fh: memory::zeroed(fl),
+            eps_f: memory::zeroed(fl),
+        }
+    }
+    fn slots(&mut self) -> ResultSlots<'_> {
+        ResultSlots {
+            eps_c: &mut self.eps_c,
+            eps_l: &mut self.eps_l,
+            eps_u: &mut self.eps_u,
+            e_t: &mut self.e_t,
+            cc: &mut self.cc,
+            segment: &mut self.segment,
+            eps_fl: &mut self.eps_fl,
+            eps_fh: &mut self.eps_fh,
+            eps_f: &mut self.eps_f,
+        }
     }
     fn push(&mut self, p: &PointErrors) {
         self.eps_c.push(p.eps_c);
@@ -1719,6 +1737,55 @@ impl ContourResult {
             self.eps_fl.push(p.eps_fl);
             self.eps_fh.push(p.eps_fh);
             self.eps_f.push(p.eps_f);
+        }
+    }
+}
+
+/// The samples of a run of a `ContourResult`, written in place (the flank
+/// columns are empty without a flank height).
+struct ResultSlots<'a> {
+    eps_c: &'a mut [f64],
+    eps_l: &'a mut [f64],
+    eps_u: &'a mut [f64],
+    e_t: &'a mut [f64],
+    cc: &'a mut [V3],
+    segment: &'a mut [u32],
+    eps_fl: &'a mut [f64],
+    eps_fh: &'a mut [f64],
+    eps_f: &'a mut [f64],
+}
+
+impl<'a> ResultSlots<'a> {
+    /// The first m samples and the rest.
+    fn split_at(self, m: usize) -> (ResultSlots<'a>, ResultSlots<'a>) {
+        let f = self.eps_fl.len().min(m);
+        let (eps_c, eps_c2) = self.eps_c.split_at_mut(m);
+        let (eps_l, eps_l2) = self.eps_l.split_at_mut(m);
+        let (eps_u, eps_u2) = self.eps_u.split_at_mut(m);
+        let (e_t, e_t2) = self.e_t.split_at_mut(m);
+        let (cc, cc2) = self.cc.split_at_mut(m);
+        let (segment, segment2) = self.segment.split_at_mut(m);
+        let (eps_fl, eps_fl2) = self.eps_fl.split_at_mut(f);
+        let (eps_fh, eps_fh2) = self.eps_fh.split_at_mut(f);
+        let (eps_f, eps_f2) = self.eps_f.split_at_mut(f);
+        (
+            ResultSlots { eps_c, eps_l, eps_u, e_t, cc, segment, eps_fl, eps_fh, eps_f },
+            ResultSlots { eps_c: eps_c2, eps_l: eps_l2, eps_u: eps_u2, e_t: e_t2, cc: cc2, segment: segment2, eps_fl: eps_fl2, eps_fh: eps_fh2, eps_f: eps_f2 },
+        )
+    }
+
+    #[inline(always)]
+    fn put(&mut self, i: usize, p: &PointErrors) {
+        self.eps_c[i] = p.eps_c;
+        self.eps_l[i] = p.eps_l;
+        self.eps_u[i] = p.eps_u;
+        self.e_t[i] = p.e_t;
+        self.cc[i] = p.cc;
+        self.segment[i] = p.segment as u32;
+        if !self.eps_fl.is_empty() {
+            self.eps_fl[i] = p.eps_fl;
+            self.eps_fh[i] = p.eps_fh;
+            self.eps_f[i] = p.eps_f;
         }
     }
 }

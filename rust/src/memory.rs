@@ -20,6 +20,16 @@ pub fn vec_with_capacity<T>(n: usize) -> Vec<T> {
     v
 }
 
+/// `n` zeros whose whole 2 MiB pages are advised to be huge pages. A large
+/// zero-filled vector comes from the allocator as fresh zero pages (calloc):
+/// nothing is written here, the pages are faulted in where the caller first
+/// writes them (in parallel, by parallel writers).
+pub fn zeroed<T: Copy + Default>(n: usize) -> Vec<T> {
+    let v = vec![T::default(); n];
+    advise(v.as_ptr() as usize, n.saturating_mul(std::mem::size_of::<T>()));
+    v
+}
+
 #[cfg(target_os = "linux")]
 fn advise(addr: usize, len: usize) {
     if len < MIN_BYTES {
