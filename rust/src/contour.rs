@@ -1129,12 +1129,7 @@ impl ContourReference {
     fn estimate_contacts(&mut self, tilt_deg: f64, yaw_deg: f64) -> Result<()> {
         let nv = self.cl.len();
         let e = self.est;
-        let zeros = || -> Vec<V3> {
-            let mut v = memory::vec_with_capacity(nv);
-            v.resize(nv, [0.0; 3]);
-            v
-        };
-        let (mut cc, mut n, mut f, mut flags) = (zeros(), zeros(), zeros(), vec![0u8; nv]);
+        let (mut cc, mut n, mut f, mut flags) = (memory::zeroed(nv), memory::zeroed(nv), memory::zeroed(nv), vec![0u8; nv]);
         if e.estimator == Estimator::Thesis {
             e.contacts_1_10(&self.cl, &self.u, &self.f_cl, Sink { skip: 0, warm_cc: &mut [], warm_f: &mut [], cc: &mut cc, n: &mut n, f: &mut f, flags: &mut flags });
         } else {

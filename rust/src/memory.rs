@@ -20,6 +20,18 @@ pub fn vec_with_capacity<T>(n: usize) -> Vec<T> {
     v
 }
 
+/// `n` copies of `T::default()`, advised like `vec_with_capacity`. Where the
+/// default is all zero bits (numbers, arrays of numbers) `vec!` allocates
+/// zeroed memory (calloc: fresh pages from the kernel, not written): no
+/// sequential fill, and the page faults are taken later by whoever writes the
+/// elements first (the parallel passes), where a fill by `resize` writes every
+/// page once on one thread before they are written again.
+pub fn zeroed<T: Clone + Default>(n: usize) -> Vec<T> {
+    let v = vec![T::default(); n];
+    advise(v.as_ptr() as usize, n.saturating_mul(std::mem::size_of::<T>()));
+    v
+}
+
 #[cfg(target_os = "linux")]
 fn advise(addr: usize, len: usize) {
     if len < MIN_BYTES {
@@ -50,5 +62,14 @@ mod tests {
         assert_eq!(v[12345], 12345.0);
         let w: Vec<u8> = super::vec_with_capacity(10);
         assert!(w.capacity() >= 10);
+    }
+
+    #[test]
+    fn zeroed_vectors_are_zero() {
+        let z: Vec<[f64; 3]> = super::zeroed(1 << 20);
+        assert_eq!(z.len(), 1 << 20);
+        assert!(z.iter().all(|c| c.iter().all(|v| v.to_bits() == 0)));
+        let b: Vec<u8> = super::zeroed(3);
+        assert_eq!(b, [0, 0, 0]);
     }
 }
