@@ -232,6 +232,7 @@ fn tangent_back(p0: Option<V3>, p1: V3, p2: V3, f1: Option<V3>, tiny: f64) -> Op
 /// root per evaluation (h2) instead of three, no division.
 #[derive(Clone, Copy)]
 struct BackTangent {
+    #[cfg(test)]
     p1: V3,
     d1: V3,
     /// h1 of the parabola, 0 without p0 (or with h1 ≤ tiny: the arc rule).
@@ -256,12 +257,26 @@ impl BackTangent {
             }
             None => ([0.0; 3], 0.0),
         };
-        BackTangent { p1, d1, h1, ih1: if h1 > 0.0 { 1.0 / h1 } else { 0.0 }, f1, tiny2: tiny * tiny }
+        BackTangent {
+            #[cfg(test)]
+            p1,
+            d1,
+            h1,
+            ih1: if h1 > 0.0 { 1.0 / h1 } else { 0.0 },
+            f1,
+            tiny2: tiny * tiny,
+        }
     }
 
-    #[inline(always)]
+    /// The tangent at p2 (tests: the same as `tangent_back`).
+    #[cfg(test)]
     fn dir(&self, p2: V3) -> Option<V3> {
-        let d2 = sub(p2, self.p1);
+        self.chord_dir(sub(p2, self.p1))
+    }
+
+    /// The tangent at p2 = p1 + d2, from the last chord d2 (see `Estim::pass`).
+    #[inline(always)]
+    fn chord_dir(&self, d2: V3) -> Option<V3> {
         let q2 = dot(d2, d2);
         if q2.is_nan() || q2 <= self.tiny2 {
             return None; // h2 ≤ tiny or NaN
@@ -325,6 +340,7 @@ fn tangent_back3(pa: V3, p0: V3, p1: V3, p2: V3, tiny: f64) -> Option<V3> {
 /// what does not depend on the last point computed once per vertex.
 #[derive(Clone, Copy)]
 struct BackTangent3 {
+    #[cfg(test)]
     p1: V3,
     /// pa − p1, p0 − p1
     a: V3,
@@ -343,12 +359,28 @@ impl BackTangent3 {
     fn new(pa: V3, p0: V3, p1: V3, tiny: f64) -> BackTangent3 {
         let (h1, h2) = (norm(sub(p0, pa)), norm(sub(p1, p0)));
         let h12 = h1 + h2;
-        BackTangent3 { p1, a: sub(pa, p1), b: sub(p0, p1), h2, h12, k: h1 * h2 * h12, tiny2: tiny * tiny, ok: h1 > tiny && h2 > tiny }
+        BackTangent3 {
+            #[cfg(test)]
+            p1,
+            a: sub(pa, p1),
+            b: sub(p0, p1),
+            h2,
+            h12,
+            k: h1 * h2 * h12,
+            tiny2: tiny * tiny,
+            ok: h1 > tiny && h2 > tiny,
+        }
     }
 
-    #[inline(always)]
+    /// The tangent at p3 (tests: the same as `tangent_back3`).
+    #[cfg(test)]
     fn dir(&self, p3: V3) -> Option<V3> {
-        let d3 = sub(p3, self.p1);
+        self.chord_dir(sub(p3, self.p1))
+    }
+
+    /// The tangent at p3 = p1 + d3, from the last chord d3.
+    #[inline(always)]
+    fn chord_dir(&self, d3: V3) -> Option<V3> {
         let q3 = dot(d3, d3);
         if !(self.ok && q3 > self.tiny2) {
             return None; // a chord ≤ tiny, or NaN
@@ -547,6 +579,8 @@ impl Estim {
         // dG/da of the previous vertex's secant (G varies slowly along the path):
         // the first secant step of the next vertex (−1: a plain fixed-point step)
         let mut slope = -1.0;
+        // the previous vertex's solution − start (0: none), see `Plane::secant`
+        let mut dprev = 0.0;
         let (mut j1, mut j0, mut ja) = (0usize, 0usize, 0usize);
         // (s, a) of the fixed-point solutions of the last vertices (latest
         // first), the last `run` of them at consecutive vertices up to this one
@@ -566,6 +600,7 @@ impl Estim {
                     None => bad,
                 });
                 fcor = sub(fh, f0);
+                dprev = 0.0;
                 continue;
             }
             let (cc0, n0) = match self.contact_for(cl[i], u[i], f0) {
@@ -573,6 +608,7 @@ impl Estim {
                 None => {
                     out.put(i, bad);
                     fcor = [0.0; 3];
+                    dprev = 0.0;
                     continue;
                 }
             };
@@ -617,6 +653,7 @@ impl Estim {
                 None => {
                     out.put(i, Contact { flag: 2, ..c0 });
                     fcor = [0.0; 3];
+                    dprev = 0.0;
                     continue;
                 }
             };
@@ -627,10 +664,19 @@ impl Estim {
                 _ => 0.0,
             };
             let a0 = if solved_run >= 4 { extrapolate(&sol_hist, s[i], a_carry) } else { a_carry };
+            // the start's error varies slowly along the path: a second start
+            // corrected by the previous vertex's (see `Plane::secant`)
+            let a_alt = if dprev != 0.0 { Some(a0 + dprev) } else { None };
             let step = s[i] - s[j1];
-            let pl = Plane { e: self, f0, w0, cl: cl[i], u: u[i] };
+            let pl = Plane { e: self, f0, w0, u: u[i] };
             let bt = BackTangent::new(p0, p1, Some(f1), 1e-12);
-            let parabola = |cc: V3| bt.dir(cc);
+            // The tangents take the contact point as its offset d from C_L, the
+            // last chord as (C_L − p1) + d: formed as cl + d first, the chord
+            // would carry the rounding of the coordinates (3e5 mm at the end of
+            // the bench path: ~1e-10 rad of noise in G, above the tolerance,
+            // the secant then took up to 7 evaluations).
+            let base = sub(cl[i], p1);
+            let parabola = |d: V3| bt.chord_dir(add(base, d));
             // The parabola over chords of `min_chord` is robust (G1 corners at
             // stops included) but second order: on a smooth dense path its
             // tangent is off by ~1e-4 rad (C_C moved along the path by ~1 µm).
@@ -639,10 +685,10 @@ impl Estim {
             let sol = match (pa, p0) {
                 (Some(pa), Some(p0)) => {
                     let bt3 = BackTangent3::new(pa, p0, p1, 1e-12);
-                    pl.cubic_or_parabola(a0, &mut slope, step, |cc| bt3.dir(cc), parabola)
+                    pl.cubic_or_parabola(a0, a_alt, &mut slope, step, |d| bt3.chord_dir(add(base, d)), parabola)
                 }
                 _ => {
-                    let r = pl.solve(a0, slope, step, &parabola);
+                    let r = pl.solve(a0, a_alt, slope, step, &parabola);
                     if let Some(x) = r {
                         slope = x.slope;
                     }
@@ -651,14 +697,18 @@ impl Estim {
             };
             match sol {
                 Some(x) => {
-                    let c = Contact { cc: x.cc, n: x.n, f: pl.feed(x.a), flag: 0 };
+                    let c = Contact { cc: add(cl[i], x.d), n: x.n, f: pl.feed(x.a), flag: 0 };
                     fcor = sub(c.f, f0);
                     sol_hist = [(s[i], x.a), sol_hist[0], sol_hist[1], sol_hist[2]];
+                    dprev = x.a - a0;
                     run = solved_run + 1;
                     out.put(i, c);
                 }
                 // keep the last correction: the next vertex starts where this one should have
-                None => out.put(i, Contact { flag: 2, ..c0 }),
+                None => {
+                    out.put(i, Contact { flag: 2, ..c0 });
+                    dprev = 0.0;
+                }
             }
         }
     }
@@ -691,23 +741,24 @@ fn extrapolate(h: &[(f64, f64); 4], x: f64, a_carry: f64) -> f64 {
     }
 }
 
-/// A solution of the fixed point of one vertex: a, the C_C and n of f(a), and
-/// the last secant slope dG/da (the next vertex's first step).
+/// A solution of the fixed point of one vertex: a, the C_C offset from C_L
+/// (1.9) and n of f(a), and the last secant slope dG/da (the next vertex's
+/// first step).
 #[derive(Clone, Copy)]
 struct Sol {
     a: f64,
-    cc: V3,
+    d: V3,
     n: V3,
     slope: f64,
 }
 
-/// The fixed point of one vertex (`cl`, `u`) in the plane (f0, w0) of its (1.10)
-/// feed: f(a) = (f0 + a w0)/‖·‖, a = tan of the in-plane angle (no trigonometry).
+/// The fixed point of one vertex (tool axis `u`) in the plane (f0, w0) of its
+/// (1.10) feed: f(a) = (f0 + a w0)/‖·‖, a = tan of the in-plane angle (no
+/// trigonometry).
 struct Plane<'e> {
     e: &'e Estim,
     f0: V3,
     w0: V3,
-    cl: V3,
     u: V3,
 }
 
@@ -728,22 +779,23 @@ impl Plane<'_> {
         ga - a
     }
 
-    /// G(a) with the C_C and n of f(a); f itself is built once, for the result.
+    /// G(a) with the C_C offset d = C_C − C_L and n of f(a); f itself is built
+    /// once, for the result. `tangent` takes d.
     #[inline(always)]
     fn eval(&self, a: f64, tangent: &impl Fn(V3) -> Option<V3>) -> Option<(f64, V3, V3)> {
-        let (f0, w0, cl, u) = (self.f0, self.w0, self.cl, self.u);
+        let (f0, w0, u) = (self.f0, self.w0, self.u);
         // θn = 0: (1.17) from the unnormalised feed F, n ∝ |F|²u − (u·F)F
         // (|F|² = 1 + a², f0 ⊥ w0 unit): no square root before n, and one
         // division (the normalisation) on the evaluation's critical path
-        let (cc, n) = if self.e.pose.yaw_free() {
+        let n = if self.e.pose.yaw_free() {
             let big = axpy(f0, a, w0);
             let q = 1.0 + a * a;
-            let n = unit(axpy(scale(u, q), -dot(u, big), big), 1e-12 * q)?;
-            (axpy(cl, 1.0, self.e.tool.cc_offset(u, n)?), n)
+            unit(axpy(scale(u, q), -dot(u, big), big), 1e-12 * q)?
         } else {
-            self.e.contact_for(cl, u, self.feed(a))?
+            self.e.pose.normal(u, self.feed(a))?
         };
-        Some((self.g_of(a, tangent(cc)?), cc, n))
+        let d = self.e.tool.cc_offset(u, n)?;
+        Some((self.g_of(a, tangent(d)?), d, n))
     }
 
     /// The cubic tangent's solution where it lies within CUBIC_TOL of the
@@ -761,14 +813,15 @@ impl Plane<'_> {
     fn cubic_or_parabola(
         &self,
         a0: f64,
+        a_alt: Option<f64>,
         slope: &mut f64,
         step: f64,
         cubic: impl Fn(V3) -> Option<V3>,
         parabola: impl Fn(V3) -> Option<V3>,
     ) -> Option<Sol> {
         let tol = FP_TOL / self.e.lever;
-        if let Some(c3) = self.solve(a0, *slope, step, &cubic) {
-            if let Some(g0) = parabola(c3.cc).map(|g| self.g_of(c3.a, g)) {
+        if let Some(c3) = self.solve(a0, a_alt, *slope, step, &cubic) {
+            if let Some(g0) = parabola(c3.d).map(|g| self.g_of(c3.a, g)) {
                 let ap = if g0.abs() <= tol {
                     Some(c3.a)
                 } else {
@@ -787,10 +840,10 @@ impl Plane<'_> {
                 }
             }
         }
-        let cp = self.solve(a0, *slope, step, &parabola)?;
+        let cp = self.solve(a0, a_alt, *slope, step, &parabola)?;
         *slope = cp.slope;
         let fp = self.feed(cp.a);
-        match self.solve(dot(fp, self.w0) / dot(fp, self.f0), cp.slope, step, &cubic) {
+        match self.solve(dot(fp, self.w0) / dot(fp, self.f0), None, cp.slope, step, &cubic) {
             Some(c3) if norm(sub(self.feed(c3.a), fp)) < CUBIC_TOL => Some(c3),
             _ => Some(cp),
         }
@@ -801,15 +854,15 @@ impl Plane<'_> {
     /// (a plain iteration contracts slowly when the first steps move C_C by more
     /// than the sample spacing: the contact point then slides on the tool
     /// sphere, off the tangent line), its first step along `slope`, the dG/da of
-    /// the previous vertex. `tangent` returns any positive multiple of the
-    /// tangent. `None` when it does not converge or leaves the admissible feed
-    /// directions.
+    /// the previous vertex, or from a second start `a_alt`. `tangent` returns
+    /// any positive multiple of the tangent. `None` when it does not converge
+    /// or leaves the admissible feed directions.
     #[inline(always)]
-    fn solve(&self, a_start: f64, slope: f64, step: f64, tangent: &impl Fn(V3) -> Option<V3>) -> Option<Sol> {
+    fn solve(&self, a_start: f64, a_alt: Option<f64>, slope: f64, step: f64, tangent: &impl Fn(V3) -> Option<V3>) -> Option<Sol> {
         let lever = self.e.lever;
         let tol = FP_TOL / lever; // rad
         let eval = |a: f64| self.eval(a, tangent);
-        if let Some(x) = Self::secant(&eval, a_start, slope, tol) {
+        if let Some(x) = Self::secant(&eval, a_start, a_alt, slope, tol) {
             return Some(x);
         }
         // Rare (start-up without a carried correction, strongly curved paths):
@@ -840,9 +893,9 @@ impl Plane<'_> {
         let mut side = 0;
         for _ in 0..60 {
             let a = (a0 * g1 - a1 * g0) / (g1 - g0);
-            let (g, cc, n) = eval(a)?;
+            let (g, d, n) = eval(a)?;
             if g.abs() <= tol || (a1 - a0).abs() < 1e-15 {
-                return Some(Sol { a, cc, n, slope });
+                return Some(Sol { a, d, n, slope });
             }
             if (g <= 0.0) == (g1 <= 0.0) {
                 a1 = a;
@@ -865,30 +918,62 @@ impl Plane<'_> {
 
     /// Secant iteration on G from `a_start`, first step along `slope` (the
     /// previous vertex's dG/da; −1 is a plain fixed-point step); `None` when it
-    /// does not converge, else a, the C_C and n there, and the last secant slope.
+    /// does not converge, else a, the C_C offset and n there, and the last secant slope.
+    ///
+    /// With a second start `a_alt` both starts are evaluated first and the
+    /// secant goes through them. The two evaluations are independent, so they
+    /// overlap in the processor, where the step along `slope` waits for G at
+    /// `a_start`: on a smooth path (`a_alt` the start corrected by the previous
+    /// vertex's error) the secant through two close starts lands within the
+    /// tolerance at once, two rounds of evaluations per vertex instead of three
+    /// (the loop is bound by the latency of this chain from vertex to vertex).
+    /// The step along `slope` is kept where `a_alt` is not usable.
     #[inline(always)]
-    fn secant(eval: &impl Fn(f64) -> Option<(f64, V3, V3)>, a_start: f64, slope: f64, tol: f64) -> Option<Sol> {
-        let (mut a0, (mut g0, cc0, n0)) = (a_start, eval(a_start)?);
+    fn secant(eval: &impl Fn(f64) -> Option<(f64, V3, V3)>, a_start: f64, a_alt: Option<f64>, slope: f64, tol: f64) -> Option<Sol> {
+        let e0 = eval(a_start);
+        let alt = a_alt.filter(|&b| b != a_start).map(|b| (b, eval(b)));
+        let (mut a0, (mut g0, d0, n0)) = (a_start, e0?);
         if g0.abs() <= tol {
-            return Some(Sol { a: a0, cc: cc0, n: n0, slope });
+            return Some(Sol { a: a0, d: d0, n: n0, slope });
         }
         if g0.abs() > 1.0 {
             return None; // the start itself is behind the previous contact point
         }
-        let slope = if slope.is_finite() && (0.05..=20.0).contains(&slope.abs()) { slope } else { -1.0 };
-        let mut a1 = a0 + (-g0 / slope).clamp(-0.2, 0.2);
-        let (mut g1, mut cc1, mut n1) = eval(a1)?;
-        let mut tries = 0;
-        while g1.abs() > 1.0 && tries < 20 {
-            a1 = 0.5 * (a0 + a1);
-            (g1, cc1, n1) = eval(a1)?;
-            tries += 1;
+        let two_starts = match alt {
+            Some((b, Some((gb, db, nb)))) => {
+                if gb.abs() <= tol {
+                    return Some(Sol { a: b, d: db, n: nb, slope });
+                }
+                let sl = (gb - g0) / (b - a0);
+                (gb.abs() <= 1.0 && sl.is_finite() && (0.05..=20.0).contains(&sl.abs())).then_some((b, gb, db, nb))
+            }
+            _ => None,
+        };
+        let (mut a1, mut g1, mut d1, mut n1);
+        if let Some((b, gb, db, nb)) = two_starts {
+            // the better start is the one the secant keeps
+            if gb.abs() <= g0.abs() {
+                (a1, g1, d1, n1) = (b, gb, db, nb);
+            } else {
+                (a1, g1, d1, n1) = (a0, g0, d0, n0);
+                (a0, g0) = (b, gb);
+            }
+        } else {
+            let slope = if slope.is_finite() && (0.05..=20.0).contains(&slope.abs()) { slope } else { -1.0 };
+            a1 = a0 + (-g0 / slope).clamp(-0.2, 0.2);
+            (g1, d1, n1) = eval(a1)?;
+            let mut tries = 0;
+            while g1.abs() > 1.0 && tries < 20 {
+                a1 = 0.5 * (a0 + a1);
+                (g1, d1, n1) = eval(a1)?;
+                tries += 1;
+            }
         }
         for _ in 0..FP_MAX_ITER {
             let den = g1 - g0;
             if g1.abs() <= tol {
                 let sl = den / (a1 - a0);
-                return Some(Sol { a: a1, cc: cc1, n: n1, slope: if sl.is_finite() { sl } else { slope } });
+                return Some(Sol { a: a1, d: d1, n: n1, slope: if sl.is_finite() { sl } else { slope } });
             }
             if den == 0.0 || !den.is_finite() {
                 return None;
@@ -897,13 +982,13 @@ impl Plane<'_> {
             a0 = a1;
             g0 = g1;
             a1 += step;
-            (g1, cc1, n1) = eval(a1)?;
+            (g1, d1, n1) = eval(a1)?;
             // C_C pushed behind the previous contact point reverses the tangent:
             // G jumps by about π. Back off towards the last good iterate.
             let mut tries = 0;
             while g1.abs() > 1.0 && tries < 20 {
                 a1 = 0.5 * (a0 + a1);
-                (g1, cc1, n1) = eval(a1)?;
+                (g1, d1, n1) = eval(a1)?;
                 tries += 1;
             }
         }
