@@ -1103,43 +1103,71 @@ impl ContourReference {
             .into_par_iter()
             .map(|k| read_pose("ref_clu", ref_clu, k).unwrap_or((NAN3, NAN3)))
             .unzip_into_vecs(&mut cl_sample, &mut u);
-        // Standstill merge (sequential: a sample is compared with the last kept
-        // vertex). The tool axes are compacted in place (a vertex's sample is at
-        // or after its index); the C_L arc length accumulates the kept steps.
-        let mut cl = memory::vec_with_capacity(n_s);
+        // The C_L steps in parallel. Where every step is at least `min_step`
+        // (and every row valid) each sample is its own vertex and the merge
+        // below has nothing to do: the vertices are the samples, the C_L arc
+        // length the running sum of the steps (summed in the merge's order:
+        // the same bits).
         let mut s_cl = memory::vec_with_capacity(n_s);
-        let mut vertex_of_sample = memory::vec_with_capacity(n_s);
-        let mut first_sample_of_vertex = memory::vec_with_capacity(n_s);
-        let mut acc = 0.0;
-        for k in 0..n_s {
-            let (p, uk) = (cl_sample[k], u[k]);
-            if uk[0].is_nan() {
-                read_pose("ref_clu", ref_clu, k)?;
+        (0..n_s)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|k| if k == 0 { 0.0 } else { norm(sub(cl_sample[k], cl_sample[k - 1])) })
+            .collect_into_vec(&mut s_cl);
+        let moving = u.par_iter().all(|v: &V3| !v[0].is_nan()) && s_cl[1..].par_iter().all(|&h| h >= opts.min_step);
+        let (cl, vertex_of_sample, first_sample_of_vertex);
+        if moving {
+            let mut acc = 0.0;
+            for h in s_cl.iter_mut() {
+                acc += *h;
+                *h = acc;
             }
-            if let Some(&last) = cl.last() {
-                let step = norm(sub(p, last));
-                if step < opts.min_step {
-                    if !opts.drop_standstill {
-                        return Err(OgaError::input_at(
-                            "ref_clu",
-                            k,
-                            format!(
-                                "zero-length reference segment: C_L moved {step:.3e} mm (< min_step = {:.1e} mm) since the previous sample; \
-                                 drop standstill samples or pass drop_standstill=True",
-                                opts.min_step
-                            ),
-                        ));
-                    }
-                    vertex_of_sample.push((cl.len() - 1) as u32);
-                    continue;
+            let mut c = memory::vec_with_capacity(n_s);
+            cl_sample.par_iter().copied().collect_into_vec(&mut c);
+            let (mut vs, mut fs) = (memory::vec_with_capacity(n_s), memory::vec_with_capacity(n_s));
+            (0..n_s as u32).into_par_iter().collect_into_vec(&mut vs);
+            (0..n_s as u32).into_par_iter().collect_into_vec(&mut fs);
+            (cl, vertex_of_sample, first_sample_of_vertex) = (c, vs, fs);
+        } else {
+            // Standstill merge (sequential: a sample is compared with the last kept
+            // vertex). The tool axes are compacted in place (a vertex's sample is at
+            // or after its index); the C_L arc length accumulates the kept steps.
+            let mut c = memory::vec_with_capacity(n_s);
+            s_cl = memory::vec_with_capacity(n_s);
+            let mut vs = memory::vec_with_capacity(n_s);
+            let mut fs = memory::vec_with_capacity(n_s);
+            let mut acc = 0.0;
+            for k in 0..n_s {
+                let (p, uk) = (cl_sample[k], u[k]);
+                if uk[0].is_nan() {
+                    read_pose("ref_clu", ref_clu, k)?;
                 }
-                acc += step;
+                if let Some(&last) = c.last() {
+                    let step = norm(sub(p, last));
+                    if step < opts.min_step {
+                        if !opts.drop_standstill {
+                            return Err(OgaError::input_at(
+                                "ref_clu",
+                                k,
+                                format!(
+                                    "zero-length reference segment: C_L moved {step:.3e} mm (< min_step = {:.1e} mm) since the previous sample; \
+                                     drop standstill samples or pass drop_standstill=True",
+                                    opts.min_step
+                                ),
+                            ));
+                        }
+                        vs.push((c.len() - 1) as u32);
+                        continue;
+                    }
+                    acc += step;
+                }
+                u[c.len()] = uk;
+                vs.push(c.len() as u32);
+                fs.push(k as u32);
+                s_cl.push(acc);
+                c.push(p);
             }
-            u[cl.len()] = uk;
-            vertex_of_sample.push(cl.len() as u32);
-            first_sample_of_vertex.push(k as u32);
-            s_cl.push(acc);
-            cl.push(p);
+            (cl, vertex_of_sample, first_sample_of_vertex) = (c, vs, fs);
         }
         let nv = cl.len();
         u.truncate(nv);
@@ -2169,6 +2197,61 @@ mod tests {
         bad[6 * 33_333 + 4] = f64::NAN;
         let e = reference.evaluate(&bad).unwrap_err().to_string();
         assert!(e.contains("act_clu") && e.contains("sample 33333"), "{e}");
+    }
+
+    #[test]
+    fn merged_standstill_gives_the_vertices_of_the_path_without_it() {
+        // A path that moves at every sample takes the parallel fast path of the
+        // standstill merge; the same path with repeated samples (merged, the
+        // sequential merge) must give the same vertices bit for bit: C_L, arc
+        // length, tool axes and the contact points (1.9)/(1.16) of both
+        // estimators; the repeated samples map to the vertex they repeat.
+        let tool = Tool::ball(5.0).unwrap();
+        let (mut cc, mut n, mut f) = (vec![], vec![], vec![]);
+        for k in 0..3000 {
+            let y = 0.3 * k as f64;
+            let dz = 0.25 * (y / 4.0).cos();
+            let t = unit([0.0, 1.0, dz], 0.0).unwrap();
+            cc.push([0.0, y, (y / 4.0).sin()]);
+            f.push(t);
+            n.push([0.0, -t[2], t[1]]);
+        }
+        let r = cam(tool, 5.0, 0.0, &cc, &n, &f);
+        let dup_at = [0usize, 1000, 2999];
+        let mut dup = Vec::new();
+        for (k, row) in r.chunks_exact(6).enumerate() {
+            dup.extend_from_slice(row);
+            if dup_at.contains(&k) {
+                dup.extend_from_slice(row);
+            }
+        }
+        for est in [Estimator::Exact, Estimator::Thesis] {
+            let opts = ContourOptions { estimator: est, drop_standstill: true, ..Default::default() };
+            let a = ContourReference::new(&r, tool, 5.0, 0.0, opts).unwrap();
+            let b = ContourReference::new(&dup, tool, 5.0, 0.0, opts).unwrap();
+            assert_eq!(a.n_vertices(), 3000);
+            assert_eq!(a.vertex_of_sample(), (0..3000).collect::<Vec<u32>>());
+            assert_eq!(a.first_sample_of_vertex, (0..3000).collect::<Vec<u32>>());
+            let bits = |x: &ContourReference| -> Vec<u64> {
+                let mut v: Vec<u64> = Vec::new();
+                for p in [x.cc(), x.normals(), x.feeds(), x.tool_axes(), x.cl_line.pts()] {
+                    v.extend(p.iter().flatten().map(|c| c.to_bits()));
+                }
+                v.extend(x.s_cl.iter().map(|c| c.to_bits()));
+                v
+            };
+            assert!(bits(&a) == bits(&b), "{est:?}: merged path differs");
+            // the arc length: the running sum of the C_L steps
+            let pts = a.cl_line.pts();
+            let mut acc = 0.0;
+            for k in 1..3000 {
+                acc += norm(sub(pts[k], pts[k - 1]));
+                assert_eq!(a.s_cl[k].to_bits(), acc.to_bits(), "s_cl[{k}]");
+            }
+            let vs = b.vertex_of_sample();
+            assert_eq!(vs.len(), 3003);
+            assert_eq!([vs[0], vs[1], vs[2], vs[1000], vs[1001], vs[1002], vs[1003], vs[3001], vs[3002]], [0, 0, 1, 999, 1000, 1000, 1001, 2999, 2999]);
+        }
     }
 
     #[test]
