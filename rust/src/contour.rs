@@ -1025,6 +1025,8 @@ pub struct ContourReference {
     // per sample
     vertex_of_sample: Vec<u32>,
     first_sample_of_vertex: Vec<u32>,
+    /// C_L of each sample (e_t of (1.5)); empty when every sample is its own
+    /// vertex: then it is `cl_line`'s vertices (see `cl_of_sample`).
     cl_sample: Vec<V3>,
 }
 
@@ -1122,8 +1124,8 @@ impl ContourReference {
                 acc += *h;
                 *h = acc;
             }
-            let mut c = memory::vec_with_capacity(n_s);
-            cl_sample.par_iter().copied().collect_into_vec(&mut c);
+            // the samples are the vertices: C_L kept once (`cl_of_sample`)
+            let c = std::mem::take(&mut cl_sample);
             let (mut vs, mut fs) = (memory::vec_with_capacity(n_s), memory::vec_with_capacity(n_s));
             (0..n_s as u32).into_par_iter().collect_into_vec(&mut vs);
             (0..n_s as u32).into_par_iter().collect_into_vec(&mut fs);
@@ -1550,17 +1552,27 @@ impl ContourReference {
         p
     }
 
+    /// C_L of reference sample k (the last one beyond the end).
+    #[inline(always)]
+    fn cl_of_sample(&self, k: usize) -> V3 {
+        let k = k.min(self.n_samples() - 1);
+        if self.cl_sample.is_empty() {
+            self.cl_line.pts()[k]
+        } else {
+            self.cl_sample[k]
+        }
+    }
+
     /// The errors of sample k given its ε_L match `ml` (all of `step` after
     /// `match_l`, which carries nothing to the next sample); also the ε_C match.
     #[inline(always)]
     fn errors_after_l(&self, k: usize, ml: &Match, win: (usize, usize), cl: V3, u: V3) -> (PointErrors, Match) {
-        let k = k.min(self.cl_sample.len() - 1);
         let (cc, mc) = self.match_c(ml, win, cl, u);
         let eps_c = self.signed(&mc);
         let (jl, lam, e, seg) = (ml.j, ml.lam, ml.e, mc.j);
         let ur = nlerp(self.u[jl], self.u[jl + 1], lam);
         let eps_u = dot(ur, u).clamp(-1.0, 1.0).acos().to_degrees();
-        let e_t = norm(sub(self.cl_sample[k], cl));
+        let e_t = norm(sub(self.cl_of_sample(k), cl));
         let (mut eps_fl, mut eps_fh, mut eps_f) = (f64::NAN, f64::NAN, f64::NAN);
         if let Some(hh) = self.opts.flank_height {
             let fp = nlerp(self.f_cl[jl], self.f_cl[jl + 1], lam);
