@@ -232,8 +232,6 @@ fn tangent_back(p0: Option<V3>, p1: V3, p2: V3, f1: Option<V3>, tiny: f64) -> Op
 /// root per evaluation (h2) instead of three, no division.
 #[derive(Clone, Copy)]
 struct BackTangent {
-    #[cfg(test)]
-    p1: V3,
     d1: V3,
     /// h1 of the parabola, 0 without p0 (or with h1 ≤ tiny: the arc rule).
     h1: f64,
@@ -258,20 +256,12 @@ impl BackTangent {
             None => ([0.0; 3], 0.0),
         };
         BackTangent {
-            #[cfg(test)]
-            p1,
             d1,
             h1,
             ih1: if h1 > 0.0 { 1.0 / h1 } else { 0.0 },
             f1,
             tiny2: tiny * tiny,
         }
-    }
-
-    /// The tangent at p2 (tests: the same as `tangent_back`).
-    #[cfg(test)]
-    fn dir(&self, p2: V3) -> Option<V3> {
-        self.chord_dir(sub(p2, self.p1))
     }
 
     /// The tangent at p2 = p1 + d2, from the last chord d2 (see `Estim::pass`).
@@ -340,8 +330,6 @@ fn tangent_back3(pa: V3, p0: V3, p1: V3, p2: V3, tiny: f64) -> Option<V3> {
 /// what does not depend on the last point computed once per vertex.
 #[derive(Clone, Copy)]
 struct BackTangent3 {
-    #[cfg(test)]
-    p1: V3,
     /// pa − p1, p0 − p1
     a: V3,
     b: V3,
@@ -360,8 +348,6 @@ impl BackTangent3 {
         let (h1, h2) = (norm(sub(p0, pa)), norm(sub(p1, p0)));
         let h12 = h1 + h2;
         BackTangent3 {
-            #[cfg(test)]
-            p1,
             a: sub(pa, p1),
             b: sub(p0, p1),
             h2,
@@ -370,12 +356,6 @@ impl BackTangent3 {
             tiny2: tiny * tiny,
             ok: h1 > tiny && h2 > tiny,
         }
-    }
-
-    /// The tangent at p3 (tests: the same as `tangent_back3`).
-    #[cfg(test)]
-    fn dir(&self, p3: V3) -> Option<V3> {
-        self.chord_dir(sub(p3, self.p1))
     }
 
     /// The tangent at p3 = p1 + d3, from the last chord d3.
@@ -2029,11 +2009,11 @@ mod tests {
         ];
         for (i, (p0, p1, p2, f)) in cases.into_iter().enumerate() {
             let want = tangent_back(p0, p1, p2, f, tiny).unwrap();
-            let got = unit(BackTangent::new(p0, p1, f, tiny).dir(p2).unwrap(), 0.0).unwrap();
+            let got = unit(BackTangent::new(p0, p1, f, tiny).chord_dir(sub(p2, p1)).unwrap(), 0.0).unwrap();
             assert!(norm(sub(got, want)) < 1e-14, "case {i}: {got:?} vs {want:?}");
         }
         assert!(tangent_back(None, [0.0; 3], [1e-13, 0.0, 0.0], f1, tiny).is_none());
-        assert!(BackTangent::new(None, [0.0; 3], f1, tiny).dir([1e-13, 0.0, 0.0]).is_none());
+        assert!(BackTangent::new(None, [0.0; 3], f1, tiny).chord_dir([1e-13, 0.0, 0.0]).is_none());
     }
 
     #[test]
@@ -2050,18 +2030,18 @@ mod tests {
         ];
         for (i, [pa, p0, p1, p2]) in cases.into_iter().enumerate() {
             let want = tangent_back3(pa, p0, p1, p2, tiny).unwrap();
-            let got = unit(BackTangent3::new(pa, p0, p1, tiny).dir(p2).unwrap(), 0.0).unwrap();
+            let got = unit(BackTangent3::new(pa, p0, p1, tiny).chord_dir(sub(p2, p1)).unwrap(), 0.0).unwrap();
             // case 2: µm chords 3.7 mm from the origin; tangent_back3 sums the
             // weighted points themselves (weights ~1/h: ~1e-9 of cancellation
             // error), BackTangent3 their offsets from p1 (exact in z here)
             let tol = if i == 2 { 1e-8 } else { 1e-12 };
             assert!(norm(sub(got, want)) < tol, "case {i}: {got:?} vs {want:?}");
         }
-        let got = BackTangent3::new(cases[2][0], cases[2][1], cases[2][2], tiny).dir(cases[2][3]).unwrap();
+        let got = BackTangent3::new(cases[2][0], cases[2][1], cases[2][2], tiny).chord_dir(sub(cases[2][3], cases[2][2])).unwrap();
         assert!(got[2] == 0.0);
         let (pa, p0, p1) = ([0.0; 3], [0.1, 0.0, 0.0], [0.2, 0.0, 0.0]);
-        assert!(BackTangent3::new(pa, p0, p1, tiny).dir([0.2 + 1e-13, 0.0, 0.0]).is_none());
-        assert!(BackTangent3::new(pa, pa, p1, tiny).dir([0.3, 0.0, 0.0]).is_none());
+        assert!(BackTangent3::new(pa, p0, p1, tiny).chord_dir(sub([0.2 + 1e-13, 0.0, 0.0], p1)).is_none());
+        assert!(BackTangent3::new(pa, pa, p1, tiny).chord_dir(sub([0.3, 0.0, 0.0], p1)).is_none());
     }
 
     #[test]
