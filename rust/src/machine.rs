@@ -96,6 +96,10 @@ pub struct KinematicLimits {
     pub a_max: f64,
     /// m/s^3 (linear) or rad/s^3 (rotary).
     pub j_max: f64,
+    /// Rapid traverse rate (G0 / APT RAPID), m/min (linear) or rpm (rotary);
+    /// absent: V^max. At most V^max.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rapid: Option<f64>,
 }
 
 /// Friction law (A.9): i_fr = a e^{bV} + c e^{dV} for V > 0 (odd extension for
@@ -336,6 +340,15 @@ impl Machine {
         positive(&p("limits.v_max"), a.limits.v_max)?;
         positive(&p("limits.a_max"), a.limits.a_max)?;
         positive(&p("limits.j_max"), a.limits.j_max)?;
+        if let Some(r) = a.limits.rapid {
+            positive(&p("limits.rapid"), r)?;
+            if r > a.limits.v_max {
+                return Err(OgaError::field(
+                    p("limits.rapid"),
+                    format!("rapid rate {r} exceeds v_max {} (the axis cannot move faster than V^max)", a.limits.v_max),
+                ));
+            }
+        }
         finite(&p("friction.a"), a.friction.a)?;
         finite(&p("friction.b"), a.friction.b)?;
         finite(&p("friction.c"), a.friction.c)?;
@@ -437,6 +450,16 @@ impl Axis {
         match self.kind {
             AxisKind::Linear => self.limits.v_max * 1000.0 / 60.0,
             AxisKind::Rotary => self.limits.v_max * 360.0 / 60.0,
+        }
+    }
+
+    /// Rapid traverse rate in axis units per second (mm/s or deg/s): the
+    /// machine file's `rapid`, V^max when absent.
+    pub fn rapid_internal(&self) -> f64 {
+        let r = self.limits.rapid.unwrap_or(self.limits.v_max);
+        match self.kind {
+            AxisKind::Linear => r * 1000.0 / 60.0,
+            AxisKind::Rotary => r * 360.0 / 60.0,
         }
     }
 
@@ -566,6 +589,23 @@ mod tests {
         let j: Vec<f64> = AxisId::ALL.iter().map(|&a| m.axis(a).limits.j_max).collect();
         assert_eq!(&j[..3], &[5.0, 5.0, 50.0]);
         assert!((j[3] - 5.0 * tau).abs() < 1e-12 && (j[4] - 100.0 * tau).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rapid_rate_defaults_to_v_max_and_is_validated() {
+        let m = Machine::mikron_ucp710();
+        for id in AxisId::ALL {
+            let a = m.axis(id);
+            assert_eq!(a.rapid_internal(), a.v_max_internal(), "{}", id.name());
+        }
+        let mut m = Machine::mikron_ucp710();
+        m.axes.x.limits.rapid = Some(20.0);
+        assert!((m.axis(AxisId::X).rapid_internal() - 20.0 * 1000.0 / 60.0).abs() < 1e-12);
+        m.axes.x.limits.rapid = Some(40.0);
+        let err = m.validate().unwrap_err().to_string();
+        assert!(err.contains("axes.X.limits.rapid") && err.contains("exceeds v_max"), "{err}");
+        m.axes.x.limits.rapid = Some(0.0);
+        assert!(m.validate().unwrap_err().to_string().contains("axes.X.limits.rapid"));
     }
 
     #[test]
