@@ -61,8 +61,10 @@ def rapid_rates(m: "oga_rs.Machine", tp: pl.DataFrame) -> np.ndarray:
 
 def plan_kwargs() -> dict:
     """The block feeds and rapids as the planner of this build takes them."""
+    # `feed` is the default for blocks without a feed: here only the rapids,
+    # which the planner runs at the rapid rate when it knows `motion`.
     params = inspect.signature(oga_rs.plan).parameters
-    return {"feed": None} if "feed_override" in params else {"feed": 3.0}
+    return {"feed": 3.0, "feed_override": None} if "feed_override" in params else {"feed": 3.0}
 
 
 def run(m: "oga_rs.Machine", name: str, tp: pl.DataFrame) -> None:

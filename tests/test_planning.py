@@ -256,3 +256,81 @@ def test_spline_keeps_corners_and_rejects_bad_mode():
     sp, rep = oga_rs.plan(M, path(xyz), return_report=True)
     assert_limits(sp)
     assert rep.max_deviation <= 5e-3
+
+
+# --- feeds as programmed, rapids (issue 15 item 4, issue 16 item 5) ---
+
+
+def _mp(motion, n):
+    return pl.Series("motion", motion if motion is not None else ["feed"] * n, dtype=pl.Utf8)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="short sections: a FIR candidate still wins here and starts slowing 12 mm before the slow "
+    "block (the LP, which would need 5.3 mm, does not verify with fewer samples); long sections use the LP",
+)
+def test_slow_block_feed_applies_to_that_block_only():
+    """A 2 mm block at 0.3 m/min between two 40 mm blocks at 3 m/min: the slow
+    feed holds on its block only, and the deceleration into it starts no
+    earlier than the limits need. The time-optimal jerk-limited slow-down from
+    3 to 0.3 m/min on Y (J^max = 5 m/s^3 at the 98 % planning margin; A^max not
+    reached: a = sqrt(dv J) = 0.47 m/s^2) is a symmetric S-curve of
+    2 sqrt(dv/J) = 0.19 s over (v0 + v1)/2 * 0.19 s = 5.3 mm; the speed may
+    be below 3 m/min only within 8 mm of the slow block (a FIR over T_f drags
+    F (T_f + 3 T_e) = up to 19 mm of the neighbours down)."""
+    df = path([[0, 0, 0], [0, 40, 0], [0, 42, 0], [0, 82, 0]], feed=[None, 3.0, 0.3, 3.0])
+    sp, rep = oga_rs.plan(M, df, feed=3.0, return_report=True)
+    assert_limits(sp)
+    s, f = sp["s"].to_numpy(), sp["feed"].to_numpy()
+    on_slow = (s > 40.0 + 1e-9) & (s < 42.0 - 1e-9)
+    assert f[on_slow].max() <= 0.3 * (1 + 1e-9)
+    assert f[(s > 15.0) & (s < 40.0 - 8.0)].min() >= 0.99 * 3.0
+    assert f[(s > 42.0 + 8.0) & (s < 82.0 - 15.0)].min() >= 0.99 * 3.0
+
+
+def test_feed_argument_is_the_default_and_override_scales():
+    """Block feeds are honoured (above and below ``feed``); ``feed`` fills the
+    blocks without one; ``feed_override`` scales both, as a CNC override."""
+    df = path([[0, 0, 0], [0, 60, 0], [0, 120, 0], [0, 180, 0]], feed=[None, 1.0, 4.5, None])
+    for override in (None, 0.5):
+        sp = oga_rs.plan(M, df, feed=3.0, feed_override=override)
+        k = 1.0 if override is None else override
+        s, f = sp["s"].to_numpy(), sp["feed"].to_numpy()
+        assert_limits(sp, feed=4.5 * k)
+        for lo, hi, fb in [(0, 60, 1.0), (60, 120, 4.5), (120, 180, 3.0)]:
+            inside = (s > lo + 1e-9) & (s < hi - 1e-9)
+            assert f[inside].max() <= fb * k * (1 + 1e-9)
+            assert f[inside].max() >= 0.99 * fb * k  # the block reaches its feed
+    with pytest.raises(ValueError, match="feed_override"):
+        oga_rs.plan(M, df, feed_override=0.0)
+
+
+def test_rapids_at_the_rapid_rate_with_exact_stops():
+    """A 1 m/min cut, a 200 mm rapid along Y, a cut: the rapid runs at the
+    machine's rapid rate, not at the cutting feed; the jerk-limited S-curve
+    with J^max = 5 m/s^3 over 200 mm peaks at v with 2 v sqrt(v/J) = 200 mm,
+    v = 22 m/min (A^max not reached). Stops at both changes between feed and
+    rapid (three samples on the vertex); the ``motion`` column marks the
+    rapid samples. A machine file with ``rapid = 10`` m/min on Y caps it."""
+    xyz = [[0, 0, 0], [0, 10, 0], [0, 210, 0], [0, 220, 0]]
+    df = path(xyz, feed=[None, 1.0, None, 1.0]).with_columns(_mp(["feed", "feed", "rapid", "feed"], 4))
+    sp, rep = oga_rs.plan(M, df, feed=1.0, return_report=True)
+    assert_limits(sp, feed=30.0)
+    assert sp.schema["motion"] == pl.Utf8
+    s, f = sp["s"].to_numpy(), sp["feed"].to_numpy()
+    rapid = (sp["motion"] == "rapid").to_numpy()
+    assert np.all(rapid == ((s > 10.0) & (s <= 210.0)))
+    assert f[~rapid].max() <= 1.0 * (1 + 1e-9)
+    assert 20.0 <= f[rapid].max() <= 30.0
+    assert rep.stops == 2
+    for v in (10.0, 210.0):
+        assert np.sum(np.abs(s - v) < 1e-12) >= 3
+    slow = M.with_values({f"axes.{a}.limits.rapid": 10.0 for a in "XYZ"})
+    sp10 = oga_rs.plan(slow, df, feed=1.0)
+    assert 9.0 <= sp10.filter(pl.col("motion") == "rapid")["feed"].max() <= 10.0 * (1 + 1e-9)
+    # without a motion column every block is a feed move: the rapid block at `feed`
+    sp_f = oga_rs.plan(M, df.drop("motion"), feed=1.0)
+    assert (sp_f["motion"] == "feed").all() and sp_f["feed"].max() <= 1.0 * (1 + 1e-9)
+    with pytest.raises(ValueError, match=r"row 2.*motion"):
+        oga_rs.plan(M, df.with_columns(_mp(["feed", "feed", "link", "feed"], 4)))

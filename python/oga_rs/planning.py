@@ -26,6 +26,16 @@ out at the top of ``rust/src/feedrate.rs``; in short:
   spirit of Erkorkmaz et al. 2017; ``rust/src/jerk_lp.rs``). The verified
   candidate with the fewest samples is kept (``PlanReport.lp_sections`` says
   how many sections the LP won);
+* sections longer than ``LP_MAX_GRID`` planner points are planned by the LP
+  alone, in overlapping windows of bounded size (each window plans ahead to a
+  stop at its end and keeps its first part; the next starts from the kept
+  speeds), the FIR candidates only as a fallback;
+* feeds as programmed: a block's ``feed`` holds on that block (the LP
+  decelerates into a slow block and accelerates out of it only over the
+  distance the limits need), ``feed`` is the default for blocks without one,
+  ``feed_override`` scales every cutting feed; rapids (``motion = "rapid"``)
+  run at the machine's rapid rates, with exact stops where the motion
+  changes; the setpoints carry the ``motion`` of each sample;
 * every sample is then checked by the finite differences (2.30) (machine at
   rest before the first and after the last sample) and the plan is lowered
   locally and redone until no sample exceeds V^max, A^max, J^max of any axis
@@ -53,7 +63,8 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["plan", "utilisation", "PlanReport", "SETPOINT_COLUMNS"]
 
 AXES = ("X", "Y", "Z", "A", "C")
-SETPOINT_COLUMNS = ("t", "s", "X", "Y", "Z", "A", "C", "feed")
+SETPOINT_COLUMNS = ("t", "s", "X", "Y", "Z", "A", "C", "feed", "motion")
+MOTIONS = ("feed", "rapid")
 _REQUIRED = ("x", "y", "z", "i", "j", "k")
 
 
@@ -167,6 +178,7 @@ def plan(
     corner_deg: float | None = None,
     axis_tolerance_deg: float | None = None,
     method: str = "auto",
+    feed_override: float | None = None,
 ) -> pl.DataFrame | tuple[pl.DataFrame, PlanReport]:
     """Plans the setpoints of a G1 tool path.
 
@@ -176,10 +188,16 @@ def plan(
     toolpath : polars.DataFrame
         One row per block with columns ``x, y, z`` (C_L, mm, workpiece frame),
         ``i, j, k`` (tool axis, workpiece frame) and optionally ``feed`` (m/min,
-        the feed of the move *to* that block; null → ``feed``), ``block`` and
-        ``line`` (used in error messages).
+        the feed of the move *to* that block; null → ``feed``), ``motion``
+        (``"feed"`` or ``"rapid"``, the kind of the move to that block; absent
+        → every block ``"feed"``), ``block`` and ``line`` (used in error
+        messages). A rapid runs at the machine's rapid rates (``rapid`` per
+        axis in the machine file, V^max by default: the fastest straight
+        traverse no axis exceeds them on), whatever its ``feed``; a change
+        between feed and rapid is an exact stop.
     feed : float
-        Programmed feed F_prog, m/min.
+        Feed F_prog for the blocks whose ``feed`` is null (or that have no
+        ``feed`` column), m/min. Blocks with a feed keep it.
     te : float, optional
         Sampling period, s (default: the machine's T_e).
     return_report : bool
@@ -202,14 +220,20 @@ def plan(
         ``"auto"``: per section, the jerk-limited LP and the FIR candidates,
         the verified one with the fewest samples kept; ``"fir"``: the FIR
         candidates only (faster planning, longer cycles on curved parts).
+    feed_override : float, optional
+        Factor on every feed move's feed (programmed or the default
+        ``feed``), as a CNC's feed override: 1.2 runs the cuts at 120 %;
+        rapids keep the rapid rate. None: 1.
 
     Returns
     -------
     polars.DataFrame
-        ``t, s, X, Y, Z, A, C, feed``: time (s), arc length along C_L (mm), the
-        joint setpoints (mm, deg) and the tool-tip speed (m/min, backward
-        difference of s). Sample k is at t = k·T_e; the first and the last
-        samples are at rest.
+        ``t, s, X, Y, Z, A, C, feed, motion``: time (s), arc length along C_L
+        (mm), the joint setpoints (mm, deg), the tool-tip speed (m/min,
+        backward difference of s) and the kind of the block move the sample
+        is on (``"feed"`` / ``"rapid"``: contour errors and searches can leave
+        non-cutting motion out). Sample k is at t = k·T_e; the first and the
+        last samples are at rest.
 
     Raises
     ------
@@ -230,6 +254,8 @@ def plan(
         raise ValueError(f'interpolation must be "spline" or "linear", got {interpolation!r}')
     if not (np.isfinite(feed) and feed > 0):
         raise ValueError(f"feed must be > 0 m/min, got {feed}")
+    if feed_override is not None and not (np.isfinite(feed_override) and feed_override > 0):
+        raise ValueError(f"feed_override must be a factor > 0, got {feed_override}")
     cl_u = toolpath.select([pl.col(c).cast(pl.Float64) for c in _REQUIRED]).to_numpy()
     bad = ~np.isfinite(cl_u)
     if bad.any():
@@ -245,6 +271,18 @@ def plan(
             raise ValueError(f"toolpath {_row_label(toolpath, r)}: feed must be > 0 m/min, got {f_np[r]!r}")
     else:
         f_np = np.full(toolpath.height, np.nan)
+    if "motion" in toolpath.columns:
+        mo = toolpath["motion"]
+        bad = ~mo.is_in(list(MOTIONS)).fill_null(False).to_numpy()
+        if bad.any():
+            r = int(np.argmax(bad))
+            raise ValueError(f'toolpath {_row_label(toolpath, r)}: motion must be "feed" or "rapid", got {mo[r]!r}')
+        rapid = (mo == "rapid").to_numpy()
+    else:
+        rapid = np.zeros(toolpath.height, dtype=bool)
+    if feed_override is not None:
+        f_np = np.where(np.isnan(f_np), feed, f_np) * feed_override
+        feed = feed * feed_override
     try:
         out = _core.plan(
             _core_of(machine),
@@ -258,6 +296,7 @@ def plan(
             corner_deg=corner_deg,
             axis_tolerance_deg=axis_tolerance_deg,
             method=method,
+            rapid=np.ascontiguousarray(rapid),
         )
     except ValueError as e:
         msg = str(e)
@@ -276,7 +315,9 @@ def plan(
             "A": q[:, 3],
             "C": q[:, 4],
             "feed": out["feed"],
-        }
+            "motion": np.where(out["rapid"], "rapid", "feed"),
+        },
+        schema_overrides={"motion": pl.Utf8},
     )
     if not return_report:
         return df

@@ -54,7 +54,19 @@
 //!    cell lasts longer than T_e). Its repair lowers, where samples exceed a
 //!    limit, that kind of limit in the LP (velocity bound, A or J), since a
 //!    lower speed bound alone does not cure a jerk excess. Of all verified
-//!    candidates the one with the fewest samples is kept.
+//!    candidates the one with the fewest samples is kept. Sections of more
+//!    than [`LP_MAX_GRID`] grid points are planned by the LP alone (FIRs
+//!    only if it fails), on a grid of [`LP_LONG_STRIDE`] planner cells, in
+//!    overlapping windows of [`LP_WINDOW`] points
+//!    ([`jerk_lp::solve_windowed`]): every window plans to a stop at its end
+//!    and keeps all but its last [`LP_OVERLAP`] points, the next one starts
+//!    from the kept speeds; a repair re-solves from the first window it
+//!    touches.
+//! 5b. **Feeds and rapids.** Each block keeps its feed (the grid's feed bound
+//!    is per segment, minimum of both at a vertex); a rapid's feed is its
+//!    rapid path speed (the per-axis rapid rates over its joint chord);
+//!    a change between feed and rapid is an exact stop. Grid spacing and
+//!    erosion use the section's own top feed.
 //! 6. **Verification by (2.30).** The joint setpoints (IKT of the sampled
 //!    C_L, u) are differenced exactly as (2.30), with the machine at rest before
 //!    the first and after the last sample. Any sample over a limit (V, A, J of any
@@ -115,6 +127,39 @@ impl Interpolation {
     }
 }
 
+/// Kind of a block's move (the toolpath's `motion` column, and per sample
+/// in [`Setpoints::motion`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Motion {
+    /// Cutting move at the block's programmed feed.
+    #[default]
+    Feed,
+    /// Rapid traverse (G0, APT RAPID): at the machine's rapid rates
+    /// ([`crate::machine::Axis::rapid_internal`]), not cutting; a change
+    /// between feed and rapid is an exact stop.
+    Rapid,
+}
+
+impl Motion {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Motion::Feed => "feed",
+            Motion::Rapid => "rapid",
+        }
+    }
+}
+
+impl std::str::FromStr for Motion {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "feed" => Ok(Motion::Feed),
+            "rapid" => Ok(Motion::Rapid),
+            other => Err(format!("motion must be \"feed\" or \"rapid\", got {other:?}")),
+        }
+    }
+}
+
 /// mm/s per m/min.
 pub const MM_S_PER_M_MIN: f64 = 1000.0 / 60.0;
 /// Share of each axis's A^max given to the path-curvature term q_ss ṡ².
@@ -140,6 +185,17 @@ pub const LP_MAX_REPAIRS: usize = 20;
 /// Points of the LP's own grid per section, at most (see
 /// [`plan_section_lp`]).
 pub const LP_POINTS: usize = 3000;
+
+/// LP grid of sections longer than [`LP_POINTS`] planner cells: this many
+/// planner cells per LP cell (about ṡT_e/2 at the section's top feed).
+pub const LP_LONG_STRIDE: usize = 2;
+
+/// Free points per window of the windowed LP ([`jerk_lp::solve_windowed`]);
+/// at least [`LP_POINTS`], so that sections up to [`LP_MAX_GRID`] stay one LP.
+pub const LP_WINDOW: usize = LP_POINTS;
+
+/// Look-ahead points of each window beyond what it keeps.
+pub const LP_OVERLAP: usize = 500;
 
 /// Refuse plans longer than this many samples (a repair loop gone wrong).
 pub const MAX_SAMPLES: usize = 50_000_000;
@@ -188,6 +244,8 @@ pub struct Setpoints {
     pub q: Vec<[f64; 5]>,
     /// Tool-tip speed along C_L, (s_k − s_{k−1})/T_e, m/min (0 at k = 0).
     pub feed: Vec<f64>,
+    /// Motion of the block move each sample lies on.
+    pub motion: Vec<Motion>,
 }
 
 /// Peak |v|, |a|, |j| of one axis by (2.30), axis units (mm or deg) per s^n.
@@ -250,6 +308,10 @@ fn stop_points(machine: &Machine, path: &Path, opts: &PlanOptions) -> Vec<f64> {
     let te = opts.te;
     let mut out = Vec::new();
     for v in 1..path.cl.len() - 1 {
+        if path.motion[v - 1] != path.motion[v] {
+            out.push(path.cum[v]); // rapid to feed or back: exact stop
+            continue;
+        }
         if !path.is_break(v) {
             continue; // C² inside a spline run: no kink
         }
@@ -279,14 +341,20 @@ fn stop_points(machine: &Machine, path: &Path, opts: &PlanOptions) -> Vec<f64> {
 /// Plans the setpoints of a G1 tool path (see the module doc).
 /// `rows`: [x, y, z, i, j, k] per block; `feed`: per-block feed in m/min
 /// (NaN = `opts.feed`).
-pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptions) -> Result<(Setpoints, PlanReport)> {
+pub fn plan(
+    machine: &Machine,
+    rows: &[[f64; 6]],
+    feed: &[f64],
+    motion: &[Motion],
+    opts: &PlanOptions,
+) -> Result<(Setpoints, PlanReport)> {
     if !(opts.te.is_finite() && opts.te > 0.0) {
         return Err(OgaError::input("te", format!("must be > 0 s, got {}", opts.te)));
     }
     if !(opts.margin > 0.0 && opts.margin <= 1.0) {
         return Err(OgaError::input("margin", format!("must lie in (0, 1], got {}", opts.margin)));
     }
-    let path = Path::new(&machine.kinematics, rows, feed, opts.feed, opts.interpolation)?;
+    let path = Path::new(machine, rows, feed, motion, opts.feed, opts.interpolation)?;
     let lim = limits(machine);
     let tfs: Vec<f64> = if opts.filter_times.is_empty() { FILTER_TIMES.to_vec() } else { opts.filter_times.clone() };
     let mut filters: Vec<Filter> = tfs.iter().map(|&t| Filter::Time(t)).collect();
@@ -313,6 +381,14 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
     let best: Vec<Candidate> = grids
         .par_iter()
         .map(|g| {
+            // Long sections: the windowed LP alone when it verifies (the FIR
+            // candidates erode every cap over their window and cost a
+            // repair loop each on the whole section).
+            if opts.jerk_lp && g.n > LP_MAX_GRID {
+                if let Ok(c) = plan_section_lp(machine, &path, g, opts, MAX_SAMPLES) {
+                    return Ok(c);
+                }
+            }
             // Time-FIR candidates first; the arc-length ones may then give up as
             // soon as they need more samples than the best of those (bounded
             // work and memory on paths where they would crawl).
@@ -372,6 +448,14 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
     }
     let t: Vec<f64> = (0..n).map(|k| k as f64 * te).collect();
     let feed: Vec<f64> = (0..n).map(|k| if k == 0 { 0.0 } else { (s[k] - s[k - 1]) / te / MM_S_PER_M_MIN }).collect();
+    let mut seg = 0;
+    let motion: Vec<Motion> = s
+        .iter()
+        .map(|&sk| {
+            seg = path.seek(seg, sk);
+            path.motion[seg]
+        })
+        .collect();
     let report = PlanReport {
         n_samples: n,
         te,
@@ -394,7 +478,7 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
         sections: n_sections,
         lp_sections,
     };
-    Ok((Setpoints { t, s, q, feed }, report))
+    Ok((Setpoints { t, s, q, feed, motion }, report))
 }
 
 #[cfg(test)]
@@ -426,7 +510,7 @@ mod tests {
         let rows = line(100.0, 2);
         let feed = vec![f64::NAN; rows.len()];
         let opts = PlanOptions::new(&m, 3.0);
-        let (sp, rep) = plan(&m, &rows, &feed, &opts).unwrap();
+        let (sp, rep) = plan(&m, &rows, &feed, &vec![Motion::Feed; rows.len()], &opts).unwrap();
         check(&m, &sp, opts.te);
         assert!((sp.s.last().unwrap() - 100.0).abs() < 1e-9);
         assert!(sp.feed.iter().all(|&f| f <= 3.0 * (1.0 + 1e-9)));
@@ -441,7 +525,7 @@ mod tests {
             vec![[0.0, 0.0, 0.0, 0.0, 0.0, 1.0], [0.0, 30.0, 0.0, 0.0, 0.0, 1.0], [0.0, 30.0, 30.0, 0.0, 0.0, 1.0]];
         let feed = vec![f64::NAN; 3];
         let opts = PlanOptions::new(&m, 3.0);
-        let (sp, _) = plan(&m, &rows, &feed, &opts).unwrap();
+        let (sp, _) = plan(&m, &rows, &feed, &vec![Motion::Feed; rows.len()], &opts).unwrap();
         check(&m, &sp, opts.te);
     }
 
@@ -458,7 +542,7 @@ mod tests {
             .collect();
         let feed = vec![f64::NAN; rows.len()];
         let opts = PlanOptions::new(&m, 3.0);
-        let (sp, _) = plan(&m, &rows, &feed, &opts).unwrap();
+        let (sp, _) = plan(&m, &rows, &feed, &vec![Motion::Feed; rows.len()], &opts).unwrap();
         check(&m, &sp, opts.te);
         let u = utilisation(&sp.q, opts.te, true);
         assert!(u[3].v > 0.0 && u[4].v > 0.0);
@@ -479,7 +563,7 @@ mod tests {
             }
             let feed = vec![f64::NAN; rows.len()];
             let opts = PlanOptions::new(&m, 3.0);
-            let (sp, rep) = plan(&m, &rows, &feed, &opts).unwrap();
+            let (sp, rep) = plan(&m, &rows, &feed, &vec![Motion::Feed; rows.len()], &opts).unwrap();
             check(&m, &sp, opts.te);
             assert!(rep.n_samples < 3000, "{ang}: {}", rep.n_samples);
             assert!(rep.max_deviation < 1e-12);
@@ -492,12 +576,12 @@ mod tests {
         let opts = PlanOptions::new(&m, 3.0);
         let mut rows = line(10.0, 5);
         rows[2][1] = f64::NAN;
-        let e = plan(&m, &rows, &[f64::NAN; 5], &opts).unwrap_err().to_string();
+        let e = plan(&m, &rows, &[f64::NAN; 5], &[Motion::Feed; 5], &opts).unwrap_err().to_string();
         assert!(e.contains("sample 2"), "{e}");
         let rows = vec![[1.0, 2.0, 3.0, 0.0, 0.0, 1.0]; 4];
-        let e = plan(&m, &rows, &[f64::NAN; 4], &opts).unwrap_err().to_string();
+        let e = plan(&m, &rows, &[f64::NAN; 4], &[Motion::Feed; 4], &opts).unwrap_err().to_string();
         assert!(e.contains("zero-length"), "{e}");
-        let e = plan(&m, &line(1.0, 2)[..1], &[f64::NAN], &opts).unwrap_err().to_string();
+        let e = plan(&m, &line(1.0, 2)[..1], &[f64::NAN], &[Motion::Feed], &opts).unwrap_err().to_string();
         assert!(e.contains("at least 2"), "{e}");
     }
 }

@@ -236,8 +236,19 @@ fn deviation(
 /// distinct). `axis` maps a six-component value to the unit tool axis (for
 /// the corner and tolerance tests).
 pub fn fit(pts: &[[f64; 6]], opts: &SplineOptions, axis: &dyn Fn(&[f64; 6]) -> [f64; 3]) -> Spline {
+    fit_with_breaks(pts, opts, axis, &vec![false; pts.len()])
+}
+
+/// [`fit`] with breaks imposed at the points where `forced` is true (e.g.
+/// both ends of a rapid, which stays straight).
+pub fn fit_with_breaks(
+    pts: &[[f64; 6]],
+    opts: &SplineOptions,
+    axis: &dyn Fn(&[f64; 6]) -> [f64; 3],
+    forced: &[bool],
+) -> Spline {
     let n = pts.len();
-    assert!(n >= 2);
+    assert!(n >= 2 && forced.len() == n);
     let cl = |i: usize| [pts[i][0], pts[i][1], pts[i][2]];
     let ua = |i: usize| axis(&pts[i]);
     let d: Vec<f64> = (0..n - 1).map(|i| norm(sub(cl(i + 1), cl(i)))).collect();
@@ -250,7 +261,7 @@ pub fn fit(pts: &[[f64; 6]], opts: &SplineOptions, axis: &dyn Fn(&[f64; 6]) -> [
         // Tool-axis "corner": the axis turns by more than the corner angle
         // within one block.
         let ut = angle(ua(i - 1), ua(i)).max(angle(ua(i), ua(i + 1)));
-        if turn > corner || ut > corner {
+        if turn > corner || ut > corner || forced[i] {
             *b = true;
         }
     }

@@ -9,7 +9,7 @@ use pyo3::types::PyDict;
 use super::guard;
 use super::kinematics::{rows, to_array};
 use super::machine::PyMachine;
-use crate::feedrate::{self, AxisUse, Interpolation, PlanOptions};
+use crate::feedrate::{self, AxisUse, Interpolation, Motion, PlanOptions};
 use crate::spline::SplineOptions;
 
 fn uses_to_array<'py>(py: Python<'py>, u: &[AxisUse; 5]) -> Bound<'py, numpy::PyArray2<f64>> {
@@ -18,13 +18,14 @@ fn uses_to_array<'py>(py: Python<'py>, u: &[AxisUse; 5]) -> Bound<'py, numpy::Py
 }
 
 /// Plans setpoints. `cl_u` (N, 6) [x, y, z, i, j, k] per block (mm, workpiece
-/// frame), `feed` (N,) per-block feed in m/min (NaN = `programmed`), `te` s.
+/// frame), `feed` (N,) per-block feed in m/min (NaN = `programmed`), `rapid`
+/// (N,) bool, optional: the move to that block is a rapid; `te` s.
 /// `interpolation`: "spline" (C² cubic spline through the blocks, cut at
 /// corners above `corner_deg`, segments deviating more than `tolerance` mm
 /// from their chord kept linear) or "linear" (the G1 polyline).
 /// Returns a dict: t, s, q (n, 5), feed (m/min) arrays and the report values.
 #[pyfunction]
-#[pyo3(signature = (machine, cl_u, feed, programmed, te=None, margin=0.98, max_iterations=80, interpolation="spline", tolerance=None, corner_deg=None, axis_tolerance_deg=None, method="auto"))]
+#[pyo3(signature = (machine, cl_u, feed, programmed, te=None, margin=0.98, max_iterations=80, interpolation="spline", tolerance=None, corner_deg=None, axis_tolerance_deg=None, method="auto", rapid=None))]
 #[allow(clippy::too_many_arguments)]
 fn plan<'py>(
     py: Python<'py>,
@@ -40,11 +41,19 @@ fn plan<'py>(
     corner_deg: Option<f64>,
     axis_tolerance_deg: Option<f64>,
     method: &str,
+    rapid: Option<PyReadonlyArray1<'py, bool>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let input = rows::<6>(&cl_u, "toolpath")?;
     let feed: Vec<f64> = feed.as_array().to_vec();
     if feed.len() != input.len() {
         return Err(PyValueError::new_err(format!("`feed` has {} values for {} blocks", feed.len(), input.len())));
+    }
+    let motion: Vec<Motion> = match rapid {
+        Some(r) => r.as_array().iter().map(|&x| if x { Motion::Rapid } else { Motion::Feed }).collect(),
+        None => vec![Motion::Feed; input.len()],
+    };
+    if motion.len() != input.len() {
+        return Err(PyValueError::new_err(format!("`rapid` has {} values for {} blocks", motion.len(), input.len())));
     }
     let m = machine.inner.clone();
     let mut opts = PlanOptions::new(&m, programmed);
@@ -79,12 +88,14 @@ fn plan<'py>(
         "fir" => false,
         other => return Err(PyValueError::new_err(format!("`method` must be \"auto\" or \"fir\", got {other:?}"))),
     };
-    let (sp, rep) = py.allow_threads(move || guard(move || feedrate::plan(&m, &input, &feed, &opts)))?;
+    let (sp, rep) = py.allow_threads(move || guard(move || feedrate::plan(&m, &input, &feed, &motion, &opts)))?;
     let d = PyDict::new(py);
     d.set_item("t", sp.t.into_pyarray(py))?;
     d.set_item("s", sp.s.into_pyarray(py))?;
     d.set_item("q", to_array(py, sp.q))?;
     d.set_item("feed", sp.feed.into_pyarray(py))?;
+    let rapid: Vec<bool> = sp.motion.iter().map(|&m| m == Motion::Rapid).collect();
+    d.set_item("rapid", rapid.into_pyarray(py))?;
     d.set_item("n_samples", rep.n_samples)?;
     d.set_item("te", rep.te)?;
     d.set_item("cycle_time", rep.cycle_time)?;

@@ -110,7 +110,9 @@ impl Grid {
         margin: f64,
     ) -> Result<Grid> {
         let length = s1 - s0;
-        let fmax = path.max_feed();
+        // The section's own top feed (a rapid elsewhere does not coarsen a
+        // slow cut's grid nor widen its erosion).
+        let fmax = path.max_feed_between(s0, s1);
         let mut h = (fmax * te / 4.0).max(path.length() / 4.0e6);
         let n = ((length / h).ceil() as usize + 1).max(33);
         h = length / (n - 1) as f64;

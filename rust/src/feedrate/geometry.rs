@@ -4,10 +4,10 @@
 
 use crate::errors::{OgaError, Result};
 use crate::kinematics;
-use crate::machine::Machine;
+use crate::machine::{AxisId, Machine};
 use crate::spline;
 
-use super::{Interpolation, MM_S_PER_M_MIN};
+use super::{Interpolation, Motion, MM_S_PER_M_MIN};
 
 /// The tool path through the blocks, parametrised by C_L arc length (1.11):
 /// the G1 polyline with slerped tool axes, or the spline of [`crate::spline`].
@@ -17,8 +17,11 @@ pub struct Path {
     pub(super) u: Vec<[f64; 3]>,
     pub(super) theta: Vec<f64>,
     pub(super) cum: Vec<f64>,
-    /// Feed of segment i (vertex i → i+1), mm/s.
+    /// Feed of segment i (vertex i → i+1), mm/s: the block's feed, or for
+    /// a rapid the rapid path speed.
     pub(super) feed: Vec<f64>,
+    /// Motion of segment i (the block it ends at).
+    pub(super) motion: Vec<Motion>,
     /// Toolpath row of each vertex (repeated blocks are skipped).
     pub(super) row: Vec<usize>,
     /// Spline mode: the fitted spline (`cum` is then its arc length).
@@ -59,20 +62,26 @@ fn angle(a: [f64; 3], b: [f64; 3]) -> f64 {
 impl Path {
     /// `rows`: [x, y, z, i, j, k] per block (mm, workpiece frame); `feed`: per
     /// block feed in m/min (NaN = programmed), the feed of the move *to* that
-    /// block. Errors name the row.
+    /// block; `motion`: per block, the kind of that move (a rapid ignores
+    /// its feed and runs at the rapid rate of `machine`). Errors name the row.
     pub fn new(
-        kin: &crate::machine::Kinematics,
+        machine: &Machine,
         rows: &[[f64; 6]],
         feed: &[f64],
+        motion: &[Motion],
         programmed_m_min: f64,
         interpolation: Interpolation,
     ) -> Result<Path> {
+        let kin = &machine.kinematics;
         const NAME: &str = "toolpath";
         if !(programmed_m_min.is_finite() && programmed_m_min > 0.0) {
             return Err(OgaError::input("feed", format!("programmed feed must be > 0 m/min, got {programmed_m_min}")));
         }
         if feed.len() != rows.len() {
             return Err(OgaError::input("feed", format!("{} feeds for {} blocks", feed.len(), rows.len())));
+        }
+        if motion.len() != rows.len() {
+            return Err(OgaError::input("motion", format!("{} motions for {} blocks", motion.len(), rows.len())));
         }
         if rows.len() < 2 {
             return Err(OgaError::input(NAME, format!("needs at least 2 blocks, got {}", rows.len())));
@@ -83,6 +92,7 @@ impl Path {
             theta: Vec::new(),
             cum: vec![0.0],
             feed: Vec::new(),
+            motion: Vec::new(),
             row: Vec::new(),
             spline: None,
         };
@@ -95,7 +105,7 @@ impl Path {
                 ));
             }
             let u = kinematics::unit_axis([row[3], row[4], row[5]], NAME, r)?;
-            let f = if feed[r].is_nan() { programmed_m_min } else { feed[r] };
+            let f = if feed[r].is_nan() || motion[r] == Motion::Rapid { programmed_m_min } else { feed[r] };
             if !(f.is_finite() && f > 0.0) {
                 return Err(OgaError::input_at(NAME, r, format!("feed must be > 0 m/min, got {f}")));
             }
@@ -126,6 +136,7 @@ impl Path {
                 p.theta.push(th);
                 p.cum.push(p.cum.last().unwrap() + d);
                 p.feed.push(f * MM_S_PER_M_MIN);
+                p.motion.push(motion[r]);
             }
             p.cl.push(cl);
             p.u.push(u);
@@ -159,7 +170,16 @@ impl Path {
                 (pa, pc) = (a, cc);
                 pts.push([c[0], c[1], c[2], a.to_radians(), cc.to_radians(), 0.0]);
             }
-            let sp = spline::fit(&pts, &o, &axis_of_joints);
+            // Rapids are straight (C_L line, the tool axis between its block
+            // values): both ends of a rapid are spline breaks.
+            let mut forced = vec![false; pts.len()];
+            for (sgm, m) in p.motion.iter().enumerate() {
+                if *m == Motion::Rapid {
+                    forced[sgm] = true;
+                    forced[sgm + 1] = true;
+                }
+            }
+            let sp = spline::fit_with_breaks(&pts, &o, &axis_of_joints, &forced);
             let mut cum = Vec::with_capacity(pts.len());
             cum.push(0.0);
             for seg in &sp.segments {
@@ -168,7 +188,37 @@ impl Path {
             p.cum = cum;
             p.spline = Some(sp);
         }
+        p.rapid_speeds(machine)?;
         Ok(p)
+    }
+
+    /// Sets the feed of every rapid segment to its rapid path speed: the
+    /// fastest traverse of the block's joint chord Δq with no axis over its
+    /// rapid rate, length / max_a(|Δq_a| / rapid_a) (exact for a straight
+    /// move at fixed orientation; the V^max caps of the plan hold in any
+    /// case).
+    fn rapid_speeds(&mut self, machine: &Machine) -> Result<()> {
+        if !self.motion.contains(&Motion::Rapid) {
+            return Ok(());
+        }
+        let kin = &machine.kinematics;
+        let rate: Vec<f64> = AxisId::ALL.iter().map(|&id| machine.axis(id).rapid_internal()).collect();
+        let (mut pa, mut pc) = start_pose(kin, &self.u);
+        let mut q = Vec::with_capacity(self.cl.len());
+        for (v, (c, u)) in self.cl.iter().zip(&self.u).enumerate() {
+            let qv = kinematics::ikt_one(kin, &[c[0], c[1], c[2], u[0], u[1], u[2]], pa, pc, self.row[v])?;
+            (pa, pc) = (qv[3], qv[4]);
+            q.push(qv);
+        }
+        for sgm in 0..self.n_seg() {
+            if self.motion[sgm] != Motion::Rapid {
+                continue;
+            }
+            let t = (0..5).map(|a| (q[sgm + 1][a] - q[sgm][a]).abs() / rate[a]).fold(0.0, f64::max);
+            let len = self.cum[sgm + 1] - self.cum[sgm];
+            self.feed[sgm] = if t > 0.0 { len / t } else { rate[..3].iter().cloned().fold(f64::INFINITY, f64::min) };
+        }
+        Ok(())
     }
 
     /// Max distance of the interpolated C_L from the block chords, mm.
@@ -195,8 +245,13 @@ impl Path {
         self.feed.len()
     }
 
-    pub(super) fn max_feed(&self) -> f64 {
-        self.feed.iter().cloned().fold(0.0, f64::max)
+    /// Highest segment feed over the arc lengths [s0, s1], mm/s.
+    pub(super) fn max_feed_between(&self, s0: f64, s1: f64) -> f64 {
+        // segments with cum[seg] < s1 and cum[seg + 1] > s0
+        let ends = &self.cum[1..];
+        let first = ends.partition_point(|&c| c <= s0).min(self.n_seg() - 1);
+        let last = ends.partition_point(|&c| c < s1).clamp(first, self.n_seg() - 1);
+        self.feed[first..=last].iter().cloned().fold(0.0, f64::max)
     }
 
     /// Segment index for `s`, walking forward from `seg` (s non-decreasing).

@@ -145,18 +145,39 @@ pub fn solve(p: &Problem, opts: &Options, start: &[f64]) -> Result<(Vec<f64>, Ve
     if n < 3 {
         return Ok((vec![0.0; n], p.upper.to_vec(), 0));
     }
-    let u0: Vec<f64> = p.upper.iter().map(|&u| u.max(0.0)).collect();
-    let mut u: Vec<f64> = u0.iter().zip(start).map(|(a, b)| a.min(b.max(0.0))).collect();
+    let u: Vec<f64> = p.upper.iter().zip(start).map(|(a, b)| a.max(0.0).min(b.max(0.0))).collect();
+    let mut b = vec![0.0; n];
+    let (bu, solves) = solve_range(p, opts, &u, &mut b, 1, n - 1)?;
+    Ok((b, bu, solves))
+}
+
+/// The sequential LP on the free grid points `lo..hi` (1 ≤ lo < hi ≤ n − 1),
+/// every other value of `b` given (rest, b = 0, beyond the grid). Rows at
+/// the points lo − 1 ..= hi: those that involve a free point. `u` is the
+/// starting bound at every grid point; returns the final bound (U of the best
+/// round on lo − 1 ..= hi, `u` elsewhere) and writes the best round's b into
+/// `b[lo..hi]`.
+fn solve_range(
+    p: &Problem,
+    opts: &Options,
+    u_start: &[f64],
+    b: &mut [f64],
+    lo: usize,
+    hi: usize,
+) -> Result<(Vec<f64>, usize)> {
+    let n = p.upper.len();
+    let (r0, r1) = (lo - 1, hi.min(n - 1));
+    let mut u = u_start.to_vec();
     let mut best: Option<(f64, Vec<f64>, Vec<f64>)> = None;
     let mut solves = 0;
     let mut slack = opts.slack;
     let mut last_t = f64::INFINITY;
     for _ in 0..opts.rounds.max(1) {
-        let b = solve_once(p, &u)?;
+        solve_once(p, &u, b, lo, hi)?;
         solves += 1;
-        let t = traversal_time(&b, p.h);
+        let t = traversal_time(&b[r0..=r1], p.h);
         if best.as_ref().map_or(true, |(tb, _, _)| t < *tb) {
-            best = Some((t, b.clone(), u.clone()));
+            best = Some((t, b[lo..hi].to_vec(), u[r0..=r1].to_vec()));
         }
         let done = t >= last_t * (1.0 - opts.rtol);
         last_t = t;
@@ -164,30 +185,127 @@ pub fn solve(p: &Problem, opts: &Options, start: &[f64]) -> Result<(Vec<f64>, Ve
             break;
         }
         let f = jerk_factor(&u, p.h, p.step_time);
-        for i in 0..n {
+        for i in r0..=r1 {
             let r = p
                 .axes
                 .iter()
-                .map(|ax| f[i] * jerk_use(ax, p.jscale[i], ax.qsss[i][span(p, u[i])], &b, i, p.h))
+                .map(|ax| f[i] * jerk_use(ax, p.jscale[i], ax.qsss[i][span(p, u[i])], b, i, p.h))
                 .fold(0.0, f64::max);
             let keep = if r > 0.0 { (f[i] / r).powi(2) } else { f64::INFINITY };
             // Growth where the bound U itself held b; shrink toward b elsewhere.
             let grow = if b[i] >= 0.999 * u[i] { 1.0 } else { slack };
-            u[i] = u0[i].min((1.0 + grow) * b[i] + 1e-12 * u0[i]).min(keep).max(b[i]);
+            let u0 = p.upper[i].max(0.0);
+            u[i] = u0.min((1.0 + grow) * b[i] + 1e-12 * u0).min(keep).max(b[i]);
         }
         slack = (slack * 0.6).max(0.01);
     }
-    let (_, b, u) = best.expect("at least one round");
+    let (_, bb, ub) = best.expect("at least one round");
+    b[lo..hi].copy_from_slice(&bb);
+    u[r0..=r1].copy_from_slice(&ub);
+    Ok((u, solves))
+}
+
+/// Overlapping windows of the LP grid for [`solve_windowed`].
+#[derive(Debug, Clone, Copy)]
+pub struct Windows {
+    /// Free grid points per window, at most.
+    pub size: usize,
+    /// Points each window keeps (the rest of it is overlap: the next window
+    /// plans it again, from the kept values on).
+    pub keep: usize,
+}
+
+impl Windows {
+    /// Start (first free point) of every window of a grid of `n` points.
+    fn starts(&self, n: usize) -> Vec<usize> {
+        let mut out = vec![1];
+        while out.last().unwrap() + self.size < n - 1 {
+            out.push(out.last().unwrap() + self.keep);
+        }
+        out
+    }
+}
+
+/// Points after a window's kept part whose bound U the next window starts
+/// from (the jerk rows there saw the kept values); beyond them the next
+/// window starts from `start`, not from the low U of this window's final
+/// stop.
+const HANDOVER: usize = 8;
+
+/// [`solve`] on a grid too long for one LP: a receding horizon of windows of
+/// at most `win.size` free points. Window k plans its points as far as
+/// `win.size` ahead, coming to rest at its end (so whatever it keeps can
+/// always be continued: at worst by its own stop), and keeps the first
+/// `win.keep`; window k+1 starts from the two last kept values of b (its
+/// acceleration and jerk rows at the joint see them) and from the bound U
+/// of window k there. Boundary speeds are thus consistent by construction,
+/// and the plan of a point is decided with `win.size − win.keep` points of
+/// look-ahead.
+///
+/// `reuse`: the b and U of an earlier call with the same windows, and the
+/// first grid point whose data (bounds, scales) changed since: windows that
+/// end before it keep their earlier result (the planner's repairs are
+/// local). Grids that fit one window are solved by [`solve`] as a whole.
+pub fn solve_windowed(
+    p: &Problem,
+    opts: &Options,
+    start: &[f64],
+    win: Windows,
+    reuse: Option<(&[f64], &[f64], usize)>,
+) -> Result<(Vec<f64>, Vec<f64>, usize)> {
+    let n = p.upper.len();
+    if n < win.size + 2 || n < 3 {
+        return solve(p, opts, start);
+    }
+    let start: Vec<f64> = p.upper.iter().zip(start).map(|(a, b)| a.max(0.0).min(b.max(0.0))).collect();
+    let mut u = start.clone();
+    let mut b = vec![0.0; n];
+    let mut solves = 0;
+    let starts = win.starts(n);
+    let mut reusing = reuse.is_some();
+    for (k, &lo) in starts.iter().enumerate() {
+        let last = k + 1 == starts.len();
+        let hi = if last { n - 1 } else { lo + win.size };
+        let keep_end = if last { n - 1 } else { starts[k + 1] };
+        if let Some((rb, ru, changed)) = reuse {
+            // rows lo−1 ..= hi and their stencils (±1) use data up to hi + 1
+            reusing = reusing && (hi + 2).min(n) <= changed;
+            if reusing {
+                b[lo..keep_end].copy_from_slice(&rb[lo..keep_end]);
+                u[lo - 1..keep_end].copy_from_slice(&ru[lo - 1..keep_end]);
+                continue;
+            }
+        }
+        // the window's final stop: b = 0 from hi on
+        for x in &mut b[hi..] {
+            *x = 0.0;
+        }
+        let (uw, s) = solve_range(p, opts, &u, &mut b, lo, hi)?;
+        solves += s;
+        let hand = if last { n } else { (keep_end + HANDOVER).min(hi) };
+        u[lo - 1..hand].copy_from_slice(&uw[lo - 1..hand]);
+        u[hand..].copy_from_slice(&start[hand..]);
+    }
     Ok((b, u, solves))
 }
 
-/// One LP: max Σ b subject to b ≤ U and the linear acceleration and
-/// pseudo-jerk rows of every axis at every grid point.
-fn solve_once(p: &Problem, u: &[f64]) -> Result<Vec<f64>> {
+/// One LP: max Σ b over the free points `lo..hi` subject to b ≤ U and the
+/// linear acceleration and pseudo-jerk rows at the points lo − 1 ..= hi that
+/// involve a free point; the other values of `b` are given. Writes the
+/// solution into `b[lo..hi]`.
+fn solve_once(p: &Problem, u: &[f64], b: &mut [f64], lo: usize, hi: usize) -> Result<()> {
     let n = u.len();
     let h = p.h;
-    let nv = n - 2; // b_1 … b_{n−2}; b_0 = b_{n−1} = 0
-    let col = |i: isize| -> Option<usize> { (i >= 1 && i <= n as isize - 2).then(|| (i - 1) as usize) };
+    let nv = hi - lo;
+    let (r0, r1) = (lo - 1, hi.min(n - 1));
+    let col = |i: isize| -> Option<usize> { (i >= lo as isize && i < hi as isize).then(|| (i - lo as isize) as usize) };
+    let known = |i: isize| -> f64 {
+        if i < 0 || i >= n as isize {
+            0.0
+        } else {
+            b[i as usize]
+        }
+    };
     let mut rows: Vec<usize> = Vec::new();
     let mut cols: Vec<usize> = Vec::new();
     let mut vals: Vec<f64> = Vec::new();
@@ -196,9 +314,9 @@ fn solve_once(p: &Problem, u: &[f64]) -> Result<Vec<f64>> {
     // Variables x = b/scale and rows divided by their limit: every bound is
     // O(1), which the interior-point method needs (raw b is up to 10⁴ (mm/s)²
     // and the jerk coefficients ~10⁵).
-    let scale = u.iter().cloned().fold(0.0, f64::max).max(1e-12);
+    let scale = u[r0..=r1].iter().cloned().fold(0.0, f64::max).max(1e-12);
     // 0 ≤ b_i ≤ U_i
-    for (c, &ui) in u[1..n - 1].iter().enumerate() {
+    for (c, &ui) in u[lo..hi].iter().enumerate() {
         rows.push(r);
         cols.push(c);
         vals.push(1.0);
@@ -212,7 +330,7 @@ fn solve_once(p: &Problem, u: &[f64]) -> Result<Vec<f64>> {
     }
     let factor = jerk_factor(u, h, p.step_time);
     for ax in &p.axes {
-        for i in 0..n {
+        for i in r0..=r1 {
             let (qs, qss) = (ax.qs[i], ax.qss[i]);
             let ii = i as isize;
             // acceleration: q_s (b_{i+1} − b_{i−1})/(4h) + q_ss b_i
@@ -230,6 +348,7 @@ fn solve_once(p: &Problem, u: &[f64]) -> Result<Vec<f64>> {
                 if terms.iter().all(|&(k, v)| col(k).is_none() || v == 0.0) {
                     continue;
                 }
+                let mut given = 0.0;
                 for &(k, v) in terms.iter() {
                     if let Some(c) = col(k) {
                         if v != 0.0 {
@@ -237,9 +356,11 @@ fn solve_once(p: &Problem, u: &[f64]) -> Result<Vec<f64>> {
                             cols.push(c);
                             vals.push(sign * v * scale / lim);
                         }
+                    } else {
+                        given += v * known(k);
                     }
                 }
-                rhs.push(1.0);
+                rhs.push(1.0 - sign * given / lim);
                 r += 1;
             }
         }
@@ -262,15 +383,16 @@ fn solve_once(p: &Problem, u: &[f64]) -> Result<Vec<f64>> {
         other => {
             return Err(OgaError::input(
                 "planner",
-                format!("jerk-limited LP did not solve ({other:?}) on a section of {} grid points", n),
+                format!(
+                "jerk-limited LP did not solve ({other:?}) on grid points {lo}..{hi} of a section of {n} grid points"
+            ),
             ))
         }
     }
-    let mut b = vec![0.0; n];
-    for i in 1..n - 1 {
-        b[i] = (solver.solution.x[i - 1] * scale).clamp(0.0, u[i]);
+    for i in lo..hi {
+        b[i] = (solver.solution.x[i - lo] * scale).clamp(0.0, u[i]);
     }
-    Ok(b)
+    Ok(())
 }
 
 #[cfg(test)]
@@ -307,5 +429,49 @@ mod tests {
         let t_exact = 2.0 * t_acc + (len - 2.0 * s_acc) / v;
         assert!(t >= t_exact * 0.995, "faster than the exact S-curve: {t} vs {t_exact}");
         assert!(t <= t_exact * 1.05, "LP profile {t} s vs S-curve {t_exact} s");
+    }
+
+    /// The windowed receding horizon on a long straight move: the same
+    /// S-curve time as one LP over the whole grid (within 0.5 %), never
+    /// faster than the exact S-curve, and the profile continuous across the
+    /// window joints (no speed jump between neighbouring points larger than
+    /// the acceleration limit allows: |Δb| ≤ 2·A·h).
+    #[test]
+    fn windowed_matches_one_lp_on_a_long_line() {
+        let (len, v, a, j) = (400.0f64, 50.0f64, 1000.0f64, 5000.0f64);
+        let h = 0.1;
+        let n = (len / h) as usize + 1;
+        let qs = vec![1.0; n];
+        let zero = vec![0.0; n];
+        let zero3 = vec![[0.0; SPANS]; n];
+        // a slow stretch in the middle (a slow block): 10 mm/s over 4 mm
+        let upper: Vec<f64> = (0..n).map(|i| if (i as f64 * h - 200.0).abs() < 2.0 { 100.0 } else { v * v }).collect();
+        let ones = vec![1.0; n];
+        let p = Problem {
+            h,
+            step_time: 0.01 / 0.75,
+            te: 0.01,
+            span_unit: h,
+            upper: &upper,
+            axes: vec![AxisPath { qs: &qs, qss: &zero, qsss: &zero3, a, j }],
+            ascale: &ones,
+            jscale: &ones,
+        };
+        let (b1, _, _) = solve(&p, &Options::default(), &upper).unwrap();
+        let win = Windows { size: 900, keep: 700 };
+        let (bw, uw, _) = solve_windowed(&p, &Options::default(), &upper, win, None).unwrap();
+        let (t1, tw) = (traversal_time(&b1, h), traversal_time(&bw, h));
+        assert!(tw <= t1 * 1.005, "windowed {tw} s vs one LP {t1} s");
+        let t_acc = v / a + a / j;
+        let s_acc = v * t_acc / 2.0;
+        let t_exact = 2.0 * t_acc + (len - 4.0 - 2.0 * s_acc) / v;
+        assert!(tw >= t_exact * 0.995, "faster than possible: {tw} vs {t_exact}");
+        assert!(bw.iter().zip(&upper).all(|(b, u)| *b <= u * (1.0 + 1e-9)));
+        assert!(bw.windows(2).all(|w| (w[1] - w[0]).abs() <= 2.0 * a * h * 1.01));
+        assert!(bw[0] == 0.0 && bw[n - 1] == 0.0 && uw.len() == n);
+        // re-solving with nothing changed reuses every window: same profile
+        let (br, _, solves) = solve_windowed(&p, &Options::default(), &uw, win, Some((&bw, &uw, n))).unwrap();
+        assert_eq!(solves, 0);
+        assert_eq!(br, bw);
     }
 }

@@ -11,7 +11,7 @@ use super::fir::{fir, sample_profile, Candidate};
 use super::geometry::Path;
 use super::jerk_lp;
 use super::verify::{limits, verify};
-use super::{PlanOptions, LP_MAX_REPAIRS, LP_POINTS, MAX_SAMPLES};
+use super::{PlanOptions, LP_LONG_STRIDE, LP_MAX_GRID, LP_MAX_REPAIRS, LP_OVERLAP, LP_POINTS, LP_WINDOW, MAX_SAMPLES};
 
 /// Plans one section (rest to rest) with the sequential jerk-limited LP
 /// ([`super::jerk_lp`]) on the section's grid, sampled at T_e without a
@@ -34,7 +34,14 @@ pub(super) fn plan_section_lp(
     // second differences over h²: at T_e = 1 ms the interior-point method
     // stalls) and cost more, while the sampled check below repairs whatever
     // the coarse grid misses.
-    let stride = ((grid.n - 1) as f64 / LP_POINTS as f64).ceil().max(1.0) as usize;
+    // Sections over LP_MAX_GRID planner points are planned in overlapping
+    // windows ([`jerk_lp::solve_windowed`]) on a grid of LP_LONG_STRIDE
+    // planner cells per LP cell.
+    let stride = if grid.n <= LP_MAX_GRID {
+        ((grid.n - 1) as f64 / LP_POINTS as f64).ceil().max(1.0) as usize
+    } else {
+        LP_LONG_STRIDE
+    };
     let nl = (grid.n - 1).div_ceil(stride) + 1;
     let hl = grid.length / (nl - 1) as f64;
     let derivs = lp_derivatives(machine, path, grid, nl, hl, &moving)?;
@@ -76,6 +83,9 @@ pub(super) fn plan_section_lp(
     // the small final slack (the profile only changes near the repairs).
     let mut u_start = u0.clone();
     let mut lp_opts = jerk_lp::Options::default();
+    let windows = jerk_lp::Windows { size: LP_WINDOW, keep: LP_WINDOW - LP_OVERLAP };
+    let mut prev: Option<(Vec<f64>, Vec<f64>)> = None;
+    let mut changed = 0usize;
     let mut last_msg = String::new();
     for iteration in 1..=opts.max_iterations.min(LP_MAX_REPAIRS) {
         let upper: Vec<f64> = u0.iter().zip(&mult).map(|(u, m)| u * m * m).collect();
@@ -100,8 +110,9 @@ pub(super) fn plan_section_lp(
             ascale: &ascale,
             jscale: &jscale,
         };
-        let (b, u_end, _) = jerk_lp::solve(&problem, &lp_opts, &u_start)?;
-        u_start = u_end;
+        let reuse = prev.as_ref().map(|(b, u): &(Vec<f64>, Vec<f64>)| (&b[..], &u[..], changed));
+        let (b, u_end, _) = jerk_lp::solve_windowed(&problem, &lp_opts, &u_start, windows, reuse)?;
+        u_start = u_end.clone();
         lp_opts.slack = lp_opts.slack.min(0.02);
         lp_opts.rounds = 1;
         let v: Vec<f64> = b.iter().map(|x| x.max(0.0).sqrt()).collect();
@@ -129,11 +140,17 @@ pub(super) fn plan_section_lp(
         // jerk excess: the LP just meets the new bound with full jerk).
         let shrink = |r: f64| if r > 0.0 { (0.995 / r).clamp(0.3, 0.98) } else { 1.0 };
         let (rv, ra, rj) = (coarse_max(&found.v), coarse_max(&found.a), coarse_max(&found.j));
+        changed = nl;
         for i in 0..nl {
-            mult[i] *= shrink(rv[i]);
-            ascale[i] *= shrink(ra[i]);
-            jscale[i] *= shrink(rj[i]);
+            let (fv, fa, fj) = (shrink(rv[i]), shrink(ra[i]), shrink(rj[i]));
+            if fv < 1.0 || fa < 1.0 || fj < 1.0 {
+                changed = changed.min(i);
+            }
+            mult[i] *= fv;
+            ascale[i] *= fa;
+            jscale[i] *= fj;
         }
+        prev = Some((b, u_end));
         last_msg = found.worst.1;
     }
     Err(OgaError::input(
