@@ -40,7 +40,7 @@ from benchmarks.long_programs import blade_finishing_5axis, camworks_like_3plus2
 PARTS = Path(__file__).resolve().parent.parent / "fixtures" / "parts"
 
 
-def rapid_rates(m: "oga_rs.Machine", tp: pl.DataFrame) -> np.ndarray:
+def rapid_rates(m: oga_rs.Machine, tp: pl.DataFrame) -> np.ndarray:
     """Per block, the path speed (mm/s) of a straight-line rapid move to it:
     min over the axes of rapid_a / |Δq_a| · length (joint-linear traverse)."""
     cl_u = tp.select("x", "y", "z", "i", "j", "k").to_numpy()
@@ -67,7 +67,7 @@ def plan_kwargs() -> dict:
     return {"feed": 3.0, "feed_override": None} if "feed_override" in params else {"feed": 3.0}
 
 
-def run(m: "oga_rs.Machine", name: str, tp: pl.DataFrame) -> None:
+def run(m: oga_rs.Machine, name: str, tp: pl.DataFrame) -> None:
     ref_tp = oga_rs.read_toolpath(PARTS / "thesis_like_yza.cl")
     t0 = time.perf_counter()
     oga_rs.plan(m, ref_tp, feed=3.0)
@@ -80,7 +80,9 @@ def run(m: "oga_rs.Machine", name: str, tp: pl.DataFrame) -> None:
     load1 = os.getloadavg()[0]
     fprog = tp["feed"].fill_null(strategy="forward").fill_null(strategy="backward").to_numpy()
     s = sp["s"].to_numpy()
-    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(tp.select("x", "y", "z").to_numpy(), axis=0), axis=1))])
+    cum = np.concatenate(
+        [[0.0], np.cumsum(np.linalg.norm(np.diff(tp.select("x", "y", "z").to_numpy(), axis=0), axis=1))]
+    )
     row = np.clip(np.searchsorted(cum, s, side="left"), 0, tp.height - 1)
     slow = float(np.mean(sp["feed"].to_numpy() < 0.1 * fprog[row]))
     nominal = nominal_time(tp, rapid_rates(m, tp))

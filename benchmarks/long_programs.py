@@ -33,7 +33,9 @@ import numpy as np
 import polars as pl
 
 
-def _table(pts: list[np.ndarray], axes: list[np.ndarray], feeds: list[np.ndarray], motion: list[np.ndarray]) -> pl.DataFrame:
+def _table(
+    pts: list[np.ndarray], axes: list[np.ndarray], feeds: list[np.ndarray], motion: list[np.ndarray]
+) -> pl.DataFrame:
     p = np.concatenate(pts)
     u = np.concatenate(axes)
     u = u / np.linalg.norm(u, axis=1, keepdims=True)
@@ -70,7 +72,13 @@ def _blade_section(le: float = 2.5, chord: float = 80.0, camber: float = 6.0):
     # trailing edge: half circle about (chord, 0) from -90° to +90°, dense chords
     n_edge = 260
     th = np.linspace(-math.pi / 2, math.pi / 2, n_edge + 1)[1:]
-    pieces.append(("edge", np.stack([chord + le * np.cos(th), le * np.sin(th)], axis=1), np.stack([np.cos(th), np.sin(th)], axis=1)))
+    pieces.append(
+        (
+            "edge",
+            np.stack([chord + le * np.cos(th), le * np.sin(th)], axis=1),
+            np.stack([np.cos(th), np.sin(th)], axis=1),
+        )
+    )
     # suction side: arc from (chord, le) to (0, le) bulging by camber, chords ~1 mm
     half = chord / 2
     rad = (half**2 + camber**2) / (2 * camber)
@@ -78,10 +86,18 @@ def _blade_section(le: float = 2.5, chord: float = 80.0, camber: float = 6.0):
     a0 = math.atan2(le - cy, half)
     n_suc = 90
     th = np.linspace(a0, math.pi - a0, n_suc + 1)[1:]
-    pieces.append(("suction", np.stack([half + rad * np.cos(th), cy + rad * np.sin(th)], axis=1), np.stack([np.cos(th), np.sin(th)], axis=1)))
+    pieces.append(
+        (
+            "suction",
+            np.stack([half + rad * np.cos(th), cy + rad * np.sin(th)], axis=1),
+            np.stack([np.cos(th), np.sin(th)], axis=1),
+        )
+    )
     # leading edge: half circle about (0, 0) from +90° to 270°
     th = np.linspace(math.pi / 2, 3 * math.pi / 2, n_edge + 1)[1:]
-    pieces.append(("edge", np.stack([le * np.cos(th), le * np.sin(th)], axis=1), np.stack([np.cos(th), np.sin(th)], axis=1)))
+    pieces.append(
+        ("edge", np.stack([le * np.cos(th), le * np.sin(th)], axis=1), np.stack([np.cos(th), np.sin(th)], axis=1))
+    )
     return pieces
 
 
@@ -100,9 +116,9 @@ def blade_finishing_5axis(target_blocks: int = 35_000, feed_m_min: float = 2.0) 
     for op in range(ops):
         ring_xy, ring_n = [], []
         for kind, p, nrm in pieces:
-            q = p if not ring_xy else p[(1 if kind == "line" else 0):]
+            q = p if not ring_xy else p[(1 if kind == "line" else 0) :]
             ring_xy.append(q)
-            ring_n.append(nrm if not ring_n else nrm[(1 if kind == "line" else 0):])
+            ring_n.append(nrm if not ring_n else nrm[(1 if kind == "line" else 0) :])
         ring_xy = np.concatenate(ring_xy)[:-1]
         ring_n = np.concatenate(ring_n)[:-1]
         # arc-length fraction along the ring for the spiral descent
@@ -149,7 +165,12 @@ def _rounded_rect(w: float, h: float, r: float, tol: float = 1e-3, start_mid: bo
     step = 2 * math.sqrt(max(2 * r * tol - tol * tol, 1e-12))
     n_arc = max(2, math.ceil((math.pi / 2) * r / step))
     out = []
-    corners = [(w / 2 - r, h / 2 - r, 0.0), (-w / 2 + r, h / 2 - r, math.pi / 2), (-w / 2 + r, -h / 2 + r, math.pi), (w / 2 - r, -h / 2 + r, 1.5 * math.pi)]
+    corners = [
+        (w / 2 - r, h / 2 - r, 0.0),
+        (-w / 2 + r, h / 2 - r, math.pi / 2),
+        (-w / 2 + r, -h / 2 + r, math.pi),
+        (w / 2 - r, -h / 2 + r, 1.5 * math.pi),
+    ]
     for cx, cy, a0 in corners:
         th = np.linspace(a0, a0 + math.pi / 2, n_arc + 1)
         out.append(np.stack([cx + r * np.cos(th), cy + r * np.sin(th)], axis=1))
@@ -195,10 +216,22 @@ def camworks_like_3plus2(target_blocks: int = 9_800) -> pl.DataFrame:
                 ring = _rounded_rect(60.0 + 8.0, 40.0 + 8.0, 4.0, tol=2e-4)
                 zc = -1.0 - d - 6.0 * rep
                 p = np.column_stack([ring, np.full(len(ring), zc)])
-                emit(np.array([[p[0, 0] + 5.0, p[0, 1], 10.0], [p[0, 0] + 5.0, p[0, 1], zc + 1.0]]), None, "rapid", frame, origin)
+                emit(
+                    np.array([[p[0, 0] + 5.0, p[0, 1], 10.0], [p[0, 0] + 5.0, p[0, 1], zc + 1.0]]),
+                    None,
+                    "rapid",
+                    frame,
+                    origin,
+                )
                 emit(np.array([[p[0, 0] + 5.0, p[0, 1], zc]]), 0.3, "feed", frame, origin)  # plunge
                 emit(p, 1.5, "feed", frame, origin)
-                emit(np.array([[p[-1, 0] + 5.0, p[-1, 1], zc], [p[-1, 0] + 5.0, p[-1, 1], 10.0]]), None, "rapid", frame, origin)
+                emit(
+                    np.array([[p[-1, 0] + 5.0, p[-1, 1], zc], [p[-1, 0] + 5.0, p[-1, 1], 10.0]]),
+                    None,
+                    "rapid",
+                    frame,
+                    origin,
+                )
             # offset pocket contours with sharp corners (a zig of offsets), 2 depths
             for d in range(2):
                 zc = -0.5 - 0.5 * d - 6.0 * rep
