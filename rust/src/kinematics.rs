@@ -183,6 +183,53 @@ pub fn rotary_axes(kin: &Kinematics, u: [f64; 3], prev_a: f64, prev_c: f64) -> O
     best.map(|(a, c, _)| (a, c))
 }
 
+/// One IKT solution of a tool axis on the rotary joints, before a winding is
+/// chosen: A in degrees and C as its principal value (any C + 360°·n is the
+/// same pose). `free_c`: the axis is on the A = 0 singularity, where every C
+/// gives the same tool axis (`c` is then meaningless; the path keeps the C it
+/// arrives with).
+///
+/// The planner chooses among the candidates of all blocks at once
+/// (`crate::rotary_path`); a machine of another kind provides its own
+/// candidates in the same form.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RotaryCandidate {
+    pub a: f64,
+    pub c: f64,
+    pub free_c: bool,
+}
+
+/// The IKT solutions of a unit tool axis whose A lies inside `a_range`: at
+/// most two (A ≥ 0 with C = atan2(i, j), and A ≤ 0 with C + 180°), one on the
+/// A = 0 singularity. Empty when the axis is out of reach. The C range (a
+/// table that is not endless) restricts the windings, not the candidates.
+pub fn rotary_candidates(kin: &Kinematics, u: [f64; 3]) -> Vec<RotaryCandidate> {
+    let [i, j, k] = u;
+    let r = (i * i + j * j).sqrt();
+    let in_a = |a: f64| a >= kin.a_range[0] - RANGE_SLACK_DEG && a <= kin.a_range[1] + RANGE_SLACK_DEG;
+    if r < SINGULAR_SIN_A {
+        let a = r.atan2(k).to_degrees();
+        return if in_a(a) { vec![RotaryCandidate { a, c: 0.0, free_c: true }] } else { Vec::new() };
+    }
+    let c1 = i.atan2(j).to_degrees();
+    let a1 = r.atan2(k).to_degrees(); // in (0, 180]
+    let c2 = if c1 > 0.0 { c1 - 180.0 } else { c1 + 180.0 };
+    [(a1, c1), (-a1, c2)]
+        .into_iter()
+        .filter(|&(a, _)| in_a(a))
+        .map(|(a, c)| RotaryCandidate { a, c, free_c: false })
+        .collect()
+}
+
+/// The tool axis of rotary joints (A, C) in degrees:
+/// u = (sin A sin C, sin A cos C, cos A).
+#[inline]
+pub fn axis_of_rotary(a_deg: f64, c_deg: f64) -> [f64; 3] {
+    let (sa, ca) = a_deg.to_radians().sin_cos();
+    let (sc, cc) = c_deg.to_radians().sin_cos();
+    [sa * sc, sa * cc, ca]
+}
+
 /// Inverse kinematics of one pose with the previous (A, C).
 pub fn ikt_one(kin: &Kinematics, cl_u: &[f64; 6], prev_a: f64, prev_c: f64, sample: usize) -> Result<[f64; 5]> {
     for (n, v) in cl_u[..3].iter().enumerate() {

@@ -20,6 +20,7 @@ pub mod oga;
 pub mod optimise;
 pub mod position_controller;
 pub mod progress;
+pub mod rotary_path;
 pub mod spline;
 pub mod tool;
 
