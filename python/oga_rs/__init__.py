@@ -10,12 +10,13 @@ from .io import read_toolpath, write_toolpath
 from . import gpc, linear
 from .machine import AXES, Machine
 from .contour import Tool, contour_error, contour_summary
-from .planning import PlanReport, plan
+from .planning import PlanError, PlanReport, plan
 from .simulation import simulate, velocity_step_response
 
 __all__ = [
     "AXES",
     "Machine",
+    "PlanError",
     "PlanReport",
     "Tool",
     "__version__",

@@ -27,7 +27,7 @@ from . import _core
 if TYPE_CHECKING:  # pragma: no cover
     from .machine import Machine
 
-__all__ = ["ikt", "fkt", "UNIT_TOLERANCE"]
+__all__ = ["ikt", "fkt", "toolpath_from_joints", "UNIT_TOLERANCE"]
 
 #: Accepted deviation of |u| from 1 before normalisation (see rust/src/kinematics.rs).
 UNIT_TOLERANCE = 1e-4
@@ -81,3 +81,54 @@ def fkt(machine: "Machine", q: Any) -> np.ndarray:
     (N, 6) ``[x, y, z, i, j, k]`` (workpiece C_L in mm, unit tool axis)."""
     rows = _as_rows(q, 5, "q", "[X, Y, Z, A, C]")
     return _core.fkt(_core_of(machine), rows)
+
+
+def toolpath_from_joints(machine: "Machine", joints: Any) -> Any:
+    """The toolpath table of a joint-form program, keeping its joint values.
+
+    Parameters
+    ----------
+    machine : Machine
+    joints : polars.DataFrame
+        Columns ``X, Y, Z`` (mm), ``A, C`` (deg) per block, as
+        :func:`oga_rs.io.read_gcode_joints` returns them; ``block``, ``line``,
+        ``feed`` (m/min) and any further columns are carried over.
+
+    Returns
+    -------
+    polars.DataFrame
+        ``block, line, x, y, z, i, j, k, feed`` (C_L in the workpiece frame
+        by the FKT, mm; unit tool axis) plus the programmed ``A, C`` (deg).
+        :func:`oga_rs.plan` follows a table with ``A, C`` columns on the
+        programmed joint values and winding (C is not re-derived from the tool
+        axis) and interpolates the joints linearly between blocks.
+    """
+    import polars as pl
+
+    if not isinstance(joints, pl.DataFrame):
+        raise TypeError(f"joints must be a polars DataFrame, got {type(joints).__name__}")
+    missing = [c for c in ("X", "Y", "Z", "A", "C") if c not in joints.columns]
+    if missing:
+        raise ValueError(f"joints lack the column(s) {', '.join(missing)} (needs X, Y, Z, A, C)")
+    q = joints.select([pl.col(c).cast(pl.Float64) for c in "XYZAC"]).to_numpy()
+    bad = ~np.isfinite(q)
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        where = f"row {r}" + (f", line {joints['line'][int(r)]}" if "line" in joints.columns else "")
+        raise ValueError(f"joints {where}: column {'XYZAC'[c]} is {q[r, c]!r}")
+    p = fkt(machine, q)
+    n = joints.height
+    out = {
+        "block": joints["block"] if "block" in joints.columns else pl.Series(np.arange(n, dtype=np.int64)),
+        "line": joints["line"] if "line" in joints.columns else pl.Series(np.arange(1, n + 1, dtype=np.int64)),
+    }
+    for k, c in enumerate("xyzijk"):
+        out[c] = p[:, k]
+    out["feed"] = joints["feed"].cast(pl.Float64) if "feed" in joints.columns else pl.Series([None] * n, dtype=pl.Float64)
+    out["A"] = q[:, 3]
+    out["C"] = q[:, 4]
+    df = pl.DataFrame(out)
+    extra = [c for c in joints.columns if c not in df.columns and c not in ("X", "Y", "Z")]
+    if extra:
+        df = pl.concat([df, joints.select(extra)], how="horizontal")
+    return df

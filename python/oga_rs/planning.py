@@ -31,8 +31,22 @@ out at the top of ``rust/src/feedrate.rs``; in short:
   locally and redone until no sample exceeds V^max, A^max, J^max of any axis
   or F_prog. Planning uses 98 % of the limits.
 
+Whole program (``rust/src/program.rs``): the A sign branch and C winding of
+every block are chosen for the whole toolpath at once (a shortest path over the
+IKT candidates with joint-motion cost), so the table does not flip where one
+branch covers the path; a toolpath with ``A, C`` columns (a joint program,
+:func:`oga_rs.kinematics.toolpath_from_joints`) keeps its programmed joints
+and winding. Where a cut cannot stay on one branch, :class:`PlanError` names
+the block (``flips="retract"`` plans a retract instead). Moves without C_L
+motion (``G0 A0 C0``) are planned in joint space. Every cutting sample's C_L
+and tool axis is checked against the programmed path (chord; slerp of the
+programmed axes, or joint-linear for joint programs): :class:`PlanError`
+names the worst block beyond the tolerance; the report gives the worst
+cutting and non-cutting deviations. The setpoints carry ``motion``: "feed"
+(cutting), "rapid", "retract".
+
 Public API: :func:`plan` (also ``oga_rs.plan``), :func:`utilisation`,
-:class:`PlanReport`.
+:class:`PlanReport`, :class:`PlanError`.
 """
 
 from __future__ import annotations
@@ -50,10 +64,26 @@ from .kinematics import _core_of
 if TYPE_CHECKING:  # pragma: no cover
     from .machine import Machine
 
-__all__ = ["plan", "utilisation", "PlanReport", "SETPOINT_COLUMNS"]
+__all__ = ["plan", "utilisation", "PlanReport", "PlanError", "SETPOINT_COLUMNS", "MOTIONS"]
 
 AXES = ("X", "Y", "Z", "A", "C")
-SETPOINT_COLUMNS = ("t", "s", "X", "Y", "Z", "A", "C", "feed")
+SETPOINT_COLUMNS = ("t", "s", "X", "Y", "Z", "A", "C", "feed", "motion")
+#: Values of the setpoints' ``motion`` column; anything but "feed" is non-cutting.
+MOTIONS = ("feed", "rapid", "retract")
+
+
+class PlanError(ValueError):
+    """The planner cannot follow the program at a block.
+
+    ``row`` is the toolpath row (0-based), ``block`` and ``line`` its
+    ``block`` / ``line`` values when the toolpath has them (else None);
+    ``str(err)`` names them and says what the program needs and the ways out.
+    """
+
+    def __init__(self, message: str, row: int | None = None, block: int | None = None, line: int | None = None):
+        self.message = message
+        self.row, self.block, self.line = row, block, line
+        super().__init__(message)
 _REQUIRED = ("x", "y", "z", "i", "j", "k")
 
 
@@ -70,6 +100,16 @@ class PlanReport:
     the blocks' linear interpolation (both 0 for ``"linear"``);
     ``linear_segments`` counts blocks the spline kept linear, ``corners`` the
     points where it is cut (``stops`` of them are exact stops).
+
+    ``cutting_deviation`` / ``non_cutting_deviation``: the worst deviation of
+    the planned samples (FKT of the setpoints) from the programmed path on
+    cutting ("feed") and on non-cutting samples, as a dict ``cl_mm`` (C_L
+    distance from the block chord), ``cl_row``, ``cl_block``, ``cl_line``,
+    ``axis_deg`` (tool-axis angle from the slerp of the programmed axes, or
+    from the joint-linear axis for joint programs), ``axis_row``,
+    ``axis_block``, ``axis_line`` (None where the toolpath has no such
+    samples or columns). ``retracts``: flips planned as retracts;
+    ``rotary_moves``: moves without C_L motion planned in joint space.
     """
 
     n_samples: int
@@ -88,6 +128,10 @@ class PlanReport:
     corners: int = 0
     sections: int = 1
     lp_sections: int = 0
+    cutting_deviation: dict = field(default_factory=dict)
+    non_cutting_deviation: dict = field(default_factory=dict)
+    retracts: int = 0
+    rotary_moves: int = 0
 
     @property
     def ratio(self) -> float:
@@ -167,6 +211,10 @@ def plan(
     corner_deg: float | None = None,
     axis_tolerance_deg: float | None = None,
     method: str = "auto",
+    flips: str = "error",
+    path_tolerance: float | None = None,
+    axis_gate_deg: float | None = None,
+    clearance: float | None = None,
 ) -> pl.DataFrame | tuple[pl.DataFrame, PlanReport]:
     """Plans the setpoints of a G1 tool path.
 
@@ -176,8 +224,10 @@ def plan(
     toolpath : polars.DataFrame
         One row per block with columns ``x, y, z`` (C_L, mm, workpiece frame),
         ``i, j, k`` (tool axis, workpiece frame) and optionally ``feed`` (m/min,
-        the feed of the move *to* that block; null → ``feed``), ``block`` and
-        ``line`` (used in error messages).
+        the feed of the move *to* that block; null → ``feed``), ``motion``
+        ("feed" | "rapid", the move to that block; default "feed"), ``A, C``
+        (deg: a joint program's programmed joints, followed with their winding),
+        ``block`` and ``line`` (used in error messages).
     feed : float
         Programmed feed F_prog, m/min.
     te : float, optional
@@ -202,17 +252,38 @@ def plan(
         ``"auto"``: per section, the jerk-limited LP and the FIR candidates,
         the verified one with the fewest samples kept; ``"fir"``: the FIR
         candidates only (faster planning, longer cycles on curved parts).
+    flips : {"error", "retract"}
+        Where a cutting move cannot stay on one A sign branch: ``"error"``
+        raises :class:`PlanError` naming the block; ``"retract"`` stops,
+        retracts along the tool axis by ``clearance``, reorients the table
+        clear of the part and re-approaches (samples with motion "retract").
+    path_tolerance : float, optional
+        Gate on cutting samples: C_L distance from the block chords, mm
+        (default 0.01).
+    axis_gate_deg : float, optional
+        Gate on cutting samples: tool-axis angle from the programmed
+        interpolation, deg (default 0.5); also the angle above which a move is
+        a flip.
+    clearance : float, optional
+        Retract distance along the tool axis, mm (default: the machine file's
+        ``kinematics.retract_clearance``).
 
     Returns
     -------
     polars.DataFrame
-        ``t, s, X, Y, Z, A, C, feed``: time (s), arc length along C_L (mm), the
-        joint setpoints (mm, deg) and the tool-tip speed (m/min, backward
-        difference of s). Sample k is at t = k·T_e; the first and the last
-        samples are at rest.
+        ``t, s, X, Y, Z, A, C, feed, motion``: time (s), arc length along
+        C_L (mm), the joint setpoints (mm, deg), the tool-tip speed (m/min,
+        backward difference of s) and the motion ("feed", "rapid",
+        "retract"). Sample k is at t = k·T_e; the first and the last samples
+        are at rest.
 
     Raises
     ------
+    PlanError
+        A flip on a cutting move (with ``flips="error"``), programmed joints
+        out of range or off the tool axis, or a plan that leaves the
+        programmed path beyond the tolerance on a cutting move — naming the
+        row, block and line.
     ValueError
         Missing columns, fewer than 2 blocks, NaN/inf values, a non-unit tool
         axis, a zero-length path, an unreachable pose — naming the row.
@@ -245,6 +316,26 @@ def plan(
             raise ValueError(f"toolpath {_row_label(toolpath, r)}: feed must be > 0 m/min, got {f_np[r]!r}")
     else:
         f_np = np.full(toolpath.height, np.nan)
+    if flips not in ("error", "retract"):
+        raise ValueError(f'flips must be "error" or "retract", got {flips!r}')
+    motion = None
+    if "motion" in toolpath.columns:
+        mcol = toolpath["motion"].cast(pl.Utf8)
+        bad = ~mcol.is_in(["feed", "rapid"]).fill_null(False).to_numpy()
+        if bad.any():
+            r = int(np.argmax(bad))
+            raise ValueError(f'toolpath {_row_label(toolpath, r)}: motion must be "feed" or "rapid", got {mcol[r]!r}')
+        motion = np.ascontiguousarray((mcol == "rapid").to_numpy().astype(np.uint8))
+    joints = None
+    if "A" in toolpath.columns or "C" in toolpath.columns:
+        if not ("A" in toolpath.columns and "C" in toolpath.columns):
+            raise ValueError("toolpath has only one of the joint columns A, C (a joint program needs both)")
+        joints = toolpath.select([pl.col("A").cast(pl.Float64), pl.col("C").cast(pl.Float64)]).to_numpy()
+        bad = ~np.isfinite(joints)
+        if bad.any():
+            r, c = np.argwhere(bad)[0]
+            raise ValueError(f"toolpath {_row_label(toolpath, int(r))}: column {'AC'[c]} is {joints[r, c]!r}")
+        joints = np.ascontiguousarray(joints)
     try:
         out = _core.plan(
             _core_of(machine),
@@ -258,9 +349,20 @@ def plan(
             corner_deg=corner_deg,
             axis_tolerance_deg=axis_tolerance_deg,
             method=method,
+            motion=motion,
+            joints=joints,
+            flips=flips,
+            path_tolerance=path_tolerance,
+            axis_gate_deg=axis_gate_deg,
+            clearance=clearance,
         )
     except ValueError as e:
         msg = str(e)
+        m = re.match(r"plan refused at sample (\d+): (.*)", msg, re.S)
+        if m:
+            r = int(m.group(1))
+            block, line = _block_line(toolpath, r)
+            raise PlanError(f"toolpath {_row_label(toolpath, r)}: {m.group(2)}", r, block, line) from None
         m = re.search(r"sample (\d+)", msg)
         if m:
             raise ValueError(f"toolpath {_row_label(toolpath, int(m.group(1)))}: {msg}") from None
@@ -276,6 +378,7 @@ def plan(
             "A": q[:, 3],
             "C": q[:, 4],
             "feed": out["feed"],
+            "motion": pl.Series(np.array(MOTIONS)[out["motion"]], dtype=pl.Utf8),
         }
     )
     if not return_report:
@@ -297,5 +400,27 @@ def plan(
         corners=int(out["corners"]),
         sections=int(out["sections"]),
         lp_sections=int(out["lp_sections"]),
+        cutting_deviation=_deviation(toolpath, out, "cutting"),
+        non_cutting_deviation=_deviation(toolpath, out, "non_cutting"),
+        retracts=int(out["retracts"]),
+        rotary_moves=int(out["rotary_moves"]),
     )
     return df, report
+
+
+def _block_line(df: pl.DataFrame, row: int | None) -> tuple[int | None, int | None]:
+    if row is None or not (0 <= row < df.height):
+        return None, None
+    block = int(df["block"][row]) if "block" in df.columns else None
+    line = int(df["line"][row]) if "line" in df.columns else None
+    return block, line
+
+
+def _deviation(df: pl.DataFrame, out: dict, kind: str) -> dict:
+    d: dict[str, Any] = {}
+    for what, unit in (("cl", "mm"), ("axis", "deg")):
+        row = out[f"{kind}_{what}_row"]
+        d[f"{what}_{unit}"] = float(out[f"{kind}_{what}_deviation"])
+        d[f"{what}_row"] = None if row is None else int(row)
+        d[f"{what}_block"], d[f"{what}_line"] = _block_line(df, d[f"{what}_row"])
+    return d

@@ -23,6 +23,12 @@ pub enum OgaError {
     #[error("cancelled")]
     Cancelled,
 
+    /// The plan cannot follow the program at a block (a flip, a deviation
+    /// beyond the tolerance): `sample` is the toolpath row, the message says
+    /// what is needed and the ways out.
+    #[error("plan refused at sample {sample}: {message}")]
+    Plan { sample: usize, message: String },
+
     /// A pose cannot be reached inside the axis ranges.
     #[error("sample {sample}: {message}")]
     Unreachable { sample: usize, message: String },

@@ -162,6 +162,10 @@ pub struct PlanOptions {
     /// Also plan each section by the jerk-limited LP ([`jerk_lp`]) and
     /// keep it when it is faster (sections up to [`LP_MAX_GRID`] grid points).
     pub jerk_lp: bool,
+    /// (A, C) of every block in degrees, chosen by the caller (the whole-path
+    /// branch and winding of `crate::program`, or a joint program's own);
+    /// None: the IKT chain nearest to the previous block.
+    pub block_joints: Option<Vec<[f64; 2]>>,
 }
 
 impl PlanOptions {
@@ -174,6 +178,7 @@ impl PlanOptions {
             filter_times: Vec::new(),
             interpolation: Interpolation::Spline(SplineOptions::default()),
             jerk_lp: true,
+            block_joints: None,
         }
     }
 }
@@ -286,7 +291,10 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
     if !(opts.margin > 0.0 && opts.margin <= 1.0) {
         return Err(OgaError::input("margin", format!("must lie in (0, 1], got {}", opts.margin)));
     }
-    let path = Path::new(&machine.kinematics, rows, feed, opts.feed, opts.interpolation)?;
+    if opts.block_joints.as_ref().is_some_and(|j| j.len() != rows.len()) {
+        return Err(OgaError::input("block_joints", "needs one (A, C) per block"));
+    }
+    let path = Path::new(&machine.kinematics, rows, feed, opts.feed, opts.interpolation, opts.block_joints.as_deref())?;
     let lim = limits(machine);
     let tfs: Vec<f64> = if opts.filter_times.is_empty() { FILTER_TIMES.to_vec() } else { opts.filter_times.clone() };
     let mut filters: Vec<Filter> = tfs.iter().map(|&t| Filter::Time(t)).collect();
@@ -303,7 +311,10 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
     bounds.extend(stop_points(machine, &path, opts));
     bounds.push(path.length());
     let mut grids = Vec::with_capacity(bounds.len() - 1);
-    let mut prev = start_pose(&machine.kinematics, &path.u);
+    let mut prev = match &opts.block_joints {
+        Some(j) => (j[path.row[0]][0], j[path.row[0]][1]),
+        None => start_pose(&machine.kinematics, &path.u),
+    };
     for w in bounds.windows(2) {
         let g = Grid::new(machine, &path, w[0], w[1], prev, opts.te, opts.margin)?;
         prev = (g.last[3], g.last[4]);

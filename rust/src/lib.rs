@@ -19,6 +19,7 @@ pub mod objective;
 pub mod oga;
 pub mod optimise;
 pub mod position_controller;
+pub mod program;
 pub mod progress;
 pub mod rotary_path;
 pub mod spline;

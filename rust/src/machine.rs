@@ -69,6 +69,10 @@ pub struct MachineHeader {
     pub fine_interpolation_time: f64,
 }
 
+fn default_retract_clearance() -> f64 {
+    10.0
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Kinematics {
@@ -82,6 +86,11 @@ pub struct Kinematics {
     pub workpiece_origin: [f64; 3],
     /// Admissible A range, degrees.
     pub a_range: [f64; 2],
+    /// Distance the tool backs off along its axis before the table turns to
+    /// the other A sign branch in the middle of a cut (`flips = "retract"`),
+    /// and comes back after, mm.
+    #[serde(default = "default_retract_clearance")]
+    pub retract_clearance: f64,
     /// Admissible C range, degrees; absent means an endless rotary table.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub c_range: Option<[f64; 2]>,
@@ -314,6 +323,9 @@ impl Machine {
             finite(&format!("kinematics.workpiece_origin[{i}]"), *v)?;
         }
         range("kinematics.a_range", k.a_range)?;
+        if !(k.retract_clearance.is_finite() && k.retract_clearance > 0.0) {
+            return Err(OgaError::field("kinematics.retract_clearance", "must be a finite distance > 0 mm"));
+        }
         if let Some(c) = k.c_range {
             range("kinematics.c_range", c)?;
         }

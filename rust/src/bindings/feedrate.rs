@@ -9,7 +9,8 @@ use pyo3::types::PyDict;
 use super::guard;
 use super::kinematics::{rows, to_array};
 use super::machine::PyMachine;
-use crate::feedrate::{self, AxisUse, Interpolation, PlanOptions};
+use crate::feedrate::{self, AxisUse, Interpolation};
+use crate::program::{self, Flips, Motion, ProgramOptions};
 use crate::spline::SplineOptions;
 
 fn uses_to_array<'py>(py: Python<'py>, u: &[AxisUse; 5]) -> Bound<'py, numpy::PyArray2<f64>> {
@@ -22,9 +23,14 @@ fn uses_to_array<'py>(py: Python<'py>, u: &[AxisUse; 5]) -> Bound<'py, numpy::Py
 /// `interpolation`: "spline" (C² cubic spline through the blocks, cut at
 /// corners above `corner_deg`, segments deviating more than `tolerance` mm
 /// from their chord kept linear) or "linear" (the G1 polyline).
-/// Returns a dict: t, s, q (n, 5), feed (m/min) arrays and the report values.
+/// `motion` (N,) per block 0 feed / 1 rapid (None: all feed); `joints`
+/// (N, 2) the programmed A, C of a joint program (deg); `flips` "error" or
+/// "retract"; `path_tolerance` (mm) and `axis_gate_deg` the gate on cutting
+/// samples; `clearance` (mm) the retract distance (default: the machine's).
+/// Returns a dict: t, s, q (n, 5), feed (m/min), motion (n,) codes (0 feed,
+/// 1 rapid, 2 retract) and the report values.
 #[pyfunction]
-#[pyo3(signature = (machine, cl_u, feed, programmed, te=None, margin=0.98, max_iterations=80, interpolation="spline", tolerance=None, corner_deg=None, axis_tolerance_deg=None, method="auto"))]
+#[pyo3(signature = (machine, cl_u, feed, programmed, te=None, margin=0.98, max_iterations=80, interpolation="spline", tolerance=None, corner_deg=None, axis_tolerance_deg=None, method="auto", motion=None, joints=None, flips="error", path_tolerance=None, axis_gate_deg=None, clearance=None))]
 #[allow(clippy::too_many_arguments)]
 fn plan<'py>(
     py: Python<'py>,
@@ -40,14 +46,64 @@ fn plan<'py>(
     corner_deg: Option<f64>,
     axis_tolerance_deg: Option<f64>,
     method: &str,
+    motion: Option<PyReadonlyArray1<'py, u8>>,
+    joints: Option<PyReadonlyArray2<'py, f64>>,
+    flips: &str,
+    path_tolerance: Option<f64>,
+    axis_gate_deg: Option<f64>,
+    clearance: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let input = rows::<6>(&cl_u, "toolpath")?;
     let feed: Vec<f64> = feed.as_array().to_vec();
     if feed.len() != input.len() {
         return Err(PyValueError::new_err(format!("`feed` has {} values for {} blocks", feed.len(), input.len())));
     }
+    let motion: Vec<Motion> = match motion {
+        None => vec![Motion::Feed; input.len()],
+        Some(a) => {
+            let a = a.as_array();
+            if a.len() != input.len() {
+                return Err(PyValueError::new_err(format!(
+                    "`motion` has {} values for {} blocks",
+                    a.len(),
+                    input.len()
+                )));
+            }
+            a.iter()
+                .enumerate()
+                .map(|(k, &c)| match c {
+                    0 => Ok(Motion::Feed),
+                    1 => Ok(Motion::Rapid),
+                    other => {
+                        Err(PyValueError::new_err(format!("`motion` at block {k}: code {other} (0 feed, 1 rapid)")))
+                    }
+                })
+                .collect::<PyResult<_>>()?
+        }
+    };
+    let joints: Option<Vec<[f64; 2]>> = match joints {
+        None => None,
+        Some(j) => {
+            let j = rows::<2>(&j, "joints")?;
+            if j.len() != input.len() {
+                return Err(PyValueError::new_err(format!("`joints` has {} rows for {} blocks", j.len(), input.len())));
+            }
+            Some(j)
+        }
+    };
     let m = machine.inner.clone();
-    let mut opts = PlanOptions::new(&m, programmed);
+    let mut popts = ProgramOptions::new(&m, programmed);
+    popts.flips = flips.parse::<Flips>().map_err(super::to_py_err)?;
+    if let Some(t) = path_tolerance {
+        popts.path_tolerance = t;
+    }
+    if let Some(t) = axis_gate_deg {
+        popts.axis_tolerance_deg = t;
+    }
+    if let Some(c) = clearance {
+        popts.clearance = c;
+    }
+    let opts = &mut popts.plan;
     if let Some(te) = te {
         opts.te = te;
     }
@@ -79,8 +135,21 @@ fn plan<'py>(
         "fir" => false,
         other => return Err(PyValueError::new_err(format!("`method` must be \"auto\" or \"fir\", got {other:?}"))),
     };
-    let (sp, rep) = py.allow_threads(move || guard(move || feedrate::plan(&m, &input, &feed, &opts)))?;
+    let pp = py.allow_threads(move || {
+        guard(move || program::plan_program(&m, &input, &feed, &motion, joints.as_deref(), &popts))
+    })?;
+    let (sp, rep) = (pp.setpoints, pp.report);
     let d = PyDict::new(py);
+    let codes: Vec<u8> = pp.motion.iter().map(|m| *m as u8).collect();
+    d.set_item("motion", codes.into_pyarray(py))?;
+    for (name, dev) in [("cutting", pp.cutting), ("non_cutting", pp.non_cutting)] {
+        d.set_item(format!("{name}_cl_deviation"), dev.cl)?;
+        d.set_item(format!("{name}_cl_row"), dev.cl_row)?;
+        d.set_item(format!("{name}_axis_deviation"), dev.axis)?;
+        d.set_item(format!("{name}_axis_row"), dev.axis_row)?;
+    }
+    d.set_item("retracts", pp.retracts)?;
+    d.set_item("rotary_moves", pp.rotary_moves)?;
     d.set_item("t", sp.t.into_pyarray(py))?;
     d.set_item("s", sp.s.into_pyarray(py))?;
     d.set_item("q", to_array(py, sp.q))?;

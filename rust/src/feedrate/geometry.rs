@@ -59,13 +59,15 @@ fn angle(a: [f64; 3], b: [f64; 3]) -> f64 {
 impl Path {
     /// `rows`: [x, y, z, i, j, k] per block (mm, workpiece frame); `feed`: per
     /// block feed in m/min (NaN = programmed), the feed of the move *to* that
-    /// block. Errors name the row.
+    /// block; `joints`: (A, C) per block in degrees when the caller chose them
+    /// (else the IKT chain nearest to the previous block). Errors name the row.
     pub fn new(
         kin: &crate::machine::Kinematics,
         rows: &[[f64; 6]],
         feed: &[f64],
         programmed_m_min: f64,
         interpolation: Interpolation,
+        joints: Option<&[[f64; 2]]>,
     ) -> Result<Path> {
         const NAME: &str = "toolpath";
         if !(programmed_m_min.is_finite() && programmed_m_min > 0.0) {
@@ -152,10 +154,16 @@ impl Path {
             let (mut pa, mut pc) = start_pose(kin, &p.u);
             let mut pts = Vec::with_capacity(p.cl.len());
             for (v, (c, u)) in p.cl.iter().zip(&p.u).enumerate() {
-                let (a, cc) = kinematics::rotary_axes(kin, *u, pa, pc).ok_or_else(|| OgaError::Unreachable {
-                    sample: p.row[v],
-                    message: format!("tool axis u = ({:.9}, {:.9}, {:.9}) is outside the A/C ranges", u[0], u[1], u[2]),
-                })?;
+                let (a, cc) = match joints {
+                    Some(j) => (j[p.row[v]][0], j[p.row[v]][1]),
+                    None => kinematics::rotary_axes(kin, *u, pa, pc).ok_or_else(|| OgaError::Unreachable {
+                        sample: p.row[v],
+                        message: format!(
+                            "tool axis u = ({:.9}, {:.9}, {:.9}) is outside the A/C ranges",
+                            u[0], u[1], u[2]
+                        ),
+                    })?,
+                };
                 (pa, pc) = (a, cc);
                 pts.push([c[0], c[1], c[2], a.to_radians(), cc.to_radians(), 0.0]);
             }
