@@ -409,7 +409,7 @@ def test_contour_error_from_joint_frames():
     sp = pl.DataFrame({"t": np.arange(len(q)) * 0.006, **{c: q[:, i] for i, c in enumerate("XYZAC")}})
     resp = sp.with_columns(pl.col("Y").shift(3).fill_null(strategy="backward"))
     df = oga_rs.contour_error(m, sp, resp, tool=tool, tilt_deg=5.0)
-    assert df.columns == ["eps_c", "eps_l", "eps_u", "e_t", "cc_x", "cc_y", "cc_z", "segment"]
+    assert df.columns == ["eps_c", "eps_l", "eps_u", "e_t", "cc_x", "cc_y", "cc_z", "segment", "cutter_bound", "flagged", "cutting"]
     assert len(df) == len(sp)
     same = oga_rs.contour_error(m, sp, sp, tool=tool)
     assert np.abs(same["eps_c"].to_numpy()).max() < 1e-9

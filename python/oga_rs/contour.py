@@ -122,6 +122,7 @@ def contour_error_cl(
     min_chord: float = 0.1,
     max_feed_angle_deg: float = 45.0,
     drop_standstill: bool = False,
+    cutting: Any = None,
 ) -> pl.DataFrame:
     """Per-sample contour errors from reference and actual (C_L, u) paths.
 
@@ -133,8 +134,17 @@ def contour_error_cl(
     error unless ``drop_standstill=True`` merges them. ``min_chord`` (mm) is the
     shortest chord of the exact estimator's tangent; ``max_feed_angle_deg`` is
     no longer used (kept for compatibility).
+    ``cutting``: per sample, does the reference cut there (bool, default all);
+    the setpoints' ``motion`` column gives it (:func:`contour_error`).
     Returns a DataFrame with ``eps_c, eps_l, eps_u, e_t, cc_x, cc_y, cc_z, segment``
-    (+ ``eps_fl, eps_fh, eps_f`` with ``flank_height``).
+    (+ ``eps_fl, eps_fh, eps_f`` with ``flank_height``), ``cutter_bound`` (mm:
+    for ball tools the distance of the actual ball centre C_L + r·u from the
+    reference ball-centre path near the ε_L foot point, plus 1 µm: the most
+    the cutter can have moved its contact; NaN for toric and flat tools),
+    ``flagged`` (|ε_C| above ``cutter_bound``: an estimate the cutter cannot
+    produce, seen at corners, exact stops and reorientations) and ``cutting``.
+    :func:`contour_summary` and the searches count non-cutting samples as 0
+    and a flagged sample as its bound.
     """
     tool = Tool.ball(5.0) if tool is None else tool
     ref = _rows(ref_clu, "ref_clu")
@@ -157,7 +167,15 @@ def contour_error_cl(
         drop_standstill=bool(drop_standstill),
         flank_height=None if flank_height is None else float(flank_height),
     )
-    return _frame(r.evaluate(act))
+    df = _frame(r.evaluate(act))
+    bound = np.asarray(r.cutter_bounds(act))
+    cut = np.ones(len(df), dtype=bool) if cutting is None else np.asarray(cutting, dtype=bool).reshape(-1)
+    if cut.shape[0] != len(df):
+        raise ValueError(f"`cutting` has {cut.shape[0]} values for {len(df)} samples")
+    flagged = np.abs(df["eps_c"].to_numpy()) > bound  # NaN bound: never flagged
+    return df.with_columns(
+        pl.Series("cutter_bound", bound), pl.Series("flagged", flagged), pl.Series("cutting", cut)
+    )
 
 
 def _frame(d: dict) -> pl.DataFrame:
@@ -233,7 +251,10 @@ def contour_error(
     ignored). Both are mapped to (C_L, u) with the machine's forward kinematics
     (:func:`oga_rs.kinematics.fkt`) and passed to :func:`contour_error_cl`;
     standstill samples of the setpoints are merged (``drop_standstill=True``
-    unless given). Columns: ``eps_c, eps_l, eps_u, e_t, cc_x, cc_y, cc_z, segment``.
+    unless given); samples whose setpoint ``motion`` is not "feed" (rapids,
+    retracts) are marked non-cutting. Columns: ``eps_c, eps_l, eps_u, e_t,
+    cc_x, cc_y, cc_z, segment, cutter_bound, flagged, cutting`` (see
+    :func:`contour_error_cl`).
     """
     qr = _joints(setpoints, "setpoints")
     qa = _joints(response, "response")
@@ -248,6 +269,8 @@ def contour_error(
     ref = fkt(machine, qr)
     act = fkt(machine, qa)
     options.setdefault("drop_standstill", True)
+    if "motion" in setpoints.columns and "cutting" not in options:
+        options["cutting"] = (setpoints["motion"] == "feed").fill_null(True).to_numpy()
     if "t" in setpoints.columns and setpoints.height > 1:
         w = default_window(float(setpoints["t"][1] - setpoints["t"][0]))
         options.setdefault("window_back", w)
@@ -261,10 +284,26 @@ def contour_summary(df: pl.DataFrame, column: str = "eps_c", bins: int = 50) -> 
     ``max_undercut_um`` (largest positive), ``max_overcut_um`` (most negative),
     percentiles of |ε| ``p50_um, p90_um, p95_um, p99_um``, ``n`` and a histogram
     of ε (``hist_counts``, ``hist_edges_um``). ``eps_l`` and ``e_t`` means are
-    added when present."""
+    added when present.
+
+    With the columns of :func:`contour_error`, the statistics of ``eps_c`` are
+    over the cutting samples only (``n_non_cutting`` left out), a flagged
+    sample counting as its ``cutter_bound`` with the sign of ε_C (the most
+    the cutter can have produced; ``n_flagged`` of them)."""
     if column not in df.columns:
         raise ValueError(f"`df` has no column {column!r}")
     e = df.get_column(column).to_numpy().astype(np.float64)
+    n_flagged = n_non_cutting = 0
+    if column == "eps_c":
+        keep = np.ones(e.shape[0], dtype=bool)
+        if "cutting" in df.columns:
+            keep = df["cutting"].to_numpy().astype(bool)
+            n_non_cutting = int((~keep).sum())
+        if "flagged" in df.columns and "cutter_bound" in df.columns:
+            fl = df["flagged"].to_numpy().astype(bool) & keep
+            n_flagged = int(fl.sum())
+            e = np.where(fl, np.copysign(df["cutter_bound"].to_numpy(), e), e)
+        e = e[keep]
     e = e[np.isfinite(e)]
     um = 1e3
     if e.size == 0:
@@ -287,6 +326,8 @@ def contour_summary(df: pl.DataFrame, column: str = "eps_c", bins: int = 50) -> 
         "hist_edges_um": edges,
     }
     if column == "eps_c":
+        out["n_flagged"] = n_flagged
+        out["n_non_cutting"] = n_non_cutting
         for extra in ("eps_l", "e_t"):
             if extra in df.columns:
                 out[f"{extra}_mean_um"] = float(df.get_column(extra).mean() * um)

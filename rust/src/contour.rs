@@ -105,6 +105,7 @@
 
 mod actual_contact;
 mod batch_group;
+mod cutter_bound;
 mod estimator;
 mod metric;
 mod polyline;
@@ -116,6 +117,7 @@ mod tangent;
 mod tests;
 
 pub use actual_contact::ActualState;
+pub use cutter_bound::CUTTER_BOUND_TOLERANCE;
 pub use estimator::{Contact, Estimator};
 pub use metric::{contour_error_cl, ContourResult, ErrorStats, PointErrors};
 pub use reference::ContourReference;

@@ -1,6 +1,9 @@
 //! The searches' objective: contour error of joint trajectories, through the
 //! machine's FKT and the contact-point estimate of `contour` — the very
 //! function (`ContourReference::step_cc`) that the reported metric uses.
+//! Samples where the reference does not cut (rapids, retracts) count 0, and
+//! an estimate beyond what the cutter can produce counts as that bound
+//! (`ContourReference::objective_eps`, module `contour::cutter_bound`).
 
 use crate::best_fixed::PathMetric;
 use crate::contour::{ActualState, ContourReference};
@@ -29,7 +32,10 @@ impl<'a> ContourObjective<'a> {
         // sees bit for bit the error the report shows.
         let u = [p[3], p[4], p[5]];
         let u = scale(u, 1.0 / norm(u));
-        self.reference.step_cc(st, [p[0], p[1], p[2]], u).0
+        let cl = [p[0], p[1], p[2]];
+        let k = st.k;
+        let e = self.reference.step_cc(st, cl, u).0;
+        self.reference.objective_eps(k, st, cl, u, e)
     }
 }
 

@@ -3,7 +3,9 @@
 
 use std::sync::Arc;
 
-use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
+use numpy::{
+    IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods,
+};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -44,7 +46,7 @@ pub struct PyContourReference {
 impl PyContourReference {
     /// Precompute the reference contact points and normals of `ref_clu` (N, 6).
     #[new]
-    #[pyo3(signature = (ref_clu, tool_kind, tool_big_r, tool_r, tilt_deg, yaw_deg, estimator="exact", window_back=100, window_ahead=100, min_step=1e-6, min_chord=crate::contour::DEFAULT_MIN_CHORD, max_feed_angle_deg=45.0, drop_standstill=false, flank_height=None))]
+    #[pyo3(signature = (ref_clu, tool_kind, tool_big_r, tool_r, tilt_deg, yaw_deg, estimator="exact", window_back=100, window_ahead=100, min_step=1e-6, min_chord=crate::contour::DEFAULT_MIN_CHORD, max_feed_angle_deg=45.0, drop_standstill=false, flank_height=None, cutting=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -62,7 +64,9 @@ impl PyContourReference {
         max_feed_angle_deg: f64,
         drop_standstill: bool,
         flank_height: Option<f64>,
+        cutting: Option<PyReadonlyArray1<'_, bool>>,
     ) -> PyResult<Self> {
+        let cutting: Option<Vec<bool>> = cutting.map(|c| c.as_array().to_vec());
         let rows = rows6("ref_clu", &ref_clu)?;
         let kind = tool_kind.to_owned();
         let est = estimator.to_owned();
@@ -79,7 +83,11 @@ impl PyContourReference {
                     drop_standstill,
                     flank_height,
                 };
-                ContourReference::new(&rows, tool, tilt_deg, yaw_deg, opts)
+                let mut r = ContourReference::new(&rows, tool, tilt_deg, yaw_deg, opts)?;
+                if let Some(c) = cutting {
+                    r.set_cutting(c)?;
+                }
+                Ok(r)
             })
         })?;
         Ok(PyContourReference { inner: Arc::new(r) })
@@ -160,6 +168,27 @@ impl PyContourReference {
             d.set_item("eps_f", res.eps_f.into_pyarray(py))?;
         }
         Ok(d)
+    }
+
+    /// Per actual sample (N, 6): the most a ball cutter can move its contact
+    /// there, mm (distance of the actual ball centre from the reference
+    /// ball-centre path near the ε_L foot point, plus the tolerance); NaN for
+    /// toric and flat tools.
+    fn cutter_bounds<'py>(
+        &self,
+        py: Python<'py>,
+        act_clu: PyReadonlyArray2<'_, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let rows = rows6("act_clu", &act_clu)?;
+        let r = self.inner.clone();
+        let b = py.allow_threads(|| guard(|| r.cutter_bounds(&rows)))?;
+        Ok(b.into_pyarray(py))
+    }
+
+    /// Reference samples that do not cut (set by `cutting`).
+    #[getter]
+    fn n_non_cutting(&self) -> usize {
+        self.inner.n_non_cutting()
     }
 
     /// Σ ε_C² per candidate: `candidates` (M, H, 6) are actual samples

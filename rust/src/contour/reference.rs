@@ -42,6 +42,9 @@ pub struct ContourReference {
     /// C_L of each sample (e_t of (1.5)); empty when every sample is its own
     /// vertex: then it is `cl_line`'s vertices (see `cl_of_sample`).
     pub(super) cl_sample: Vec<V3>,
+    /// Per sample: does the reference cut there (its motion is "feed")?
+    /// Empty: every sample cuts. See `cutter_bound`.
+    pub(super) cutting: Vec<bool>,
 }
 
 /// Row `k` of an (N, 6) [x, y, z, i, j, k] array as (C_L, unit u), validated.
@@ -233,6 +236,7 @@ impl ContourReference {
             vertex_of_sample,
             first_sample_of_vertex,
             cl_sample,
+            cutting: Vec::new(),
         };
         if let Some(g) = given {
             assert!(

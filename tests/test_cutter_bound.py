@@ -1,0 +1,123 @@
+"""A contour error the cutter can produce (thesis §1.3, (1.1), (1.9), (1.18)-(1.21),
+(3.4)): a ball tool's surface is within the displacement of its centre
+C_B = C_L + r·u from the reference tool's, so |ε_C| above that displacement is
+an estimation artefact (corners, exact stops): flagged, counted, and counted
+as the bound by the summary and the searches."""
+
+from __future__ import annotations
+
+import numpy as np
+import polars as pl
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from oga_rs import Machine, Tool, contour_summary, plan, read_toolpath
+from oga_rs.contour import contour_error, contour_error_cl
+
+TOL_MM = 1e-3  # CUTTER_BOUND_TOLERANCE (rust/src/contour/cutter_bound.rs)
+R = 5.0
+
+
+def _corner_path(corners: np.ndarray, tilt_deg: float, step: float = 0.04, stop: int = 5) -> np.ndarray:
+    """(N, 6) reference: C_L along the polyline `corners` (z = 0) from rest to
+    rest on every leg (quintic in time), `stop` standstill samples at every
+    corner, fixed tool axis tilted by `tilt_deg` about y (a 3+2 cut)."""
+    t = np.radians(tilt_deg)
+    u = np.array([np.sin(t), 0.0, np.cos(t)])
+    pts = []
+    for a, b in zip(corners[:-1], corners[1:]):
+        n = max(int(np.linalg.norm(b - a) / step), 8)
+        tau = np.arange(n) / n
+        lam = tau**3 * (10 - 15 * tau + 6 * tau * tau)
+        pts.append(a + lam[:, None] * (b - a))
+        pts.append(np.repeat(b[None, :], stop, axis=0))
+    cl = np.vstack(pts)
+    cl = np.column_stack([cl, np.zeros(len(cl))])
+    return np.hstack([cl, np.tile(u, (len(cl), 1))])
+
+
+def _centre_distance(ref: np.ndarray, act: np.ndarray) -> np.ndarray:
+    """Distance of each actual ball centre from the whole reference
+    ball-centre polyline (brute force)."""
+    cb = ref[:, :3] + R * ref[:, 3:]
+    keep = np.r_[True, np.linalg.norm(np.diff(cb, axis=0), axis=1) > 1e-9]
+    cb = cb[keep]
+    a, d = cb[:-1], np.diff(cb, axis=0)
+    dd = np.maximum((d * d).sum(1), 1e-300)
+    p = act[:, :3] + R * act[:, 3:]
+    out = np.empty(len(p))
+    for k, x in enumerate(p):
+        lam = np.clip(((x - a) * d).sum(1) / dd, 0, 1)
+        out[k] = np.sqrt(((a + lam[:, None] * d - x) ** 2).sum(1)).min()
+    return out
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    n_corners=st.integers(2, 4),
+    tilt=st.floats(0.0, 15.0),
+    lag=st.integers(1, 6),
+)
+def test_bound_on_random_paths_with_corners(seed: int, n_corners: int, tilt: float, lag: int) -> None:
+    rng = np.random.default_rng(seed)
+    # legs of 3..8 mm turning by 40..150° at each corner
+    p = [np.zeros(2)]
+    heading = rng.uniform(0, 2 * np.pi)
+    for _ in range(n_corners + 1):
+        p.append(p[-1] + rng.uniform(3.0, 8.0) * np.array([np.cos(heading), np.sin(heading)]))
+        heading += np.radians(rng.uniform(40, 150)) * rng.choice([-1.0, 1.0])
+    ref = _corner_path(np.array(p), tilt)
+    # the actual tool lags behind by `lag` samples and is off by a few µm
+    act = np.vstack([np.repeat(ref[:1], lag, axis=0), ref[:-lag]])
+    act[:, 2] += 2e-3 * np.sin(np.arange(len(act)) / 7.0)
+    df = contour_error_cl(ref, act, Tool.ball(R), tilt_deg=tilt, drop_standstill=True, window_back=400, window_ahead=400)
+    bound = df["cutter_bound"].to_numpy()
+    eps = df["eps_c"].to_numpy()
+    # the bound is a distance to the reference ball-centre path: never below the true displacement
+    d = _centre_distance(ref, act)
+    assert np.all(bound - TOL_MM >= d - 1e-9)
+    # every sample the summary counts is within what the cutter can produce
+    counted = np.where(df["flagged"].to_numpy(), np.copysign(bound, eps), eps)
+    assert np.all(np.abs(counted) <= bound + 1e-12)
+    # flags only next to the corners (within 2 r of a corner)
+    corners = np.array(p[1:-1])
+    fl = df["flagged"].to_numpy()
+    if fl.any():
+        dc = np.min(np.linalg.norm(act[fl, None, :2] - corners[None, :, :], axis=2), axis=1)
+        assert np.all(dc <= 2 * R), dc.max()
+    s = contour_summary(df)
+    assert s["n_flagged"] == int(fl.sum())
+    assert s["max_abs_um"] <= np.nanmax(bound) * 1e3 + 1e-9
+
+
+def test_bundled_part_unchanged_without_corners() -> None:
+    # thesis-like Y-Z-A part (App. B): no corner, nothing flagged, the summary
+    # of (3.4) is the plain mean of |ε_C|.
+    m = Machine.mikron_ucp710()
+    tp = read_toolpath("fixtures/parts/thesis_like_yza.cl")
+    sp = plan(m, tp, feed=3.0, method="fir")
+    resp = sp.with_columns(pl.col("Y").shift(4).fill_null(strategy="backward"), pl.col("Z").shift(3).fill_null(strategy="backward"))
+    df = contour_error(m, sp, resp, tool=Tool.ball(5.0), tilt_deg=5.0)
+    assert int(df["flagged"].sum()) == 0 and bool(df["cutting"].all())
+    s = contour_summary(df)
+    assert s["n_flagged"] == 0 and s["n_non_cutting"] == 0
+    assert s["mean_abs_um"] == pytest.approx(np.abs(df["eps_c"].to_numpy()).mean() * 1e3, abs=1e-6 * 1e3)
+
+
+def test_corner_part_flags_are_counted() -> None:
+    # the corner part (four 90° corners, exact stops, tilt 10°): the estimate
+    # jumps at the stops; those samples are flagged and counted as their bound.
+    m = Machine.mikron_ucp710()
+    tp = read_toolpath("fixtures/toolpaths/corner_part.cl")
+    sp = plan(m, tp, feed=2.0, method="fir")
+    resp = sp.with_columns(
+        pl.col("X").shift(3).fill_null(strategy="backward"), pl.col("Y").shift(3).fill_null(strategy="backward")
+    )
+    df = contour_error(m, sp, resp, tool=Tool.ball(5.0), tilt_deg=10.0)
+    s = contour_summary(df)
+    raw = np.abs(df["eps_c"].to_numpy())
+    bound = df["cutter_bound"].to_numpy()
+    assert s["n_flagged"] == int((raw > bound).sum())
+    assert s["max_abs_um"] <= bound.max() * 1e3 + 1e-9
