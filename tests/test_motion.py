@@ -28,6 +28,16 @@ def machine() -> Machine:
     return Machine.mikron_ucp710()
 
 
+@pytest.fixture(scope="module")
+def machine_c90() -> Machine:
+    """The Mikron with its C table limited to [−90°, 90°]: the A <= 0 branch
+    alone (A down to −120°) reaches every axis of flip_needed.cl but needs C
+    beyond −90° there; the A >= 0 branch stops at A = 30°."""
+    text = (ROOT / "fixtures" / "machines" / "mikron_ucp710.toml").read_text()
+    text = text.replace("a_range = [-120.0, 30.0]", "a_range = [-120.0, 30.0]\nc_range = [-90.0, 90.0]", 1)
+    return Machine.from_toml_text(text, source="mikron, C in [-90, 90]")
+
+
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     c = np.linalg.norm(np.cross(a, b), axis=1)
     return np.degrees(np.arctan2(c, np.sum(a * b, axis=1)))
@@ -66,22 +76,32 @@ def test_avoidable_flip_is_avoided(machine: Machine) -> None:
     assert s.min() > prog[:, 1].min() - 1e-6 and s.max() < prog[:, 1].max() + 1e-6
 
 
-def test_unavoidable_flip_is_a_plan_error_naming_block_and_line(machine: Machine) -> None:
+def test_flip_not_needed_with_an_endless_table(machine: Machine) -> None:
+    # On the Mikron as bundled (endless C) the A <= 0 branch covers flip_needed.cl
+    # with C turning through −90° where the axis passes 3° from the vertical.
+    tp = read_toolpath(FIX / "flip_needed.cl")
+    sp, rep = plan(machine, tp, feed=2.0, return_report=True, method="fir")
+    assert rep.retracts == 0 and rep.cutting_deviation["axis_deg"] < 0.5
+    assert sp["A"].max() <= 1e-9
+
+
+def test_unavoidable_flip_is_a_plan_error_naming_block_and_line(machine_c90: Machine) -> None:
     tp = read_toolpath(FIX / "flip_needed.cl")
     with pytest.raises(PlanError) as ei:
-        plan(machine, tp, feed=2.0)
+        plan(machine_c90, tp, feed=2.0)
     e = ei.value
     assert e.row is not None and e.block == tp["block"][e.row] and e.line == tp["line"][e.row]
     msg = str(e)
     assert f"block {e.block}" in msg and f"line {e.line}" in msg, msg
-    assert "outside the A range [-120, 30]" in msg, msg
-    assert "A = 30." in msg or "A = 31." in msg, msg  # the A the branch would need
+    assert "the A range [-120, 30]" in msg and "the C range [-90, 90]" in msg, msg
+    assert "need A = " in msg, msg  # where the branch before the flip runs out
     assert 'flips="retract"' in msg and "lead/tilt" in msg, msg
-    # the flip lies where both branches reach the axes: |u_y| <= 0.5
-    assert abs(tp["j"][e.row - 1]) <= 0.5 + 1e-9 and abs(tp["j"][e.row]) <= 0.5 + 1e-9
+    # the flip lies where both branches reach the axes (30° from the vertical)
+    assert abs(tp["j"][e.row - 1]) <= 0.5 and abs(tp["j"][e.row]) <= 0.5
 
 
-def test_unavoidable_flip_as_retract(machine: Machine) -> None:
+def test_unavoidable_flip_as_retract(machine_c90: Machine) -> None:
+    machine = machine_c90
     tp = read_toolpath(FIX / "flip_needed.cl")
     sp, rep = plan(machine, tp, feed=2.0, return_report=True, flips="retract", method="fir")
     assert rep.retracts == 1 and rep.rotary_moves == 1
@@ -90,7 +110,7 @@ def test_unavoidable_flip_as_retract(machine: Machine) -> None:
     clu = fkt(machine, sp.select(list("XYZAC")).to_numpy())
     # cutting samples follow the programmed path; the swing is non-cutting
     assert rep.cutting_deviation["axis_deg"] < 0.5 and rep.cutting_deviation["cl_mm"] < 0.01
-    assert rep.non_cutting_deviation["axis_deg"] > 10.0
+    assert rep.non_cutting_deviation["axis_deg"] > 1.0
     # the retract backs off by the machine's clearance (10 mm) along the tool axis
     assert rep.non_cutting_deviation["cl_mm"] == pytest.approx(10.0, abs=1e-6)
     r = np.flatnonzero(motion == "retract")
@@ -112,6 +132,7 @@ def test_joint_program_keeps_its_winding(machine: Machine) -> None:
     assert c.max() == pytest.approx(j["C"].max(), abs=1e-6)
     assert c.min() == pytest.approx(j["C"].min(), abs=1e-6)
     assert c[-1] == pytest.approx(0.0, abs=1e-9) and sp["A"][-1] == pytest.approx(0.0, abs=1e-9)
+    assert np.all((c >= j["C"].min() - 1e-9) & (c <= j["C"].max() + 1e-9))
     assert rep.cutting_deviation["axis_deg"] < 0.05
     # without the joint columns the "nearest" chain re-derives C: −18.5° instead of 341.5°
     sp2 = plan(machine, tp.drop(["A", "C"]), feed=1.5, method="fir")

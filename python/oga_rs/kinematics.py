@@ -130,5 +130,5 @@ def toolpath_from_joints(machine: "Machine", joints: Any) -> Any:
     df = pl.DataFrame(out)
     extra = [c for c in joints.columns if c not in df.columns and c not in ("X", "Y", "Z")]
     if extra:
-        df = pl.concat([df, joints.select(extra)], how="horizontal")
+        df = df.with_columns([joints[c] for c in extra])
     return df

@@ -166,6 +166,10 @@ pub struct PlanOptions {
     /// branch and winding of `crate::program`, or a joint program's own);
     /// None: the IKT chain nearest to the previous block.
     pub block_joints: Option<Vec<[f64; 2]>>,
+    /// With `block_joints` and the spline: the joint path takes A and C from
+    /// the joint spline itself (a joint program's interpolation, exact at the
+    /// blocks also on the A = 0 pole) instead of the IKT of its tool axis.
+    pub follow_joints: bool,
 }
 
 impl PlanOptions {
@@ -179,6 +183,7 @@ impl PlanOptions {
             interpolation: Interpolation::Spline(SplineOptions::default()),
             jerk_lp: true,
             block_joints: None,
+            follow_joints: false,
         }
     }
 }

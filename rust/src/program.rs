@@ -141,6 +141,11 @@ impl ProgramOptions {
 pub const DEFAULT_PATH_TOLERANCE: f64 = 0.01;
 /// Default tool-axis gate, degrees.
 pub const DEFAULT_AXIS_TOLERANCE_DEG: f64 = 0.5;
+/// A move is a flip when its joint-linear axis leaves the programmed great
+/// circle by more than the gate and at least this, degrees (a branch swap
+/// swings the axis by degrees to tens of degrees; a tight gate alone must
+/// not turn ordinary C steps into flips: the gate names those).
+pub const FLIP_MIN_DEG: f64 = 1.0;
 
 /// The largest deviation of a class of samples and where it is.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -293,13 +298,16 @@ fn flip_message(
         let y = (-a1, near(c1 + 180.0));
         let cost = |q: (f64, f64)| (q.0 - p.0).abs() + (q.1 - p.1).abs();
         p = if cost(x) <= cost(y) { x } else { y };
-        let out = p.0 < kin.a_range[0] || p.0 > kin.a_range[1];
-        out.then_some((j, p.0))
+        let out_c = kin.c_range.is_some_and(|[lo, hi]| p.1 < lo || p.1 > hi);
+        let out = p.0 < kin.a_range[0] || p.0 > kin.a_range[1] || out_c;
+        out.then_some((j, p.0, p.1))
     });
     let need = match need {
-        Some((j, a)) => format!(
-            "from row {j} on, the tool axes need A = {a:.3}° on the branch of the blocks before (A = {a_prev:.3}°, C = {c_prev:.3}°), outside the A range [{}, {}]°",
-            kin.a_range[0], kin.a_range[1]
+        Some((j, a, c)) => format!(
+            "from row {j} on, the tool axes need A = {a:.3}°, C = {c:.3}° on the branch of the blocks before (A = {a_prev:.3}°, C = {c_prev:.3}°), outside the A range [{}, {}]°{}",
+            kin.a_range[0],
+            kin.a_range[1],
+            kin.c_range.map(|c| format!(" or the C range [{}, {}]°", c[0], c[1])).unwrap_or_default()
         ),
         None => format!(
             "the tool axes cannot stay on the branch of the blocks before (A = {a_prev:.3}°, C = {c_prev:.3}°) inside the A range [{}, {}]°{}",
@@ -454,7 +462,7 @@ pub fn plan_program(
             (p.to_vec(), Vec::new())
         }
         None => {
-            let rp = choose_joints(machine, &axes, tol)?;
+            let rp = choose_joints(machine, &axes, tol.max(FLIP_MIN_DEG.to_radians()))?;
             (rp.joints.iter().map(|&(a, c)| [a, c]).collect(), rp.flips)
         }
     };
@@ -590,6 +598,7 @@ pub fn plan_program(
                 }
                 let mut po = opts.plan.clone();
                 po.block_joints = Some(pj.clone());
+                po.follow_joints = joint_program;
                 let (sp, rep) = feedrate::plan(machine, cl_u, pf, &po).map_err(|e| remap_rows(e, pr))?;
                 let s0 = out.s.last().copied().unwrap_or(0.0);
                 if !out.q.is_empty() {

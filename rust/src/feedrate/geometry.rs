@@ -23,6 +23,8 @@ pub struct Path {
     pub(super) row: Vec<usize>,
     /// Spline mode: the fitted spline (`cum` is then its arc length).
     pub(super) spline: Option<spline::Spline>,
+    /// The joint path takes A, C from the spline (`PlanOptions::follow_joints`).
+    pub(super) follow_joints: bool,
 }
 
 /// Tool axis in the workpiece frame from (A, C) in radians (components 3, 4):
@@ -87,6 +89,7 @@ impl Path {
             feed: Vec::new(),
             row: Vec::new(),
             spline: None,
+            follow_joints: false,
         };
         for (r, row) in rows.iter().enumerate() {
             if let Some(n) = row[..3].iter().position(|v| !v.is_finite()) {
@@ -253,6 +256,23 @@ impl Path {
         let mut out = Vec::with_capacity(s.len());
         for (k, &sk) in s.iter().enumerate() {
             seg = self.seek(seg, sk);
+            if let (true, Some(sp)) = (self.follow_joints, &self.spline) {
+                let v = sp.segments[seg].eval_arc(sk - self.cum[seg]);
+                let (a, c) = (v[3].to_degrees(), v[4].to_degrees());
+                let slack = kinematics::RANGE_SLACK_DEG;
+                if a < kin.a_range[0] - slack || a > kin.a_range[1] + slack {
+                    return Err(OgaError::Unreachable {
+                        sample: self.row[seg + 1],
+                        message: format!(
+                            "(on the move to this block, s = {sk:.6} mm) the joint interpolation reaches A = {a:.6}°, outside the A range [{}, {}]°",
+                            kin.a_range[0], kin.a_range[1]
+                        ),
+                    });
+                }
+                let p = kinematics::linear_axes(kin, [v[0], v[1], v[2]], a, c);
+                out.push([p[0], p[1], p[2], a, c]);
+                continue;
+            }
             let q = kinematics::ikt_one(kin, &self.eval(seg, sk), pa, pc, k).map_err(|e| match e {
                 OgaError::Unreachable { message, .. } => OgaError::Unreachable {
                     sample: self.row[seg + 1],
