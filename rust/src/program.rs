@@ -506,19 +506,29 @@ pub fn plan_program(
             let up = [cl0[0] + opts.clearance * u[0], cl0[1] + opts.clearance * u[1], cl0[2] + opts.clearance * u[2]];
             let old = joints[r - 1];
             let target = joints[r];
+            let c_ok = |c: f64| {
+                machine.kinematics.c_range.is_none_or(|[lo, hi]| {
+                    c >= lo - kinematics::RANGE_SLACK_DEG && c <= hi + kinematics::RANGE_SLACK_DEG
+                })
+            };
             let new = kinematics::rotary_candidates(&machine.kinematics, u)
                 .into_iter()
                 .map(|c| {
                     let cc = if c.free_c { target[1] } else { c.c + 360.0 * ((target[1] - c.c) / 360.0).round() };
                     [c.a, cc]
                 })
+                .filter(|q| c_ok(q[1]))
                 .min_by(|x, y| {
                     let d = |q: &[f64; 2]| (q[0] - target[0]).abs() + (q[1] - target[1]).abs();
                     d(x).total_cmp(&d(y))
                 })
+                .filter(|q| (q[0] - old[0]).abs() + (q[1] - old[1]).abs() > 1e-9)
                 .ok_or_else(|| OgaError::Plan {
                     sample: r,
-                    message: "internal: no pose of the other branch for the retract".into(),
+                    message: format!(
+                        "orientation flip on a cutting move that cannot be retracted here: the tool axis of the block before has no pose on the other branch inside the ranges (A = {:.3}°, C = {:.3}° there)",
+                        old[0], old[1]
+                    ),
                 })?;
             let up_row = [up[0], up[1], up[2], u[0], u[1], u[2]];
             pieces.push(Piece::Path {
