@@ -142,10 +142,8 @@ pub const DEFAULT_PATH_TOLERANCE: f64 = 0.01;
 /// Default tool-axis gate, degrees.
 pub const DEFAULT_AXIS_TOLERANCE_DEG: f64 = 0.5;
 /// A move is a flip when its joint-linear axis leaves the programmed great
-/// circle by more than the gate and at least this, degrees (a branch swap
-/// swings the axis by degrees to tens of degrees; a tight gate alone must
-/// not turn ordinary C steps into flips: the gate names those).
-pub const FLIP_MIN_DEG: f64 = 1.0;
+/// circle by more than the gate and at least this, degrees.
+pub use crate::rotary_path::FLIP_MIN_DEG;
 
 /// The largest deviation of a class of samples and where it is.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

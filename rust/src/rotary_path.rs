@@ -17,7 +17,8 @@
 //! block k−1 → k is lexicographic:
 //! 1. whether it is a flip: the joint-linear interpolation of the move leaves
 //!    the great circle (slerp) of the programmed axes by more than
-//!    `flip_tolerance` at t = 1/4, 1/2 or 3/4 of the move;
+//!    `flip_tolerance` at t = 1/4, 1/2 or 3/4 of the move (the planner passes
+//!    its axis tolerance, at least [`FLIP_MIN_DEG`]);
 //! 2. the joint motion |ΔA| + |ΔC| in degrees.
 //!
 //! A pose with no candidate costs infinity (the path is refused, naming the
@@ -28,6 +29,14 @@
 
 use crate::errors::{OgaError, Result};
 use crate::kinematics::RotaryCandidate;
+
+/// The least flip tolerance, degrees: a move is a flip only when its
+/// joint-linear axis leaves the programmed great circle by at least this. A
+/// branch swap swings the tool axis by degrees to tens of degrees; a C turn
+/// near the pole (A ≈ 0, where C hardly moves the axis) or an ordinary C step
+/// deviates by tenths of a degree and is the tolerance gate's business, not a
+/// flip.
+pub const FLIP_MIN_DEG: f64 = 1.0;
 
 /// One flip of the chosen path: the move from block `block − 1` to `block`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -259,6 +268,7 @@ mod tests {
         s.iter().map(|&s| [0.0, s, (1.0 - s * s).sqrt()]).collect()
     }
 
+    /// The planner's criterion: the default axis gate, at least FLIP_MIN_DEG.
     fn solve(m: &Machine, axes: &[[f64; 3]], start: (f64, f64)) -> Result<RotaryPath> {
         let cands: Vec<_> = axes.iter().map(|u| rotary_candidates(&m.kinematics, *u)).collect();
         RotaryProblem {
@@ -266,7 +276,7 @@ mod tests {
             candidates: &cands,
             c_range: m.kinematics.c_range,
             start,
-            flip_tolerance: 0.1f64.to_radians(),
+            flip_tolerance: crate::program::DEFAULT_AXIS_TOLERANCE_DEG.max(FLIP_MIN_DEG).to_radians(),
             axis_of: axis_of_rotary,
         }
         .solve()
@@ -305,22 +315,58 @@ mod tests {
 
     #[test]
     fn unavoidable_flip_is_reported_with_its_block() {
-        // u_y from −0.68 to 0.52: A ≥ 0 branch ends at u_y = 0.5, A ≤ 0 branch
-        // at u_y = −0.5; one flip is needed, it is reported.
+        // The flip_needed.cl axes: u = (sin 3°, s, ·), s from −0.68 to 0.45,
+        // passing 3° from the vertical, on the Mikron with C in [−90°, 90°].
+        // For s < 0 only A ≤ 0 has its C in the range (C in (−90°, 0°)), for
+        // s > 0 only A ≥ 0 (C in (0°, 90°)): one branch swap is needed, with
+        // the table turning C by 150° to 180° across one move.
+        let mut m = Machine::mikron_ucp710();
+        m.kinematics.c_range = Some([-90.0, 90.0]);
+        let side = 3f64.to_radians().sin();
+        let s: Vec<f64> = (0..=113).map(|n| -0.68 + 0.01 * n as f64).collect();
+        let axes: Vec<[f64; 3]> = s.iter().map(|&s| [side, s, (1.0 - side * side - s * s).sqrt()]).collect();
+        let p = solve(&m, &axes, (0.0, 0.0)).unwrap();
+        assert_eq!(p.flips.len(), 1, "{:?}", p.flips);
+        let f = p.flips[0];
+        // The swap moves A from about −3° to +3°: the joint-linear axis passes
+        // near the vertical while every programmed axis (and their slerp)
+        // stays 3° from it.
+        assert!(f.deviation_deg > 2.0, "{f:?}");
+        // Where s changes sign, the only place both branches meet (at s = 0
+        // they reach with C = ±90°, the ends of the range).
+        assert!(s[f.block - 1] < 1e-9 && s[f.block] > -1e-9, "{f:?}");
+        let (q0, q1) = (p.joints[f.block - 1], p.joints[f.block]);
+        assert!(q0.0 < 0.0 && q1.0 > 0.0 && (q1.1 - q0.1).abs() > 150.0, "{q0:?} -> {q1:?}");
+        for (k, w) in p.joints.windows(2).enumerate() {
+            assert!(w[1].1 >= -90.0 - 1e-9 && w[1].1 <= 90.0 + 1e-9, "{k}: {w:?}");
+            if k + 1 != f.block {
+                // On one branch: A and C move little between blocks.
+                assert!((w[1].0 - w[0].0).abs() < 1.0 && (w[1].1 - w[0].1).abs() < 20.0, "{k}: {w:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn c_turn_at_the_pole_is_not_a_flip() {
+        // u = (0, s, ·), s from −0.68 to 0.52 on the Mikron (endless C): the
+        // C = 0 branch covers u_y ≤ 0.5 (A ≤ 30°), the C = 180° branch
+        // u_y ≥ −0.5; the table turns C by 180° where the path crosses the
+        // pole (s = 0 → 0.01, A ≈ 0.6°), which moves the tool axis by 0.4° off
+        // the great circle: a C turn the gate judges, not a flip.
         let m = Machine::mikron_ucp710();
         let s: Vec<f64> = (0..=120).map(|n| -0.68 + 0.01 * n as f64).collect();
         let axes = yz_axes(&s);
         let p = solve(&m, &axes, (0.0, 0.0)).unwrap();
-        assert_eq!(p.flips.len(), 1, "{:?}", p.flips);
-        let f = p.flips[0];
-        assert!(f.deviation_deg > 10.0, "{f:?}");
-        // The flip lies where both branches reach: |u_y| ≤ 0.5.
-        assert!(s[f.block - 1].abs() <= 0.5 + 1e-9 && s[f.block].abs() <= 0.5 + 1e-9, "{f:?}");
-        for w in p.joints.windows(2).enumerate() {
-            let (k, w) = w;
-            if k + 1 != f.block {
-                assert!((w[1].1 - w[0].1).abs() < 1e-9 && (w[1].0 - w[0].0).abs() < 1.0, "{k}: {w:?}");
-            }
+        assert!(p.flips.is_empty(), "{:?}", p.flips);
+        let turns: Vec<usize> = (1..axes.len()).filter(|&k| (p.joints[k].1 - p.joints[k - 1].1).abs() > 1e-9).collect();
+        assert_eq!(turns.len(), 1, "{turns:?}");
+        let k = turns[0];
+        assert!(s[k - 1].abs() < 1e-9 || s[k].abs() < 1e-9, "turn at block {k}: s {} -> {}", s[k - 1], s[k]);
+        assert!(((p.joints[k].1 - p.joints[k - 1].1).abs() - 180.0).abs() < 1e-9);
+        let dev = joint_linear_deviation(axis_of_rotary, axes[k - 1], axes[k], p.joints[k - 1], p.joints[k]);
+        assert!(dev.to_degrees() > 0.1 && dev.to_degrees() < FLIP_MIN_DEG, "{}", dev.to_degrees());
+        for (k, &(a, c)) in p.joints.iter().enumerate() {
+            assert!(angle(axis_of_rotary(a, c), axes[k]) < 1e-12, "block {k}");
         }
     }
 
@@ -342,12 +388,22 @@ mod tests {
         let p = solve(&m, &axes, (0.0, 0.0)).unwrap();
         assert!(p.flips.is_empty());
         assert!((p.joints[140].1 - 700.0).abs() < 1e-9, "{:?}", p.joints[140]);
-        // With C in [−360, 360]: the path cannot turn 700° on one branch
-        // without leaving the range: refused or flipped, never out of range.
+        // With C in [−360°, 360°] (720° of travel) the whole 700° turn fits on
+        // one branch when it starts at the winding C = −360°: no flip.
         m.kinematics.c_range = Some([-360.0, 360.0]);
-        if let Ok(p) = solve(&m, &axes, (0.0, 0.0)) {
-            assert!(p.joints.iter().all(|&(_, c)| (-360.0 - 1e-9..=360.0 + 1e-9).contains(&c)));
-            assert!(!p.flips.is_empty());
+        let p = solve(&m, &axes, (0.0, 0.0)).unwrap();
+        assert!(p.flips.is_empty(), "{:?}", p.flips);
+        assert!((p.joints[0].1 + 360.0).abs() < 1e-9 && (p.joints[140].1 - 340.0).abs() < 1e-9);
+        assert!(p.joints.iter().all(|&(a, _)| (a + 20.0).abs() < 1e-9));
+        // With C in [−300°, 300°] no winding of one branch covers 700°: one
+        // swap to the other branch (A = +20°, C − 180°), inside the range.
+        m.kinematics.c_range = Some([-300.0, 300.0]);
+        let p = solve(&m, &axes, (0.0, 0.0)).unwrap();
+        assert_eq!(p.flips.len(), 1, "{:?}", p.flips);
+        assert!(p.flips[0].deviation_deg > 10.0, "{:?}", p.flips);
+        assert!(p.joints.iter().all(|&(_, c)| (-300.0 - 1e-9..=300.0 + 1e-9).contains(&c)));
+        for (k, &(a, c)) in p.joints.iter().enumerate() {
+            assert!(angle(axis_of_rotary(a, c), axes[k]) < 1e-9, "block {k}");
         }
     }
 
