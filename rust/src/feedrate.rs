@@ -299,6 +299,31 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
     if opts.block_joints.as_ref().is_some_and(|j| j.len() != rows.len()) {
         return Err(OgaError::input("block_joints", "needs one (A, C) per block"));
     }
+    // Block joints outside the ranges cannot be followed: the IKT of the
+    // samples (which keeps the ranges) would jump to another pose, a joint
+    // step no feed makes feasible (the section loop would slow down without
+    // end). Refused here, naming the block.
+    if let Some(j) = &opts.block_joints {
+        let kin = &machine.kinematics;
+        let slack = crate::kinematics::RANGE_SLACK_DEG;
+        for (r, q) in j.iter().enumerate() {
+            let out_a = !(q[0] >= kin.a_range[0] - slack && q[0] <= kin.a_range[1] + slack);
+            let out_c = kin.c_range.is_some_and(|[lo, hi]| !(q[1] >= lo - slack && q[1] <= hi + slack));
+            if out_a || out_c {
+                return Err(OgaError::Plan {
+                    sample: r,
+                    message: format!(
+                        "block joints A = {:.6}°, C = {:.6}° lie outside the A range [{}, {}]°{}",
+                        q[0],
+                        q[1],
+                        kin.a_range[0],
+                        kin.a_range[1],
+                        kin.c_range.map(|c| format!(" or the C range [{}, {}]°", c[0], c[1])).unwrap_or_default()
+                    ),
+                });
+            }
+        }
+    }
     let path = Path::new(&machine.kinematics, rows, feed, opts.feed, opts.interpolation, opts.block_joints.as_deref())?;
     let lim = limits(machine);
     let tfs: Vec<f64> = if opts.filter_times.is_empty() { FILTER_TIMES.to_vec() } else { opts.filter_times.clone() };
@@ -448,6 +473,31 @@ mod tests {
         assert!(sp.feed.iter().all(|&f| f <= 3.0 * (1.0 + 1e-9)));
         let ratio = rep.cycle_time / rep.lower_bound_time;
         assert!(ratio < 1.3, "ratio {ratio} ({} vs {})", rep.cycle_time, rep.lower_bound_time);
+    }
+
+    #[test]
+    fn block_joints_outside_the_c_range_are_refused_naming_the_block() {
+        // The pose (A, C) = (3.054°, 100.817°) of u = (sin 3°, −0.01, ·) on
+        // the A ≥ 0 branch, with C limited to [−90°, 90°]: the samples' IKT
+        // would take the A ≤ 0 pose (C = −79.2°), a 180° C step at the first
+        // sample that no feed can make (the sections slowed down without end).
+        let mut m = machine();
+        m.kinematics.c_range = Some([-90.0, 90.0]);
+        let side = 3f64.to_radians().sin();
+        let u = [side, -0.01, (1.0 - side * side - 1e-4).sqrt()];
+        let rows = vec![[0.0, 0.0, 10.0, u[0], u[1], u[2]], [0.0, 0.0, 0.0, u[0], u[1], u[2]]];
+        let q = crate::kinematics::rotary_candidates(&m.kinematics, u);
+        let up = q.iter().find(|c| c.a > 0.0).unwrap();
+        assert!(up.c > 90.0, "{up:?}");
+        let mut opts = PlanOptions::new(&m, 3.0);
+        opts.block_joints = Some(vec![[up.a, up.c]; 2]);
+        match plan(&m, &rows, &[f64::NAN; 2], &opts) {
+            Err(OgaError::Plan { sample, message }) => {
+                assert_eq!(sample, 0);
+                assert!(message.contains("C range [-90, 90]"), "{message}");
+            }
+            other => panic!("{:?}", other.map(|r| r.1.n_samples)),
+        }
     }
 
     #[test]

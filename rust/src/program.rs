@@ -224,6 +224,32 @@ fn choose_joints(machine: &Machine, axes: &[[f64; 3]], tol: f64) -> Result<crate
     .solve()
 }
 
+/// The IKT pose of axis `u` inside the A and C ranges nearest to `near`
+/// (|ΔA| + |ΔC|, every winding the C range allows), if any.
+fn nearest_pose(machine: &Machine, u: [f64; 3], near: [f64; 2]) -> Option<[f64; 2]> {
+    let kin = &machine.kinematics;
+    let slack = kinematics::RANGE_SLACK_DEG;
+    let cost = |q: &[f64; 2]| (q[0] - near[0]).abs() + (q[1] - near[1]).abs();
+    let mut best: Option<[f64; 2]> = None;
+    for cand in kinematics::rotary_candidates(kin, u) {
+        let windings: Vec<f64> = match kin.c_range {
+            _ if cand.free_c => vec![near[1]],
+            None => vec![cand.c + 360.0 * ((near[1] - cand.c) / 360.0).round()],
+            Some([lo, hi]) => {
+                let first = cand.c + 360.0 * ((lo - slack - cand.c) / 360.0).ceil();
+                (0..).map(|n| first + 360.0 * n as f64).take_while(|&c| c <= hi + slack).collect()
+            }
+        };
+        for c in windings {
+            let q = [cand.a, c];
+            if best.map_or(true, |b| cost(&q) < cost(&b)) {
+                best = Some(q);
+            }
+        }
+    }
+    best
+}
+
 /// Checks programmed joints against the tool axes and the ranges.
 fn check_programmed(machine: &Machine, axes: &[[f64; 3]], joints: &[[f64; 2]], tol: f64) -> Result<()> {
     let kin = &machine.kinematics;
@@ -496,70 +522,88 @@ pub fn plan_program(
         let (cl0, cl1) = (cl_of(&rows[r - 1]), cl_of(&rows[r]));
         let still = dist(cl0, cl1) <= SAME_POINT;
         if retract_at[r] {
-            // Stop at block r − 1, retract along its axis, turn to the other
-            // branch of the same axis (the one nearest to block r's joints),
-            // come back, cut on from block r − 1.
+            // Turn the table at a block whose axis both branches reach: block
+            // r − 1 (onto the branch of block r), else block r (reached on
+            // the branch of block r − 1); stop there, retract along its axis,
+            // turn, come back and cut on.
             retracts += 1;
-            let u = axes[r - 1];
-            let up = [cl0[0] + opts.clearance * u[0], cl0[1] + opts.clearance * u[1], cl0[2] + opts.clearance * u[2]];
-            let old = joints[r - 1];
-            let target = joints[r];
-            let c_ok = |c: f64| {
-                machine.kinematics.c_range.is_none_or(|[lo, hi]| {
-                    c >= lo - kinematics::RANGE_SLACK_DEG && c <= hi + kinematics::RANGE_SLACK_DEG
-                })
+            let flip_tol = tol.max(FLIP_MIN_DEG.to_radians());
+            let ordinary = |k: usize, from: [f64; 2], to: [f64; 2]| {
+                crate::rotary_path::joint_linear_deviation(
+                    axis_of_rotary,
+                    axes[k - 1],
+                    axes[k],
+                    (from[0], from[1]),
+                    (to[0], to[1]),
+                ) <= flip_tol
             };
-            let new = kinematics::rotary_candidates(&machine.kinematics, u)
-                .into_iter()
-                .map(|c| {
-                    let cc = if c.free_c { target[1] } else { c.c + 360.0 * ((target[1] - c.c) / 360.0).round() };
-                    [c.a, cc]
-                })
-                .filter(|q| c_ok(q[1]))
-                .min_by(|x, y| {
-                    let d = |q: &[f64; 2]| (q[0] - target[0]).abs() + (q[1] - target[1]).abs();
-                    d(x).total_cmp(&d(y))
-                })
-                .filter(|q| (q[0] - old[0]).abs() + (q[1] - old[1]).abs() > 1e-9)
-                .ok_or_else(|| OgaError::Plan {
+            let other = |k: usize, branch_of: [f64; 2]| {
+                nearest_pose(machine, axes[k], branch_of)
+                    .filter(|q| (q[0] - joints[k][0]).abs() + (q[1] - joints[k][1]).abs() > 1e-9)
+            };
+            let turn_at = match other(r - 1, joints[r]) {
+                Some(q) if ordinary(r, q, joints[r]) => Some((r - 1, joints[r - 1], q)),
+                _ => match other(r, joints[r - 1]) {
+                    Some(q) if ordinary(r, joints[r - 1], q) => Some((r, q, joints[r])),
+                    _ => None,
+                },
+            };
+            let Some((k, old, new)) = turn_at else {
+                return Err(OgaError::Plan {
                     sample: r,
                     message: format!(
-                        "orientation flip on a cutting move that cannot be retracted here: the tool axis of the block before has no pose on the other branch inside the ranges (A = {:.3}°, C = {:.3}° there)",
-                        old[0], old[1]
+                        "orientation flip on a cutting move that cannot be retracted here: neither the tool axis of the block before (A = {:.3}°, C = {:.3}°) nor this block's (A = {:.3}°, C = {:.3}°) has a pose on the other branch inside the ranges that continues the cut without a swing",
+                        joints[r - 1][0], joints[r - 1][1], joints[r][0], joints[r][1]
                     ),
-                })?;
+                });
+            };
+            if k == r {
+                // Cut on to block r on the branch before.
+                if let Some(Piece::Path { rows: pr, cl_u, joints: pj, feed: pf, motion: pm, .. }) = pieces.last_mut() {
+                    pr.push(r);
+                    cl_u.push(rows[r]);
+                    pj.push(old);
+                    pf.push(feed[r]);
+                    pm.push(motion[r]);
+                }
+            }
+            let u = axes[k];
+            let at = cl_of(&rows[k]);
+            let up = [at[0] + opts.clearance * u[0], at[1] + opts.clearance * u[1], at[2] + opts.clearance * u[2]];
             let up_row = [up[0], up[1], up[2], u[0], u[1], u[2]];
             pieces.push(Piece::Path {
-                rows: vec![r - 1, r - 1],
-                cl_u: vec![rows[r - 1], up_row],
+                rows: vec![k, k],
+                cl_u: vec![rows[k], up_row],
                 joints: vec![old, old],
                 feed: vec![f64::NAN, f64::NAN],
                 motion: vec![Motion::Retract, Motion::Retract],
-                fixed: Some(rows[r - 1]),
+                fixed: Some(rows[k]),
             });
             pieces.push(Piece::Rotary {
-                row: r - 1,
+                row: k,
                 cl: up,
-                programmed_cl: cl0,
+                programmed_cl: at,
                 from: old,
                 to: new,
                 motion: Motion::Retract,
             });
             pieces.push(Piece::Path {
-                rows: vec![r - 1, r - 1],
-                cl_u: vec![up_row, rows[r - 1]],
+                rows: vec![k, k],
+                cl_u: vec![up_row, rows[k]],
                 joints: vec![new, new],
                 feed: vec![f64::NAN, f64::NAN],
                 motion: vec![Motion::Retract, Motion::Retract],
-                fixed: Some(rows[r - 1]),
+                fixed: Some(rows[k]),
             });
-            let mut p = new_path(r - 1, new);
-            if let Piece::Path { rows: pr, cl_u, joints: pj, feed: pf, motion: pm, .. } = &mut p {
-                pr.push(r);
-                cl_u.push(rows[r]);
-                pj.push(joints[r]);
-                pf.push(feed[r]);
-                pm.push(motion[r]);
+            let mut p = new_path(k, new);
+            if k + 1 == r {
+                if let Piece::Path { rows: pr, cl_u, joints: pj, feed: pf, motion: pm, .. } = &mut p {
+                    pr.push(r);
+                    cl_u.push(rows[r]);
+                    pj.push(joints[r]);
+                    pf.push(feed[r]);
+                    pm.push(motion[r]);
+                }
             }
             pieces.push(p);
             continue;
