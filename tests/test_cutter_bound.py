@@ -72,7 +72,9 @@ def test_bound_on_random_paths_with_corners(seed: int, n_corners: int, tilt: flo
     # the actual tool lags behind by `lag` samples and is off by a few µm
     act = np.vstack([np.repeat(ref[:1], lag, axis=0), ref[:-lag]])
     act[:, 2] += 2e-3 * np.sin(np.arange(len(act)) / 7.0)
-    df = contour_error_cl(ref, act, Tool.ball(R), tilt_deg=tilt, drop_standstill=True, window_back=400, window_ahead=400)
+    df = contour_error_cl(
+        ref, act, Tool.ball(R), tilt_deg=tilt, drop_standstill=True, window_back=400, window_ahead=400
+    )
     bound = df["cutter_bound"].to_numpy()
     eps = df["eps_c"].to_numpy()
     # the bound is a distance to the reference ball-centre path: never below the true displacement
@@ -98,7 +100,9 @@ def test_bundled_part_unchanged_without_corners() -> None:
     m = Machine.mikron_ucp710()
     tp = read_toolpath("fixtures/parts/thesis_like_yza.cl")
     sp = plan(m, tp, feed=3.0, method="fir")
-    resp = sp.with_columns(pl.col("Y").shift(4).fill_null(strategy="backward"), pl.col("Z").shift(3).fill_null(strategy="backward"))
+    resp = sp.with_columns(
+        pl.col("Y").shift(4).fill_null(strategy="backward"), pl.col("Z").shift(3).fill_null(strategy="backward")
+    )
     df = contour_error(m, sp, resp, tool=Tool.ball(5.0), tilt_deg=5.0)
     assert int(df["flagged"].sum()) == 0 and bool(df["cutting"].all())
     s = contour_summary(df)
