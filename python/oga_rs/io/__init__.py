@@ -1,18 +1,46 @@
 """Toolpath I/O: APT/CL, ISO G-code, CSV and Parquet ↔ one Polars table.
 
-The table has one row per block (thesis Ch.1 §2.4, G1 tool path): ``block``
-(0..), ``line`` (1-based source line; Parquet: row), ``x, y, z`` (tool tip
-C_L, mm, workpiece frame), ``i, j, k`` (unit tool axis u, tip → spindle) and
-``feed`` (m/min, null where no feed is programmed: before the first feed
-word and on rapid moves). CSV/Parquet keep their extra columns.
+The toolpath table (the interface the planner and the other modules rely on)
+has one row per block (thesis Ch.1 §2.4, G1 tool path), in this order:
 
-Every reader validates what it reads and raises :class:`ToolpathError` (a
-``ValueError``) naming the file and line: malformed numbers, missing fields,
-|u| more than 1e-3 away from 1 (smaller deviations are normalised), unknown
-or mixed units, reversal spikes (consecutive feed segments turning by more
-than 170°). Duplicate consecutive blocks are dropped with one warning giving
-the count. The dialect each format accepts is documented in
-:mod:`oga_rs.io.apt`, :mod:`oga_rs.io.gcode` and :mod:`oga_rs.io.tabular`.
+==============  =======  ======================================================
+column          dtype    meaning
+==============  =======  ======================================================
+``block``       Int64    0, 1, 2, ... (renumbered after reading)
+``line``        Int64    1-based source line of the motion record (Parquet: row);
+                         rows sampled from one arc or cycle share its line
+``x, y, z``     Float64  tool tip C_L, mm, workpiece frame (joint-form G-code:
+                         the programmed machine X, Y, Z, see :mod:`.gcode`)
+``i, j, k``     Float64  unit tool axis u, tip → spindle
+``feed``        Float64  programmed feed of the move *to* this row, m/min; null
+                         where none is programmed (before the first feed word)
+                         and on rapid rows
+``motion``      Utf8     ``"feed"`` or ``"rapid"`` (APT RAPID/RAPTO, G0, the
+                         approach and retract moves of drilling cycles)
+``operation``   Utf8     CAM operation name (APT ``TOOL PATH/name``), or null
+==============  =======  ======================================================
+
+CSV/Parquet keep their extra columns after these. Arcs (APT ``CIRCLE/``,
+G2/G3, helices) and drilling cycles (APT ``CYCLE/``) are expanded into
+ordinary rows: arcs sampled within ``chord_tolerance`` (default
+:data:`CHORD_TOLERANCE` = 1e-3 mm: no point of the true arc is farther from
+the polyline through the rows). G93 inverse-time blocks get the equivalent
+feed (block length × F); rotary-only G93 blocks get a null feed and a warning.
+
+The rule: every motion record is interpreted exactly or the file is refused
+with :class:`ToolpathError` (a ``ValueError``) naming the file, the line, the
+construct and what to do — malformed numbers, missing fields, |u| more than
+1e-3 away from 1 (smaller deviations are normalised), unknown or mixed
+units, reversal spikes (consecutive feed segments turning by more than
+170°), dialects and constructs not interpreted (Heidenhain conversational,
+Sinumerik frames and variables, NURBS, ...). Records that move nothing and
+need attention give a :class:`ToolpathWarning` (unknown APT words, duplicate
+consecutive blocks dropped, axes taken from a later block, an inch part too
+large for inches); :func:`read_toolpath_with_warnings` collects them. With a
+``travel`` (or a machine), a part whose extent cannot fit the machine's
+travel is refused with the numbers. The dialect each format accepts is
+documented in :mod:`oga_rs.io.apt`, :mod:`oga_rs.io.gcode` and
+:mod:`oga_rs.io.tabular`.
 """
 
 from __future__ import annotations
@@ -24,11 +52,15 @@ from typing import Sequence
 
 import polars as pl
 
+import warnings
+
 from ._common import (
+    CHORD_TOLERANCE,
     REVERSAL_ANGLE_DEG,
     TOOLPATH_COLUMNS,
     UNIT_TOLERANCE,
     ToolpathError,
+    ToolpathWarning,
     resolve_format,
 )
 from .apt import read_apt, write_apt
@@ -36,12 +68,15 @@ from .gcode import read_gcode, read_gcode_joints, write_gcode
 from .tabular import read_csv, read_parquet, write_csv, write_parquet
 
 __all__ = [
+    "CHORD_TOLERANCE",
     "REVERSAL_ANGLE_DEG",
     "TOOLPATH_COLUMNS",
     "UNIT_TOLERANCE",
     "ToolpathError",
+    "ToolpathWarning",
     "read_gcode_joints",
     "read_toolpath",
+    "read_toolpath_with_warnings",
     "write_toolpath",
 ]
 
@@ -53,21 +88,68 @@ def read_toolpath(
     format: str | None = None,
     *,
     reversal_angle: float | None = REVERSAL_ANGLE_DEG,
+    chord_tolerance: float = CHORD_TOLERANCE,
+    start: Sequence[float] | None = None,
+    travel=None,
 ) -> pl.DataFrame:
-    """Read a toolpath file into the toolpath table.
+    """Read a toolpath file into the toolpath table (see the module docstring).
 
-    ``format`` is ``"apt"`` (alias ``"cl"``), ``"gcode"``, ``"csv"`` or
-    ``"parquet"``; by default it comes from the extension (.cl/.cls/.apt,
-    .nc/.ngc/.gcode/.mpf/.iso/.tap, .csv, .parquet/.pq). ``reversal_angle``
-    (deg) is the direction change that counts as a reversal spike; None turns
-    the check off. For joint-space G-code (A/C words) x, y, z are the
-    programmed machine X, Y, Z, not C_L (see :mod:`oga_rs.io.gcode`).
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    format : str, optional
+        ``"apt"`` (aliases ``"cl"``, ``"cls"``, ``"clsf"``, ``"ncl"``),
+        ``"gcode"`` (``"nc"``, ``"ngc"``, ``"mpf"``, ...), ``"csv"`` or
+        ``"parquet"``. Default: from the extension (.cl .cls .clsf .apt
+        .aptsource .ncl; .nc .ngc .gcode .mpf .spf .iso .tap .h; .csv;
+        .parquet .pq), else from the content.
+    reversal_angle : float or None
+        Direction change (deg) that counts as a reversal spike; None turns the
+        check off.
+    chord_tolerance : float
+        Chordal tolerance (mm) for sampling arcs into rows.
+    start : (x, y, z), optional
+        G-code only: the position before the first block (mm), for programs
+        whose first moves leave axes out.
+    travel : ((xlo, xhi), (ylo, yhi), (zlo, zhi)) or Machine, optional
+        Machine travel (mm): a part that cannot fit it is refused.
+
+    Returns
+    -------
+    polars.DataFrame
+        The toolpath table. For joint-space G-code (A/C words) x, y, z are the
+        programmed machine X, Y, Z, not C_L (see :mod:`oga_rs.io.gcode`).
     """
     fmt = resolve_format(path, format)
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"{p}: no such toolpath file")
-    return _READERS[fmt](p, reversal_angle=reversal_angle)
+    kw = {"reversal_angle": reversal_angle, "travel": travel}
+    if fmt in ("apt", "gcode"):
+        kw["chord_tolerance"] = chord_tolerance
+    if fmt == "gcode":
+        kw["start"] = start
+    elif start is not None:
+        raise ValueError("start applies to G-code only")
+    return _READERS[fmt](p, **kw)
+
+
+def read_toolpath_with_warnings(
+    path: str | os.PathLike[str], format: str | None = None, **kwargs
+) -> tuple[pl.DataFrame, list[str]]:
+    """:func:`read_toolpath` returning ``(table, warnings)``: the
+    :class:`ToolpathWarning` messages as strings, in order, not printed."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ToolpathWarning)
+        df = read_toolpath(path, format, **kwargs)
+    notes = []
+    for w in caught:
+        if issubclass(w.category, ToolpathWarning):
+            notes.append(str(w.message))
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return df, notes
 
 
 def write_toolpath(

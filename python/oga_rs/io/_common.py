@@ -3,14 +3,16 @@
 A toolpath is a Polars DataFrame, one row per block (one G1 tool positioning,
 thesis Ch.1 §2.4): ``block`` (0..), ``line`` (1-based source line, or 1-based
 row for Parquet), ``x, y, z`` (tool tip C_L, mm, workpiece frame), ``i, j, k``
-(unit tool axis u, pointing from the tip towards the spindle) and ``feed``
+(unit tool axis u, pointing from the tip towards the spindle), ``feed``
 (m/min, null where no feed is programmed: before the first FEDRAT/F word and
-on rapid moves). Formats may add columns (CC data of CSV/Parquet files).
+on rapid moves), ``motion`` ("feed" | "rapid") and ``operation`` (name of the
+CAM operation, or null). Formats may add columns (CC data of CSV/Parquet files).
 """
 
 from __future__ import annotations
 
 import os
+import re
 import warnings
 from pathlib import Path
 from typing import Sequence
@@ -19,7 +21,17 @@ import numpy as np
 import polars as pl
 
 #: Columns every toolpath DataFrame carries, in this order.
-TOOLPATH_COLUMNS: tuple[str, ...] = ("block", "line", "x", "y", "z", "i", "j", "k", "feed")
+TOOLPATH_COLUMNS: tuple[str, ...] = ("block", "line", "x", "y", "z", "i", "j", "k", "feed", "motion", "operation")
+
+#: Default chordal tolerance (mm) within which arcs (APT CIRCLE, G2/G3) are
+#: sampled into ordinary rows: no point of the true arc is farther than this
+#: from the polyline through the rows.
+CHORD_TOLERANCE = 1e-3
+
+#: An arc's end point may lie this far (mm, plus 1e-5 of the radius) off the
+#: circle through its start point (rounding of the printed values); farther,
+#: the arc is refused.
+RADIUS_TOLERANCE = 5e-3
 
 #: Accepted deviation of |u| from 1 before a reader refuses the block; smaller
 #: deviations (rounding in the source file) are normalised away.
@@ -39,6 +51,8 @@ EXTENSIONS: dict[str, str] = {
     ".cls": "apt",
     ".apt": "apt",
     ".aptsource": "apt",
+    ".clsf": "apt",
+    ".ncl": "apt",
     ".nc": "gcode",
     ".ngc": "gcode",
     ".gcode": "gcode",
@@ -46,6 +60,7 @@ EXTENSIONS: dict[str, str] = {
     ".spf": "gcode",
     ".iso": "gcode",
     ".tap": "gcode",
+    ".h": "gcode",  # Heidenhain: the G-code reader refuses it by name
     ".csv": "csv",
     ".parquet": "parquet",
     ".pq": "parquet",
@@ -62,6 +77,20 @@ FORMAT_ALIASES: dict[str, str] = {
     "csv": "csv",
     "parquet": "parquet",
 }
+
+
+class ToolpathWarning(UserWarning):
+    """A record that moves nothing was ignored or needs the user's attention.
+
+    Never used for motion: motion is interpreted exactly or refused with a
+    :class:`ToolpathError`. :func:`oga_rs.io.read_toolpath_with_warnings`
+    collects them as a list of strings.
+    """
+
+
+def warn(path, message: str) -> None:
+    """Issue one :class:`ToolpathWarning` ``path: message``."""
+    warnings.warn(f"{path}: {message}", ToolpathWarning, stacklevel=3)
 
 
 class ToolpathError(ValueError):
@@ -94,10 +123,42 @@ def resolve_format(path: str | os.PathLike[str], format: str | None) -> str:
     ext = Path(path).suffix.lower()
     if ext in EXTENSIONS:
         return EXTENSIONS[ext]
+    sniffed = sniff_format(path)
+    if sniffed is not None:
+        return sniffed
     raise ValueError(
-        f"{path}: cannot tell the toolpath format from the extension {ext!r}; "
+        f"{path}: cannot tell the toolpath format from the extension {ext!r} or the content; "
         "pass format='apt' | 'gcode' | 'csv' | 'parquet'"
     )
+
+
+_APT_SNIFF = re.compile(r"^\s*(GOTO|FEDRAT|TOOL PATH|MULTAX|PARTNO|LOADTL|UNITS?|TLAXIS|CUTTER|RAPID|SPINDL)\s*(/|$)", re.I | re.M)
+_GCODE_SNIFF = re.compile(r"^\s*(N\d+\s*)?(G0*[0-3]\b|G9[0-5]\b|G1[7-9]\b|G2[01]\b)", re.I | re.M)
+_HEIDENHAIN_SNIFF = re.compile(r"^\s*\d+\s+BEGIN\s+PGM\b", re.I | re.M)
+
+
+def sniff_format(path: str | os.PathLike[str]) -> str | None:
+    """Format from the first 64 KiB of the content: APT statements, G-code
+    words (Heidenhain conversational goes to the G-code reader, which refuses
+    it by name), a CSV header with x..k, a Parquet magic number; None when
+    nothing fits or the file cannot be read."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(65536)
+    except OSError:
+        return None
+    if head.startswith(b"PAR1"):
+        return "parquet"
+    text = head.decode("utf-8-sig", errors="replace")
+    first = text.lstrip().splitlines()[0] if text.strip() else ""
+    if {"x", "y", "z", "i", "j", "k"} <= {c.strip().strip('"').lower() for c in first.split(",")}:
+        return "csv"
+    if _HEIDENHAIN_SNIFF.search(text):
+        return "gcode"
+    apt, gcode = len(_APT_SNIFF.findall(text)), len(_GCODE_SNIFF.findall(text))
+    if apt or gcode:
+        return "apt" if apt >= gcode else "gcode"
+    return None
 
 
 def finish(
@@ -110,13 +171,17 @@ def finish(
     extra: pl.DataFrame | None = None,
     *,
     reversal_angle: float | None = REVERSAL_ANGLE_DEG,
+    operation: Sequence[str | None] | np.ndarray | None = None,
+    exempt: np.ndarray | None = None,
 ) -> pl.DataFrame:
     """Validate parsed blocks and build the toolpath DataFrame.
 
     ``feed`` is in m/min with NaN for "not programmed". Checks, in order:
     finite values, |u| within :data:`UNIT_TOLERANCE` of 1 (then normalised),
     duplicate consecutive blocks (dropped, one warning with the count),
-    reversal spikes between consecutive feed segments (error).
+    reversal spikes between consecutive feed segments (error; blocks flagged
+    in ``exempt`` — feed retracts of tapping/boring cycles — may reverse).
+    ``operation`` gives each block's operation name (None = none).
     """
     lines = np.asarray(lines, dtype=np.int64)
     xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
@@ -124,6 +189,8 @@ def finish(
     feed = np.asarray(feed, dtype=np.float64).reshape(-1)
     n = len(lines)
     rapid = np.zeros(n, dtype=bool) if rapid is None else np.asarray(rapid, dtype=bool)
+    exempt = np.zeros(n, dtype=bool) if exempt is None else np.asarray(exempt, dtype=bool)
+    ops = np.full(n, None, dtype=object) if operation is None else np.asarray(operation, dtype=object)
 
     def at(idx: int) -> int:
         return int(lines[idx])
@@ -153,17 +220,19 @@ def finish(
         ndup = int(same.sum())
         if ndup:
             warnings.warn(
-                f"{path}: dropped {ndup} duplicate consecutive block{'s' if ndup != 1 else ''}",
+                f"{path}: dropped {ndup} duplicate consecutive block{'s' if ndup != 1 else ''} (no motion)",
+                ToolpathWarning,
                 stacklevel=3,
             )
             keep = ~same
             lines, xyz, ijk, feed, rapid = lines[keep], xyz[keep], ijk[keep], feed[keep], rapid[keep]
+            exempt, ops = exempt[keep], ops[keep]
             if extra is not None:
                 extra = extra.filter(pl.Series(keep))
             n = len(lines)
 
     if reversal_angle is not None and n > 2:
-        _check_reversals(path, lines, xyz, rapid, reversal_angle)
+        _check_reversals(path, lines, xyz, rapid | exempt, reversal_angle)
 
     data: dict[str, object] = {
         "block": pl.Series("block", np.arange(n, dtype=np.int64)),
@@ -175,6 +244,8 @@ def finish(
         "j": ijk[:, 1],
         "k": ijk[:, 2],
         "feed": pl.Series("feed", feed, dtype=pl.Float64, nan_to_null=True),
+        "motion": pl.Series("motion", np.where(rapid, "rapid", "feed"), dtype=pl.Utf8),
+        "operation": pl.Series("operation", ops.tolist(), dtype=pl.Utf8),
     }
     df = pl.DataFrame(data)
     if extra is not None and extra.width:
@@ -185,26 +256,81 @@ def finish(
 def _check_reversals(path, lines, xyz, rapid, angle_deg) -> None:
     """A block whose incoming and outgoing C_L segments turn by more than
     ``angle_deg`` is a reversal spike. Zero-length segments (pure
-    reorientations) are skipped; rapid moves (retracts, plunges) are exempt."""
+    reorientations) are skipped; rapid moves (retracts, plunges) are exempt
+    (a segment carries the motion mode of the block it ends at)."""
     seg = np.diff(xyz, axis=0)
     length = np.linalg.norm(seg, axis=1)
-    moving = length > DUPLICATE_TOLERANCE
-    cos_lim = np.cos(np.radians(angle_deg))
-    prev = -1  # index of the last moving feed segment
-    for s in range(len(seg)):
-        if not moving[s]:
-            continue
-        if rapid[s + 1]:  # segment s ends at block s+1, which carries its motion mode
-            prev = -1
-            continue
-        if prev >= 0:
-            c = float(seg[prev] @ seg[s]) / (length[prev] * length[s])
-            if c < cos_lim:
-                turn = np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
-                raise ToolpathError(
-                    f"reversal spike: the path turns by {turn:.1f} deg at this block "
-                    f"(limit {angle_deg:g} deg)",
-                    path,
-                    int(lines[s]),
-                )
-        prev = s
+    idx = np.flatnonzero(length > DUPLICATE_TOLERANCE)  # moving segments, in order
+    if len(idx) < 2:
+        return
+    feed_seg = ~rapid[idx + 1]
+    a, b = idx[:-1], idx[1:]
+    pair = feed_seg[:-1] & feed_seg[1:]  # consecutive moving segments, neither of them rapid
+    c = np.einsum("ij,ij->i", seg[a], seg[b]) / (length[a] * length[b])
+    bad = pair & (c < np.cos(np.radians(angle_deg)))
+    if bad.any():
+        k = int(np.argmax(bad))
+        turn = np.degrees(np.arccos(np.clip(c[k], -1.0, 1.0)))
+        raise ToolpathError(
+            f"reversal spike: the path turns by {turn:.1f} deg at this block (limit {angle_deg:g} deg)",
+            path,
+            int(lines[b[k]]),
+        )
+
+
+#: Without a machine, a part declared in inches whose bounding box diagonal
+#: exceeds this (mm) gets a warning with the numbers: few machine tools
+#: travel more, and an inch declaration on a mm file multiplies it by 25.4.
+PLAUSIBLE_INCH_DIAGONAL_MM = 3000.0
+
+
+def travel_of(travel) -> np.ndarray | None:
+    """Travel as a (3, 2) array (mm) from ``((xlo, xhi), (ylo, yhi), (zlo,
+    zhi))`` or from a :class:`~oga_rs.machine.Machine` whose kinematics carry
+    ``x_range``, ``y_range``, ``z_range``; None when not given."""
+    if travel is None:
+        return None
+    if hasattr(travel, "data"):
+        kin = travel.data.get("kinematics", {})
+        ranges = [kin.get(f"{a}_range") for a in "xyz"]
+        if any(r is None for r in ranges):
+            return None
+        travel = ranges
+    t = np.asarray(travel, dtype=np.float64)
+    if t.shape != (3, 2) or not np.isfinite(t).all() or (t[:, 1] < t[:, 0]).any():
+        raise ValueError(f"travel must be ((xlo, xhi), (ylo, yhi), (zlo, zhi)) in mm, got {travel!r}")
+    return t
+
+
+def check_extent(path, xyz: np.ndarray, lines, declared_inch: bool, travel) -> None:
+    """Refuse a part that cannot fit the machine's travel box in any
+    orientation (bounding box diagonal of the tool tips larger than the travel
+    box diagonal), naming the declared units when they are inches; without a
+    travel, warn about an inch part larger than
+    :data:`PLAUSIBLE_INCH_DIAGONAL_MM`."""
+    if len(xyz) == 0:
+        return
+    lo, hi = xyz.min(axis=0), xyz.max(axis=0)
+    span = hi - lo
+    diag = float(np.linalg.norm(span))
+    dims = " x ".join(f"{v:.1f}" for v in span)
+    inch_note = ""
+    if declared_inch:
+        inch_note = (
+            f"; the file declares inches: read as mm it would span {' x '.join(f'{v / MM_PER_INCH:.1f}' for v in span)} mm"
+            " — check the UNITS / G20 declaration"
+        )
+    t = travel_of(travel)
+    if t is not None:
+        tspan = t[:, 1] - t[:, 0]
+        tdiag = float(np.linalg.norm(tspan))
+        if diag > tdiag * (1 + 1e-9):
+            raise ToolpathError(
+                f"implausible extent: the tool tips span {dims} mm (diagonal {diag:.1f} mm), more than the machine "
+                f"travel X {tspan[0]:g} x Y {tspan[1]:g} x Z {tspan[2]:g} mm (diagonal {tdiag:.1f} mm) can reach"
+                + inch_note,
+                path,
+                None,
+            )
+    elif declared_inch and diag > PLAUSIBLE_INCH_DIAGONAL_MM:
+        warn(path, f"implausible extent for inches: the tool tips span {dims} mm (diagonal {diag:.1f} mm)" + inch_note)

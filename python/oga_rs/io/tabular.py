@@ -1,7 +1,8 @@
 """CSV and Parquet toolpaths.
 
 Required columns ``x, y, z`` (C_L, mm) and ``i, j, k`` (tool axis); optional
-``feed`` (m/min, empty = not programmed). Every other column (for instance the
+``feed`` (m/min, empty = not programmed), ``motion`` ("feed" | "rapid";
+absent: every row "feed") and ``operation`` (text, empty = none). Every other column (for instance the
 CC data ``cc_x, cc_y, cc_z, n_x, n_y, n_z``) is kept as it is. ``block`` and
 ``line`` of the input are replaced: ``block`` is renumbered 0.., ``line`` is
 the 1-based line of the CSV file (header = line 1; blank lines count and are
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from ._common import REVERSAL_ANGLE_DEG, TOOLPATH_COLUMNS, ToolpathError, finish
+from ._common import REVERSAL_ANGLE_DEG, TOOLPATH_COLUMNS, ToolpathError, check_extent, finish
 
 REQUIRED = ("x", "y", "z", "i", "j", "k")
 
@@ -42,7 +43,7 @@ def _numeric(df: pl.DataFrame, col: str, line_of: np.ndarray, path, *, required:
     return v.to_numpy().astype(np.float64)  # nulls → NaN
 
 
-def _from_frame(df: pl.DataFrame, line_of: np.ndarray, path, reversal_angle) -> pl.DataFrame:
+def _from_frame(df: pl.DataFrame, line_of: np.ndarray, path, reversal_angle, travel=None) -> pl.DataFrame:
     missing = [c for c in REQUIRED if c not in df.columns]
     if missing:
         raise ToolpathError(f"missing column(s) {', '.join(missing)}; need x, y, z, i, j, k", path, None)
@@ -53,14 +54,26 @@ def _from_frame(df: pl.DataFrame, line_of: np.ndarray, path, reversal_angle) -> 
         if "feed" in df.columns
         else np.full(len(df), np.nan)
     )
+    rapid = None
+    if "motion" in df.columns:
+        m = df["motion"].cast(pl.Utf8).str.strip_chars().str.to_lowercase()
+        bad = ~m.is_in(["feed", "rapid"]).fill_null(False)
+        if bad.any():
+            r = int(np.argmax(bad.to_numpy()))
+            raise ToolpathError(f"motion must be 'feed' or 'rapid', got {df['motion'][r]!r}", path, int(line_of[r]))
+        rapid = (m == "rapid").to_numpy()
+    ops = None
+    if "operation" in df.columns:
+        ops = [None if (o is None or o == "") else o for o in df["operation"].cast(pl.Utf8).to_list()]
     extra = df.select([c for c in df.columns if c not in TOOLPATH_COLUMNS])
-    return finish(path, line_of, xyz, ijk, feed, None, extra, reversal_angle=reversal_angle)
+    check_extent(path, xyz, line_of, False, travel)
+    return finish(path, line_of, xyz, ijk, feed, rapid, extra, reversal_angle=reversal_angle, operation=ops)
 
 
-def read_csv(path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG) -> pl.DataFrame:
+def read_csv(path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG, travel=None) -> pl.DataFrame:
     try:
         header = pl.read_csv(path, n_rows=0).columns
-        overrides = {c: pl.String for c in (*REQUIRED, "feed") if c in header}
+        overrides = {c: pl.String for c in (*REQUIRED, "feed", "motion", "operation") if c in header}
         df = pl.read_csv(path, schema_overrides=overrides, infer_schema_length=None)
     except pl.exceptions.PolarsError as e:
         raise ToolpathError(f"cannot read CSV: {e}", path, None) from e
@@ -71,17 +84,17 @@ def read_csv(path: str | os.PathLike[str], *, reversal_angle: float | None = REV
         line_of = line_of[~blank]
     if len(df) == 0:
         raise ToolpathError("no data rows", path, None)
-    return _from_frame(df, line_of, path, reversal_angle)
+    return _from_frame(df, line_of, path, reversal_angle, travel)
 
 
-def read_parquet(path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG) -> pl.DataFrame:
+def read_parquet(path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG, travel=None) -> pl.DataFrame:
     try:
         df = pl.read_parquet(path)
     except pl.exceptions.PolarsError as e:
         raise ToolpathError(f"cannot read Parquet: {e}", path, None) from e
     if len(df) == 0:
         raise ToolpathError("no data rows", path, None)
-    return _from_frame(df, np.arange(len(df), dtype=np.int64) + 1, path, reversal_angle)
+    return _from_frame(df, np.arange(len(df), dtype=np.int64) + 1, path, reversal_angle, travel)
 
 
 def _for_table(df: pl.DataFrame) -> pl.DataFrame:
@@ -91,6 +104,7 @@ def _for_table(df: pl.DataFrame) -> pl.DataFrame:
         out = out.with_row_index("block").with_columns(pl.col("block").cast(pl.Int64))
     if "feed" not in out.columns:
         out = out.with_columns(pl.lit(None, dtype=pl.Float64).alias("feed"))
+    cols += [c for c in ("motion", "operation") if c in out.columns]
     return out.select(cols + [c for c in out.columns if c not in cols])
 
 
