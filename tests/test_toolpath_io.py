@@ -37,7 +37,9 @@ def test_public_api():
 # ------------------------------------------------------------------ APT / CL
 def test_apt_good():
     df = read_toolpath(FIX / "good.cl")
-    assert df.columns == ["block", "line", "x", "y", "z", "i", "j", "k", "feed"]
+    assert df.columns == ["block", "line", "x", "y", "z", "i", "j", "k", "feed", "motion", "operation"]
+    assert df["motion"].to_list() == ["rapid"] + ["feed"] * 5
+    assert df["operation"].to_list() == [None] * 6
     assert df["block"].to_list() == list(range(6))
     # the continued GOTO is reported at the line where it starts
     assert df["line"].to_list() == [11, 13, 14, 16, 19, 21]
@@ -45,7 +47,7 @@ def test_apt_good():
     assert df["feed"].to_list() == [None, 3.0, 3.0, 3.0, 1.5, 2.0]  # RAPID → null; FEDRAT/f, MMPM
     u = df.select("i", "j", "k").to_numpy()
     np.testing.assert_allclose(np.linalg.norm(u, axis=1), 1.0, atol=1e-15)  # normalised
-    np.testing.assert_allclose(u[-1], [0, 0, 1])  # three-value GOTO: u = (0, 0, 1)
+    np.testing.assert_allclose(u[-1], u[-2])  # three-value GOTO keeps the last programmed axis
     np.testing.assert_allclose(u[3], [0.0, math.sin(math.radians(10)), math.cos(math.radians(10))], atol=1e-7)
 
 
@@ -61,8 +63,11 @@ def test_apt_inches_ipm_and_tlaxis():
 def test_apt_format_argument_and_extension(tmp_path):
     p = tmp_path / "prog.txt"
     p.write_text((FIX / "good.cl").read_text())
+    assert read_toolpath(p).height == 6  # told by the content
+    q = tmp_path / "prog.xyz"
+    q.write_text("nothing a reader knows\n")
     with pytest.raises(ValueError, match="format"):
-        read_toolpath(p)
+        read_toolpath(q)
     assert read_toolpath(p, format="apt").height == 6
     assert read_toolpath(p, format="cl").height == 6
 
@@ -150,7 +155,7 @@ def test_gcode_joint_form_uses_tool_vector_formula():
     with pytest.warns(UserWarning, match="not C_L"):
         df = read_toolpath(FIX / "good_joint.nc")
     j = read_gcode_joints(FIX / "good_joint.nc")
-    assert j.columns == ["block", "line", "X", "Y", "Z", "A", "C", "feed"]
+    assert j.columns == ["block", "line", "X", "Y", "Z", "A", "C", "feed", "motion"]
     # x, y, z are the programmed X, Y, Z as given
     for a, b in (("x", "X"), ("y", "Y"), ("z", "Z")):
         np.testing.assert_array_equal(df[a].to_numpy(), j[b].to_numpy())
@@ -184,8 +189,8 @@ def test_gcode_inches():
 @pytest.mark.parametrize(
     "text, line, match",
     [
-        ("G21\nG1 X0 Y0 Z0 F100\nG2 X1 Y1 I1 J0\n", 3, "G2"),
-        ("G21\nG91\nG1 X0 Y0 Z0 F100\n", 2, "incremental"),
+        ("G21\nG1 X0 Y0 Z0 F100\nG2 X1 Y2 I1 J0\n", 3, "G2 arc.*not on the circle"),
+        ("G21\nG91\nG1 X0 Y0 Z0 F100\n", 3, "incremental"),
         ("G21\nG1 X0 Y0 Z0 B10 F100\n", 2, "B axis"),
         ("G21\nG1 X0 Y0 Z0 A10 F100\nX1 A3=0 B3=0 C3=1\n", 3, "mixed"),
         ("G21\nX0 Y0 Z0\n", 2, "no motion mode"),
@@ -214,8 +219,8 @@ def test_gcode_3axis_default_axis_and_dwell(tmp_path):
 # ------------------------------------------------------------------ CSV / Parquet
 def test_csv_extra_columns_and_lines():
     df = read_toolpath(FIX / "good.csv")
-    assert df.columns[:9] == ["block", "line", "x", "y", "z", "i", "j", "k", "feed"]
-    assert df.columns[9:] == ["cc_x", "cc_y", "cc_z", "n_x", "n_y", "n_z"]
+    assert df.columns[:11] == ["block", "line", "x", "y", "z", "i", "j", "k", "feed", "motion", "operation"]
+    assert df.columns[11:] == ["cc_x", "cc_y", "cc_z", "n_x", "n_y", "n_z"]
     assert df["line"].to_list() == [2, 3, 5, 6]  # the blank line 4 is skipped
     assert df["feed"].to_list() == [None, 3.0, 3.0, 1.5]
     assert df["cc_z"].to_list() == [-5.0, -5.0, -4.9, -4.8]
