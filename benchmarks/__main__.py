@@ -20,7 +20,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-SUITES = ["bench_drive.py", "bench_linear.py", "bench_contour.py", "bench_planning.py", "bench_kfmax.py", "bench_search.py", "bench_batch.py"]
+SUITES = ["bench_drive.py", "bench_linear.py", "bench_contour.py", "bench_planning.py", "bench_kfmax.py", "bench_search.py", "bench_batch.py",
+          "bench_readers.py"]
 
 
 def main() -> int:

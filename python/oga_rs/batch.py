@@ -53,7 +53,8 @@ import polars as pl
 
 __all__ = ["DEFAULT_SETTINGS", "PART_SUFFIXES", "find_parts", "load_settings", "run_batch", "validate_settings"]
 
-PART_SUFFIXES = (".cl", ".cls", ".apt", ".nc", ".ngc", ".gcode", ".mpf", ".csv", ".parquet", ".pq")
+PART_SUFFIXES = (".cl", ".cls", ".clsf", ".apt", ".aptsource", ".ncl", ".nc", ".ngc", ".gcode", ".mpf", ".spf", ".iso",
+                 ".tap", ".csv", ".parquet", ".pq")
 RESULTS_NAME = "batch_results.parquet"
 MARKER_NAME = "done.json"
 
@@ -65,6 +66,7 @@ DEFAULT_SETTINGS: dict[str, Any] = {
     "yaw": 0.0,
     "cases": ["r0", "b2"],
     "config": {},
+    "format": None,  # toolpath format of every part (None: from the extension or the content)
 }
 
 _GAINS = {"1": "kp", "2": "kf", "3": "both", "4": "global"}
@@ -124,6 +126,12 @@ def validate_settings(settings: Mapping[str, Any], base_dir: Path | None = None)
         if not p.is_file():
             raise ValueError(f"machine file not found: {p}")
         s["machine"] = str(p.resolve())
+    if s.get("format") is not None:
+        from .io._common import resolve_format
+
+        if not isinstance(s["format"], str):
+            raise ValueError(f"`format` must be a toolpath format name, got {s['format']!r}")
+        resolve_format("part", s["format"])  # ValueError naming the known formats
     for key in ("feed", "tilt", "yaw"):
         v = s[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -302,7 +310,7 @@ def run_part(name: str, path: str, settings: Mapping[str, Any], out_dir: str, ke
         machine = Machine.mikron_ucp710() if s["machine"] == "mikron_ucp710" else Machine.from_toml(s["machine"])
         tool = _make_tool(s["tool"])
         config = _make_config(s["config"])
-        setpoints = plan(machine, read_toolpath(part_path), feed=s["feed"])
+        setpoints = plan(machine, read_toolpath(part_path, s.get("format"), travel=machine), feed=s["feed"])
         common = dict(tool=tool, tilt_deg=s["tilt"], yaw_deg=s["yaw"], config=config)
         rows: list[dict[str, Any]] = []
         initial: dict[str, Any] = {}

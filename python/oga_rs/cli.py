@@ -30,6 +30,10 @@ BEST_FIXED_KP = {"Y": 1.2, "Z": 1.8, "A": 1.0}
 BEST_FIXED_KF = {"Y": 0.9, "Z": 0.8, "A": 0.9}
 
 
+#: Values of --format (the reader's format names and aliases).
+_PART_FORMATS = ("apt", "cl", "cls", "clsf", "ncl", "aptsource", "gcode", "nc", "ngc", "mpf", "iso", "csv", "parquet")
+
+
 class UsageError(Exception):
     """Bad command-line input (exit code 2)."""
 
@@ -51,6 +55,22 @@ def _read_setpoints(path: Path) -> pl.DataFrame:
     if path.suffix == ".csv":
         return pl.read_csv(path)
     raise UsageError(f"unsupported setpoint format {path.suffix!r} (use .parquet or .csv)")
+
+
+def _read_part(part: Path, fmt: str | None, machine: Machine, console: Console, quiet: bool):
+    """The toolpath of a part and its reader warnings, shown as one short list."""
+    from .io import read_toolpath_with_warnings
+
+    df, notes = read_toolpath_with_warnings(part, fmt, travel=machine)
+    _show_warnings(notes, console, quiet)
+    return df, notes
+
+
+def _show_warnings(notes: list[str], console: Console, quiet: bool) -> None:
+    if notes and not quiet:
+        console.print(f"[yellow]{len(notes)} reader warning(s):[/yellow]", highlight=False)
+        for n in notes:
+            console.print(f"  - {n}", highlight=False, soft_wrap=True)
 
 
 def _parse_gains(items: list[str] | None, name: str) -> dict[str, float] | None:
@@ -129,7 +149,6 @@ def _row(case: str, res, r0_mean: float | None) -> dict:
 
 def cmd_demo(args: argparse.Namespace, console: Console) -> int:
     from . import search
-    from .io import read_toolpath
     from .planning import plan
 
     machine = _load_machine(args.machine)
@@ -138,7 +157,8 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
         raise UsageError(f"part program not found: {part}")
     out_dir = Path(args.output)
     t0 = time.perf_counter()
-    setpoints, report = plan(machine, read_toolpath(part), feed=args.feed, return_report=True)
+    toolpath, part_warnings = _read_part(part, args.format, machine, console, args.json)
+    setpoints, report = plan(machine, toolpath, feed=args.feed, return_report=True)
     t_plan = time.perf_counter() - t0
     if not args.json:
         console.print(f"[bold]{machine.name}[/bold], part [bold]{part.name}[/bold]: {setpoints.height} setpoints at "
@@ -163,7 +183,7 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
     pl.DataFrame(rows).write_parquet(out_dir / "summary.parquet")
     report_path = _demo_report(dict(cases), out_dir, machine, console, args.json)
     if args.json:
-        print(json.dumps({"part": str(part), "samples": setpoints.height, "cases": rows, "output": str(out_dir),
+        print(json.dumps({"part": str(part), "warnings": part_warnings, "samples": setpoints.height, "cases": rows, "output": str(out_dir),
                           "report": None if report_path is None else str(report_path)}))
         return 0
     console.print(_results_table("Contour error (3.4) and constraint utilisation (1.0 = at the limit)", rows))
@@ -276,6 +296,8 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
         job.output = Path(args.output)
     if args.overwrite:
         job.overwrite = True
+    if args.format:
+        job.part_format = args.format
     if not job.part.exists():
         raise UsageError(f"{jp}: part program not found: {job.part}")
     if job.machine not in ("mikron_ucp710", "mikron") and not Path(job.machine).exists():
@@ -289,9 +311,10 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
             out = run_job(job, progress=lambda msg: status.update(f"{msg}..."))
     rows = out["rows"]
     if args.json:
-        print(json.dumps({"job": str(jp), "part": str(job.part), "samples": out["samples"], "te": out["te"],
+        print(json.dumps({"job": str(jp), "part": str(job.part), "warnings": out["warnings"], "samples": out["samples"], "te": out["te"],
                           "cycle_time_s": out["cycle_time_s"], "cases": rows, "paths": out["paths"]}, default=float))
         return 0
+    _show_warnings(out["warnings"], console, False)
     console.print(f"{job.part.name}: {out['samples']} setpoints at Te = {out['te'] * 1e3:g} ms, cycle {out['cycle_time_s']:.2f} s")
     console.print(_results_table("Contour error (3.4) and constraint utilisation (1.0 = at the limit)", rows))
     console.print(f"results in {job.output}/" + (f", report {out['paths']['report']}" if "report" in out["paths"] else ""))
@@ -321,7 +344,6 @@ def cmd_bench(args: argparse.Namespace, console: Console) -> int:
 
 
 def cmd_plan(args: argparse.Namespace, console: Console) -> int:
-    from .io import read_toolpath
     from .planning import plan
 
     machine = _load_machine(args.machine)
@@ -331,9 +353,10 @@ def cmd_plan(args: argparse.Namespace, console: Console) -> int:
     out = Path(args.output)
     if out.exists() and not args.overwrite:
         raise UsageError(f"{out} exists; pass --overwrite to replace it")
-    sp, report = plan(machine, read_toolpath(part), feed=args.feed, te=args.te, return_report=True)
+    toolpath, part_warnings = _read_part(part, args.format, machine, console, args.json)
+    sp, report = plan(machine, toolpath, feed=args.feed, te=args.te, return_report=True)
     sp.write_parquet(out)
-    info = {"output": str(out), "samples": report.n_samples, "te": report.te, "cycle_time": report.cycle_time,
+    info = {"output": str(out), "warnings": part_warnings, "samples": report.n_samples, "te": report.te, "cycle_time": report.cycle_time,
             "lower_bound_time": report.lower_bound_time, "ratio": report.ratio}
     if args.json:
         print(json.dumps(info))
@@ -376,6 +399,10 @@ def cmd_batch(args: argparse.Namespace, console: Console) -> int:
         raise UsageError("--scheduler needs --engine dask")
     try:
         settings = load_settings(args.job)
+        if args.format:
+            from .batch import validate_settings
+
+            settings = validate_settings({**settings, "format": args.format})
     except ValueError as e:
         raise UsageError(str(e)) from None
     out = Path(args.output)
@@ -424,6 +451,7 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="bundled Mikron UCP 710 + thesis-like part: plan, r0, OGA(a2), OGA(b3), optimise")
     d.add_argument("--machine", help="machine TOML (default: bundled Mikron UCP 710)")
     d.add_argument("--part", help="part program (default: fixtures/parts/thesis_like_yza.cl)")
+    d.add_argument("--format", choices=_PART_FORMATS, help="toolpath format of the part (default: from the extension or the content)")
     d.add_argument("--feed", type=float, default=3.0, help="programmed feed F_prog, m/min (default 3)")
     d.add_argument("-o", "--output", default="oga-report", help="result folder (default ./oga-report)")
     d.add_argument("--quick", action="store_true", help="use Table 3.2's gains as r0 instead of searching them")
@@ -434,6 +462,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     pp = sub.add_parser("plan", help="part program -> axis setpoints (jerk-limited feedrate planning)")
     pp.add_argument("part", help="APT/CL, G-code, CSV or Parquet toolpath")
+    pp.add_argument("--format", choices=_PART_FORMATS, help="toolpath format of the part (default: from the extension or the content)")
     pp.add_argument("-o", "--output", required=True, help="setpoints .parquet")
     pp.add_argument("--machine")
     pp.add_argument("--feed", type=float, default=3.0, help="F_prog, m/min")
@@ -456,6 +485,7 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("batch", help="run a folder of part programs (local processes or Dask)")
     b.add_argument("library", help="folder of part programs (*.cl, *.apt, *.nc, *.gcode, *.mpf, *.csv, *.parquet)")
     b.add_argument("--job", help="TOML job file: machine, feed, tool, tilt, yaw, cases, [config]")
+    b.add_argument("--format", choices=_PART_FORMATS, help="toolpath format of every part (default: from the extension or the content)")
     b.add_argument("--engine", choices=("local", "dask"), default="local")
     b.add_argument("--scheduler", help="dask scheduler address (default: a LocalCluster)")
     b.add_argument("--workers", type=int, default=None, help="processes / LocalCluster workers")
@@ -481,6 +511,7 @@ def build_parser() -> argparse.ArgumentParser:
     j.add_argument("job", nargs="?", metavar="JOB.toml")
     j.add_argument("--print-default", action="store_true", help="print a commented job template and exit")
     j.add_argument("-o", "--output", help="result folder (overrides outputs.directory)")
+    j.add_argument("--format", choices=_PART_FORMATS, help="toolpath format of the part (default: from the extension or the content)")
     j.add_argument("--overwrite", action="store_true", help="replace existing results (overrides outputs.overwrite)")
     j.set_defaults(func=cmd_run)
     return p

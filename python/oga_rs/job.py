@@ -162,6 +162,8 @@ class Job:
     report: bool = True
     export: str = "csv"
     overwrite: bool = False
+    #: Toolpath format of the part (None: from the extension or the content); CLI --format.
+    part_format: str | None = None
 
 
 # ------------------------------------------------------------------ parsing helpers
@@ -472,7 +474,7 @@ def run_job(job: Job, *, progress: Callable[[str], Any] | None = None) -> dict[s
     from . import search
     from .cli import _gains_of, _row
     from .contour import Tool
-    from .io import read_toolpath
+    from .io import read_toolpath_with_warnings
     from .machine import Machine
     from .planning import plan
 
@@ -492,7 +494,8 @@ def run_job(job: Job, *, progress: Callable[[str], Any] | None = None) -> dict[s
     tool = Tool(job.tool["kind"], job.tool["R"], job.tool["r"])
     say("planning")
     t0 = time.perf_counter()
-    setpoints, rep = plan(machine, read_toolpath(job.part), feed=job.feed, te=job.te, return_report=True)
+    toolpath, part_warnings = read_toolpath_with_warnings(job.part, job.part_format, travel=machine)
+    setpoints, rep = plan(machine, toolpath, feed=job.feed, te=job.te, return_report=True)
     t_plan = time.perf_counter() - t0
     axes = tuple(job.axes) or None
     rst = None
@@ -553,5 +556,5 @@ def run_job(job: Job, *, progress: Callable[[str], Any] | None = None) -> dict[s
         from .report import write_report
 
         paths["report"] = str(write_report(results, out, machine, overwrite=job.overwrite))
-    return {"results": results, "rows": rows, "paths": paths, "samples": setpoints.height,
+    return {"results": results, "rows": rows, "paths": paths, "samples": setpoints.height, "warnings": part_warnings,
             "plan_time_s": t_plan, "cycle_time_s": rep.cycle_time, "te": rep.te}

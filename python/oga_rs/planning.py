@@ -278,6 +278,7 @@ def plan(
             "feed": out["feed"],
         }
     )
+    _check_travel(machine, df)
     if not return_report:
         return df
     report = PlanReport(
@@ -299,3 +300,23 @@ def plan(
         lp_sections=int(out["lp_sections"]),
     )
     return df, report
+
+
+def _check_travel(machine, setpoints: pl.DataFrame) -> None:
+    """Refuse setpoints outside the X/Y/Z travel of the machine file
+    (``kinematics.x_range`` ...; absent: not checked), with the numbers."""
+    data = getattr(machine, "data", None)
+    kin = data.get("kinematics", {}) if isinstance(data, dict) else {}
+    for ax in "XYZ":
+        r = kin.get(f"{ax.lower()}_range")
+        if r is None or setpoints.height == 0:
+            continue
+        v = setpoints[ax].to_numpy()
+        bad = (v < r[0] - 1e-9) | (v > r[1] + 1e-9)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(
+                f"setpoint {i} (t = {float(setpoints['t'][i]):.3f} s): {ax} = {v[i]:.3f} mm leaves the travel "
+                f"[{r[0]:g}, {r[1]:g}] mm of the machine (the plan spans {ax} {v.min():.3f} .. {v.max():.3f} mm); "
+                "check the part's position (workpiece origin) and units"
+            )

@@ -85,6 +85,14 @@ pub struct Kinematics {
     /// Admissible C range, degrees; absent means an endless rotary table.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub c_range: Option<[f64; 2]>,
+    /// Travel of the linear axes X, Y, Z in machine coordinates (the spindle
+    /// gauge point), mm; absent means not checked. Setpoints outside are refused.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x_range: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y_range: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_range: Option<[f64; 2]>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -316,6 +324,13 @@ impl Machine {
         range("kinematics.a_range", k.a_range)?;
         if let Some(c) = k.c_range {
             range("kinematics.c_range", c)?;
+        }
+        for (name, r) in
+            [("kinematics.x_range", k.x_range), ("kinematics.y_range", k.y_range), ("kinematics.z_range", k.z_range)]
+        {
+            if let Some(r) = r {
+                range(name, r)?;
+            }
         }
         for id in AxisId::ALL {
             self.validate_axis(id)?;

@@ -1,0 +1,98 @@
+"""Reading speed of the toolpath readers (issue: 35 000 blocks in about
+0.5 s; arcs no more than 2x slower than straight blocks).
+
+Writes, in a temporary folder, an APT file and a G-code file of 35 000
+straight blocks, and the same number of blocks where every second one is an
+arc (APT ``CIRCLE/`` + GOTO, G-code ``G2/G3`` with I/J: 30 deg fillets of
+r = 5 mm, each sampled into ~14 rows at the default 1e-3 mm chordal
+tolerance) and times ``read_toolpath`` (best of 5, same process). Prints the
+times, the rows produced and the ratio arcs / lines per format.
+
+    python benchmarks/bench_readers.py
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python"))
+
+from oga_rs.io import read_toolpath  # noqa: E402
+
+N = 35_000
+REPEATS = 5
+
+
+def _apt(n: int, arcs: bool) -> str:
+    out = ["UNITS/MM", "MULTAX/ON", "FEDRAT/MMPM,3000", "GOTO/0.000000,0.000000,0.000000,0.000000000,0.000000000,1.000000000"]
+    x = y = 0.0
+    heading = 0.0
+    for b in range(1, n):
+        if arcs and b % 2 == 0:
+            # 30 deg left turn of radius 5 about the centre to the left of the heading
+            r, turn = 5.0, math.radians(30)
+            cx, cy = x - r * math.sin(heading), y + r * math.cos(heading)
+            heading += turn
+            x, y = cx + r * math.sin(heading), cy - r * math.cos(heading)
+            out.append(f"CIRCLE/{cx:.6f},{cy:.6f},0.000000,0.0000000,0.0000000,1.0000000,{r:.6f}")
+        else:
+            x += 2.0 * math.cos(heading)
+            y += 2.0 * math.sin(heading)
+        out.append(f"GOTO/{x:.6f},{y:.6f},0.000000,0.000000000,0.000000000,1.000000000")
+    return "\n".join(out) + "\nFINI\n"
+
+
+def _gcode(n: int, arcs: bool) -> str:
+    out = ["G21 G90 G17 G94", "G1 X0.000000 Y0.000000 Z0.000000 F3000"]
+    x = y = 0.0
+    heading = 0.0
+    for b in range(1, n):
+        if arcs and b % 2 == 0:
+            r, turn = 5.0, math.radians(30)
+            cx, cy = x - r * math.sin(heading), y + r * math.cos(heading)
+            heading += turn
+            nx, ny = cx + r * math.sin(heading), cy - r * math.cos(heading)
+            out.append(f"N{b} G3 X{nx:.6f} Y{ny:.6f} I{cx - x:.6f} J{cy - y:.6f}")
+            x, y = nx, ny
+        else:
+            x += 2.0 * math.cos(heading)
+            y += 2.0 * math.sin(heading)
+            out.append(f"N{b} G1 X{x:.6f} Y{y:.6f}")
+    return "\n".join(out) + "\nM30\n"
+
+
+def _best(path: Path) -> tuple[float, int]:
+    best = math.inf
+    rows = 0
+    for _ in range(REPEATS):
+        t0 = time.perf_counter()
+        df = read_toolpath(path)
+        best = min(best, time.perf_counter() - t0)
+        rows = df.height
+    return best, rows
+
+
+def main() -> None:
+    print(f"## bench_readers: read_toolpath on {N} blocks (best of {REPEATS})")
+    print()
+    print("| format | blocks | lines only: s | rows | half arcs: s | rows | arcs / lines |")
+    print("|---|---|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as d:
+        for fmt, make, ext in (("APT", _apt, "cl"), ("G-code", _gcode, "ngc")):
+            lp = Path(d) / f"lines.{ext}"
+            ap = Path(d) / f"arcs.{ext}"
+            lp.write_text(make(N, False))
+            ap.write_text(make(N, True))
+            tl, rl = _best(lp)
+            ta, ra = _best(ap)
+            print(f"| {fmt} | {N} | {tl:.3f} | {rl} | {ta:.3f} | {ra} | {ta / tl:.2f} |")
+    print()
+    print("NURBS records are refused by name (not interpreted), so no NURBS timing.")
+
+
+if __name__ == "__main__":
+    main()
