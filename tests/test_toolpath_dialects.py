@@ -493,3 +493,18 @@ def test_planner_takes_the_new_columns_and_rapid_rows(machine):
     assert {"motion", "operation"} <= set(df.columns)
     sp = plan(machine, df, feed=3.0)
     assert sp.height > 0 and np.isfinite(sp.select("X", "Y", "Z", "A", "C").to_numpy()).all()
+
+
+def test_setpoints_outside_the_travel_are_refused_with_the_numbers():
+    import oga_rs
+    from oga_rs.planning import plan
+
+    text = (ROOT / "fixtures" / "machines" / "mikron_ucp710.toml").read_text()
+    assert "z_range = [-500.0, 0.0]" in text
+    tp = read_toolpath(ROOT / "fixtures" / "parts" / "thesis_like_yz_3axis.cl")
+    assert plan(oga_rs.Machine.mikron_ucp710(), tp).height > 0  # inside the bundled travel
+    short = oga_rs.Machine.from_toml_text(text.replace("z_range = [-500.0, 0.0]", "z_range = [-80.0, 0.0]"))
+    with pytest.raises(ValueError, match=r"Z = -?\d+\.\d+ mm leaves the travel \[-80, 0\] mm .*spans Z -100\.000"):
+        plan(short, tp)
+    with pytest.raises(ValueError, match="kinematics.x_range"):
+        oga_rs.Machine.from_toml_text(text.replace("x_range = [-355.0, 355.0]", "x_range = [355.0, -355.0]"))
