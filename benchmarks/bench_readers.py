@@ -28,7 +28,12 @@ REPEATS = 5
 
 
 def _apt(n: int, arcs: bool) -> str:
-    out = ["UNITS/MM", "MULTAX/ON", "FEDRAT/MMPM,3000", "GOTO/0.000000,0.000000,0.000000,0.000000000,0.000000000,1.000000000"]
+    out = [
+        "UNITS/MM",
+        "MULTAX/ON",
+        "FEDRAT/MMPM,3000",
+        "GOTO/0.000000,0.000000,0.000000,0.000000000,0.000000000,1.000000000",
+    ]
     x = y = 0.0
     heading = 0.0
     for b in range(1, n):

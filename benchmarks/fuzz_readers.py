@@ -22,10 +22,28 @@ sys.path.insert(0, str(ROOT / "python"))
 from oga_rs.io import ToolpathError, read_toolpath  # noqa: E402
 
 SEEDS = ROOT / "fixtures" / "toolpaths" / "dialects"
-_INSERT = "0123456789.-+,/$()%;=XYZIJKRFGABCPNMST \n\"#[]"
+_INSERT = '0123456789.-+,/$()%;=XYZIJKRFGABCPNMST \n"#[]'
 _REPLACE = "019.-,/E\nGOTCIRLEXYKR$%"
-_WORDS = ["CIRCLE/0,0,0,0,0,1,5", "CYCLE/DRILL,5,MMPM,100,2", "CYCLE/OFF", "MSYS/0,0,0,1,0,0,0,1,0", "G2", "G3",
-          "G93", "G95", "G91", "G20", "R5", "P2", "RAPID", "TOOL PATH/OP", "END-OF-PATH", "UNITS/INCHES", "$$", "$"]
+_WORDS = [
+    "CIRCLE/0,0,0,0,0,1,5",
+    "CYCLE/DRILL,5,MMPM,100,2",
+    "CYCLE/OFF",
+    "MSYS/0,0,0,1,0,0,0,1,0",
+    "G2",
+    "G3",
+    "G93",
+    "G95",
+    "G91",
+    "G20",
+    "R5",
+    "P2",
+    "RAPID",
+    "TOOL PATH/OP",
+    "END-OF-PATH",
+    "UNITS/INCHES",
+    "$$",
+    "$",
+]
 
 
 def mutate(text: str, rng: random.Random) -> str:

@@ -149,7 +149,9 @@ def test_catia_bare_multax_tlaxis_and_12_value_csys():
 def test_gpost_remark_without_slash_ppword_camera_inches_and_ipr():
     df, notes = read_toolpath_with_warnings(DIA / "gpost.cl")
     assert notes == []
-    np.testing.assert_allclose(df.select("x", "y", "z").to_numpy(), [[0, 0, 25.4], [0, 0, 0], [50.8, 0, 0], [50.8, 25.4, 0]])
+    np.testing.assert_allclose(
+        df.select("x", "y", "z").to_numpy(), [[0, 0, 25.4], [0, 0, 0], [50.8, 0, 0], [50.8, 25.4, 0]]
+    )
     # IPM 20 -> 0.508 m/min; 0.002 in/rev at 2000 rpm -> 101.6 mm/min
     np.testing.assert_allclose(df["feed"].to_numpy()[1:], [0.508, 0.508, 0.1016], rtol=1e-12)
 
@@ -208,7 +210,9 @@ def test_creo_point_list_lines_are_moves(tmp_path):
 
 def test_inch_declaration_on_mm_coordinates_is_refused_with_the_numbers(tmp_path):
     p = _write(tmp_path, "big.cl", "UNITS/INCHES\nGOTO/0,0,0\nGOTO/212.6,0,0\nGOTO/212.6,150,-40\n")
-    with pytest.raises(ToolpathError, match=r"span 5400\.0 x 3810\.0 x 1016\.0 mm.*declares inches.*212\.6 x 150\.0 x 40\.0 mm"):
+    with pytest.raises(
+        ToolpathError, match=r"span 5400\.0 x 3810\.0 x 1016\.0 mm.*declares inches.*212\.6 x 150\.0 x 40\.0 mm"
+    ):
         read_toolpath(p, travel=MIKRON_TRAVEL)
     with pytest.warns(ToolpathWarning, match="implausible extent for inches"):
         assert read_toolpath(p).height == 3
@@ -306,7 +310,7 @@ def test_gcode_per_revolution_feed():
         ("G1 X0 Y0 Z0 F100\nROT Z45\n", 2, "frame ROT"),
         ("G1 X0 Y0 Z0 F100\nSCALE X2\n", 2, "frame SCALE"),
         ("G1 X0 Y0 Z0 F100\nMIRROR X0\n", 2, "frame MIRROR"),
-        ("G1 X0 Y0 Z0 F100\nCYCLE800(1,\"TC1\",0,57,0,0,0,0,0,0,0,0,0,1)\n", 2, "CYCLE800"),
+        ('G1 X0 Y0 Z0 F100\nCYCLE800(1,"TC1",0,57,0,0,0,0,0,0,0,0,0,1)\n', 2, "CYCLE800"),
         ("TRAORI\nG1 X0 Y0 Z0 A2=10 B2=0 C2=0 F100\n", 2, "orientation by angles"),
         ("TRAORI\nORIEULER\nG1 X0 Y0 Z0 F100\n", 2, "ORIEULER"),
         ("G1 X0 Y0 Z0 F100\nCYCLE81(10,0,2,-5)\n", 2, "Sinumerik cycle CYCLE81"),
@@ -326,7 +330,7 @@ def test_gcode_per_revolution_feed():
         ("G1 X10 Y0 Z0 F100\nG3 X0 Y10 I-10 J0 K1\n", 2, "along the plane normal"),
         ("G1 X10 Y0 Z0 F100\nG1 X0 I5\n", 2, "outside G2/G3"),
         ("G3 X0 Y10 I-10 J0 F100\n", 1, "unknown position"),
-        ("T=\"MILL_10\" \"\nG1 X0 Y0 Z0 F100\n", 1, "quoted text"),
+        ('T="MILL_10" "\nG1 X0 Y0 Z0 F100\n', 1, "quoted text"),
     ],
 )
 def test_gcode_refusals_name_the_dialect_and_line(tmp_path, text, line, words):
@@ -345,8 +349,12 @@ def test_heidenhain_by_extension_and_content(tmp_path):
 
 
 def test_sinumerik_harmless_words_are_ignored(tmp_path):
-    p = _write(tmp_path, "s.mpf", 'T="BALL_6" D1\nMSG("roughing")\nG500 G17 G90 G710\nTRAORI\nORIWKS\nCYCLE832(0.01,_ORI_FINISH,1)\n'
-               'SOFT FFWON COMPCAD\nG0 X0 Y0 Z20 A3=0 B3=0 C3=1\nG1 Z0 F1000\nX10 A3=0 B3=0.1736482 C3=0.9848078\nTRAFOOF\nM30\n')
+    p = _write(
+        tmp_path,
+        "s.mpf",
+        'T="BALL_6" D1\nMSG("roughing")\nG500 G17 G90 G710\nTRAORI\nORIWKS\nCYCLE832(0.01,_ORI_FINISH,1)\n'
+        "SOFT FFWON COMPCAD\nG0 X0 Y0 Z20 A3=0 B3=0 C3=1\nG1 Z0 F1000\nX10 A3=0 B3=0.1736482 C3=0.9848078\nTRAFOOF\nM30\n",
+    )
     df = read_toolpath(p)
     assert df.height == 3 and df["feed"].to_list() == [None, 1.0, 1.0]
     np.testing.assert_allclose(df.select("i", "j", "k").to_numpy()[2], [0, 0.1736482, 0.9848078], atol=1e-7)

@@ -47,12 +47,11 @@ from __future__ import annotations
 
 import os
 import tempfile
+import warnings
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import polars as pl
-
-import warnings
 
 from ._common import (
     CHORD_TOLERANCE,
@@ -185,8 +184,14 @@ def write_toolpath(
     tmp = Path(tmp_name)
     try:
         if fmt == "apt":
-            write_apt(df, tmp, decimals=decimals, comments=list(comments or []), partno=partno,
-                      cutter=tuple(cutter) if cutter else None)
+            write_apt(
+                df,
+                tmp,
+                decimals=decimals,
+                comments=list(comments or []),
+                partno=partno,
+                cutter=tuple(cutter) if cutter else None,
+            )
         elif fmt == "gcode":
             write_gcode(df, tmp, decimals=decimals, comments=list(comments or []))
         elif fmt == "csv":

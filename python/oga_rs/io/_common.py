@@ -14,8 +14,8 @@ from __future__ import annotations
 import os
 import re
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import polars as pl
@@ -132,7 +132,9 @@ def resolve_format(path: str | os.PathLike[str], format: str | None) -> str:
     )
 
 
-_APT_SNIFF = re.compile(r"^\s*(GOTO|FEDRAT|TOOL PATH|MULTAX|PARTNO|LOADTL|UNITS?|TLAXIS|CUTTER|RAPID|SPINDL)\s*(/|$)", re.I | re.M)
+_APT_SNIFF = re.compile(
+    r"^\s*(GOTO|FEDRAT|TOOL PATH|MULTAX|PARTNO|LOADTL|UNITS?|TLAXIS|CUTTER|RAPID|SPINDL)\s*(/|$)", re.I | re.M
+)
 _GCODE_SNIFF = re.compile(r"^\s*(N\d+\s*)?(G0*[0-3]\b|G9[0-5]\b|G1[7-9]\b|G2[01]\b)", re.I | re.M)
 _HEIDENHAIN_SNIFF = re.compile(r"^\s*\d+\s+BEGIN\s+PGM\b", re.I | re.M)
 

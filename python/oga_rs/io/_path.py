@@ -58,8 +58,25 @@ class PathBuilder:
         self.exempt.append(exempt)
         self.op.append(op)
 
-    def arc(self, line, p0, p1, centre, axis, u0, u1, feed_m_min, op, *, radius=None, extra_turns=0,
-            full_if_closed=True, rot0=(0.0, 0.0), rot1=(0.0, 0.0), what="arc") -> float:
+    def arc(
+        self,
+        line,
+        p0,
+        p1,
+        centre,
+        axis,
+        u0,
+        u1,
+        feed_m_min,
+        op,
+        *,
+        radius=None,
+        extra_turns=0,
+        full_if_closed=True,
+        rot0=(0.0, 0.0),
+        rot1=(0.0, 0.0),
+        what="arc",
+    ) -> float:
         """Add an arc from ``p0`` to ``p1`` (mm) about ``centre`` and the unit
         ``axis`` (counterclockwise about it), after ``extra_turns`` full turns.
         An end point at the start angle is a full turn when ``full_if_closed``.
@@ -167,7 +184,10 @@ class PathBuilder:
         e2 = np.cross(n, e1)
         r = np.repeat(radius, nsteps)[:, None]
         phi = (np.repeat(sweep, nsteps) * t)[:, None]
-        axial = (np.repeat(np.array([a[6] for a in self._arcs]), nsteps) + np.repeat(np.array([a[7] for a in self._arcs]), nsteps) * t)[:, None]
+        axial = (
+            np.repeat(np.array([a[6] for a in self._arcs]), nsteps)
+            + np.repeat(np.array([a[7] for a in self._arcs]), nsteps) * t
+        )[:, None]
         pts = centre + r * (np.cos(phi) * e1 + np.sin(phi) * e2) + axial * n
         last = k == nrep
         pts[last] = xyz[idx]

@@ -112,9 +112,26 @@ REFUSED_MOTION = {
     "PREFUN": "PREFUN passes raw G codes to the control that may move the tool; remove it or write GOTOs",
     "SPLINE": "spline motion is not interpreted; write linear/circular output",
 }
-for _w in ("GOFWD", "GOLFT", "GORGT", "GOBACK", "GOUP", "GODOWN", "INDIRV", "INDIRP", "PSIS", "GO", "TLON", "TLLFT",
-           "TLRGT", "OFFSET", "POCKET"):
-    REFUSED_MOTION[_w] = f"{_w} is APT part-programming geometry (surfaces, drive directions), not CL data; post the CL file"
+for _w in (
+    "GOFWD",
+    "GOLFT",
+    "GORGT",
+    "GOBACK",
+    "GOUP",
+    "GODOWN",
+    "INDIRV",
+    "INDIRP",
+    "PSIS",
+    "GO",
+    "TLON",
+    "TLLFT",
+    "TLRGT",
+    "OFFSET",
+    "POCKET",
+):
+    REFUSED_MOTION[_w] = (
+        f"{_w} is APT part-programming geometry (surfaces, drive directions), not CL data; post the CL file"
+    )
 
 #: Statements whose argument is free text (no parsing of numbers).
 TEXT_WORDS = frozenset({"REMARK", "PPRINT", "INSERT", "TPRINT", "PARTNO", "LPRINT", "COMMENT", "OPNAME"})
@@ -197,8 +214,10 @@ class _Frame:
     def __init__(self, r: np.ndarray, o: np.ndarray, line: int | None):
         self.r, self.o, self.line = r, o, line
 
-    def same(self, other: "_Frame") -> bool:
-        return bool(np.allclose(self.r, other.r, atol=1e-12, rtol=0) and np.allclose(self.o, other.o, atol=1e-12, rtol=0))
+    def same(self, other: _Frame) -> bool:
+        return bool(
+            np.allclose(self.r, other.r, atol=1e-12, rtol=0) and np.allclose(self.o, other.o, atol=1e-12, rtol=0)
+        )
 
 
 _IDENTITY = _Frame(np.eye(3), np.zeros(3), None)
@@ -218,7 +237,9 @@ def _frame(major: str, vals: list[float], scale: float, path, line: int) -> _Fra
         r, o = m[:, :3], m[:, 3] * scale
     err = np.abs(r.T @ r - np.eye(3)).max()
     if err > 1e-4 or np.linalg.det(r) < 0:
-        raise ToolpathError(f"{major}: the frame's axes are not orthonormal and right-handed (error {err:.3g})", path, line)
+        raise ToolpathError(
+            f"{major}: the frame's axes are not orthonormal and right-handed (error {err:.3g})", path, line
+        )
     u, _, vt = np.linalg.svd(r)  # remove print rounding
     return _Frame(u @ vt, o, line)
 
@@ -297,8 +318,20 @@ def read_apt(
             if pos is None:
                 raise ToolpathError("CIRCLE with no start point (no GOTO before it)", path, circle[0])
             cl, centre, cax, radius, turns = circle
-            out.arc(line, pos, p, centre, cax, axis, u, feed_now(), op, radius=radius, extra_turns=turns,
-                    what=f"CIRCLE (line {cl})")
+            out.arc(
+                line,
+                pos,
+                p,
+                centre,
+                cax,
+                axis,
+                u,
+                feed_now(),
+                op,
+                radius=radius,
+                extra_turns=turns,
+                what=f"CIRCLE (line {cl})",
+            )
         else:
             out.move(line, p, u, math.nan if rapid_next else feed_now(), rapid_next, op)
         rapid_next = False
@@ -336,9 +369,7 @@ def read_apt(
             if circle_used:
                 circle, circle_used = None, False
             if len(args) not in (3, 6):
-                raise ToolpathError(
-                    f"GOTO needs 3 (x,y,z) or 6 (x,y,z,i,j,k) values, got {len(args)}", path, line
-                )
+                raise ToolpathError(f"GOTO needs 3 (x,y,z) or 6 (x,y,z,i,j,k) values, got {len(args)}", path, line)
             goto_point(line, [_number(a, path, line, "GOTO") for a in args])
             last_goto_nvals = len(args)
             circle_used = circle is not None  # a CIRCLE applies to this GOTO and its point-list lines
@@ -423,7 +454,9 @@ def read_apt(
         elif major == "ORIGIN":
             vals = [_number(a, path, line, "ORIGIN") for a in args]
             if any(v != 0.0 for v in vals):
-                raise ToolpathError("ORIGIN shifts the following motion; a non-zero ORIGIN is not supported", path, line)
+                raise ToolpathError(
+                    "ORIGIN shifts the following motion; a non-zero ORIGIN is not supported", path, line
+                )
         elif first in REFUSED_MOTION or major in REFUSED_MOTION:
             raise ToolpathError(REFUSED_MOTION.get(major, REFUSED_MOTION.get(first)), path, line)
         elif first not in KNOWN_IGNORED and major not in KNOWN_IGNORED:
@@ -435,7 +468,9 @@ def read_apt(
         listing = ", ".join(f"{w} (line {ln})" for w, ln in unknown.items())
         warn(path, f"ignored unknown APT statements (no motion interpreted from them): {listing}")
     if frame_note:
-        warn(path, f"frame changed at line {frame_note[0]}: later points were converted into the frame of the first GOTO")
+        warn(
+            path, f"frame changed at line {frame_note[0]}: later points were converted into the frame of the first GOTO"
+        )
     if not len(out):
         raise ToolpathError("no GOTO blocks", path, None)
     lines, xyz, ijk, _rot, feed, rapid, exempt, ops = out.arrays()
@@ -584,8 +619,15 @@ def _cycle(args: list[str], scale: float, modal_feed: float, rpm: float | None, 
         raise ToolpathError(f"CYCLE: depth must be > 0 and clearance >= 0, got {depth:g} and {clear:g} mm", path, line)
     if kind in ("deep", "chip") and step <= 0:
         raise ToolpathError(f"CYCLE/{up[0]}: pecking needs STEP,s > 0", path, line)
-    return {"kind": kind, "depth": depth, "clear": clear, "step": step, "feed": feed / 1000.0, "rapid_out": rapid_out,
-            "line": line}
+    return {
+        "kind": kind,
+        "depth": depth,
+        "clear": clear,
+        "step": step,
+        "feed": feed / 1000.0,
+        "rapid_out": rapid_out,
+        "line": line,
+    }
 
 
 def _hole(out: PathBuilder, cyc: dict, line: int, p, u, pos, op, path) -> None:
@@ -644,7 +686,11 @@ def write_apt(
         out.append("CUTTER/" + ",".join(_fmt(v, decimals) for v in cutter))
     out.append("MULTAX/ON")
     x, y, z, i, j, k = (df[c].to_numpy() for c in "xyzijk")
-    feed = df["feed"].cast(pl.Float64).fill_null(float("nan")).to_numpy() if "feed" in df.columns else np.full(len(x), np.nan)
+    feed = (
+        df["feed"].cast(pl.Float64).fill_null(float("nan")).to_numpy()
+        if "feed" in df.columns
+        else np.full(len(x), np.nan)
+    )
     rapid = (df["motion"] == "rapid").fill_null(False).to_numpy() if "motion" in df.columns else np.isnan(feed)
     ops = df["operation"].to_list() if "operation" in df.columns else [None] * len(x)
     last_feed = None

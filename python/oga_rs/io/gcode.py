@@ -91,11 +91,43 @@ _HARMLESS_KEYWORDS = frozenset(
 _FRAME_KEYWORDS = frozenset(
     "TRANS ATRANS ROT AROT ROTS AROTS SCALE ASCALE MIRROR AMIRROR CYCLE800 CRPL G58 G59 TOFRAME TOROT PAROT".split()
 )
-_ORIENTATION_KEYWORDS = frozenset("ORIEULER ORIRPY ORIRPY2 ORIVIRT1 ORIVIRT2 ORIPLANE ORICONCW ORICONCCW ORICONIO".split())
-_FLOW_KEYWORDS = frozenset("DEF IF ELSE ENDIF WHILE ENDWHILE FOR ENDFOR LOOP ENDLOOP REPEAT GOTOF GOTOB GOTO LABEL CASE MCALL PROC".split())
+_ORIENTATION_KEYWORDS = frozenset(
+    "ORIEULER ORIRPY ORIRPY2 ORIVIRT1 ORIVIRT2 ORIPLANE ORICONCW ORICONCCW ORICONIO".split()
+)
+_FLOW_KEYWORDS = frozenset(
+    "DEF IF ELSE ENDIF WHILE ENDWHILE FOR ENDFOR LOOP ENDLOOP REPEAT GOTOF GOTOB GOTO LABEL CASE MCALL PROC".split()
+)
 
 # G codes that change nothing this reader models.
-_G_IGNORED = {17, 18, 19, 40, 43, 49, 54, 55, 56, 57, 58, 59, 60, 61, 64, 80, 94, 98, 99, 500, 601, 602, 641, 642, 643, 644, 645}
+_G_IGNORED = {
+    17,
+    18,
+    19,
+    40,
+    43,
+    49,
+    54,
+    55,
+    56,
+    57,
+    58,
+    59,
+    60,
+    61,
+    64,
+    80,
+    94,
+    98,
+    99,
+    500,
+    601,
+    602,
+    641,
+    642,
+    643,
+    644,
+    645,
+}
 _G_DECIMAL_IGNORED = {43.4, 61.1, 64.0, 54.1, 59.1, 59.2, 59.3}
 _G_REFUSED = {
     5: "spline G5",
@@ -146,11 +178,16 @@ def _strip_comments(raw: str, path, line: int) -> str:
     return "".join(out).strip()
 
 
-_HEIDENHAIN = re.compile(r"^\s*\d+\s+(BEGIN\s+PGM|END\s+PGM|TOOL\s+CALL|BLK\s+FORM|CYCL\s+DEF|L\s+[XYZIJKABC][+-]|CC\s+X|LBL\s)", re.I)
+_HEIDENHAIN = re.compile(
+    r"^\s*\d+\s+(BEGIN\s+PGM|END\s+PGM|TOOL\s+CALL|BLK\s+FORM|CYCL\s+DEF|L\s+[XYZIJKABC][+-]|CC\s+X|LBL\s)", re.I
+)
 _SIEMENS_STRING = re.compile(r'(\bT\s*=\s*"[^"]*")|(\bMSG\s*\(\s*"[^"]*"\s*\))', re.I)
 _SIEMENS_VARIABLE = re.compile(r"(^|\s)(DEF\s|R\d+\s*=|_[A-Z0-9_]*\s*=|\$[A-Z])|\b[A-Z][A-Z0-9]*\s*=\s*[A-Z_(]", re.I)
 _ORIENT_WORD = re.compile(r"\b(A2|B2|C2|A4|B4|C4|A5|B5|C5|LEAD|TILT|THETA)\s*=", re.I)
-_LINUXCNC_O = re.compile(r"^O\s*(\d+|<[^>]*>)\s*(SUB|ENDSUB|CALL|IF|ELSE|ELSEIF|ENDIF|DO|WHILE|ENDWHILE|REPEAT|ENDREPEAT|RETURN|BREAK|CONTINUE)\b", re.I)
+_LINUXCNC_O = re.compile(
+    r"^O\s*(\d+|<[^>]*>)\s*(SUB|ENDSUB|CALL|IF|ELSE|ELSEIF|ENDIF|DO|WHILE|ENDWHILE|REPEAT|ENDREPEAT|RETURN|BREAK|CONTINUE)\b",
+    re.I,
+)
 
 
 def _program_lines(text: str):
@@ -167,7 +204,9 @@ def _program_lines(text: str):
             lo = pct[0] + 1
         else:
             hi = pct[0]
-    return [(i + 1, lines[i]) for i in range(lo, hi)], sum(1 for i in range(0, len(lines)) if (i < lo - 1 or i > hi) and lines[i].strip())
+    return [(i + 1, lines[i]) for i in range(lo, hi)], sum(
+        1 for i in range(0, len(lines)) if (i < lo - 1 or i > hi) and lines[i].strip()
+    )
 
 
 def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None):
@@ -221,7 +260,9 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None):
         if '"' in body:
             body = _SIEMENS_STRING.sub(" ", body)
             if '"' in body:
-                raise ToolpathError(f"quoted text {body[:30]!r}: only T=\"name\" and MSG(\"...\") are understood", path, line)
+                raise ToolpathError(
+                    f'quoted text {body[:30]!r}: only T="name" and MSG("...") are understood', path, line
+                )
         if "#" in body or "[" in body:
             raise ToolpathError(
                 "LinuxCNC/Fanuc parameters or expressions (#, [...]) are not evaluated; post the program with numbers",
@@ -427,7 +468,9 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None):
                 feed_mm = math.nan
             else:
                 if spindle is None:
-                    raise ToolpathError("per-revolution feed (G95) needs the spindle speed S: none programmed", path, line)
+                    raise ToolpathError(
+                        "per-revolution feed (G95) needs the spindle speed S: none programmed", path, line
+                    )
                 feed_mm = feed_word * feed_units_scale * spindle
         else:
             feed_mm = feed_word * feed_units_scale
@@ -435,7 +478,9 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None):
         u_now = vec
         if is_arc:
             if any(math.isnan(c) for c in pos):
-                raise ToolpathError("arc from an unknown position: program X, Y and Z before the first G2/G3", path, line)
+                raise ToolpathError(
+                    "arc from an unknown position: program X, Y and Z before the first G2/G3", path, line
+                )
             fa, sa, na = _PLANES[plane]
             normal = [0.0, 0.0, 0.0]
             normal[na] = 1.0
@@ -450,10 +495,14 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None):
             else:
                 if letters[na] in ijk and abs(ijk[letters[na]]) > 1e-12:
                     raise ToolpathError(
-                        f"arc centre offset {letters[na]} along the plane normal (G{plane}); check the plane", path, line
+                        f"arc centre offset {letters[na]} along the plane normal (G{plane}); check the plane",
+                        path,
+                        line,
                     )
                 if not (letters[fa] in ijk or letters[sa] in ijk):
-                    raise ToolpathError(f"arc without centre words {letters[fa]}/{letters[sa]} or R (G{plane})", path, line)
+                    raise ToolpathError(
+                        f"arc without centre words {letters[fa]}/{letters[sa]} or R (G{plane})", path, line
+                    )
                 centre = list(pos)
                 for ax in (fa, sa):
                     off = ijk.get(letters[ax], 0.0)
@@ -464,9 +513,22 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None):
                 if turns != int(turns) or turns < 1:
                     raise ToolpathError(f"arc turns P must be a whole number >= 1, got P{turns:g}", path, line)
                 extra = int(turns) - 1
-            length = out.arc(line, tuple(pos), tuple(target), tuple(centre), tuple(normal), vec, new_vec,
-                             feed_mm / 1000.0, None, extra_turns=extra, full_if_closed=full,
-                             rot0=rot_before, rot1=rot_now, what=f"G{motion} arc")
+            length = out.arc(
+                line,
+                tuple(pos),
+                tuple(target),
+                tuple(centre),
+                tuple(normal),
+                vec,
+                new_vec,
+                feed_mm / 1000.0,
+                None,
+                extra_turns=extra,
+                full_if_closed=full,
+                rot0=rot_before,
+                rot1=rot_now,
+                what=f"G{motion} arc",
+            )
             if feed_mode == 93:
                 out.feed[-1] = length * block_f / 1000.0
         else:
@@ -584,9 +646,7 @@ def read_gcode_joints(
     """
     out, form = _parse(path, chord_tolerance, start)
     if form == "vector":
-        raise ToolpathError(
-            "tool-vector program (A3/B3/C3): no joint values; use read_toolpath", path, out.lines[0]
-        )
+        raise ToolpathError("tool-vector program (A3/B3/C3): no joint values; use read_toolpath", path, out.lines[0])
     lines, xyz, _ijk, rot, feed, rapid, _exempt, _ops = out.arrays()
     feed = np.where(rapid, np.nan, feed)
     return pl.DataFrame(
@@ -605,9 +665,7 @@ def read_gcode_joints(
     )
 
 
-def write_gcode(
-    df: pl.DataFrame, path: Path, *, decimals: int = 6, comments: list[str] | None = None
-) -> None:
+def write_gcode(df: pl.DataFrame, path: Path, *, decimals: int = 6, comments: list[str] | None = None) -> None:
     """Siemens 840D tool-vector form: ``N.. G0|G1 X Y Z A3= B3= C3= F`` (G0 for
     ``motion == "rapid"``; without a motion column, for a null feed) with
     modal words left out when their printed value does not change (all three
@@ -616,7 +674,11 @@ def write_gcode(
     out: list[str] = [f"; {ln}".rstrip() for c in (comments or []) for ln in (str(c).splitlines() or [""])]
     out += ["G90 G21 G94 G17", "TRAORI", "ORIWKS"]
     x, y, z, i, j, k = (df[c].to_numpy().astype(float) for c in "xyzijk")
-    feed = df["feed"].cast(pl.Float64).fill_null(float("nan")).to_numpy() if "feed" in df.columns else np.full(len(x), np.nan)
+    feed = (
+        df["feed"].cast(pl.Float64).fill_null(float("nan")).to_numpy()
+        if "feed" in df.columns
+        else np.full(len(x), np.nan)
+    )
     rapid = (df["motion"] == "rapid").fill_null(False).to_numpy() if "motion" in df.columns else np.isnan(feed)
     prev = {"G": None, "X": None, "Y": None, "Z": None, "V": None, "F": None}
     n = 0

@@ -49,11 +49,7 @@ def _from_frame(df: pl.DataFrame, line_of: np.ndarray, path, reversal_angle, tra
         raise ToolpathError(f"missing column(s) {', '.join(missing)}; need x, y, z, i, j, k", path, None)
     xyz = np.column_stack([_numeric(df, c, line_of, path, required=True) for c in "xyz"])
     ijk = np.column_stack([_numeric(df, c, line_of, path, required=True) for c in "ijk"])
-    feed = (
-        _numeric(df, "feed", line_of, path, required=False)
-        if "feed" in df.columns
-        else np.full(len(df), np.nan)
-    )
+    feed = _numeric(df, "feed", line_of, path, required=False) if "feed" in df.columns else np.full(len(df), np.nan)
     rapid = None
     if "motion" in df.columns:
         m = df["motion"].cast(pl.Utf8).str.strip_chars().str.to_lowercase()
@@ -70,7 +66,9 @@ def _from_frame(df: pl.DataFrame, line_of: np.ndarray, path, reversal_angle, tra
     return finish(path, line_of, xyz, ijk, feed, rapid, extra, reversal_angle=reversal_angle, operation=ops)
 
 
-def read_csv(path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG, travel=None) -> pl.DataFrame:
+def read_csv(
+    path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG, travel=None
+) -> pl.DataFrame:
     try:
         header = pl.read_csv(path, n_rows=0).columns
         overrides = {c: pl.String for c in (*REQUIRED, "feed", "motion", "operation") if c in header}
@@ -87,7 +85,9 @@ def read_csv(path: str | os.PathLike[str], *, reversal_angle: float | None = REV
     return _from_frame(df, line_of, path, reversal_angle, travel)
 
 
-def read_parquet(path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG, travel=None) -> pl.DataFrame:
+def read_parquet(
+    path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG, travel=None
+) -> pl.DataFrame:
     try:
         df = pl.read_parquet(path)
     except pl.exceptions.PolarsError as e:
