@@ -72,7 +72,8 @@ def main() -> None:
 
 
 def _load() -> str:
-    return "load average %.2f %.2f %.2f on %d cores" % (*os.getloadavg(), os.cpu_count() or 0)
+    la = os.getloadavg()
+    return f"load average {la[0]:.2f} {la[1]:.2f} {la[2]:.2f} on {os.cpu_count() or 0} cores"
 
 
 def _agree(core: search.SearchResult, ref, decisions: int) -> bool:

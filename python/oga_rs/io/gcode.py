@@ -475,7 +475,6 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None):
         else:
             feed_mm = feed_word * feed_units_scale
         rot_now = (rot[0], rot[1])
-        u_now = vec
         if is_arc:
             if any(math.isnan(c) for c in pos):
                 raise ToolpathError(
