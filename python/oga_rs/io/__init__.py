@@ -138,7 +138,25 @@ def read_toolpath_with_warnings(
     path: str | os.PathLike[str], format: str | None = None, **kwargs
 ) -> tuple[pl.DataFrame, list[str]]:
     """:func:`read_toolpath` returning ``(table, warnings)``: the
-    :class:`ToolpathWarning` messages as strings, in order, not printed."""
+    :class:`ToolpathWarning` messages as strings, in order, not printed.
+
+    Parameters
+    ----------
+    path : path-like
+        The toolpath file.
+    format : str, optional
+        The dialect, as in :func:`read_toolpath` (default: from the extension
+        or the content).
+    **kwargs
+        The keyword options of :func:`read_toolpath` (``reversal_angle`` deg,
+        ``chord_tolerance`` mm, ``start`` mm, ``travel``).
+
+    Returns
+    -------
+    tuple of (polars.DataFrame, list of str)
+        The toolpath table of :func:`read_toolpath` and the reader warnings
+        (records that move nothing, notes on the dialect), in file order.
+    """
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ToolpathWarning)
         df = read_toolpath(path, format, **kwargs)
@@ -171,6 +189,30 @@ def write_toolpath(
     only apply to APT. CSV and Parquet keep every column but ``line``, at full
     precision. An existing file is never replaced unless ``overwrite=True``
     (FileExistsError). The file appears complete or not at all.
+
+    Parameters
+    ----------
+    df : polars.DataFrame
+        The toolpath table (``x, y, z`` mm, ``i, j, k``, optional ``feed`` m/min).
+    path : path
+        The output file.
+    format : {"apt", "cl", "gcode", "csv", "parquet"}, optional
+        The dialect (default: from the extension).
+    overwrite : bool
+        Replace an existing file.
+    decimals : int
+        Decimals of the positions (mm) in APT and G-code.
+    comments : sequence of str, optional
+        Comment lines at the top.
+    partno : str, optional
+        APT ``PARTNO``.
+    cutter : sequence of float, optional
+        APT ``CUTTER/d,r,e,f,a,b,h`` values (mm, deg).
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
     """
     fmt = resolve_format(path, format)
     p = Path(path)

@@ -642,6 +642,22 @@ def read_gcode_joints(
     A 3-axis program gives A = C = 0; a tool-vector program (A3/B3/C3) has
     no joint values and is refused. Duplicate consecutive blocks are kept
     (no validation beyond parsing).
+
+    Parameters
+    ----------
+    path : path-like
+        The G-code file.
+    chord_tolerance : float
+        Chordal tolerance for sampling arcs into rows, mm.
+    start : (x, y, z), optional
+        The position before the first block, mm (programs whose first moves
+        leave axes out).
+
+    Returns
+    -------
+    polars.DataFrame
+        ``block, line, X, Y, Z`` (mm), ``A, C`` (deg), ``feed`` (m/min),
+        ``motion``.
     """
     out, form = _parse(path, chord_tolerance, start)
     if form == "vector":
