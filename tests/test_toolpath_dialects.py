@@ -270,7 +270,9 @@ def test_gcode_inverse_time_feed():
     assert all(v == pytest.approx(5 * math.pi * 3 / 1000) for v in f[(8,)])
     assert f[(10,)] == [0.5]  # G94 again
     assert any("inverse-time (G93) block(s) move only rotary axes (lines 7)" in n for n in notes)
-    j = read_gcode_joints(DIA / "linuxcnc_g93.ngc")
+    # the joint reader parses the same blocks, so it warns about the same line
+    with pytest.warns(ToolpathWarning, match=r"move only rotary axes \(lines 7\)"):
+        j = read_gcode_joints(DIA / "linuxcnc_g93.ngc")
     assert j.filter(pl.col("line") == 7)[["A", "C"]].row(0) == (20.0, 90.0)
     # A/C move linearly along the arc of line 8 (unchanged there)
     assert (j.filter(pl.col("line") == 8)["C"] == 90.0).all()
