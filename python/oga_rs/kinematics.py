@@ -77,8 +77,21 @@ def ikt(machine: Machine, cl_u: Any, previous: Any = None) -> np.ndarray:
 
 
 def fkt(machine: Machine, q: Any) -> np.ndarray:
-    """Forward kinematics: ``q`` (N, 5) ``[X, Y, Z, A, C]`` (mm, deg) →
-    (N, 6) ``[x, y, z, i, j, k]`` (workpiece C_L in mm, unit tool axis)."""
+    """Forward kinematics of the machine.
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine (its kinematic chain).
+    q : array_like (N, 5)
+        Joint positions ``[X, Y, Z, A, C]``, mm and deg.
+
+    Returns
+    -------
+    numpy.ndarray (N, 6)
+        ``[x, y, z, i, j, k]``: tool tip C_L in the workpiece frame (mm) and the
+        unit tool axis.
+    """
     rows = _as_rows(q, 5, "q", "[X, Y, Z, A, C]")
     return _core.fkt(_core_of(machine), rows)
 
@@ -89,6 +102,7 @@ def toolpath_from_joints(machine: Machine, joints: Any) -> Any:
     Parameters
     ----------
     machine : Machine
+        The machine (its kinematic chain).
     joints : polars.DataFrame
         Columns ``X, Y, Z`` (mm), ``A, C`` (deg) per block, as
         :func:`oga_rs.io.read_gcode_joints` returns them; ``block``, ``line``,
