@@ -125,3 +125,27 @@ def test_corner_part_flags_are_counted() -> None:
     bound = df["cutter_bound"].to_numpy()
     assert s["n_flagged"] == int((raw > bound).sum())
     assert s["max_abs_um"] <= bound.max() * 1e3 + 1e-9
+
+
+def test_search_objective_leaves_out_non_cutting_samples() -> None:
+    # (3.4) over the cutting samples: the search's core objective (mean over
+    # all N samples, non-cutting ones counting 0) is the summary's mean over
+    # the N_cut cutting samples times N_cut / N, with the same gains. The middle
+    # third of the setpoints is marked "rapid" (non-cutting).
+    from oga_rs.search import best_fixed
+
+    m = Machine.mikron_ucp710()
+    tp = read_toolpath("fixtures/parts/thesis_like_yza.cl").head(40)
+    sp = plan(m, tp, feed=3.0)
+    n = sp.height
+    k = np.arange(n)
+    sp = sp.with_columns(motion=pl.Series(np.where((k > n // 3) & (k < 2 * n // 3), "rapid", "feed")))
+    n_cut = int((sp["motion"] == "feed").sum())
+    r = best_fixed(m, sp, axes=("Y",))
+    assert r.metrics["n_non_cutting"] == n - n_cut > 0
+    assert r.counts["core_metric_um"] == pytest.approx(r.metrics["mean_abs_um"] * n_cut / n, rel=1e-9)
+    # without the motion column every sample counts, in both
+    r_all = best_fixed(m, sp.drop("motion"), axes=("Y",))
+    assert r_all.metrics["n_non_cutting"] == 0
+    assert r_all.counts["core_metric_um"] == pytest.approx(r_all.metrics["mean_abs_um"], rel=1e-9)
+    assert r_all.counts["core_metric_um"] > r.counts["core_metric_um"] * 1.2

@@ -115,6 +115,15 @@ def _reference(ref_clu: np.ndarray, tool: Tool, tilt_deg: float, yaw_deg: float,
     )
 
 
+def _cutting_of(setpoints: pl.DataFrame) -> np.ndarray | None:
+    """Per sample, does the setpoint cut: its ``motion`` is "feed" (None
+    without a ``motion`` column: every sample cuts). The reference mask of
+    :func:`contour_error` and of the searches' objective."""
+    if "motion" not in setpoints.columns:
+        return None
+    return (setpoints["motion"] == "feed").fill_null(True).to_numpy()
+
+
 def contour_error_cl(
     ref_clu: Any,
     act_clu: Any,
@@ -347,8 +356,8 @@ def contour_error(
     ref = fkt(machine, qr)
     act = fkt(machine, qa)
     options.setdefault("drop_standstill", True)
-    if "motion" in setpoints.columns and "cutting" not in options:
-        options["cutting"] = (setpoints["motion"] == "feed").fill_null(True).to_numpy()
+    if "cutting" not in options:
+        options["cutting"] = _cutting_of(setpoints)
     if "t" in setpoints.columns and setpoints.height > 1:
         w = default_window(float(setpoints["t"][1] - setpoints["t"][0]))
         options.setdefault("window_back", w)
