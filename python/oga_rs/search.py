@@ -293,17 +293,18 @@ def moving_axes(setpoints: pl.DataFrame, tol: float = 1e-9) -> tuple[str, ...]:
 
 def _reference(
     machine: Machine,
-    setpoints: pl.DataFrame,
     q: np.ndarray,
     tool: Tool,
     tilt_deg: float,
     yaw_deg: float,
     estimator: str,
     te: float,
+    cutting: np.ndarray | None = None,
 ):
-    """The contour reference with exactly the options `contour_error` uses
-    (non-cutting samples, motion other than "feed", count 0 in the objective
-    as they are left out of the summary)."""
+    """The contour reference with exactly the options `contour_error` uses;
+    ``cutting`` (the setpoints' :func:`oga_rs.contour._cutting_of`): samples
+    that do not cut count 0 in the objective, as they are left out of the
+    summary."""
     clu = fkt(machine, q)
     w = default_window(te)
     return _core.ContourReference(
@@ -317,7 +318,7 @@ def _reference(
         drop_standstill=True,
         window_back=w,
         window_ahead=w,
-        cutting=_cutting_of(setpoints),
+        cutting=cutting,
     )
 
 
@@ -493,7 +494,7 @@ def best_fixed(
     te = sample_period(setpoints["t"].to_numpy())
     axes = tuple(axes or moving_axes(setpoints))
     _check_kinematic_feasibility(machine, q, te, axes)
-    ref = _reference(machine, setpoints, q, tool, tilt_deg, yaw_deg, config.estimator, te)
+    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te, _cutting_of(setpoints))
     t0 = time.perf_counter()
     out = _run_core(
         "best fixed gains (r0)",
@@ -622,7 +623,7 @@ def _run_oga(
         laws, kg_ranges = _rst_setup(machine, setpoints, rst, axes, config)
     else:
         kg_ranges = {a: _kglobal_range(machine, a, kp0[a], kf0[a], config) for a in axes}
-    ref = _reference(machine, setpoints, q, tool, tilt_deg, yaw_deg, config.estimator, te)
+    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te, _cutting_of(setpoints))
     starts: list[int] = []
     if method == "a":
         starts = horizon_starts(np.asarray(ref.contacts()["cc"]), config.c0)
@@ -1114,7 +1115,7 @@ def optimise(
     transition = max(1, round(0.036 / te)) if transition is None else transition
     reversal_spacing = max(1, round(0.018 / te)) if reversal_spacing is None else reversal_spacing
     s = setpoints["s"].to_numpy() if "s" in setpoints.columns else np.arange(n, dtype=np.float64)
-    ref = _reference(machine, setpoints, q, tool, tilt_deg, yaw_deg, config.estimator, te)
+    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te, _cutting_of(setpoints))
     kg_ranges = [_kglobal_range(machine, a, float(w[0, 0]), float(w[0, 1]), config) for a, w in zip(axes, warm)]
     options = {
         "knots": knots,
