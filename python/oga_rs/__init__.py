@@ -7,7 +7,7 @@ contouring control for multi-axis machine tools*, Univ. Paris-Saclay, 2018.
 
 from ._core import __version__
 from .io import read_toolpath, write_toolpath
-from . import gpc, linear
+from . import data, gpc, linear
 from .machine import AXES, Machine
 from .contour import Tool, contour_error, contour_summary
 from .planning import PlanReport, plan
@@ -21,6 +21,7 @@ __all__ = [
     "__version__",
     "contour_error",
     "contour_summary",
+    "data",
     "gpc",
     "linear",
     "plan",

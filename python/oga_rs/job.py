@@ -9,9 +9,9 @@ a file (unknown keys are errors naming the key); :func:`run_job` runs the
 pipeline plan → cases → saved results → optional report and export.
 
 Relative ``machine`` and ``part`` paths are read relative to the job file's
-folder, then the working directory, then the oga-rs source tree (for the
-bundled ``fixtures/``); ``outputs.directory`` is relative to the
-working directory.
+folder, then the working directory; a name without a file (``part =
+"thesis_like_yza"``) is a bundled one (:mod:`oga_rs.data`);
+``outputs.directory`` is relative to the working directory.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+from . import data
 from .machine import AXES
 
 __all__ = ["CASE_GAINS", "CaseSpec", "Job", "JobError", "default_template", "load_job", "parse_job", "run_job"]
@@ -30,8 +31,6 @@ __all__ = ["CASE_GAINS", "CaseSpec", "Job", "JobError", "default_template", "loa
 #: Case number → the ``gains`` argument of :func:`oga_rs.search.oga_a` / ``oga_b``.
 CASE_GAINS = {"1": "kp", "2": "kf", "3": "both", "4": "global"}
 CONTROLLERS = ("p+ffw", "gpc")
-#: The source tree holding the bundled ``fixtures/`` (last fallback for relative paths).
-_REPO = Path(__file__).resolve().parents[2]
 TOOL_KINDS = ("ball", "toric", "flat")
 EXPORT_FORMATS = ("csv", "json", "none")
 CASE_KEYS = {"p0", "t0", "horizon", "k_l", "c0", "lambda_p", "lambda_f", "fixed_axes", "initial_kp", "initial_kf", "kglobal_min"}
@@ -48,11 +47,11 @@ DEFAULT_TEMPLATE = '''\
 # oga-rs job file (oga run JOB.toml). Every key is optional unless marked required.
 # Units: feed m/min, te s, lengths mm, angles deg, K^P m/min/mm (rotary rad/min/mrad).
 
-# Machine: "mikron_ucp710" (bundled) or a path to a machine TOML.
+# Machine: a bundled machine (oga_rs.data.machines(), default "mikron_ucp710") or a path to a machine TOML.
 machine = "mikron_ucp710"
-# Part program (required): APT/CL, G-code, CSV or Parquet tool path.
-# Relative paths are read from the job file's folder, then the working directory, then the oga-rs source tree.
-part = "fixtures/parts/thesis_like_yza.cl"
+# Part program (required): APT/CL, G-code, CSV or Parquet tool path, or a bundled part
+# (oga_rs.data.parts()). Relative paths are read from the job file's folder, then the working directory.
+part = "thesis_like_yza"
 # Programmed feed F_prog, m/min.
 feed = 3.0
 # Position-loop sampling period Te, s (0 or absent: the machine's Te).
@@ -279,18 +278,22 @@ def parse_job(text: str, source: str | Path = "<job>", base_dir: Path | None = N
         raise JobError(f"{src}: missing required key `part` (the part program)")
     base = base_dir if base_dir is not None else Path.cwd()
 
-    def resolve(p: str) -> Path:
+    def resolve(p: str, bundled) -> Path:
         pp = Path(p).expanduser()
         if pp.is_absolute():
             return pp
-        for root in (base, Path.cwd(), _REPO):
+        for root in (base, Path.cwd()):
             if (root / pp).exists():
                 return root / pp
-        return base / pp
+        try:
+            return bundled(p)
+        except FileNotFoundError:
+            return base / pp
 
-    job = Job(source=Path(src) if src != "<job>" else None, machine="mikron_ucp710", part=resolve(ctx.string(d, "part", "")))
+    job = Job(source=Path(src) if src != "<job>" else None, machine="mikron_ucp710",
+              part=resolve(ctx.string(d, "part", ""), data.resolve_part))
     machine = ctx.string(d, "machine", "mikron_ucp710")
-    job.machine = machine if machine.lower() in ("mikron_ucp710", "mikron") else str(resolve(machine))
+    job.machine = machine if machine.lower() in ("mikron_ucp710", "mikron") else str(resolve(machine, data.resolve_machine))
     job.feed = ctx.num(d, "feed", 3.0, positive=True)
     te = ctx.num(d, "te", 0.0, minimum=0.0)
     job.te = te if te > 0 else None
