@@ -17,13 +17,12 @@ import polars as pl
 from rich.console import Console
 from rich.table import Table
 
-from . import __version__
+from . import __version__, data
 from .machine import Machine
 from .simulation import simulate, tracking_summary
 
-FIXTURES = Path(__file__).resolve().parents[2] / "fixtures"
-DEMO_SETPOINTS = FIXTURES / "setpoints" / "demo_yza.parquet"
-DEMO_PART = FIXTURES / "parts" / "thesis_like_yza.cl"
+DEMO_SETPOINTS = data.setpoints_path("demo_yza")
+DEMO_PART = data.part_path("thesis_like_yza")
 
 # Best fixed gains of Table 3.2 (thesis part): the reference case r0.
 BEST_FIXED_KP = {"Y": 1.2, "Z": 1.8, "A": 1.0}
@@ -37,10 +36,18 @@ class UsageError(Exception):
 def _load_machine(path: str | None) -> Machine:
     if path is None:
         return Machine.mikron_ucp710()
-    p = Path(path)
-    if not p.exists():
-        raise UsageError(f"machine file not found: {p}")
-    return Machine.from_toml(p)
+    try:
+        return Machine.from_toml(data.resolve_machine(path))
+    except FileNotFoundError as e:
+        raise UsageError(str(e)) from None
+
+
+def _part_path(spec: str) -> Path:
+    """A part-program file or a bundled part name (``oga_rs.data.parts()``)."""
+    try:
+        return data.resolve_part(spec)
+    except FileNotFoundError as e:
+        raise UsageError(str(e)) from None
 
 
 def _read_setpoints(path: Path) -> pl.DataFrame:
@@ -72,7 +79,7 @@ def _summary_table(title: str, summary: pl.DataFrame) -> Table:
     table = Table(title=title)
     for col, head in [
         ("axis", "axis"),
-        ("max_abs_err", "max |e| (µm|mdeg)"),
+        ("max_abs_err", "max |e|\nµm|mdeg"),
         ("rms_err", "RMS e"),
         ("v_util", "V/Vmax"),
         ("a_util", "A/Amax"),
@@ -93,20 +100,64 @@ def _summary_table(title: str, summary: pl.DataFrame) -> Table:
     return table
 
 
-def _results_table(title: str, rows: list[dict]) -> Table:
-    table = Table(title=title)
-    for head in ("case", "gains", "mean |ε_C| µm", "max |ε_C| µm", "vs r0", "worst V/A/J util", "worst I, ΔI util", "hold-infeasible", "time s"):
-        table.add_column(head, justify="right")
-    for r in rows:
-        kin = max(r["v_util"], r["a_util"], r["j_util"])
-        cur = max(r["i_util"], r["di_util"])
-        style = "red" if kin > 1.0 else "green"
-        table.add_row(
-            r["case"], r["gains"], f"{r['mean_abs_um']:.3f}", f"{r['max_abs_um']:.2f}",
-            "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
-            f"[{style}]{kin:.3f}[/{style}]", f"{cur:.3f}", str(r["hold_infeasible"]), f"{r['time_s']:.2f}",
-        )
-    return table
+#: The case table's columns: (header when there is room, label of the one-column-per-case layout).
+_RESULT_COLUMNS = (
+    ("case", "case"),
+    ("gains", "gains"),
+    ("mean |ε_C|\nµm", "mean |ε_C| µm"),
+    ("max |ε_C|\nµm", "max |ε_C| µm"),
+    ("vs r0", "vs r0"),
+    ("worst\nV/A/J", "worst V/A/J util"),
+    ("worst\nI, ΔI", "worst I, ΔI util"),
+    ("hold-\ninfeasible", "hold-infeasible"),
+    ("time\ns", "time s"),
+)
+
+
+def _result_cells(r: dict) -> list[str]:
+    kin = max(r["v_util"], r["a_util"], r["j_util"])
+    cur = max(r["i_util"], r["di_util"])
+    style = "red" if kin > 1.0 else "green"
+    return [
+        r["case"], r["gains"], f"{r['mean_abs_um']:.3f}", f"{r['max_abs_um']:.2f}",
+        "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
+        f"[{style}]{kin:.3f}[/{style}]", f"{cur:.3f}", str(r["hold_infeasible"]), f"{r['time_s']:.2f}",
+    ]
+
+
+class _ResultsTable:
+    """The case table: one row per case when it fits the terminal, else one
+    column per case (an 80-column terminal shows every name and number whole)."""
+
+    def __init__(self, title: str, rows: list[dict]):
+        self.title, self.rows = title, rows
+
+    def wide(self) -> Table:
+        table = Table(title=self.title)
+        for head, _ in _RESULT_COLUMNS:
+            table.add_column(head, justify="right")
+        for r in self.rows:
+            table.add_row(*_result_cells(r))
+        return table
+
+    def tall(self) -> Table:
+        cells = [_result_cells(r) for r in self.rows]
+        table = Table(title=self.title)
+        table.add_column("", justify="left")
+        for c in cells:
+            table.add_column(c[0], justify="right")
+        for i, (_, label) in enumerate(_RESULT_COLUMNS[1:], start=1):
+            table.add_row(label, *(c[i] for c in cells))
+        return table
+
+    def __rich_console__(self, console, options):
+        wide = self.wide()
+        natural = console.measure(wide, options=options.update(max_width=10_000)).maximum
+        yield wide if natural <= options.max_width else self.tall()
+
+
+def _results_table(title: str, rows: list[dict]) -> _ResultsTable:
+    return _ResultsTable(title, rows)
 
 
 def _row(case: str, res, r0_mean: float | None) -> dict:
@@ -133,9 +184,7 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
     from .planning import plan
 
     machine = _load_machine(args.machine)
-    part = Path(args.part) if args.part else DEMO_PART
-    if not part.exists():
-        raise UsageError(f"part program not found: {part}")
+    part = _part_path(args.part) if args.part else DEMO_PART
     out_dir = Path(args.output)
     t0 = time.perf_counter()
     setpoints, report = plan(machine, read_toolpath(part), feed=args.feed, return_report=True)
@@ -145,7 +194,7 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
                       f"Te = {machine.te * 1e3:g} ms, cycle {report.cycle_time:.2f} s "
                       f"({report.ratio:.2f}x the V/A lower bound), planned in {t_plan:.2f} s")
     cases = []
-    search.SHOW_PROGRESS = not args.json and console.is_terminal
+    search.SHOW_PROGRESS = not (args.json or args.quiet) and console.is_terminal
     r0 = search.best_fixed(machine, setpoints) if not args.quick else search.fixed(machine, setpoints)
     cases.append(("r0", r0))
     a2 = search.oga_a(machine, setpoints, gains="kf", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"))
@@ -266,8 +315,10 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
     if not args.job:
         raise UsageError("give a job file (oga run JOB.toml) or --print-default")
     jp = Path(args.job)
+    if not jp.exists() and args.job in data.jobs():
+        jp = data.job_path(args.job)
     if not jp.exists():
-        raise UsageError(f"job file not found: {jp}")
+        raise UsageError(f"job file not found: {jp} (bundled jobs: {', '.join(data.jobs())})")
     try:
         job = load_job(jp)
     except JobError as e:
@@ -310,13 +361,23 @@ def _gains_of(res, kind: str) -> dict[str, float]:
     return {c.split("_")[1]: float(res.schedule[c][0]) for c in res.schedule.columns if c.startswith(f"{kind}_")}
 
 
+def _source_tree() -> Path | None:
+    """The oga-rs checkout holding ``benchmarks/``: the one this package runs from (editable), or the working directory."""
+    for root in (Path(__file__).resolve().parents[2], Path.cwd()):
+        if (root / "benchmarks" / "__main__.py").is_file() and (root / "Cargo.toml").is_file():
+            return root
+    return None
+
+
 def cmd_bench(args: argparse.Namespace, console: Console) -> int:
     """Run every benchmark suite (benchmarks/__main__.py) of the source tree."""
     import subprocess
 
-    root = FIXTURES.parent
-    if not (root / "benchmarks" / "__main__.py").exists():
-        raise UsageError("the benchmarks live in the oga-rs source tree; run `oga bench` from an editable install of it")
+    root = _source_tree()
+    if root is None:
+        console.print("error: the benchmarks need the oga-rs source tree: run `oga bench` (or `make bench`) in a checkout",
+                      highlight=False, soft_wrap=True)
+        return 2
     return subprocess.call([sys.executable, "-m", "benchmarks"], cwd=root)
 
 
@@ -325,9 +386,7 @@ def cmd_plan(args: argparse.Namespace, console: Console) -> int:
     from .planning import plan
 
     machine = _load_machine(args.machine)
-    part = Path(args.part)
-    if not part.exists():
-        raise UsageError(f"part program not found: {part}")
+    part = _part_path(args.part)
     out = Path(args.output)
     if out.exists() and not args.overwrite:
         raise UsageError(f"{out} exists; pass --overwrite to replace it")
@@ -417,13 +476,12 @@ def cmd_batch(args: argparse.Namespace, console: Console) -> int:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="oga", description="Variable-gain contouring control (OGA) for 5-axis machine tools.")
     p.add_argument("--version", action="version", version=f"oga-rs {__version__}")
-    p.add_argument("--debug", action="store_true", help="show tracebacks")
-    p.add_argument("--json", action="store_true", help="machine-readable output")
+    _add_global_options(p, in_subcommand=False)
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo", help="bundled Mikron UCP 710 + thesis-like part: plan, r0, OGA(a2), OGA(b3), optimise")
-    d.add_argument("--machine", help="machine TOML (default: bundled Mikron UCP 710)")
-    d.add_argument("--part", help="part program (default: fixtures/parts/thesis_like_yza.cl)")
+    d.add_argument("--machine", help="machine TOML or bundled machine name (default: bundled Mikron UCP 710)")
+    d.add_argument("--part", help="part program or bundled part name (default: thesis_like_yza; see oga_rs.data.parts())")
     d.add_argument("--feed", type=float, default=3.0, help="programmed feed F_prog, m/min (default 3)")
     d.add_argument("-o", "--output", default="oga-report", help="result folder (default ./oga-report)")
     d.add_argument("--quick", action="store_true", help="use Table 3.2's gains as r0 instead of searching them")
@@ -433,7 +491,7 @@ def build_parser() -> argparse.ArgumentParser:
     bb.set_defaults(func=cmd_bench)
 
     pp = sub.add_parser("plan", help="part program -> axis setpoints (jerk-limited feedrate planning)")
-    pp.add_argument("part", help="APT/CL, G-code, CSV or Parquet toolpath")
+    pp.add_argument("part", help="APT/CL, G-code, CSV or Parquet toolpath, or a bundled part name")
     pp.add_argument("-o", "--output", required=True, help="setpoints .parquet")
     pp.add_argument("--machine")
     pp.add_argument("--feed", type=float, default=3.0, help="F_prog, m/min")
@@ -478,12 +536,26 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=cmd_export)
 
     j = sub.add_parser("run", help="run a job file: plan, cases, results, report, export")
-    j.add_argument("job", nargs="?", metavar="JOB.toml")
+    j.add_argument("job", nargs="?", metavar="JOB.toml", help="job file, or a bundled job name (oga_rs.data.jobs())")
     j.add_argument("--print-default", action="store_true", help="print a commented job template and exit")
     j.add_argument("-o", "--output", help="result folder (overrides outputs.directory)")
     j.add_argument("--overwrite", action="store_true", help="replace existing results (overrides outputs.overwrite)")
     j.set_defaults(func=cmd_run)
+    for sp in sub.choices.values():
+        _add_global_options(sp, in_subcommand=True)
     return p
+
+
+def _add_global_options(parser: argparse.ArgumentParser, *, in_subcommand: bool) -> None:
+    """--json/--debug/--quiet, accepted before and after the subcommand.
+
+    After the subcommand the default is SUPPRESS: an option not given there
+    leaves the value parsed before the subcommand untouched."""
+    default = argparse.SUPPRESS if in_subcommand else False
+    parser.add_argument("--json", action="store_true", default=default, help="machine-readable output (JSON on stdout)")
+    parser.add_argument("--debug", action="store_true", default=default, help="show tracebacks")
+    parser.add_argument("-q", "--quiet", action="store_true", default=default,
+                        help="no progress and no result text (errors and --json output still print)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -492,20 +564,23 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as e:
         return int(e.code or 0)
-    console = Console()
+    console = Console(quiet=args.quiet)
     try:
         return int(args.func(args, console))
     except UsageError as e:
         if args.debug:
             raise
+        console.quiet = False
         console.print(f"[red]error:[/red] {e}\nhint: oga {args.command} --help", highlight=False, soft_wrap=True)
         return 2
     except KeyboardInterrupt:
+        console.quiet = False
         console.print("[yellow]interrupted[/yellow]")
         return 1
     except (ValueError, OSError, ImportError) as e:
         if args.debug:
             raise
+        console.quiet = False
         console.print(f"[red]error:[/red] {e}\nhint: run with --debug for the traceback", highlight=False, soft_wrap=True)
         return 1
 
