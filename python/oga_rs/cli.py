@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from . import __version__, data
@@ -230,7 +231,7 @@ def _demo_report(cases: dict, out_dir: Path, machine: Machine, console: Console,
             return write_report(cases, out_dir, machine, overwrite=True)
     except ImportError as e:
         if not quiet:
-            console.print(f"[yellow]no report:[/yellow] {e}")
+            console.print(f"[yellow]no report:[/yellow] {escape(str(e))}")
         return None
 
 
@@ -341,11 +342,14 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
     rows = out["rows"]
     if args.json:
         print(json.dumps({"job": str(jp), "part": str(job.part), "samples": out["samples"], "te": out["te"],
-                          "cycle_time_s": out["cycle_time_s"], "cases": rows, "paths": out["paths"]}, default=float))
+                          "cycle_time_s": out["cycle_time_s"], "cases": rows, "paths": out["paths"],
+                          "notes": out["notes"]}, default=float))
         return 0
     console.print(f"{job.part.name}: {out['samples']} setpoints at Te = {out['te'] * 1e3:g} ms, cycle {out['cycle_time_s']:.2f} s")
     console.print(_results_table("Contour error (3.4) and constraint utilisation (1.0 = at the limit)", rows))
     console.print(f"results in {job.output}/" + (f", report {out['paths']['report']}" if "report" in out["paths"] else ""))
+    for note in out["notes"]:
+        console.print(f"[yellow]{escape(note)}[/yellow]")
     return 0
 
 
@@ -571,7 +575,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         console.quiet = False
-        console.print(f"[red]error:[/red] {e}\nhint: oga {args.command} --help", highlight=False, soft_wrap=True)
+        console.print(f"[red]error:[/red] {escape(str(e))}\nhint: oga {args.command} --help", highlight=False, soft_wrap=True)
         return 2
     except KeyboardInterrupt:
         console.quiet = False
@@ -581,7 +585,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         console.quiet = False
-        console.print(f"[red]error:[/red] {e}\nhint: run with --debug for the traceback", highlight=False, soft_wrap=True)
+        console.print(f"[red]error:[/red] {escape(str(e))}\nhint: run with --debug for the traceback", highlight=False, soft_wrap=True)
         return 1
 
 

@@ -540,6 +540,7 @@ def run_job(job: Job, *, progress: Callable[[str], Any] | None = None) -> dict[s
     rows = [_row(name, res, None if name == "r0" else r0_mean) for name, res in results.items()]
     out.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Any] = {"results": {}, "exports": {}}
+    notes: list[str] = []
     for name, res in results.items():
         paths["results"][name] = str(res.save(out / _safe(name), overwrite=job.overwrite))
     import polars as pl
@@ -555,6 +556,9 @@ def run_job(job: Job, *, progress: Callable[[str], Any] | None = None) -> dict[s
         say("report")
         from .report import write_report
 
-        paths["report"] = str(write_report(results, out, machine, overwrite=job.overwrite))
+        try:
+            paths["report"] = str(write_report(results, out, machine, overwrite=job.overwrite))
+        except ImportError as e:  # matplotlib is an optional extra; the saved results stand (as in `oga demo`)
+            notes.append(f"no report: {e}")
     return {"results": results, "rows": rows, "paths": paths, "samples": setpoints.height,
-            "plan_time_s": t_plan, "cycle_time_s": rep.cycle_time, "te": rep.te}
+            "plan_time_s": t_plan, "cycle_time_s": rep.cycle_time, "te": rep.te, "notes": notes}
