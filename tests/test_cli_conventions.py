@@ -87,7 +87,7 @@ def test_demo_table_fits_a_narrow_terminal(width, short_part, tmp_path, capsys, 
     monkeypatch.setenv("COLUMNS", str(width))
     assert main(["demo", "--part", str(short_part), "--quick", "-o", str(tmp_path / "rep")]) == 0
     out = capsys.readouterr().out
-    table = out[out.index("Contour error"):]
+    table = out[out.index("Contour error") :]
     _assert_fits(table, width, ["r0", "OGA(a2)", "OGA(b3)", "optimise", "mean |ε_C|", "vs r0"])
 
 

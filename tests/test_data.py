@@ -9,9 +9,8 @@ from pathlib import Path
 import pytest
 
 import oga_rs
-from oga_rs import data
-
 from conftest import FIXTURES
+from oga_rs import data
 
 
 def _stems(folder: str, pattern: str, suffix: str) -> list[str]:

@@ -12,7 +12,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import polars as pl
 from rich.console import Console
 from rich.markup import escape
@@ -120,9 +119,15 @@ def _result_cells(r: dict) -> list[str]:
     cur = max(r["i_util"], r["di_util"])
     style = "red" if kin > 1.0 else "green"
     return [
-        r["case"], r["gains"], f"{r['mean_abs_um']:.3f}", f"{r['max_abs_um']:.2f}",
+        r["case"],
+        r["gains"],
+        f"{r['mean_abs_um']:.3f}",
+        f"{r['max_abs_um']:.2f}",
         "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
-        f"[{style}]{kin:.3f}[/{style}]", f"{cur:.3f}", str(r["hold_infeasible"]), f"{r['time_s']:.2f}",
+        f"[{style}]{kin:.3f}[/{style}]",
+        f"{cur:.3f}",
+        str(r["hold_infeasible"]),
+        f"{r['time_s']:.2f}",
     ]
 
 
@@ -191,9 +196,11 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
     setpoints, report = plan(machine, read_toolpath(part), feed=args.feed, return_report=True)
     t_plan = time.perf_counter() - t0
     if not args.json:
-        console.print(f"[bold]{machine.name}[/bold], part [bold]{part.name}[/bold]: {setpoints.height} setpoints at "
-                      f"Te = {machine.te * 1e3:g} ms, cycle {report.cycle_time:.2f} s "
-                      f"({report.ratio:.2f}x the V/A lower bound), planned in {t_plan:.2f} s")
+        console.print(
+            f"[bold]{machine.name}[/bold], part [bold]{part.name}[/bold]: {setpoints.height} setpoints at "
+            f"Te = {machine.te * 1e3:g} ms, cycle {report.cycle_time:.2f} s "
+            f"({report.ratio:.2f}x the V/A lower bound), planned in {t_plan:.2f} s"
+        )
     cases = []
     search.SHOW_PROGRESS = not (args.json or args.quiet) and console.is_terminal
     r0 = search.best_fixed(machine, setpoints) if not args.quick else search.fixed(machine, setpoints)
@@ -204,7 +211,9 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
     cases.append(("OGA(b3)", b3))
     # Beyond the thesis (issue 8): the whole-trajectory optimiser from r0; a
     # small trial budget in --quick mode.
-    opt = search.optimise(machine, setpoints, gains="both", warm_start=r0, **({"max_evaluations": 3000} if args.quick else {}))
+    opt = search.optimise(
+        machine, setpoints, gains="both", warm_start=r0, **({"max_evaluations": 3000} if args.quick else {})
+    )
     cases.append(("optimise", opt))
     rows = [_row(name, res, None if name == "r0" else r0.mean_abs_um) for name, res in cases]
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -213,12 +222,23 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
     pl.DataFrame(rows).write_parquet(out_dir / "summary.parquet")
     report_path = _demo_report(dict(cases), out_dir, machine, console, args.json)
     if args.json:
-        print(json.dumps({"part": str(part), "samples": setpoints.height, "cases": rows, "output": str(out_dir),
-                          "report": None if report_path is None else str(report_path)}))
+        print(
+            json.dumps(
+                {
+                    "part": str(part),
+                    "samples": setpoints.height,
+                    "cases": rows,
+                    "output": str(out_dir),
+                    "report": None if report_path is None else str(report_path),
+                }
+            )
+        )
         return 0
     console.print(_results_table("Contour error (3.4) and constraint utilisation (1.0 = at the limit)", rows))
-    console.print(f"r0 gains: K^P = {_gains_of(r0, 'kp')}, K^F = {_gains_of(r0, 'kf')}; results in {out_dir}/"
-                  + ("" if report_path is None else f", report {report_path}"))
+    console.print(
+        f"r0 gains: K^P = {_gains_of(r0, 'kp')}, K^F = {_gains_of(r0, 'kf')}; results in {out_dir}/"
+        + ("" if report_path is None else f", report {report_path}")
+    )
     return 0
 
 
@@ -252,7 +272,11 @@ def cmd_report(args: argparse.Namespace, console: Console) -> int:
     except ValueError as e:
         raise UsageError(str(e)) from None
     machine = _load_machine(args.machine)
-    out = Path(args.output) if args.output else (paths[0] if len(paths) == 1 and paths[0].is_dir() else Path("oga-report"))
+    out = (
+        Path(args.output)
+        if args.output
+        else (paths[0] if len(paths) == 1 and paths[0].is_dir() else Path("oga-report"))
+    )
     index = write_report(cases, out, machine, overwrite=args.overwrite)
     figures = sorted(str(f) for f in out.glob("fig*.png"))
     if args.json:
@@ -341,13 +365,29 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
             out = run_job(job, progress=lambda msg: status.update(f"{msg}..."))
     rows = out["rows"]
     if args.json:
-        print(json.dumps({"job": str(jp), "part": str(job.part), "samples": out["samples"], "te": out["te"],
-                          "cycle_time_s": out["cycle_time_s"], "cases": rows, "paths": out["paths"],
-                          "notes": out["notes"]}, default=float))
+        print(
+            json.dumps(
+                {
+                    "job": str(jp),
+                    "part": str(job.part),
+                    "samples": out["samples"],
+                    "te": out["te"],
+                    "cycle_time_s": out["cycle_time_s"],
+                    "cases": rows,
+                    "paths": out["paths"],
+                    "notes": out["notes"],
+                },
+                default=float,
+            )
+        )
         return 0
-    console.print(f"{job.part.name}: {out['samples']} setpoints at Te = {out['te'] * 1e3:g} ms, cycle {out['cycle_time_s']:.2f} s")
+    console.print(
+        f"{job.part.name}: {out['samples']} setpoints at Te = {out['te'] * 1e3:g} ms, cycle {out['cycle_time_s']:.2f} s"
+    )
     console.print(_results_table("Contour error (3.4) and constraint utilisation (1.0 = at the limit)", rows))
-    console.print(f"results in {job.output}/" + (f", report {out['paths']['report']}" if "report" in out["paths"] else ""))
+    console.print(
+        f"results in {job.output}/" + (f", report {out['paths']['report']}" if "report" in out["paths"] else "")
+    )
     for note in out["notes"]:
         console.print(f"[yellow]{escape(note)}[/yellow]")
     return 0
@@ -379,8 +419,11 @@ def cmd_bench(args: argparse.Namespace, console: Console) -> int:
 
     root = _source_tree()
     if root is None:
-        console.print("error: the benchmarks need the oga-rs source tree: run `oga bench` (or `make bench`) in a checkout",
-                      highlight=False, soft_wrap=True)
+        console.print(
+            "error: the benchmarks need the oga-rs source tree: run `oga bench` (or `make bench`) in a checkout",
+            highlight=False,
+            soft_wrap=True,
+        )
         return 2
     return subprocess.call([sys.executable, "-m", "benchmarks"], cwd=root)
 
@@ -396,13 +439,21 @@ def cmd_plan(args: argparse.Namespace, console: Console) -> int:
         raise UsageError(f"{out} exists; pass --overwrite to replace it")
     sp, report = plan(machine, read_toolpath(part), feed=args.feed, te=args.te, return_report=True)
     sp.write_parquet(out)
-    info = {"output": str(out), "samples": report.n_samples, "te": report.te, "cycle_time": report.cycle_time,
-            "lower_bound_time": report.lower_bound_time, "ratio": report.ratio}
+    info = {
+        "output": str(out),
+        "samples": report.n_samples,
+        "te": report.te,
+        "cycle_time": report.cycle_time,
+        "lower_bound_time": report.lower_bound_time,
+        "ratio": report.ratio,
+    }
     if args.json:
         print(json.dumps(info))
     else:
-        console.print(f"{out}: {report.n_samples} samples at Te = {report.te * 1e3:g} ms, cycle {report.cycle_time:.3f} s "
-                      f"(V/A lower bound {report.lower_bound_time:.3f} s, ratio {report.ratio:.2f})")
+        console.print(
+            f"{out}: {report.n_samples} samples at Te = {report.te * 1e3:g} ms, cycle {report.cycle_time:.3f} s "
+            f"(V/A lower bound {report.lower_bound_time:.3f} s, ratio {report.ratio:.2f})"
+        )
         console.print(report.utilisation)
     return 0
 
@@ -414,8 +465,15 @@ def cmd_simulate(args: argparse.Namespace, console: Console) -> int:
     if out.exists() and not args.overwrite:
         raise UsageError(f"{out} exists; pass --overwrite to replace it")
     axes = tuple(a.strip() for a in args.axes.split(","))
-    response = simulate(machine, setpoints, kp=_parse_gains(args.kp, "kp"), kf=_parse_gains(args.kf, "kf"),
-                        kglobal=_parse_gains(args.kglobal, "kglobal"), axes=axes, friction=not args.no_friction)
+    response = simulate(
+        machine,
+        setpoints,
+        kp=_parse_gains(args.kp, "kp"),
+        kf=_parse_gains(args.kf, "kf"),
+        kglobal=_parse_gains(args.kglobal, "kglobal"),
+        axes=axes,
+        friction=not args.no_friction,
+    )
     response.write_parquet(out)
     summary = tracking_summary(machine, response, axes)
     if args.json:
@@ -443,14 +501,23 @@ def cmd_batch(args: argparse.Namespace, console: Console) -> int:
         raise UsageError(str(e)) from None
     out = Path(args.output)
     try:
-        df = run_batch(lib, settings, out_dir=out, engine=args.engine, scheduler=args.scheduler,
-                       workers=args.workers, progress=not args.json)
+        df = run_batch(
+            lib,
+            settings,
+            out_dir=out,
+            engine=args.engine,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            progress=not args.json,
+        )
     except RuntimeError as e:  # e.g. dask.distributed missing, scheduler unreachable
         console.print(f"[red]error:[/red] {e}", highlight=False)
         return 1
     except BatchInterrupted as e:
-        console.print(f"[yellow]interrupted[/yellow]: {e.table['part'].n_unique()} part(s) finished, "
-                      f"table in {out / 'batch_results.parquet'}; re-run to resume")
+        console.print(
+            f"[yellow]interrupted[/yellow]: {e.table['part'].n_unique()} part(s) finished, "
+            f"table in {out / 'batch_results.parquet'}; re-run to resume"
+        )
         return 1
     counts = last_run_counts()
     failed = df.filter(pl.col("status") != "ok")
@@ -463,10 +530,14 @@ def cmd_batch(args: argparse.Namespace, console: Console) -> int:
         for r in df.iter_rows(named=True):
             ok = r["status"] == "ok"
             table.add_row(
-                r["part"], r["case"] or "-", "-" if r["samples"] is None else str(r["samples"]),
-                f"{r['mean_abs_um']:.3f}" if ok else "-", f"{r['max_abs_um']:.2f}" if ok else "-",
+                r["part"],
+                r["case"] or "-",
+                "-" if r["samples"] is None else str(r["samples"]),
+                f"{r['mean_abs_um']:.3f}" if ok else "-",
+                f"{r['max_abs_um']:.2f}" if ok else "-",
                 "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
-                f"{r['time_s']:.2f}", "[green]ok[/green]" if ok else f"[red]error[/red] {r['error']}",
+                f"{r['time_s']:.2f}",
+                "[green]ok[/green]" if ok else f"[red]error[/red] {r['error']}",
             )
         console.print(table)
         console.print(f"results: {out / 'batch_results.parquet'}")
@@ -478,14 +549,18 @@ def cmd_batch(args: argparse.Namespace, console: Console) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="oga", description="Variable-gain contouring control (OGA) for 5-axis machine tools.")
+    p = argparse.ArgumentParser(
+        prog="oga", description="Variable-gain contouring control (OGA) for 5-axis machine tools."
+    )
     p.add_argument("--version", action="version", version=f"oga-rs {__version__}")
     _add_global_options(p, in_subcommand=False)
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo", help="bundled Mikron UCP 710 + thesis-like part: plan, r0, OGA(a2), OGA(b3), optimise")
     d.add_argument("--machine", help="machine TOML or bundled machine name (default: bundled Mikron UCP 710)")
-    d.add_argument("--part", help="part program or bundled part name (default: thesis_like_yza; see oga_rs.data.parts())")
+    d.add_argument(
+        "--part", help="part program or bundled part name (default: thesis_like_yza; see oga_rs.data.parts())"
+    )
     d.add_argument("--feed", type=float, default=3.0, help="programmed feed F_prog, m/min (default 3)")
     d.add_argument("-o", "--output", default="oga-report", help="result folder (default ./oga-report)")
     d.add_argument("--quick", action="store_true", help="use Table 3.2's gains as r0 instead of searching them")
@@ -524,7 +599,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("-o", "--output", default="oga-batch", help="result folder (default ./oga-batch)")
     b.set_defaults(func=cmd_batch)
     r = sub.add_parser("report", help="HTML report + PNG figures of saved results")
-    r.add_argument("results", nargs="+", metavar="RESULT", help="saved result folder(s), or a folder of results (oga demo / oga run output)")
+    r.add_argument(
+        "results",
+        nargs="+",
+        metavar="RESULT",
+        help="saved result folder(s), or a folder of results (oga demo / oga run output)",
+    )
     r.add_argument("-o", "--output", help="report folder (default: the RESULT folder when one is given)")
     r.add_argument("--machine", help="machine TOML for limits and identification (default: bundled Mikron UCP 710)")
     r.add_argument("--overwrite", action="store_true", help="replace an existing report")
@@ -558,8 +638,13 @@ def _add_global_options(parser: argparse.ArgumentParser, *, in_subcommand: bool)
     default = argparse.SUPPRESS if in_subcommand else False
     parser.add_argument("--json", action="store_true", default=default, help="machine-readable output (JSON on stdout)")
     parser.add_argument("--debug", action="store_true", default=default, help="show tracebacks")
-    parser.add_argument("-q", "--quiet", action="store_true", default=default,
-                        help="no progress and no result text (errors and --json output still print)")
+    parser.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        default=default,
+        help="no progress and no result text (errors and --json output still print)",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -575,7 +660,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         console.quiet = False
-        console.print(f"[red]error:[/red] {escape(str(e))}\nhint: oga {args.command} --help", highlight=False, soft_wrap=True)
+        console.print(
+            f"[red]error:[/red] {escape(str(e))}\nhint: oga {args.command} --help", highlight=False, soft_wrap=True
+        )
         return 2
     except KeyboardInterrupt:
         console.quiet = False
@@ -585,7 +672,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         console.quiet = False
-        console.print(f"[red]error:[/red] {escape(str(e))}\nhint: run with --debug for the traceback", highlight=False, soft_wrap=True)
+        console.print(
+            f"[red]error:[/red] {escape(str(e))}\nhint: run with --debug for the traceback",
+            highlight=False,
+            soft_wrap=True,
+        )
         return 1
 
 

@@ -48,11 +48,7 @@ def _names(kind: str, suffix: str) -> list[str]:
     folder = _folder(kind)
     if not folder.is_dir():
         return []
-    return sorted(
-        f.name[: -len(suffix)]
-        for f in folder.iterdir()
-        if f.is_file() and f.name.endswith(suffix)
-    )
+    return sorted(f.name[: -len(suffix)] for f in folder.iterdir() if f.is_file() and f.name.endswith(suffix))
 
 
 def _path(kind: str, name: str, suffix: str, listing: list[str]) -> Path:
