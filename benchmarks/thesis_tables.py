@@ -149,7 +149,8 @@ def table_4_7() -> list[str]:
 def _load() -> str:
     import os
 
-    return "load average %.2f %.2f %.2f on %d cores" % (*os.getloadavg(), os.cpu_count() or 0)
+    la = os.getloadavg()
+    return f"load average {la[0]:.2f} {la[1]:.2f} {la[2]:.2f} on {os.cpu_count() or 0} cores"
 
 
 def search_template(k_now: float, h: float, n: int, k_l: float):
