@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.deps-stamp
 LINT_STAMP := $(VENV)/.lint-stamp
 
-.PHONY: venv build-dev build test test-rust test-python demo bench calibrate clean lint
+.PHONY: venv build-dev build test test-rust test-python demo bench calibrate clean lint wheel wheel-check
 
 # The dependency lists live in pyproject.toml only: REQS prints the requirements of the
 # build system, the project and the named extras (read with tomllib, nothing is built).
@@ -22,9 +22,24 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+MATURIN := VIRTUAL_ENV=$(abspath $(VENV)) PATH=$(abspath $(BIN)):$$PATH $(BIN)/maturin
+
 # Release build of the extension, installed in the venv (editable python sources).
+# The extension is abi3 (_core.abi3.so); a per-version _core.cpython-*.so left by an
+# older build would be imported first, so it goes.
 build: $(STAMP)
-	VIRTUAL_ENV=$(abspath $(VENV)) PATH=$(abspath $(BIN)):$$PATH $(BIN)/maturin develop --release --quiet
+	rm -f python/oga_rs/_core.cpython-*.so
+	$(MATURIN) develop --release --quiet
+
+# The one wheel a user installs (cp311-abi3: CPython 3.11 and later). Same interpreter,
+# features and profile as `build`, so cargo reuses its artifacts and only packs.
+wheel: build
+	rm -f target/wheels/oga_rs-*.whl
+	$(MATURIN) build --release --quiet --interpreter $(abspath $(BIN))/python --out target/wheels
+
+# Install that wheel into a fresh venv and run the main job from an empty folder.
+wheel-check: wheel
+	.ci/wheel-check target/wheels $(PYTHON)
 
 build-dev: $(STAMP)
 	VIRTUAL_ENV=$(abspath $(VENV)) PATH=$(abspath $(BIN)):$$PATH $(BIN)/maturin develop --quiet
@@ -35,7 +50,7 @@ test-rust:
 test-python: build
 	$(BIN)/python -m pytest -q
 
-test: test-rust test-python
+test: test-rust test-python wheel-check
 
 demo: build
 	$(BIN)/oga demo

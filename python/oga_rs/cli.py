@@ -14,9 +14,10 @@ from typing import TYPE_CHECKING
 
 import polars as pl
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
-from . import __version__
+from . import __version__, data
 from .machine import Machine
 from .pipeline import BUNDLED_MACHINES
 from .simulation import simulate, tracking_summary
@@ -26,9 +27,8 @@ if TYPE_CHECKING:
 
 __all__ = ["main"]
 
-FIXTURES = Path(__file__).resolve().parents[2] / "fixtures"
-DEMO_SETPOINTS = FIXTURES / "setpoints" / "demo_yza.parquet"
-DEMO_PART = FIXTURES / "parts" / "thesis_like_yza.cl"
+DEMO_SETPOINTS = data.setpoints_path("demo_yza")
+DEMO_PART = data.part_path("thesis_like_yza")
 
 
 #: Values of --format (the reader's format names and aliases).
@@ -43,10 +43,18 @@ class UsageError(Exception):
 def _load_machine(path: str | None) -> Machine:
     if path is None:
         return Machine.mikron_ucp710()
-    p = Path(path)
-    if not p.exists():
-        raise UsageError(f"machine file not found: {p}")
-    return Machine.from_toml(p)
+    try:
+        return Machine.from_toml(data.resolve_machine(path))
+    except FileNotFoundError as e:
+        raise UsageError(str(e)) from None
+
+
+def _part_path(spec: str) -> Path:
+    """A part-program file or a bundled part name (``oga_rs.data.parts()``)."""
+    try:
+        return data.resolve_part(spec)
+    except FileNotFoundError as e:
+        raise UsageError(str(e)) from None
 
 
 def _read_setpoints(path: Path) -> pl.DataFrame:
@@ -94,7 +102,7 @@ def _summary_table(title: str, summary: pl.DataFrame) -> Table:
     table = Table(title=title)
     for _col, head in [
         ("axis", "axis"),
-        ("max_abs_err", "max |e| (µm|mdeg)"),
+        ("max_abs_err", "max |e|\nµm|mdeg"),
         ("rms_err", "RMS e"),
         ("v_util", "V/Vmax"),
         ("a_util", "A/Amax"),
@@ -115,36 +123,70 @@ def _summary_table(title: str, summary: pl.DataFrame) -> Table:
     return table
 
 
-def _results_table(title: str, rows: list[dict]) -> Table:
-    table = Table(title=title)
-    for head in (
-        "case",
-        "gains",
-        "mean |ε_C| µm",
-        "max |ε_C| µm",
-        "vs r0",
-        "worst V/A/J util",
-        "worst I, ΔI util",
-        "hold-infeasible",
-        "time s",
-    ):
-        table.add_column(head, justify="right")
-    for r in rows:
-        kin = max(r["v_util"], r["a_util"], r["j_util"])
-        cur = max(r["i_util"], r["di_util"])
-        style = "red" if kin > 1.0 else "green"
-        table.add_row(
-            r["case"],
-            r["gains"],
-            f"{r['mean_abs_um']:.3f}",
-            f"{r['max_abs_um']:.2f}",
-            "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
-            f"[{style}]{kin:.3f}[/{style}]",
-            f"{cur:.3f}",
-            str(r["hold_infeasible"]),
-            f"{r['time_s']:.2f}",
-        )
-    return table
+#: The case table's columns: (header when there is room, label of the one-column-per-case layout).
+_RESULT_COLUMNS = (
+    ("case", "case"),
+    ("gains", "gains"),
+    ("mean |ε_C|\nµm", "mean |ε_C| µm"),
+    ("max |ε_C|\nµm", "max |ε_C| µm"),
+    ("vs r0", "vs r0"),
+    ("worst\nV/A/J", "worst V/A/J util"),
+    ("worst\nI, ΔI", "worst I, ΔI util"),
+    ("hold-\ninfeasible", "hold-infeasible"),
+    ("time\ns", "time s"),
+)
+
+
+def _result_cells(r: dict) -> list[str]:
+    kin = max(r["v_util"], r["a_util"], r["j_util"])
+    cur = max(r["i_util"], r["di_util"])
+    style = "red" if kin > 1.0 else "green"
+    return [
+        r["case"],
+        r["gains"],
+        f"{r['mean_abs_um']:.3f}",
+        f"{r['max_abs_um']:.2f}",
+        "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
+        f"[{style}]{kin:.3f}[/{style}]",
+        f"{cur:.3f}",
+        str(r["hold_infeasible"]),
+        f"{r['time_s']:.2f}",
+    ]
+
+
+class _ResultsTable:
+    """The case table: one row per case when it fits the terminal, else one
+    column per case (an 80-column terminal shows every name and number whole)."""
+
+    def __init__(self, title: str, rows: list[dict]):
+        self.title, self.rows = title, rows
+
+    def wide(self) -> Table:
+        table = Table(title=self.title)
+        for head, _ in _RESULT_COLUMNS:
+            table.add_column(head, justify="right")
+        for r in self.rows:
+            table.add_row(*_result_cells(r))
+        return table
+
+    def tall(self) -> Table:
+        cells = [_result_cells(r) for r in self.rows]
+        table = Table(title=self.title)
+        table.add_column("", justify="left")
+        for c in cells:
+            table.add_column(c[0], justify="right")
+        for i, (_, label) in enumerate(_RESULT_COLUMNS[1:], start=1):
+            table.add_row(label, *(c[i] for c in cells))
+        return table
+
+    def __rich_console__(self, console, options):
+        wide = self.wide()
+        natural = console.measure(wide, options=options.update(max_width=10_000)).maximum
+        yield wide if natural <= options.max_width else self.tall()
+
+
+def _results_table(title: str, rows: list[dict]) -> _ResultsTable:
+    return _ResultsTable(title, rows)
 
 
 def demo_job(part: Path, machine: str, feed: float, output: Path, quick: bool) -> Job:
@@ -197,9 +239,7 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
     from .pipeline import gains_of, run_job
 
     _load_machine(args.machine)  # a missing machine file is a usage error before anything runs
-    part = Path(args.part) if args.part else DEMO_PART
-    if not part.exists():
-        raise UsageError(f"part program not found: {part}")
+    part = _part_path(args.part) if args.part else DEMO_PART
     out_dir = Path(args.output)
     job = demo_job(part, args.machine or "mikron_ucp710", args.feed, out_dir, args.quick)
     job.part_format = args.format
@@ -212,7 +252,7 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
                 f"({report.ratio:.2f}x the V/A lower bound), planned in {t_plan:.2f} s"
             )
 
-    search.SHOW_PROGRESS = not args.json and console.is_terminal
+    search.SHOW_PROGRESS = not (args.json or args.quiet) and console.is_terminal
     out = run_job(job, on_plan=planned, report_optional=True)
     _show_warnings(out["warnings"], console, args.json)
     rows = out["rows"]
@@ -232,7 +272,7 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
         )
         return 0
     if "report_skipped" in out["paths"]:
-        console.print(f"[yellow]no report:[/yellow] {out['paths']['report_skipped']}")
+        console.print(f"[yellow]no report:[/yellow] {escape(out['paths']['report_skipped'])}")
     console.print(_results_table("Contour error (3.4) and constraint utilisation (1.0 = at the limit)", rows))
     r0 = out["results"]["r0"]
     console.print(
@@ -328,8 +368,10 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
     if not args.job:
         raise UsageError("give a job file (oga run JOB.toml) or --print-default")
     jp = Path(args.job)
+    if not jp.exists() and args.job in data.jobs():
+        jp = data.job_path(args.job)
     if not jp.exists():
-        raise UsageError(f"job file not found: {jp}")
+        raise UsageError(f"job file not found: {jp} (bundled jobs: {', '.join(data.jobs())})")
     try:
         job = load_job(jp)
     except JobError as e:
@@ -347,10 +389,12 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
     if job.output.exists() and any(job.output.iterdir()) and not job.overwrite:
         raise UsageError(f"{job.output} exists and is not empty; pass --overwrite or set outputs.overwrite = true")
     if args.json:
-        out = run_job(job)
+        out = run_job(job, report_optional=True)
     else:
         with console.status("planning...", spinner="dots") as status:
-            out = run_job(job, progress=lambda msg: status.update(f"{msg}..."))
+            out = run_job(job, progress=lambda msg: status.update(f"{msg}..."), report_optional=True)
+    # matplotlib is an optional extra: without it the saved results stand (as in `oga demo`)
+    notes = [f"no report: {out['paths'].pop('report_skipped')}"] if "report_skipped" in out["paths"] else []
     rows = out["rows"]
     if args.json:
         print(
@@ -364,6 +408,7 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
                     "cycle_time_s": out["cycle_time_s"],
                     "cases": rows,
                     "paths": out["paths"],
+                    "notes": notes,
                 },
                 default=float,
             )
@@ -377,18 +422,31 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
     console.print(
         f"results in {job.output}/" + (f", report {out['paths']['report']}" if "report" in out["paths"] else "")
     )
+    for note in notes:
+        console.print(f"[yellow]{escape(note)}[/yellow]")
     return 0
+
+
+def _source_tree() -> Path | None:
+    """The oga-rs checkout holding ``benchmarks/``: the one this package runs from (editable), or the working directory."""
+    for root in (Path(__file__).resolve().parents[2], Path.cwd()):
+        if (root / "benchmarks" / "__main__.py").is_file() and (root / "Cargo.toml").is_file():
+            return root
+    return None
 
 
 def cmd_bench(args: argparse.Namespace, console: Console) -> int:
     """Run every benchmark suite (benchmarks/__main__.py) of the source tree."""
     import subprocess
 
-    root = FIXTURES.parent
-    if not (root / "benchmarks" / "__main__.py").exists():
-        raise UsageError(
-            "the benchmarks live in the oga-rs source tree; run `oga bench` from an editable install of it"
+    root = _source_tree()
+    if root is None:
+        console.print(
+            "error: the benchmarks need the oga-rs source tree: run `oga bench` (or `make bench`) in a checkout",
+            highlight=False,
+            soft_wrap=True,
         )
+        return 2
     return subprocess.call([sys.executable, "-m", "benchmarks"], cwd=root)
 
 
@@ -396,9 +454,7 @@ def cmd_plan(args: argparse.Namespace, console: Console) -> int:
     from .planning import plan
 
     machine = _load_machine(args.machine)
-    part = Path(args.part)
-    if not part.exists():
-        raise UsageError(f"part program not found: {part}")
+    part = _part_path(args.part)
     out = Path(args.output)
     if out.exists() and not args.overwrite:
         raise UsageError(f"{out} exists; pass --overwrite to replace it")
@@ -524,13 +580,14 @@ def build_parser() -> argparse.ArgumentParser:
         prog="oga", description="Variable-gain contouring control (OGA) for 5-axis machine tools."
     )
     p.add_argument("--version", action="version", version=f"oga-rs {__version__}")
-    p.add_argument("--debug", action="store_true", help="show tracebacks")
-    p.add_argument("--json", action="store_true", help="machine-readable output")
+    _add_global_options(p, in_subcommand=False)
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo", help="bundled Mikron UCP 710 + thesis-like part: plan, r0, OGA(a2), OGA(b3), optimise")
-    d.add_argument("--machine", help="machine TOML (default: bundled Mikron UCP 710)")
-    d.add_argument("--part", help="part program (default: fixtures/parts/thesis_like_yza.cl)")
+    d.add_argument("--machine", help="machine TOML or bundled machine name (default: bundled Mikron UCP 710)")
+    d.add_argument(
+        "--part", help="part program or bundled part name (default: thesis_like_yza; see oga_rs.data.parts())"
+    )
     d.add_argument("--format", choices=_PART_FORMATS, help=_FORMAT_HELP)
     d.add_argument("--feed", type=float, default=3.0, help="programmed feed F_prog, m/min (default 3)")
     d.add_argument("-o", "--output", default="oga-report", help="result folder (default ./oga-report)")
@@ -541,7 +598,7 @@ def build_parser() -> argparse.ArgumentParser:
     bb.set_defaults(func=cmd_bench)
 
     pp = sub.add_parser("plan", help="part program -> axis setpoints (jerk-limited feedrate planning)")
-    pp.add_argument("part", help="APT/CL, G-code, CSV or Parquet toolpath")
+    pp.add_argument("part", help="APT/CL, G-code, CSV or Parquet toolpath, or a bundled part name")
     pp.add_argument("--format", choices=_PART_FORMATS, help=_FORMAT_HELP)
     pp.add_argument("-o", "--output", required=True, help="setpoints .parquet")
     pp.add_argument("--machine")
@@ -600,13 +657,32 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=cmd_export)
 
     j = sub.add_parser("run", help="run a job file: plan, cases, results, report, export")
-    j.add_argument("job", nargs="?", metavar="JOB.toml")
+    j.add_argument("job", nargs="?", metavar="JOB.toml", help="job file, or a bundled job name (oga_rs.data.jobs())")
     j.add_argument("--print-default", action="store_true", help="print a commented job template and exit")
     j.add_argument("-o", "--output", help="result folder (overrides outputs.directory)")
     j.add_argument("--format", choices=_PART_FORMATS, help=_FORMAT_HELP)
     j.add_argument("--overwrite", action="store_true", help="replace existing results (overrides outputs.overwrite)")
     j.set_defaults(func=cmd_run)
+    for sp in sub.choices.values():
+        _add_global_options(sp, in_subcommand=True)
     return p
+
+
+def _add_global_options(parser: argparse.ArgumentParser, *, in_subcommand: bool) -> None:
+    """--json/--debug/--quiet, accepted before and after the subcommand.
+
+    After the subcommand the default is SUPPRESS: an option not given there
+    leaves the value parsed before the subcommand untouched."""
+    default = argparse.SUPPRESS if in_subcommand else False
+    parser.add_argument("--json", action="store_true", default=default, help="machine-readable output (JSON on stdout)")
+    parser.add_argument("--debug", action="store_true", default=default, help="show tracebacks")
+    parser.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        default=default,
+        help="no progress and no result text (errors and --json output still print)",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -627,22 +703,29 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as e:
         return int(e.code or 0)
-    console = Console()
+    console = Console(quiet=args.quiet)
     try:
         return int(args.func(args, console))
     except UsageError as e:
         if args.debug:
             raise
-        console.print(f"[red]error:[/red] {e}\nhint: oga {args.command} --help", highlight=False, soft_wrap=True)
+        console.quiet = False
+        console.print(
+            f"[red]error:[/red] {escape(str(e))}\nhint: oga {args.command} --help", highlight=False, soft_wrap=True
+        )
         return 2
     except KeyboardInterrupt:
+        console.quiet = False
         console.print("[yellow]interrupted[/yellow]")
         return 1
     except (ValueError, OSError, ImportError) as e:
         if args.debug:
             raise
+        console.quiet = False
         console.print(
-            f"[red]error:[/red] {e}\nhint: run with --debug for the traceback", highlight=False, soft_wrap=True
+            f"[red]error:[/red] {escape(str(e))}\nhint: run with --debug for the traceback",
+            highlight=False,
+            soft_wrap=True,
         )
         return 1
 

@@ -13,9 +13,9 @@ the key; the former batch spellings ``tilt``/``yaw`` are errors naming the new
 key); :func:`oga_rs.pipeline.run_job` (re-exported here) runs it.
 
 Relative ``machine`` and ``part`` paths are read relative to the job file's
-folder, then the working directory, then the oga-rs source tree (for the
-bundled ``fixtures/``); ``outputs.directory`` is relative to the
-working directory.
+folder, then the working directory; a name without a file (``part =
+"thesis_like_yza"``) is a bundled one (:mod:`oga_rs.data`);
+``outputs.directory`` is relative to the working directory.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
+from . import data
 from .machine import AXES
 from .pipeline import BUNDLED_MACHINES, CASE_GAINS, GPC_KGLOBAL_MIN, CaseSpec, Job, JobError, run_job
 from .search import TABLE_3_2_KF, TABLE_3_2_KP, OgaConfig
@@ -45,8 +46,6 @@ __all__ = [
 ]
 
 CONTROLLERS = ("p+ffw", "gpc")
-#: The source tree holding the bundled ``fixtures/`` (last fallback for relative paths).
-_REPO = Path(__file__).resolve().parents[2]
 TOOL_KINDS = ("ball", "toric", "flat")
 EXPORT_FORMATS = ("csv", "json", "none")
 CASE_KEYS = {
@@ -91,11 +90,11 @@ DEFAULT_TEMPLATE = """\
 # oga-rs job file (oga run JOB.toml). Every key is optional unless marked required.
 # Units: feed m/min, te s, lengths mm, angles deg, K^P m/min/mm (rotary rad/min/mrad).
 
-# Machine: "mikron_ucp710" (bundled) or a path to a machine TOML.
+# Machine: a bundled machine (oga_rs.data.machines(), default "mikron_ucp710") or a path to a machine TOML.
 machine = "mikron_ucp710"
-# Part program (required): APT/CL, G-code, CSV or Parquet tool path.
-# Relative paths are read from the job file's folder, then the working directory, then the oga-rs source tree.
-part = "fixtures/parts/thesis_like_yza.cl"
+# Part program (required): APT/CL, G-code, CSV or Parquet tool path, or a bundled part
+# (oga_rs.data.parts()). Relative paths are read from the job file's folder, then the working directory.
+part = "thesis_like_yza"
 # Programmed feed F_prog, m/min.
 feed = 3.0
 # Position-loop sampling period Te, s (0 or absent: the machine's Te).
@@ -370,22 +369,25 @@ def job_from_mapping(
         raise JobError(f"{src}: missing required key `part` (the part program)")
     base = base_dir if base_dir is not None else Path.cwd()
 
-    def resolve(p: str) -> Path:
+    def resolve(p: str, bundled) -> Path:
         pp = Path(p).expanduser()
         if pp.is_absolute():
             return pp
-        for root in (base, Path.cwd(), _REPO):
+        for root in (base, Path.cwd()):
             if (root / pp).exists():
                 return root / pp
-        return base / pp
+        try:
+            return bundled(p)
+        except FileNotFoundError:
+            return base / pp
 
     job = Job(
         source=Path(src) if src != "<job>" else None,
         machine=BUNDLED_MACHINES[0],
-        part=part if part is not None else resolve(ctx.string(d, "part", "")),
+        part=part if part is not None else resolve(ctx.string(d, "part", ""), data.resolve_part),
     )
     machine = ctx.string(d, "machine", BUNDLED_MACHINES[0])
-    job.machine = machine if machine.lower() in BUNDLED_MACHINES else str(resolve(machine))
+    job.machine = machine if machine.lower() in BUNDLED_MACHINES else str(resolve(machine, data.resolve_machine))
     fmt = ctx.string(d, "format", "")
     if fmt:
         from .io._common import resolve_format
