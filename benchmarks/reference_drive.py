@@ -54,7 +54,7 @@ class ReferenceDrive:
     def fric(self, w):
         a, b, c, d, _ = self.fr
         v = w * self.fr_vel
-        return a * math.exp(b * v) + c * math.exp(d * v) if v >= 0 else -a * math.exp(b * v) - c * math.exp(-d * v)
+        return a * math.exp(b * v) + c * math.exp(d * v) if v >= 0 else -a * math.exp(-b * v) - c * math.exp(-d * v)
 
     def rest_state(self, x0: float) -> tuple:
         """At rest at `x0`, integrators preloaded with the gravity current."""

@@ -261,7 +261,10 @@ impl AxisDrive {
         old
     }
 
-    /// Friction current (A.9) at motor speed `omega` (rad/s), for a moving axis.
+    /// Friction current (A.9) at motor speed `omega` (rad/s), for a moving axis:
+    /// a·e^{bV} + c·e^{dV} for V ≥ 0 and its odd continuation
+    /// −a·e^{−bV} − c·e^{−dV} for V < 0 (Fig A.3 shows a symmetric law; the
+    /// printed V ≤ 0 line does not meet −i_0 at V = 0⁻).
     #[inline]
     fn friction_current(&self, omega: f64) -> f64 {
         let [a, b, c, d, _] = self.fr;
@@ -269,7 +272,7 @@ impl AxisDrive {
         if v >= 0.0 {
             a * (b * v).exp() + c * (d * v).exp()
         } else {
-            -a * (b * v).exp() - c * (-d * v).exp()
+            -a * (-b * v).exp() - c * (-d * v).exp()
         }
     }
 
@@ -848,6 +851,30 @@ mod tests {
         for d in [0, 4, 8] {
             assert!((long(d) - 15.0).abs() < 1e-3 * 15.0, "d = {d}: {}", long(d));
         }
+    }
+
+    #[test]
+    fn friction_law_is_odd_for_every_axis() {
+        // (A.9) and Fig A.3: the law is symmetric, i_fr(−V) = −i_fr(V), so the
+        // viscous part grows with speed in both directions.
+        let m = Machine::mikron_ucp710();
+        for axis in AxisId::ALL {
+            let d = AxisDrive::new(&m, axis, m.machine.te, DriveOptions::default()).unwrap();
+            let f = &m.axis(axis).friction;
+            for v in [1e-9, 0.01, 0.3, 1.0, 5.0, 15.0, 30.0] {
+                let omega = v / d.fr_vel;
+                let (pos, neg) = (d.friction_current(omega), d.friction_current(-omega));
+                assert_eq!(pos.to_bits(), (-neg).to_bits(), "{axis:?} at V = {v}");
+                let law = f.a * (f.b * v).exp() + f.c * (f.d * v).exp();
+                assert!((pos - law).abs() <= 1e-12 * law.abs(), "{axis:?} at V = {v}: {pos} vs {law}");
+            }
+            // Both branches meet ±i_0 = ±(a + c) at V = 0±.
+            assert!((d.friction_current(-1e-12) + f.i0).abs() < 2e-3, "{axis:?}");
+        }
+        // The Y axis at ±30 m/min: 2.21 A of friction in both directions.
+        let d = AxisDrive::new(&m, AxisId::Y, m.machine.te, DriveOptions::default()).unwrap();
+        let w = 30.0 / d.fr_vel;
+        assert!((d.friction_current(-w) + 2.2123).abs() < 1e-3, "{}", d.friction_current(-w));
     }
 
     #[test]
