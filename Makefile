@@ -42,6 +42,8 @@ calibrate: build
 	$(MAKE) build
 	$(BIN)/python fixtures/calibration/calibrate_kp_max.py --write
 	$(MAKE) build
+	$(BIN)/python fixtures/calibration/tune_friction_compensation.py --write
+	$(MAKE) build
 
 lint:
 	cargo clippy --quiet -- -D warnings

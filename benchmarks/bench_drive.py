@@ -56,6 +56,16 @@ def main() -> str:
         f"| 3 axes x 852 samples, Rust core only | {float(figures['full_3axes_852_ms']):.2f} ms | < 10 ms | | |",
         f"| 1 axis, 25-sample horizon from a snapshot, Rust core | {float(figures['horizon_1axis_25_us']):.1f} µs | < 50 µs | | |",
         "",
+        "Fast velocity step (regrouped current step, flat current-limit segment read directly) against the same "
+        "equations in their plain order (`drive::plain`, ≤ 1e-12 mm apart, tested), timed interleaved in one process, best of 9:",
+        "",
+        "| case | fast | plain order | speed-up |",
+        "|---|---|---|---|",
+        f"| 1 axis, 25-sample horizon from a snapshot | {float(figures['horizon_fast_us']):.1f} µs | {float(figures['horizon_plain_us']):.1f} µs | "
+        f"{float(figures['horizon_plain_us']) / float(figures['horizon_fast_us']):.2f}x |",
+        f"| 3 axes x 852 samples, one after the other | {float(figures['sequential_3axes_fast_ms']):.2f} ms | {float(figures['sequential_3axes_plain_ms']):.2f} ms | "
+        f"{float(figures['sequential_3axes_plain_ms']) / float(figures['sequential_3axes_fast_ms']):.2f}x |",
+        "",
         f"machine: {platform.processor() or platform.machine()}, {__import__('os').cpu_count()} cores, Python {platform.python_version()}",
     ]
     text = "\n".join(rows)

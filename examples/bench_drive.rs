@@ -1,11 +1,15 @@
 //! Drive-simulation micro-benchmarks of the Rust core (no Python in the loop):
 //! 3 axes x 852 samples at 6 ms with all inner loops, and one axis over a
-//! 25-sample horizon from a snapshot (the unit of work of the OGA searches).
+//! 25-sample horizon from a snapshot (the unit of work of the OGA searches);
+//! the same horizon and the same 3 axes one after the other with the velocity
+//! step in the plain order of its equations (`drive::plain`), the baseline
+//! of the fast loop, timed interleaved in this process.
 //! Run: cargo run --release --example bench_drive
 
 use std::time::Instant;
 
-use oga_rs::drive::{simulate_axes, AxisDrive, AxisInput, CurrentStats, DriveOptions, Gains, Schedule};
+use oga_rs::drive::plain::simulate_positions_plain;
+use oga_rs::drive::{simulate_axes, simulate_axis, AxisDrive, AxisInput, CurrentStats, DriveOptions, Gains, Schedule};
 use oga_rs::{AxisId, Machine};
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -62,4 +66,44 @@ fn main() {
         times.push(t0.elapsed().as_secs_f64() / reps as f64);
     }
     println!("horizon_1axis_25_us {:.2}", median(times) * 1e6);
+
+    // Fast loop against the plain order: alternate the two, best of rounds
+    // (the machine is shared; interleaving cancels its drift).
+    let (mut fast_h, mut plain_h, mut fast_s, mut plain_s) = (vec![], vec![], vec![], vec![]);
+    for _ in 0..9 {
+        let t0 = Instant::now();
+        for _ in 0..reps {
+            let mut s = snap;
+            drive.run_horizon(&mut s, &refs[0][400..425], &gains, &mut pos, &mut cs);
+            std::hint::black_box(&pos);
+        }
+        fast_h.push(t0.elapsed().as_secs_f64() / reps as f64);
+        let t0 = Instant::now();
+        for _ in 0..reps {
+            let mut s = snap;
+            for k in 0..25 {
+                let mut st = CurrentStats::default();
+                drive.step_plain(&mut s, refs[0][400 + k], gains[k], &mut st);
+                pos[k] = s.x;
+                cs[k] = st;
+            }
+            std::hint::black_box(&pos);
+        }
+        plain_h.push(t0.elapsed().as_secs_f64() / reps as f64);
+        let t0 = Instant::now();
+        for inp in &inputs {
+            std::hint::black_box(simulate_axis(&m, te, inp, opts).unwrap());
+        }
+        fast_s.push(t0.elapsed().as_secs_f64());
+        let t0 = Instant::now();
+        for inp in &inputs {
+            std::hint::black_box(simulate_positions_plain(&m, te, inp, opts).unwrap());
+        }
+        plain_s.push(t0.elapsed().as_secs_f64());
+    }
+    let best = |v: &Vec<f64>| v.iter().cloned().fold(f64::INFINITY, f64::min);
+    println!("horizon_fast_us {:.2}", best(&fast_h) * 1e6);
+    println!("horizon_plain_us {:.2}", best(&plain_h) * 1e6);
+    println!("sequential_3axes_fast_ms {:.3}", best(&fast_s) * 1e3);
+    println!("sequential_3axes_plain_ms {:.3}", best(&plain_s) * 1e3);
 }

@@ -26,7 +26,8 @@ def test_tables_2_2_3_1_3_3_a_1(machine):
     assert machine.kf_range("Y") == (0.0, 1.08) and machine.kf_range("Z") == (0.0, 1.95) and machine.kf_range("A") == (0.0, 1.52)
     assert [y["gains"]["kp_nominal"], z["gains"]["kp_nominal"], a["gains"]["kp_nominal"]] == [1.5, 3.5, 1.0]
     assert [y["current_limit"]["nominal"], z["current_limit"]["nominal"], a["current_limit"]["nominal"]] == [26.2, 26.2, 42.7]
-    assert y["friction"] == {"a": 1.253, "b": 0.01895, "c": -0.3629, "d": -0.4026, "i0": 0.890}
+    assert {k: y["friction"][k] for k in ("a", "b", "c", "d", "i0")} == {"a": 1.253, "b": 0.01895, "c": -0.3629, "d": -0.4026, "i0": 0.890}
+    assert y["friction"]["law"] == "stiction" and y["friction_compensation"]["enabled"] is False
     assert machine.te == 0.006
     assert machine.current_increment_limit("Y") == pytest.approx(0.02 * 26.2)
 

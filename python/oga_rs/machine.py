@@ -49,9 +49,38 @@ class Machine:
         return cls(_core.MachineCore.from_toml_str(text), source=source or "TOML text")
 
     @classmethod
-    def mikron_ucp710(cls) -> "Machine":
-        """The bundled Mikron UCP 710 (``fixtures/machines/mikron_ucp710.toml``)."""
-        return cls(_core.MachineCore.mikron_ucp710(), source="mikron_ucp710 (bundled)")
+    def mikron_ucp710(cls, friction: str = "stiction") -> "Machine":
+        """The bundled Mikron UCP 710 (``fixtures/machines/mikron_ucp710.toml``).
+
+        Parameters
+        ----------
+        friction : {"stiction", "compensated", "regularised"}
+            Friction set-up of every axis (see :meth:`with_friction`); the
+            default is the file's, the thesis reproduction.
+        """
+        m = cls(_core.MachineCore.mikron_ucp710(), source="mikron_ucp710 (bundled)")
+        return m if friction == "stiction" else m.with_friction(friction)
+
+    def with_friction(self, variant: str) -> "Machine":
+        """A copy with every axis switched to a friction variant.
+
+        Parameters
+        ----------
+        variant : {"stiction", "compensated", "regularised"}
+            ``"stiction"``: (A.9) with a stick state at V = 0, no compensation
+            (the bundled thesis reproduction). ``"compensated"``: the same law
+            with the CNC's friction compensation on (current pulse a_fc (A),
+            decay t_fc (s) of ``axes.<X>.friction_compensation``).
+            ``"regularised"``: (A.9) without a stick state, a line through the
+            band |V| < ``axes.<X>.friction.band`` (m/min, rev/min rotary).
+
+        Raises
+        ------
+        ValueError
+            For an unknown variant name.
+        """
+        core = self._core.with_friction_variant(str(variant))
+        return Machine(core, source=f"{self.source} (friction: {variant})")
 
     def to_toml(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
         """Write every value back as TOML (lossless). Refuses to replace an
@@ -63,9 +92,16 @@ class Machine:
         p.write_text(header + self._core.to_toml_str(), encoding="utf-8")
         return p
 
-    def with_values(self, values: Mapping[str, float]) -> "Machine":
-        """A copy with dotted-path values replaced, e.g. ``{"axes.Y.velocity_pi.kp": 0.7}``."""
-        core = self._core.with_values([(k, float(v)) for k, v in values.items()])
+    def with_values(self, values: Mapping[str, float | bool | str]) -> "Machine":
+        """A copy with dotted-path values replaced, e.g. ``{"axes.Y.velocity_pi.kp": 0.7}``;
+        switches and names take ``bool`` / ``str`` (``{"axes.Y.friction.law": "regularised"}``)."""
+        numbers = [(k, float(v)) for k, v in values.items() if not isinstance(v, (bool, str))]
+        settings = [(k, v) for k, v in values.items() if isinstance(v, (bool, str))]
+        core = self._core
+        if numbers:
+            core = core.with_values(numbers)
+        if settings:
+            core = core.with_settings(settings)
         return Machine(core, source=f"{self.source} (modified)")
 
     # ------------------------------------------------------------- accessors

@@ -28,15 +28,19 @@
 //! The state of one axis ([`DriveState`]) is a small `Copy` value: a search
 //! snapshots it at instant k and simulates candidate horizons from the copy.
 
+pub mod plain;
+
 use rayon::prelude::*;
 
 use crate::errors::{OgaError, Result};
+use crate::friction::{compensation_scale, sliding_current, FrictionLaw};
 use crate::machine::{AxisId, Machine, KP_TO_PER_SECOND, MAX_FEEDBACK_DELAY_STEPS};
 
 /// Switches of the nonlinear model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DriveOptions {
-    /// Friction law (A.9) with stiction; off gives the linear drive.
+    /// Friction law (A.9) of the machine file (stiction or regularised) and
+    /// its friction compensation; off gives the linear drive.
     pub friction: bool,
     /// Clamp the current reference to f(V_m)/K_t of (2.36).
     pub saturate_current: bool,
@@ -75,10 +79,36 @@ pub struct AxisDrive {
     ke: f64,
     /// exp(−R·T_c/L): exact decay of the RL circuit over one current step.
     elec_decay: f64,
+    /// (1 − e^{−RT_c/L})/R: the RL step's gain from voltage to current.
+    elec_gain: f64,
+    /// K_p + K_p/T_i·T_c of the current PI.
+    kpc_plus_kic_tc: f64,
+    /// T_c/(2·K^c): axis travel per rad/s of summed speeds (trapezoid).
+    half_tc_per_kc: f64,
+    /// The limit table is flat up to this motor speed (rad/s)...
+    flat_limit_speed: f64,
+    /// ...at this current (A), and its inverse.
+    flat_limit: f64,
+    inv_flat_limit: f64,
     /// T_c·K_t/J: motor acceleration (rad/s^2) per ampere, times T_c.
     accel_per_amp_tc: f64,
     fr: [f64; 5],
     fr_vel: f64,
+    /// Friction on with the regularised law (no stick state).
+    regularised: bool,
+    /// Half-width of the regularised band in motor speed, rad/s.
+    band_omega: f64,
+    /// 1/(1 + T_c·K_t/J·s_b), s_b the band's slope in A per rad/s: the
+    /// implicit (stable) mechanics step inside the steep band.
+    band_implicit: f64,
+    /// Friction on and the compensation pulse enabled.
+    fc_on: bool,
+    /// Pulse amplitude a_fc, A.
+    fc_amplitude: f64,
+    /// Pulse decay over one velocity-loop period, exp(−T_v/t_fc).
+    fc_decay: f64,
+    /// Setpoint acceleration of full amplitude, axis units/s^2 (0: constant).
+    fc_accel_ref: f64,
     gravity_current: f64,
     /// Torque-speed table converted to [rad/s of motor, A].
     current_limit: Vec<[f64; 2]>,
@@ -109,6 +139,12 @@ pub struct DriveState {
     pub speed_history: [f64; MAX_FEEDBACK_DELAY_STEPS],
     /// Ring-buffer slot holding the speed of `feedback_delay` steps ago.
     pub speed_slot: usize,
+    /// Friction-compensation current pulse added to the current reference, A.
+    pub fc_current: f64,
+    /// Sign (−1, 0, +1) of the last nonzero setpoint velocity.
+    pub ref_dir: f64,
+    /// Setpoint velocity of the previous instant, units/s.
+    pub v_ref_prev: f64,
 }
 
 /// Gains in force at one instant: K^P (m/min/mm or rad/min/mrad), K^F, K^global.
@@ -198,13 +234,30 @@ impl AxisDrive {
         let a = machine.axis(axis);
         let m = &a.motor;
         let kc = a.motor_rad_per_unit();
+        let fr_vel = a.friction_velocity_factor() / kc;
+        let fp = [a.friction.a, a.friction.b, a.friction.c, a.friction.d];
+        let band_omega = a.friction.band / fr_vel;
+        let band_slope = sliding_current(&fp, a.friction.band) / band_omega;
+        let accel_per_amp_tc = tc * m.kt / a.mechanics.inertia;
+        let fc = &a.friction_compensation;
+        let elec_decay = (-m.r * tc / m.l).exp();
+        let kic_tc = a.current_pi.kp / a.current_pi.ti * tc;
+        // m/s^2 or rad/s^2 -> axis units/s^2.
+        let to_internal_acc = if a.is_rotary() { 180.0 / std::f64::consts::PI } else { 1000.0 };
         // Motor speed in rad/s -> motor rpm for the torque-speed table.
         let current_limit = a
             .current_limit
             .torque_speed
             .iter()
             .map(|row| [row[0] * 2.0 * std::f64::consts::PI / 60.0, row[1] / m.kt])
-            .collect();
+            .collect::<Vec<[f64; 2]>>();
+        // Interpolating in a flat first segment returns its value exactly, so
+        // the fast path below it gives the table's bits.
+        let (flat_limit_speed, flat_limit) = if current_limit[1][1] == current_limit[0][1] {
+            (current_limit[1][0], current_limit[0][1])
+        } else {
+            (current_limit[0][0], current_limit[0][1])
+        };
         Ok(AxisDrive {
             axis,
             te,
@@ -217,13 +270,26 @@ impl AxisDrive {
             kiv_tv: a.velocity_pi.kp / a.velocity_pi.ti * tv,
             feedback_delay: machine.feedback_delay_steps(axis),
             kpc: a.current_pi.kp,
-            kic_tc: a.current_pi.kp / a.current_pi.ti * tc,
+            kic_tc,
             r: m.r,
             ke: m.ke,
-            elec_decay: (-m.r * tc / m.l).exp(),
-            accel_per_amp_tc: tc * m.kt / a.mechanics.inertia,
+            elec_decay,
+            elec_gain: (1.0 - elec_decay) / m.r,
+            kpc_plus_kic_tc: a.current_pi.kp + kic_tc,
+            half_tc_per_kc: 0.5 * tc / kc,
+            flat_limit_speed,
+            flat_limit,
+            inv_flat_limit: 1.0 / flat_limit,
+            accel_per_amp_tc,
             fr: [a.friction.a, a.friction.b, a.friction.c, a.friction.d, a.friction.i0],
-            fr_vel: a.friction_velocity_factor() / kc,
+            fr_vel,
+            regularised: options.friction && a.friction.law == FrictionLaw::Regularised,
+            band_omega,
+            band_implicit: 1.0 / (1.0 + accel_per_amp_tc * band_slope),
+            fc_on: options.friction && fc.enabled && fc.amplitude > 0.0,
+            fc_amplitude: fc.amplitude,
+            fc_decay: (-tv / fc.decay).exp(),
+            fc_accel_ref: fc.accel_ref * to_internal_acc,
             gravity_current: if options.gravity { a.mechanics.gravity_current } else { 0.0 },
             current_limit,
             options,
@@ -241,9 +307,12 @@ impl AxisDrive {
             cur_int: self.r * self.gravity_current,
             u_prev: 0.0,
             ref_prev: x0,
-            stuck: self.options.friction,
+            stuck: self.options.friction && !self.regularised,
             speed_history: [0.0; MAX_FEEDBACK_DELAY_STEPS],
             speed_slot: 0,
+            fc_current: 0.0,
+            ref_dir: 0.0,
+            v_ref_prev: 0.0,
         }
     }
 
@@ -268,11 +337,44 @@ impl AxisDrive {
     #[inline]
     fn friction_current(&self, omega: f64) -> f64 {
         let [a, b, c, d, _] = self.fr;
-        let v = omega * self.fr_vel; // m/min or rev/min
-        if v >= 0.0 {
-            a * (b * v).exp() + c * (d * v).exp()
+        sliding_current(&[a, b, c, d], omega * self.fr_vel)
+    }
+
+    /// Records the setpoint velocity `v` (units/s) of this instant; at a sign
+    /// change against the last nonzero one it starts the friction
+    /// compensation pulse in the new direction. No-op when compensation is off.
+    #[inline]
+    pub fn note_setpoint_velocity(&self, st: &mut DriveState, v: f64) {
+        if !self.fc_on {
+            return;
+        }
+        if v != 0.0 {
+            let dir = v.signum();
+            if st.ref_dir != 0.0 && dir != st.ref_dir {
+                let acc = (v - st.v_ref_prev) / self.te;
+                st.fc_current = dir * self.fc_amplitude * compensation_scale(acc, self.fc_accel_ref);
+            }
+            st.ref_dir = dir;
+        }
+        st.v_ref_prev = v;
+    }
+
+    /// Mechanics step of the regularised law: motor speed after one current
+    /// step from `omega_old` with drive current `drive` (A, gravity removed);
+    /// `fr_sliding` is (A.9) at the speed of the velocity step's start.
+    #[inline]
+    fn regularised_speed(&self, omega_old: f64, drive: f64, fr_sliding: f64) -> f64 {
+        if omega_old.abs() < self.band_omega {
+            // Friction s_b·Ω inside the band, taken at the new speed: stable
+            // however steep the band is.
+            (omega_old + self.accel_per_amp_tc * drive) * self.band_implicit
         } else {
-            -a * (-b * v).exp() - c * (-d * v).exp()
+            let fr = if (omega_old > 0.0) == (fr_sliding > 0.0) && fr_sliding != 0.0 {
+                fr_sliding
+            } else {
+                self.friction_current(omega_old)
+            };
+            omega_old + self.accel_per_amp_tc * (drive - fr)
         }
     }
 
@@ -303,15 +405,29 @@ impl AxisDrive {
         let unclamped = self.kpv * ev + st.vel_int + self.kiv_tv * ev;
         // The limit f(V_m)/K_t is taken once per velocity step: V_m barely
         // changes within 125 µs, and the table lookup is the costliest part.
-        let lim = self.current_limit_at(st.omega);
-        let inv_lim = 1.0 / lim;
+        let (lim, inv_lim) = if st.omega.abs() <= self.flat_limit_speed {
+            (self.flat_limit, self.inv_flat_limit)
+        } else {
+            let lim = self.current_limit_at(st.omega);
+            (lim, 1.0 / lim)
+        };
         let mut i_ref = unclamped;
+        if self.fc_on {
+            // The compensation pulse is a feed-forward current: added after
+            // the PI and limited with its output by the clamp.
+            i_ref += st.fc_current;
+            st.fc_current *= self.fc_decay;
+            if st.fc_current.abs() < 1e-9 {
+                st.fc_current = 0.0;
+            }
+        }
+        let requested = i_ref;
         if self.options.saturate_current {
             i_ref = i_ref.clamp(-lim, lim);
         }
         // Conditional integration (anti-windup): freeze the integrator while
         // the current reference is clamped and the error pushes further out.
-        if i_ref == unclamped || (unclamped > i_ref) != (ev > 0.0) {
+        if i_ref == requested || (requested > i_ref) != (ev > 0.0) {
             st.vel_int += self.kiv_tv * ev;
         }
         let fr_on = self.options.friction;
@@ -320,21 +436,30 @@ impl AxisDrive {
         // step (8 kHz): it varies slowly with speed, and its two exponentials
         // dominate the cost of a horizon. Stiction and zero crossings are still
         // resolved at every current step.
-        let fr_sliding = if fr_on && !st.stuck { self.friction_current(st.omega) } else { 0.0 };
+        let fr_sliding = if fr_on && !st.stuck && !(self.regularised && st.omega.abs() < self.band_omega) {
+            self.friction_current(st.omega)
+        } else {
+            0.0
+        };
         for _ in 0..self.n_cur {
             let ei = i_ref - st.i;
+            // voltage = K_p·e + (integrator after this step's increment),
+            // grouped so that it does not wait for the integrator update.
+            let voltage = self.kpc_plus_kic_tc * ei + st.cur_int;
             st.cur_int += self.kic_tc * ei;
-            let voltage = self.kpc * ei + st.cur_int;
-            // Exact RL response to a constant voltage and back EMF over T_c.
-            let i_inf = (voltage - self.ke * st.omega) / self.r;
-            let i_new = i_inf + (st.i - i_inf) * self.elec_decay;
+            // Exact RL response to a constant voltage and back EMF over T_c,
+            // i_inf + (i − i_inf)·e^{−RT_c/L} with i_inf = (voltage − K_e·Ω)/R,
+            // regrouped without the division on the loop's critical path.
+            let i_new = self.elec_gain * (voltage - self.ke * st.omega) + self.elec_decay * st.i;
             let di = (i_new - st.i).abs();
             st.i = i_new;
             sink.push(i_new);
             // Mechanics J dΩ/dt = K_t (i − i_fr − i_g), stiction at Ω = 0.
             let drive = st.i - self.gravity_current;
             let omega_old = st.omega;
-            if fr_on && st.stuck {
+            if self.regularised {
+                st.omega = self.regularised_speed(omega_old, drive, fr_sliding);
+            } else if fr_on && st.stuck {
                 if drive.abs() > i0 {
                     st.stuck = false;
                     st.omega = self.accel_per_amp_tc * (drive - i0.copysign(drive));
@@ -357,7 +482,7 @@ impl AxisDrive {
                     st.omega = new;
                 }
             }
-            st.x += 0.5 * (omega_old + st.omega) * self.tc / self.kc;
+            st.x += (omega_old + st.omega) * self.half_tc_per_kc;
             let ia = st.i.abs();
             if ia > stats.i_abs_max {
                 stats.i_abs_max = ia;
@@ -391,6 +516,7 @@ impl AxisDrive {
         sink: &mut S,
     ) -> f64 {
         let vff = (x_ref - st.ref_prev) / self.te;
+        self.note_setpoint_velocity(st, vff);
         let u = g.kg * (g.kp * KP_TO_PER_SECOND * (x_ref - st.x) + g.kf * vff);
         self.apply_command(st, u, stats, sink);
         st.ref_prev = x_ref;
@@ -642,6 +768,7 @@ pub fn velocity_step_response(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::machine::MIKRON_UCP710_TOML as MIKRON_UCP710_TOML_FOR_TESTS;
 
     fn ramp(n: usize, te: f64, v: f64, hold: usize) -> Vec<f64> {
         // At rest for `hold` samples, then constant velocity v (units/s).
@@ -693,19 +820,19 @@ mod tests {
         let mut xs = vec![st.x];
         let gains = |k: usize| Gains { kp: kp[k], kf: 0.8, kg: 1.0 };
         let mut stats = CurrentStats::default();
-        for k in 0..120 {
-            drive.step(&mut st, x_ref[k], gains(k), &mut stats);
+        for (k, &xr) in x_ref.iter().enumerate().take(120) {
+            drive.step(&mut st, xr, gains(k), &mut stats);
             xs.push(st.x);
         }
         let snap = st; // snapshot (Copy)
                        // Branch: simulate something else, then restore and continue.
         let mut other = snap;
-        for k in 120..150 {
-            drive.step(&mut other, x_ref[k] + 1.0, Gains { kp: 2.0, kf: 0.0, kg: 1.0 }, &mut stats);
+        for &xr in &x_ref[120..150] {
+            drive.step(&mut other, xr + 1.0, Gains { kp: 2.0, kf: 0.0, kg: 1.0 }, &mut stats);
         }
         let mut st = snap;
-        for k in 120..199 {
-            drive.step(&mut st, x_ref[k], gains(k), &mut stats);
+        for (k, &xr) in x_ref.iter().enumerate().take(199).skip(120) {
+            drive.step(&mut st, xr, gains(k), &mut stats);
             xs.push(st.x);
         }
         assert_eq!(xs.len(), straight.x.len());
@@ -851,6 +978,127 @@ mod tests {
         for d in [0, 4, 8] {
             assert!((long(d) - 15.0).abs() < 1e-3 * 15.0, "d = {d}: {}", long(d));
         }
+    }
+
+    fn reversing_input(axis: AxisId, x: &[f64]) -> AxisInput<'_> {
+        AxisInput { axis, x_ref: x, kp: Schedule::Const(1.2), kf: Schedule::Const(0.9), kg: Schedule::Const(1.0) }
+    }
+
+    /// Two sine periods with four reversals, and a dwell in between.
+    fn reversing_setpoints(n: usize, amplitude: f64) -> Vec<f64> {
+        (0..n)
+            .map(|k| {
+                let t = k as f64 * 0.006;
+                if (1.6..1.9).contains(&t) {
+                    amplitude * (1.6f64 * 4.0).sin()
+                } else {
+                    amplitude * (t * 4.0).sin()
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn fast_loop_stays_within_1e_12_mm_of_the_plain_order() {
+        // The regrouped current step (no division on the critical path, flat
+        // current-limit segment read directly) against the equations in their
+        // plain order, on every axis, both laws and with compensation.
+        let base = Machine::mikron_ucp710();
+        let mut comp = base.with_friction_variant(crate::friction::FrictionVariant::Compensated);
+        for id in AxisId::ALL {
+            comp.axis_mut(id).friction_compensation.amplitude = 1.0;
+            comp.axis_mut(id).friction_compensation.decay = 0.01;
+        }
+        let machines = [base.clone(), comp, base.with_friction_variant(crate::friction::FrictionVariant::Regularised)];
+        let te = base.machine.te;
+        let x = reversing_setpoints(700, 8.0);
+        for m in &machines {
+            for id in AxisId::ALL {
+                for options in [DriveOptions::default(), no_friction()] {
+                    let inp = reversing_input(id, &x);
+                    let fast = simulate_axis(m, te, &inp, options).unwrap().x;
+                    let plain = plain::simulate_positions_plain(m, te, &inp, options).unwrap();
+                    let worst = fast.iter().zip(&plain).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                    assert!(worst <= 1e-12, "{id:?} {options:?}: {worst:e}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn compensation_off_reproduces_the_uncompensated_drive_bit_for_bit() {
+        // No [friction_compensation] section, the bundled one (enabled = false),
+        // and enabled with a zero amplitude: the same bits on every axis.
+        let text: String = MIKRON_UCP710_TOML_FOR_TESTS
+            .split("\n[")
+            .filter(|sec| !sec.contains("friction_compensation]"))
+            .collect::<Vec<_>>()
+            .join("\n[");
+        let without = Machine::from_toml_str(&text).unwrap();
+        assert!(AxisId::ALL.iter().all(|&a| without.axis(a).friction_compensation == Default::default()));
+        let bundled = Machine::mikron_ucp710();
+        let mut zero = bundled.with_friction_variant(crate::friction::FrictionVariant::Compensated);
+        for id in AxisId::ALL {
+            zero.axis_mut(id).friction_compensation.amplitude = 0.0;
+        }
+        let te = bundled.machine.te;
+        let x = reversing_setpoints(500, 6.0);
+        for id in AxisId::ALL {
+            let inp = reversing_input(id, &x);
+            let r = simulate_axis(&without, te, &inp, DriveOptions::default()).unwrap();
+            for m in [&bundled, &zero] {
+                let o = simulate_axis(m, te, &inp, DriveOptions::default()).unwrap();
+                assert!(r.x.iter().zip(&o.x).all(|(a, b)| a.to_bits() == b.to_bits()), "{id:?}");
+                assert_eq!(r.i_abs_max, o.i_abs_max);
+            }
+        }
+    }
+
+    #[test]
+    fn compensation_pulse_starts_at_setpoint_reversals_only() {
+        // A pulse a_fc·e^{−t/t_fc} in the new direction at each sign change
+        // of the setpoint velocity; none at the start from rest or after a
+        // dwell that continues in the same direction.
+        let mut m = Machine::mikron_ucp710().with_friction_variant(crate::friction::FrictionVariant::Compensated);
+        m.axes.y.friction_compensation.amplitude = 2.0;
+        m.axes.y.friction_compensation.decay = 0.004;
+        let te = m.machine.te;
+        let d = AxisDrive::new(&m, AxisId::Y, te, DriveOptions::default()).unwrap();
+        let mut st = d.rest_state(0.0);
+        // Setpoint velocity: 0, +, +, 0 (dwell), + (same direction), − (reversal), −.
+        let x = [0.0, 0.1, 0.2, 0.2, 0.3, 0.25, 0.2];
+        let g = Gains { kp: 1.2, kf: 0.9, kg: 1.0 };
+        let mut pulse = vec![];
+        for &xr in &x {
+            d.step(&mut st, xr, g, &mut CurrentStats::default());
+            pulse.push(st.fc_current);
+        }
+        assert!(pulse[..5].iter().all(|&p| p == 0.0), "{pulse:?}");
+        // Full amplitude in the first velocity step, e^{−T_v/t_fc} less per step after.
+        let e = |t: f64| -2.0 * (-t / 0.004f64).exp();
+        assert!((pulse[5] - e(te)).abs() < 1e-9, "{pulse:?}");
+        assert!((pulse[6] - e(2.0 * te)).abs() < 1e-9, "{pulse:?}");
+    }
+
+    #[test]
+    fn regularised_law_has_no_stick_state() {
+        // The step that stiction holds (|i| <= i0, see stiction_holds_axis_below_i0)
+        // moves the regularised axis: the line through the band has no
+        // breakaway level; it creeps towards the setpoint.
+        let m = Machine::mikron_ucp710().with_friction_variant(crate::friction::FrictionVariant::Regularised);
+        let te = m.machine.te;
+        let x_ref = vec![0.0, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4];
+        let inp = AxisInput {
+            axis: AxisId::Y,
+            x_ref: &x_ref,
+            kp: Schedule::Const(1.0),
+            kf: Schedule::Const(0.0),
+            kg: Schedule::Const(1.0),
+        };
+        let r = simulate_axis(&m, te, &inp, DriveOptions::default()).unwrap();
+        assert!(r.x[5] > 0.0 && r.x[5] < 1e-4 * 1.5, "{:?}", r.x);
+        let stiction = simulate_axis(&Machine::mikron_ucp710(), te, &inp, DriveOptions::default()).unwrap();
+        assert!(stiction.x.iter().all(|&x| x == 0.0), "{:?}", stiction.x);
     }
 
     #[test]

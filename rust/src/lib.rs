@@ -10,6 +10,7 @@ pub mod contour;
 pub mod drive;
 pub mod errors;
 pub mod feedrate;
+pub mod friction;
 pub mod gpc;
 pub mod jerk_lp;
 pub mod kinematics;

@@ -8,6 +8,7 @@
 //! (mm or deg, per second): one conversion boundary, here.
 
 use crate::errors::{OgaError, Result};
+use crate::friction::{FrictionLaw, FrictionVariant};
 use serde::{Deserialize, Serialize};
 
 /// The five axes, in the order used for every (N, 5) array: X Y Z A C.
@@ -100,6 +101,7 @@ pub struct KinematicLimits {
 
 /// Friction law (A.9): i_fr = a e^{bV} + c e^{dV} for V > 0 (odd extension for
 /// V < 0), stiction |i| <= i0 at V = 0. V in m/min (linear) or rev/min (rotary).
+/// See [`crate::friction`] for the two laws.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Friction {
@@ -108,6 +110,42 @@ pub struct Friction {
     pub c: f64,
     pub d: f64,
     pub i0: f64,
+    /// (A.9) with a stick state (default) or regularised through a band.
+    #[serde(default)]
+    pub law: FrictionLaw,
+    /// Half-width V_b of the regularised law's zero-velocity band, m/min
+    /// (rev/min rotary); used by `law = "regularised"` only, must be > 0.
+    #[serde(default = "default_friction_band")]
+    pub band: f64,
+}
+
+fn default_friction_band() -> f64 {
+    0.01
+}
+
+/// The CNC's friction (quadrant-error) compensation of one axis: a current
+/// feed-forward pulse a_fc·e^{−t/t_fc} in the new direction at each sign
+/// change of the setpoint velocity ([`crate::friction`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrictionCompensation {
+    /// Off: the drive is the uncompensated one, bit for bit.
+    pub enabled: bool,
+    /// Pulse amplitude a_fc, A.
+    pub amplitude: f64,
+    /// Decay time constant t_fc of the pulse, s.
+    pub decay: f64,
+    /// Setpoint acceleration from which the full amplitude applies, m/s^2
+    /// (rad/s^2 rotary); below it the amplitude scales down proportionally.
+    /// 0 means a constant amplitude.
+    #[serde(default)]
+    pub accel_ref: f64,
+}
+
+impl Default for FrictionCompensation {
+    fn default() -> Self {
+        FrictionCompensation { enabled: false, amplitude: 0.0, decay: 0.01, accel_ref: 0.0 }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -199,6 +237,9 @@ pub struct Axis {
     pub kind: AxisKind,
     pub limits: KinematicLimits,
     pub friction: Friction,
+    /// Absent: no compensation.
+    #[serde(default)]
+    pub friction_compensation: FrictionCompensation,
     pub motor: Motor,
     pub mechanics: Mechanics,
     pub velocity_pi: VelocityPi,
@@ -265,6 +306,20 @@ impl Machine {
             AxisId::A => &mut self.axes.a,
             AxisId::C => &mut self.axes.c,
         }
+    }
+
+    /// This machine with every axis switched to a friction set-up: the law
+    /// (stiction or regularised) and the friction compensation on or off; the
+    /// parameters (band, pulse amplitude and decay) stay the file's.
+    pub fn with_friction_variant(&self, variant: FrictionVariant) -> Machine {
+        let mut m = self.clone();
+        for id in AxisId::ALL {
+            let a = m.axis_mut(id);
+            a.friction.law =
+                if variant == FrictionVariant::Regularised { FrictionLaw::Regularised } else { FrictionLaw::Stiction };
+            a.friction_compensation.enabled = variant == FrictionVariant::Compensated;
+        }
+        m
     }
 
     /// Number of velocity-loop periods per position-loop period.
@@ -341,6 +396,17 @@ impl Machine {
         finite(&p("friction.c"), a.friction.c)?;
         finite(&p("friction.d"), a.friction.d)?;
         non_negative(&p("friction.i0"), a.friction.i0)?;
+        positive(&p("friction.band"), a.friction.band)?;
+        let fc = &a.friction_compensation;
+        non_negative(&p("friction_compensation.amplitude"), fc.amplitude)?;
+        finite(&p("friction_compensation.decay"), fc.decay)?;
+        if fc.decay <= 0.0 {
+            return Err(OgaError::field(
+                p("friction_compensation.decay"),
+                format!("the pulse's decay time constant must be > 0 s, got {}", fc.decay),
+            ));
+        }
+        non_negative(&p("friction_compensation.accel_ref"), fc.accel_ref)?;
         positive(&p("motor.r"), a.motor.r)?;
         positive(&p("motor.l"), a.motor.l)?;
         non_negative(&p("motor.ke"), a.motor.ke)?;
@@ -606,6 +672,49 @@ mod tests {
         m.axes.z.velocity_pi.feedback_delay = 32.0 * 1.25e-4;
         assert!(m.validate().is_ok());
         assert_eq!(m.feedback_delay_steps(AxisId::Z), 32);
+    }
+
+    #[test]
+    fn friction_parameters_are_validated_by_name() {
+        // A regularised band must be > 0 and the compensation pulse's decay
+        // time constant > 0; the error names the field.
+        for (bad, field) in [(0.0, "friction.band"), (-0.01, "friction.band")] {
+            let mut m = Machine::mikron_ucp710();
+            m.axes.a.friction.band = bad;
+            let err = m.validate().unwrap_err().to_string();
+            assert!(err.contains(&format!("axes.A.{field}")) && err.contains("> 0"), "{err}");
+        }
+        for bad in [-0.005, 0.0, f64::NAN] {
+            let mut m = Machine::mikron_ucp710();
+            m.axes.z.friction_compensation.decay = bad;
+            let err = m.validate().unwrap_err().to_string();
+            assert!(err.contains("axes.Z.friction_compensation.decay"), "{err}");
+        }
+        let mut m = Machine::mikron_ucp710();
+        m.axes.y.friction_compensation.amplitude = -1.0;
+        assert!(m.validate().unwrap_err().to_string().contains("axes.Y.friction_compensation.amplitude"));
+        let text = MIKRON_UCP710_TOML.replace("law = \"stiction\"", "law = \"coulomb\"");
+        assert!(text != MIKRON_UCP710_TOML);
+        let err = Machine::from_toml_str(&text).unwrap_err().to_string();
+        assert!(err.contains("coulomb"), "{err}");
+    }
+
+    #[test]
+    fn friction_variants_switch_law_and_compensation_only() {
+        let m = Machine::mikron_ucp710();
+        assert!(AxisId::ALL.iter().all(|&a| m.axis(a).friction.law == FrictionLaw::Stiction));
+        assert!(AxisId::ALL.iter().all(|&a| !m.axis(a).friction_compensation.enabled));
+        assert_eq!(m.with_friction_variant(FrictionVariant::Stiction), m);
+        let c = m.with_friction_variant(FrictionVariant::Compensated);
+        let r = m.with_friction_variant(FrictionVariant::Regularised);
+        for id in AxisId::ALL {
+            assert!(c.axis(id).friction_compensation.enabled);
+            assert_eq!(c.axis(id).friction.law, FrictionLaw::Stiction);
+            assert_eq!(r.axis(id).friction.law, FrictionLaw::Regularised);
+            assert!(!r.axis(id).friction_compensation.enabled);
+        }
+        let back = Machine::from_toml_str(&c.to_toml_string().unwrap()).unwrap();
+        assert_eq!(back, c);
     }
 
     #[test]

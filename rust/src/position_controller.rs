@@ -154,6 +154,8 @@ pub fn step_rst(
     let y = st.drive.x - st.ctrl.origin;
     let u = law.control(&mut st.ctrl, tw, y);
     let cmd = kg * u;
+    let v_ref = (w[k] - st.drive.ref_prev) / drive.te;
+    drive.note_setpoint_velocity(&mut st.drive, v_ref);
     drive.apply_command(&mut st.drive, cmd, stats, &mut ());
     st.drive.ref_prev = w[k];
     cmd

@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 
 use super::guard;
 use crate::errors::OgaError;
+use crate::friction::FrictionVariant;
 use crate::machine::Machine;
 
 #[pyclass(name = "MachineCore", module = "oga_rs._core", frozen)]
@@ -53,9 +54,56 @@ impl PyMachine {
         Ok(PyMachine { inner: Arc::new(out) })
     }
 
+    /// A copy with every axis switched to a friction variant: "stiction",
+    /// "compensated" or "regularised" (ValueError names a bad one).
+    fn with_friction_variant(&self, variant: &str) -> PyResult<Self> {
+        let m = self.inner.clone();
+        let variant = variant.to_owned();
+        let out = guard(move || Ok(m.with_friction_variant(variant.parse::<FrictionVariant>()?)))?;
+        Ok(PyMachine { inner: Arc::new(out) })
+    }
+
+    /// A copy with some text or switch values replaced, e.g.
+    /// `{"axes.Y.friction.law": "regularised"}` or a `bool` for `enabled`.
+    fn with_settings(&self, values: Vec<(String, Setting)>) -> PyResult<Self> {
+        let m = self.inner.clone();
+        let out = guard(move || {
+            let text = m.to_toml_string()?;
+            let mut doc: toml::Value = toml::from_str(&text).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+            for (path, v) in &values {
+                let slot = leaf(&mut doc, path)?;
+                *slot = match (v, &*slot) {
+                    (Setting::Switch(b), toml::Value::Boolean(_)) => toml::Value::Boolean(*b),
+                    (Setting::Text(t), toml::Value::String(_)) => toml::Value::String(t.clone()),
+                    _ => return Err(OgaError::field(path, "value of the wrong kind for this field")),
+                };
+            }
+            let text = toml::to_string(&doc).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+            Machine::from_toml_str(&text)
+        })?;
+        Ok(PyMachine { inner: Arc::new(out) })
+    }
+
     fn __eq__(&self, other: &PyMachine) -> bool {
         *self.inner == *other.inner
     }
+}
+
+/// A text or on/off machine value handed over from Python.
+#[derive(FromPyObject)]
+pub enum Setting {
+    Switch(bool),
+    Text(String),
+}
+
+/// The value at a dotted path (no array indices: text and switch fields are table keys).
+fn leaf<'a>(doc: &'a mut toml::Value, path: &str) -> crate::Result<&'a mut toml::Value> {
+    let mut cur = doc;
+    for key in path.split('.') {
+        let table = cur.as_table_mut().ok_or_else(|| OgaError::field(path, "not a table"))?;
+        cur = table.get_mut(key).ok_or_else(|| OgaError::field(path, format!("unknown field `{key}`")))?;
+    }
+    Ok(cur)
 }
 
 fn set_path(doc: &mut toml::Value, path: &str, v: f64) -> crate::Result<()> {
