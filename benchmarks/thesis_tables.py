@@ -6,9 +6,15 @@ times; best case per method against the thesis's MATLAB times), 3.10 (k_l),
 vs GPC at 1 ms), with the thesis's values next to ours. Writes
 benchmarks/results/thesis_tables.md (several minutes on 2 cores).
 
-Run: python benchmarks/thesis_tables.py [--quick | --table-4-7]
+Run: python benchmarks/thesis_tables.py [--quick | --table-4-7 | --friction-variants [NAME ...]]
 (--quick: r0 = Table 3.2's gains instead of the grid search, fewer cases;
---table-4-7: only the Table 4.7 analogue, printed, nothing written.)
+--table-4-7: only the Table 4.7 analogue, printed, nothing written;
+--friction-variants: r0, OGA(a1-a4), OGA(b1-b4) at the thesis's best T0 of
+Table 3.9, the optimiser and Table 3.1's K^F,max for the friction variants of
+the machine file (stiction, compensated, regularised) side by side, written to
+benchmarks/results/friction_variants.md; each variant's rows are also cached in
+benchmarks/results/friction_variants/<name>.json so that the variants can run
+one at a time.)
 """
 
 from __future__ import annotations
@@ -95,6 +101,88 @@ def table_4_7() -> list[str]:
     return rows
 
 
+# Table 3.9: the thesis's best T0 per method (Table 3.8 / 4.2).
+THESIS_BEST_T0 = {"a1": ("Ra1", 1.0), "a2": ("Ra3", 0.1), "a3": ("Ra3", 0.1), "a4": ("Ra3", 0.1),
+                  "b1": ("Rb2", 0.05), "b2": ("Rb4", 0.001), "b3": ("Rb3", 0.01), "b4": ("Rb4", 0.001)}
+TABLE_3_1_KF_MAX = {"Y": 1.08, "Z": 1.95, "A": 1.52}
+VARIANTS = ("stiction", "compensated", "regularised")
+VARIANT_LABEL = {"stiction": "stiction, no compensation (today)", "compensated": "stiction, tuned compensation",
+                 "regularised": "regularised (A.9), no compensation"}
+
+
+def friction_variant_rows(variant: str) -> dict:
+    """All numbers of one friction variant on the thesis-like part (machine read
+    from the fixture file, so freshly tuned values count without a rebuild)."""
+    import json
+
+    import numpy as np
+
+    from oga_rs.constraints import kf_max, utilisation
+
+    m = oga_rs.Machine.from_toml(ROOT / "fixtures" / "machines" / "mikron_ucp710.toml").with_friction(variant)
+    sp = oga_rs.plan(m, oga_rs.read_toolpath(ROOT / "fixtures" / "parts" / "thesis_like_yza.cl"), feed=3.0)
+    out: dict = {"variant": variant, "samples": sp.height}
+    t = time.perf_counter()
+    r0 = search.best_fixed(m, sp)
+    out["r0"] = {"mean": r0.mean_abs_um, "time": time.perf_counter() - t,
+                 "kp": {c.split("_")[1]: float(r0.schedule[c][0]) for c in r0.schedule.columns if c.startswith("kp_")},
+                 "kf": {c.split("_")[1]: float(r0.schedule[c][0]) for c in r0.schedule.columns if c.startswith("kf_")}}
+    u = utilisation(m, r0.response)
+    out["r0"]["util"] = {k: max(float(np.nanmax(u[f"{a}_{k}_util"].to_numpy())) for a in ("Y", "Z", "A")) for k in ("v", "a", "j")}
+    out["r0"]["util_axis"] = {k: max(("Y", "Z", "A"), key=lambda a: float(np.nanmax(u[f"{a}_{k}_util"].to_numpy()))) for k in ("v", "a", "j")}
+    print(f"[{variant}] r0 {r0.mean_abs_um:.3f} µm", flush=True)
+    kp0, kf0 = out["r0"]["kp"], out["r0"]["kf"]
+    for case, (name, t0v) in THESIS_BEST_T0.items():
+        fn = search.oga_a if case[0] == "a" else search.oga_b
+        t = time.perf_counter()
+        res = fn(m, sp, gains=GAINS[case[1]], initial_kp=kp0, initial_kf=kf0, config=search.OgaConfig(t0=t0v))
+        out[case] = {"T0": name, "mean": res.mean_abs_um, "time": time.perf_counter() - t,
+                     "hold_infeasible": int(res.counts["infeasible_hold_instants"]), "decisions": int(res.counts["decisions"])}
+        print(f"[{variant}] OGA({case}) {name} {res.mean_abs_um:.3f} µm, hold-infeasible {out[case]['hold_infeasible']}", flush=True)
+    t = time.perf_counter()
+    opt = search.optimise(m, sp, gains="both", warm_start=r0)
+    out["optimise"] = {"mean": opt.mean_abs_um, "time": time.perf_counter() - t}
+    print(f"[{variant}] optimise {opt.mean_abs_um:.3f} µm", flush=True)
+    out["kf_max"] = {a: float(kf_max(m, sp, a)[0]) for a in ("Y", "Z", "A")}
+    print(f"[{variant}] K^F,max {out['kf_max']}", flush=True)
+    cache = ROOT / "benchmarks" / "results" / "friction_variants" / f"{variant}.json"
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    cache.write_text(json.dumps(out, indent=1))
+    return out
+
+
+def friction_variants_table(runs: dict[str, dict]) -> list[str]:
+    """The side-by-side table of the friction variants with the thesis's values."""
+    names = [v for v in VARIANTS if v in runs]
+    head = "| quantity | thesis | " + " | ".join(VARIANT_LABEL[v] for v in names) + " |"
+    rows = ["## Friction variants side by side (issue 21)", "",
+            f"Thesis-like part, {next(iter(runs.values()))['samples']} samples at 6 ms; mean |ε_C| (3.4) in µm, "
+            "relative change against the variant's own r0; OGA at the thesis's best T0 (Table 3.9); hold-infeasible = "
+            "decisions at which holding the gains already violates a constraint (of the decisions in brackets); "
+            "utilisation = worst max |·|/limit of r0 over Y, Z, A (axis in brackets); K^F,max by (2.42)-(2.43) on this part.",
+            "", head, "|---|---|" + "---|" * len(names)]
+
+    def cells(f):
+        return " | ".join(f(runs[v]) for v in names)
+
+    rows.append("| r0 (best fixed gains) | 14.4 | " + cells(lambda r: f"{r['r0']['mean']:.3f}") + " |")
+    rows.append("| r0 gains K^P; K^F (Y, Z, A) | 1.2, 1.8, 1; 0.9, 0.8, 0.9 | "
+                + cells(lambda r: ", ".join(f"{r['r0']['kp'][a]:g}" for a in "YZA") + "; " + ", ".join(f"{r['r0']['kf'][a]:g}" for a in "YZA")) + " |")
+    for k, label in (("v", "V"), ("a", "A"), ("j", "J")):
+        rows.append(f"| r0 worst {label} utilisation | ≤ 1 | " + cells(lambda r: f"{r['r0']['util'][k]:.2f} ({r['r0']['util_axis'][k]})") + " |")
+    for case in THESIS_BEST_T0:
+        th = THESIS_3_8[case][int(THESIS_BEST_T0[case][0][2]) - 1]
+        rows.append(f"| OGA({case}) {THESIS_BEST_T0[case][0]} | {th} ({(th / 14.4 - 1) * 100:+.1f} %) | "
+                    + cells(lambda r: f"{r[case]['mean']:.3f} ({(r[case]['mean'] / r['r0']['mean'] - 1) * 100:+.1f} %), hold-inf. {r[case]['hold_infeasible']} ({r[case]['decisions']})") + " |")
+    rows.append("| optimise (both gains, from r0) | — | "
+                + cells(lambda r: f"{r['optimise']['mean']:.3f} ({(r['optimise']['mean'] / r['r0']['mean'] - 1) * 100:+.1f} %)") + " |")
+    for a in "YZA":
+        rows.append(f"| K^F,max {a} (Table 3.1) | {TABLE_3_1_KF_MAX[a]} | " + cells(lambda r: f"{r['kf_max'][a]:.2f}") + " |")
+    rows.append("| time (r0 + 8 OGA + optimise, s) | — | "
+                + cells(lambda r: f"{r['r0']['time'] + sum(r[c]['time'] for c in THESIS_BEST_T0) + r['optimise']['time']:.0f}") + " |")
+    return rows + [""]
+
+
 def _load() -> str:
     import os
 
@@ -152,9 +240,28 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--table-4-7", action="store_true", help="only the Table 4.7 analogue (printed)")
+    ap.add_argument("--friction-variants", nargs="*", choices=VARIANTS, default=None,
+                    help="run these friction variants and tabulate them with the cached runs of the others "
+                         "(none given: all variants, cached ones not re-run)")
     args = ap.parse_args(argv)
     if args.table_4_7:
         print("\n".join(table_4_7()))
+        return 0
+    if args.friction_variants is not None:
+        import json
+
+        cache = ROOT / "benchmarks" / "results" / "friction_variants"
+        runs = {v: friction_variant_rows(v) for v in args.friction_variants}
+        for v in VARIANTS:
+            f = cache / f"{v}.json"
+            if v not in runs and f.exists():
+                runs[v] = json.loads(f.read_text())
+            elif v not in runs and not args.friction_variants:
+                runs[v] = friction_variant_rows(v)
+        text = "\n".join(friction_variants_table(runs))
+        (ROOT / "benchmarks" / "results" / "friction_variants.md").write_text(
+            "# Friction variants on the thesis-like part (generated by benchmarks/thesis_tables.py --friction-variants)\n\n" + text)
+        print(text)
         return 0
     t_start = time.perf_counter()
     m = oga_rs.Machine.mikron_ucp710()
