@@ -26,12 +26,15 @@ def _reversing(machine, axis, n=90):
     return x, pl.DataFrame({"t": t, **cols})
 
 
-@pytest.mark.parametrize("variant,axis", [("regularised", "Y"), ("regularised", "A"), ("compensated", "Z"), ("compensated", "Y")])
+@pytest.mark.parametrize(
+    "variant,axis", [("regularised", "Y"), ("regularised", "A"), ("compensated", "Z"), ("compensated", "Y")]
+)
 def test_rust_equals_python_reference_for_each_variant(machine, variant, axis):
     """Both laws and the compensation pulse: the Rust drive equals the plain-Python one
     (same equations, same order of operations) to 1e-12 mm."""
-    m = machine.with_friction(variant).with_values({f"axes.{axis}.friction_compensation.amplitude": 1.5,
-                                                    f"axes.{axis}.friction_compensation.decay": 0.01})
+    m = machine.with_friction(variant).with_values(
+        {f"axes.{axis}.friction_compensation.amplitude": 1.5, f"axes.{axis}.friction_compensation.decay": 0.01}
+    )
     x, sp = _reversing(m, axis)
     n = x.size
     kp = np.full(n, 1.2)

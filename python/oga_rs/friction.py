@@ -15,8 +15,8 @@ and shows in the same number with the other sign.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
 
 import numpy as np
 import polars as pl
@@ -108,8 +108,14 @@ class GlitchResult:
     reversals: list[int] = field(default_factory=list)
 
 
-def reversal_glitch(machine: Machine, setpoints: pl.DataFrame, axis: str, kp: float | None = None, kf: float | None = None,
-                    linear: pl.DataFrame | None = None) -> GlitchResult:
+def reversal_glitch(
+    machine: Machine,
+    setpoints: pl.DataFrame,
+    axis: str,
+    kp: float | None = None,
+    kf: float | None = None,
+    linear: pl.DataFrame | None = None,
+) -> GlitchResult:
     """Glitch of `axis` on `setpoints`: the peak of |e_k − e_k^lin| (mm or deg)
     in :data:`GLITCH_WINDOW_S` after each setpoint reversal of the axis,
     e = x_ref − x, e^lin the same drive without friction."""
@@ -121,7 +127,7 @@ def reversal_glitch(machine: Machine, setpoints: pl.DataFrame, axis: str, kp: fl
     d = r[f"{axis}_err"].to_numpy() - linear[f"{axis}_err"].to_numpy()
     rev = reversal_instants(setpoints[axis].to_numpy())
     w = int(round(GLITCH_WINDOW_S / machine.te))
-    peaks = [float(np.abs(d[k:k + w + 1]).max()) for k in rev]
+    peaks = [float(np.abs(d[k : k + w + 1]).max()) for k in rev]
     return GlitchResult(axis, max(peaks) if peaks else 0.0, peaks, rev.tolist())
 
 
@@ -136,9 +142,13 @@ class TunedAxis:
 
 
 def _with_pulse(machine: Machine, axis: str, amplitude: float, decay: float) -> Machine:
-    return machine.with_values({f"axes.{axis}.friction_compensation.enabled": True,
-                                f"axes.{axis}.friction_compensation.amplitude": amplitude,
-                                f"axes.{axis}.friction_compensation.decay": decay})
+    return machine.with_values(
+        {
+            f"axes.{axis}.friction_compensation.enabled": True,
+            f"axes.{axis}.friction_compensation.amplitude": amplitude,
+            f"axes.{axis}.friction_compensation.decay": decay,
+        }
+    )
 
 
 def tune_compensation(
@@ -209,8 +219,14 @@ def tune_compensation(
     return out
 
 
-def quadrant_glitch_test(machine: Machine, plane: Sequence[str] = ("Y", "Z"), radius: float = 10.0, feed: float = 3.0,
-                         gains: Mapping[str, tuple[float, float]] | None = None, friction: bool = True) -> pl.DataFrame:
+def quadrant_glitch_test(
+    machine: Machine,
+    plane: Sequence[str] = ("Y", "Z"),
+    radius: float = 10.0,
+    feed: float = 3.0,
+    gains: Mapping[str, tuple[float, float]] | None = None,
+    friction: bool = True,
+) -> pl.DataFrame:
     """The circular test: radial error of the actual path on the circle.
 
     Returns
