@@ -5,7 +5,7 @@ Python surface of Polars DataFrames. Reference: T. Q. Duong, *Variable gain
 contouring control for multi-axis machine tools*, Univ. Paris-Saclay, 2018.
 """
 
-from . import gpc, linear
+from . import data, gpc, linear
 from ._core import __version__
 from .contour import Tool, contour_error, contour_summary
 from .io import read_toolpath, write_toolpath
@@ -21,6 +21,7 @@ __all__ = [
     "__version__",
     "contour_error",
     "contour_summary",
+    "data",
     "gpc",
     "linear",
     "plan",

@@ -9,24 +9,31 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import polars as pl
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
-from . import __version__
+from . import __version__, data
 from .machine import Machine
+from .pipeline import BUNDLED_MACHINES
 from .simulation import simulate, tracking_summary
 
-FIXTURES = Path(__file__).resolve().parents[2] / "fixtures"
-DEMO_SETPOINTS = FIXTURES / "setpoints" / "demo_yza.parquet"
-DEMO_PART = FIXTURES / "parts" / "thesis_like_yza.cl"
+if TYPE_CHECKING:
+    from .pipeline import Job
 
-# Best fixed gains of Table 3.2 (thesis part): the reference case r0.
-BEST_FIXED_KP = {"Y": 1.2, "Z": 1.8, "A": 1.0}
-BEST_FIXED_KF = {"Y": 0.9, "Z": 0.8, "A": 0.9}
+__all__ = ["main"]
+
+DEMO_SETPOINTS = data.setpoints_path("demo_yza")
+DEMO_PART = data.part_path("thesis_like_yza")
+
+
+#: Values of --format (the reader's format names and aliases).
+_PART_FORMATS = ("apt", "cl", "cls", "clsf", "ncl", "aptsource", "gcode", "nc", "ngc", "mpf", "iso", "csv", "parquet")
+_FORMAT_HELP = "toolpath format of the part (default: from the extension or the content)"
 
 
 class UsageError(Exception):
@@ -36,10 +43,18 @@ class UsageError(Exception):
 def _load_machine(path: str | None) -> Machine:
     if path is None:
         return Machine.mikron_ucp710()
-    p = Path(path)
-    if not p.exists():
-        raise UsageError(f"machine file not found: {p}")
-    return Machine.from_toml(p)
+    try:
+        return Machine.from_toml(data.resolve_machine(path))
+    except FileNotFoundError as e:
+        raise UsageError(str(e)) from None
+
+
+def _part_path(spec: str) -> Path:
+    """A part-program file or a bundled part name (``oga_rs.data.parts()``)."""
+    try:
+        return data.resolve_part(spec)
+    except FileNotFoundError as e:
+        raise UsageError(str(e)) from None
 
 
 def _read_setpoints(path: Path) -> pl.DataFrame:
@@ -50,6 +65,22 @@ def _read_setpoints(path: Path) -> pl.DataFrame:
     if path.suffix == ".csv":
         return pl.read_csv(path)
     raise UsageError(f"unsupported setpoint format {path.suffix!r} (use .parquet or .csv)")
+
+
+def _read_part(part: Path, fmt: str | None, machine: Machine, console: Console, quiet: bool):
+    """The toolpath of a part and its reader warnings, shown as one short list."""
+    from .io import read_toolpath_with_warnings
+
+    df, notes = read_toolpath_with_warnings(part, fmt, travel=machine)
+    _show_warnings(notes, console, quiet)
+    return df, notes
+
+
+def _show_warnings(notes: list[str], console: Console, quiet: bool) -> None:
+    if notes and not quiet:
+        console.print(f"[yellow]{len(notes)} reader warning(s):[/yellow]", highlight=False)
+        for n in notes:
+            console.print(f"  - {n}", highlight=False, soft_wrap=True)
 
 
 def _parse_gains(items: list[str] | None, name: str) -> dict[str, float] | None:
@@ -69,9 +100,9 @@ def _parse_gains(items: list[str] | None, name: str) -> dict[str, float] | None:
 
 def _summary_table(title: str, summary: pl.DataFrame) -> Table:
     table = Table(title=title)
-    for col, head in [
+    for _col, head in [
         ("axis", "axis"),
-        ("max_abs_err", "max |e| (µm|mdeg)"),
+        ("max_abs_err", "max |e|\nµm|mdeg"),
         ("rms_err", "RMS e"),
         ("v_util", "V/Vmax"),
         ("a_util", "A/Amax"),
@@ -92,127 +123,163 @@ def _summary_table(title: str, summary: pl.DataFrame) -> Table:
     return table
 
 
-def _results_table(title: str, rows: list[dict]) -> Table:
-    table = Table(title=title)
-    for head in (
-        "case",
-        "gains",
-        "mean |ε_C| µm",
-        "max |ε_C| µm",
-        "vs r0",
-        "worst V/A/J util",
-        "worst I, ΔI util",
-        "hold-infeasible",
-        "time s",
-    ):
-        table.add_column(head, justify="right")
-    for r in rows:
-        kin = max(r["v_util"], r["a_util"], r["j_util"])
-        cur = max(r["i_util"], r["di_util"])
-        style = "red" if kin > 1.0 else "green"
-        table.add_row(
-            r["case"],
-            r["gains"],
-            f"{r['mean_abs_um']:.3f}",
-            f"{r['max_abs_um']:.2f}",
-            "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
-            f"[{style}]{kin:.3f}[/{style}]",
-            f"{cur:.3f}",
-            str(r["hold_infeasible"]),
-            f"{r['time_s']:.2f}",
-        )
-    return table
+#: The case table's columns: (header when there is room, label of the one-column-per-case layout).
+_RESULT_COLUMNS = (
+    ("case", "case"),
+    ("gains", "gains"),
+    ("mean |ε_C|\nµm", "mean |ε_C| µm"),
+    ("max |ε_C|\nµm", "max |ε_C| µm"),
+    ("vs r0", "vs r0"),
+    ("worst\nV/A/J", "worst V/A/J util"),
+    ("worst\nI, ΔI", "worst I, ΔI util"),
+    ("hold-\ninfeasible", "hold-infeasible"),
+    ("time\ns", "time s"),
+)
 
 
-def _row(case: str, res, r0_mean: float | None) -> dict:
-    util = res.utilisation
-    return {
-        "case": case,
-        "gains": res.gains,
-        "mean_abs_um": res.mean_abs_um,
-        "max_abs_um": float(res.metrics["max_abs_um"]),
-        "improvement": None if r0_mean is None else 1.0 - res.mean_abs_um / r0_mean,
-        "v_util": float(util["v_util"].max()),
-        "a_util": float(util["a_util"].max()),
-        "j_util": float(util["j_util"].max()),
-        "i_util": float(util["i_util"].max()),
-        "di_util": float(util["di_util"].max()),
-        "hold_infeasible": int(res.counts.get("infeasible_hold_instants", 0)),
-        "time_s": res.wall_time_s,
-    }
+def _result_cells(r: dict) -> list[str]:
+    kin = max(r["v_util"], r["a_util"], r["j_util"])
+    cur = max(r["i_util"], r["di_util"])
+    style = "red" if kin > 1.0 else "green"
+    return [
+        r["case"],
+        r["gains"],
+        f"{r['mean_abs_um']:.3f}",
+        f"{r['max_abs_um']:.2f}",
+        "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
+        f"[{style}]{kin:.3f}[/{style}]",
+        f"{cur:.3f}",
+        str(r["hold_infeasible"]),
+        f"{r['time_s']:.2f}",
+    ]
+
+
+class _ResultsTable:
+    """The case table: one row per case when it fits the terminal, else one
+    column per case (an 80-column terminal shows every name and number whole)."""
+
+    def __init__(self, title: str, rows: list[dict]):
+        self.title, self.rows = title, rows
+
+    def wide(self) -> Table:
+        table = Table(title=self.title)
+        for head, _ in _RESULT_COLUMNS:
+            table.add_column(head, justify="right")
+        for r in self.rows:
+            table.add_row(*_result_cells(r))
+        return table
+
+    def tall(self) -> Table:
+        cells = [_result_cells(r) for r in self.rows]
+        table = Table(title=self.title)
+        table.add_column("", justify="left")
+        for c in cells:
+            table.add_column(c[0], justify="right")
+        for i, (_, label) in enumerate(_RESULT_COLUMNS[1:], start=1):
+            table.add_row(label, *(c[i] for c in cells))
+        return table
+
+    def __rich_console__(self, console, options):
+        wide = self.wide()
+        natural = console.measure(wide, options=options.update(max_width=10_000)).maximum
+        yield wide if natural <= options.max_width else self.tall()
+
+
+def _results_table(title: str, rows: list[dict]) -> _ResultsTable:
+    return _ResultsTable(title, rows)
+
+
+def demo_job(part: Path, machine: str, feed: float, output: Path, quick: bool) -> Job:
+    """The job ``oga demo`` runs: r0, OGA(a2), OGA(b3) and the optimiser on one part.
+
+    Parameters
+    ----------
+    part : path
+        The part program.
+    machine : str
+        ``"mikron_ucp710"`` or a machine TOML path.
+    feed : float
+        Programmed feed F_prog, m/min.
+    output : path
+        The result folder (replaced results, report).
+    quick : bool
+        r0 at Table 3.2's gains instead of the best-fixed-gain search, and a
+        3000-trial budget for the optimiser.
+
+    Returns
+    -------
+    Job
+        The job, with the defaults of :class:`oga_rs.pipeline.Job` (ball tool
+        r = 5 mm, tilt 5 deg, yaw 0 deg, friction on).
+    """
+    from .pipeline import CaseSpec, Job
+
+    cases = [
+        CaseSpec("r0", "r0", "fixed"),
+        CaseSpec("a2", "a", "kf"),
+        CaseSpec("b3", "b", "both"),
+        CaseSpec("optimise", "optimise", "both", {"max_evaluations": 3000} if quick else {}),
+    ]
+    return Job(
+        source=None,
+        machine=machine,
+        part=part,
+        feed=feed,
+        cases=cases,
+        r0_mode="initial" if quick else "search",
+        output=output,
+        report=True,
+        export="none",
+        overwrite=True,
+    )
 
 
 def cmd_demo(args: argparse.Namespace, console: Console) -> int:
     from . import search
-    from .io import read_toolpath
-    from .planning import plan
+    from .pipeline import gains_of, run_job
 
-    machine = _load_machine(args.machine)
-    part = Path(args.part) if args.part else DEMO_PART
-    if not part.exists():
-        raise UsageError(f"part program not found: {part}")
+    _load_machine(args.machine)  # a missing machine file is a usage error before anything runs
+    part = _part_path(args.part) if args.part else DEMO_PART
     out_dir = Path(args.output)
-    t0 = time.perf_counter()
-    setpoints, report = plan(machine, read_toolpath(part), feed=args.feed, return_report=True)
-    t_plan = time.perf_counter() - t0
-    if not args.json:
-        console.print(
-            f"[bold]{machine.name}[/bold], part [bold]{part.name}[/bold]: {setpoints.height} setpoints at "
-            f"Te = {machine.te * 1e3:g} ms, cycle {report.cycle_time:.2f} s "
-            f"({report.ratio:.2f}x the V/A lower bound), planned in {t_plan:.2f} s"
-        )
-    cases = []
-    search.SHOW_PROGRESS = not args.json and console.is_terminal
-    r0 = search.best_fixed(machine, setpoints) if not args.quick else search.fixed(machine, setpoints)
-    cases.append(("r0", r0))
-    a2 = search.oga_a(machine, setpoints, gains="kf", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"))
-    cases.append(("OGA(a2)", a2))
-    b3 = search.oga_b(machine, setpoints, gains="both", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"))
-    cases.append(("OGA(b3)", b3))
-    # Beyond the thesis (issue 8): the whole-trajectory optimiser from r0; a
-    # small trial budget in --quick mode.
-    opt = search.optimise(
-        machine, setpoints, gains="both", warm_start=r0, **({"max_evaluations": 3000} if args.quick else {})
-    )
-    cases.append(("optimise", opt))
-    rows = [_row(name, res, None if name == "r0" else r0.mean_abs_um) for name, res in cases]
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for name, res in cases:
-        res.save(out_dir / name.replace("(", "_").replace(")", ""), overwrite=True)
-    pl.DataFrame(rows).write_parquet(out_dir / "summary.parquet")
-    report_path = _demo_report(dict(cases), out_dir, machine, console, args.json)
+    job = demo_job(part, args.machine or "mikron_ucp710", args.feed, out_dir, args.quick)
+    job.part_format = args.format
+
+    def planned(machine, setpoints, report, t_plan):
+        if not args.json:
+            console.print(
+                f"[bold]{machine.name}[/bold], part [bold]{part.name}[/bold]: {setpoints.height} setpoints at "
+                f"Te = {machine.te * 1e3:g} ms, cycle {report.cycle_time:.2f} s "
+                f"({report.ratio:.2f}x the V/A lower bound), planned in {t_plan:.2f} s"
+            )
+
+    search.SHOW_PROGRESS = not (args.json or args.quiet) and console.is_terminal
+    out = run_job(job, on_plan=planned, report_optional=True)
+    _show_warnings(out["warnings"], console, args.json)
+    rows = out["rows"]
+    report_path = out["paths"].get("report")
     if args.json:
         print(
             json.dumps(
                 {
                     "part": str(part),
-                    "samples": setpoints.height,
+                    "warnings": out["warnings"],
+                    "samples": out["samples"],
                     "cases": rows,
                     "output": str(out_dir),
-                    "report": None if report_path is None else str(report_path),
+                    "report": report_path,
                 }
             )
         )
         return 0
+    if "report_skipped" in out["paths"]:
+        console.print(f"[yellow]no report:[/yellow] {escape(out['paths']['report_skipped'])}")
     console.print(_results_table("Contour error (3.4) and constraint utilisation (1.0 = at the limit)", rows))
+    r0 = out["results"]["r0"]
     console.print(
-        f"r0 gains: K^P = {_gains_of(r0, 'kp')}, K^F = {_gains_of(r0, 'kf')}; results in {out_dir}/"
+        f"r0 gains: K^P = {gains_of(r0, 'kp')}, K^F = {gains_of(r0, 'kf')}; results in {out_dir}/"
         + ("" if report_path is None else f", report {report_path}")
     )
     return 0
-
-
-def _demo_report(cases: dict, out_dir: Path, machine: Machine, console: Console, quiet: bool) -> Path | None:
-    """The demo's HTML report; skipped with a note when matplotlib is missing."""
-    try:
-        from .report import write_report
-
-        with console.status("report...", spinner="dots") if not quiet else _nullcontext():
-            return write_report(cases, out_dir, machine, overwrite=True)
-    except ImportError as e:
-        if not quiet:
-            console.print(f"[yellow]no report:[/yellow] {e}")
-        return None
 
 
 # ------------------------------------------------------------ report / export / run
@@ -276,7 +343,7 @@ def cmd_export(args: argparse.Namespace, console: Console) -> int:
         if missing:
             raise UsageError(f"axis {', '.join(missing)} has no gain schedule in {name} (scheduled: {', '.join(have)})")
     if args.output is None:
-        text = export_gains(res, None, args.format, axes=axes, case=name)
+        text = str(export_gains(res, None, args.format, axes=axes, case=name))
         sys.stdout.write(text if text.endswith("\n") else text + "\n")
         return 0
     out = Path(args.output)
@@ -292,7 +359,8 @@ def cmd_export(args: argparse.Namespace, console: Console) -> int:
 
 
 def cmd_run(args: argparse.Namespace, console: Console) -> int:
-    from .job import JobError, default_template, load_job, run_job
+    from .job import JobError, default_template, load_job
+    from .pipeline import run_job
 
     if args.print_default:
         sys.stdout.write(default_template())
@@ -300,8 +368,10 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
     if not args.job:
         raise UsageError("give a job file (oga run JOB.toml) or --print-default")
     jp = Path(args.job)
+    if not jp.exists() and args.job in data.jobs():
+        jp = data.job_path(args.job)
     if not jp.exists():
-        raise UsageError(f"job file not found: {jp}")
+        raise UsageError(f"job file not found: {jp} (bundled jobs: {', '.join(data.jobs())})")
     try:
         job = load_job(jp)
     except JobError as e:
@@ -310,17 +380,21 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
         job.output = Path(args.output)
     if args.overwrite:
         job.overwrite = True
+    if args.format:
+        job.part_format = args.format
     if not job.part.exists():
         raise UsageError(f"{jp}: part program not found: {job.part}")
-    if job.machine not in ("mikron_ucp710", "mikron") and not Path(job.machine).exists():
+    if job.machine.lower() not in BUNDLED_MACHINES and not Path(job.machine).exists():
         raise UsageError(f"{jp}: machine file not found: {job.machine}")
     if job.output.exists() and any(job.output.iterdir()) and not job.overwrite:
         raise UsageError(f"{job.output} exists and is not empty; pass --overwrite or set outputs.overwrite = true")
     if args.json:
-        out = run_job(job)
+        out = run_job(job, report_optional=True)
     else:
         with console.status("planning...", spinner="dots") as status:
-            out = run_job(job, progress=lambda msg: status.update(f"{msg}..."))
+            out = run_job(job, progress=lambda msg: status.update(f"{msg}..."), report_optional=True)
+    # matplotlib is an optional extra: without it the saved results stand (as in `oga demo`)
+    notes = [f"no report: {out['paths'].pop('report_skipped')}"] if "report_skipped" in out["paths"] else []
     rows = out["rows"]
     if args.json:
         print(
@@ -328,16 +402,19 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
                 {
                     "job": str(jp),
                     "part": str(job.part),
+                    "warnings": out["warnings"],
                     "samples": out["samples"],
                     "te": out["te"],
                     "cycle_time_s": out["cycle_time_s"],
                     "cases": rows,
                     "paths": out["paths"],
+                    "notes": notes,
                 },
                 default=float,
             )
         )
         return 0
+    _show_warnings(out["warnings"], console, False)
     console.print(
         f"{job.part.name}: {out['samples']} setpoints at Te = {out['te'] * 1e3:g} ms, cycle {out['cycle_time_s']:.2f} s"
     )
@@ -345,48 +422,48 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
     console.print(
         f"results in {job.output}/" + (f", report {out['paths']['report']}" if "report" in out["paths"] else "")
     )
+    for note in notes:
+        console.print(f"[yellow]{escape(note)}[/yellow]")
     return 0
 
 
-class _nullcontext:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-
-def _gains_of(res, kind: str) -> dict[str, float]:
-    return {c.split("_")[1]: float(res.schedule[c][0]) for c in res.schedule.columns if c.startswith(f"{kind}_")}
+def _source_tree() -> Path | None:
+    """The oga-rs checkout holding ``benchmarks/``: the one this package runs from (editable), or the working directory."""
+    for root in (Path(__file__).resolve().parents[2], Path.cwd()):
+        if (root / "benchmarks" / "__main__.py").is_file() and (root / "Cargo.toml").is_file():
+            return root
+    return None
 
 
 def cmd_bench(args: argparse.Namespace, console: Console) -> int:
     """Run every benchmark suite (benchmarks/__main__.py) of the source tree."""
     import subprocess
 
-    root = FIXTURES.parent
-    if not (root / "benchmarks" / "__main__.py").exists():
-        raise UsageError(
-            "the benchmarks live in the oga-rs source tree; run `oga bench` from an editable install of it"
+    root = _source_tree()
+    if root is None:
+        console.print(
+            "error: the benchmarks need the oga-rs source tree: run `oga bench` (or `make bench`) in a checkout",
+            highlight=False,
+            soft_wrap=True,
         )
+        return 2
     return subprocess.call([sys.executable, "-m", "benchmarks"], cwd=root)
 
 
 def cmd_plan(args: argparse.Namespace, console: Console) -> int:
-    from .io import read_toolpath
     from .planning import plan
 
     machine = _load_machine(args.machine)
-    part = Path(args.part)
-    if not part.exists():
-        raise UsageError(f"part program not found: {part}")
+    part = _part_path(args.part)
     out = Path(args.output)
     if out.exists() and not args.overwrite:
         raise UsageError(f"{out} exists; pass --overwrite to replace it")
-    sp, report = plan(machine, read_toolpath(part), feed=args.feed, te=args.te, return_report=True)
+    toolpath, part_warnings = _read_part(part, args.format, machine, console, args.json)
+    sp, report = plan(machine, toolpath, feed=args.feed, te=args.te, return_report=True)
     sp.write_parquet(out)
     info = {
         "output": str(out),
+        "warnings": part_warnings,
         "samples": report.n_samples,
         "te": report.te,
         "cycle_time": report.cycle_time,
@@ -443,6 +520,10 @@ def cmd_batch(args: argparse.Namespace, console: Console) -> int:
         raise UsageError("--scheduler needs --engine dask")
     try:
         settings = load_settings(args.job)
+        if args.format:
+            from .batch import validate_settings
+
+            settings = validate_settings({**settings, "format": args.format})
     except ValueError as e:
         raise UsageError(str(e)) from None
     out = Path(args.output)
@@ -499,13 +580,15 @@ def build_parser() -> argparse.ArgumentParser:
         prog="oga", description="Variable-gain contouring control (OGA) for 5-axis machine tools."
     )
     p.add_argument("--version", action="version", version=f"oga-rs {__version__}")
-    p.add_argument("--debug", action="store_true", help="show tracebacks")
-    p.add_argument("--json", action="store_true", help="machine-readable output")
+    _add_global_options(p, in_subcommand=False)
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo", help="bundled Mikron UCP 710 + thesis-like part: plan, r0, OGA(a2), OGA(b3), optimise")
-    d.add_argument("--machine", help="machine TOML (default: bundled Mikron UCP 710)")
-    d.add_argument("--part", help="part program (default: fixtures/parts/thesis_like_yza.cl)")
+    d.add_argument("--machine", help="machine TOML or bundled machine name (default: bundled Mikron UCP 710)")
+    d.add_argument(
+        "--part", help="part program or bundled part name (default: thesis_like_yza; see oga_rs.data.parts())"
+    )
+    d.add_argument("--format", choices=_PART_FORMATS, help=_FORMAT_HELP)
     d.add_argument("--feed", type=float, default=3.0, help="programmed feed F_prog, m/min (default 3)")
     d.add_argument("-o", "--output", default="oga-report", help="result folder (default ./oga-report)")
     d.add_argument("--quick", action="store_true", help="use Table 3.2's gains as r0 instead of searching them")
@@ -515,7 +598,8 @@ def build_parser() -> argparse.ArgumentParser:
     bb.set_defaults(func=cmd_bench)
 
     pp = sub.add_parser("plan", help="part program -> axis setpoints (jerk-limited feedrate planning)")
-    pp.add_argument("part", help="APT/CL, G-code, CSV or Parquet toolpath")
+    pp.add_argument("part", help="APT/CL, G-code, CSV or Parquet toolpath, or a bundled part name")
+    pp.add_argument("--format", choices=_PART_FORMATS, help=_FORMAT_HELP)
     pp.add_argument("-o", "--output", required=True, help="setpoints .parquet")
     pp.add_argument("--machine")
     pp.add_argument("--feed", type=float, default=3.0, help="F_prog, m/min")
@@ -537,7 +621,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("batch", help="run a folder of part programs (local processes or Dask)")
     b.add_argument("library", help="folder of part programs (*.cl, *.apt, *.nc, *.gcode, *.mpf, *.csv, *.parquet)")
-    b.add_argument("--job", help="TOML job file: machine, feed, tool, tilt, yaw, cases, [config]")
+    b.add_argument(
+        "--job",
+        help="TOML job file (the job schema of `oga run`, without part): machine, feed, tool, tilt_deg, yaw_deg, cases, [config]",
+    )
+    b.add_argument(
+        "--format",
+        choices=_PART_FORMATS,
+        help="toolpath format of every part (default: from the extension or the content)",
+    )
     b.add_argument("--engine", choices=("local", "dask"), default="local")
     b.add_argument("--scheduler", help="dask scheduler address (default: a LocalCluster)")
     b.add_argument("--workers", type=int, default=None, help="processes / LocalCluster workers")
@@ -565,36 +657,75 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=cmd_export)
 
     j = sub.add_parser("run", help="run a job file: plan, cases, results, report, export")
-    j.add_argument("job", nargs="?", metavar="JOB.toml")
+    j.add_argument("job", nargs="?", metavar="JOB.toml", help="job file, or a bundled job name (oga_rs.data.jobs())")
     j.add_argument("--print-default", action="store_true", help="print a commented job template and exit")
     j.add_argument("-o", "--output", help="result folder (overrides outputs.directory)")
+    j.add_argument("--format", choices=_PART_FORMATS, help=_FORMAT_HELP)
     j.add_argument("--overwrite", action="store_true", help="replace existing results (overrides outputs.overwrite)")
     j.set_defaults(func=cmd_run)
+    for sp in sub.choices.values():
+        _add_global_options(sp, in_subcommand=True)
     return p
 
 
+def _add_global_options(parser: argparse.ArgumentParser, *, in_subcommand: bool) -> None:
+    """--json/--debug/--quiet, accepted before and after the subcommand.
+
+    After the subcommand the default is SUPPRESS: an option not given there
+    leaves the value parsed before the subcommand untouched."""
+    default = argparse.SUPPRESS if in_subcommand else False
+    parser.add_argument("--json", action="store_true", default=default, help="machine-readable output (JSON on stdout)")
+    parser.add_argument("--debug", action="store_true", default=default, help="show tracebacks")
+    parser.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        default=default,
+        help="no progress and no result text (errors and --json output still print)",
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the ``oga`` command line.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default: ``sys.argv[1:]``); see ``oga --help``.
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 1 runtime failure, 2 usage error.
+    """
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:
         return int(e.code or 0)
-    console = Console()
+    console = Console(quiet=args.quiet)
     try:
         return int(args.func(args, console))
     except UsageError as e:
         if args.debug:
             raise
-        console.print(f"[red]error:[/red] {e}\nhint: oga {args.command} --help", highlight=False, soft_wrap=True)
+        console.quiet = False
+        console.print(
+            f"[red]error:[/red] {escape(str(e))}\nhint: oga {args.command} --help", highlight=False, soft_wrap=True
+        )
         return 2
     except KeyboardInterrupt:
+        console.quiet = False
         console.print("[yellow]interrupted[/yellow]")
         return 1
     except (ValueError, OSError, ImportError) as e:
         if args.debug:
             raise
+        console.quiet = False
         console.print(
-            f"[red]error:[/red] {e}\nhint: run with --debug for the traceback", highlight=False, soft_wrap=True
+            f"[red]error:[/red] {escape(str(e))}\nhint: run with --debug for the traceback",
+            highlight=False,
+            soft_wrap=True,
         )
         return 1
 

@@ -12,7 +12,6 @@ pub mod errors;
 pub mod feedrate;
 pub mod friction;
 pub mod gpc;
-pub mod jerk_lp;
 pub mod kinematics;
 pub mod linear;
 pub mod machine;
