@@ -43,8 +43,8 @@ fn main() {
     let drive = AxisDrive::new(&m, AxisId::Y, te, opts).unwrap();
     let mut st = drive.rest_state(refs[0][0]);
     let mut stats = CurrentStats::default();
-    for k in 0..400 {
-        drive.step(&mut st, refs[0][k], Gains { kp: 1.2, kf: 0.9, kg: 1.0 }, &mut stats);
+    for &x in &refs[0][..400] {
+        drive.step(&mut st, x, Gains { kp: 1.2, kf: 0.9, kg: 1.0 }, &mut stats);
     }
     let snap = st;
     let gains = vec![Gains { kp: 1.3, kf: 0.95, kg: 1.0 }; 25];

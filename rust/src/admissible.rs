@@ -35,6 +35,8 @@
 //! sample that violates. The K^P grid is processed in parallel (rayon); the
 //! result does not depend on the thread count.
 
+use std::str::FromStr;
+
 use rayon::prelude::*;
 
 use crate::constraints::{
@@ -55,6 +57,26 @@ pub enum KfSearch {
     Scan,
     /// Bisection on the same grid (exact if admissibility is monotone in K^F).
     Bisect,
+}
+
+impl KfSearch {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            KfSearch::Scan => "scan",
+            KfSearch::Bisect => "bisect",
+        }
+    }
+}
+
+impl FromStr for KfSearch {
+    type Err = OgaError;
+    fn from_str(s: &str) -> Result<KfSearch> {
+        match s {
+            "scan" => Ok(KfSearch::Scan),
+            "bisect" => Ok(KfSearch::Bisect),
+            _ => Err(OgaError::UnknownOption { name: "search", expected: "'scan' or 'bisect'", got: s.to_owned() }),
+        }
+    }
 }
 
 /// K^F,max for one K^P of the grid.
@@ -276,6 +298,17 @@ pub fn global_gain_max(kp_max: f64, kf_max: f64, kp_star: f64, kf_star: f64) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn kf_search_parses_and_names_itself() {
+        for s in ["scan", "bisect"] {
+            assert_eq!(s.parse::<KfSearch>().unwrap().as_str(), s);
+        }
+        assert_eq!(
+            "grid".parse::<KfSearch>().unwrap_err().to_string(),
+            "`search` must be 'scan' or 'bisect', got \"grid\""
+        );
+    }
 
     fn part(n: usize, te: f64) -> Vec<f64> {
         // Smooth back-and-forth motion of ±5 mm with reversals.

@@ -7,6 +7,7 @@
 //! per-interval statistics of the drive at the current-loop rate: |I| against
 //! f(V_m)/K_t (2.36) and |ΔI| against k_I·I^n (2.38).
 
+use crate::differences::backward;
 use crate::drive::CurrentStats;
 use crate::errors::{OgaError, Result};
 use crate::machine::{AxisId, Machine, KP_TO_PER_SECOND};
@@ -89,9 +90,7 @@ pub fn window_utilisation(
     let (iv, ia, ij) = (1.0 / (lim.v_max * te), 1.0 / (lim.a_max * te * te), 1.0 / (lim.j_max * te * te * te));
     for (k, &xn) in x.iter().enumerate() {
         // te^n·v, te^2·a, te^3·j from the position differences of (2.30).
-        let d1 = xn - x0;
-        let d2 = xn - 2.0 * x0 + x1;
-        let d3 = xn - 3.0 * x0 + 3.0 * x1 - x2;
+        let [d1, d2, d3] = backward([xn, x0, x1, x2]);
         u.v = u.v.max(d1.abs() * iv);
         u.a = u.a.max(d2.abs() * ia);
         u.j = u.j.max(d3.abs() * ij);
@@ -222,8 +221,7 @@ pub fn per_sample_utilisation(
     let (mut x2, mut x1, mut x0) = (hist0, hist0, hist0);
     for k in 0..x.len() {
         let xn = x[k];
-        let (d1, d2, d3) =
-            if k == 0 { (0.0, 0.0, 0.0) } else { (xn - x0, xn - 2.0 * x0 + x1, xn - 3.0 * x0 + 3.0 * x1 - x2) };
+        let [d1, d2, d3] = if k == 0 { [0.0; 3] } else { backward([xn, x0, x1, x2]) };
         out.push([
             d1.abs() / (lim.v_max * te),
             d2.abs() / (lim.a_max * te * te),

@@ -477,20 +477,7 @@ pub struct AxisResponse {
     pub current_trace: Option<Vec<f64>>,
 }
 
-/// Differences (2.30) of a sampled position: v_k = (x_k − x_{k−1})/Te, etc.;
-/// the axis is at rest before k = 0, so x_{−1} = x_{−2} = x_0.
-pub fn finite_differences(x: &[f64], te: f64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
-    let n = x.len();
-    let mut v = vec![0.0; n];
-    let mut a = vec![0.0; n];
-    let mut j = vec![0.0; n];
-    for k in 1..n {
-        v[k] = (x[k] - x[k - 1]) / te;
-        a[k] = (v[k] - v[k - 1]) / te;
-        j[k] = (a[k] - a[k - 1]) / te;
-    }
-    (v, a, j)
-}
+pub use crate::differences::finite_differences;
 
 fn validate_input(inp: &AxisInput) -> Result<()> {
     let n = inp.x_ref.len();

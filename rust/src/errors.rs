@@ -19,6 +19,11 @@ pub enum OgaError {
     #[error("{}", format_input(name, *sample, message))]
     Input { name: String, sample: Option<usize>, message: String },
 
+    /// A string option names none of its choices (`expected` lists them as
+    /// the message shows them).
+    #[error("`{name}` must be {expected}, got {got:?}")]
+    UnknownOption { name: &'static str, expected: &'static str, got: String },
+
     /// The computation was cancelled (Ctrl-C) through `progress::request_cancel`.
     #[error("cancelled")]
     Cancelled,

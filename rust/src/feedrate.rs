@@ -90,6 +90,8 @@ use lp_section::plan_section_lp;
 use verify::limits;
 pub use verify::utilisation;
 
+use std::str::FromStr;
+
 use rayon::prelude::*;
 
 use crate::errors::{OgaError, Result};
@@ -107,10 +109,59 @@ pub enum Interpolation {
 }
 
 impl Interpolation {
-    pub fn name(&self) -> &'static str {
+    pub fn as_str(&self) -> &'static str {
         match self {
             Interpolation::Linear => "linear",
             Interpolation::Spline(_) => "spline",
+        }
+    }
+}
+
+/// "spline" (with the default [`SplineOptions`]) or "linear".
+impl FromStr for Interpolation {
+    type Err = OgaError;
+    fn from_str(s: &str) -> Result<Interpolation> {
+        match s {
+            "spline" => Ok(Interpolation::Spline(SplineOptions::default())),
+            "linear" => Ok(Interpolation::Linear),
+            _ => Err(OgaError::UnknownOption {
+                name: "interpolation",
+                expected: "\"spline\" or \"linear\"",
+                got: s.to_owned(),
+            }),
+        }
+    }
+}
+
+/// Which candidates plan a section: `Auto` the FIR candidates and the
+/// jerk-limited LP (step 5, [`PlanOptions::jerk_lp`]), `Fir` the FIR
+/// candidates only.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlanMethod {
+    Auto,
+    Fir,
+}
+
+impl PlanMethod {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlanMethod::Auto => "auto",
+            PlanMethod::Fir => "fir",
+        }
+    }
+    /// The value of [`PlanOptions::jerk_lp`] for this method.
+    pub fn jerk_lp(self) -> bool {
+        self == PlanMethod::Auto
+    }
+}
+
+impl FromStr for PlanMethod {
+    type Err = OgaError;
+    fn from_str(s: &str) -> Result<PlanMethod> {
+        match s {
+            "auto" => Ok(PlanMethod::Auto),
+            "fir" => Ok(PlanMethod::Fir),
+            _ => Err(OgaError::UnknownOption { name: "method", expected: "\"auto\" or \"fir\"", got: s.to_owned() }),
         }
     }
 }
@@ -383,7 +434,7 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
         stops: bounds.len() - 2,
         utilisation: util,
         limits: lim,
-        interpolation: opts.interpolation.name(),
+        interpolation: opts.interpolation.as_str(),
         max_deviation: path.max_deviation(),
         max_axis_deviation: path.max_axis_deviation(),
         linear_segments: path.spline.as_ref().map_or(path.n_seg(), |s| s.linear_segments),
@@ -400,6 +451,22 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn options_parse_and_name_themselves() {
+        // the strings of the Python API, and its error messages
+        for s in ["spline", "linear"] {
+            assert_eq!(s.parse::<Interpolation>().unwrap().as_str(), s);
+        }
+        for s in ["auto", "fir"] {
+            assert_eq!(s.parse::<PlanMethod>().unwrap().as_str(), s);
+        }
+        assert!(PlanMethod::Auto.jerk_lp() && !PlanMethod::Fir.jerk_lp());
+        let e = "cubic".parse::<Interpolation>().unwrap_err().to_string();
+        assert_eq!(e, "`interpolation` must be \"spline\" or \"linear\", got \"cubic\"");
+        let e = "lp".parse::<PlanMethod>().unwrap_err().to_string();
+        assert_eq!(e, "`method` must be \"auto\" or \"fir\", got \"lp\"");
+    }
 
     fn machine() -> Machine {
         Machine::mikron_ucp710()

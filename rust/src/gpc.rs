@@ -27,7 +27,7 @@ use nalgebra::DMatrix;
 use nalgebra::DVector;
 
 use crate::errors::{OgaError, Result};
-use crate::linear::{self, Margins};
+use crate::linear::{self, check_poly, Margins};
 
 /// An RST controller  S(q⁻¹) u(t) = −R(q⁻¹) y(t) + T(q) w(t).
 #[derive(Debug, Clone, PartialEq)]
@@ -71,16 +71,6 @@ fn shifted_remainder(p: &[f64], e: &[f64], f: &[f64], j: usize) -> Vec<f64> {
     } else {
         vec![0.0]
     }
-}
-
-fn check_poly(name: &str, p: &[f64]) -> Result<()> {
-    if p.is_empty() {
-        return Err(OgaError::input(name, "empty coefficient list"));
-    }
-    if let Some(i) = p.iter().position(|x| !x.is_finite()) {
-        return Err(OgaError::input_at(name, i, "coefficient is not finite"));
-    }
-    Ok(())
 }
 
 /// Validates and normalises the plant (a[0] = 1) and C (c[0] = 1).

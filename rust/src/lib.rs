@@ -7,6 +7,7 @@ pub mod axis_loop;
 pub mod best_fixed;
 pub mod constraints;
 pub mod contour;
+pub mod differences;
 pub mod drive;
 pub mod errors;
 pub mod feedrate;

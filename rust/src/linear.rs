@@ -92,7 +92,9 @@ fn eval_c(p: &[f64], w: Complex<f64>) -> Complex<f64> {
 
 // ------------------------------------------------------------------ validation
 
-fn check_poly(name: &str, p: &[f64]) -> Result<()> {
+/// A polynomial's coefficients: at least one, all finite (`name` names the
+/// argument in the error).
+pub(crate) fn check_poly(name: &str, p: &[f64]) -> Result<()> {
     if p.is_empty() {
         return Err(OgaError::input(name, "empty coefficient list"));
     }

@@ -247,6 +247,19 @@ impl Machine {
         toml::to_string_pretty(self).map_err(|e| OgaError::MachineToml(e.to_string()))
     }
 
+    /// A copy with some numeric values replaced, each named by its dotted TOML
+    /// path (`axes.Y.velocity_pi.kp`, `name[i]` for an array element),
+    /// validated like a file; an unknown path is an error naming it.
+    pub fn with_values(&self, values: &[(String, f64)]) -> Result<Machine> {
+        let text = self.to_toml_string()?;
+        let mut doc: toml::Value = toml::from_str(&text).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+        for (path, v) in values {
+            set_path(&mut doc, path, *v)?;
+        }
+        let text = toml::to_string(&doc).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+        Machine::from_toml_str(&text)
+    }
+
     pub fn axis(&self, id: AxisId) -> &Axis {
         match id {
             AxisId::X => &self.axes.x,
@@ -540,9 +553,51 @@ impl Machine {
     }
 }
 
+/// Sets the numeric value at dotted `path` of a TOML document (see
+/// [`Machine::with_values`]).
+fn set_path(doc: &mut toml::Value, path: &str, v: f64) -> crate::Result<()> {
+    let mut cur = doc;
+    let parts: Vec<&str> = path.split('.').collect();
+    for (i, key) in parts.iter().enumerate() {
+        let (name, index) = match key.find('[') {
+            Some(p) => {
+                let idx: usize =
+                    key[p + 1..].trim_end_matches(']').parse().map_err(|_| OgaError::field(path, "bad index"))?;
+                (&key[..p], Some(idx))
+            }
+            None => (*key, None),
+        };
+        let table = cur.as_table_mut().ok_or_else(|| OgaError::field(path, "not a table"))?;
+        let next = table.get_mut(name).ok_or_else(|| OgaError::field(path, format!("unknown field `{name}`")))?;
+        cur = match index {
+            Some(idx) => next
+                .as_array_mut()
+                .and_then(|a| a.get_mut(idx))
+                .ok_or_else(|| OgaError::field(path, "index out of range"))?,
+            None => next,
+        };
+        if i == parts.len() - 1 {
+            if !cur.is_float() && !cur.is_integer() {
+                return Err(OgaError::field(path, "not a numeric field"));
+            }
+            *cur = toml::Value::Float(v);
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn with_values_sets_dotted_paths_and_names_unknown_ones() {
+        let m = Machine::from_toml_str(MIKRON_UCP710_TOML).unwrap();
+        let m2 = m.with_values(&[("axes.Y.velocity_pi.kp".to_owned(), 0.8)]).unwrap();
+        assert_eq!(m2.axis(AxisId::Y).velocity_pi.kp, 0.8);
+        let e = m.with_values(&[("axes.Y.nope".to_owned(), 1.0)]).unwrap_err().to_string();
+        assert_eq!(e, "machine field `axes.Y.nope`: unknown field `nope`");
+    }
 
     #[test]
     fn bundled_machine_loads_and_round_trips() {

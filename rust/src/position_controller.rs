@@ -29,6 +29,7 @@ use rayon::prelude::*;
 
 use crate::drive::{finite_differences, AxisDrive, AxisResponse, CurrentStats, DriveOptions, DriveState, Schedule};
 use crate::errors::{OgaError, Result};
+use crate::linear::check_poly;
 use crate::machine::{AxisId, Machine};
 
 /// Largest degree of R and of S (the left-hand polynomial) the fixed-size
@@ -44,17 +45,11 @@ pub struct RstLaw {
     t_first_power: i32,
 }
 
-fn check_poly(name: &str, p: &[f64], max_len: Option<usize>) -> Result<()> {
-    if p.is_empty() {
-        return Err(OgaError::input(name, "polynomial is empty"));
-    }
-    if let Some(i) = p.iter().position(|v| !v.is_finite()) {
-        return Err(OgaError::input(name, format!("coefficient {i} is not finite ({})", p[i])));
-    }
-    if let Some(m) = max_len {
-        if p.len() > m {
-            return Err(OgaError::input(name, format!("degree {} exceeds the supported {}", p.len() - 1, m - 1)));
-        }
+/// `p` by [`check_poly`], and of degree at most `max_len` − 1.
+fn check_poly_degree(name: &str, p: &[f64], max_len: usize) -> Result<()> {
+    check_poly(name, p)?;
+    if p.len() > max_len {
+        return Err(OgaError::input(name, format!("degree {} exceeds the supported {}", p.len() - 1, max_len - 1)));
     }
     Ok(())
 }
@@ -64,9 +59,9 @@ impl RstLaw {
     /// q^(t_first_power + i). Errors on empty or non-finite polynomials,
     /// s[0] = 0 (improper) and degrees above [`RST_MAX_DEGREE`].
     pub fn new(r: Vec<f64>, s: Vec<f64>, t: Vec<f64>, t_first_power: i32) -> Result<RstLaw> {
-        check_poly("rst.r", &r, Some(RST_MAX_DEGREE + 1))?;
-        check_poly("rst.s", &s, Some(RST_MAX_DEGREE + 1))?;
-        check_poly("rst.t", &t, None)?;
+        check_poly_degree("rst.r", &r, RST_MAX_DEGREE + 1)?;
+        check_poly_degree("rst.s", &s, RST_MAX_DEGREE + 1)?;
+        check_poly("rst.t", &t)?;
         if s[0] == 0.0 {
             return Err(OgaError::input("rst.s", "s[0] = 0: the controller is improper"));
         }
@@ -275,11 +270,10 @@ mod tests {
         let d = AxisDrive::new(&m, AxisId::Y, te, DriveOptions::default()).unwrap();
         let mut st = d.rest_state(x_ref[0]);
         let mut s = CurrentStats::default();
-        for k in 0..99 {
-            let u = 1.0
-                * (1.2 * crate::machine::KP_TO_PER_SECOND * (x_ref[k] - st.x) + 0.9 * ((x_ref[k] - st.ref_prev) / te));
+        for (k, &xk) in x_ref[..99].iter().enumerate() {
+            let u = 1.0 * (1.2 * crate::machine::KP_TO_PER_SECOND * (xk - st.x) + 0.9 * ((xk - st.ref_prev) / te));
             d.apply_command(&mut st, u, &mut s, &mut ());
-            st.ref_prev = x_ref[k];
+            st.ref_prev = xk;
             assert_eq!(st.x.to_bits(), r.x[k + 1].to_bits());
         }
         let _ = Gains { kp: 0.0, kf: 0.0, kg: 0.0 };

@@ -15,6 +15,8 @@
 //!   radius"; read literally with R the outer radius, (1.2) would not reduce to
 //!   (1.1) at r = R. This is the project's reading.)
 
+use std::str::FromStr;
+
 use crate::errors::{OgaError, Result};
 
 pub type V3 = [f64; 3];
@@ -58,6 +60,37 @@ pub fn unit(a: V3, tiny: f64) -> Option<V3> {
     }
 }
 
+/// The tool families of Fig 1.3 by name: "ball", "toric", "flat" (also
+/// "cylindrical").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ToolKind {
+    Ball,
+    Toric,
+    Flat,
+}
+
+impl ToolKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ToolKind::Ball => "ball",
+            ToolKind::Toric => "toric",
+            ToolKind::Flat => "flat",
+        }
+    }
+}
+
+impl FromStr for ToolKind {
+    type Err = OgaError;
+    fn from_str(s: &str) -> Result<ToolKind> {
+        match s {
+            "ball" => Ok(ToolKind::Ball),
+            "toric" => Ok(ToolKind::Toric),
+            "flat" | "cylindrical" => Ok(ToolKind::Flat),
+            _ => Err(OgaError::input("tool", format!("unknown tool kind {s:?} (expected ball, toric or flat)"))),
+        }
+    }
+}
+
 /// The three tool families of Fig 1.3.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Tool {
@@ -78,6 +111,22 @@ impl Tool {
     }
     pub fn flat(big_r: f64) -> Result<Tool> {
         Tool::Flat { big_r }.validated()
+    }
+    /// The tool of family `kind` from its outer radius `big_r` (toric, flat)
+    /// and corner radius `r` (ball, toric), mm; the other radius is ignored.
+    pub fn of_kind(kind: ToolKind, big_r: f64, r: f64) -> Result<Tool> {
+        match kind {
+            ToolKind::Ball => Tool::ball(r),
+            ToolKind::Toric => Tool::toric(big_r, r),
+            ToolKind::Flat => Tool::flat(big_r),
+        }
+    }
+    pub fn kind(&self) -> ToolKind {
+        match self {
+            Tool::Ball { .. } => ToolKind::Ball,
+            Tool::Toric { .. } => ToolKind::Toric,
+            Tool::Flat { .. } => ToolKind::Flat,
+        }
     }
 
     /// Checks r > 0, R > 0, r ≤ R (the message names the offending argument).
@@ -237,6 +286,19 @@ impl ToolPose {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tool_kinds_of_fig_1_3_by_name() {
+        for s in ["ball", "toric", "flat"] {
+            let kind: ToolKind = s.parse().unwrap();
+            assert_eq!(kind.as_str(), s);
+            assert_eq!(Tool::of_kind(kind, 6.0, 2.0).unwrap().kind(), kind);
+        }
+        assert_eq!("cylindrical".parse::<ToolKind>().unwrap(), ToolKind::Flat);
+        assert_eq!(Tool::of_kind(ToolKind::Ball, 6.0, 2.0).unwrap(), Tool::Ball { r: 2.0 });
+        let e = "drill".parse::<ToolKind>().unwrap_err().to_string();
+        assert_eq!(e, "`tool`: unknown tool kind \"drill\" (expected ball, toric or flat)");
+    }
 
     fn close(a: V3, b: V3, tol: f64) -> bool {
         norm(sub(a, b)) < tol

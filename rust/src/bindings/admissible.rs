@@ -29,15 +29,7 @@ fn kf_max<'py>(
     search: &str,
 ) -> PyResult<(f64, Bound<'py, PyDict>)> {
     let id = AxisId::parse(axis).map_err(super::to_py_err)?;
-    let search = match search {
-        "scan" => KfSearch::Scan,
-        "bisect" => KfSearch::Bisect,
-        other => {
-            return Err(pyo3::exceptions::PyValueError::new_err(format!(
-                "`search` must be 'scan' or 'bisect', got {other:?}"
-            )))
-        }
-    };
+    let search: KfSearch = search.parse().map_err(super::to_py_err)?;
     let (x, kp) = (x_ref.as_slice()?.to_vec(), kp_values.as_slice()?.to_vec());
     let m = machine.inner.clone();
     let options = DriveOptions { friction, saturate_current, gravity };

@@ -8,17 +8,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use super::guard;
-use crate::contour::{ContourOptions, ContourReference, Estimator, Tool, ToolPose};
+use crate::contour::{ContourOptions, ContourReference, Tool, ToolPose};
 use crate::errors::OgaError;
-
-fn tool_of(kind: &str, big_r: f64, r: f64) -> crate::Result<Tool> {
-    match kind {
-        "ball" => Tool::ball(r),
-        "toric" => Tool::toric(big_r, r),
-        "flat" | "cylindrical" => Tool::flat(big_r),
-        _ => Err(OgaError::input("tool", format!("unknown tool kind {kind:?} (expected ball, toric or flat)"))),
-    }
-}
 
 /// A contiguous row-major copy-free view when possible, else a copy.
 fn rows6<'a>(name: &str, a: &'a PyReadonlyArray2<'_, f64>) -> PyResult<std::borrow::Cow<'a, [f64]>> {
@@ -68,9 +59,9 @@ impl PyContourReference {
         let est = estimator.to_owned();
         let r = py.allow_threads(|| {
             guard(|| {
-                let tool = tool_of(&kind, tool_big_r, tool_r)?;
+                let tool = Tool::of_kind(kind.parse()?, tool_big_r, tool_r)?;
                 let opts = ContourOptions {
-                    estimator: Estimator::parse(&est)?,
+                    estimator: est.parse()?,
                     window_back,
                     window_ahead,
                     min_step,
@@ -97,10 +88,7 @@ impl PyContourReference {
     /// toric/flat path when its fixed point fails).
     #[getter]
     fn estimator(&self) -> &'static str {
-        match self.inner.estimator() {
-            Estimator::Exact => "exact",
-            Estimator::Thesis => "thesis",
-        }
+        self.inner.estimator().as_str()
     }
     /// Reference vertices where the exact estimator fell back to (1.10).
     #[getter]

@@ -6,11 +6,10 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::guard;
 use super::kinematics::{rows, to_array};
 use super::machine::PyMachine;
-use crate::feedrate::{self, AxisUse, Interpolation, PlanOptions};
-use crate::spline::SplineOptions;
+use super::{guard, to_py_err};
+use crate::feedrate::{self, AxisUse, Interpolation, PlanMethod, PlanOptions};
 
 fn uses_to_array<'py>(py: Python<'py>, u: &[AxisUse; 5]) -> Bound<'py, numpy::PyArray2<f64>> {
     let flat: Vec<f64> = u.iter().flat_map(|a| [a.v, a.a, a.j]).collect();
@@ -53,32 +52,13 @@ fn plan<'py>(
     }
     opts.margin = margin;
     opts.max_iterations = max_iterations.max(1);
-    opts.interpolation = match interpolation {
-        "spline" => {
-            let mut o = SplineOptions::default();
-            if let Some(t) = tolerance {
-                o.tolerance = t;
-            }
-            if let Some(c) = corner_deg {
-                o.corner_deg = c;
-            }
-            if let Some(c) = axis_tolerance_deg {
-                o.axis_tolerance_deg = c;
-            }
-            Interpolation::Spline(o)
-        }
-        "linear" => Interpolation::Linear,
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "`interpolation` must be \"spline\" or \"linear\", got {other:?}"
-            )))
-        }
-    };
-    opts.jerk_lp = match method {
-        "auto" => true,
-        "fir" => false,
-        other => return Err(PyValueError::new_err(format!("`method` must be \"auto\" or \"fir\", got {other:?}"))),
-    };
+    opts.interpolation = interpolation.parse().map_err(to_py_err)?;
+    if let Interpolation::Spline(o) = &mut opts.interpolation {
+        o.tolerance = tolerance.unwrap_or(o.tolerance);
+        o.corner_deg = corner_deg.unwrap_or(o.corner_deg);
+        o.axis_tolerance_deg = axis_tolerance_deg.unwrap_or(o.axis_tolerance_deg);
+    }
+    opts.jerk_lp = method.parse::<PlanMethod>().map_err(to_py_err)?.jerk_lp();
     let (sp, rep) = py.allow_threads(move || guard(move || feedrate::plan(&m, &input, &feed, &opts)))?;
     let d = PyDict::new(py);
     d.set_item("t", sp.t.into_pyarray(py))?;

@@ -5,7 +5,6 @@ use std::sync::Arc;
 use pyo3::prelude::*;
 
 use super::guard;
-use crate::errors::OgaError;
 use crate::machine::Machine;
 
 #[pyclass(name = "MachineCore", module = "oga_rs._core", frozen)]
@@ -41,52 +40,13 @@ impl PyMachine {
     /// Validated like a file; unknown paths are an error.
     fn with_values(&self, values: Vec<(String, f64)>) -> PyResult<Self> {
         let m = self.inner.clone();
-        let out = guard(move || {
-            let text = m.to_toml_string()?;
-            let mut doc: toml::Value = toml::from_str(&text).map_err(|e| OgaError::MachineToml(e.to_string()))?;
-            for (path, v) in &values {
-                set_path(&mut doc, path, *v)?;
-            }
-            let text = toml::to_string(&doc).map_err(|e| OgaError::MachineToml(e.to_string()))?;
-            Machine::from_toml_str(&text)
-        })?;
+        let out = guard(move || m.with_values(&values))?;
         Ok(PyMachine { inner: Arc::new(out) })
     }
 
     fn __eq__(&self, other: &PyMachine) -> bool {
         *self.inner == *other.inner
     }
-}
-
-fn set_path(doc: &mut toml::Value, path: &str, v: f64) -> crate::Result<()> {
-    let mut cur = doc;
-    let parts: Vec<&str> = path.split('.').collect();
-    for (i, key) in parts.iter().enumerate() {
-        let (name, index) = match key.find('[') {
-            Some(p) => {
-                let idx: usize =
-                    key[p + 1..].trim_end_matches(']').parse().map_err(|_| OgaError::field(path, "bad index"))?;
-                (&key[..p], Some(idx))
-            }
-            None => (*key, None),
-        };
-        let table = cur.as_table_mut().ok_or_else(|| OgaError::field(path, "not a table"))?;
-        let next = table.get_mut(name).ok_or_else(|| OgaError::field(path, format!("unknown field `{name}`")))?;
-        cur = match index {
-            Some(idx) => next
-                .as_array_mut()
-                .and_then(|a| a.get_mut(idx))
-                .ok_or_else(|| OgaError::field(path, "index out of range"))?,
-            None => next,
-        };
-        if i == parts.len() - 1 {
-            if !cur.is_float() && !cur.is_integer() {
-                return Err(OgaError::field(path, "not a numeric field"));
-            }
-            *cur = toml::Value::Float(v);
-        }
-    }
-    Ok(())
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -3,6 +3,8 @@
 //! C_C (1.9) → f = dC_C/ds of the exact estimator (module docs of `contour`,
 //! "Tool contact points").
 
+use std::str::FromStr;
+
 use rayon::prelude::*;
 
 use super::tangent::{BackTangent, BackTangent3};
@@ -19,7 +21,17 @@ pub enum Estimator {
 }
 
 impl Estimator {
-    pub fn parse(s: &str) -> Result<Estimator> {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Estimator::Exact => "exact",
+            Estimator::Thesis => "thesis",
+        }
+    }
+}
+
+impl FromStr for Estimator {
+    type Err = OgaError;
+    fn from_str(s: &str) -> Result<Estimator> {
         match s.to_ascii_lowercase().as_str() {
             "exact" => Ok(Estimator::Exact),
             "thesis" | "1.10" | "(1.10)" | "cl" => Ok(Estimator::Thesis),

@@ -96,7 +96,7 @@ fn three_regions_of_fig_1_17() {
     let cc = vec![[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [20.0, 10.0, 0.0]];
     let up = [0.0, 0.0, 1.0];
     let f = vec![[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5f64.sqrt(), 0.5f64.sqrt(), 0.0]];
-    let r = cam(tool, 0.0, 0.0, &cc, &vec![up; 3], &f);
+    let r = cam(tool, 0.0, 0.0, &cc, &[up; 3], &f);
     let opts = ContourOptions { drop_standstill: true, ..Default::default() };
     let reference = ContourReference::new(&r, tool, 0.0, 0.0, opts).unwrap();
     let eval = |p: V3| {
@@ -368,7 +368,7 @@ fn brute_force_cross_check() {
     // noisy actual path around a wavy reference: tracked ε_C equals the
     // brute-force distance to the whole polyline
     let tool = Tool::ball(5.0).unwrap();
-    let nk = 600;
+    let nk: usize = 600;
     let mut cc = vec![];
     let mut n = vec![];
     let mut f = vec![];
@@ -389,7 +389,7 @@ fn brute_force_cross_check() {
         ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
     };
     for k in 0..nk {
-        let j = (k as usize).saturating_sub(4);
+        let j = k.saturating_sub(4);
         let row = &r[6 * j..6 * j + 6];
         a.extend_from_slice(&[
             row[0] + 0.01 * rnd(),

@@ -2,6 +2,7 @@
 //! of sampled joint setpoints, the axis utilisation they give, and the
 //! verification of a candidate against the limits.
 
+use crate::differences::backward;
 use crate::machine::{AxisId, Machine};
 
 use super::bounds::Grid;
@@ -42,20 +43,18 @@ fn differences(q: &[[f64; 5]], te: f64, at_rest: bool, mut f: impl FnMut(usize, 
         let (q0, q1, q2, q3) = (get(e), get(e - 1), get(e - 2), get(e - 3));
         let k = e - pad;
         for ax in 0..5 {
-            let v = (q0[ax] - q1[ax]) * i1;
-            let a = (q0[ax] - 2.0 * q1[ax] + q2[ax]) * i2;
-            let j = (q0[ax] - 3.0 * q1[ax] + 3.0 * q2[ax] - q3[ax]) * i3;
-            f(k, ax, v, a, j);
+            let [d1, d2, d3] = backward([q0[ax], q1[ax], q2[ax], q3[ax]]);
+            f(k, ax, d1 * i1, d2 * i2, d3 * i3);
         }
     }
     if !at_rest {
         // first samples: the v (k ≥ 1) and a (k ≥ 2) that exist.
         for k in 1..n.min(3) {
-            let (q0, q1) = (&q[k], &q[k - 1]);
+            let (q0, q1, q2) = (&q[k], &q[k - 1], &q[k.saturating_sub(2)]);
             for ax in 0..5 {
-                let v = (q0[ax] - q1[ax]) * i1;
-                let a = if k >= 2 { (q0[ax] - 2.0 * q1[ax] + q[k - 2][ax]) * i2 } else { 0.0 };
-                f(k, ax, v, a, 0.0);
+                // x_{k−2}, x_{k−3} do not exist yet: only the v and (k ≥ 2) a that do are used
+                let [d1, d2, _] = backward([q0[ax], q1[ax], q2[ax], q2[ax]]);
+                f(k, ax, d1 * i1, if k >= 2 { d2 * i2 } else { 0.0 }, 0.0);
             }
         }
     }
