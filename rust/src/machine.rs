@@ -296,6 +296,38 @@ impl Machine {
         toml::to_string_pretty(self).map_err(|e| OgaError::MachineToml(e.to_string()))
     }
 
+    /// A copy with some numeric values replaced, each named by its dotted TOML
+    /// path (`axes.Y.velocity_pi.kp`, `name[i]` for an array element),
+    /// validated like a file; an unknown path is an error naming it.
+    pub fn with_values(&self, values: &[(String, f64)]) -> Result<Machine> {
+        let text = self.to_toml_string()?;
+        let mut doc: toml::Value = toml::from_str(&text).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+        for (path, v) in values {
+            set_path(&mut doc, path, *v)?;
+        }
+        let text = toml::to_string(&doc).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+        Machine::from_toml_str(&text)
+    }
+
+    /// A copy with some text or switch values replaced, each named by its
+    /// dotted TOML path (`axes.Y.friction.law` = "regularised",
+    /// `axes.Y.friction_compensation.enabled` = true), validated like a file;
+    /// an unknown path or a value of the wrong kind is an error naming it.
+    pub fn with_settings(&self, values: &[(String, MachineSetting)]) -> Result<Machine> {
+        let text = self.to_toml_string()?;
+        let mut doc: toml::Value = toml::from_str(&text).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+        for (path, v) in values {
+            let slot = table_leaf(&mut doc, path)?;
+            *slot = match (v, &*slot) {
+                (MachineSetting::Switch(b), toml::Value::Boolean(_)) => toml::Value::Boolean(*b),
+                (MachineSetting::Text(t), toml::Value::String(_)) => toml::Value::String(t.clone()),
+                _ => return Err(OgaError::field(path, "value of the wrong kind for this field")),
+            };
+        }
+        let text = toml::to_string(&doc).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+        Machine::from_toml_str(&text)
+    }
+
     pub fn axis(&self, id: AxisId) -> &Axis {
         match id {
             AxisId::X => &self.axes.x,
@@ -621,9 +653,87 @@ impl Machine {
     }
 }
 
+/// A non-numeric machine value: an on/off switch or a name (see [`Machine::with_settings`]).
+#[derive(Clone, Debug, PartialEq)]
+pub enum MachineSetting {
+    Switch(bool),
+    Text(String),
+}
+
+/// The value at a dotted path (no array indices: text and switch fields are table keys).
+fn table_leaf<'a>(doc: &'a mut toml::Value, path: &str) -> crate::Result<&'a mut toml::Value> {
+    let mut cur = doc;
+    for key in path.split('.') {
+        let table = cur.as_table_mut().ok_or_else(|| OgaError::field(path, "not a table"))?;
+        cur = table.get_mut(key).ok_or_else(|| OgaError::field(path, format!("unknown field `{key}`")))?;
+    }
+    Ok(cur)
+}
+
+/// Sets the numeric value at dotted `path` of a TOML document (see
+/// [`Machine::with_values`]).
+fn set_path(doc: &mut toml::Value, path: &str, v: f64) -> crate::Result<()> {
+    let mut cur = doc;
+    let parts: Vec<&str> = path.split('.').collect();
+    for (i, key) in parts.iter().enumerate() {
+        let (name, index) = match key.find('[') {
+            Some(p) => {
+                let idx: usize =
+                    key[p + 1..].trim_end_matches(']').parse().map_err(|_| OgaError::field(path, "bad index"))?;
+                (&key[..p], Some(idx))
+            }
+            None => (*key, None),
+        };
+        let table = cur.as_table_mut().ok_or_else(|| OgaError::field(path, "not a table"))?;
+        let next = table.get_mut(name).ok_or_else(|| OgaError::field(path, format!("unknown field `{name}`")))?;
+        cur = match index {
+            Some(idx) => next
+                .as_array_mut()
+                .and_then(|a| a.get_mut(idx))
+                .ok_or_else(|| OgaError::field(path, "index out of range"))?,
+            None => next,
+        };
+        if i == parts.len() - 1 {
+            if !cur.is_float() && !cur.is_integer() {
+                return Err(OgaError::field(path, "not a numeric field"));
+            }
+            *cur = toml::Value::Float(v);
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn with_values_sets_dotted_paths_and_names_unknown_ones() {
+        let m = Machine::from_toml_str(MIKRON_UCP710_TOML).unwrap();
+        let m2 = m.with_values(&[("axes.Y.velocity_pi.kp".to_owned(), 0.8)]).unwrap();
+        assert_eq!(m2.axis(AxisId::Y).velocity_pi.kp, 0.8);
+        let e = m.with_values(&[("axes.Y.nope".to_owned(), 1.0)]).unwrap_err().to_string();
+        assert_eq!(e, "machine field `axes.Y.nope`: unknown field `nope`");
+    }
+
+    #[test]
+    fn with_settings_sets_switches_and_names_and_refuses_the_wrong_kind() {
+        let m = Machine::from_toml_str(MIKRON_UCP710_TOML).unwrap();
+        let m2 = m
+            .with_settings(&[
+                ("axes.Y.friction.law".to_owned(), MachineSetting::Text("regularised".to_owned())),
+                ("axes.Y.friction_compensation.enabled".to_owned(), MachineSetting::Switch(true)),
+            ])
+            .unwrap();
+        assert_eq!(m2.axis(AxisId::Y).friction.law, crate::friction::FrictionLaw::Regularised);
+        assert!(m2.axis(AxisId::Y).friction_compensation.enabled);
+        assert_eq!(m2.axis(AxisId::Z).friction.law, m.axis(AxisId::Z).friction.law);
+        let e = m
+            .with_settings(&[("axes.Y.friction.law".to_owned(), MachineSetting::Switch(true))])
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "machine field `axes.Y.friction.law`: value of the wrong kind for this field");
+    }
 
     #[test]
     fn bundled_machine_loads_and_round_trips() {
