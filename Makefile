@@ -63,6 +63,8 @@ calibrate: build
 	$(MAKE) build
 	$(BIN)/python fixtures/calibration/calibrate_kp_max.py --write
 	$(MAKE) build
+	$(BIN)/python fixtures/calibration/tune_friction_compensation.py --write
+	$(MAKE) build
 
 # The checks (`lint` extra of pyproject.toml): every one runs, the target fails if any failed.
 PY_SOURCES := python tests benchmarks $(wildcard fixtures/*.py fixtures/*/*.py)

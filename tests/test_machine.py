@@ -43,7 +43,14 @@ def test_tables_2_2_3_1_3_3_a_1(machine):
         26.2,
         42.7,
     ]
-    assert y["friction"] == {"a": 1.253, "b": 0.01895, "c": -0.3629, "d": -0.4026, "i0": 0.890}
+    assert {k: y["friction"][k] for k in ("a", "b", "c", "d", "i0")} == {
+        "a": 1.253,
+        "b": 0.01895,
+        "c": -0.3629,
+        "d": -0.4026,
+        "i0": 0.890,
+    }
+    assert y["friction"]["law"] == "stiction" and y["friction_compensation"]["enabled"] is False
     assert machine.te == 0.006
     assert machine.current_increment_limit("Y") == pytest.approx(0.02 * 26.2)
 

@@ -6,12 +6,11 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::guard;
 use super::kinematics::{rows, to_array};
 use super::machine::PyMachine;
-use crate::feedrate::{self, AxisUse, Interpolation};
+use super::{guard, to_py_err};
+use crate::feedrate::{self, AxisUse, Interpolation, PlanMethod};
 use crate::program::{self, Flips, Motion, ProgramOptions};
-use crate::spline::SplineOptions;
 
 fn uses_to_array<'py>(py: Python<'py>, u: &[AxisUse; 5]) -> Bound<'py, numpy::PyArray2<f64>> {
     let flat: Vec<f64> = u.iter().flat_map(|a| [a.v, a.a, a.j]).collect();
@@ -109,32 +108,13 @@ fn plan<'py>(
     }
     opts.margin = margin;
     opts.max_iterations = max_iterations.max(1);
-    opts.interpolation = match interpolation {
-        "spline" => {
-            let mut o = SplineOptions::default();
-            if let Some(t) = tolerance {
-                o.tolerance = t;
-            }
-            if let Some(c) = corner_deg {
-                o.corner_deg = c;
-            }
-            if let Some(c) = axis_tolerance_deg {
-                o.axis_tolerance_deg = c;
-            }
-            Interpolation::Spline(o)
-        }
-        "linear" => Interpolation::Linear,
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "`interpolation` must be \"spline\" or \"linear\", got {other:?}"
-            )))
-        }
-    };
-    opts.jerk_lp = match method {
-        "auto" => true,
-        "fir" => false,
-        other => return Err(PyValueError::new_err(format!("`method` must be \"auto\" or \"fir\", got {other:?}"))),
-    };
+    opts.interpolation = interpolation.parse().map_err(to_py_err)?;
+    if let Interpolation::Spline(o) = &mut opts.interpolation {
+        o.tolerance = tolerance.unwrap_or(o.tolerance);
+        o.corner_deg = corner_deg.unwrap_or(o.corner_deg);
+        o.axis_tolerance_deg = axis_tolerance_deg.unwrap_or(o.axis_tolerance_deg);
+    }
+    opts.jerk_lp = method.parse::<PlanMethod>().map_err(to_py_err)?.jerk_lp();
     let pp = py.allow_threads(move || {
         guard(move || program::plan_program(&m, &input, &feed, &motion, joints.as_deref(), &popts))
     })?;
