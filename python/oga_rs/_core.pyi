@@ -230,10 +230,17 @@ def search_oga(
     saturate_current: bool = True,
     gravity: bool = True,
     rst: Sequence[tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], int]] | None = None,
+    combination: str = "auto",
+    exhaustive_limit: int = 20000,
+    pairs: bool = True,
+    gap_check: bool = False,
 ) -> dict[str, object]:
     """OGA(a) (method "a", horizon `starts`) or OGA(b) (method "b", `horizon`). Keys: kp, kf, kg, x
     (lists of per-axis arrays), simulated_candidates, evaluated_combinations, infeasible_hold_instants,
-    decisions, total_cost. With `rst` (one (r, s, t, t_first_power) per axis) the axes run the RST
+    decisions, total_cost, exhaustive_decisions, descent_decisions, descent_sweeps, gap (with
+    `gap_check`: (sample, hold, chosen, exhaustive) costs per descent decision). `combination`:
+    "auto" (exhaustive up to `exhaustive_limit` combinations per decision, block-coordinate
+    descent over the axes above), "exhaustive" or "descent". With `rst` (one (r, s, t, t_first_power) per axis) the axes run the RST
     position controller with K^global after it (only tuned "global"/"none"; kp, kf come back 0)."""
 
 def search_best_fixed(
@@ -250,6 +257,7 @@ def search_best_fixed(
     coarse_kp: int = 5,
     coarse_kf: int = 10,
     exhaustive_limit: int = 200000,
+    coarse_limit: int = 400000,
     friction: bool = True,
     saturate_current: bool = True,
     gravity: bool = True,

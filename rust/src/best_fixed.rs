@@ -58,11 +58,22 @@ pub struct FixedGridConfig {
     pub coarse_kf: usize,
     /// Use plain exhaustive search when the product of grid sizes is at most this.
     pub exhaustive_limit: u64,
+    /// Step 1 enumerates the coarse sub-grid when the product of its sizes is
+    /// at most this, and runs a coordinate descent on it otherwise (5 axes:
+    /// ~60⁵ ≈ 10⁹ coarse combinations).
+    pub coarse_limit: u64,
 }
 
 impl Default for FixedGridConfig {
     fn default() -> Self {
-        FixedGridConfig { dkp: 0.1, dkf: 0.01, coarse_kp: 5, coarse_kf: 10, exhaustive_limit: 200_000 }
+        FixedGridConfig {
+            dkp: 0.1,
+            dkf: 0.01,
+            coarse_kp: 5,
+            coarse_kf: 10,
+            exhaustive_limit: 200_000,
+            coarse_limit: 400_000,
+        }
     }
 }
 
@@ -223,6 +234,164 @@ fn exhaustive<M: PathMetric>(
     (decode(b), values[b], total as u64)
 }
 
+/// Exact block-coordinate descent over the axes on the grid points `lists`:
+/// each axis in turn scans all its points with the others fixed and moves to
+/// the best when it is better beyond the tie tolerance, until a sweep changes
+/// nothing. Returns the point, its value, the evaluations and the sweeps.
+fn descend<M: PathMetric>(
+    metric: &M,
+    joints_ref: &[[f64; 5]],
+    axes: &[FixedGridAxis],
+    grids: &[AxisGrid],
+    lists: &[Vec<usize>],
+    mut idx: Vec<usize>,
+    mut v: f64,
+    pairs: bool,
+) -> (Vec<usize>, f64, u64, usize) {
+    let mut evaluations = 0u64;
+    let mut sweeps = 0;
+    loop {
+        sweeps += 1;
+        let mut changed = false;
+        for a in 0..axes.len() {
+            let tuples: Vec<Vec<usize>> = lists[a]
+                .iter()
+                .map(|&c| {
+                    let mut t = idx.clone();
+                    t[a] = c;
+                    t
+                })
+                .collect();
+            let values = evaluate_all(metric, joints_ref, axes, grids, &tuples, v);
+            evaluations += values.len() as u64;
+            let b = argmin(&values);
+            let better = values[b] < v * (1.0 - TIE_RTOL) - METRIC_ATOL;
+            if better && lists[a][b] != idx[a] {
+                idx[a] = lists[a][b];
+                v = values[b];
+                changed = true;
+            }
+        }
+        if !changed && pairs {
+            // Blocks of two axes (their product) once the one-axis blocks are at a fixed point.
+            for a in 0..axes.len() {
+                for b in a + 1..axes.len() {
+                    let tuples: Vec<Vec<usize>> = lists[a]
+                        .iter()
+                        .flat_map(|&ca| {
+                            let idx = &idx;
+                            lists[b].iter().map(move |&cb| {
+                                let mut t = idx.clone();
+                                t[a] = ca;
+                                t[b] = cb;
+                                t
+                            })
+                        })
+                        .collect();
+                    let values = evaluate_all(metric, joints_ref, axes, grids, &tuples, v);
+                    evaluations += values.len() as u64;
+                    let best = argmin(&values);
+                    if values[best] < v * (1.0 - TIE_RTOL) - METRIC_ATOL && tuples[best] != idx {
+                        idx = tuples[best].clone();
+                        v = values[best];
+                        changed = true;
+                    }
+                }
+            }
+        }
+        if !changed || sweeps >= 20 {
+            break;
+        }
+    }
+    (idx, v, evaluations, sweeps)
+}
+
+/// Step 1 when the coarse product is too large to enumerate: coordinate
+/// descent over single axes and pairs of axes on the coarse sub-grid from
+/// three seeds, the best end kept (the first on a tie): (a) each axis's coarse
+/// point nearest its reference gains (grid steps as the unit), (b) each axis's
+/// best coarse point with the other axes at seed (a) (the axes taken
+/// independently), (c) the best "common gains" point: every axis at its coarse
+/// point nearest the same (K^P, K^F) (matched axis dynamics keep the contour
+/// error small, and one axis at a time cannot walk there).
+fn coarse_descent<M: PathMetric>(
+    metric: &M,
+    joints_ref: &[[f64; 5]],
+    axes: &[FixedGridAxis],
+    grids: &[AxisGrid],
+    coarse: &[Vec<usize>],
+    cfg: FixedGridConfig,
+) -> (Vec<usize>, f64, u64) {
+    let near: Vec<usize> = axes
+        .iter()
+        .zip(grids)
+        .zip(coarse)
+        .map(|((ax, g), list)| {
+            let d = |i: &usize| {
+                let (kp, kf) = g.gains[*i];
+                ((kp - ax.reference.0) / cfg.dkp).powi(2) + ((kf - ax.reference.1) / cfg.dkf).powi(2)
+            };
+            // Lowest distance, ties to the lowest index: deterministic.
+            *list.iter().min_by(|a, b| d(a).total_cmp(&d(b)).then(a.cmp(b))).expect("coarse lists are not empty")
+        })
+        .collect();
+    let v_near = evaluate_all(metric, joints_ref, axes, grids, &[near.clone()], f64::INFINITY)[0];
+    let mut evaluations = 1u64;
+    let mut independent = near.clone();
+    for a in 0..axes.len() {
+        let tuples: Vec<Vec<usize>> = coarse[a]
+            .iter()
+            .map(|&c| {
+                let mut t = near.clone();
+                t[a] = c;
+                t
+            })
+            .collect();
+        let values = evaluate_all(metric, joints_ref, axes, grids, &tuples, v_near);
+        evaluations += values.len() as u64;
+        independent[a] = coarse[a][argmin(&values)];
+    }
+    let v_ind = evaluate_all(metric, joints_ref, axes, grids, &[independent.clone()], f64::INFINITY)[0];
+    evaluations += 1;
+    // (c): the targets are every coarse (K^P, K^F) of any axis.
+    let mut targets: Vec<(f64, f64)> =
+        grids.iter().zip(coarse).flat_map(|(g, l)| l.iter().map(|&i| g.gains[i])).collect();
+    targets.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    targets.dedup();
+    let mut common: Vec<Vec<usize>> = targets
+        .iter()
+        .map(|&(kp, kf)| {
+            grids
+                .iter()
+                .zip(coarse)
+                .map(|(g, list)| {
+                    let d =
+                        |i: &usize| ((g.gains[*i].0 - kp) / cfg.dkp).powi(2) + ((g.gains[*i].1 - kf) / cfg.dkf).powi(2);
+                    *list
+                        .iter()
+                        .min_by(|a, b| d(a).total_cmp(&d(b)).then(a.cmp(b)))
+                        .expect("coarse lists are not empty")
+                })
+                .collect()
+        })
+        .collect();
+    common.dedup();
+    let values = evaluate_all(metric, joints_ref, axes, grids, &common, f64::INFINITY);
+    evaluations += values.len() as u64;
+    let ic = argmin(&values);
+    let (seed_c, v_c) = (common[ic].clone(), values[ic]);
+    let mut best: Option<(Vec<usize>, f64)> = None;
+    for (seed, v) in [(near, v_near), (independent, v_ind), (seed_c, v_c)] {
+        let (i, val, n, _) = descend(metric, joints_ref, axes, grids, coarse, seed, v, true);
+        evaluations += n;
+        if best.as_ref().is_none_or(|(_, bv)| val < bv * (1.0 - TIE_RTOL) - METRIC_ATOL) {
+            best = Some((i, val));
+        }
+    }
+    let (i, val) = best.expect("three seeds");
+    (i, val, evaluations)
+}
+
 /// Best fixed gains over the grid; `x_ref[a]` are the setpoints of `axes[a]`,
 /// `joints_ref` all five joints (for axes not simulated).
 #[allow(clippy::too_many_arguments)]
@@ -288,37 +457,20 @@ pub fn best_fixed<M: PathMetric>(
                 }
             })
             .collect();
-        let (mut idx, mut v, n) = exhaustive(metric, joints_ref, axes, &grids, &coarse);
-        evaluations += n;
+        let coarse_product = coarse.iter().try_fold(1u64, |acc, l| acc.checked_mul(l.len() as u64));
+        let (seed, seed_v, step1) = if coarse_product.is_some_and(|p| p <= cfg.coarse_limit) {
+            let (idx, v, n) = exhaustive(metric, joints_ref, axes, &grids, &coarse);
+            evaluations += n;
+            (idx, v, "coarse-exhaustive")
+        } else {
+            let (idx, v, n) = coarse_descent(metric, joints_ref, axes, &grids, &coarse, cfg);
+            evaluations += n;
+            (idx, v, "coarse coordinate descent")
+        };
         // 2. exact coordinate descent on the full grid.
-        let mut sweeps = 0;
-        loop {
-            sweeps += 1;
-            let mut changed = false;
-            for a in 0..axes.len() {
-                let tuples: Vec<Vec<usize>> = full_lists[a]
-                    .iter()
-                    .map(|&c| {
-                        let mut t = idx.clone();
-                        t[a] = c;
-                        t
-                    })
-                    .collect();
-                let values = evaluate_all(metric, joints_ref, axes, &grids, &tuples, v);
-                evaluations += values.len() as u64;
-                let b = argmin(&values);
-                let better = values[b] < v * (1.0 - TIE_RTOL) - METRIC_ATOL;
-                if better && full_lists[a][b] != idx[a] {
-                    idx[a] = full_lists[a][b];
-                    v = values[b];
-                    changed = true;
-                }
-            }
-            if !changed || sweeps >= 20 {
-                break;
-            }
-        }
-        (idx, v, "coarse-exhaustive + coordinate descent".to_string(), sweeps)
+        let (idx, v, n, sweeps) = descend(metric, joints_ref, axes, &grids, &full_lists, seed, seed_v, false);
+        evaluations += n;
+        (idx, v, format!("{step1} + coordinate descent"), sweeps)
     };
     Ok(BestFixedOutcome {
         kp: idx.iter().enumerate().map(|(a, &i)| grids[a].gains[i].0).collect(),
@@ -388,7 +540,14 @@ mod tests {
             &x,
             &joints,
             &axes,
-            FixedGridConfig { dkp: 0.2, dkf: 0.05, coarse_kp: 3, coarse_kf: 3, exhaustive_limit: 0 },
+            FixedGridConfig {
+                dkp: 0.2,
+                dkf: 0.05,
+                coarse_kp: 3,
+                coarse_kf: 3,
+                exhaustive_limit: 0,
+                ..Default::default()
+            },
             &metric,
             DriveOptions::default(),
         )

@@ -96,6 +96,104 @@ pub enum Mode {
     BruteForce,
 }
 
+/// How a decision searches the product of the axes' admissible candidate sets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Combination {
+    /// Every combination: the exact choice, (p0²)^axes evaluations for "both".
+    Exhaustive,
+    /// Block-coordinate descent over the axes from the hold combination
+    /// (`Runner::descent`): Σ per-axis candidates per sweep, never worse than
+    /// holding, a local optimum of the product.
+    Descent,
+    /// Exhaustive up to [`Decide::exhaustive_limit`] combinations, descent above.
+    Auto,
+}
+
+impl Combination {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Combination::Exhaustive => "exhaustive",
+            Combination::Descent => "descent",
+            Combination::Auto => "auto",
+        }
+    }
+}
+
+impl std::str::FromStr for Combination {
+    type Err = OgaError;
+    fn from_str(s: &str) -> Result<Combination> {
+        match s {
+            "exhaustive" => Ok(Combination::Exhaustive),
+            "descent" => Ok(Combination::Descent),
+            "auto" => Ok(Combination::Auto),
+            _ => Err(OgaError::input(
+                "combination",
+                format!("unknown combination method {s:?} (auto, exhaustive, descent)"),
+            )),
+        }
+    }
+}
+
+/// Combinations per decision up to which [`Combination::Auto`] enumerates them
+/// all (3 axes of OGA(b3), p0 = 5: 25³ = 15 625).
+pub const EXHAUSTIVE_LIMIT: usize = 20_000;
+
+/// Sweeps of the descent at most (each strictly lowers the cost; a cap against
+/// pathological plateaus of the tolerance).
+pub const MAX_DESCENT_SWEEPS: usize = 50;
+
+/// How the searches decide: the evaluation mode and the combination method.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decide {
+    pub mode: Mode,
+    pub combination: Combination,
+    /// For [`Combination::Auto`]: exhaustive up to this many combinations.
+    pub exhaustive_limit: usize,
+    /// The descent also moves blocks of two axes (their candidate product)
+    /// once the one-axis blocks are at a fixed point.
+    pub pairs: bool,
+    /// At each descent decision whose product is at most [`MAX_COMBINATIONS`],
+    /// also enumerate every combination and record the gap
+    /// ([`SearchOutcome::gap`]); the descent's choice is still the one applied.
+    pub gap_check: bool,
+}
+
+impl From<Mode> for Decide {
+    fn from(mode: Mode) -> Decide {
+        Decide {
+            mode,
+            combination: Combination::Auto,
+            exhaustive_limit: EXHAUSTIVE_LIMIT,
+            pairs: true,
+            gap_check: false,
+        }
+    }
+}
+
+/// A descent decision compared with the exhaustive optimum (costs of (2.23)).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GapSample {
+    /// Decision instant k.
+    pub sample: usize,
+    /// Cost of holding every axis's gains.
+    pub hold: f64,
+    /// Cost of the descent's choice.
+    pub chosen: f64,
+    /// Cost of the exhaustive optimum.
+    pub exhaustive: f64,
+}
+
+/// One decision: chosen candidate index per axis, its cost, combinations
+/// evaluated, whether the descent chose it and its sweeps.
+struct Decision {
+    choice: Vec<usize>,
+    cost: f64,
+    evaluated: u64,
+    by_descent: bool,
+    sweeps: usize,
+    gap: Option<GapSample>,
+}
+
 /// Result of a search.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SearchOutcome {
@@ -115,6 +213,13 @@ pub struct SearchOutcome {
     pub decisions: usize,
     /// Σ of the chosen horizon costs.
     pub total_cost: f64,
+    /// Decisions taken by the exhaustive product and by the descent.
+    pub exhaustive_decisions: usize,
+    pub descent_decisions: usize,
+    /// Σ of the descent's sweeps over its decisions.
+    pub descent_sweeps: usize,
+    /// With [`Decide::gap_check`]: each descent decision against the exhaustive optimum.
+    pub gap: Vec<GapSample>,
 }
 
 /// Relative tolerance for cost ties (ARCHITECTURE.md).
@@ -192,6 +297,9 @@ struct Candidate {
     change: f64,
     /// True for the candidate that holds the current gains.
     hold: bool,
+    /// Signed grid steps of the K^P, K^F, K^global offsets from holding (−m..n
+    /// of (2.51)): the same steps on every axis form the descent's seeds.
+    steps: [i32; 3],
 }
 
 fn squared_steps(prev: f64, seq: impl Iterator<Item = f64>) -> f64 {
@@ -219,10 +327,12 @@ fn candidates(ax: &SearchAxis, now: Gains, len: usize, grid: Grid, template: Opt
         Tuned::Both => (gain_offsets(now.kp, ax.kp_range, grid), gain_offsets(now.kf, ax.kf_range, grid), vec![0.0]),
         Tuned::Global => (vec![0.0], vec![0.0], gain_offsets(now.kg, ax.kg_range, grid)),
     };
+    let zero = |list: &[f64]| list.iter().position(|&o| o == 0.0).expect("the offsets hold 0") as i32;
+    let (zp, zf, zg) = (zero(&p_list), zero(&f_list), zero(&g_list));
     let mut out = Vec::with_capacity(p_list.len() * f_list.len() * g_list.len());
-    for &dp in &p_list {
-        for &df in &f_list {
-            for &dg in &g_list {
+    for (ip, &dp) in p_list.iter().enumerate() {
+        for (jf, &df) in f_list.iter().enumerate() {
+            for (lg, &dg) in g_list.iter().enumerate() {
                 let kp = seq(now.kp, dp);
                 let kf = seq(now.kf, df);
                 let kg = seq(now.kg, dg);
@@ -232,6 +342,7 @@ fn candidates(ax: &SearchAxis, now: Gains, len: usize, grid: Grid, template: Opt
                     dk2_f: squared_steps(now.kf, kf.iter().copied()),
                     change: dp.abs() + df.abs() + dg.abs(),
                     hold: dp == 0.0 && df == 0.0 && dg == 0.0,
+                    steps: [ip as i32 - zp, jf as i32 - zf, lg as i32 - zg],
                     gains,
                 });
             }
@@ -258,7 +369,7 @@ struct Runner<'a, C: HorizonCost, L: AxisLoop> {
     loops: &'a [L],
     limits: Vec<AxisLimits>,
     cost: &'a C,
-    mode: Mode,
+    decide: Decide,
 }
 
 impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
@@ -306,7 +417,55 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
             .collect()
     }
 
-    /// Chooses the best combination; returns the chosen candidate index per axis and its cost.
+    /// Cost of one combination (candidate index per axis) and its total gain
+    /// change; the contour part may stop early above `limit` (then any value > limit).
+    #[allow(clippy::too_many_arguments)]
+    fn eval(
+        &self,
+        k: usize,
+        len: usize,
+        states: &[L::State],
+        trials: &[AxisTrials],
+        cstate: &C::State,
+        idx: &[usize],
+        limit: f64,
+    ) -> (f64, f64) {
+        let owned: Vec<Vec<f64>>;
+        let pos: Vec<&[f64]> = match self.decide.mode {
+            Mode::Separable => idx.iter().enumerate().map(|(a, &c)| trials[a].positions[c].as_slice()).collect(),
+            Mode::BruteForce => {
+                // Simulate every axis of this combination afresh.
+                owned = idx
+                    .iter()
+                    .enumerate()
+                    .map(|(a, &c)| self.simulate(a, &states[a], k, &trials[a].cands[c].gains).0)
+                    .collect();
+                owned.iter().map(|v| v.as_slice()).collect()
+            }
+        };
+        let mut lam = 0.0;
+        let mut change = 0.0;
+        for (a, &c) in idx.iter().enumerate() {
+            let cand = &trials[a].cands[c];
+            lam += self.axes[a].lambda_p * cand.dk2_p + self.axes[a].lambda_f * cand.dk2_f;
+            change += cand.change;
+        }
+        let q = self.joints(k, len, &pos);
+        (lam + self.cost.cost_bounded(cstate, &q, limit - lam), change)
+    }
+
+    /// The combination that holds every axis's gains (always admissible).
+    fn hold_combination(trials: &[AxisTrials]) -> Vec<usize> {
+        trials
+            .iter()
+            .map(|t| {
+                let h = t.admissible.iter().position(|&c| t.cands[c].hold).expect("holding is always admissible");
+                t.admissible[h]
+            })
+            .collect()
+    }
+
+    /// Chooses the combination of a decision by the configured method.
     fn decide(
         &self,
         k: usize,
@@ -314,14 +473,47 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
         states: &[L::State],
         trials: &[AxisTrials],
         cstate: &C::State,
-    ) -> Result<(Vec<usize>, f64, u64)> {
+    ) -> Result<Decision> {
         let sizes: Vec<usize> = trials.iter().map(|t| t.admissible.len()).collect();
+        let total = sizes.iter().try_fold(1usize, |acc, &s| acc.checked_mul(s));
+        let exhaustive = match self.decide.combination {
+            Combination::Exhaustive => true,
+            Combination::Descent => false,
+            Combination::Auto => total.is_some_and(|t| t <= self.decide.exhaustive_limit),
+        };
+        if exhaustive {
+            let (choice, cost, evaluated) = self.exhaustive(k, len, states, trials, cstate, &sizes)?;
+            return Ok(Decision { choice, cost, evaluated, by_descent: false, sweeps: 0, gap: None });
+        }
+        let (choice, cost, hold, evaluated, sweeps) = self.descent(k, len, states, trials, cstate);
+        let gap = match total {
+            Some(t) if self.decide.gap_check && t <= MAX_COMBINATIONS => {
+                let (_, best, _) = self.exhaustive(k, len, states, trials, cstate, &sizes)?;
+                Some(GapSample { sample: k, hold, chosen: cost, exhaustive: best })
+            }
+            _ => None,
+        };
+        Ok(Decision { choice, cost, evaluated, by_descent: true, sweeps, gap })
+    }
+
+    /// Every combination of the admissible candidates; returns the chosen
+    /// candidate index per axis, its cost and the combinations evaluated.
+    fn exhaustive(
+        &self,
+        k: usize,
+        len: usize,
+        states: &[L::State],
+        trials: &[AxisTrials],
+        cstate: &C::State,
+        sizes: &[usize],
+    ) -> Result<(Vec<usize>, f64, u64)> {
         let total = sizes.iter().try_fold(1usize, |acc, &s| acc.checked_mul(s)).filter(|&t| t <= MAX_COMBINATIONS).ok_or_else(|| {
             OgaError::input(
                 "axes",
                 format!(
                     "decision at sample {k}: {} combinations of the axes' admissible candidates {sizes:?} exceed {MAX_COMBINATIONS}; \
-                     tune fewer axes at once (`axes=`), one gain per axis (gains=\"kp\" or \"kf\"), or a smaller p0",
+                     tune fewer axes at once (`axes=`), one gain per axis (gains=\"kp\" or \"kf\"), a smaller p0, \
+                     or the scalable combination (combination=\"auto\" or \"descent\")",
                     sizes.iter().map(|&s| s as f64).product::<f64>()
                 ),
             )
@@ -334,40 +526,12 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
             }
             idx
         };
-        let eval = |idx: &[usize], limit: f64| -> (f64, f64) {
-            let owned: Vec<Vec<f64>>;
-            let pos: Vec<&[f64]> = match self.mode {
-                Mode::Separable => idx.iter().enumerate().map(|(a, &c)| trials[a].positions[c].as_slice()).collect(),
-                Mode::BruteForce => {
-                    // Simulate every axis of this combination afresh.
-                    owned = idx
-                        .iter()
-                        .enumerate()
-                        .map(|(a, &c)| self.simulate(a, &states[a], k, &trials[a].cands[c].gains).0)
-                        .collect();
-                    owned.iter().map(|v| v.as_slice()).collect()
-                }
-            };
-            let mut lam = 0.0;
-            let mut change = 0.0;
-            for (a, &c) in idx.iter().enumerate() {
-                let cand = &trials[a].cands[c];
-                lam += self.axes[a].lambda_p * cand.dk2_p + self.axes[a].lambda_f * cand.dk2_f;
-                change += cand.change;
-            }
-            let q = self.joints(k, len, &pos);
-            (lam + self.cost.cost_bounded(cstate, &q, limit - lam), change)
-        };
         // Bound from the combination that holds every axis's gains, then
         // prune: a combination is abandoned once its partial cost exceeds the
         // best complete cost by more than twice the tie tolerance, so no
         // combination within the tolerance of the optimum is ever pruned and
         // the choice below is exactly that of the full enumeration.
-        let hold_flat = trials.iter().zip(&sizes).fold(0usize, |acc, (t, &n)| {
-            let h = t.admissible.iter().position(|&c| t.cands[c].hold).expect("holding is always admissible");
-            acc * n + h
-        });
-        let (hold_cost, _) = eval(&decode(hold_flat), f64::INFINITY);
+        let (hold_cost, _) = self.eval(k, len, states, trials, cstate, &Self::hold_combination(trials), f64::INFINITY);
         let best_bits = AtomicU64::new(hold_cost.max(0.0).to_bits());
         let slack = 1.0 + 2.0 * TIE_RTOL;
         let atol = TIE_ATOL_PER_POINT * len as f64;
@@ -376,7 +540,7 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
             .map(|flat| {
                 let bound = f64::from_bits(best_bits.load(AtomicOrdering::Relaxed));
                 let limit = bound * slack + 2.0 * atol + f64::MIN_POSITIVE;
-                let (j, change) = eval(&decode(flat), limit);
+                let (j, change) = self.eval(k, len, states, trials, cstate, &decode(flat), limit);
                 if j > limit {
                     return (f64::INFINITY, change);
                 }
@@ -386,6 +550,164 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
             .collect();
         let best = choose(&costs, atol);
         Ok((decode(best), costs[best].0, total as u64))
+    }
+
+    /// Block-coordinate descent over the axes. Seeds: the hold combination
+    /// and the "uniform" combinations where every axis takes the same signed
+    /// grid steps (2.51) (the axes' errors couple through ε_C, and a common
+    /// change of lag keeps them matched); the best seed is the start. Then
+    /// blocks of one axis (all its admissible candidates with the other axes
+    /// fixed) and, once those change nothing, blocks of two axes (their
+    /// product), each moving to its best combination when that is better than
+    /// the current cost beyond the tie tolerance, until nothing changes. The
+    /// cost never rises from holding, so the result is never worse than
+    /// holding. Returns the choice, its cost, the hold cost, the combinations
+    /// evaluated and the sweeps.
+    fn descent(
+        &self,
+        k: usize,
+        len: usize,
+        states: &[L::State],
+        trials: &[AxisTrials],
+        cstate: &C::State,
+    ) -> (Vec<usize>, f64, f64, u64, usize) {
+        let na = trials.len();
+        let atol = TIE_ATOL_PER_POINT * len as f64;
+        let hold_idx = Self::hold_combination(trials);
+        let (hold, _) = self.eval(k, len, states, trials, cstate, &hold_idx, f64::INFINITY);
+        let mut evaluated = 1u64;
+        // Seeds: one per signed step pattern present on some axis; an axis
+        // without that pattern among its admissible candidates holds.
+        let mut patterns: Vec<[i32; 3]> =
+            trials.iter().flat_map(|t| t.admissible.iter().map(move |&c| t.cands[c].steps)).collect();
+        patterns.sort_unstable();
+        patterns.dedup();
+        patterns.retain(|p| *p != [0, 0, 0]);
+        let seeds: Vec<Vec<usize>> = patterns
+            .iter()
+            .map(|p| {
+                trials
+                    .iter()
+                    .zip(&hold_idx)
+                    .map(|(t, &h)| t.admissible.iter().copied().find(|&c| t.cands[c].steps == *p).unwrap_or(h))
+                    .collect()
+            })
+            .collect();
+        let seed_costs: Vec<(f64, f64)> =
+            seeds.par_iter().map(|idx| self.eval(k, len, states, trials, cstate, idx, f64::INFINITY)).collect();
+        evaluated += seeds.len() as u64;
+        let mut cur = hold_idx;
+        let mut j = hold;
+        if let Some(b) = (!seed_costs.is_empty()).then(|| choose(&seed_costs, atol)) {
+            if seed_costs[b].0 < j - (TIE_RTOL * j.abs() + atol) {
+                cur = seeds[b].clone();
+                j = seed_costs[b].0;
+            }
+        }
+        let pairs: Vec<(usize, usize)> =
+            if self.decide.pairs { (0..na).flat_map(|a| (a + 1..na).map(move |b| (a, b))).collect() } else { vec![] };
+        let mut sweeps = 0;
+        loop {
+            sweeps += 1;
+            let mut changed = false;
+            for a in 0..na {
+                let block: Vec<Vec<usize>> = trials[a]
+                    .admissible
+                    .iter()
+                    .map(|&c| {
+                        let mut idx = cur.clone();
+                        idx[a] = c;
+                        idx
+                    })
+                    .collect();
+                if let Some((idx, v, n)) = self.best_move(k, len, states, trials, cstate, &cur, j, &block) {
+                    cur = idx;
+                    j = v;
+                    changed = true;
+                    evaluated += n;
+                } else {
+                    evaluated += block.len().saturating_sub(1) as u64;
+                }
+            }
+            if !changed {
+                // Two-axis blocks only once the one-axis blocks are at a fixed point.
+                for &(a, b) in &pairs {
+                    let block: Vec<Vec<usize>> = trials[a]
+                        .admissible
+                        .iter()
+                        .flat_map(|&ca| {
+                            let cur = &cur;
+                            trials[b].admissible.iter().map(move |&cb| {
+                                let mut idx = cur.clone();
+                                idx[a] = ca;
+                                idx[b] = cb;
+                                idx
+                            })
+                        })
+                        .collect();
+                    if let Some((idx, v, n)) = self.best_move(k, len, states, trials, cstate, &cur, j, &block) {
+                        cur = idx;
+                        j = v;
+                        changed = true;
+                        evaluated += n;
+                    } else {
+                        evaluated += block.len().saturating_sub(1) as u64;
+                    }
+                }
+            }
+            if !changed || sweeps >= MAX_DESCENT_SWEEPS {
+                break;
+            }
+        }
+        (cur, j, hold, evaluated, sweeps)
+    }
+
+    /// The best of the combinations `block` when it is better than the current
+    /// cost `j` beyond the tie tolerance (ties: smallest change, then first):
+    /// the combination, its cost and the evaluations; `None` when no
+    /// combination improves. The current combination is skipped.
+    #[allow(clippy::too_many_arguments)]
+    fn best_move(
+        &self,
+        k: usize,
+        len: usize,
+        states: &[L::State],
+        trials: &[AxisTrials],
+        cstate: &C::State,
+        cur: &[usize],
+        j: f64,
+        block: &[Vec<usize>],
+    ) -> Option<(Vec<usize>, f64, u64)> {
+        if block.len() < 2 {
+            return None;
+        }
+        let slack = 1.0 + 2.0 * TIE_RTOL;
+        let atol = TIE_ATOL_PER_POINT * len as f64;
+        let tol = TIE_RTOL * j.abs() + atol;
+        let best_bits = AtomicU64::new(j.max(0.0).to_bits());
+        let costs: Vec<(f64, f64)> = block
+            .par_iter()
+            .map(|idx| {
+                if idx.as_slice() == cur {
+                    return (f64::INFINITY, 0.0);
+                }
+                let bound = f64::from_bits(best_bits.load(AtomicOrdering::Relaxed));
+                let limit = bound * slack + 2.0 * atol + f64::MIN_POSITIVE;
+                let (v, change) = self.eval(k, len, states, trials, cstate, idx, limit);
+                // Only strict improvements on the current cost are moves.
+                if v > limit || v >= j - tol {
+                    return (f64::INFINITY, change);
+                }
+                best_bits.fetch_min(v.max(0.0).to_bits(), AtomicOrdering::Relaxed);
+                (v, change)
+            })
+            .collect();
+        let n = block.len() as u64 - 1;
+        if !costs.iter().any(|c| c.0.is_finite()) {
+            return None;
+        }
+        let b = choose(&costs, atol);
+        Some((block[b].clone(), costs[b].0, n))
     }
 }
 
@@ -482,12 +804,12 @@ fn run<C: HorizonCost, L: AxisLoop>(
     grid: Grid,
     plan: Plan,
     cost: &C,
-    mode: Mode,
+    decide: Decide,
 ) -> Result<SearchOutcome> {
     let te = loops.first().map(|l| l.te()).unwrap_or(0.0);
     let n = validate(te, x_ref, joints_ref, axes, loops, grid)?;
     let limits: Vec<AxisLimits> = axes.iter().map(|a| AxisLimits::of(machine, a.axis)).collect();
-    let runner = Runner { te, x_ref, joints_ref, axes, loops, limits, cost, mode };
+    let runner = Runner { te, x_ref, joints_ref, axes, loops, limits, cost, decide };
     let na = axes.len();
     let mut states: Vec<L::State> = (0..na).map(|a| loops[a].rest(&x_ref[a])).collect();
     // Gains a loop does not have (K^P, K^F of an RST loop) are carried as 0:
@@ -511,6 +833,10 @@ fn run<C: HorizonCost, L: AxisLoop>(
         infeasible_hold_instants: 0,
         decisions: 0,
         total_cost: 0.0,
+        exhaustive_decisions: 0,
+        descent_decisions: 0,
+        descent_sweeps: 0,
+        gap: vec![],
     };
     // Gains are decided for instants 0..n−2 (instant n−1 shapes nothing).
     let last = n - 1;
@@ -532,10 +858,18 @@ fn run<C: HorizonCost, L: AxisLoop>(
         if trials.iter().any(|t| t.hold_infeasible) {
             out.infeasible_hold_instants += 1;
         }
-        let (choice, j, combos) = runner.decide(k, len, &states, &trials, &cstate)?;
-        out.evaluated_combinations += combos;
-        out.total_cost += j;
+        let d = runner.decide(k, len, &states, &trials, &cstate)?;
+        out.evaluated_combinations += d.evaluated;
+        out.total_cost += d.cost;
         out.decisions += 1;
+        if d.by_descent {
+            out.descent_decisions += 1;
+            out.descent_sweeps += d.sweeps;
+        } else {
+            out.exhaustive_decisions += 1;
+        }
+        out.gap.extend(d.gap);
+        let choice = d.choice;
         // Apply the kept gains: step each axis through them (bit-identical to
         // the candidate simulation) and move the contour state along.
         for step in 0..keep {
@@ -588,10 +922,10 @@ pub fn oga_b<C: HorizonCost>(
     horizon: usize,
     cost: &C,
     options: DriveOptions,
-    mode: Mode,
+    decide: impl Into<Decide>,
 ) -> Result<SearchOutcome> {
     let loops = p_ffw_loops(machine, te, axes, options)?;
-    oga_b_loops(machine, &loops, x_ref, joints_ref, axes, grid, horizon, cost, mode)
+    oga_b_loops(machine, &loops, x_ref, joints_ref, axes, grid, horizon, cost, decide)
 }
 
 /// OGA(b) with any position loop, one per search axis (same order); Te is the loops'.
@@ -605,7 +939,7 @@ pub fn oga_b_loops<C: HorizonCost, L: AxisLoop>(
     grid: Grid,
     horizon: usize,
     cost: &C,
-    mode: Mode,
+    decide: impl Into<Decide>,
 ) -> Result<SearchOutcome> {
     if horizon == 0 || horizon >= joints_ref.len() {
         return Err(OgaError::input(
@@ -613,7 +947,7 @@ pub fn oga_b_loops<C: HorizonCost, L: AxisLoop>(
             format!("horizon N = {horizon} must lie in [1, {}) samples", joints_ref.len()),
         ));
     }
-    run(machine, loops, x_ref, joints_ref, axes, grid, Plan::Receding { n: horizon }, cost, mode)
+    run(machine, loops, x_ref, joints_ref, axes, grid, Plan::Receding { n: horizon }, cost, decide.into())
 }
 
 /// OGA(a) (§2.3.6.1) on the P + FFW loop: horizons starting at `starts`
@@ -630,10 +964,10 @@ pub fn oga_a<C: HorizonCost>(
     k_l: f64,
     cost: &C,
     options: DriveOptions,
-    mode: Mode,
+    decide: impl Into<Decide>,
 ) -> Result<SearchOutcome> {
     let loops = p_ffw_loops(machine, te, axes, options)?;
-    oga_a_loops(machine, &loops, x_ref, joints_ref, axes, grid, starts, k_l, cost, mode)
+    oga_a_loops(machine, &loops, x_ref, joints_ref, axes, grid, starts, k_l, cost, decide)
 }
 
 /// OGA(a) with any position loop, one per search axis (same order); Te is the loops'.
@@ -648,7 +982,7 @@ pub fn oga_a_loops<C: HorizonCost, L: AxisLoop>(
     starts: &[usize],
     k_l: f64,
     cost: &C,
-    mode: Mode,
+    decide: impl Into<Decide>,
 ) -> Result<SearchOutcome> {
     if !(k_l > 0.0 && k_l <= 1.0) {
         return Err(OgaError::input("k_l", format!("k_l must lie in (0, 1] (2.48), got {k_l}")));
@@ -662,7 +996,7 @@ pub fn oga_a_loops<C: HorizonCost, L: AxisLoop>(
             "horizon starts must begin at 0, increase strictly and lie inside the trajectory",
         ));
     }
-    run(machine, loops, x_ref, joints_ref, axes, grid, Plan::Geometric { starts, k_l }, cost, mode)
+    run(machine, loops, x_ref, joints_ref, axes, grid, Plan::Geometric { starts, k_l }, cost, decide.into())
 }
 
 #[cfg(test)]
@@ -761,6 +1095,49 @@ mod tests {
         let b = oga_a(&m, 0.006, &x, &j, &axes, g, &starts, 0.3, &cost, opts, Mode::BruteForce).unwrap();
         assert_eq!(a, b);
         assert_eq!(a.decisions, 4);
+    }
+
+    #[test]
+    fn descent_on_a_separable_cost_is_the_exhaustive_choice_and_never_above_holding() {
+        // Tracking is a sum of per-axis terms: one sweep of the block-coordinate
+        // descent finds every axis's optimum, so its choice is the product's.
+        let (m, x, j, axes) = toy();
+        let cost = Tracking { refs: j.clone() };
+        let g = Grid { p0: 4, t0: 0.5 };
+        let opts = DriveOptions::default();
+        let exh = Decide {
+            mode: Mode::Separable,
+            combination: Combination::Exhaustive,
+            exhaustive_limit: 0,
+            pairs: true,
+            gap_check: false,
+        };
+        let desc = Decide { combination: Combination::Descent, gap_check: true, ..exh };
+        let a = oga_b(&m, 0.006, &x, &j, &axes, g, 8, &cost, opts, exh).unwrap();
+        let b = oga_b(&m, 0.006, &x, &j, &axes, g, 8, &cost, opts, desc).unwrap();
+        assert_eq!((a.exhaustive_decisions, a.descent_decisions), (a.decisions, 0));
+        assert_eq!((b.exhaustive_decisions, b.descent_decisions), (0, b.decisions));
+        assert_eq!(a.kp, b.kp);
+        assert_eq!(a.kf, b.kf);
+        assert_eq!(b.gap.len(), b.decisions);
+        for s in &b.gap {
+            assert!(s.chosen <= s.hold, "{s:?}");
+            assert!((s.chosen - s.exhaustive).abs() <= 1e-9 * s.exhaustive + 1e-12 * 8.0, "{s:?}");
+        }
+        assert!(b.gap.iter().any(|s| s.chosen < s.hold * 0.999), "the descent never moved");
+        assert!(b.evaluated_combinations < a.evaluated_combinations);
+        // Auto with the limit above the product is the exhaustive search, bit for bit.
+        let auto = oga_b(&m, 0.006, &x, &j, &axes, g, 8, &cost, opts, Mode::Separable).unwrap();
+        assert_eq!(auto, a);
+    }
+
+    #[test]
+    fn combination_names_parse_and_unknown_ones_name_the_field() {
+        for c in [Combination::Auto, Combination::Exhaustive, Combination::Descent] {
+            assert_eq!(c.as_str().parse::<Combination>().unwrap(), c);
+        }
+        let e = "beam".parse::<Combination>().unwrap_err().to_string();
+        assert!(e.contains("combination") && e.contains("beam"), "{e}");
     }
 
     #[test]

@@ -15,7 +15,7 @@ use crate::drive::{DriveOptions, Gains};
 use crate::errors::OgaError;
 use crate::machine::AxisId;
 use crate::objective::ContourObjective;
-use crate::oga::{oga_a, oga_a_loops, oga_b, oga_b_loops, Grid, Mode, SearchAxis, Tuned};
+use crate::oga::{oga_a, oga_a_loops, oga_b, oga_b_loops, Combination, Decide, Grid, Mode, SearchAxis, Tuned};
 use crate::optimise::{optimise, OptimiseConfig, Placement, Rule, Term};
 use crate::position_controller::RstLaw;
 
@@ -84,7 +84,7 @@ type RstArgs<'py> = Vec<(PyReadonlyArray1<'py, f64>, PyReadonlyArray1<'py, f64>,
 /// OGA(a) (`method="a"`, horizon `starts`, `k_l`) or OGA(b) (`method="b"`, `horizon`)
 /// on the P + FFW loop, or with `rst` (one law per axis) on the RST loop of Fig 4.15.
 #[pyfunction]
-#[pyo3(signature = (machine, reference, te, joints_ref, axes, tuned, initial, kp_range, kf_range, kg_range, lambdas, p0, t0, method, horizon=25, starts=vec![], k_l=0.3, brute_force=false, friction=true, saturate_current=true, gravity=true, rst=None))]
+#[pyo3(signature = (machine, reference, te, joints_ref, axes, tuned, initial, kp_range, kf_range, kg_range, lambdas, p0, t0, method, horizon=25, starts=vec![], k_l=0.3, brute_force=false, friction=true, saturate_current=true, gravity=true, rst=None, combination="auto", exhaustive_limit=crate::oga::EXHAUSTIVE_LIMIT, pairs=true, gap_check=false))]
 #[allow(clippy::too_many_arguments)]
 fn search_oga<'py>(
     py: Python<'py>,
@@ -110,7 +110,12 @@ fn search_oga<'py>(
     saturate_current: bool,
     gravity: bool,
     rst: Option<RstArgs<'py>>,
+    combination: &str,
+    exhaustive_limit: usize,
+    pairs: bool,
+    gap_check: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let combination: Combination = combination.parse().map_err(super::to_py_err)?;
     let q = joints("joints_ref", &joints_ref)?;
     let na = axes.len();
     let laws: Option<Vec<RstLaw>> = match &rst {
@@ -154,6 +159,7 @@ fn search_oga<'py>(
     let method = method.to_owned();
     let options = DriveOptions { friction, saturate_current, gravity };
     let mode = if brute_force { Mode::BruteForce } else { Mode::Separable };
+    let mode = Decide { mode, combination, exhaustive_limit, pairs, gap_check };
     let out = py.allow_threads(move || {
         guard(move || {
             if q.is_empty() {
@@ -192,12 +198,17 @@ fn search_oga<'py>(
     d.set_item("infeasible_hold_instants", out.infeasible_hold_instants)?;
     d.set_item("decisions", out.decisions)?;
     d.set_item("total_cost", out.total_cost)?;
+    d.set_item("exhaustive_decisions", out.exhaustive_decisions)?;
+    d.set_item("descent_decisions", out.descent_decisions)?;
+    d.set_item("descent_sweeps", out.descent_sweeps)?;
+    // (sample, hold, chosen, exhaustive) per gap-checked decision.
+    d.set_item("gap", out.gap.iter().map(|g| (g.sample, g.hold, g.chosen, g.exhaustive)).collect::<Vec<_>>())?;
     Ok(d)
 }
 
 /// Best fixed gains on the (ΔK^P, ΔK^F) grid (Ch.3 §1.3).
 #[pyfunction]
-#[pyo3(signature = (machine, reference, te, joints_ref, axes, kp_range, kf_range, reference_gains, dkp=0.1, dkf=0.01, coarse_kp=5, coarse_kf=10, exhaustive_limit=200_000, friction=true, saturate_current=true, gravity=true))]
+#[pyo3(signature = (machine, reference, te, joints_ref, axes, kp_range, kf_range, reference_gains, dkp=0.1, dkf=0.01, coarse_kp=5, coarse_kf=10, exhaustive_limit=200_000, coarse_limit=400_000, friction=true, saturate_current=true, gravity=true))]
 #[allow(clippy::too_many_arguments)]
 fn search_best_fixed<'py>(
     py: Python<'py>,
@@ -214,6 +225,7 @@ fn search_best_fixed<'py>(
     coarse_kp: usize,
     coarse_kf: usize,
     exhaustive_limit: u64,
+    coarse_limit: u64,
     friction: bool,
     saturate_current: bool,
     gravity: bool,
@@ -235,7 +247,14 @@ fn search_best_fixed<'py>(
     let x_ref = axis_columns(&ids, &q);
     let m = machine.inner.clone();
     let r = reference.inner.clone();
-    let cfg = FixedGridConfig { dkp, dkf, coarse_kp: coarse_kp.max(1), coarse_kf: coarse_kf.max(1), exhaustive_limit };
+    let cfg = FixedGridConfig {
+        dkp,
+        dkf,
+        coarse_kp: coarse_kp.max(1),
+        coarse_kf: coarse_kf.max(1),
+        exhaustive_limit,
+        coarse_limit,
+    };
     let options = DriveOptions { friction, saturate_current, gravity };
     let out = py.allow_threads(move || {
         guard(move || {
