@@ -95,7 +95,7 @@ def _summary_table(title: str, summary: pl.DataFrame) -> Table:
 
 def _results_table(title: str, rows: list[dict]) -> Table:
     table = Table(title=title)
-    for head in ("case", "gains", "mean |ε_C| µm", "max |ε_C| µm", "vs r0", "worst V/A/J util", "worst I, ΔI util", "hold-infeasible", "time s"):
+    for head in ("case", "gains", "mean |ε_C| µm", "max |ε_C| µm", "vs r0", "vs initial", "worst V/A/J util", "worst I, ΔI util", "hold-infeasible", "time s"):
         table.add_column(head, justify="right")
     for r in rows:
         kin = max(r["v_util"], r["a_util"], r["j_util"])
@@ -104,9 +104,20 @@ def _results_table(title: str, rows: list[dict]) -> Table:
         table.add_row(
             r["case"], r["gains"], f"{r['mean_abs_um']:.3f}", f"{r['max_abs_um']:.2f}",
             "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
+            _vs_initial_cell(r.get("vs_initial")),
             f"[{style}]{kin:.3f}[/{style}]", f"{cur:.3f}", str(r["hold_infeasible"]), f"{r['time_s']:.2f}",
         )
     return table
+
+
+def _vs_initial_cell(vs: float | None) -> str:
+    """Mean |ε_C| against the initial gains; red when the search ended worse than it started."""
+    from .search import WORSE_RTOL
+
+    if vs is None:
+        return "-"
+    text = f"{vs * 100:+.1f} %"
+    return f"[red]{text} worse[/red]" if vs > WORSE_RTOL else text
 
 
 def _row(case: str, res, r0_mean: float | None) -> dict:
@@ -123,8 +134,23 @@ def _row(case: str, res, r0_mean: float | None) -> dict:
         "i_util": float(util["i_util"].max()),
         "di_util": float(util["di_util"].max()),
         "hold_infeasible": int(res.counts.get("infeasible_hold_instants", 0)),
+        "vs_initial": res.vs_initial,
+        "fallback": bool(res.counts.get("fallback", False)),
         "time_s": res.wall_time_s,
     }
+
+
+def _t0_arg(text: str) -> str | float:
+    """``--t0``: "sweep" or a number in (0, 1]."""
+    if text == "sweep":
+        return text
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected \"sweep\" or a number in (0, 1], got {text!r}") from None
+    if not 0.0 < v <= 1.0:
+        raise argparse.ArgumentTypeError(f"T0 must lie in (0, 1] (2.55), got {text}")
+    return v
 
 
 def cmd_demo(args: argparse.Namespace, console: Console) -> int:
@@ -148,9 +174,10 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
     search.SHOW_PROGRESS = not args.json and console.is_terminal
     r0 = search.best_fixed(machine, setpoints) if not args.quick else search.fixed(machine, setpoints)
     cases.append(("r0", r0))
-    a2 = search.oga_a(machine, setpoints, gains="kf", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"))
+    t0_cfg = search.OgaConfig(t0=getattr(args, "t0", "sweep"))
+    a2 = search.oga_a(machine, setpoints, gains="kf", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"), config=t0_cfg)
     cases.append(("OGA(a2)", a2))
-    b3 = search.oga_b(machine, setpoints, gains="both", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"))
+    b3 = search.oga_b(machine, setpoints, gains="both", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"), config=t0_cfg)
     cases.append(("OGA(b3)", b3))
     # Beyond the thesis (issue 8): the whole-trajectory optimiser from r0; a
     # small trial budget in --quick mode.
@@ -403,6 +430,7 @@ def cmd_batch(args: argparse.Namespace, console: Console) -> int:
                 r["part"], r["case"] or "-", "-" if r["samples"] is None else str(r["samples"]),
                 f"{r['mean_abs_um']:.3f}" if ok else "-", f"{r['max_abs_um']:.2f}" if ok else "-",
                 "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
+            _vs_initial_cell(r.get("vs_initial")),
                 f"{r['time_s']:.2f}", "[green]ok[/green]" if ok else f"[red]error[/red] {r['error']}",
             )
         console.print(table)
@@ -427,6 +455,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--feed", type=float, default=3.0, help="programmed feed F_prog, m/min (default 3)")
     d.add_argument("-o", "--output", default="oga-report", help="result folder (default ./oga-report)")
     d.add_argument("--quick", action="store_true", help="use Table 3.2's gains as r0 instead of searching them")
+    d.add_argument("--t0", type=_t0_arg, default="sweep",
+                   help="variation factor T0 (2.55) of OGA(a2) and OGA(b3): \"sweep\" (default) runs Table 3.8's five values "
+                        "and keeps the best; a number in (0, 1] runs that one")
     d.set_defaults(func=cmd_demo)
 
     bb = sub.add_parser("bench", help="run the reproducible benchmark suites -> benchmarks/results/RESULTS.md")

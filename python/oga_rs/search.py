@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -43,6 +44,15 @@ from .simulation import sample_period, simulate, tracking_summary
 TABLE_3_2_KP = {"Y": 1.2, "Z": 1.8, "A": 1.0}
 TABLE_3_2_KF = {"Y": 0.9, "Z": 0.8, "A": 0.9}
 
+#: The T0 values of the thesis's sweeps, Table 3.8: Ra1-Ra5 for OGA(a), Rb1-Rb5 for OGA(b).
+SWEEP_T0 = {"a": (1.0, 0.2, 0.1, 0.05, 0.01), "b": (0.1, 0.05, 0.01, 0.001, 0.0001)}
+
+#: How a decision combines the axes' candidates (``OgaConfig.combination``).
+COMBINATIONS = ("auto", "exhaustive", "descent")
+
+#: Combinations per decision up to which ``combination="auto"`` enumerates them all.
+EXHAUSTIVE_LIMIT = 20_000
+
 #: T0 of the best cases of Table 3.8/3.9 (Ra1 = 1, Ra3 = 0.1; Rb2 = 0.05, Rb3 = 0.01, Rb4 = 0.001).
 BEST_T0_A = {"kp": 1.0, "kf": 0.1, "both": 0.1, "global": 1.0}
 BEST_T0_B = {"kp": 0.05, "kf": 0.001, "both": 0.01, "global": 0.05}
@@ -55,17 +65,35 @@ class OgaConfig:
     """Search settings; defaults are Table 3.4 (and the best T0 of Table 3.9).
 
     p0 : number of potential values per gain (2.53); OGA(a) 10, OGA(b) 5.
-    t0 : variation factor T0 (2.55); ``None`` takes the best case of Table 3.9.
+    t0 : variation factor T0 (2.55); ``None`` takes the best case of Table 3.9;
+        ``"sweep"`` runs the five T0 of Table 3.8 for the method (Ra1-Ra5 = 1,
+        0.2, 0.1, 0.05, 0.01; Rb1-Rb5 = 0.1, 0.05, 0.01, 0.001, 0.0001) and
+        returns the best, the sweep in ``counts["t0_sweep"]``.
     k_l : length of the sinusoidal part of OGA(a)'s template (2.48), 0.3.
     horizon : OGA(b)'s fixed horizon N (2.6), 25 samples (0.144 s at 6 ms).
     c0 : Algorithm 1's linear-portion curvature bound, 0.02 mm^-1.
     lambda_p, lambda_f : weights of (2.24), 0.
+    fallback : when a search ends with a larger mean |ε_C| than its initial
+        gains (it always warns then, :class:`WorseThanInitialWarning`), return
+        the initial schedule instead, with ``counts["fallback"] = True``.
+    combination : how a decision searches the product of the axes' candidate
+        sets: ``"exhaustive"`` (every combination, exact; refused above 2e7),
+        ``"descent"`` (block-coordinate descent over the axes from the best
+        of the hold candidate and the seeds where every axis takes the same
+        grid steps: each axis's candidates with the others fixed, then, with
+        ``descent_pairs``, each pair of axes' product, repeated to a fixed
+        point; never worse than holding), ``"auto"`` (exhaustive up to
+        ``exhaustive_limit`` combinations per decision, descent above).
+        ``counts`` says how many decisions each took.
+    gap_check : at every descent decision also enumerate the product (when it
+        is at most 2e7) and report the gap to the exhaustive optimum in
+        ``counts["gap"]`` (slow: for checks on reduced problems).
     kglobal_range : admissible K^global; ``None`` gives (4.4)-(4.5) per axis:
         [kglobal_min, min(K^P,max / K^P_0, K^F,max / K^F_0)] with the initial gains.
     """
 
     p0: int | None = None
-    t0: float | None = None
+    t0: float | str | None = None
     k_l: float = 0.3
     horizon: int = 25
     c0: float = 0.02
@@ -76,6 +104,11 @@ class OgaConfig:
     friction: bool = True
     estimator: str = "exact"
     brute_force: bool = False
+    fallback: bool = False
+    combination: str = "auto"
+    exhaustive_limit: int = EXHAUSTIVE_LIMIT
+    descent_pairs: bool = True
+    gap_check: bool = False
 
 
 @dataclass
@@ -98,6 +131,13 @@ class SearchResult:
     def mean_abs_um(self) -> float:
         """ε̄ of (3.4), µm."""
         return float(self.metrics["mean_abs_um"])
+
+    @property
+    def vs_initial(self) -> float | None:
+        """Mean |ε_C| (3.4) relative to the simulated initial gains: -0.2 is 20 %
+        lower, +0.1 is 10 % worse (``None`` for results saved before it existed)."""
+        v = self.counts.get("vs_initial")
+        return None if v is None else float(v)
 
     def save(self, path: str | Path, *, overwrite: bool = False) -> Path:
         """Write ``path/`` with schedule/response/contour Parquet files and
@@ -206,9 +246,68 @@ def _joints(setpoints: pl.DataFrame) -> np.ndarray:
     return q
 
 
-def moving_axes(setpoints: pl.DataFrame, tol: float = 1e-9) -> tuple[str, ...]:
-    """The axes whose setpoint changes."""
+#: An axis whose setpoints span less than this (mm or deg) does not move: a
+#: constant A of 25° stored with rounding noise must not make a 4-axis problem
+#: a 5-axis one.
+MOVING_TOL = 1e-6
+
+
+def moving_axes(setpoints: pl.DataFrame, tol: float = MOVING_TOL) -> tuple[str, ...]:
+    """The axes whose setpoints span more than ``tol`` (mm or deg); the default
+    axis set of every search."""
     return tuple(a for a in AXES if float(setpoints[a].max() - setpoints[a].min()) > tol)
+
+
+class WorseThanInitialWarning(UserWarning):
+    """A search ended with a larger mean |ε_C| (3.4) than its initial gains."""
+
+
+#: Relative slack before a result counts as worse than its initial gains (rounding).
+WORSE_RTOL = 1e-9
+
+
+def _against_initial(result: "SearchResult", initial: tuple, fallback: bool) -> "SearchResult":
+    """Attach ``counts["vs_initial"]`` (mean |ε_C| relative to the simulated
+    initial schedule, -0.2 = 20 % lower); warn when the search ended worse; with
+    ``fallback`` return the initial schedule instead, flagged in ``counts``.
+
+    ``initial`` is the `_finish` tuple of the initial schedule."""
+    schedule, response, ce, summary, util = initial
+    start = float(summary["mean_abs_um"])
+    end = result.mean_abs_um
+    vs = end / start - 1.0 if start > 0 else 0.0
+    result.counts["initial_mean_abs_um"] = start
+    result.counts["vs_initial"] = vs
+    result.counts["fallback"] = False
+    worse = end > start * (1.0 + WORSE_RTOL)
+    if worse:
+        what = "returning the initial schedule (fallback=True)" if fallback else "pass fallback=True to get the initial schedule back, or try another T0 (t0=\"sweep\")"
+        warnings.warn(f"{result.method} {result.gains} ended at mean |eps_C| {end:.4f} µm, worse than its initial gains' {start:.4f} µm "
+                      f"({vs * 100:+.1f} %); {what}", WorseThanInitialWarning, stacklevel=3)
+    if worse and fallback:
+        counts = {**result.counts, "fallback": True, "searched_mean_abs_um": end, "vs_initial": 0.0}
+        return SearchResult(result.method, result.gains, schedule, response, ce, summary, util, counts, result.wall_time_s,
+                            {**result.config, "fallback": True})
+    return result
+
+
+def _search_axes(axes: Sequence[str] | None, setpoints: pl.DataFrame) -> tuple[str, ...]:
+    """The axes a search simulates: the given ones, or with ``None`` the moving
+    ones (span > MOVING_TOL); an empty selection is an error naming ``axes``."""
+    if axes is None:
+        found = moving_axes(setpoints)
+        if not found:
+            raise ValueError(f"`axes`: no axis moves in these setpoints (every span <= {MOVING_TOL:g} mm or deg)")
+        return found
+    if isinstance(axes, str):
+        axes = [a.strip() for a in axes.split(",") if a.strip()]
+    out = tuple(axes)
+    if not out:
+        raise ValueError("`axes` is empty: name at least one axis, or pass None for the moving axes")
+    for a in out:
+        if a not in AXES:
+            raise ValueError(f"unknown axis name {a!r} in `axes` (expected one of {', '.join(AXES)})")
+    return out
 
 
 def _reference(machine: Machine, q: np.ndarray, tool: Tool, tilt_deg: float, yaw_deg: float, estimator: str, te: float):
@@ -315,17 +414,22 @@ def best_fixed(
     dkf: float = 0.01,
     coarse: tuple[int, int] = (5, 10),
     exhaustive_limit: int = 200_000,
+    coarse_limit: int = 400_000,
     config: OgaConfig = OgaConfig(),
 ) -> SearchResult:
     """Best fixed gains r0 (Ch.3 §1.3): grid ΔK^P = 0.1, ΔK^F = 0.01 over the
     admissible ranges of Table 3.1, minimum mean |ε_C| (3.4), constraints
     (2.29)-(2.38) with the relative rule against the nominal gains (Table 3.3).
-    ``result.counts["method"]`` says whether the search was exhaustive or
-    coarse-exhaustive + coordinate descent."""
+    Each axis's grid is simulated once; the combinations are enumerated when
+    their product is at most ``exhaustive_limit``, otherwise searched on the
+    coarse sub-grid (every ``coarse`` = (K^P, K^F)-th point; enumerated when
+    that product is at most ``coarse_limit``, else a coordinate descent over
+    the axes from two seeds) and refined by an exact coordinate descent over
+    the axes on the full grid. ``result.counts["method"]`` names the path."""
     tool = tool or Tool.ball(5.0)
     q = _joints(setpoints)
     te = sample_period(setpoints["t"].to_numpy())
-    axes = tuple(axes or moving_axes(setpoints))
+    axes = _search_axes(axes, setpoints)
     _check_kinematic_feasibility(machine, q, te, axes)
     ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te)
     t0 = time.perf_counter()
@@ -345,6 +449,7 @@ def best_fixed(
         coarse_kp=coarse[0],
         coarse_kf=coarse[1],
         exhaustive_limit=exhaustive_limit,
+        coarse_limit=coarse_limit,
         friction=config.friction,
     )
     wall = time.perf_counter() - t0
@@ -354,8 +459,12 @@ def best_fixed(
     schedule, response, ce, summary, util = _finish(machine, setpoints, q, te, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction)
     counts = {k: out[k] for k in ("method", "grid_sizes", "admissible_sizes", "simulations", "evaluations", "sweeps")}
     counts["core_metric_um"] = out["metric"] * 1000.0
-    return SearchResult("r0", "fixed", schedule, response, ce, summary, util, counts, wall,
-                        {"dkp": dkp, "dkf": dkf, "coarse": list(coarse), "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, **_cfg(config), **_machine_record(machine)})
+    res = SearchResult("r0", "fixed", schedule, response, ce, summary, util, counts, wall,
+                       {"dkp": dkp, "dkf": dkf, "coarse": list(coarse), "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, **_cfg(config), **_machine_record(machine)})
+    # The initial gains of r0 are Table 3.2's (the other searches' default start).
+    kp_i, kf_i = _gain_maps(machine, axes, None, None)
+    initial = _finish(machine, setpoints, q, te, axes, kp_i, kf_i, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction)
+    return _against_initial(res, initial, config.fallback)
 
 
 def _machine_record(machine: Machine) -> dict[str, Any]:
@@ -381,7 +490,63 @@ def _rst_setup(machine, setpoints, rst, axes, config: OgaConfig):
     return [laws[a] for a in axes], ranges
 
 
+#: Absolute tie tolerance of a horizon cost per evaluated point, mm² (the core's
+#: TIE_ATOL_PER_POINT: contour errors 1 nm RMS apart are the same choice).
+TIE_ATOL_PER_POINT = 1e-12
+
+
+def _gap_summary(rows: Sequence[tuple[int, float, float, float]], lengths: Mapping[int, int]) -> dict[str, Any]:
+    """The descent's decisions against the exhaustive optimum: gap in % of the
+    exhaustive cost (2.23), its median, maximum and how often it is not zero.
+    Differences within the searches' tie tolerance (relative 1e-9, absolute
+    TIE_ATOL_PER_POINT per point of the horizon, ``lengths[k]`` points) count as 0."""
+    gaps = []
+    for k, hold, chosen, best in rows:
+        diff = chosen - best
+        tol = 1e-9 * abs(best) + 2.0 * TIE_ATOL_PER_POINT * lengths[k]
+        gaps.append(0.0 if diff <= tol else (100.0 * diff / best if best > 0 else float("inf")))
+    g = np.asarray(gaps, dtype=np.float64)
+    return {
+        "decisions": len(rows),
+        "median_pct": float(np.median(g)) if g.size else 0.0,
+        "mean_pct": float(g.mean()) if g.size else 0.0,
+        "max_pct": float(g.max()) if g.size else 0.0,
+        "differ_fraction": float((g > 0).mean()) if g.size else 0.0,
+        "worse_than_hold": int(sum(1 for _, hold, chosen, _ in rows if chosen > hold * (1 + 1e-9))),
+        "table": [{"sample": int(k), "hold": h, "chosen": c, "exhaustive": b} for k, h, c, b in rows],
+    }
+
+
 def _run_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, fixed_axes, initial_kp, initial_kf, config, rst=None):
+    """One OGA search, or the T0 sweep of Table 3.8 with ``config.t0 == "sweep"``;
+    then ``vs_initial``, the warning and the fallback (on the sweep's best)."""
+    t0 = config.t0
+    if isinstance(t0, str):
+        if t0 != "sweep":
+            raise ValueError(f"`t0` must be a number in (0, 1] or \"sweep\" (Table 3.8), got {t0!r}")
+        t_start = time.perf_counter()
+        runs = []
+        for i, value in enumerate(SWEEP_T0[method], start=1):
+            res, initial = _search_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, fixed_axes, initial_kp, initial_kf,
+                                       replace(config, t0=value), rst)
+            runs.append((f"R{method}{i}", value, res))
+        # Best mean |ε_C|; ties to the earlier T0 of Table 3.8.
+        best = min(range(len(runs)), key=lambda i: (runs[i][2].mean_abs_um, i))
+        res = runs[best][2]
+        start = float(initial[3]["mean_abs_um"])
+        res.counts["t0_sweep"] = [{"case": name, "t0": value, "mean_abs_um": r.mean_abs_um, "vs_initial": r.mean_abs_um / start - 1.0 if start > 0 else 0.0,
+                                   "time_s": r.wall_time_s, "chosen": i == best} for i, (name, value, r) in enumerate(runs)]
+        res.counts["t0"] = runs[best][1]
+        res.config["t0_mode"] = "sweep"
+        res.wall_time_s = time.perf_counter() - t_start
+        return _against_initial(res, initial, config.fallback)
+    if t0 is not None and not isinstance(t0, (int, float)):
+        raise ValueError(f"`t0` must be a number in (0, 1] or \"sweep\" (Table 3.8), got {t0!r}")
+    res, initial = _search_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, fixed_axes, initial_kp, initial_kf, config, rst)
+    return _against_initial(res, initial, config.fallback)
+
+
+def _search_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, fixed_axes, initial_kp, initial_kf, config, rst=None):
     if gains not in GAIN_CASES:
         raise ValueError(f"`gains` must be one of {GAIN_CASES}, got {gains!r}")
     if rst is not None and gains != "global":
@@ -389,13 +554,15 @@ def _run_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, f
     tool = tool or Tool.ball(5.0)
     q = _joints(setpoints)
     te = sample_period(setpoints["t"].to_numpy())
-    axes = tuple(axes or moving_axes(setpoints))
+    axes = _search_axes(axes, setpoints)
     if not axes:
         raise ValueError("no axis moves in these setpoints")
     for a in (*axes, *fixed_axes):
         if a not in AXES:
             raise ValueError(f"unknown axis name {a!r} (expected one of {', '.join(AXES)})")
     _check_kinematic_feasibility(machine, q, te, axes)
+    if config.combination not in COMBINATIONS:
+        raise ValueError(f"`combination` must be one of {COMBINATIONS}, got {config.combination!r}")
     p0 = config.p0 if config.p0 is not None else (10 if method == "a" else 5)
     t0 = config.t0 if config.t0 is not None else (BEST_T0_A if method == "a" else BEST_T0_B)[gains]
     if p0 < 2:
@@ -443,6 +610,10 @@ def _run_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, f
         brute_force=config.brute_force,
         friction=config.friction,
         rst=laws,
+        combination=config.combination,
+        exhaustive_limit=int(config.exhaustive_limit),
+        pairs=config.descent_pairs,
+        gap_check=config.gap_check,
     )
     wall = time.perf_counter() - t_start
     kp = dict(zip(axes, out["kp"]))
@@ -453,14 +624,31 @@ def _run_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, f
         # The search's own trajectory and the straight re-simulation must agree exactly.
         if not np.array_equal(np.asarray(x), response[a].to_numpy()):
             raise RuntimeError(f"internal error: search trajectory of axis {a} differs from its re-simulation")
-    counts = {k: out[k] for k in ("simulated_candidates", "evaluated_combinations", "infeasible_hold_instants", "decisions", "total_cost")}
+    counts = {k: out[k] for k in ("simulated_candidates", "evaluated_combinations", "infeasible_hold_instants", "decisions", "total_cost",
+                                  "exhaustive_decisions", "descent_decisions", "descent_sweeps")}
+    counts["combination"] = config.combination
+    counts["combination_method"] = ("exhaustive product" if out["descent_decisions"] == 0 else
+                                    f"block-coordinate descent over {'axes and pairs of axes' if config.descent_pairs else 'axes'} from the hold candidate and uniform-step seeds"
+                                    if out["exhaustive_decisions"] == 0 else
+                                    f"exhaustive product up to {config.exhaustive_limit} combinations, block-coordinate descent over axes above")
+    if config.gap_check:
+        last = len(q) - 1
+        if method == "b":
+            lengths = {k: min(config.horizon, last - k) for k, *_ in out["gap"]}
+        else:
+            ends = {s_: e for s_, e in zip(starts, [*starts[1:], last])}
+            lengths = {k: max(ends[k] - k, 1) for k, *_ in out["gap"]}
+        counts["gap"] = _gap_summary(out["gap"], lengths)
+    counts["t0"] = t0
     counts["horizon_starts"] = starts
     cfg = {**_cfg(config), **_machine_record(machine), "p0": p0, "t0": t0, "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, "axes": list(axes),
            "fixed_axes": list(fixed_axes), "initial_kp": kp0, "initial_kf": kf0, "kglobal_ranges": {a: list(kg_ranges[a]) for a in axes},
            **_controller_record(rst, axes)}
     if rst is not None:
         cfg["initial_kp"] = cfg["initial_kf"] = {}
-    return SearchResult(f"OGA({method})", gains, schedule, response, ce, summary, util, counts, wall, cfg)
+    res = SearchResult(f"OGA({method})", gains, schedule, response, ce, summary, util, counts, wall, cfg)
+    initial = _finish(machine, setpoints, q, te, axes, kp0, kf0, {a: 1.0 for a in axes}, tool, tilt_deg, yaw_deg, config.estimator, config.friction, rst)
+    return res, initial
 
 
 def _controller_record(rst, axes) -> dict[str, Any]:
@@ -536,7 +724,7 @@ def fixed(
     tool = tool or Tool.ball(5.0)
     q = _joints(setpoints)
     te = sample_period(setpoints["t"].to_numpy())
-    axes = tuple(axes or moving_axes(setpoints))
+    axes = _search_axes(axes, setpoints)
     if rst is not None and (kp is not None or kf is not None):
         raise ValueError("the RST (GPC) position controller has no K^P or K^F: do not pass `kp`/`kf` with `rst`")
     kp0, kf0 = _gain_maps(machine, axes, kp, kf)
@@ -545,7 +733,9 @@ def fixed(
                                                     config.estimator, config.friction, rst)
     if rst is not None:
         kp0, kf0 = {}, {}
-    return SearchResult("fixed", "fixed", schedule, response, ce, summary, util, {}, time.perf_counter() - t0,
+    # Nothing is searched: the result is its own initial schedule.
+    counts = {"initial_mean_abs_um": float(summary["mean_abs_um"]), "vs_initial": 0.0, "fallback": False}
+    return SearchResult("fixed", "fixed", schedule, response, ce, summary, util, counts, time.perf_counter() - t0,
                         {"kp": kp0, "kf": kf0, "kglobal": float(kglobal), "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, **_cfg(config),
                          **_machine_record(machine), **_controller_record(rst, axes)})
 
@@ -638,7 +828,7 @@ def optimise(
     tool = tool or Tool.ball(5.0)
     q = _joints(setpoints)
     te = sample_period(setpoints["t"].to_numpy())
-    axes = tuple(axes or moving_axes(setpoints))
+    axes = _search_axes(axes, setpoints)
     _check_kinematic_feasibility(machine, q, te, axes)
     n = len(q)
     if warm_start is not None:
@@ -700,4 +890,7 @@ def optimise(
            "warm_start_gains": None if warm_start is None else warm_start.gains,
            "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, "axes": list(axes), "fixed_axes": list(fixed_axes),
            **_cfg(config), **_machine_record(machine)}
-    return SearchResult("optimise", gains, schedule, response, ce, summary, util, counts, wall, cfg)
+    res = SearchResult("optimise", gains, schedule, response, ce, summary, util, counts, wall, cfg)
+    initial = _finish(machine, setpoints, q, te, axes, {a: w[:, 0] for a, w in zip(axes, warm)}, {a: w[:, 1] for a, w in zip(axes, warm)},
+                      {a: w[:, 2] for a, w in zip(axes, warm)}, tool, tilt_deg, yaw_deg, config.estimator, config.friction)
+    return _against_initial(res, initial, config.fallback)
