@@ -27,8 +27,9 @@ def test_template_is_valid_toml_and_round_trips(tmp_path):
     assert job.feed == 3.0 and job.te is None and job.tilt_deg == 5.0
     assert job.tool == {"kind": "ball", "R": 5.0, "r": 5.0}
     assert [(c.name, c.method, c.gains) for c in job.cases] == [("r0", "r0", "fixed"), ("a2", "a", "kf"), ("b3", "b", "both")]
-    assert job.cases[1].overrides == {"p0": 10, "k_l": 0.3}
-    assert job.cases[2].overrides == {"p0": 5, "horizon": 25}
+    # The template runs Table 3.8's T0 sweep by default (issue 18).
+    assert job.cases[1].overrides == {"p0": 10, "t0": "sweep", "k_l": 0.3}
+    assert job.cases[2].overrides == {"p0": 5, "t0": "sweep", "horizon": 25}
     assert job.initial_kp == {"Y": 1.2, "Z": 1.8, "A": 1.0}
     assert job.friction is True and job.report is True and job.export == "csv"
     # every key of the template is a key the parser knows (the template documents them all)
@@ -69,7 +70,8 @@ def test_unknown_key_is_named(old, new, key):
         ('run = ["r0", "a2", "b3"]', 'run = ["r0", "a9"]', r"`cases.run`.*'a9'"),
         ('run = ["r0", "a2", "b3"]', 'run = ["r0", "a2"]', r"`cases.b3` has overrides"),
         ("p0 = 10", "p0 = 1", r"`cases.a2.p0` must be >= 2"),
-        ("p0 = 10", "p0 = 10\nt0 = 2.0", r"`cases.a2.t0` must lie in \(0, 1\]"),
+        ('t0 = "sweep"', "t0 = 2.0", r"`cases.a2.t0` must lie in \(0, 1\]"),
+        ('t0 = "sweep"', 't0 = "best"', r"`cases.a2.t0` must be a number in \(0, 1\] \(2.55\) or \"sweep\""),
         ("horizon = 25", "horizon = 2.5", r"`cases.b3.horizon` must be an integer"),
         ("fixed_axes = []", 'fixed_axes = ["Q"]', r"`gains.fixed_axes` names unknown axis 'Q'"),
         ("initial_kp = { Y = 1.2,", "initial_kp = { W = 1.2,", r"`gains.initial_kp.W` is an unknown axis"),

@@ -34,7 +34,8 @@ CONTROLLERS = ("p+ffw", "gpc")
 _REPO = Path(__file__).resolve().parents[2]
 TOOL_KINDS = ("ball", "toric", "flat")
 EXPORT_FORMATS = ("csv", "json", "none")
-CASE_KEYS = {"p0", "t0", "horizon", "k_l", "c0", "lambda_p", "lambda_f", "fixed_axes", "initial_kp", "initial_kf", "kglobal_min"}
+CASE_KEYS = {"p0", "t0", "horizon", "k_l", "c0", "lambda_p", "lambda_f", "fixed_axes", "initial_kp", "initial_kf", "kglobal_min",
+             "fallback", "combination"}
 GPC_KEYS = {"lambda", "n1", "n2", "nu", "c_factors", "a", "b"}
 #: K^global,min of Table 4.6 (the GPC experiment at Te = 1 ms): the default lower bound of a4/b4 with controller "gpc".
 GPC_KGLOBAL_MIN = 0.9
@@ -90,7 +91,10 @@ r0 = "search"
 # Per-case overrides of the OgaConfig defaults (Table 3.4), e.g.:
 [cases.a2]
 p0 = 10              # potential values per gain (2.53)
-# t0 = 0.1           # variation factor T0 (2.55); absent: Table 3.9's best
+t0 = "sweep"         # variation factor T0 (2.55): "sweep" runs Table 3.8's five values and keeps
+                     # the best; a number (e.g. 0.1) runs that one; absent: Table 3.9's best
+# fallback = false   # true: a search that ends worse than its initial gains returns them
+# combination = "auto"  # "exhaustive" | "descent": how the axes' candidates are combined
 k_l = 0.3            # sinusoidal part of the template (2.48)
 # c0 = 0.02          # Algorithm 1's linear-portion curvature bound, 1/mm
 # lambda_p = 0.0     # weights of (2.24)
@@ -100,6 +104,7 @@ k_l = 0.3            # sinusoidal part of the template (2.48)
 
 [cases.b3]
 p0 = 5
+t0 = "sweep"
 horizon = 25         # receding horizon N, samples
 
 # With controller = "gpc" (defaults: model (4.10), identified at te = 0.001, and Table 4.5):
@@ -358,11 +363,19 @@ def parse_job(text: str, source: str | Path = "<job>", base_dir: Path | None = N
         o: dict[str, Any] = {}
         if "p0" in over:
             o["p0"] = ctx.integer(over, "p0", None, prefix, minimum=2)
-        if "t0" in over:
+        if "t0" in over and isinstance(over["t0"], str):
+            if over["t0"] != "sweep":
+                raise ctx.err(prefix + "t0", f"must be a number in (0, 1] (2.55) or \"sweep\" (Table 3.8), got {over['t0']!r}")
+            o["t0"] = "sweep"
+        elif "t0" in over:
             t0 = ctx.num(over, "t0", None, prefix, positive=True)
             if t0 > 1.0:
                 raise ctx.err(prefix + "t0", f"must lie in (0, 1] (2.55), got {t0:g}")
             o["t0"] = t0
+        if "fallback" in over:
+            o["fallback"] = ctx.boolean(over, "fallback", False, prefix)
+        if "combination" in over:
+            o["combination"] = ctx.string(over, "combination", "auto", prefix, choices=("auto", "exhaustive", "descent"))
         if "horizon" in over:
             o["horizon"] = ctx.integer(over, "horizon", None, prefix, minimum=1)
         for k in ("k_l", "c0"):
