@@ -237,13 +237,14 @@ def test_results_record_their_machine(machine, short_setpoints, tmp_path):
 
 
 def test_oga_a3_on_five_axes_names_the_combination_limit(machine):
-    """OGA(a3) on the 5-axis part enumerates (candidates per axis)^5 ≈ 4e9 combinations at
-    its first decision (Algorithm 1 with the separable evaluation, ARCHITECTURE.md): before
-    the limit this aborted the process with a 64 GB allocation failure; now it is a
-    ValueError that names the combination count and the ways out."""
+    """OGA(a3) on the 5-axis part with the exhaustive product enumerates (candidates per
+    axis)^5 ≈ 4e9 combinations at its first decision (Algorithm 1 with the separable
+    evaluation, ARCHITECTURE.md): before the limit this aborted the process with a 64 GB
+    allocation failure; now it is a ValueError that names the combination count and the
+    ways out. (The default combination, "auto", runs it: tests/test_search_scalable.py.)"""
     from pathlib import Path
 
     part = Path(PART).parent / "freeform_5axis.cl"
     sp = oga_rs.plan(machine, oga_rs.read_toolpath(part), feed=3.0)
     with pytest.raises(ValueError, match=r"combinations .* exceed 20000000; tune fewer axes"):
-        search.oga_a(machine, sp, gains="both", tilt_deg=12.0, config=search.OgaConfig(t0=0.1))
+        search.oga_a(machine, sp, gains="both", tilt_deg=12.0, config=search.OgaConfig(t0=0.1, combination="exhaustive"))
