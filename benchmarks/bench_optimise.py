@@ -7,7 +7,10 @@ r0 and from OGA(b3). Mean |ε_C| (3.4) in µm, change against r0, wall time.
 Times are on whatever machine runs it (noisy on a shared one).
 Writes benchmarks/results/optimise_<part>.md per part.
 
-Run: python benchmarks/bench_optimise.py [--parts thesis_like_yza,...] [--r0 best|table]
+For freeform_5axis a second table compares the scalable combination step with the
+exhaustive product on reduced 5-axis problems (gap in % of cost, median decision).
+
+Run: python benchmarks/bench_optimise.py [--parts thesis_like_yza,...] [--r0 best|table] [--no-gap]
 (--r0 table: Table 3.2's gains instead of the best-fixed grid search, faster.)
 """
 
@@ -17,6 +20,7 @@ import argparse
 import os
 import sys
 import time
+import warnings
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,10 +33,54 @@ from oga_rs import search  # noqa: E402
 PARTS = {
     "thesis_like_yza": (0.006, 5.0, None, ()),
     "thesis_like_yz_3axis": (0.001, 0.0, ("Y", "Z"), ()),
-    # 5 axes: the best-fixed grid (> 7 min) and OGA(b3) (> 8 min) did not finish
-    # in session 3; r0 is then Table 3.2's gains (X, C: the machine's nominal ones).
-    "freeform_5axis": (0.006, 12.0, None, ("best_fixed", "OGA(a3) Ra3", "OGA(b3) Rb3")),
+    # 5 axes: r0, OGA(a3) and OGA(b3) run with the scalable combination step
+    # (block-coordinate descent over the axes above 2e4 combinations per decision).
+    "freeform_5axis": (0.006, 12.0, None, ()),
 }
+
+
+def _combination_note(res: search.SearchResult) -> str:
+    c = res.counts
+    if "descent_decisions" not in c:
+        return str(c.get("method", ""))
+    note = f"{c['exhaustive_decisions']} exhaustive / {c['descent_decisions']} descent decisions"
+    if c["descent_decisions"]:
+        note += f" ({c['descent_sweeps'] / c['descent_decisions']:.2f} sweeps each)"
+    return note + f", {c['evaluated_combinations']:,} combinations"
+
+
+def gap_rows(m: oga_rs.Machine, samples: int = 300) -> list[str]:
+    """The scalable combination against the exhaustive product on reduced 5-axis problems
+    (the first `samples` setpoints of freeform_5axis, grids small enough to enumerate):
+    per decision, the gap of the descent's horizon cost (2.23) to the exhaustive optimum,
+    in % of that optimum; for r0 the gap of the grid descent's mean |ε_C| to the full
+    enumeration of a reduced grid."""
+    sp = oga_rs.plan(m, oga_rs.read_toolpath(ROOT / "fixtures" / "parts" / "freeform_5axis.cl"), feed=3.0).head(samples)
+    kw = {"tilt_deg": 12.0}
+    rows = [f"### Gap vs exhaustive on reduced 5-axis problems (freeform_5axis, first {sp.height} samples, 5 moving axes)", "",
+            "| case | reduced problem | decisions compared | median gap | mean gap | max gap | decisions with a gap | worse than holding | time, descent + check (s) |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    for case, fn, gains, p0, t0 in (("OGA(a2)", search.oga_a, "kf", 10, 0.1), ("OGA(a3)", search.oga_a, "both", 3, 0.1), ("OGA(a3)", search.oga_a, "both", 4, 0.1),
+                                    ("OGA(b3)", search.oga_b, "both", 3, 0.01), ("OGA(b3)", search.oga_b, "both", 3, 0.1)):
+        t = time.perf_counter()
+        res = fn(m, sp, gains=gains, config=search.OgaConfig(p0=p0, t0=t0, combination="descent", gap_check=True), **kw)
+        g = res.counts["gap"]
+        rows.append(f"| {case} | p0 = {p0} ({p0 ** (2 if gains == 'both' else 1)}^5 combinations), T0 = {t0:g} | {g['decisions']} | {g['median_pct']:.3f} % | "
+                    f"{g['mean_pct']:.3f} % | {g['max_pct']:.3f} % | {g['differ_fraction'] * 100:.1f} % | {g['worse_than_hold']} | {time.perf_counter() - t:.1f} |")
+        print(rows[-1], flush=True)
+    t = time.perf_counter()
+    red = {"dkp": 1.0, "dkf": 0.4}
+    exh = search.best_fixed(m, sp, exhaustive_limit=10**9, **red, **kw)
+    t_exh = time.perf_counter() - t
+    t = time.perf_counter()
+    desc = search.best_fixed(m, sp, exhaustive_limit=0, coarse_limit=0, coarse=(2, 2), **red, **kw)
+    t_desc = time.perf_counter() - t
+    gap = (desc.counts["core_metric_um"] / exh.counts["core_metric_um"] - 1) * 100
+    rows.append(f"| r0 | grid ΔK^P = 1, ΔK^F = 0.4 ({exh.counts['evaluations']:,} combinations) | 1 | {gap:.3f} % | {gap:.3f} % | {gap:.3f} % | "
+                f"{'1' if gap > 1e-9 else '0'} of 1 | — | {t_desc:.1f} (exhaustive {t_exh:.1f}) |")
+    print(rows[-1], flush=True)
+    rows.append("")
+    return rows
 
 
 def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult | None = None) -> list[str]:
@@ -43,7 +91,7 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
     sp = oga_rs.plan(m, oga_rs.read_toolpath(ROOT / "fixtures" / "parts" / f"{name}.cl"), feed=3.0, te=te)
     kw = {"tilt_deg": tilt, "axes": axes}
     rows = [f"### {name}: {sp.height} samples at Te = {te * 1e3:g} ms, tilt {tilt:g}°", "",
-            "| case | mean abs eps_C (µm) | vs r0 | time (s) | notes |", "|---|---|---|---|---|"]
+            "| case | mean abs eps_C (µm) | vs r0 | vs initial gains | time (s) | notes |", "|---|---|---|---|---|---|"]
     if r0 is None:
         r0 = search.best_fixed(m, sp, **kw) if r0_mode == "best" else search.fixed(m, sp, **kw)
     elif r0.schedule.height != sp.height:
@@ -53,10 +101,12 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
     kf0 = {c.split("_")[1]: float(r0.schedule[c][0]) for c in r0.schedule.columns if c.startswith("kf_")}
 
     def row(case: str, res: search.SearchResult, dt: float, notes: str = "") -> None:
-        rows.append(f"| {case} | {res.mean_abs_um:.3f} | {(res.mean_abs_um / r0.mean_abs_um - 1) * 100:+.1f} % | {dt:.1f} | {notes} |")
+        vs = res.vs_initial
+        vs_txt = "—" if vs is None else f"{vs * 100:+.1f} %" + (" (worse than its start)" if vs > search.WORSE_RTOL else "")
+        rows.append(f"| {case} | {res.mean_abs_um:.3f} | {(res.mean_abs_um / r0.mean_abs_um - 1) * 100:+.1f} % | {vs_txt} | {dt:.1f} | {notes} |")
         print(rows[-1], flush=True)
 
-    row(f"r0 ({'best fixed' if r0_mode == 'best' else 'Table 3.2'})", r0, t_r0, f"K^P {kp0}, K^F {kf0}")
+    row(f"r0 ({'best fixed' if r0_mode == 'best' else 'Table 3.2'})", r0, t_r0, f"K^P {kp0}, K^F {kf0}" + (f"; {r0.counts['method']}" if r0_mode == "best" else ""))
     cfg = {"initial_kp": kp0, "initial_kf": kf0}
     b3 = None
     for case, fn, gains, t0 in (("OGA(a2) Ra3", search.oga_a, "kf", 0.1), ("OGA(a3) Ra3", search.oga_a, "both", 0.1),
@@ -65,8 +115,11 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
             rows.append(f"| {case} | — | — | — | not run: (p0²)^5 combinations per decision (OGA(a3) over the 2e7 limit, OGA(b3) over 8 min in session 3) |")
             continue
         t = time.perf_counter()
-        res = fn(m, sp, gains=gains, config=search.OgaConfig(t0=t0), **cfg, **kw)
-        row(case, res, time.perf_counter() - t)
+        with warnings.catch_warnings():
+            # Raw results (no fallback): a worse end shows in the "vs initial gains" column.
+            warnings.simplefilter("ignore", search.WorseThanInitialWarning)
+            res = fn(m, sp, gains=gains, config=search.OgaConfig(t0=t0), **cfg, **kw)
+        row(case, res, time.perf_counter() - t, _combination_note(res))
         if case.startswith("OGA(b3)"):
             b3 = res
     starts = [("r0", r0, {}), ("OGA(b3)", b3, {}), ("r0, reversal rule", r0, {"rule": "reversal"})]
@@ -85,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--parts", default=",".join(PARTS))
     ap.add_argument("--r0", choices=("best", "table"), default="best")
+    ap.add_argument("--no-gap", action="store_true", help="skip the gap-vs-exhaustive table on reduced 5-axis problems")
     args = ap.parse_args(argv)
     m = oga_rs.Machine.mikron_ucp710()
     head = ["# Whole-trajectory optimiser vs r0 and OGA (generated by benchmarks/bench_optimise.py)", "",
@@ -95,7 +149,10 @@ def main(argv: list[str] | None = None) -> int:
             f"Machine load (1-min average) at the start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores.", ""]
     for name in args.parts.split(","):
         dest = ROOT / "benchmarks" / "results" / f"optimise_{name}.md"
-        dest.write_text("\n".join(head + run_part(m, name, args.r0)))
+        body = run_part(m, name, args.r0)
+        if name == "freeform_5axis" and not args.no_gap:
+            body += gap_rows(m)
+        dest.write_text("\n".join(head + body + [f"Machine load (1-min average) at the end: {os.getloadavg()[0]:.2f}.", ""]))
         print(f"wrote {dest}")
     return 0
 

@@ -255,6 +255,10 @@ def main(argv: list[str] | None = None) -> int:
         for part in OPT_PARTS:
             # the thesis-like part's r0 is the one above (same setpoints, tool and tilt)
             out += run_part(m, part, "best", r0 if part == "thesis_like_yza" else None)
+        # Five moving axes (issue 18): the scalable combination against the exhaustive product.
+        from benchmarks.bench_optimise import gap_rows
+
+        out += gap_rows(m)
     out += [f"Generated in {time.perf_counter() - t_start:.0f} s; {_load()} at the end (times are wall-clock and noisy when other "
             "processes share the cores).", ""]
     dest = ROOT / "benchmarks" / "results" / ("thesis_tables_quick.md" if args.quick else "thesis_tables.md")
