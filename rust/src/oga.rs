@@ -1112,7 +1112,8 @@ mod tests {
             pairs: true,
             gap_check: false,
         };
-        let desc = Decide { combination: Combination::Descent, gap_check: true, ..exh };
+        // Single-axis blocks only: on two axes a pair block is the whole product.
+        let desc = Decide { combination: Combination::Descent, pairs: false, gap_check: true, ..exh };
         let a = oga_b(&m, 0.006, &x, &j, &axes, g, 8, &cost, opts, exh).unwrap();
         let b = oga_b(&m, 0.006, &x, &j, &axes, g, 8, &cost, opts, desc).unwrap();
         assert_eq!((a.exhaustive_decisions, a.descent_decisions), (a.decisions, 0));
