@@ -20,7 +20,15 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-SUITES = ["bench_drive.py", "bench_linear.py", "bench_contour.py", "bench_planning.py", "bench_kfmax.py", "bench_search.py", "bench_batch.py"]
+SUITES = [
+    "bench_drive.py",
+    "bench_linear.py",
+    "bench_contour.py",
+    "bench_planning.py",
+    "bench_kfmax.py",
+    "bench_search.py",
+    "bench_batch.py",
+]
 
 
 def main() -> int:
@@ -42,7 +50,14 @@ def main() -> int:
         t0 = time.perf_counter()
         proc = subprocess.run([sys.executable, str(path)], cwd=ROOT, capture_output=True, text=True)
         dt = time.perf_counter() - t0
-        lines += [f"## {suite} ({dt:.1f} s)", "", "```" if "|" not in proc.stdout else "", proc.stdout.strip(), "```" if "|" not in proc.stdout else "", ""]
+        lines += [
+            f"## {suite} ({dt:.1f} s)",
+            "",
+            "```" if "|" not in proc.stdout else "",
+            proc.stdout.strip(),
+            "```" if "|" not in proc.stdout else "",
+            "",
+        ]
         if proc.returncode != 0:
             failed += 1
             lines += ["**failed:**", "```", proc.stderr.strip()[-2000:], "```", ""]

@@ -42,8 +42,10 @@ def main() -> None:
         lib = Path(tmp) / "lib"
         lib.mkdir()
         make_library(lib, args.parts, args.scale)
-        print(f"{args.parts} parts (x{args.scale} blocks), cases {SETTINGS['cases']}, workers {args.workers}, "
-              f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs")
+        print(
+            f"{args.parts} parts (x{args.scale} blocks), cases {SETTINGS['cases']}, workers {args.workers}, "
+            f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs"
+        )
         timings = {}
         frames = {}
         for engine in ("local", "dask"):
@@ -57,8 +59,10 @@ def main() -> None:
             batch.run_batch(lib, SETTINGS, out_dir=out, engine=engine, workers=args.workers, progress=False)
             resumed = time.perf_counter() - t0
             task_s = df["time_s"].sum()
-            print(f"{engine:5s}: {timings[engine]:6.2f} s wall  (sum of case times {task_s:6.2f} s, "
-                  f"{counts['failed']} failed; resumed re-run {resumed:.2f} s)")
+            print(
+                f"{engine:5s}: {timings[engine]:6.2f} s wall  (sum of case times {task_s:6.2f} s, "
+                f"{counts['failed']} failed; resumed re-run {resumed:.2f} s)"
+            )
         cols = ["part", "case", "mean_abs_um"]
         same = frames["local"].select(cols).equals(frames["dask"].select(cols))
         print(f"dask / local: {timings['dask'] / timings['local']:.2f}; identical metrics: {same}")

@@ -77,9 +77,13 @@ def run(label: str) -> None:
         cands[:, :, 2] += np.linspace(-0.01, 0.01, m)[:, None]
         hist = act[k0 - 200 : k0]
         r.sum_sq_batch(cands, history=hist, start_segment=k0 - 210, start_sample=k0 - 200)  # warm up
-        t_b, _ = best_of(lambda: r.sum_sq_batch(cands, history=hist, start_segment=k0 - 210, start_sample=k0 - 200), repeat=15)
+        t_b, _ = best_of(
+            lambda: r.sum_sq_batch(cands, history=hist, start_segment=k0 - 210, start_sample=k0 - 200), repeat=15
+        )
         rate = m * h / t_b
-        print(f"[{label}] {est:6s} batch {m} candidates x {h}: {t_b * 1e3:.2f} ms, {rate / 1e6:.1f} M point evaluations/s")
+        print(
+            f"[{label}] {est:6s} batch {m} candidates x {h}: {t_b * 1e3:.2f} ms, {rate / 1e6:.1f} M point evaluations/s"
+        )
         # Other candidate sets (same reference, same start). Candidates that
         # differ smoothly, as the responses to other gains do: each its own
         # 3-D offset curve of up to 10 µm over the horizon. With the 4-sample
@@ -106,7 +110,9 @@ def run(label: str) -> None:
                 c[:, :, :3] += wave
             c = np.ascontiguousarray(c)
             hb = base[k0 - 200 : k0]
-            t_c, _ = best_of(lambda: r.sum_sq_batch(c, history=hb, start_segment=k0 - 210, start_sample=k0 - 200), repeat=15)
+            t_c, _ = best_of(
+                lambda: r.sum_sq_batch(c, history=hb, start_segment=k0 - 210, start_sample=k0 - 200), repeat=15
+            )
             print(f"[{label}] {est:6s} batch, candidates with {name}: {m * h / t_c / 1e6:.1f} M point evaluations/s")
 
 
@@ -121,6 +127,7 @@ def lagged(ref, act, lag: float):
     a[:, 3:] /= np.linalg.norm(a[:, 3:], axis=1, keepdims=True)
     a[:, :3] += act[:, :3] - ref[np.maximum(np.arange(n) - 4, 0), :3]
     return np.ascontiguousarray(a)
+
 
 def main() -> None:
     if "--child" in sys.argv:

@@ -44,10 +44,18 @@ def main() -> str:
 
     def reference():
         for a in ("Y", "Z", "A"):
-            ReferenceDrive(m, a, m.te).simulate(cols[a], np.full(n, gains["kp"][a]), np.full(n, gains["kf"][a]), np.ones(n))
+            ReferenceDrive(m, a, m.te).simulate(
+                cols[a], np.full(n, gains["kp"][a]), np.full(n, gains["kf"][a]), np.ones(n)
+            )
 
     ref = median_time(reference, 1)
-    core = subprocess.run(["cargo", "run", "--release", "--quiet", "--example", "bench_drive"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    core = subprocess.run(
+        ["cargo", "run", "--release", "--quiet", "--example", "bench_drive"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     figures = dict(line.split() for line in core.strip().splitlines())
     rows = [
         "| benchmark | time | target | reference (plain Python) | ratio |",

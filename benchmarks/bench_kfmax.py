@@ -50,7 +50,9 @@ def main() -> None:
                 for a in "YZA"
             )
             sims = sum(int(res[a][1]["simulations"].sum()) for a in "YZA")
-            print(f"search={search:6s} friction={friction!s:5s} time {statistics.median(times):.2f} s, CPU {statistics.median(cpus):.2f} s ({sims} simulations)  {vals}")
+            print(
+                f"search={search:6s} friction={friction!s:5s} time {statistics.median(times):.2f} s, CPU {statistics.median(cpus):.2f} s ({sims} simulations)  {vals}"
+            )
 
 
 if __name__ == "__main__":

@@ -54,7 +54,9 @@ def main() -> None:
     ]
     u = np.where(np.random.default_rng(0).random(10_000) < 0.5, -1.0, 1.0)
     y = linear.lsim(FIX["eq_3_1"]["num"], FIX["eq_3_1"]["den"], u)
-    print(f"oga-rs linear/gpc benchmark — {platform.processor() or platform.machine()}, Python {platform.python_version()}")
+    print(
+        f"oga-rs linear/gpc benchmark — {platform.processor() or platform.machine()}, Python {platform.python_version()}"
+    )
     for name, fn, number in rows:
         if fn is None:
             fn = lambda: linear.identify_arx(u, y, 3, 2, 1)  # noqa: E731

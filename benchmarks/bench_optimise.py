@@ -57,16 +57,26 @@ def gap_rows(m: oga_rs.Machine, samples: int = 300) -> list[str]:
     enumeration of a reduced grid."""
     sp = oga_rs.plan(m, oga_rs.read_toolpath(ROOT / "fixtures" / "parts" / "freeform_5axis.cl"), feed=3.0).head(samples)
     kw = {"tilt_deg": 12.0}
-    rows = [f"### Gap vs exhaustive on reduced 5-axis problems (freeform_5axis, first {sp.height} samples, 5 moving axes)", "",
-            "| case | reduced problem | decisions compared | median gap | mean gap | max gap | decisions with a gap | worse than holding | time, descent + check (s) |",
-            "|---|---|---|---|---|---|---|---|---|"]
-    for case, fn, gains, p0, t0 in (("OGA(a2)", search.oga_a, "kf", 10, 0.1), ("OGA(a3)", search.oga_a, "both", 3, 0.1), ("OGA(a3)", search.oga_a, "both", 4, 0.1),
-                                    ("OGA(b3)", search.oga_b, "both", 3, 0.01), ("OGA(b3)", search.oga_b, "both", 3, 0.1)):
+    rows = [
+        f"### Gap vs exhaustive on reduced 5-axis problems (freeform_5axis, first {sp.height} samples, 5 moving axes)",
+        "",
+        "| case | reduced problem | decisions compared | median gap | mean gap | max gap | decisions with a gap | worse than holding | time, descent + check (s) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for case, fn, gains, p0, t0 in (
+        ("OGA(a2)", search.oga_a, "kf", 10, 0.1),
+        ("OGA(a3)", search.oga_a, "both", 3, 0.1),
+        ("OGA(a3)", search.oga_a, "both", 4, 0.1),
+        ("OGA(b3)", search.oga_b, "both", 3, 0.01),
+        ("OGA(b3)", search.oga_b, "both", 3, 0.1),
+    ):
         t = time.perf_counter()
         res = fn(m, sp, gains=gains, config=search.OgaConfig(p0=p0, t0=t0, combination="descent", gap_check=True), **kw)
         g = res.counts["gap"]
-        rows.append(f"| {case} | p0 = {p0} ({p0 ** (2 if gains == 'both' else 1)}^5 combinations), T0 = {t0:g} | {g['decisions']} | {g['median_pct']:.3f} % | "
-                    f"{g['mean_pct']:.3f} % | {g['max_pct']:.3f} % | {g['differ_fraction'] * 100:.1f} % | {g['worse_than_hold']} | {time.perf_counter() - t:.1f} |")
+        rows.append(
+            f"| {case} | p0 = {p0} ({p0 ** (2 if gains == 'both' else 1)}^5 combinations), T0 = {t0:g} | {g['decisions']} | {g['median_pct']:.3f} % | "
+            f"{g['mean_pct']:.3f} % | {g['max_pct']:.3f} % | {g['differ_fraction'] * 100:.1f} % | {g['worse_than_hold']} | {time.perf_counter() - t:.1f} |"
+        )
         print(rows[-1], flush=True)
     t = time.perf_counter()
     red = {"dkp": 1.0, "dkf": 0.4}
@@ -76,8 +86,10 @@ def gap_rows(m: oga_rs.Machine, samples: int = 300) -> list[str]:
     desc = search.best_fixed(m, sp, exhaustive_limit=0, coarse_limit=0, coarse=(2, 2), **red, **kw)
     t_desc = time.perf_counter() - t
     gap = (desc.counts["core_metric_um"] / exh.counts["core_metric_um"] - 1) * 100
-    rows.append(f"| r0 | grid ΔK^P = 1, ΔK^F = 0.4 ({exh.counts['evaluations']:,} combinations) | 1 | {gap:.3f} % | {gap:.3f} % | {gap:.3f} % | "
-                f"{'1' if gap > 1e-9 else '0'} of 1 | — | {t_desc:.1f} (exhaustive {t_exh:.1f}) |")
+    rows.append(
+        f"| r0 | grid ΔK^P = 1, ΔK^F = 0.4 ({exh.counts['evaluations']:,} combinations) | 1 | {gap:.3f} % | {gap:.3f} % | {gap:.3f} % | "
+        f"{'1' if gap > 1e-9 else '0'} of 1 | — | {t_desc:.1f} (exhaustive {t_exh:.1f}) |"
+    )
     print(rows[-1], flush=True)
     rows.append("")
     return rows
@@ -90,8 +102,12 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
         r0_mode = "table"
     sp = oga_rs.plan(m, oga_rs.read_toolpath(ROOT / "fixtures" / "parts" / f"{name}.cl"), feed=3.0, te=te)
     kw = {"tilt_deg": tilt, "axes": axes}
-    rows = [f"### {name}: {sp.height} samples at Te = {te * 1e3:g} ms, tilt {tilt:g}°", "",
-            "| case | mean abs eps_C (µm) | vs r0 | vs initial gains | time (s) | notes |", "|---|---|---|---|---|---|"]
+    rows = [
+        f"### {name}: {sp.height} samples at Te = {te * 1e3:g} ms, tilt {tilt:g}°",
+        "",
+        "| case | mean abs eps_C (µm) | vs r0 | vs initial gains | time (s) | notes |",
+        "|---|---|---|---|---|---|",
+    ]
     if r0 is None:
         r0 = search.best_fixed(m, sp, **kw) if r0_mode == "best" else search.fixed(m, sp, **kw)
     elif r0.schedule.height != sp.height:
@@ -102,17 +118,32 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
 
     def row(case: str, res: search.SearchResult, dt: float, notes: str = "") -> None:
         vs = res.vs_initial
-        vs_txt = "—" if vs is None else f"{vs * 100:+.1f} %" + (" (worse than its start)" if vs > search.WORSE_RTOL else "")
-        rows.append(f"| {case} | {res.mean_abs_um:.3f} | {(res.mean_abs_um / r0.mean_abs_um - 1) * 100:+.1f} % | {vs_txt} | {dt:.1f} | {notes} |")
+        vs_txt = (
+            "—" if vs is None else f"{vs * 100:+.1f} %" + (" (worse than its start)" if vs > search.WORSE_RTOL else "")
+        )
+        rows.append(
+            f"| {case} | {res.mean_abs_um:.3f} | {(res.mean_abs_um / r0.mean_abs_um - 1) * 100:+.1f} % | {vs_txt} | {dt:.1f} | {notes} |"
+        )
         print(rows[-1], flush=True)
 
-    row(f"r0 ({'best fixed' if r0_mode == 'best' else 'Table 3.2'})", r0, t_r0, f"K^P {kp0}, K^F {kf0}" + (f"; {r0.counts['method']}" if r0_mode == "best" else ""))
+    row(
+        f"r0 ({'best fixed' if r0_mode == 'best' else 'Table 3.2'})",
+        r0,
+        t_r0,
+        f"K^P {kp0}, K^F {kf0}" + (f"; {r0.counts['method']}" if r0_mode == "best" else ""),
+    )
     cfg = {"initial_kp": kp0, "initial_kf": kf0}
     b3 = None
-    for case, fn, gains, t0 in (("OGA(a2) Ra3", search.oga_a, "kf", 0.1), ("OGA(a3) Ra3", search.oga_a, "both", 0.1),
-                                ("OGA(b2) Rb4", search.oga_b, "kf", 0.001), ("OGA(b3) Rb3", search.oga_b, "both", 0.01)):
+    for case, fn, gains, t0 in (
+        ("OGA(a2) Ra3", search.oga_a, "kf", 0.1),
+        ("OGA(a3) Ra3", search.oga_a, "both", 0.1),
+        ("OGA(b2) Rb4", search.oga_b, "kf", 0.001),
+        ("OGA(b3) Rb3", search.oga_b, "both", 0.01),
+    ):
         if case in too_slow:
-            rows.append(f"| {case} | — | — | — | not run: (p0²)^5 combinations per decision (OGA(a3) over the 2e7 limit, OGA(b3) over 8 min in session 3) |")
+            rows.append(
+                f"| {case} | — | — | — | not run: (p0²)^5 combinations per decision (OGA(a3) over the 2e7 limit, OGA(b3) over 8 min in session 3) |"
+            )
             continue
         t = time.perf_counter()
         with warnings.catch_warnings():
@@ -127,9 +158,13 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
         t, c0 = time.perf_counter(), time.process_time()
         res = search.optimise(m, sp, gains="both", warm_start=warm, **opts, **kw)
         c = res.counts
-        row(f"optimise from {label}", res, time.perf_counter() - t,
+        row(
+            f"optimise from {label}",
+            res,
+            time.perf_counter() - t,
             f"CPU {time.process_time() - c0:.1f} s, {c['evaluations']} trials, {c['accepted']} moves, {c['screen_undone']} undone by the exact re-check, "
-            f"{c['inadmissible']} rejected by (2.29)-(2.38) {c['inadmissible_by']}, screened window median {c['memory_samples']['median']} samples")
+            f"{c['inadmissible']} rejected by (2.29)-(2.38) {c['inadmissible_by']}, screened window median {c['memory_samples']['median']} samples",
+        )
     rows.append("")
     return rows
 
@@ -141,18 +176,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-gap", action="store_true", help="skip the gap-vs-exhaustive table on reduced 5-axis problems")
     args = ap.parse_args(argv)
     m = oga_rs.Machine.mikron_ucp710()
-    head = ["# Whole-trajectory optimiser vs r0 and OGA (generated by benchmarks/bench_optimise.py)", "",
-            "Optimiser defaults: three stages of 100, 200, 400 equally timed knots (at most one per 2 samples) "
-            "+ 8 knots every 18 ms at each velocity reversal, per gain, K^P and K^F of every axis, steps from 0.1 "
-            "down to 1e-4 of the range, trials screened at 1e-6 and accepted moves re-checked exactly, per-sample "
-            "relative rule against the warm start (unless the row says otherwise), 200 000 trials at most.",
-            f"Machine load (1-min average) at the start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores.", ""]
+    head = [
+        "# Whole-trajectory optimiser vs r0 and OGA (generated by benchmarks/bench_optimise.py)",
+        "",
+        "Optimiser defaults: three stages of 100, 200, 400 equally timed knots (at most one per 2 samples) "
+        "+ 8 knots every 18 ms at each velocity reversal, per gain, K^P and K^F of every axis, steps from 0.1 "
+        "down to 1e-4 of the range, trials screened at 1e-6 and accepted moves re-checked exactly, per-sample "
+        "relative rule against the warm start (unless the row says otherwise), 200 000 trials at most.",
+        f"Machine load (1-min average) at the start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores.",
+        "",
+    ]
     for name in args.parts.split(","):
         dest = ROOT / "benchmarks" / "results" / f"optimise_{name}.md"
         body = run_part(m, name, args.r0)
         if name == "freeform_5axis" and not args.no_gap:
             body += gap_rows(m)
-        dest.write_text("\n".join(head + body + [f"Machine load (1-min average) at the end: {os.getloadavg()[0]:.2f}.", ""]))
+        dest.write_text(
+            "\n".join(head + body + [f"Machine load (1-min average) at the end: {os.getloadavg()[0]:.2f}.", ""])
+        )
         print(f"wrote {dest}")
     return 0
 

@@ -37,15 +37,26 @@ def thesis_like_part(step: float = 0.05, r: float = 5.0, tilt_deg: float = 5.0) 
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     th = math.radians(tilt_deg)
     # rotate n about x (t = f x n) by the tilt
-    u = np.stack([np.zeros_like(y), n[:, 1] * math.cos(th) - n[:, 2] * math.sin(th), n[:, 1] * math.sin(th) + n[:, 2] * math.cos(th)], axis=1)
+    u = np.stack(
+        [
+            np.zeros_like(y),
+            n[:, 1] * math.cos(th) - n[:, 2] * math.sin(th),
+            n[:, 1] * math.sin(th) + n[:, 2] * math.cos(th),
+        ],
+        axis=1,
+    )
     cc = np.stack([np.zeros_like(y), y, g], axis=1)
     cl = cc + r * n - r * u
     return pl.DataFrame(
         {
             "block": np.arange(len(y)),
             "line": np.arange(len(y)) + 1,
-            "x": cl[:, 0], "y": cl[:, 1], "z": cl[:, 2],
-            "i": u[:, 0], "j": u[:, 1], "k": u[:, 2],
+            "x": cl[:, 0],
+            "y": cl[:, 1],
+            "z": cl[:, 2],
+            "i": u[:, 0],
+            "j": u[:, 1],
+            "k": u[:, 2],
             "feed": pl.Series([None] * len(y), dtype=pl.Float64),
         }
     )
@@ -67,10 +78,16 @@ def long_5axis_path(n: int = 100_000, step: float = 0.1) -> pl.DataFrame:
 PARTS = Path(__file__).resolve().parent.parent / "fixtures" / "parts"
 
 
-def bundled_table(m: "oga_rs.Machine") -> None:
-    print("| part | interpolation | Te (ms) | samples | cycle time (s) | V/A lower bound (s) | ratio | LP sections | max deviation (mm) | planned in (s) |")
+def bundled_table(m: oga_rs.Machine) -> None:
+    print(
+        "| part | interpolation | Te (ms) | samples | cycle time (s) | V/A lower bound (s) | ratio | LP sections | max deviation (mm) | planned in (s) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
-    cases = [(n, te, "spline") for n in ("thesis_like_yza", "thesis_like_yz_3axis", "freeform_5axis") for te in (0.006, 0.001)]
+    cases = [
+        (n, te, "spline")
+        for n in ("thesis_like_yza", "thesis_like_yz_3axis", "freeform_5axis")
+        for te in (0.006, 0.001)
+    ]
     cases.append(("thesis_like_yza", 0.006, "linear"))
     for name, te, interp in cases:
         tp = oga_rs.read_toolpath(PARTS / f"{name}.cl")

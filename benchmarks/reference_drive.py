@@ -19,7 +19,9 @@ import numpy as np
 
 
 class ReferenceDrive:
-    def __init__(self, machine, axis: str, te: float, friction: bool = True, saturate: bool = True, gravity: bool = True):
+    def __init__(
+        self, machine, axis: str, te: float, friction: bool = True, saturate: bool = True, gravity: bool = True
+    ):
         d = machine.data
         h = d["machine"]
         a = d["axes"][axis]
@@ -60,7 +62,9 @@ class ReferenceDrive:
         """At rest at `x0`, integrators preloaded with the gravity current."""
         return (x0, 0.0, self.ig, self.ig, self.r * self.ig, 0.0, x0, self.friction, (0.0,) * self.delay)
 
-    def step(self, state: tuple, x_ref: float, kp: float, kf: float, kg: float) -> tuple[tuple, tuple[float, float, float]]:
+    def step(
+        self, state: tuple, x_ref: float, kp: float, kf: float, kg: float
+    ) -> tuple[tuple, tuple[float, float, float]]:
         """Position-loop instant k: U_k from x_k and the setpoint, then the
         interval to k+1. Returns the new state and the interval's current
         statistics (max |I|, max |ΔI| (2.32), max |I|/I^max(V_m) (2.36))."""

@@ -45,8 +45,8 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -73,9 +73,14 @@ def fkt(machine, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ry = q[..., 1] - piv[1]
     rz = q[..., 2] - kin["tool_length"] - piv[2]
     # rows of R = R_x(A)R_z(C): [cc, -sc, 0], [ca sc, ca cc, -sa], [sa sc, sa cc, ca]; Rᵀ·rel
-    cl = np.stack([cc * rx + ca * sc * ry + sa * sc * rz - w0[0],
-                   -sc * rx + ca * cc * ry + sa * cc * rz - w0[1],
-                   -sa * ry + ca * rz - w0[2]], axis=-1)
+    cl = np.stack(
+        [
+            cc * rx + ca * sc * ry + sa * sc * rz - w0[0],
+            -sc * rx + ca * cc * ry + sa * cc * rz - w0[1],
+            -sa * ry + ca * rz - w0[2],
+        ],
+        axis=-1,
+    )
     u = np.stack([sa * sc, sa * cc, ca], axis=-1)
     return cl, u
 
@@ -94,7 +99,16 @@ def _nlerp_exact(a: np.ndarray, b: np.ndarray, lam: np.ndarray) -> np.ndarray:
 class ContourNumpy:
     """ε_C of actual joint points against the reference path (see the module docstring)."""
 
-    def __init__(self, machine, q_ref: np.ndarray, contacts: Mapping[str, np.ndarray], tool, tilt_deg: float, yaw_deg: float, window: int):
+    def __init__(
+        self,
+        machine,
+        q_ref: np.ndarray,
+        contacts: Mapping[str, np.ndarray],
+        tool,
+        tilt_deg: float,
+        yaw_deg: float,
+        window: int,
+    ):
         self.machine = machine
         cl, _ = fkt(machine, q_ref)
         # polyline vertices: samples that moved at least MIN_STEP from the last vertex
@@ -137,9 +151,9 @@ class ContourNumpy:
     @staticmethod
     def _closest(p, pts, d, il2, s0, s1, inside):
         """Closest segment (first of equals) of p [..., L, 3] among s0..s1 where `inside` [L, S]."""
-        w = p[..., :, None, :] - pts[None, s0:s1 + 1]
-        lam = np.clip(np.einsum("...sk,sk->...s", w, d[s0:s1 + 1]) * il2[s0:s1 + 1], 0.0, 1.0)
-        e = w - lam[..., None] * d[s0:s1 + 1]
+        w = p[..., :, None, :] - pts[None, s0 : s1 + 1]
+        lam = np.clip(np.einsum("...sk,sk->...s", w, d[s0 : s1 + 1]) * il2[s0 : s1 + 1], 0.0, 1.0)
+        e = w - lam[..., None] * d[s0 : s1 + 1]
         d2 = np.where(inside, np.einsum("...k,...k->...", e, e), np.inf)
         j = np.argmin(d2, axis=-1)
         take = lambda a: np.take_along_axis(a, j[..., None], axis=-1)[..., 0]  # noqa: E731
@@ -157,8 +171,11 @@ class ContourNumpy:
         jl, laml, _ = self._closest(cl, self.cl, self.cl_d, self.cl_il2, s0, s1, inside)
         # the feed is the vertex's own within MIN_STEP of a vertex, linear in between
         ln = self.cl_len[jl]
-        lam_f = np.where(ln > 2 * MIN_STEP, np.clip((laml * ln - MIN_STEP) / np.where(ln > 2 * MIN_STEP, ln - 2 * MIN_STEP, 1.0), 0.0, 1.0),
-                         np.where(laml < 0.5, 0.0, 1.0))
+        lam_f = np.where(
+            ln > 2 * MIN_STEP,
+            np.clip((laml * ln - MIN_STEP) / np.where(ln > 2 * MIN_STEP, ln - 2 * MIN_STEP, 1.0), 0.0, 1.0),
+            np.where(laml < 0.5, 0.0, 1.0),
+        )
         f = _nlerp_exact(self.f[jl], self.f[jl + 1], lam_f)
         # (1.16)/(1.17): n ⊥ f, the projection of u on the plane normal to f turned by ψ
         p = _unit(u - np.einsum("...k,...k->...", u, f)[..., None] * f)
@@ -185,7 +202,11 @@ def gain_offsets(k_now: float, lo: float, hi: float, p0: int, t0: float) -> list
     # the 1e-9 keeps K^k = K^max − δ from flooring to n − 1 by rounding
     n = min(max(math.floor((p0 - 1) * (hi - k_now) / width + 1e-9), 0), p0 - 1)
     m = p0 - 1 - n
-    out = [max(-(m - j) * delta, lo - k_now) for j in range(m)] + [0.0] + [min(j * delta, hi - k_now) for j in range(1, n + 1)]
+    out = (
+        [max(-(m - j) * delta, lo - k_now) for j in range(m)]
+        + [0.0]
+        + [min(j * delta, hi - k_now) for j in range(1, n + 1)]
+    )
     dedup = [out[0]]
     for v in out[1:]:
         if abs(v - dedup[-1]) >= 1e-12:
@@ -193,15 +214,31 @@ def gain_offsets(k_now: float, lo: float, hi: float, p0: int, t0: float) -> list
     return dedup
 
 
-def utilisation(x_hist: Sequence[float], x: np.ndarray, stats: np.ndarray, te: float, v_max: float, a_max: float, j_max: float, di_max: float) -> np.ndarray:
+def utilisation(
+    x_hist: Sequence[float],
+    x: np.ndarray,
+    stats: np.ndarray,
+    te: float,
+    v_max: float,
+    a_max: float,
+    j_max: float,
+    di_max: float,
+) -> np.ndarray:
     """Worst v, a, j, |I|, |ΔI| utilisations (1 = at the limit) of positions x
     following the history [x_{k−2}, x_{k−1}, x_k], by (2.30) and (2.36)-(2.38)."""
     p = np.concatenate([np.asarray(x_hist, dtype=np.float64), x])
     d1 = p[3:] - p[2:-1]
     d2 = p[3:] - 2.0 * p[2:-1] + p[1:-2]
     d3 = p[3:] - 3.0 * p[2:-1] + 3.0 * p[1:-2] - p[:-3]
-    return np.array([np.abs(d1).max() / (v_max * te), np.abs(d2).max() / (a_max * te * te), np.abs(d3).max() / (j_max * te ** 3),
-                     stats[:, 2].max(), stats[:, 1].max() / di_max])
+    return np.array(
+        [
+            np.abs(d1).max() / (v_max * te),
+            np.abs(d2).max() / (a_max * te * te),
+            np.abs(d3).max() / (j_max * te**3),
+            stats[:, 2].max(),
+            stats[:, 1].max() / di_max,
+        ]
+    )
 
 
 def choose(costs: np.ndarray, changes: np.ndarray, atol: float) -> int:
@@ -229,9 +266,20 @@ class ReferenceResult:
     extra: dict = field(default_factory=dict)
 
 
-def oga_b2(machine, q: np.ndarray, contour: ContourNumpy, axes: Sequence[str], kp0: Mapping[str, float], kf0: Mapping[str, float],
-           p0: int = 5, t0: float = 0.001, horizon: int = 25, lambda_f: float = 0.0, friction: bool = True,
-           max_decisions: int | None = None) -> ReferenceResult:
+def oga_b2(
+    machine,
+    q: np.ndarray,
+    contour: ContourNumpy,
+    axes: Sequence[str],
+    kp0: Mapping[str, float],
+    kf0: Mapping[str, float],
+    p0: int = 5,
+    t0: float = 0.001,
+    horizon: int = 25,
+    lambda_f: float = 0.0,
+    friction: bool = True,
+    max_decisions: int | None = None,
+) -> ReferenceResult:
     """OGA(b2) on joint setpoints q (N, 5): K^F of every axis in `axes` tuned,
     K^P held at `kp0`, K^global = 1. Returns the K^F schedules (one value per
     sample) and the actual positions. `max_decisions` stops early (timing)."""
@@ -258,7 +306,7 @@ def oga_b2(machine, q: np.ndarray, contour: ContourNumpy, axes: Sequence[str], k
         hold_infeasible = False
         for a in axes:
             offs = gain_offsets(now[a], *ranges[a], p0, t0)
-            xr = q[k:k + length, col[a]]
+            xr = q[k : k + length, col[a]]
             trials = []
             for off in offs:
                 st = state[a]
@@ -279,7 +327,7 @@ def oga_b2(machine, q: np.ndarray, contour: ContourNumpy, axes: Sequence[str], k
         res.time_drive_s += time.perf_counter() - t_d
         t_c = time.perf_counter()
         combos = list(itertools.product(*per_axis))
-        pts = np.broadcast_to(q[k + 1:k + 1 + length], (len(combos), length, 5)).copy()
+        pts = np.broadcast_to(q[k + 1 : k + 1 + length], (len(combos), length, 5)).copy()
         for ai, a in enumerate(axes):
             pts[:, :, col[a]] = np.stack([c[ai][1] for c in combos])
         eps = contour.eps(np.arange(k + 1, k + 1 + length), pts)
@@ -316,5 +364,7 @@ def from_setpoints(machine, setpoints, tool, tilt_deg: float = 5.0, yaw_deg: flo
     ref = search._reference(machine, q, tool, tilt_deg, yaw_deg, estimator, machine.te)
     contour = ContourNumpy(machine, q, ref.contacts(), tool, tilt_deg, yaw_deg, default_window(machine.te))
     if len(contour.cl) != ref.n_vertices:
-        raise RuntimeError(f"reference polyline differs from the core's: {len(contour.cl)} vs {ref.n_vertices} vertices")
+        raise RuntimeError(
+            f"reference polyline differs from the core's: {len(contour.cl)} vs {ref.n_vertices} vertices"
+        )
     return q, contour

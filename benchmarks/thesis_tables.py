@@ -39,7 +39,16 @@ THESIS_3_8 = {
     "b4": [25.6, 13.1, 5.7, 3.0, 11.7],
 }
 # Table 3.9 / DIGEST.md: MATLAB computation time per run, s.
-THESIS_TIME_S = {"a1": 750, "a2": 750, "a3": 2260 * 60, "a4": 750, "b1": 6.5 * 3600, "b2": 6.5 * 3600, "b3": 45.5 * 3600, "b4": 400 * 60}
+THESIS_TIME_S = {
+    "a1": 750,
+    "a2": 750,
+    "a3": 2260 * 60,
+    "a4": 750,
+    "b1": 6.5 * 3600,
+    "b2": 6.5 * 3600,
+    "b3": 45.5 * 3600,
+    "b4": 400 * 60,
+}
 # Table 3.10 (OGA(a2) Ra3, k_l) and Table 3.11 (OGA(b1) Rb2, N).
 THESIS_3_10 = {0.1: 5.7, 0.3: 1.4, 0.8: 1.4}
 THESIS_3_11 = {5: 4.7, 25: 4.2, 50: 4.8, 100: 6.2}
@@ -52,14 +61,21 @@ def table_4_7() -> list[str]:
     from oga_rs import gpc
 
     m = oga_rs.Machine.mikron_ucp710()
-    sp = oga_rs.plan(m, oga_rs.read_toolpath(ROOT / "fixtures" / "parts" / "thesis_like_yz_3axis.cl"), feed=3.0, te=0.001)
+    sp = oga_rs.plan(
+        m, oga_rs.read_toolpath(ROOT / "fixtures" / "parts" / "thesis_like_yz_3axis.cl"), feed=3.0, te=0.001
+    )
     axes = ("Y", "Z")
     rst = gpc.design_table_4_5(axes)  # (4.10) with an exact integrator, Table 4.5 (λ*_Y = 0.0002, λ*_Z = 0.001)
     common = dict(tilt_deg=0.0, axes=axes)
-    rows = ["## Table 4.7 analogue: P+FFW vs GPC, 3-axis part at Te = 1 ms", "",
-            f"{sp.height} samples (thesis 4965), vertical tool (tilt 0), friction on. OGA(a4): Table 3.4 settings, T0 = 1 (Ra1), "
-            "K^global,min = 0.9 (Table 4.6).", "",
-            "| case | thesis (µm) | oga-rs (µm) | vs f1a | vs f2a | K^global range (Y; Z) | time (s) |", "|---|---|---|---|---|---|---|"]
+    rows = [
+        "## Table 4.7 analogue: P+FFW vs GPC, 3-axis part at Te = 1 ms",
+        "",
+        f"{sp.height} samples (thesis 4965), vertical tool (tilt 0), friction on. OGA(a4): Table 3.4 settings, T0 = 1 (Ra1), "
+        "K^global,min = 0.9 (Table 4.6).",
+        "",
+        "| case | thesis (µm) | oga-rs (µm) | vs f1a | vs f2a | K^global range (Y; Z) | time (s) |",
+        "|---|---|---|---|---|---|---|",
+    ]
 
     def row(name, thesis, res, dt, ref1, ref2=None, ranges=None):
         rel = lambda ref: f"{(1 - res.mean_abs_um / ref) * 100:+.1f} %" if ref else ""  # noqa: E731
@@ -71,27 +87,62 @@ def table_4_7() -> list[str]:
     dt = time.perf_counter() - t
     kp0 = {a: float(f1a.schedule[f"kp_{a}"][0]) for a in axes}
     kf0 = {a: float(f1a.schedule[f"kf_{a}"][0]) for a in axes}
-    row(f"f1a P+FFW, best fixed gains (searched: K^P {', '.join(f'{kp0[a]:g}' for a in axes)}, K^F {', '.join(f'{kf0[a]:g}' for a in axes)})",
-        0.46, f1a, dt, None)
+    row(
+        f"f1a P+FFW, best fixed gains (searched: K^P {', '.join(f'{kp0[a]:g}' for a in axes)}, K^F {', '.join(f'{kf0[a]:g}' for a in axes)})",
+        0.46,
+        f1a,
+        dt,
+        None,
+    )
     ref1 = f1a.mean_abs_um
     f1b_low = None
     for kmin, label in ((0.9, "f1b P+FFW + OGA(a4)"), (0.5, "(f1b with K^global,min = 0.5 of Table 4.1)")):
         t = time.perf_counter()
-        f1b = search.oga_a(m, sp, gains="global", initial_kp=kp0, initial_kf=kf0, config=search.OgaConfig(t0=1.0, kglobal_min=kmin), **common)
-        row(label, 0.38 if kmin == 0.9 else "", f1b, time.perf_counter() - t, ref1, ranges={a: tuple(v) for a, v in f1b.config["kglobal_ranges"].items()})
+        f1b = search.oga_a(
+            m,
+            sp,
+            gains="global",
+            initial_kp=kp0,
+            initial_kf=kf0,
+            config=search.OgaConfig(t0=1.0, kglobal_min=kmin),
+            **common,
+        )
+        row(
+            label,
+            0.38 if kmin == 0.9 else "",
+            f1b,
+            time.perf_counter() - t,
+            ref1,
+            ranges={a: tuple(v) for a, v in f1b.config["kglobal_ranges"].items()},
+        )
         f1b_low = f1b
     t = time.perf_counter()
     f2a = search.fixed(m, sp, rst=rst, **common)
     row("f2a GPC (RST from (4.10), Table 4.5), K^global = 1", 0.23, f2a, time.perf_counter() - t, ref1)
     t = time.perf_counter()
     f2b = search.oga_a(m, sp, gains="global", rst=rst, config=search.OgaConfig(t0=1.0, kglobal_min=0.9), **common)
-    row("f2b GPC + OGA(a4)", 0.14, f2b, time.perf_counter() - t, ref1, f2a.mean_abs_um, {a: tuple(v) for a, v in f2b.config["kglobal_ranges"].items()})
+    row(
+        "f2b GPC + OGA(a4)",
+        0.14,
+        f2b,
+        time.perf_counter() - t,
+        ref1,
+        f2a.mean_abs_um,
+        {a: tuple(v) for a, v in f2b.config["kglobal_ranges"].items()},
+    )
     _, rng = gpc.global_gain_range(m, sp, rst, axes, kglobal_min=0.9)
-    rows += ["", "K^global ranges: P+FFW by (4.4) with Table 3.1's K^P,max, K^F,max and the f1a gains; GPC by Ch.4 §3.2: "
-             + "; ".join(f"{r['axis']}: stability (2.28) {r['k_stability']:g} ({r['binding_stability']}), closed-loop limits "
-                         f"{r['k_kinematic']:g} ({r['binding_kinematic'] or 'none binding'})" for r in rng.iter_rows(named=True))
-             + " (thesis Table 4.6: P+FFW [0.9, 1.16], [0.9, 1.25]; GPC [0.9, 1.62], [0.9, 1.24]). f2b's time includes the range computation.",
-             myopia_note(sp, f1a, f1b_low), ""]
+    rows += [
+        "",
+        "K^global ranges: P+FFW by (4.4) with Table 3.1's K^P,max, K^F,max and the f1a gains; GPC by Ch.4 §3.2: "
+        + "; ".join(
+            f"{r['axis']}: stability (2.28) {r['k_stability']:g} ({r['binding_stability']}), closed-loop limits "
+            f"{r['k_kinematic']:g} ({r['binding_kinematic'] or 'none binding'})"
+            for r in rng.iter_rows(named=True)
+        )
+        + " (thesis Table 4.6: P+FFW [0.9, 1.16], [0.9, 1.25]; GPC [0.9, 1.62], [0.9, 1.24]). f2b's time includes the range computation.",
+        myopia_note(sp, f1a, f1b_low),
+        "",
+    ]
     return rows
 
 
@@ -133,19 +184,27 @@ def myopia_note(sp, ref, res) -> str:
     raised[a:b] = search_template(kg[a], delta, b - a, res.config["k_l"])
     kgs = {x: res.schedule[f"kg_{x}"].to_numpy() for x in res.config["axes"]}
     kgs["Y"] = raised
-    resp = oga_rs.simulate(oga_rs.Machine.mikron_ucp710(), sp, kp=res.config["initial_kp"], kf=res.config["initial_kf"], kglobal=kgs,
-                           axes=res.config["axes"])
+    resp = oga_rs.simulate(
+        oga_rs.Machine.mikron_ucp710(),
+        sp,
+        kp=res.config["initial_kp"],
+        kf=res.config["initial_kf"],
+        kglobal=kgs,
+        axes=res.config["axes"],
+    )
     j_raise = float(utilisation(oga_rs.Machine.mikron_ucp710(), resp, ["Y"])["Y_j_util"].to_numpy()[a:b].max())
     j_hold = float(utilisation(oga_rs.Machine.mikron_ucp710(), res.response, ["Y"])["Y_j_util"].to_numpy()[a:b].max())
-    return (f"The K^global,min = 0.5 row (range of Table 4.1) is horizon myopia of the greedy horizon-by-horizon Algorithm 1, not a defect "
-            f"of the range or the template: on the first, straight horizon (samples 0-{end}) lowering K^global_Y to {kg[end - 1]:.2f} "
-            f"lags the tool {lag:.3f} mm behind its setpoint at sample {end} (f1a: {lag_ref:.4f} mm), so the tool has not yet reached the "
-            f"first curve when the horizon ends and the horizon's Σε² (2.24) drops from {(e_ref[h0] ** 2).sum():.3g} (holding) to "
-            f"{(e[h0] ** 2).sum():.3g} mm². The second horizon inherits the lag (Σε² {(e[h1] ** 2).sum():.3g} against f1a's "
-            f"{(e_ref[h1] ** 2).sum():.3g} mm²), and even the smallest raise of the grid there (+{delta:.3f} by the template) reaches "
-            f"{j_raise:.2f} J^max_Y (jerk (2.30)) where holding stays at {j_hold:.2f} J^max_Y, so the constraints keep K^global_Y at "
-            f"{kg[b - 1]:.2f} through horizon 2 and the lag is paid on the curves. Table 4.6's K^global,min = 0.9 (the only "
-            f"value the thesis ran at 1 ms) bounds the lag the first horizon can build.")
+    return (
+        f"The K^global,min = 0.5 row (range of Table 4.1) is horizon myopia of the greedy horizon-by-horizon Algorithm 1, not a defect "
+        f"of the range or the template: on the first, straight horizon (samples 0-{end}) lowering K^global_Y to {kg[end - 1]:.2f} "
+        f"lags the tool {lag:.3f} mm behind its setpoint at sample {end} (f1a: {lag_ref:.4f} mm), so the tool has not yet reached the "
+        f"first curve when the horizon ends and the horizon's Σε² (2.24) drops from {(e_ref[h0] ** 2).sum():.3g} (holding) to "
+        f"{(e[h0] ** 2).sum():.3g} mm². The second horizon inherits the lag (Σε² {(e[h1] ** 2).sum():.3g} against f1a's "
+        f"{(e_ref[h1] ** 2).sum():.3g} mm²), and even the smallest raise of the grid there (+{delta:.3f} by the template) reaches "
+        f"{j_raise:.2f} J^max_Y (jerk (2.30)) where holding stays at {j_hold:.2f} J^max_Y, so the constraints keep K^global_Y at "
+        f"{kg[b - 1]:.2f} through horizon 2 and the lag is paid on the curves. Table 4.6's K^global,min = 0.9 (the only "
+        f"value the thesis ran at 1 ms) bounds the lag the first horizon can build."
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -158,7 +217,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     t_start = time.perf_counter()
     m = oga_rs.Machine.mikron_ucp710()
-    sp, rep = oga_rs.plan(m, oga_rs.read_toolpath(ROOT / "fixtures" / "parts" / "thesis_like_yza.cl"), feed=3.0, return_report=True)
+    sp, rep = oga_rs.plan(
+        m, oga_rs.read_toolpath(ROOT / "fixtures" / "parts" / "thesis_like_yza.cl"), feed=3.0, return_report=True
+    )
     out: list[str] = [
         "# Thesis experiments on the thesis-like part (generated by benchmarks/thesis_tables.py)",
         "",
@@ -176,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "| | K^P (Y, Z, A) | K^F (Y, Z, A) | mean abs eps_C | time |",
         "|---|---|---|---|---|",
-        f"| thesis | 1.2, 1.8, 1 | 0.9, 0.8, 0.9 | 14.4 | ~3 days |",
+        "| thesis | 1.2, 1.8, 1 | 0.9, 0.8, 0.9 | 14.4 | ~3 days |",
         f"| oga-rs | {', '.join(f'{kp0[a]:g}' for a in ('Y', 'Z', 'A'))} | {', '.join(f'{kf0[a]:g}' for a in ('Y', 'Z', 'A'))} | {r0.mean_abs_um:.3f} | {t_r0:.1f} s |",
         "",
     ]
@@ -188,7 +249,12 @@ def main(argv: list[str] | None = None) -> int:
         res = fn(m, sp, gains=gains, initial_kp=kp0, initial_kf=kf0, config=search.OgaConfig(**cfg))
         return res, time.perf_counter() - t
 
-    out += ["## Table 3.8 / 3.9 analogue: T0 sweeps", "", "| case | T0 | thesis | oga-rs | vs r0 | time (s) | hold-infeasible instants |", "|---|---|---|---|---|---|---|"]
+    out += [
+        "## Table 3.8 / 3.9 analogue: T0 sweeps",
+        "",
+        "| case | T0 | thesis | oga-rs | vs r0 | time (s) | hold-infeasible instants |",
+        "|---|---|---|---|---|---|---|",
+    ]
     best: dict[str, list[tuple[float, str, float]]] = {}
     cases_a = ["a2", "a1", "a3"] if not args.quick else ["a2"]
     cases_b = ["b2", "b1", "b3"] if not args.quick else ["b2"]
@@ -200,47 +266,90 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             res, dt = run(method, g, t0=t0v)
             best.setdefault(case, []).append((res.mean_abs_um, name, dt))
-            out.append(f"| OGA({case}) {name} | {t0v:g} | {THESIS_3_8[case][i]} | {res.mean_abs_um:.3f} | "
-                       f"{(1 - res.mean_abs_um / r0_mean) * 100:+.1f} % | {dt:.2f} | {res.counts['infeasible_hold_instants']} |")
+            out.append(
+                f"| OGA({case}) {name} | {t0v:g} | {THESIS_3_8[case][i]} | {res.mean_abs_um:.3f} | "
+                f"{(1 - res.mean_abs_um / r0_mean) * 100:+.1f} % | {dt:.2f} | {res.counts['infeasible_hold_instants']} |"
+            )
             print(out[-1], flush=True)
     out.append("")
     if not args.quick:
-        out += ["## Table 4.2 analogue: global gain (a4/b4), K^global range (4.4) with K^global,min = 0.5 (Table 4.1)", "",
-                "| case | T0 | thesis | oga-rs | vs r0 | time (s) | hold-infeasible instants |", "|---|---|---|---|---|---|---|"]
+        out += [
+            "## Table 4.2 analogue: global gain (a4/b4), K^global range (4.4) with K^global,min = 0.5 (Table 4.1)",
+            "",
+            "| case | T0 | thesis | oga-rs | vs r0 | time (s) | hold-infeasible instants |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for case, sweep in (("a4", T0_A), ("b4", T0_B)):
             for i, (name, t0v) in enumerate(sweep.items()):
                 res, dt = run(case[0], "global", t0=t0v)
                 best.setdefault(case, []).append((res.mean_abs_um, name, dt))
-                out.append(f"| OGA({case}) {name} | {t0v:g} | {THESIS_3_8[case][i]} | {res.mean_abs_um:.3f} | "
-                           f"{(1 - res.mean_abs_um / r0_mean) * 100:+.1f} % | {dt:.2f} | {res.counts['infeasible_hold_instants']} |")
+                out.append(
+                    f"| OGA({case}) {name} | {t0v:g} | {THESIS_3_8[case][i]} | {res.mean_abs_um:.3f} | "
+                    f"{(1 - res.mean_abs_um / r0_mean) * 100:+.1f} % | {dt:.2f} | {res.counts['infeasible_hold_instants']} |"
+                )
                 print(out[-1], flush=True)
         out.append("")
-    out += ["## Table 3.9 analogue: best T0 case per method", "",
-            "| case | thesis best (µm, vs r0 14.4) | oga-rs best (µm) | vs r0 | time (s) | thesis MATLAB time | ratio |", "|---|---|---|---|---|---|---|"]
+    out += [
+        "## Table 3.9 analogue: best T0 case per method",
+        "",
+        "| case | thesis best (µm, vs r0 14.4) | oga-rs best (µm) | vs r0 | time (s) | thesis MATLAB time | ratio |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for case, runs in best.items():
         mean, name, dt = min(runs)
         th_mean, th_name = min(zip(THESIS_3_8[case], (T0_A if case[0] == "a" else T0_B).keys()))
-        out.append(f"| OGA({case}) | {th_mean} ({th_name}, {(1 - th_mean / 14.4) * 100:+.1f} %) | {mean:.3f} ({name}) | "
-                   f"{(1 - mean / r0_mean) * 100:+.1f} % | {dt:.2f} | {THESIS_TIME_S[case] / 60:.0f} min | {THESIS_TIME_S[case] / dt:,.0f}x |")
+        out.append(
+            f"| OGA({case}) | {th_mean} ({th_name}, {(1 - th_mean / 14.4) * 100:+.1f} %) | {mean:.3f} ({name}) | "
+            f"{(1 - mean / r0_mean) * 100:+.1f} % | {dt:.2f} | {THESIS_TIME_S[case] / 60:.0f} min | {THESIS_TIME_S[case] / dt:,.0f}x |"
+        )
     out.append("")
     if not args.quick:
-        out += ["## Table 3.10 analogue: k_l of OGA(a2) (Ra3)", "", "| k_l | thesis | oga-rs | vs r0 | time (s) |", "|---|---|---|---|---|"]
+        out += [
+            "## Table 3.10 analogue: k_l of OGA(a2) (Ra3)",
+            "",
+            "| k_l | thesis | oga-rs | vs r0 | time (s) |",
+            "|---|---|---|---|---|",
+        ]
         for kl in (0.1, 0.3, 0.8, 1.0):
             res, dt = run("a", "kf", t0=0.1, k_l=kl)
-            out.append(f"| {kl} | {THESIS_3_10.get(kl, '')} | {res.mean_abs_um:.3f} | {(1 - res.mean_abs_um / r0_mean) * 100:+.1f} % | {dt:.2f} |")
-        out += ["", "## Table 3.11 analogue: horizon N of OGA(b1) (Rb2)", "", "| N | thesis | oga-rs | vs r0 | time (s) |", "|---|---|---|---|---|"]
+            out.append(
+                f"| {kl} | {THESIS_3_10.get(kl, '')} | {res.mean_abs_um:.3f} | {(1 - res.mean_abs_um / r0_mean) * 100:+.1f} % | {dt:.2f} |"
+            )
+        out += [
+            "",
+            "## Table 3.11 analogue: horizon N of OGA(b1) (Rb2)",
+            "",
+            "| N | thesis | oga-rs | vs r0 | time (s) |",
+            "|---|---|---|---|---|",
+        ]
         for n in (5, 25, 50, 100):
             res, dt = run("b", "kp", t0=0.05, horizon=n)
-            out.append(f"| {n} | {THESIS_3_11[n]} | {res.mean_abs_um:.3f} | {(1 - res.mean_abs_um / r0_mean) * 100:+.1f} % | {dt:.2f} |")
+            out.append(
+                f"| {n} | {THESIS_3_11[n]} | {res.mean_abs_um:.3f} | {(1 - res.mean_abs_um / r0_mean) * 100:+.1f} % | {dt:.2f} |"
+            )
         out.append("")
     if not args.quick:
-        out += ["## Table 3.12 analogue: weighting factor λ^F", "", "| case | λ^F | thesis | oga-rs | vs r0 | time (s) |", "|---|---|---|---|---|---|"]
-        thesis_w = {("a", 0.0): 1.4, ("a", 1e-4): 3.0, ("a", 1e-3): 5.8, ("b", 0.0): 6.3, ("b", 1e-4): 4.7, ("b", 1e-3): 4.7}
+        out += [
+            "## Table 3.12 analogue: weighting factor λ^F",
+            "",
+            "| case | λ^F | thesis | oga-rs | vs r0 | time (s) |",
+            "|---|---|---|---|---|---|",
+        ]
+        thesis_w = {
+            ("a", 0.0): 1.4,
+            ("a", 1e-4): 3.0,
+            ("a", 1e-3): 5.8,
+            ("b", 0.0): 6.3,
+            ("b", 1e-4): 4.7,
+            ("b", 1e-3): 4.7,
+        }
         for method, t0v in (("a", 0.1), ("b", 0.01)):
             for lam in (0.0, 1e-4, 1e-3):
                 res, dt = run(method, "kf", t0=t0v, lambda_f=lam)
-                out.append(f"| OGA({method}2) | {lam:g} | {thesis_w[(method, lam)]} | {res.mean_abs_um:.3f} | "
-                           f"{(1 - res.mean_abs_um / r0_mean) * 100:+.1f} % | {dt:.2f} |")
+                out.append(
+                    f"| OGA({method}2) | {lam:g} | {thesis_w[(method, lam)]} | {res.mean_abs_um:.3f} | "
+                    f"{(1 - res.mean_abs_um / r0_mean) * 100:+.1f} % | {dt:.2f} |"
+                )
         out.append("")
         out += table_4_7()
     if not args.quick:
@@ -248,10 +357,14 @@ def main(argv: list[str] | None = None) -> int:
         from benchmarks.bench_optimise import PARTS as OPT_PARTS
         from benchmarks.bench_optimise import run_part
 
-        out += ["## Beyond the thesis: whole-trajectory optimiser (issue 8) on the three bundled parts", "",
-                "Defaults of `search.optimise` (three stages of equally timed knots, per-sample rule against the warm "
-                "start); the reversal-rule row is the K^F,max rule of the admissible ranges carried over. "
-                "Target: at least 90 % below r0 and below OGA(b3) on the thesis-like part, under 30 s.", ""]
+        out += [
+            "## Beyond the thesis: whole-trajectory optimiser (issue 8) on the three bundled parts",
+            "",
+            "Defaults of `search.optimise` (three stages of equally timed knots, per-sample rule against the warm "
+            "start); the reversal-rule row is the K^F,max rule of the admissible ranges carried over. "
+            "Target: at least 90 % below r0 and below OGA(b3) on the thesis-like part, under 30 s.",
+            "",
+        ]
         for part in OPT_PARTS:
             # the thesis-like part's r0 is the one above (same setpoints, tool and tilt)
             out += run_part(m, part, "best", r0 if part == "thesis_like_yza" else None)
@@ -259,8 +372,11 @@ def main(argv: list[str] | None = None) -> int:
         from benchmarks.bench_optimise import gap_rows
 
         out += gap_rows(m)
-    out += [f"Generated in {time.perf_counter() - t_start:.0f} s; {_load()} at the end (times are wall-clock and noisy when other "
-            "processes share the cores).", ""]
+    out += [
+        f"Generated in {time.perf_counter() - t_start:.0f} s; {_load()} at the end (times are wall-clock and noisy when other "
+        "processes share the cores).",
+        "",
+    ]
     dest = ROOT / "benchmarks" / "results" / ("thesis_tables_quick.md" if args.quick else "thesis_tables.md")
     dest.parent.mkdir(exist_ok=True)
     dest.write_text("\n".join(out))

@@ -8,10 +8,9 @@ import polars as pl
 import pytest
 
 import oga_rs
+from conftest import FIXTURES
 from oga_rs import batch
 from oga_rs.cli import main
-
-from conftest import FIXTURES
 
 SETTINGS = {"cases": ["r0", "b2"], "config": {"p0": 3, "horizon": 6}}
 
@@ -25,8 +24,16 @@ def _arc_part(n: int = 14) -> pl.DataFrame:
         pts.append((0.0, 3.0 + 8.0 * math.sin(th), 8.0 * (1 - math.cos(th))))
     tilt = math.radians(5.0)
     i, j, k = 0.0, math.sin(tilt), math.cos(tilt)
-    return pl.DataFrame({"x": [p[0] for p in pts], "y": [p[1] for p in pts], "z": [p[2] for p in pts],
-                         "i": [i] * len(pts), "j": [j] * len(pts), "k": [k] * len(pts)})
+    return pl.DataFrame(
+        {
+            "x": [p[0] for p in pts],
+            "y": [p[1] for p in pts],
+            "z": [p[2] for p in pts],
+            "i": [i] * len(pts),
+            "j": [j] * len(pts),
+            "k": [k] * len(pts),
+        }
+    )
 
 
 @pytest.fixture(scope="module")
@@ -150,14 +157,17 @@ def test_cli_batch(library, tmp_path, capsys, monkeypatch):
     assert info["failed"] == 1 and len(info["rows"]) == 7
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["batch", "/nonexistent/library"], "library folder not found"),
-    (["batch", "{lib}", "--job", "/nonexistent/job.toml"], "job file not found"),
-    (["batch", "{lib}", "--job", "{badjob}"], "unknown case"),
-    (["batch", "{lib}", "--job", "{badtoml}"], "malformed TOML"),
-    (["batch", "{lib}", "--scheduler", "tcp://127.0.0.1:1"], "--engine dask"),
-    (["batch", "{lib}", "--engine", "spark"], "invalid choice"),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["batch", "/nonexistent/library"], "library folder not found"),
+        (["batch", "{lib}", "--job", "/nonexistent/job.toml"], "job file not found"),
+        (["batch", "{lib}", "--job", "{badjob}"], "unknown case"),
+        (["batch", "{lib}", "--job", "{badtoml}"], "malformed TOML"),
+        (["batch", "{lib}", "--scheduler", "tcp://127.0.0.1:1"], "--engine dask"),
+        (["batch", "{lib}", "--engine", "spark"], "invalid choice"),
+    ],
+)
 def test_cli_batch_usage_errors(argv, needle, library, tmp_path, capsys):
     badjob = tmp_path / "bad.toml"
     badjob.write_text("cases = ['r7']\n")
@@ -186,7 +196,9 @@ def test_interrupt_keeps_finished_parts_and_resumes(engine, library, tmp_path):
         raise KeyboardInterrupt
 
     with pytest.raises(batch.BatchInterrupted) as exc:
-        batch.run_batch(library, SETTINGS, out_dir=out, engine=engine, workers=1, progress=False, on_part=stop_after_first)
+        batch.run_batch(
+            library, SETTINGS, out_dir=out, engine=engine, workers=1, progress=False, on_part=stop_after_first
+        )
     table = pl.read_parquet(out / "batch_results.parquet")
     assert table.equals(exc.value.table)
     assert seen and set(table["part"]) >= set(seen)
@@ -215,8 +227,26 @@ def test_cli_sigint_exits_cleanly(engine, library, tmp_path):
     job = tmp_path / "job.toml"
     job.write_text("cases = ['r0', 'b2']\n[config]\np0 = 3\nhorizon = 6\n")
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "oga_rs.cli", "batch", str(lib), "--job", str(job), "--engine", engine,
-                             "--workers", "1", "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "oga_rs.cli",
+            "batch",
+            str(lib),
+            "--job",
+            str(job),
+            "--engine",
+            engine,
+            "--workers",
+            "1",
+            "-o",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     t0 = time.monotonic()
     while not list(out.glob("*/done.json")) and time.monotonic() - t0 < 60 and proc.poll() is None:
         time.sleep(0.02)

@@ -57,8 +57,8 @@ def run_output(workdir):
     """One `oga --json run` with report and CSV export; later tests read its results."""
     out = workdir / "run"
     job = _job(workdir, "job.toml", out, report="true", export="csv")
-    import io
     import contextlib
+    import io
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
@@ -97,7 +97,12 @@ def test_run_json_and_outputs(run_output):
 
 def test_run_prints_table(workdir, capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "200")
-    job = _job(workdir, "table.toml", workdir / "table", **{'run = ["r0", "a2", "b3"]': 'run = ["r0", "a2"]', "[cases.b3]\np0 = 3\nhorizon = 6\n": ""})
+    job = _job(
+        workdir,
+        "table.toml",
+        workdir / "table",
+        **{'run = ["r0", "a2", "b3"]': 'run = ["r0", "a2"]', "[cases.b3]\np0 = 3\nhorizon = 6\n": ""},
+    )
     assert main(["run", str(job)]) == 0
     out = capsys.readouterr().out
     assert "OGA(a2)" in out and "mean |ε_C|" in out and "r0" in out

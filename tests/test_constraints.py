@@ -23,7 +23,9 @@ def test_utilisation_matches_2_30_differences(machine):
         np.testing.assert_allclose(u[f"{a}_v_util"].to_numpy(), np.abs(v) / v_max, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(u[f"{a}_a_util"].to_numpy(), np.abs(acc) / a_max, rtol=1e-6, atol=1e-9)
         np.testing.assert_allclose(u[f"{a}_j_util"].to_numpy(), np.abs(j) / j_max, rtol=1e-5, atol=1e-6)
-        np.testing.assert_allclose(u[f"{a}_di_util"].to_numpy(), r[f"{a}_di_max"].to_numpy() / machine.current_increment_limit(a))
+        np.testing.assert_allclose(
+            u[f"{a}_di_util"].to_numpy(), r[f"{a}_di_max"].to_numpy() / machine.current_increment_limit(a)
+        )
     table = violations(u)
     assert set(table["constraint"]) == {"v", "a", "j", "i", "di"}
     # DIGEST: stick-slip makes the fixed-gain reference exceed J^max for a few samples.

@@ -446,7 +446,9 @@ def dense_planned():
 
     m = oga_rs.Machine.mikron_ucp710()
     path = Path(__file__).resolve().parent.parent / PART
-    sp = oga_rs.plan(m, oga_rs.read_toolpath(str(path)), feed=3.0, interpolation="linear")  # the dense G1 case (14170 samples), deterministic
+    sp = oga_rs.plan(
+        m, oga_rs.read_toolpath(str(path)), feed=3.0, interpolation="linear"
+    )  # the dense G1 case (14170 samples), deterministic
     resp = oga_rs.simulate(m, sp, kp=KP_STAR, kf=KF_STAR)
     return m, sp, resp
 
@@ -551,8 +553,10 @@ def test_brute_force_cross_check_on_bundled_parts(part, tilt, axes, capsys):
     bf = _brute_force_chunked(acc, rcc)
     diff = np.max(np.abs(eps - bf))
     with capsys.disabled():
-        print(f"\n{part}: {len(sp)} samples, {len(rcc)} vertices, mean |eps_c| {eps.mean() * 1e3:.3f} um, "
-              f"max |tracked - brute force| {diff:.2e} mm")
+        print(
+            f"\n{part}: {len(sp)} samples, {len(rcc)} vertices, mean |eps_c| {eps.mean() * 1e3:.3f} um, "
+            f"max |tracked - brute force| {diff:.2e} mm"
+        )
     assert eps.mean() > 1e-5  # a real response, not the reference itself
     assert diff < 1e-9
 
@@ -587,7 +591,9 @@ def test_freeform_5axis_exact_reference_contacts(capsys):
     h, (hx, hy), _ = gen._surface(x, y)
     off = np.abs(z - h) / np.sqrt(1 + hx**2 + hy**2)
     with capsys.disabled():
-        print(f"\nfreeform_5axis exact reference: |θt−12°| max {tilt_err.max():.4f}° (first 20 vertices {tilt_err[:20].max():.4f}°), "
-              f"C_C off the surface max {off.max() * 1e3:.3f} µm")
+        print(
+            f"\nfreeform_5axis exact reference: |θt−12°| max {tilt_err.max():.4f}° (first 20 vertices {tilt_err[:20].max():.4f}°), "
+            f"C_C off the surface max {off.max() * 1e3:.3f} µm"
+        )
     assert tilt_err.max() < 0.05
     assert off.max() < 1e-3

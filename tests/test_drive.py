@@ -58,7 +58,9 @@ def test_calibration_script_reproduces_machine_values(machine, calibration_modul
         fitted = float(text.split(f"`{path}` | ")[1].split(" ")[0])
         assert fitted == pytest.approx(file_value, rel=0.02)
     assert float(text.split(f"`{cal.DELAY}` | ")[1].split(" ")[0]) == pytest.approx(0.001)
-    scan = [[c.strip() for c in r.split("|")[1:-1]] for r in text.splitlines() if r.startswith("| ") and r.count("|") == 11]
+    scan = [
+        [c.strip() for c in r.split("|")[1:-1]] for r in text.splitlines() if r.startswith("| ") and r.count("|") == 11
+    ]
     rows = {int(c[0]): c for c in scan if c[0].isdigit()}
     assert sorted(rows) == [0, steps]
     rms31, rms410, kmax = (float(rows[0][5]), float(rows[0][6]), float(rows[0][7]))
@@ -136,15 +138,25 @@ def test_determinism_across_threads(machine):
     outs = set()
     for threads in ("1", "2"):
         env = dict(__import__("os").environ, RAYON_NUM_THREADS=threads)
-        outs.add(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout)
+        outs.add(
+            subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout
+        )
     assert len(outs) == 1
 
 
 @pytest.mark.parametrize(
     "mutate,match",
     [
-        (lambda d: d.with_columns(pl.when(pl.int_range(pl.len()) == 7).then(float("nan")).otherwise(pl.col("Y")).alias("Y")), r"setpoints.Y` at sample 7"),
-        (lambda d: d.with_columns(pl.when(pl.int_range(pl.len()) == 9).then(0.0).otherwise(pl.col("t")).alias("t")), r"`t` at sample 9"),
+        (
+            lambda d: d.with_columns(
+                pl.when(pl.int_range(pl.len()) == 7).then(float("nan")).otherwise(pl.col("Y")).alias("Y")
+            ),
+            r"setpoints.Y` at sample 7",
+        ),
+        (
+            lambda d: d.with_columns(pl.when(pl.int_range(pl.len()) == 9).then(0.0).otherwise(pl.col("t")).alias("t")),
+            r"`t` at sample 9",
+        ),
         (lambda d: d.drop("Z"), r"lacks column"),
     ],
 )

@@ -30,7 +30,9 @@ def sp1ms():
     # FIR plan (2479 samples): on the time-optimal LP plan (2390) the Y setpoints sit
     # at J^max where the jerk rows bind and every λ's response exceeds it, so no λ
     # is admissible (the search then says so by name).
-    return oga_rs.plan(M, oga_rs.read_toolpath(ROOT / "fixtures/parts/thesis_like_yz_3axis.cl"), feed=3.0, te=0.001, method="fir")
+    return oga_rs.plan(
+        M, oga_rs.read_toolpath(ROOT / "fixtures/parts/thesis_like_yz_3axis.cl"), feed=3.0, te=0.001, method="fir"
+    )
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +43,9 @@ def best(sp1ms):
 def _eps(sp, lam_y, lam_z):
     rst = {"Y": gpc.design(AI, B, C, 1, 12, 1, lam_y), "Z": gpc.design(AI, B, C, 1, 12, 1, lam_z)}
     resp = gpc.simulate_nonlinear(M, sp, rst, axes=("Y", "Z"))
-    return oga_rs.contour_summary(oga_rs.contour_error(M, sp, resp, tool=oga_rs.Tool.ball(5.0), tilt_deg=0.0))["mean_abs_um"]
+    return oga_rs.contour_summary(oga_rs.contour_error(M, sp, resp, tool=oga_rs.Tool.ball(5.0), tilt_deg=0.0))[
+        "mean_abs_um"
+    ]
 
 
 def test_candidates_are_the_thesis_grid_filtered_by_2_28(best):
@@ -66,7 +70,9 @@ def test_best_pair_is_the_minimum_of_the_joint_simulations(best, sp1ms):
     """The per-axis simulation + combination equals simulating the pair jointly
     (ARCHITECTURE.md), and no other admissible pair, among them Table 4.5's
     (λ_Y, λ_Z) = (0.0002, 0.001), has a smaller mean |ε_C| (3.4)."""
-    direct = oga_rs.contour_summary(oga_rs.contour_error(M, sp1ms, best.response, tool=oga_rs.Tool.ball(5.0), tilt_deg=0.0))["mean_abs_um"]
+    direct = oga_rs.contour_summary(
+        oga_rs.contour_error(M, sp1ms, best.response, tool=oga_rs.Tool.ball(5.0), tilt_deg=0.0)
+    )["mean_abs_um"]
     assert direct == pytest.approx(best.mean_abs_um, rel=1e-9)
     assert _eps(sp1ms, best.lam["Y"], best.lam["Z"]) == pytest.approx(best.mean_abs_um, rel=1e-9)
     ok = best.candidates.filter(best.candidates["limits_ok"].fill_null(False))

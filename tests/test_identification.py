@@ -37,7 +37,10 @@ def test_speed_feedback_dead_time_lowers_y_kp_max(machine):
     """The drive element that brings Y to Table 3.1: the dead time of the speed actual value
     adds phase lag near the 6 ms Nyquist frequency, so the identified K^P,max (2.39) falls as
     the dead time grows (other parameters as calibrated)."""
-    exact = [identify_axis(machine.with_values({"axes.Y.velocity_pi.feedback_delay": d}), "Y").kp_max.k_exact for d in (0.0, 0.0005, 0.001)]
+    exact = [
+        identify_axis(machine.with_values({"axes.Y.velocity_pi.feedback_delay": d}), "Y").kp_max.k_exact
+        for d in (0.0, 0.0005, 0.001)
+    ]
     assert exact[0] > exact[1] > exact[2]
     assert exact[0] >= 3.6  # without it, the same PI gains identify outside 3.4 +- 0.1
 

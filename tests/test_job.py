@@ -26,7 +26,11 @@ def test_template_is_valid_toml_and_round_trips(tmp_path):
     assert job.machine == "mikron_ucp710" and job.controller == "p+ffw"
     assert job.feed == 3.0 and job.te is None and job.tilt_deg == 5.0
     assert job.tool == {"kind": "ball", "R": 5.0, "r": 5.0}
-    assert [(c.name, c.method, c.gains) for c in job.cases] == [("r0", "r0", "fixed"), ("a2", "a", "kf"), ("b3", "b", "both")]
+    assert [(c.name, c.method, c.gains) for c in job.cases] == [
+        ("r0", "r0", "fixed"),
+        ("a2", "a", "kf"),
+        ("b3", "b", "both"),
+    ]
     # The template runs Table 3.8's T0 sweep by default (issue 18).
     assert job.cases[1].overrides == {"p0": 10, "t0": "sweep", "k_l": 0.3}
     assert job.cases[2].overrides == {"p0": 5, "t0": "sweep", "horizon": 25}
@@ -63,9 +67,13 @@ def test_unknown_key_is_named(old, new, key):
         ("feed = 3.0", "feed = -1", r"`feed` must be > 0"),
         ("feed = 3.0", 'feed = "fast"', r"`feed` must be a number"),
         ('controller = "p+ffw"', 'controller = "pid"', r"`controller` must be one of"),
-        ('controller = "p+ffw"', 'controller = "gpc"', r"`cases.run` lists 'a2', but the GPC \(RST\) controller has no K\^P"),
+        (
+            'controller = "p+ffw"',
+            'controller = "gpc"',
+            r"`cases.run` lists 'a2', but the GPC \(RST\) controller has no K\^P",
+        ),
         ('controller = "p+ffw"', 'controller = "gpc"\n[gpc]\nlambda = 0.001\nalpha = 2', r"unknown key `gpc.alpha`"),
-        ('controller = "p+ffw"', '[gpc]\nn2 = 12', r"`gpc` is given but `controller` = \"p\+ffw\""),
+        ('controller = "p+ffw"', "[gpc]\nn2 = 12", r"`gpc` is given but `controller` = \"p\+ffw\""),
         ('kind = "ball"', 'kind = "conical"', r"`tool.kind`"),
         ('run = ["r0", "a2", "b3"]', 'run = ["r0", "a9"]', r"`cases.run`.*'a9'"),
         ('run = ["r0", "a2", "b3"]', 'run = ["r0", "a2"]', r"`cases.b3` has overrides"),
@@ -121,7 +129,9 @@ def test_gpc_job_parses_and_checks_its_model():
     with pytest.raises(JobError, match=r"`gpc.c_factors` must be a list"):
         parse_job(_with(text, "[gpc]", "[gpc]\nc_factors = [1.0, -0.8]"), "job.toml")
     # another model at another Te is accepted as given
-    job = parse_job(_with(text, "te = 0.001", "te = 0.006").replace("[gpc]", "[gpc]\na = [1.0, -1.5, 0.5]\nb = [0.01]"), "job.toml")
+    job = parse_job(
+        _with(text, "te = 0.001", "te = 0.006").replace("[gpc]", "[gpc]\na = [1.0, -1.5, 0.5]\nb = [0.01]"), "job.toml"
+    )
     assert job.gpc["a"] == [1.0, -1.5, 0.5]
 
 
@@ -133,7 +143,11 @@ def test_gpc_job_runs_f2a_and_f2b(tmp_path):
     from oga_rs import gpc, search
     from oga_rs.job import run_job
 
-    text = GPC_JOB.read_text().replace("../parts/", str(ROOT / "fixtures" / "parts") + "/").replace("report = true", "report = false")
+    text = (
+        GPC_JOB.read_text()
+        .replace("../parts/", str(ROOT / "fixtures" / "parts") + "/")
+        .replace("report = true", "report = false")
+    )
     job = parse_job(text.replace('directory = "oga-run-gpc"', f'directory = "{tmp_path / "out"}"'), "job.toml")
     out = run_job(job)
     r0, f2b = out["results"]["r0"], out["results"]["GPC+OGA(a4)"]
@@ -147,7 +161,9 @@ def test_gpc_job_runs_f2a_and_f2b(tmp_path):
     import oga_rs
 
     m = oga_rs.Machine.mikron_ucp710()
-    sp = oga_rs.plan(m, oga_rs.read_toolpath(ROOT / "fixtures" / "parts" / "thesis_like_yz_3axis.cl"), feed=3.0, te=0.001)
+    sp = oga_rs.plan(
+        m, oga_rs.read_toolpath(ROOT / "fixtures" / "parts" / "thesis_like_yz_3axis.cl"), feed=3.0, te=0.001
+    )
     ref = gpc.simulate_nonlinear(m, sp, gpc.design_table_4_5(), axes=("Y", "Z"))
     np.testing.assert_array_equal(ref["Y"].to_numpy(), r0.response["Y"].to_numpy())
     back = search.SearchResult.load(out["paths"]["results"]["GPC+OGA(a4)"])

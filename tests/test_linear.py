@@ -183,7 +183,9 @@ def test_responses_and_freqresp_against_numpy():
     assert np.allclose(linear.freqresp(num, den, 0.006, w), direct, rtol=1e-13)
     assert np.allclose(linear.polymul([1, 2, 3], [4, 5]), np.convolve([1, 2, 3], [4, 5]))
     u = np.sin(np.arange(100) * 0.1)
-    assert np.allclose(linear.lsim(num, den, u)[:3], [0, 1.16 * u[0], 1.16 * u[1] - 0.3656 * u[0] + 0.4007 * 1.16 * u[0]])
+    assert np.allclose(
+        linear.lsim(num, den, u)[:3], [0, 1.16 * u[0], 1.16 * u[1] - 0.3656 * u[0] + 0.4007 * 1.16 * u[0]]
+    )
 
 
 def test_nichols_data_for_fig_3_5():

@@ -19,13 +19,30 @@ def test_bundled_equals_fixture_file():
 def test_tables_2_2_3_1_3_3_a_1(machine):
     """Table 2.2 limits, Table 3.1 ranges, Table 3.3 nominal gains, Table A.1 friction, (2.37) I^n."""
     y, z, a = machine.axis("Y"), machine.axis("Z"), machine.axis("A")
-    assert [y["limits"]["v_max"], z["limits"]["v_max"], a["limits"]["v_max"], machine.axis("C")["limits"]["v_max"]] == [30, 30, 15, 20]
+    assert [y["limits"]["v_max"], z["limits"]["v_max"], a["limits"]["v_max"], machine.axis("C")["limits"]["v_max"]] == [
+        30,
+        30,
+        15,
+        20,
+    ]
     assert math.isclose(a["limits"]["a_max"], 0.83 * 2 * math.pi)
     assert math.isclose(machine.axis("C")["limits"]["j_max"], 100 * 2 * math.pi)
-    assert machine.kp_range("Y") == (0.9, 3.4) and machine.kp_range("Z") == (0.9, 2.7) and machine.kp_range("A") == (0.9, 2.7)
-    assert machine.kf_range("Y") == (0.0, 1.08) and machine.kf_range("Z") == (0.0, 1.95) and machine.kf_range("A") == (0.0, 1.52)
+    assert (
+        machine.kp_range("Y") == (0.9, 3.4)
+        and machine.kp_range("Z") == (0.9, 2.7)
+        and machine.kp_range("A") == (0.9, 2.7)
+    )
+    assert (
+        machine.kf_range("Y") == (0.0, 1.08)
+        and machine.kf_range("Z") == (0.0, 1.95)
+        and machine.kf_range("A") == (0.0, 1.52)
+    )
     assert [y["gains"]["kp_nominal"], z["gains"]["kp_nominal"], a["gains"]["kp_nominal"]] == [1.5, 3.5, 1.0]
-    assert [y["current_limit"]["nominal"], z["current_limit"]["nominal"], a["current_limit"]["nominal"]] == [26.2, 26.2, 42.7]
+    assert [y["current_limit"]["nominal"], z["current_limit"]["nominal"], a["current_limit"]["nominal"]] == [
+        26.2,
+        26.2,
+        42.7,
+    ]
     assert y["friction"] == {"a": 1.253, "b": 0.01895, "c": -0.3629, "d": -0.4026, "i0": 0.890}
     assert machine.te == 0.006
     assert machine.current_increment_limit("Y") == pytest.approx(0.02 * 26.2)

@@ -32,9 +32,15 @@ TOL = 1e-4
 #: Δs^h of the nine OGA(a) horizons printed under Table 3.4 (mm).
 THESIS_HORIZONS = (8.3126, 10.7076, 12.9685, 17.1182, 13.5307, 11.2934, 9.5413, 8.8023, 8.7577)
 NINE_KINDS = [
-    "linear", "concave_increasing", "concave_decreasing",
-    "linear", "convex_increasing", "convex_decreasing",
-    "linear", "concave_increasing", "concave_decreasing",
+    "linear",
+    "concave_increasing",
+    "concave_decreasing",
+    "linear",
+    "convex_increasing",
+    "convex_decreasing",
+    "linear",
+    "concave_increasing",
+    "concave_decreasing",
 ]
 
 
@@ -62,9 +68,7 @@ def test_generator_is_deterministic(gen, built, tmp_path):
     """Regenerating (in this process, from nothing) gives the committed files byte for byte."""
     assert tuple(built) == gen.PART_NAMES
     paths = gen.generate(tmp_path, parts=list(built.values()))
-    assert sorted(p.name for p in paths) == sorted(
-        [f"{n}.cl" for n in NAMES] + [f"{n}_cc.csv" for n in NAMES]
-    )
+    assert sorted(p.name for p in paths) == sorted([f"{n}.cl" for n in NAMES] + [f"{n}_cc.csv" for n in NAMES])
     for p in paths:
         assert p.read_bytes() == (PARTS / p.name).read_bytes(), p.name
     with pytest.raises(FileExistsError):
@@ -215,8 +219,13 @@ def test_portions_synthetic():
     k[60:81] = -0.05 * np.sin(np.linspace(0, np.pi, 21))  # convex bump
     por = portions(k, s)
     assert por["kind"].to_list() == [
-        "linear", "concave_increasing", "concave_decreasing", "linear",
-        "convex_increasing", "convex_decreasing", "linear",
+        "linear",
+        "concave_increasing",
+        "concave_decreasing",
+        "linear",
+        "convex_increasing",
+        "convex_decreasing",
+        "linear",
     ]
     # shared boundaries i1..i8, lengths add up
     assert por["i_start"].to_list()[1:] == por["i_end"].to_list()[:-1]

@@ -21,8 +21,12 @@ def path(xyz, u=None, feed=None):
         {
             "block": np.arange(n),
             "line": np.arange(n) * 10 + 100,
-            "x": xyz[:, 0], "y": xyz[:, 1], "z": xyz[:, 2],
-            "i": u[:, 0], "j": u[:, 1], "k": u[:, 2],
+            "x": xyz[:, 0],
+            "y": xyz[:, 1],
+            "z": xyz[:, 2],
+            "i": u[:, 0],
+            "j": u[:, 1],
+            "k": u[:, 2],
             "feed": pl.Series(feed if feed is not None else [None] * n, dtype=pl.Float64),
         }
     )
@@ -45,7 +49,11 @@ def assert_limits(sp, te=M.te, feed=3.0):
         if ax["kind"] == "linear":
             vm, am, jm = ax["limits"]["v_max"] * 1000 / 60, ax["limits"]["a_max"] * 1000, ax["limits"]["j_max"] * 1000
         else:
-            vm, am, jm = ax["limits"]["v_max"] * 6.0, math.degrees(ax["limits"]["a_max"]), math.degrees(ax["limits"]["j_max"])
+            vm, am, jm = (
+                ax["limits"]["v_max"] * 6.0,
+                math.degrees(ax["limits"]["a_max"]),
+                math.degrees(ax["limits"]["j_max"]),
+            )
         tol = 1 + 1e-9
         assert np.abs(v[:, n]).max() <= vm * tol, f"{name} velocity"
         assert np.abs(a[:, n]).max() <= am * tol, f"{name} acceleration"
@@ -57,7 +65,9 @@ def assert_limits(sp, te=M.te, feed=3.0):
     assert np.all(np.diff(s) >= -1e-12)
     tab = utilisation(M, sp, te)
     assert tab.height == 5
-    assert (tab["v_ratio"] <= 1 + 1e-9).all() and (tab["a_ratio"] <= 1 + 1e-9).all() and (tab["j_ratio"] <= 1 + 1e-9).all()
+    assert (
+        (tab["v_ratio"] <= 1 + 1e-9).all() and (tab["a_ratio"] <= 1 + 1e-9).all() and (tab["j_ratio"] <= 1 + 1e-9).all()
+    )
 
 
 def test_columns_and_sampling():
@@ -123,7 +133,9 @@ def test_te_option_one_ms():
 def test_bad_input_names_the_row():
     df = path([[0, 0, 0], [0, 1, 0], [0, 2, 0]])
     with pytest.raises(ValueError, match=r"row 1.*line 110.*column y"):
-        oga_rs.plan(M, df.with_columns(pl.when(pl.col("block") == 1).then(float("nan")).otherwise(pl.col("y")).alias("y")))
+        oga_rs.plan(
+            M, df.with_columns(pl.when(pl.col("block") == 1).then(float("nan")).otherwise(pl.col("y")).alias("y"))
+        )
     with pytest.raises(ValueError, match="at least 2 blocks"):
         oga_rs.plan(M, df.head(1))
     with pytest.raises(ValueError, match="zero-length"):
@@ -199,7 +211,7 @@ def test_thesis_like_yza_thesis_band():
 
 
 def test_method_option():
-    """"auto" keeps the FIR candidates too, so it never needs more samples
+    """ "auto" keeps the FIR candidates too, so it never needs more samples
     than "fir"; a bad method is refused by name."""
     _, auto = _plan_part("thesis_like_yz_3axis", 0.006)
     _, fir = _plan_part("thesis_like_yz_3axis", 0.006, method="fir")

@@ -61,7 +61,18 @@ def test_numpy_oga_b2_gives_the_core_schedule(machine, short, lambda_f):
     core = search.oga_b(machine, short, gains="kf", tool=TOOL, config=cfg)
     q, contour = from_setpoints(machine, short, TOOL)
     axes = core.config["axes"]
-    ref = oga_b2(machine, q, contour, axes, core.config["initial_kp"], core.config["initial_kf"], p0=3, t0=0.1, horizon=8, lambda_f=lambda_f)
+    ref = oga_b2(
+        machine,
+        q,
+        contour,
+        axes,
+        core.config["initial_kp"],
+        core.config["initial_kf"],
+        p0=3,
+        t0=0.1,
+        horizon=8,
+        lambda_f=lambda_f,
+    )
     varied = 0
     for a in axes:
         kf = core.schedule[f"kf_{a}"].to_numpy()

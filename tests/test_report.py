@@ -96,7 +96,9 @@ def _chromium():
     return None
 
 
-@pytest.mark.skipif(_chromium() is None, reason="no chromium binary on PATH (Debian package `chromium`); browser check skipped")
+@pytest.mark.skipif(
+    _chromium() is None, reason="no chromium binary on PATH (Debian package `chromium`); browser check skipped"
+)
 def test_page_loads_in_headless_browser(report, cases, tmp_path):
     """Chromium renders the page; a script marks every <img> that decoded
     (complete with a natural width), and the dumped DOM must show them all."""
@@ -109,8 +111,17 @@ def test_page_loads_in_headless_browser(report, cases, tmp_path):
     )
     probed = tmp_path / "probe.html"
     probed.write_text(page.replace("</body>", probe), encoding="utf-8")
-    cmd = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-           f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=10000", "--dump-dom", probed.as_uri()]
+    cmd = [
+        _chromium(),
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-dev-shm-usage",
+        f"--user-data-dir={tmp_path / 'profile'}",
+        "--virtual-time-budget=10000",
+        "--dump-dom",
+        probed.as_uri(),
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
     n = len(figure_names(cases))

@@ -30,7 +30,9 @@ def test_oga_b3_separable_equals_brute_force(machine, short_setpoints):
     exactly the schedule of simulating every combination (OGA(b3), p0 = 3)."""
     cfg = search.OgaConfig(p0=3, t0=0.05, horizon=6)
     a = search.oga_b(machine, short_setpoints, gains="both", config=cfg)
-    b = search.oga_b(machine, short_setpoints, gains="both", config=search.OgaConfig(p0=3, t0=0.05, horizon=6, brute_force=True))
+    b = search.oga_b(
+        machine, short_setpoints, gains="both", config=search.OgaConfig(p0=3, t0=0.05, horizon=6, brute_force=True)
+    )
     assert a.schedule.equals(b.schedule)
     assert a.counts["evaluated_combinations"] == b.counts["evaluated_combinations"]
     # Not vacuous: the schedule changes the gains somewhere.
@@ -60,7 +62,9 @@ def test_schedules_stay_in_admissible_ranges(machine, short_setpoints):
 
 
 def test_fixed_axes_keep_their_gains(machine, short_setpoints):
-    r = search.oga_b(machine, short_setpoints, gains="kf", fixed_axes=("Z",), config=search.OgaConfig(p0=5, t0=0.5, horizon=8))
+    r = search.oga_b(
+        machine, short_setpoints, gains="kf", fixed_axes=("Z",), config=search.OgaConfig(p0=5, t0=0.5, horizon=8)
+    )
     assert r.schedule["kf_Z"].n_unique() == 1 and r.schedule["kf_Z"][0] == search.TABLE_3_2_KF["Z"]
 
 
@@ -78,7 +82,9 @@ def test_bit_identical_on_one_and_two_threads(short_setpoints, tmp_path):
     outs = set()
     for threads in ("1", "2"):
         env = dict(os.environ, RAYON_NUM_THREADS=threads)
-        outs.add(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout)
+        outs.add(
+            subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout
+        )
     assert len(outs) == 1
 
 
@@ -91,7 +97,7 @@ def test_counts_report_decisions_candidates_and_hold_infeasible_instants(machine
     n_axes = len(r.config["axes"])
     assert c["decisions"] == short_setpoints.height - 1
     assert c["decisions"] * n_axes <= c["simulated_candidates"] <= 5 * n_axes * c["decisions"]
-    assert c["decisions"] <= c["evaluated_combinations"] <= 5 ** n_axes * c["decisions"]
+    assert c["decisions"] <= c["evaluated_combinations"] <= 5**n_axes * c["decisions"]
     assert 0 <= c["infeasible_hold_instants"] <= c["decisions"]
     assert c["total_cost"] >= 0.0 and np.isfinite(r.mean_abs_um)
     # K^F really searched: more than the initial value appears on some axis.
@@ -145,7 +151,9 @@ def test_optimise_never_worse_than_warm_start_and_stays_in_range(machine, short_
     the result is never worse than its warm start; knot schedules stay in Table 3.1's ranges;
     the windowed re-simulation equals a straight re-simulation (checked inside `optimise`)."""
     warm = search.fixed(machine, short_setpoints)
-    r = search.optimise(machine, short_setpoints, gains="both", warm_start=warm, knots=4, transition=5, max_evaluations=200)
+    r = search.optimise(
+        machine, short_setpoints, gains="both", warm_start=warm, knots=4, transition=5, max_evaluations=200
+    )
     assert r.mean_abs_um <= warm.mean_abs_um + 1e-12
     assert r.counts["history_um"] == sorted(r.counts["history_um"], reverse=True)
     for a in ("Y", "Z", "A"):
@@ -163,7 +171,9 @@ def test_optimise_default_stages_refine_the_knots_and_keep_the_warm_start_rule(m
     and the utilisation the result reports stays within max(1, the warm start's) per axis
     and constraint (the per-sample rule implies it for the maxima); the reversal rule runs too."""
     warm = search.fixed(machine, short_setpoints)
-    r = search.optimise(machine, short_setpoints, gains="both", warm_start=warm, knots=8, reversal_knots=0, max_evaluations=20000)
+    r = search.optimise(
+        machine, short_setpoints, gains="both", warm_start=warm, knots=8, reversal_knots=0, max_evaluations=20000
+    )
     assert r.mean_abs_um < warm.mean_abs_um
     per_stage = {st: sum(1 for row in r.counts["knots"] if row["stage"] == st) for st in (0, 1, 2)}
     assert 0 < per_stage[0] < per_stage[1] < per_stage[2], per_stage
@@ -174,7 +184,9 @@ def test_optimise_default_stages_refine_the_knots_and_keep_the_warm_start_rule(m
         got = r.utilisation[col].to_numpy()
         ref = warm.utilisation[col].to_numpy()
         assert np.all(got <= np.maximum(ref, 1.0) * (1 + 1e-9)), (col, got, ref)
-    rev = search.optimise(machine, short_setpoints, gains="both", warm_start=warm, rule="reversal", max_evaluations=2000)
+    rev = search.optimise(
+        machine, short_setpoints, gains="both", warm_start=warm, rule="reversal", max_evaluations=2000
+    )
     assert rev.mean_abs_um < warm.mean_abs_um
 
 
@@ -182,10 +194,19 @@ def test_optimise_bad_options_name_the_field_and_reversal_knots_are_dense(machin
     """Issue 8 optimiser: an unknown option string is a ValueError naming the option (no Rust
     panic crosses into Python); with ``reversal_knots`` the knot table holds, at each velocity
     reversal of an axis's setpoints, knots ``reversal_spacing`` samples apart."""
-    for field, value in (("rule", "bogus"), ("placement", "nowhere"), ("objective", "max"), ("stages", 0), ("screen", -1.0), ("expand", 0.5)):
+    for field, value in (
+        ("rule", "bogus"),
+        ("placement", "nowhere"),
+        ("objective", "max"),
+        ("stages", 0),
+        ("screen", -1.0),
+        ("expand", 0.5),
+    ):
         with pytest.raises(ValueError, match=field):
             search.optimise(machine, short_setpoints, gains="kf", **{field: value}, max_evaluations=10)
-    r = search.optimise(machine, short_setpoints, gains="kf", knots=2, reversal_knots=4, reversal_spacing=3, max_evaluations=50)
+    r = search.optimise(
+        machine, short_setpoints, gains="kf", knots=2, reversal_knots=4, reversal_spacing=3, max_evaluations=50
+    )
     a = "A"
     x = short_setpoints[a].to_numpy()
     d = np.diff(x)
@@ -219,8 +240,12 @@ def test_sigint_interrupts_the_cli_cleanly(tmp_path):
     import signal
     import time
 
-    proc = subprocess.Popen([sys.executable, "-m", "oga_rs.cli", "demo", "-o", str(tmp_path / "rep")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "oga_rs.cli", "demo", "-o", str(tmp_path / "rep")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     time.sleep(6.0)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)
@@ -247,4 +272,6 @@ def test_oga_a3_on_five_axes_names_the_combination_limit(machine):
     part = Path(PART).parent / "freeform_5axis.cl"
     sp = oga_rs.plan(machine, oga_rs.read_toolpath(part), feed=3.0)
     with pytest.raises(ValueError, match=r"combinations .* exceed 20000000; tune fewer axes"):
-        search.oga_a(machine, sp, gains="both", tilt_deg=12.0, config=search.OgaConfig(t0=0.1, combination="exhaustive"))
+        search.oga_a(
+            machine, sp, gains="both", tilt_deg=12.0, config=search.OgaConfig(t0=0.1, combination="exhaustive")
+        )

@@ -30,8 +30,15 @@ def sp1ms(machine):
 def _run(machine, sp, method, brute_force=False, **cfg):
     fn = search.oga_a if method == "a" else search.oga_b
     base = dict(p0=4, t0=1.0) if method == "a" else dict(p0=3, t0=0.05, horizon=10)
-    return fn(machine, sp, gains="global", tilt_deg=0.0, axes=AXES, rst=RST,
-              config=search.OgaConfig(kglobal_min=0.9, brute_force=brute_force, **{**base, **cfg}))
+    return fn(
+        machine,
+        sp,
+        gains="global",
+        tilt_deg=0.0,
+        axes=AXES,
+        rst=RST,
+        config=search.OgaConfig(kglobal_min=0.9, brute_force=brute_force, **{**base, **cfg}),
+    )
 
 
 def test_table_4_5_design_is_the_fixture_4_11():
@@ -40,7 +47,9 @@ def test_table_4_5_design_is_the_fixture_4_11():
     m410 = json.loads((ROOT / "fixtures/expected/linear_models.json").read_text())["eq_4_10"]
     assert list(gpc.EQ_4_10["a"]) == m410["a"] and list(gpc.EQ_4_10["b"]) == m410["b"]
     c = reduce(np.convolve, exp["design"]["c_factors"])
-    ref = gpc.design(linear.force_integrator(np.array(m410["a"]), "ls"), np.array(m410["b"]), c, 1, 12, 1, exp["design"]["lam"])
+    ref = gpc.design(
+        linear.force_integrator(np.array(m410["a"]), "ls"), np.array(m410["b"]), c, 1, 12, 1, exp["design"]["lam"]
+    )
     np.testing.assert_array_equal(RST["Y"].r, ref.r)
     np.testing.assert_array_equal(RST["Y"].t, ref.t)
     np.testing.assert_allclose(RST["Y"].r, exp["r"], rtol=exp["tolerance_exact_integrator"])
@@ -72,7 +81,9 @@ def test_schedules_stay_in_the_rst_range_and_resimulate(machine, sp1ms, method):
         kg = r.schedule[f"kg_{x}"].to_numpy()
         assert kg.min() >= lo - 1e-12 and kg.max() <= hi + 1e-12
         assert np.all(np.isnan(r.schedule[f"kp_{x}"].to_numpy())) and np.all(np.isnan(r.schedule[f"kf_{x}"].to_numpy()))
-    again = gpc.simulate_nonlinear(machine, sp1ms, RST, axes=AXES, kglobal={x: r.schedule[f"kg_{x}"].to_numpy() for x in AXES})
+    again = gpc.simulate_nonlinear(
+        machine, sp1ms, RST, axes=AXES, kglobal={x: r.schedule[f"kg_{x}"].to_numpy() for x in AXES}
+    )
     for x in AXES:
         np.testing.assert_array_equal(again[x].to_numpy(), r.response[x].to_numpy())
 
@@ -92,7 +103,9 @@ def test_bit_identical_on_one_and_two_threads(sp1ms, tmp_path):
     outs = set()
     for threads in ("1", "2"):
         env = dict(os.environ, RAYON_NUM_THREADS=threads)
-        outs.add(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout)
+        outs.add(
+            subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout
+        )
     assert len(outs) == 1 and len(next(iter(outs)).strip()) == 64
 
 
@@ -121,7 +134,7 @@ def test_global_gain_range_follows_its_two_bounds(machine, sp1ms):
 
 
 def test_rst_searches_refuse_other_gains_and_fixed_evaluates_f2a(machine, sp1ms):
-    with pytest.raises(ValueError, match="only gains=\"global\""):
+    with pytest.raises(ValueError, match='only gains="global"'):
         search.oga_b(machine, sp1ms, gains="kf", axes=AXES, rst=RST)
     with pytest.raises(ValueError, match="no controller for axis"):
         search.oga_b(machine, sp1ms, gains="global", axes=AXES, rst={"Y": RST["Y"]})

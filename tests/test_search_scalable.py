@@ -52,7 +52,12 @@ def test_descent_never_worse_than_holding_and_its_gap_on_a_reduced_five_axis_pro
         # The exhaustive choice is the optimum up to ties (within which it prefers the smallest change).
         assert row["chosen"] >= row["exhaustive"] * (1 - 1e-9) - tie, row
     # The summary is the table's: gap in % of the exhaustive cost, ties counted as 0.
-    pct = [0.0 if r["chosen"] - r["exhaustive"] <= 1e-9 * r["exhaustive"] + tie else 100 * (r["chosen"] / r["exhaustive"] - 1) for r in gap["table"]]
+    pct = [
+        0.0
+        if r["chosen"] - r["exhaustive"] <= 1e-9 * r["exhaustive"] + tie
+        else 100 * (r["chosen"] / r["exhaustive"] - 1)
+        for r in gap["table"]
+    ]
     assert gap["median_pct"] == pytest.approx(float(np.median(pct)), abs=1e-12)
     assert gap["max_pct"] == pytest.approx(max(pct), abs=1e-12)
     # A regression bound on this reduced problem (measured 2.0 %; the issue's target is 1 % on
@@ -62,7 +67,7 @@ def test_descent_never_worse_than_holding_and_its_gap_on_a_reduced_five_axis_pro
     # Not vacuous: the descent moved away from holding at some decisions.
     assert sum(row["chosen"] < row["hold"] * (1 - 1e-6) for row in gap["table"]) > 0
     # Linear in the axes: far fewer combinations than the product.
-    assert c["evaluated_combinations"] < c["decisions"] * 9 ** 5 / 50
+    assert c["evaluated_combinations"] < c["decisions"] * 9**5 / 50
 
 
 def test_auto_combination_is_the_exhaustive_product_on_three_axes(machine, three_axis_short):
@@ -70,7 +75,9 @@ def test_auto_combination_is_the_exhaustive_product_on_three_axes(machine, three
     schedule is bit for bit that of ``combination="exhaustive"`` (OGA(b3), p0 = 3)."""
     base = dict(p0=3, t0=0.05, horizon=6)
     auto = search.oga_b(machine, three_axis_short, gains="both", config=search.OgaConfig(**base))
-    exh = search.oga_b(machine, three_axis_short, gains="both", config=search.OgaConfig(**base, combination="exhaustive"))
+    exh = search.oga_b(
+        machine, three_axis_short, gains="both", config=search.OgaConfig(**base, combination="exhaustive")
+    )
     assert auto.schedule.equals(exh.schedule)
     assert auto.counts["exhaustive_decisions"] == auto.counts["decisions"] and auto.counts["descent_decisions"] == 0
     # And above it the descent takes over (limit 0), never worse than the start.
@@ -87,7 +94,13 @@ def test_oga_a3_runs_on_five_axes_and_exhaustive_still_names_the_limit(machine, 
     assert r.counts["descent_decisions"] == r.counts["decisions"] >= 1
     assert np.isfinite(r.mean_abs_um) and r.vs_initial is not None
     with pytest.raises(ValueError, match=r"combinations .* exceed 20000000; tune fewer axes"):
-        search.oga_a(machine, five_axis_short, gains="both", tilt_deg=12.0, config=search.OgaConfig(t0=0.1, combination="exhaustive"))
+        search.oga_a(
+            machine,
+            five_axis_short,
+            gains="both",
+            tilt_deg=12.0,
+            config=search.OgaConfig(t0=0.1, combination="exhaustive"),
+        )
 
 
 def test_best_fixed_on_five_axes_against_the_exhaustive_grid(machine, five_axis_short):
@@ -146,7 +159,9 @@ def test_ending_worse_than_the_initial_gains_warns_and_fallback_returns_them(mac
     assert r.counts["fallback"] is False
     cfg = kw["config"]
     with pytest.warns(search.WorseThanInitialWarning, match="fallback=True"):
-        fb = search.oga_b(machine, three_axis_short, gains=kw["gains"], config=search.OgaConfig(**{**cfg.__dict__, "fallback": True}))
+        fb = search.oga_b(
+            machine, three_axis_short, gains=kw["gains"], config=search.OgaConfig(**{**cfg.__dict__, "fallback": True})
+        )
     assert fb.counts["fallback"] is True and fb.counts["searched_mean_abs_um"] == r.mean_abs_um
     assert fb.mean_abs_um == initial.mean_abs_um
     assert fb.schedule["kf_Y"].n_unique() == 1 and fb.schedule["kf_Y"][0] == search.TABLE_3_2_KF["Y"]

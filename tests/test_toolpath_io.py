@@ -278,8 +278,17 @@ def test_round_trip_bundled_part_through_gcode_and_apt(tmp_path):
 
 
 def test_gcode_writer_keeps_blocks_that_only_change_feed(tmp_path):
-    df = pl.DataFrame({"x": [0.0, 1.0, 1.0], "y": [0.0] * 3, "z": [0.0] * 3, "i": [0.0] * 3, "j": [0.0] * 3,
-                       "k": [1.0] * 3, "feed": [3.0, 3.0, 1.0]})
+    df = pl.DataFrame(
+        {
+            "x": [0.0, 1.0, 1.0],
+            "y": [0.0] * 3,
+            "z": [0.0] * 3,
+            "i": [0.0] * 3,
+            "j": [0.0] * 3,
+            "k": [1.0] * 3,
+            "feed": [3.0, 3.0, 1.0],
+        }
+    )
     p = write_toolpath(df, tmp_path / "f.nc")
     assert len([ln for ln in p.read_text().splitlines() if ln.startswith("N")]) == 3
     with pytest.warns(UserWarning, match="dropped 1 duplicate"):
@@ -307,11 +316,17 @@ def test_writer_needs_columns(tmp_path):
 
 
 def test_apt_writer_output_shape(tmp_path):
-    p = write_toolpath(_sample_path().head(3), tmp_path / "a.cl", comments=["hello"], partno="P1",
-                       cutter=(10, 5, 0, 5, 0, 0, 100))
+    p = write_toolpath(
+        _sample_path().head(3), tmp_path / "a.cl", comments=["hello"], partno="P1", cutter=(10, 5, 0, 5, 0, 0, 100)
+    )
     lines = p.read_text().splitlines()
-    assert lines[:5] == ["$$ hello", "PARTNO/P1", "UNITS/MM", "CUTTER/10.000000,5.000000,0.000000,5.000000,"
-                         "0.000000,0.000000,100.000000", "MULTAX/ON"]
+    assert lines[:5] == [
+        "$$ hello",
+        "PARTNO/P1",
+        "UNITS/MM",
+        "CUTTER/10.000000,5.000000,0.000000,5.000000,0.000000,0.000000,100.000000",
+        "MULTAX/ON",
+    ]
     assert lines[5] == "RAPID" and lines[7] == "FEDRAT/MMPM,3000.0000" and lines[-1] == "FINI"
     assert lines[6].startswith("GOTO/0.000000,0.000000,0.000000,")
 
@@ -338,8 +353,15 @@ def test_round_trip_property(tmp_path_factory, data, fmt):
     z = np.cumsum(dx * sz)
     a, c = np.radians(A), np.radians(C)
     df = pl.DataFrame(
-        {"x": x, "y": y, "z": z, "i": np.sin(a) * np.sin(c), "j": np.sin(a) * np.cos(c), "k": np.cos(a),
-         "feed": pl.Series(feed, dtype=pl.Float64)}
+        {
+            "x": x,
+            "y": y,
+            "z": z,
+            "i": np.sin(a) * np.sin(c),
+            "j": np.sin(a) * np.cos(c),
+            "k": np.cos(a),
+            "feed": pl.Series(feed, dtype=pl.Float64),
+        }
     )
     d = tmp_path_factory.mktemp("rt")
     p = write_toolpath(df, d / f"p.{ {'apt': 'cl', 'gcode': 'nc'}.get(fmt, fmt) }", decimals=7)
@@ -347,10 +369,12 @@ def test_round_trip_property(tmp_path_factory, data, fmt):
         warnings.simplefilter("ignore")  # printed values may make two blocks equal
         back = read_toolpath(p, reversal_angle=None)
     if back.height == df.height:
-        np.testing.assert_allclose(back.select("x", "y", "z").to_numpy(), df.select("x", "y", "z").to_numpy(),
-                                   atol=1e-6, rtol=0)
-        np.testing.assert_allclose(back.select("i", "j", "k").to_numpy(), df.select("i", "j", "k").to_numpy(),
-                                   atol=1e-9, rtol=0)
+        np.testing.assert_allclose(
+            back.select("x", "y", "z").to_numpy(), df.select("x", "y", "z").to_numpy(), atol=1e-6, rtol=0
+        )
+        np.testing.assert_allclose(
+            back.select("i", "j", "k").to_numpy(), df.select("i", "j", "k").to_numpy(), atol=1e-9, rtol=0
+        )
         if fmt in ("csv", "parquet"):
             assert back["feed"].to_list() == df["feed"].to_list()
         else:

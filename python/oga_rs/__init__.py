@@ -5,11 +5,11 @@ Python surface of Polars DataFrames. Reference: T. Q. Duong, *Variable gain
 contouring control for multi-axis machine tools*, Univ. Paris-Saclay, 2018.
 """
 
-from ._core import __version__
-from .io import read_toolpath, write_toolpath
 from . import gpc, linear
-from .machine import AXES, Machine
+from ._core import __version__
 from .contour import Tool, contour_error, contour_summary
+from .io import read_toolpath, write_toolpath
+from .machine import AXES, Machine
 from .planning import PlanReport, plan
 from .simulation import simulate, velocity_step_response
 

@@ -1,6 +1,6 @@
 """Type stubs of the Rust extension ``oga_rs._core`` (thin bindings)."""
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -49,6 +49,7 @@ def response_utilisation(
     i_util: npt.NDArray[np.float64],
     di_abs: npt.NDArray[np.float64],
 ) -> npt.NDArray[np.float64]: ...
+
 # ---------------------------------------------------------------- linear (rust/src/bindings/linear.rs)
 # Polynomials in q^-1 as float64 arrays; complex results as (real, imag).
 
@@ -82,13 +83,24 @@ def gpc_loop_tf(r: _F64, s: _F64, t: _F64, t_first_power: int, a: _F64, b: _F64)
 def gpc_margins(
     r: _F64, s: _F64, t: _F64, t_first_power: int, a: _F64, b: _F64, dt: float, k_global: float
 ) -> tuple[float, float, float, float, bool]: ...
-def gpc_closed_loop_stable(r: _F64, s: _F64, t: _F64, t_first_power: int, a: _F64, b: _F64, k_global: float) -> bool: ...
+def gpc_closed_loop_stable(
+    r: _F64, s: _F64, t: _F64, t_first_power: int, a: _F64, b: _F64, k_global: float
+) -> bool: ...
 def gpc_simulate(
-    r: _F64, s: _F64, t: _F64, t_first_power: int, a: _F64, b: _F64, w: _F64, k_global: float = 1.0, d_in: _F64 | None = None
+    r: _F64,
+    s: _F64,
+    t: _F64,
+    t_first_power: int,
+    a: _F64,
+    b: _F64,
+    w: _F64,
+    k_global: float = 1.0,
+    d_in: _F64 | None = None,
 ) -> tuple[_F64, _F64]: ...
 def gpc_lambda_sweep(
     a: _F64, b: _F64, c: _F64, n1: int, n2: int, nu: int, lams: _F64, dt: float
 ) -> tuple[_F64, _F64, _F64, _F64, _F64, npt.NDArray[np.bool_], _F64, _F64]: ...
+
 # --- kinematics (rust/src/bindings/kinematics.rs) ---------------------------
 def ikt(
     machine: MachineCore,
@@ -131,6 +143,7 @@ def axis_utilisation(
     at_rest: bool = True,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """(peaks (5, 3), limits (5, 3)): |v|, |a|, |j| by (2.30), mm or deg per s^n."""
+
 # --- contour error (rust/src/bindings/contour.rs) ---------------------------
 
 class ContourReference:

@@ -45,9 +45,10 @@ import tempfile
 import time
 import tomllib
 import traceback
+from collections.abc import Callable, Mapping
 from dataclasses import fields
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import polars as pl
 
@@ -86,6 +87,7 @@ SCHEMA = {
 
 
 # ----------------------------------------------------------------- settings
+
 
 def _config_keys() -> set[str]:
     global _CONFIG_KEYS
@@ -171,7 +173,9 @@ def merge_settings(base: Mapping[str, Any], override: Mapping[str, Any] | None) 
     return out
 
 
-def load_settings(path: str | os.PathLike[str] | None = None, settings: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def load_settings(
+    path: str | os.PathLike[str] | None = None, settings: Mapping[str, Any] | None = None
+) -> dict[str, Any]:
     """Batch settings: the defaults, then the job file ``path`` (TOML), then
     ``settings``. Relative machine paths in the job file are relative to it."""
     merged = copy.deepcopy(DEFAULT_SETTINGS)
@@ -226,13 +230,16 @@ def _make_config(cfg: Mapping[str, Any]):
 
 # ----------------------------------------------------------------- library
 
+
 def find_parts(library_dir: str | os.PathLike[str]) -> list[tuple[str, Path]]:
     """``(part name, path)`` for the part programs in ``library_dir`` (sorted).
     The name is the file stem, or stem + suffix when two files share a stem."""
     lib = Path(library_dir)
     if not lib.is_dir():
         raise FileNotFoundError(f"library folder not found: {lib}")
-    files = sorted(p for p in lib.iterdir() if p.is_file() and p.suffix.lower() in PART_SUFFIXES and not p.name.startswith("."))
+    files = sorted(
+        p for p in lib.iterdir() if p.is_file() and p.suffix.lower() in PART_SUFFIXES and not p.name.startswith(".")
+    )
     stems: dict[str, int] = {}
     for p in files:
         stems[p.stem] = stems.get(p.stem, 0) + 1
@@ -262,11 +269,23 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
 
 
 def _error_row(name: str, path: Path, msg: str, time_s: float) -> dict[str, Any]:
-    return {"part": name, "file": str(path), "case": None, "samples": None, "mean_abs_um": None, "max_abs_um": None,
-            "improvement": None, "time_s": time_s, "status": "error", "error": msg, "result_path": None}
+    return {
+        "part": name,
+        "file": str(path),
+        "case": None,
+        "samples": None,
+        "mean_abs_um": None,
+        "max_abs_um": None,
+        "improvement": None,
+        "time_s": time_s,
+        "status": "error",
+        "error": msg,
+        "result_path": None,
+    }
 
 
 # ----------------------------------------------------------------- one part
+
 
 def _initial_gains(res) -> tuple[dict[str, float], dict[str, float]]:
     sched = res.schedule
@@ -325,20 +344,36 @@ def run_part(name: str, path: str, settings: Mapping[str, Any], out_dir: str, ke
             mean = res.mean_abs_um
             if first_mean is None:
                 first_mean = mean
-            rows.append({
-                "part": name, "file": str(part_path), "case": case, "samples": int(setpoints.height),
-                "mean_abs_um": float(mean), "max_abs_um": float(res.metrics["max_abs_um"]),
-                "improvement": None if not rows or first_mean == 0 else 1.0 - mean / first_mean,
-                "time_s": dt, "status": "ok", "error": None, "result_path": str(rdir),
-            })
+            rows.append(
+                {
+                    "part": name,
+                    "file": str(part_path),
+                    "case": case,
+                    "samples": int(setpoints.height),
+                    "mean_abs_um": float(mean),
+                    "max_abs_um": float(res.metrics["max_abs_um"]),
+                    "improvement": None if not rows or first_mean == 0 else 1.0 - mean / first_mean,
+                    "time_s": dt,
+                    "status": "ok",
+                    "error": None,
+                    "result_path": str(rdir),
+                }
+            )
     except Exception as e:  # recorded, not raised: one failing part must not stop the batch
         msg = f"{type(e).__name__}: {e}".splitlines()[0]
         rows = [_error_row(name, part_path, msg, time.perf_counter() - t_start)]
         detail = traceback.format_exc()
     else:
         detail = None
-    marker = {"format": "oga-rs batch part 1", "part": name, "file": str(part_path), "key": key,
-              "status": rows[0]["status"], "rows": rows, "traceback": detail}
+    marker = {
+        "format": "oga-rs batch part 1",
+        "part": name,
+        "file": str(part_path),
+        "key": key,
+        "status": rows[0]["status"],
+        "rows": rows,
+        "traceback": detail,
+    }
     _atomic_write_bytes(part_dir / MARKER_NAME, json.dumps(marker, indent=1).encode())
     return rows
 
@@ -354,6 +389,7 @@ def _worker_init() -> None:
 
 
 # ----------------------------------------------------------------- driver
+
 
 def _part_key(path: Path, settings: Mapping[str, Any]) -> str:
     """SHA-256 of the part file, its override file (if any) and the settings."""
@@ -526,8 +562,13 @@ class _progress:
             return lambda name: None
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-        self._p = Progress(TextColumn("[bold]batch[/bold] {task.description}"), BarColumn(), MofNCompleteColumn(),
-                           TimeElapsedColumn(), transient=False)
+        self._p = Progress(
+            TextColumn("[bold]batch[/bold] {task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            transient=False,
+        )
         self._p.__enter__()
         task = self._p.add_task("parts", total=self.total, completed=self.completed)
         return lambda name: self._p.update(task, advance=1, description=name)
@@ -541,7 +582,9 @@ class _progress:
 def _run_local(todo, s, out, workers, finished, advance) -> None:
     n = min(workers or os.cpu_count() or 1, len(todo))
     # spawn, not fork: the parent holds Polars/Rayon thread pools.
-    pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_init)
+    pool = cf.ProcessPoolExecutor(
+        max_workers=n, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_init
+    )
     futures = {}
     try:
         futures = {pool.submit(run_part, name, str(path), s, str(out), key): (name, path) for name, path, key in todo}
@@ -580,15 +623,22 @@ def _run_dask(todo, s, out, scheduler, workers, finished, advance) -> None:
     futures = []
     try:
         if scheduler is None:
-            cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR,
-                                   env={"RAYON_NUM_THREADS": "1"})
+            cluster = LocalCluster(
+                n_workers=workers or 2,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+                env={"RAYON_NUM_THREADS": "1"},
+            )
             client = Client(cluster)
         else:
             client = Client(scheduler)
         # pure=False: a re-submitted part is recomputed, never served from a cache.
-        futures = [client.submit(run_part, name, str(path), s, str(out), key, key=f"oga-part-{name}-{key[:16]}", pure=False)
-                   for name, path, key in todo]
+        futures = [
+            client.submit(run_part, name, str(path), s, str(out), key, key=f"oga-part-{name}-{key[:16]}", pure=False)
+            for name, path, key in todo
+        ]
         meta = {f.key: (name, path) for f, (name, path, _) in zip(futures, todo)}
         for fut in as_completed(futures):
             name, path = meta[fut.key]

@@ -12,7 +12,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import polars as pl
 from rich.console import Console
 from rich.table import Table
@@ -95,17 +94,34 @@ def _summary_table(title: str, summary: pl.DataFrame) -> Table:
 
 def _results_table(title: str, rows: list[dict]) -> Table:
     table = Table(title=title)
-    for head in ("case", "gains", "mean |ε_C| µm", "max |ε_C| µm", "vs r0", "vs initial", "worst V/A/J util", "worst I, ΔI util", "hold-infeasible", "time s"):
+    for head in (
+        "case",
+        "gains",
+        "mean |ε_C| µm",
+        "max |ε_C| µm",
+        "vs r0",
+        "vs initial",
+        "worst V/A/J util",
+        "worst I, ΔI util",
+        "hold-infeasible",
+        "time s",
+    ):
         table.add_column(head, justify="right")
     for r in rows:
         kin = max(r["v_util"], r["a_util"], r["j_util"])
         cur = max(r["i_util"], r["di_util"])
         style = "red" if kin > 1.0 else "green"
         table.add_row(
-            r["case"], r["gains"], f"{r['mean_abs_um']:.3f}", f"{r['max_abs_um']:.2f}",
+            r["case"],
+            r["gains"],
+            f"{r['mean_abs_um']:.3f}",
+            f"{r['max_abs_um']:.2f}",
             "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
             _vs_initial_cell(r.get("vs_initial")),
-            f"[{style}]{kin:.3f}[/{style}]", f"{cur:.3f}", str(r["hold_infeasible"]), f"{r['time_s']:.2f}",
+            f"[{style}]{kin:.3f}[/{style}]",
+            f"{cur:.3f}",
+            str(r["hold_infeasible"]),
+            f"{r['time_s']:.2f}",
         )
     return table
 
@@ -147,7 +163,7 @@ def _t0_arg(text: str) -> str | float:
     try:
         v = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected \"sweep\" or a number in (0, 1], got {text!r}") from None
+        raise argparse.ArgumentTypeError(f'expected "sweep" or a number in (0, 1], got {text!r}') from None
     if not 0.0 < v <= 1.0:
         raise argparse.ArgumentTypeError(f"T0 must lie in (0, 1] (2.55), got {text}")
     return v
@@ -167,21 +183,29 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
     setpoints, report = plan(machine, read_toolpath(part), feed=args.feed, return_report=True)
     t_plan = time.perf_counter() - t0
     if not args.json:
-        console.print(f"[bold]{machine.name}[/bold], part [bold]{part.name}[/bold]: {setpoints.height} setpoints at "
-                      f"Te = {machine.te * 1e3:g} ms, cycle {report.cycle_time:.2f} s "
-                      f"({report.ratio:.2f}x the V/A lower bound), planned in {t_plan:.2f} s")
+        console.print(
+            f"[bold]{machine.name}[/bold], part [bold]{part.name}[/bold]: {setpoints.height} setpoints at "
+            f"Te = {machine.te * 1e3:g} ms, cycle {report.cycle_time:.2f} s "
+            f"({report.ratio:.2f}x the V/A lower bound), planned in {t_plan:.2f} s"
+        )
     cases = []
     search.SHOW_PROGRESS = not args.json and console.is_terminal
     r0 = search.best_fixed(machine, setpoints) if not args.quick else search.fixed(machine, setpoints)
     cases.append(("r0", r0))
     t0_cfg = search.OgaConfig(t0=getattr(args, "t0", "sweep"))
-    a2 = search.oga_a(machine, setpoints, gains="kf", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"), config=t0_cfg)
+    a2 = search.oga_a(
+        machine, setpoints, gains="kf", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"), config=t0_cfg
+    )
     cases.append(("OGA(a2)", a2))
-    b3 = search.oga_b(machine, setpoints, gains="both", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"), config=t0_cfg)
+    b3 = search.oga_b(
+        machine, setpoints, gains="both", initial_kp=_gains_of(r0, "kp"), initial_kf=_gains_of(r0, "kf"), config=t0_cfg
+    )
     cases.append(("OGA(b3)", b3))
     # Beyond the thesis (issue 8): the whole-trajectory optimiser from r0; a
     # small trial budget in --quick mode.
-    opt = search.optimise(machine, setpoints, gains="both", warm_start=r0, **({"max_evaluations": 3000} if args.quick else {}))
+    opt = search.optimise(
+        machine, setpoints, gains="both", warm_start=r0, **({"max_evaluations": 3000} if args.quick else {})
+    )
     cases.append(("optimise", opt))
     rows = [_row(name, res, None if name == "r0" else r0.mean_abs_um) for name, res in cases]
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -190,12 +214,23 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
     pl.DataFrame(rows).write_parquet(out_dir / "summary.parquet")
     report_path = _demo_report(dict(cases), out_dir, machine, console, args.json)
     if args.json:
-        print(json.dumps({"part": str(part), "samples": setpoints.height, "cases": rows, "output": str(out_dir),
-                          "report": None if report_path is None else str(report_path)}))
+        print(
+            json.dumps(
+                {
+                    "part": str(part),
+                    "samples": setpoints.height,
+                    "cases": rows,
+                    "output": str(out_dir),
+                    "report": None if report_path is None else str(report_path),
+                }
+            )
+        )
         return 0
     console.print(_results_table("Contour error (3.4) and constraint utilisation (1.0 = at the limit)", rows))
-    console.print(f"r0 gains: K^P = {_gains_of(r0, 'kp')}, K^F = {_gains_of(r0, 'kf')}; results in {out_dir}/"
-                  + ("" if report_path is None else f", report {report_path}"))
+    console.print(
+        f"r0 gains: K^P = {_gains_of(r0, 'kp')}, K^F = {_gains_of(r0, 'kf')}; results in {out_dir}/"
+        + ("" if report_path is None else f", report {report_path}")
+    )
     return 0
 
 
@@ -229,7 +264,11 @@ def cmd_report(args: argparse.Namespace, console: Console) -> int:
     except ValueError as e:
         raise UsageError(str(e)) from None
     machine = _load_machine(args.machine)
-    out = Path(args.output) if args.output else (paths[0] if len(paths) == 1 and paths[0].is_dir() else Path("oga-report"))
+    out = (
+        Path(args.output)
+        if args.output
+        else (paths[0] if len(paths) == 1 and paths[0].is_dir() else Path("oga-report"))
+    )
     index = write_report(cases, out, machine, overwrite=args.overwrite)
     figures = sorted(str(f) for f in out.glob("fig*.png"))
     if args.json:
@@ -316,12 +355,28 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
             out = run_job(job, progress=lambda msg: status.update(f"{msg}..."))
     rows = out["rows"]
     if args.json:
-        print(json.dumps({"job": str(jp), "part": str(job.part), "samples": out["samples"], "te": out["te"],
-                          "cycle_time_s": out["cycle_time_s"], "cases": rows, "paths": out["paths"]}, default=float))
+        print(
+            json.dumps(
+                {
+                    "job": str(jp),
+                    "part": str(job.part),
+                    "samples": out["samples"],
+                    "te": out["te"],
+                    "cycle_time_s": out["cycle_time_s"],
+                    "cases": rows,
+                    "paths": out["paths"],
+                },
+                default=float,
+            )
+        )
         return 0
-    console.print(f"{job.part.name}: {out['samples']} setpoints at Te = {out['te'] * 1e3:g} ms, cycle {out['cycle_time_s']:.2f} s")
+    console.print(
+        f"{job.part.name}: {out['samples']} setpoints at Te = {out['te'] * 1e3:g} ms, cycle {out['cycle_time_s']:.2f} s"
+    )
     console.print(_results_table("Contour error (3.4) and constraint utilisation (1.0 = at the limit)", rows))
-    console.print(f"results in {job.output}/" + (f", report {out['paths']['report']}" if "report" in out["paths"] else ""))
+    console.print(
+        f"results in {job.output}/" + (f", report {out['paths']['report']}" if "report" in out["paths"] else "")
+    )
     return 0
 
 
@@ -343,7 +398,9 @@ def cmd_bench(args: argparse.Namespace, console: Console) -> int:
 
     root = FIXTURES.parent
     if not (root / "benchmarks" / "__main__.py").exists():
-        raise UsageError("the benchmarks live in the oga-rs source tree; run `oga bench` from an editable install of it")
+        raise UsageError(
+            "the benchmarks live in the oga-rs source tree; run `oga bench` from an editable install of it"
+        )
     return subprocess.call([sys.executable, "-m", "benchmarks"], cwd=root)
 
 
@@ -360,13 +417,21 @@ def cmd_plan(args: argparse.Namespace, console: Console) -> int:
         raise UsageError(f"{out} exists; pass --overwrite to replace it")
     sp, report = plan(machine, read_toolpath(part), feed=args.feed, te=args.te, return_report=True)
     sp.write_parquet(out)
-    info = {"output": str(out), "samples": report.n_samples, "te": report.te, "cycle_time": report.cycle_time,
-            "lower_bound_time": report.lower_bound_time, "ratio": report.ratio}
+    info = {
+        "output": str(out),
+        "samples": report.n_samples,
+        "te": report.te,
+        "cycle_time": report.cycle_time,
+        "lower_bound_time": report.lower_bound_time,
+        "ratio": report.ratio,
+    }
     if args.json:
         print(json.dumps(info))
     else:
-        console.print(f"{out}: {report.n_samples} samples at Te = {report.te * 1e3:g} ms, cycle {report.cycle_time:.3f} s "
-                      f"(V/A lower bound {report.lower_bound_time:.3f} s, ratio {report.ratio:.2f})")
+        console.print(
+            f"{out}: {report.n_samples} samples at Te = {report.te * 1e3:g} ms, cycle {report.cycle_time:.3f} s "
+            f"(V/A lower bound {report.lower_bound_time:.3f} s, ratio {report.ratio:.2f})"
+        )
         console.print(report.utilisation)
     return 0
 
@@ -378,8 +443,15 @@ def cmd_simulate(args: argparse.Namespace, console: Console) -> int:
     if out.exists() and not args.overwrite:
         raise UsageError(f"{out} exists; pass --overwrite to replace it")
     axes = tuple(a.strip() for a in args.axes.split(","))
-    response = simulate(machine, setpoints, kp=_parse_gains(args.kp, "kp"), kf=_parse_gains(args.kf, "kf"),
-                        kglobal=_parse_gains(args.kglobal, "kglobal"), axes=axes, friction=not args.no_friction)
+    response = simulate(
+        machine,
+        setpoints,
+        kp=_parse_gains(args.kp, "kp"),
+        kf=_parse_gains(args.kf, "kf"),
+        kglobal=_parse_gains(args.kglobal, "kglobal"),
+        axes=axes,
+        friction=not args.no_friction,
+    )
     response.write_parquet(out)
     summary = tracking_summary(machine, response, axes)
     if args.json:
@@ -407,14 +479,23 @@ def cmd_batch(args: argparse.Namespace, console: Console) -> int:
         raise UsageError(str(e)) from None
     out = Path(args.output)
     try:
-        df = run_batch(lib, settings, out_dir=out, engine=args.engine, scheduler=args.scheduler,
-                       workers=args.workers, progress=not args.json)
+        df = run_batch(
+            lib,
+            settings,
+            out_dir=out,
+            engine=args.engine,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            progress=not args.json,
+        )
     except RuntimeError as e:  # e.g. dask.distributed missing, scheduler unreachable
         console.print(f"[red]error:[/red] {e}", highlight=False)
         return 1
     except BatchInterrupted as e:
-        console.print(f"[yellow]interrupted[/yellow]: {e.table['part'].n_unique()} part(s) finished, "
-                      f"table in {out / 'batch_results.parquet'}; re-run to resume")
+        console.print(
+            f"[yellow]interrupted[/yellow]: {e.table['part'].n_unique()} part(s) finished, "
+            f"table in {out / 'batch_results.parquet'}; re-run to resume"
+        )
         return 1
     counts = last_run_counts()
     failed = df.filter(pl.col("status") != "ok")
@@ -427,11 +508,15 @@ def cmd_batch(args: argparse.Namespace, console: Console) -> int:
         for r in df.iter_rows(named=True):
             ok = r["status"] == "ok"
             table.add_row(
-                r["part"], r["case"] or "-", "-" if r["samples"] is None else str(r["samples"]),
-                f"{r['mean_abs_um']:.3f}" if ok else "-", f"{r['max_abs_um']:.2f}" if ok else "-",
+                r["part"],
+                r["case"] or "-",
+                "-" if r["samples"] is None else str(r["samples"]),
+                f"{r['mean_abs_um']:.3f}" if ok else "-",
+                f"{r['max_abs_um']:.2f}" if ok else "-",
                 "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
-            _vs_initial_cell(r.get("vs_initial")),
-                f"{r['time_s']:.2f}", "[green]ok[/green]" if ok else f"[red]error[/red] {r['error']}",
+                _vs_initial_cell(r.get("vs_initial")),
+                f"{r['time_s']:.2f}",
+                "[green]ok[/green]" if ok else f"[red]error[/red] {r['error']}",
             )
         console.print(table)
         console.print(f"results: {out / 'batch_results.parquet'}")
@@ -443,7 +528,9 @@ def cmd_batch(args: argparse.Namespace, console: Console) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="oga", description="Variable-gain contouring control (OGA) for 5-axis machine tools.")
+    p = argparse.ArgumentParser(
+        prog="oga", description="Variable-gain contouring control (OGA) for 5-axis machine tools."
+    )
     p.add_argument("--version", action="version", version=f"oga-rs {__version__}")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -455,9 +542,13 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--feed", type=float, default=3.0, help="programmed feed F_prog, m/min (default 3)")
     d.add_argument("-o", "--output", default="oga-report", help="result folder (default ./oga-report)")
     d.add_argument("--quick", action="store_true", help="use Table 3.2's gains as r0 instead of searching them")
-    d.add_argument("--t0", type=_t0_arg, default="sweep",
-                   help="variation factor T0 (2.55) of OGA(a2) and OGA(b3): \"sweep\" (default) runs Table 3.8's five values "
-                        "and keeps the best; a number in (0, 1] runs that one")
+    d.add_argument(
+        "--t0",
+        type=_t0_arg,
+        default="sweep",
+        help='variation factor T0 (2.55) of OGA(a2) and OGA(b3): "sweep" (default) runs Table 3.8\'s five values '
+        "and keeps the best; a number in (0, 1] runs that one",
+    )
     d.set_defaults(func=cmd_demo)
 
     bb = sub.add_parser("bench", help="run the reproducible benchmark suites -> benchmarks/results/RESULTS.md")
@@ -493,7 +584,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("-o", "--output", default="oga-batch", help="result folder (default ./oga-batch)")
     b.set_defaults(func=cmd_batch)
     r = sub.add_parser("report", help="HTML report + PNG figures of saved results")
-    r.add_argument("results", nargs="+", metavar="RESULT", help="saved result folder(s), or a folder of results (oga demo / oga run output)")
+    r.add_argument(
+        "results",
+        nargs="+",
+        metavar="RESULT",
+        help="saved result folder(s), or a folder of results (oga demo / oga run output)",
+    )
     r.add_argument("-o", "--output", help="report folder (default: the RESULT folder when one is given)")
     r.add_argument("--machine", help="machine TOML for limits and identification (default: bundled Mikron UCP 710)")
     r.add_argument("--overwrite", action="store_true", help="replace an existing report")
@@ -537,7 +633,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError, ImportError) as e:
         if args.debug:
             raise
-        console.print(f"[red]error:[/red] {e}\nhint: run with --debug for the traceback", highlight=False, soft_wrap=True)
+        console.print(
+            f"[red]error:[/red] {e}\nhint: run with --debug for the traceback", highlight=False, soft_wrap=True
+        )
         return 1
 
 

@@ -77,17 +77,17 @@ class Tool:
             raise ValueError(f"tool.r = {self.r} mm exceeds tool.R = {self.R} mm")
 
     @classmethod
-    def ball(cls, r: float) -> "Tool":
+    def ball(cls, r: float) -> Tool:
         """Hemispheric tool of radius ``r`` mm, (1.1)."""
         return cls("ball", float(r), float(r))
 
     @classmethod
-    def toric(cls, R: float, r: float) -> "Tool":
+    def toric(cls, R: float, r: float) -> Tool:
         """Toric tool, outer radius ``R`` and corner radius ``r`` mm, (1.2)–(1.3)."""
         return cls("toric", float(R), float(r))
 
     @classmethod
-    def flat(cls, R: float) -> "Tool":
+    def flat(cls, R: float) -> Tool:
         """Cylindrical (flat-end) tool of radius ``R`` mm, (1.4)."""
         return cls("flat", float(R), 0.0)
 
@@ -179,7 +179,12 @@ def _frame(d: dict) -> pl.DataFrame:
 
 
 def reference_contacts(
-    ref_clu: Any, tool: Tool | None = None, tilt_deg: float = 5.0, yaw_deg: float = 0.0, estimator: str = "exact", **opts: Any
+    ref_clu: Any,
+    tool: Tool | None = None,
+    tilt_deg: float = 5.0,
+    yaw_deg: float = 0.0,
+    estimator: str = "exact",
+    **opts: Any,
 ) -> pl.DataFrame:
     """Estimated reference contact points per sample: ``cc_*``, normals ``n_*``,
     feed vectors ``f_*`` and the tilt recovered from (n, u), ``tilt_deg``

@@ -8,7 +8,7 @@ angles in degrees, curvature in mm⁻¹.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import polars as pl
@@ -85,9 +85,7 @@ def polyline_curvature(points: np.ndarray, normal: np.ndarray | None = None) -> 
     return k
 
 
-def chordal_deviation(
-    curve: Callable[[np.ndarray], np.ndarray], p: np.ndarray, samples: int = 64
-) -> np.ndarray:
+def chordal_deviation(curve: Callable[[np.ndarray], np.ndarray], p: np.ndarray, samples: int = 64) -> np.ndarray:
     """Largest distance between a curve and its chords, per segment.
 
     ``curve`` maps parameter values (N,) to points (N, 3); ``p`` (M,) are the

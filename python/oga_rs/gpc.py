@@ -64,7 +64,13 @@ THESIS_LAMBDA_GRID: F64 = np.round(np.arange(1, 101) * 1e-4, 12)
 EQ_4_10 = {"a": (1.0, -2.729, 2.444, -0.6697, -0.04502), "b": (0.000224, -0.0001933), "dt": 0.001}
 
 #: GPC parameters of Table 4.5 (C = (1 − q⁻¹)(1 − 0.8 q⁻¹)(1 − 0.9 q⁻¹), λ*_Y, λ*_Z).
-TABLE_4_5 = {"n1": 1, "n2": 12, "nu": 1, "c_factors": ((1.0, -1.0), (1.0, -0.8), (1.0, -0.9)), "lam": {"Y": 0.0002, "Z": 0.001}}
+TABLE_4_5 = {
+    "n1": 1,
+    "n2": 12,
+    "nu": 1,
+    "c_factors": ((1.0, -1.0), (1.0, -0.8), (1.0, -0.9)),
+    "lam": {"Y": 0.0002, "Z": 0.001},
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,12 +142,20 @@ def loop(rst: RST, a: npt.ArrayLike, b: npt.ArrayLike) -> tuple[F64, F64]:
 def margins(rst: RST, a: npt.ArrayLike, b: npt.ArrayLike, dt: float, k_global: float = 1.0) -> RSTMargins:
     """Margins of the RST loop with the global gain K^global (Fig 4.16/4.17)."""
     return RSTMargins(
-        *_core.gpc_margins(*rst._core_args(), _arr(a, "a"), _arr(b, "b"), _float(dt, "dt"), _float(k_global, "k_global"))
+        *_core.gpc_margins(
+            *rst._core_args(), _arr(a, "a"), _arr(b, "b"), _float(dt, "dt"), _float(k_global, "k_global")
+        )
     )
 
 
 def max_global_gain(
-    rst: RST, a: npt.ArrayLike, b: npt.ArrayLike, dt: float, gm_db: float = 15.0, pm_deg: float = 70.0, step: float = 0.01
+    rst: RST,
+    a: npt.ArrayLike,
+    b: npt.ArrayLike,
+    dt: float,
+    gm_db: float = 15.0,
+    pm_deg: float = 70.0,
+    step: float = 0.01,
 ) -> MaxGain:
     """Largest K^global on a grid keeping the RST loop within (2.28) (Ch.4 §3.2, constraint (1))."""
     num, den = loop(rst, a, b)
@@ -165,7 +179,9 @@ def simulate(
     (y, u) with u the controller output.
     """
     d = None if d_in is None else _arr(d_in, "d_in")
-    return _core.gpc_simulate(*rst._core_args(), _arr(a, "a"), _arr(b, "b"), _arr(w, "w"), _float(k_global, "k_global"), d)
+    return _core.gpc_simulate(
+        *rst._core_args(), _arr(a, "a"), _arr(b, "b"), _arr(w, "w"), _float(k_global, "k_global"), d
+    )
 
 
 def step(rst: RST, a: npt.ArrayLike, b: npt.ArrayLike, n: int, *, k_global: float = 1.0) -> tuple[F64, F64]:
@@ -194,13 +210,22 @@ def lambda_sweep(
 
     lam_arr = THESIS_LAMBDA_GRID if lams is None else _arr(lams, "lams")
     cols = _core.gpc_lambda_sweep(
-        _arr(a, "a"), _arr(b, "b"), _arr(c, "c"), _int(n1, "n1", 1), _int(n2, "n2", 1), _int(nu, "nu", 1), lam_arr, _float(dt, "dt")
+        _arr(a, "a"),
+        _arr(b, "b"),
+        _arr(c, "c"),
+        _int(n1, "n1", 1),
+        _int(n2, "n2", 1),
+        _int(nu, "nu", 1),
+        lam_arr,
+        _float(dt, "dt"),
     )
     names = ["lam", "gm_db", "pm_deg", "w_gm", "w_pm", "stable", "r1", "t1"]
     return pl.DataFrame(dict(zip(names, cols)))
 
 
-def design_table_4_5(axes=("Y", "Z"), lam=None, a=None, b=None, *, n1=None, n2=None, nu=None, c_factors=None) -> dict[str, RST]:
+def design_table_4_5(
+    axes=("Y", "Z"), lam=None, a=None, b=None, *, n1=None, n2=None, nu=None, c_factors=None
+) -> dict[str, RST]:
     """The RST controllers of the thesis's GPC experiment (Ch.4 §3.3.2): model
     (4.10) with its rounded A corrected to an exact integrator
     (:func:`oga_rs.linear.force_integrator`, so that R(1) = T(1)), Table 4.5's
@@ -244,13 +269,19 @@ def rst_laws(rst, axes) -> dict[str, tuple[F64, F64, F64, int]]:
     for a, law in laws.items():
         if not isinstance(law, RST):
             raise ValueError(f"`rst` for axis {a} must be an oga_rs.gpc.RST, got {type(law).__name__}")
-        r, s_, t_, tfp = (np.asarray(law.r, dtype=np.float64).ravel(), np.asarray(law.s, dtype=np.float64).ravel(),
-                          np.asarray(law.t, dtype=np.float64).ravel(), int(law.t_first_power))
+        r, s_, t_, tfp = (
+            np.asarray(law.r, dtype=np.float64).ravel(),
+            np.asarray(law.s, dtype=np.float64).ravel(),
+            np.asarray(law.t, dtype=np.float64).ravel(),
+            int(law.t_first_power),
+        )
         for name, p in (("r", r), ("s", s_), ("t", t_)):
             if p.size == 0:
                 raise ValueError(f"`rst.{name}` for axis {a}: polynomial is empty")
             if not np.all(np.isfinite(p)):
-                raise ValueError(f"`rst.{name}` for axis {a}: coefficient {int(np.flatnonzero(~np.isfinite(p))[0])} is not finite")
+                raise ValueError(
+                    f"`rst.{name}` for axis {a}: coefficient {int(np.flatnonzero(~np.isfinite(p))[0])} is not finite"
+                )
         if s_[0] == 0.0:
             raise ValueError(f"`rst.s` for axis {a}: s[0] = 0, the controller is improper")
         out[a] = (np.ascontiguousarray(r), np.ascontiguousarray(s_), np.ascontiguousarray(t_), tfp)
@@ -300,7 +331,9 @@ def global_gain_range(
     for a in axes:
         p = rst_map[a].params
         if "a" not in p or "b" not in p:
-            raise ValueError(f"`rst` for axis {a} carries no design model (params a, b): pass the K^global range explicitly")
+            raise ValueError(
+                f"`rst` for axis {a} carries no design model (params a, b): pass the K^global range explicitly"
+            )
         mg = max_global_gain(rst_map[a], p["a"], p["b"], te, gm_db=gm_db, pm_deg=pm_deg, step=step)
         k_stab[a], b_stab[a] = float(mg.k_max), mg.binding
 
@@ -334,8 +367,17 @@ def global_gain_range(
         hi = min(k_stab[a], k_kin[a])
         lo = min(float(kglobal_min), hi)
         ranges[a] = (lo, hi)
-        rows.append({"axis": a, "k_stability": k_stab[a], "binding_stability": b_stab[a], "k_kinematic": k_kin[a],
-                     "binding_kinematic": b_kin[a], "lo": lo, "hi": hi})
+        rows.append(
+            {
+                "axis": a,
+                "k_stability": k_stab[a],
+                "binding_stability": b_stab[a],
+                "k_kinematic": k_kin[a],
+                "binding_kinematic": b_kin[a],
+                "lo": lo,
+                "hi": hi,
+            }
+        )
     return ranges, pl.DataFrame(rows)
 
 

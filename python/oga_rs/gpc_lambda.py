@@ -119,8 +119,16 @@ def best_lambda(
         ok[axis], traj[axis], laws[axis] = [], {}, {}
         for i, rec in enumerate(sweep.iter_rows(named=True)):
             stable_ok = bool(rec["stable"]) and rec["gm_db"] >= gm_db - 1e-9 and rec["pm_deg"] >= pm_deg - 1e-9
-            row = {"axis": axis, "lam": float(rec["lam"]), "gm_db": rec["gm_db"], "pm_deg": rec["pm_deg"], "stable_ok": stable_ok,
-                   "limits_ok": None, "worst_util": None, "reversal_violations": None}
+            row = {
+                "axis": axis,
+                "lam": float(rec["lam"]),
+                "gm_db": rec["gm_db"],
+                "pm_deg": rec["pm_deg"],
+                "stable_ok": stable_ok,
+                "limits_ok": None,
+                "worst_util": None,
+                "reversal_violations": None,
+            }
             if stable_ok:
                 rst = design(a, b, c_, n1, n2, nu, float(rec["lam"]))
                 resp = simulate_nonlinear(machine, setpoints, rst, axes=(axis,), friction=friction)
@@ -128,15 +136,20 @@ def best_lambda(
                 per = np.column_stack([u[f"{axis}_{k}_util"].to_numpy() for k in KINDS])
                 rev = reversal_instants(resp[axis].to_numpy(), te)
                 away = np.concatenate([per[~rev, :3].max(axis=0, initial=0.0), per[:, 3:].max(axis=0)])
-                row.update(limits_ok=bool(away.max() <= 1.0), worst_util=float(away.max()),
-                           reversal_violations=int((per[rev, :3] > 1.0).any(axis=1).sum()))
+                row.update(
+                    limits_ok=bool(away.max() <= 1.0),
+                    worst_util=float(away.max()),
+                    reversal_violations=int((per[rev, :3] > 1.0).any(axis=1).sum()),
+                )
                 if row["limits_ok"]:
                     ok[axis].append(i)
                     traj[axis][i] = resp[axis].to_numpy()
                     laws[axis][i] = rst
             rows.append(row)
         if not ok[axis]:
-            raise ValueError(f"axis {axis}: no λ of the grid meets (2.28) (GM >= {gm_db} dB, PM >= {pm_deg} deg) and the limits")
+            raise ValueError(
+                f"axis {axis}: no λ of the grid meets (2.28) (GM >= {gm_db} dB, PM >= {pm_deg} deg) and the limits"
+            )
     n_comb = int(np.prod([len(ok[a]) for a in axes]))
     if n_comb > max_evaluations:
         raise ValueError(f"{n_comb} λ combinations exceed max_evaluations = {max_evaluations}: pass a coarser `lams`")
@@ -151,7 +164,14 @@ def best_lambda(
     lam = {a: float(lam_grid[i]) for a, i in zip(axes, best)}
     rst = {a: laws[a][i] for a, i in zip(axes, best)}
     response = simulate_nonlinear(machine, setpoints, rst, axes=tuple(axes), friction=friction)
-    schema = {"axis": pl.Utf8, "lam": pl.Float64, "gm_db": pl.Float64, "pm_deg": pl.Float64, "stable_ok": pl.Boolean,
-              "limits_ok": pl.Boolean, "worst_util": pl.Float64, "reversal_violations": pl.Int64}
+    schema = {
+        "axis": pl.Utf8,
+        "lam": pl.Float64,
+        "gm_db": pl.Float64,
+        "pm_deg": pl.Float64,
+        "stable_ok": pl.Boolean,
+        "limits_ok": pl.Boolean,
+        "worst_util": pl.Float64,
+        "reversal_violations": pl.Int64,
+    }
     return BestLambda(lam, rst, best_v, pl.DataFrame(rows, schema=schema), n_comb, response)
-

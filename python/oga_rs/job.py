@@ -19,9 +19,10 @@ from __future__ import annotations
 import re
 import time
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from .machine import AXES
 
@@ -34,8 +35,21 @@ CONTROLLERS = ("p+ffw", "gpc")
 _REPO = Path(__file__).resolve().parents[2]
 TOOL_KINDS = ("ball", "toric", "flat")
 EXPORT_FORMATS = ("csv", "json", "none")
-CASE_KEYS = {"p0", "t0", "horizon", "k_l", "c0", "lambda_p", "lambda_f", "fixed_axes", "initial_kp", "initial_kf", "kglobal_min",
-             "fallback", "combination"}
+CASE_KEYS = {
+    "p0",
+    "t0",
+    "horizon",
+    "k_l",
+    "c0",
+    "lambda_p",
+    "lambda_f",
+    "fixed_axes",
+    "initial_kp",
+    "initial_kf",
+    "kglobal_min",
+    "fallback",
+    "combination",
+}
 GPC_KEYS = {"lambda", "n1", "n2", "nu", "c_factors", "a", "b"}
 #: K^global,min of Table 4.6 (the GPC experiment at Te = 1 ms): the default lower bound of a4/b4 with controller "gpc".
 GPC_KGLOBAL_MIN = 0.9
@@ -45,7 +59,7 @@ class JobError(ValueError):
     """An invalid job file: the message names the file and the offending key."""
 
 
-DEFAULT_TEMPLATE = '''\
+DEFAULT_TEMPLATE = """\
 # oga-rs job file (oga run JOB.toml). Every key is optional unless marked required.
 # Units: feed m/min, te s, lengths mm, angles deg, K^P m/min/mm (rotary rad/min/mrad).
 
@@ -126,7 +140,7 @@ directory = "oga-run"   # result folder (relative to the working directory)
 report = true           # write index.html + PNGs (needs matplotlib: pip install oga-rs[plot])
 export = "csv"          # per-sample gain table: "csv", "json" or "none"
 overwrite = false       # replace existing results
-'''
+"""
 
 
 def default_template() -> str:
@@ -189,7 +203,9 @@ class _Ctx:
             raise self.err(prefix + key, f"must be a table, got {type(v).__name__}")
         return v
 
-    def num(self, d: dict, key: str, default, prefix: str = "", *, positive: bool = False, minimum: float | None = None):
+    def num(
+        self, d: dict, key: str, default, prefix: str = "", *, positive: bool = False, minimum: float | None = None
+    ):
         if key not in d:
             return default
         v = d[key]
@@ -278,7 +294,21 @@ def parse_job(text: str, source: str | Path = "<job>", base_dir: Path | None = N
             n = text.count("\n") + (0 if text.endswith("\n") else 1)
             msg += f" (line {max(n, 1)}, the end of the file)"
         raise JobError(f"{src}: malformed TOML: {msg}") from None
-    top = {"machine", "part", "feed", "te", "tilt_deg", "yaw_deg", "controller", "gpc", "tool", "gains", "cases", "constraints", "outputs"}
+    top = {
+        "machine",
+        "part",
+        "feed",
+        "te",
+        "tilt_deg",
+        "yaw_deg",
+        "controller",
+        "gpc",
+        "tool",
+        "gains",
+        "cases",
+        "constraints",
+        "outputs",
+    }
     ctx.check_keys(d, top, "")
     if "part" not in d:
         raise JobError(f"{src}: missing required key `part` (the part program)")
@@ -293,7 +323,9 @@ def parse_job(text: str, source: str | Path = "<job>", base_dir: Path | None = N
                 return root / pp
         return base / pp
 
-    job = Job(source=Path(src) if src != "<job>" else None, machine="mikron_ucp710", part=resolve(ctx.string(d, "part", "")))
+    job = Job(
+        source=Path(src) if src != "<job>" else None, machine="mikron_ucp710", part=resolve(ctx.string(d, "part", ""))
+    )
     machine = ctx.string(d, "machine", "mikron_ucp710")
     job.machine = machine if machine.lower() in ("mikron_ucp710", "mikron") else str(resolve(machine))
     job.feed = ctx.num(d, "feed", 3.0, positive=True)
@@ -316,10 +348,10 @@ def parse_job(text: str, source: str | Path = "<job>", base_dir: Path | None = N
             raise ctx.err("tool.r", f"must equal tool.R for a ball tool (R = {R:g}, r = {r:g})")
     elif kind == "toric":
         if R is None or r is None:
-            raise ctx.err("tool", "kind \"toric\" needs both R and r")
+            raise ctx.err("tool", 'kind "toric" needs both R and r')
     else:
         if R is None:
-            raise ctx.err("tool.R", "is required for kind \"flat\"")
+            raise ctx.err("tool.R", 'is required for kind "flat"')
         r = 0.0 if r is None else r
     if r is not None and R is not None and r > R:
         raise ctx.err("tool.r", f"= {r:g} mm exceeds tool.R = {R:g} mm")
@@ -346,8 +378,11 @@ def parse_job(text: str, source: str | Path = "<job>", base_dir: Path | None = N
             raise ctx.err("cases.run", f"lists {c!r} twice")
         seen.add(c)
         if job.controller == "gpc" and g not in ("fixed", "global"):
-            raise ctx.err("cases.run", f"lists {c!r}, but the GPC (RST) controller has no K^P or K^F: "
-                                       f"with controller = \"gpc\" only r0, a4 and b4 exist (Ch.4 §3.2)")
+            raise ctx.err(
+                "cases.run",
+                f"lists {c!r}, but the GPC (RST) controller has no K^P or K^F: "
+                f'with controller = "gpc" only r0, a4 and b4 exist (Ch.4 §3.2)',
+            )
         specs.append(CaseSpec(c, method, g))
     allowed_cases = {"run", "r0"} | {f"{m}{i}" for m in "ab" for i in CASE_GAINS}
     ctx.check_keys(cases, allowed_cases, "cases.")
@@ -365,7 +400,9 @@ def parse_job(text: str, source: str | Path = "<job>", base_dir: Path | None = N
             o["p0"] = ctx.integer(over, "p0", None, prefix, minimum=2)
         if "t0" in over and isinstance(over["t0"], str):
             if over["t0"] != "sweep":
-                raise ctx.err(prefix + "t0", f"must be a number in (0, 1] (2.55) or \"sweep\" (Table 3.8), got {over['t0']!r}")
+                raise ctx.err(
+                    prefix + "t0", f'must be a number in (0, 1] (2.55) or "sweep" (Table 3.8), got {over["t0"]!r}'
+                )
             o["t0"] = "sweep"
         elif "t0" in over:
             t0 = ctx.num(over, "t0", None, prefix, positive=True)
@@ -375,7 +412,9 @@ def parse_job(text: str, source: str | Path = "<job>", base_dir: Path | None = N
         if "fallback" in over:
             o["fallback"] = ctx.boolean(over, "fallback", False, prefix)
         if "combination" in over:
-            o["combination"] = ctx.string(over, "combination", "auto", prefix, choices=("auto", "exhaustive", "descent"))
+            o["combination"] = ctx.string(
+                over, "combination", "auto", prefix, choices=("auto", "exhaustive", "descent")
+            )
         if "horizon" in over:
             o["horizon"] = ctx.integer(over, "horizon", None, prefix, minimum=1)
         for k in ("k_l", "c0"):
@@ -414,32 +453,48 @@ def parse_job(text: str, source: str | Path = "<job>", base_dir: Path | None = N
 def _parse_gpc(d: dict, ctx: _Ctx, controller: str, te: float | None) -> dict[str, Any]:
     """The [gpc] table: design overrides of Table 4.5 / model (4.10)."""
     if "gpc" in d and controller != "gpc":
-        raise ctx.err("gpc", f"is given but `controller` = \"{controller}\"; set controller = \"gpc\" or remove the table")
+        raise ctx.err("gpc", f'is given but `controller` = "{controller}"; set controller = "gpc" or remove the table')
     g = ctx.table(d, "gpc")
     ctx.check_keys(g, GPC_KEYS, "gpc.")
     out: dict[str, Any] = {}
     if "lambda" in g:
         lam = g["lambda"]
-        out["lam"] = ctx.gains(g, "lambda", "gpc.") if isinstance(lam, dict) else ctx.num(g, "lambda", None, "gpc.", minimum=0.0)
+        out["lam"] = (
+            ctx.gains(g, "lambda", "gpc.") if isinstance(lam, dict) else ctx.num(g, "lambda", None, "gpc.", minimum=0.0)
+        )
     for k in ("n1", "n2", "nu"):
         if k in g:
             out[k] = ctx.integer(g, k, None, "gpc.", minimum=1)
     for k in ("a", "b"):
         if k in g:
             v = g[k]
-            if not isinstance(v, list) or not v or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+            if (
+                not isinstance(v, list)
+                or not v
+                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
+            ):
                 raise ctx.err(f"gpc.{k}", f"must be a non-empty list of numbers, got {v!r}")
             out[k] = [float(x) for x in v]
     if ("a" in out) != ("b" in out):
         raise ctx.err("gpc", "needs both `a` and `b` (the model A y = B u(t-1)) or neither")
     if "c_factors" in g:
         v = g["c_factors"]
-        if not isinstance(v, list) or not v or not all(isinstance(f, list) and f and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in f) for f in v):
+        if (
+            not isinstance(v, list)
+            or not v
+            or not all(
+                isinstance(f, list) and f and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in f)
+                for f in v
+            )
+        ):
             raise ctx.err("gpc.c_factors", f"must be a list of polynomial factors (lists of numbers), got {v!r}")
         out["c_factors"] = [[float(x) for x in f] for f in v]
     if controller == "gpc" and "a" not in out and te is not None and abs(te - 0.001) > 1e-12:
-        raise ctx.err("te", f"= {te:g} s, but the default GPC model (4.10) is identified at Te = 0.001 s: "
-                            "set te = 0.001 or give gpc.a and gpc.b identified at this Te")
+        raise ctx.err(
+            "te",
+            f"= {te:g} s, but the default GPC model (4.10) is identified at Te = 0.001 s: "
+            "set te = 0.001 or give gpc.a and gpc.b identified at this Te",
+        )
     return out
 
 
@@ -449,11 +504,21 @@ def _gpc_controllers(job: Job, axes, te: float):
 
     g = dict(job.gpc)
     if "a" not in g and abs(te - 0.001) > 1e-12:
-        raise JobError(f"{job.source or '<job>'}: the default GPC model (4.10) is identified at Te = 0.001 s but the "
-                       f"setpoints are sampled at {te:g} s: set te = 0.001 or give gpc.a and gpc.b")
+        raise JobError(
+            f"{job.source or '<job>'}: the default GPC model (4.10) is identified at Te = 0.001 s but the "
+            f"setpoints are sampled at {te:g} s: set te = 0.001 or give gpc.a and gpc.b"
+        )
     try:
-        return design_table_4_5(tuple(axes), lam=g.get("lam"), a=g.get("a"), b=g.get("b"), n1=g.get("n1"), n2=g.get("n2"),
-                                nu=g.get("nu"), c_factors=g.get("c_factors"))
+        return design_table_4_5(
+            tuple(axes),
+            lam=g.get("lam"),
+            a=g.get("a"),
+            b=g.get("b"),
+            n1=g.get("n1"),
+            n2=g.get("n2"),
+            nu=g.get("nu"),
+            c_factors=g.get("c_factors"),
+        )
     except ValueError as e:
         raise JobError(f"{job.source or '<job>'}: [gpc] design failed: {e}") from None
 
@@ -501,7 +566,9 @@ def run_job(job: Job, *, progress: Callable[[str], Any] | None = None) -> dict[s
         machine = Machine.from_toml(mp)
     out = Path(job.output)
     if out.exists() and any(out.iterdir()) and not job.overwrite:
-        raise FileExistsError(f"{out} exists and is not empty; set outputs.overwrite = true or choose another directory")
+        raise FileExistsError(
+            f"{out} exists and is not empty; set outputs.overwrite = true or choose another directory"
+        )
     tool = Tool(job.tool["kind"], job.tool["R"], job.tool["r"])
     say("planning")
     t0 = time.perf_counter()
@@ -525,7 +592,9 @@ def run_job(job: Job, *, progress: Callable[[str], Any] | None = None) -> dict[s
             elif job.r0_mode == "search":
                 r0 = search.best_fixed(machine, setpoints, config=cfg, **common)
             else:
-                r0 = search.fixed(machine, setpoints, kp=job.initial_kp or None, kf=job.initial_kf or None, config=cfg, **common)
+                r0 = search.fixed(
+                    machine, setpoints, kp=job.initial_kp or None, kf=job.initial_kf or None, config=cfg, **common
+                )
             results["r0"] = r0
             continue
         o = dict(spec.overrides)
@@ -544,8 +613,17 @@ def run_job(job: Job, *, progress: Callable[[str], Any] | None = None) -> dict[s
         label = f"{'GPC+' if rst is not None else ''}OGA({spec.method}{spec.name[1]})"
         say(label)
         fn = search.oga_a if spec.method == "a" else search.oga_b
-        results[label] = fn(machine, setpoints, gains=spec.gains, fixed_axes=fixed_axes,
-                            initial_kp=kp0 or None, initial_kf=kf0 or None, config=cfg, rst=rst, **common)
+        results[label] = fn(
+            machine,
+            setpoints,
+            gains=spec.gains,
+            fixed_axes=fixed_axes,
+            initial_kp=kp0 or None,
+            initial_kf=kf0 or None,
+            config=cfg,
+            rst=rst,
+            **common,
+        )
     r0_mean = results["r0"].mean_abs_um if "r0" in results else None
     rows = [_row(name, res, None if name == "r0" else r0_mean) for name, res in results.items()]
     out.mkdir(parents=True, exist_ok=True)
@@ -566,5 +644,12 @@ def run_job(job: Job, *, progress: Callable[[str], Any] | None = None) -> dict[s
         from .report import write_report
 
         paths["report"] = str(write_report(results, out, machine, overwrite=job.overwrite))
-    return {"results": results, "rows": rows, "paths": paths, "samples": setpoints.height,
-            "plan_time_s": t_plan, "cycle_time_s": rep.cycle_time, "te": rep.te}
+    return {
+        "results": results,
+        "rows": rows,
+        "paths": paths,
+        "samples": setpoints.height,
+        "plan_time_s": t_plan,
+        "cycle_time_s": rep.cycle_time,
+        "te": rep.te,
+    }

@@ -33,7 +33,7 @@ __all__ = ["ikt", "fkt", "UNIT_TOLERANCE"]
 UNIT_TOLERANCE = 1e-4
 
 
-def _core_of(machine: Any) -> "_core.MachineCore":
+def _core_of(machine: Any) -> _core.MachineCore:
     core = getattr(machine, "_core", machine)
     if not isinstance(core, _core.MachineCore):
         raise TypeError(f"expected an oga_rs.Machine, got {type(machine).__name__}")
@@ -49,7 +49,7 @@ def _as_rows(a: Any, width: int, name: str, columns: str) -> np.ndarray:
     return np.ascontiguousarray(arr)
 
 
-def ikt(machine: "Machine", cl_u: Any, previous: Any = None) -> np.ndarray:
+def ikt(machine: Machine, cl_u: Any, previous: Any = None) -> np.ndarray:
     """Inverse kinematics.
 
     Parameters
@@ -76,7 +76,7 @@ def ikt(machine: "Machine", cl_u: Any, previous: Any = None) -> np.ndarray:
     return _core.ikt(_core_of(machine), rows, prev)
 
 
-def fkt(machine: "Machine", q: Any) -> np.ndarray:
+def fkt(machine: Machine, q: Any) -> np.ndarray:
     """Forward kinematics: ``q`` (N, 5) ``[X, Y, Z, A, C]`` (mm, deg) →
     (N, 6) ``[x, y, z, i, j, k]`` (workpiece C_L in mm, unit tool axis)."""
     rows = _as_rows(q, 5, "q", "[X, Y, Z, A, C]")

@@ -24,7 +24,8 @@ its integrator pole at z ≈ 1.00037 only because its coefficients are rounded.
 from __future__ import annotations
 
 import operator
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt

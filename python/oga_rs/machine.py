@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import os
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from . import _core
 
@@ -26,14 +27,14 @@ class Machine:
 
     __slots__ = ("_core", "_data", "source")
 
-    def __init__(self, core: "_core.MachineCore", source: str | None = None) -> None:
+    def __init__(self, core: _core.MachineCore, source: str | None = None) -> None:
         self._core = core
         self._data: dict[str, Any] = tomllib.loads(core.to_toml_str())
         self.source = source
 
     # ------------------------------------------------------------------ I/O
     @classmethod
-    def from_toml(cls, path: str | os.PathLike[str]) -> "Machine":
+    def from_toml(cls, path: str | os.PathLike[str]) -> Machine:
         """Load a machine TOML file. ``ValueError`` names the offending field."""
         p = Path(path)
         text = p.read_text(encoding="utf-8")
@@ -44,12 +45,12 @@ class Machine:
         return cls(core, source=str(p))
 
     @classmethod
-    def from_toml_text(cls, text: str, source: str | None = None) -> "Machine":
+    def from_toml_text(cls, text: str, source: str | None = None) -> Machine:
         """Parse a machine TOML text (as recorded in saved results)."""
         return cls(_core.MachineCore.from_toml_str(text), source=source or "TOML text")
 
     @classmethod
-    def mikron_ucp710(cls) -> "Machine":
+    def mikron_ucp710(cls) -> Machine:
         """The bundled Mikron UCP 710 (``fixtures/machines/mikron_ucp710.toml``)."""
         return cls(_core.MachineCore.mikron_ucp710(), source="mikron_ucp710 (bundled)")
 
@@ -63,7 +64,7 @@ class Machine:
         p.write_text(header + self._core.to_toml_str(), encoding="utf-8")
         return p
 
-    def with_values(self, values: Mapping[str, float]) -> "Machine":
+    def with_values(self, values: Mapping[str, float]) -> Machine:
         """A copy with dotted-path values replaced, e.g. ``{"axes.Y.velocity_pi.kp": 0.7}``."""
         core = self._core.with_values([(k, float(v)) for k, v in values.items()])
         return Machine(core, source=f"{self.source} (modified)")

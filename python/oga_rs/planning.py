@@ -111,7 +111,7 @@ def _table(peaks: np.ndarray, limits: np.ndarray) -> pl.DataFrame:
     )
 
 
-def utilisation(machine: "Machine", setpoints: Any, te: float | None = None, *, at_rest: bool = True) -> pl.DataFrame:
+def utilisation(machine: Machine, setpoints: Any, te: float | None = None, *, at_rest: bool = True) -> pl.DataFrame:
     """Per-axis utilisation of joint setpoints by the finite differences (2.30).
 
     ``setpoints``: a DataFrame with columns ``X, Y, Z, A, C`` (mm, deg), or an
@@ -140,7 +140,7 @@ def utilisation(machine: "Machine", setpoints: Any, te: float | None = None, *, 
     return _table(peaks, limits)
 
 
-def _machine_te(core: "_core.MachineCore") -> float:
+def _machine_te(core: _core.MachineCore) -> float:
     import tomllib
 
     return float(tomllib.loads(core.to_toml_str())["machine"]["te"])
@@ -155,7 +155,7 @@ def _row_label(df: pl.DataFrame, row: int) -> str:
 
 
 def plan(
-    machine: "Machine",
+    machine: Machine,
     toolpath: pl.DataFrame,
     feed: float = 3.0,
     te: float | None = None,

@@ -31,10 +31,10 @@ from __future__ import annotations
 import base64
 import html
 import io
-import json
 import re
+from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 import numpy as np
 import polars as pl
@@ -137,7 +137,9 @@ def _unit(machine: Machine, axis: str) -> tuple[str, str]:
 
 def _ref_joints(res) -> np.ndarray:
     r = res.response
-    return np.column_stack([r[f"{a}_ref"].to_numpy() if f"{a}_ref" in r.columns else r[a].to_numpy() for a in AXES]).astype(np.float64)
+    return np.column_stack(
+        [r[f"{a}_ref"].to_numpy() if f"{a}_ref" in r.columns else r[a].to_numpy() for a in AXES]
+    ).astype(np.float64)
 
 
 def _act_joints(res) -> np.ndarray:
@@ -184,7 +186,12 @@ def figure_names(names: Iterable[str]) -> list[str]:
     out = ["fig3_7_path.png", "fig3_21_compare.png", "fig3_24b_hist.png", "fig3_5_nichols.png"]
     for n in names:
         s = _slug(n)
-        out += [f"fig3_13_gains_{s}.png", f"fig3_15_kinematics_{s}.png", f"fig3_18_currents_{s}.png", f"fig3_24a_contour3d_{s}.png"]
+        out += [
+            f"fig3_13_gains_{s}.png",
+            f"fig3_15_kinematics_{s}.png",
+            f"fig3_18_currents_{s}.png",
+            f"fig3_24a_contour3d_{s}.png",
+        ]
     return out
 
 
@@ -215,8 +222,15 @@ def _fig_gains(plt, name, res):
     sched = res.schedule
     axes = [c[3:] for c in sched.columns if c.startswith("kp_")]
     kinds = [("kp", "K^P (m/min/mm)"), ("kf", "K^F")]
-    if any(f"kg_{a}" in sched.columns and np.ptp(sched[f"kg_{a}"].to_numpy()) > 0 or
-           (f"kg_{a}" in sched.columns and float(sched[f"kg_{a}"][0]) != 1.0) for a in axes) or res.gains == "global":
+    if (
+        any(
+            f"kg_{a}" in sched.columns
+            and np.ptp(sched[f"kg_{a}"].to_numpy()) > 0
+            or (f"kg_{a}" in sched.columns and float(sched[f"kg_{a}"][0]) != 1.0)
+            for a in axes
+        )
+        or res.gains == "global"
+    ):
         kinds.append(("kg", "K^global"))
     fig, ax = plt.subplots(len(kinds), 1, figsize=(10, 2.6 * len(kinds) + 0.6), sharex=True, squeeze=False)
     t = sched["t"].to_numpy()
@@ -318,8 +332,14 @@ def _fig_hist(plt, cases):
     bins = np.linspace(lo, hi, 51)
     for (name, res), c in zip(cases.items(), _COLORS):
         e = res.contour["eps_c"].to_numpy() * 1e3
-        ax.hist(e[np.isfinite(e)], bins=bins, histtype="step", lw=1.4, color=c,
-                label=f"{name} (mean |ε_C| {res.mean_abs_um:.2f} µm)")
+        ax.hist(
+            e[np.isfinite(e)],
+            bins=bins,
+            histtype="step",
+            lw=1.4,
+            color=c,
+            label=f"{name} (mean |ε_C| {res.mean_abs_um:.2f} µm)",
+        )
     ax.set_xlabel("ε_C (µm)")
     ax.set_ylabel("samples")
     ax.set_title("Histogram of the contour error (Fig 3.24b)")
@@ -363,7 +383,15 @@ def _fig_nichols(plt, cases, machine):
         try:
             mdl = identify_axis(machine, a)
         except Exception as exc:  # identification is best effort in a report
-            a_.text(0.5, 0.5, f"identification of {a} failed:\n{exc}", ha="center", va="center", transform=a_.transAxes, fontsize=8)
+            a_.text(
+                0.5,
+                0.5,
+                f"identification of {a} failed:\n{exc}",
+                ha="center",
+                va="center",
+                transform=a_.transAxes,
+                fontsize=8,
+            )
             continue
         kmax = float(mdl.kp_max.k_max)
         lo, hi = machine.kp_range(a)
@@ -393,19 +421,21 @@ def _metrics_rows(cases) -> list[dict[str, Any]]:
     for name, res in cases.items():
         util = res.utilisation
         m = res.metrics
-        rows.append({
-            "case": name,
-            "method": res.method,
-            "gains": res.gains,
-            "mean |ε_C| µm": res.mean_abs_um,
-            "RMS ε_C µm": float(m.get("rms_um", np.nan)),
-            "max |ε_C| µm": float(m.get("max_abs_um", np.nan)),
-            "p95 |ε_C| µm": float(m.get("p95_um", np.nan)),
-            "vs r0": None if ref is None or res is ref else 1.0 - res.mean_abs_um / ref.mean_abs_um,
-            "worst V/A/J util": max(float(util[c].max()) for c in ("v_util", "a_util", "j_util")),
-            "worst I/ΔI util": max(float(util[c].max()) for c in ("i_util", "di_util")),
-            "time s": float(res.wall_time_s),
-        })
+        rows.append(
+            {
+                "case": name,
+                "method": res.method,
+                "gains": res.gains,
+                "mean |ε_C| µm": res.mean_abs_um,
+                "RMS ε_C µm": float(m.get("rms_um", np.nan)),
+                "max |ε_C| µm": float(m.get("max_abs_um", np.nan)),
+                "p95 |ε_C| µm": float(m.get("p95_um", np.nan)),
+                "vs r0": None if ref is None or res is ref else 1.0 - res.mean_abs_um / ref.mean_abs_um,
+                "worst V/A/J util": max(float(util[c].max()) for c in ("v_util", "a_util", "j_util")),
+                "worst I/ΔI util": max(float(util[c].max()) for c in ("i_util", "di_util")),
+                "time s": float(res.wall_time_s),
+            }
+        )
     return rows
 
 
@@ -419,7 +449,9 @@ def _fmt(v: Any, key: str) -> str:
     return html.escape(str(v))
 
 
-def _html(title: str, rows: list[dict], sections: list[tuple[str, list[tuple[str, str, bytes]]]], notes: list[str]) -> str:
+def _html(
+    title: str, rows: list[dict], sections: list[tuple[str, list[tuple[str, str, bytes]]]], notes: list[str]
+) -> str:
     keys = list(rows[0].keys()) if rows else []
     head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)
     body = "".join("<tr>" + "".join(f"<td>{_fmt(r[k], k)}</td>" for k in keys) + "</tr>" for r in rows)
@@ -442,8 +474,10 @@ def _html(title: str, rows: list[dict], sections: list[tuple[str, list[tuple[str
         parts.append(f"<h2>{html.escape(heading)}</h2>")
         for fname, caption, png in figs:
             b64 = base64.b64encode(png).decode("ascii")
-            parts.append(f'<figure><img src="data:image/png;base64,{b64}" alt="{html.escape(fname)}" data-file="{html.escape(fname)}">'
-                         f"<figcaption>{html.escape(caption)} ({html.escape(fname)})</figcaption></figure>")
+            parts.append(
+                f'<figure><img src="data:image/png;base64,{b64}" alt="{html.escape(fname)}" data-file="{html.escape(fname)}">'
+                f"<figcaption>{html.escape(caption)} ({html.escape(fname)})</figcaption></figure>"
+            )
     parts.append("</body></html>")
     return "\n".join(parts)
 
@@ -505,26 +539,71 @@ def write_report(
     sections: list[tuple[str, list[tuple[str, str, bytes]]]] = []
     notes: list[str] = []
     with plt.rc_context({"axes.grid": True, "grid.alpha": 0.3, "font.size": 9}):
-        sections.append(("Along the path", [
-            ("fig3_7_path.png", "Curvature, feedrate and contour error along the reference path (Fig 3.7)", render(_fig_path(plt, cases, machine))),
-        ]))
-        sections.append(("Comparison of the cases", [
-            ("fig3_21_compare.png", "Feedrate, axis tracking errors and contour error (Figs 3.21, 3.22)", render(_fig_compare(plt, cases, machine))),
-            ("fig3_24b_hist.png", "Histogram of ε_C (Fig 3.24b)", render(_fig_hist(plt, cases))),
-        ]))
+        sections.append(
+            (
+                "Along the path",
+                [
+                    (
+                        "fig3_7_path.png",
+                        "Curvature, feedrate and contour error along the reference path (Fig 3.7)",
+                        render(_fig_path(plt, cases, machine)),
+                    ),
+                ],
+            )
+        )
+        sections.append(
+            (
+                "Comparison of the cases",
+                [
+                    (
+                        "fig3_21_compare.png",
+                        "Feedrate, axis tracking errors and contour error (Figs 3.21, 3.22)",
+                        render(_fig_compare(plt, cases, machine)),
+                    ),
+                    ("fig3_24b_hist.png", "Histogram of ε_C (Fig 3.24b)", render(_fig_hist(plt, cases))),
+                ],
+            )
+        )
         for name, res in cases.items():
             s = _slug(name)
             figs = [
-                (f"fig3_13_gains_{s}.png", f"{name}: gain schedules; dotted lines are OGA(a) horizon starts (Figs 3.13, 3.14)", render(_fig_gains(plt, name, res))),
-                (f"fig3_15_kinematics_{s}.png", f"{name}: velocity, acceleration and jerk against ±limits (Figs 3.15, 3.16)", render(_fig_kinematics(plt, name, res, machine))),
-                (f"fig3_18_currents_{s}.png", f"{name}: motor current and ΔI against limits (Fig 3.18)", render(_fig_currents(plt, name, res, machine))),
-                (f"fig3_24a_contour3d_{s}.png", f"{name}: ε_C along the C_C path (Fig 3.24a)", render(_fig_contour3d(plt, name, res))),
+                (
+                    f"fig3_13_gains_{s}.png",
+                    f"{name}: gain schedules; dotted lines are OGA(a) horizon starts (Figs 3.13, 3.14)",
+                    render(_fig_gains(plt, name, res)),
+                ),
+                (
+                    f"fig3_15_kinematics_{s}.png",
+                    f"{name}: velocity, acceleration and jerk against ±limits (Figs 3.15, 3.16)",
+                    render(_fig_kinematics(plt, name, res, machine)),
+                ),
+                (
+                    f"fig3_18_currents_{s}.png",
+                    f"{name}: motor current and ΔI against limits (Fig 3.18)",
+                    render(_fig_currents(plt, name, res, machine)),
+                ),
+                (
+                    f"fig3_24a_contour3d_{s}.png",
+                    f"{name}: ε_C along the C_C path (Fig 3.24a)",
+                    render(_fig_contour3d(plt, name, res)),
+                ),
             ]
             sections.append((f"Case {name}", figs))
-        sections.append(("Identified position loop", [
-            ("fig3_5_nichols.png", "Black–Nichols plot of K^P·G(z) for several K^P (Fig 3.5)", render(_fig_nichols(plt, cases, machine))),
-        ]))
-    notes.append(f"Machine: {machine.name} (Te = {machine.te * 1e3:g} ms). Figures use this machine's limits and kinematics.")
+        sections.append(
+            (
+                "Identified position loop",
+                [
+                    (
+                        "fig3_5_nichols.png",
+                        "Black–Nichols plot of K^P·G(z) for several K^P (Fig 3.5)",
+                        render(_fig_nichols(plt, cases, machine)),
+                    ),
+                ],
+            )
+        )
+    notes.append(
+        f"Machine: {machine.name} (Te = {machine.te * 1e3:g} ms). Figures use this machine's limits and kinematics."
+    )
     for _, figs in sections:
         for fname, _, png in figs:
             _atomic_write(out / fname, png)

@@ -26,9 +26,10 @@ from __future__ import annotations
 import json
 import time
 import warnings
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import polars as pl
@@ -166,7 +167,7 @@ class SearchResult:
         return p
 
     @classmethod
-    def load(cls, path: str | Path) -> "SearchResult":
+    def load(cls, path: str | Path) -> SearchResult:
         p = Path(path)
         meta_path = p / "result.json"
         if not meta_path.exists():
@@ -184,7 +185,6 @@ class SearchResult:
             wall_time_s=meta["wall_time_s"],
             config=meta["config"],
         )
-
 
 
 #: Show a progress bar (fed by the Rust core's counter) during searches.
@@ -213,7 +213,13 @@ def _run_core(label: str, fn, *args, **kwargs):
         if SHOW_PROGRESS:
             from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-            progress_bar = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(), transient=True)
+            progress_bar = Progress(
+                TextColumn("{task.description}"),
+                BarColumn(),
+                TextColumn("{task.completed}/{task.total}"),
+                TimeElapsedColumn(),
+                transient=True,
+            )
             progress_bar.start()
             task = progress_bar.add_task(label, total=None)
         while worker.is_alive():
@@ -231,6 +237,7 @@ def _run_core(label: str, fn, *args, **kwargs):
     if "err" in box:
         raise box["err"]
     return box["out"]
+
 
 # ------------------------------------------------------------------ helpers
 def _joints(setpoints: pl.DataFrame) -> np.ndarray:
@@ -266,7 +273,7 @@ class WorseThanInitialWarning(UserWarning):
 WORSE_RTOL = 1e-9
 
 
-def _against_initial(result: "SearchResult", initial: tuple, fallback: bool) -> "SearchResult":
+def _against_initial(result: SearchResult, initial: tuple, fallback: bool) -> SearchResult:
     """Attach ``counts["vs_initial"]`` (mean |ε_C| relative to the simulated
     initial schedule, -0.2 = 20 % lower); warn when the search ended worse; with
     ``fallback`` return the initial schedule instead, flagged in ``counts``.
@@ -281,13 +288,31 @@ def _against_initial(result: "SearchResult", initial: tuple, fallback: bool) -> 
     result.counts["fallback"] = False
     worse = end > start * (1.0 + WORSE_RTOL)
     if worse:
-        what = "returning the initial schedule (fallback=True)" if fallback else "pass fallback=True to get the initial schedule back, or try another T0 (t0=\"sweep\")"
-        warnings.warn(f"{result.method} {result.gains} ended at mean |eps_C| {end:.4f} µm, worse than its initial gains' {start:.4f} µm "
-                      f"({vs * 100:+.1f} %); {what}", WorseThanInitialWarning, stacklevel=3)
+        what = (
+            "returning the initial schedule (fallback=True)"
+            if fallback
+            else 'pass fallback=True to get the initial schedule back, or try another T0 (t0="sweep")'
+        )
+        warnings.warn(
+            f"{result.method} {result.gains} ended at mean |eps_C| {end:.4f} µm, worse than its initial gains' {start:.4f} µm "
+            f"({vs * 100:+.1f} %); {what}",
+            WorseThanInitialWarning,
+            stacklevel=3,
+        )
     if worse and fallback:
         counts = {**result.counts, "fallback": True, "searched_mean_abs_um": end, "vs_initial": 0.0}
-        return SearchResult(result.method, result.gains, schedule, response, ce, summary, util, counts, result.wall_time_s,
-                            {**result.config, "fallback": True})
+        return SearchResult(
+            result.method,
+            result.gains,
+            schedule,
+            response,
+            ce,
+            summary,
+            util,
+            counts,
+            result.wall_time_s,
+            {**result.config, "fallback": True},
+        )
     return result
 
 
@@ -314,8 +339,18 @@ def _reference(machine: Machine, q: np.ndarray, tool: Tool, tilt_deg: float, yaw
     """The contour reference with exactly the options `contour_error` uses."""
     clu = fkt(machine, q)
     w = default_window(te)
-    return _core.ContourReference(clu, tool.kind, tool.R, tool.r, float(tilt_deg), float(yaw_deg), estimator=estimator,
-                                  drop_standstill=True, window_back=w, window_ahead=w)
+    return _core.ContourReference(
+        clu,
+        tool.kind,
+        tool.R,
+        tool.r,
+        float(tilt_deg),
+        float(yaw_deg),
+        estimator=estimator,
+        drop_standstill=True,
+        window_back=w,
+        window_ahead=w,
+    )
 
 
 def _check_kinematic_feasibility(machine: Machine, q: np.ndarray, te: float, axes: Sequence[str]) -> None:
@@ -372,16 +407,35 @@ def horizon_starts(reference_cc: np.ndarray, c0: float = 0.02, min_length: float
     kappa_v = polyline_curvature(cc[idx])
     s_v = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(cc[idx], axis=0), axis=1))])
     table = portions(kappa_v, s_v, c0=c0)
-    starts = [int(idx[i]) for i, length in zip(table["i_start"].to_list(), table["length"].to_list()) if length >= min_length]
+    starts = [
+        int(idx[i]) for i, length in zip(table["i_start"].to_list(), table["length"].to_list()) if length >= min_length
+    ]
     starts = sorted(set(starts))
     if not starts or starts[0] != 0:
         starts = [0] + starts
     return starts
 
 
-def _finish(machine, setpoints, q, te, axes, kp_sched, kf_sched, kg_sched, tool, tilt_deg, yaw_deg, estimator, friction, rst=None):
+def _finish(
+    machine,
+    setpoints,
+    q,
+    te,
+    axes,
+    kp_sched,
+    kf_sched,
+    kg_sched,
+    tool,
+    tilt_deg,
+    yaw_deg,
+    estimator,
+    friction,
+    rst=None,
+):
     if rst is None:
-        response = simulate(machine, setpoints, kp=kp_sched, kf=kf_sched, kglobal=kg_sched, axes=axes, friction=friction)
+        response = simulate(
+            machine, setpoints, kp=kp_sched, kf=kf_sched, kglobal=kg_sched, axes=axes, friction=friction
+        )
     else:
         from .gpc import simulate_nonlinear
 
@@ -456,14 +510,37 @@ def best_fixed(
     kp = dict(zip(axes, out["kp"]))
     kf = dict(zip(axes, out["kf"]))
     kg = {a: 1.0 for a in axes}
-    schedule, response, ce, summary, util = _finish(machine, setpoints, q, te, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction)
+    schedule, response, ce, summary, util = _finish(
+        machine, setpoints, q, te, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction
+    )
     counts = {k: out[k] for k in ("method", "grid_sizes", "admissible_sizes", "simulations", "evaluations", "sweeps")}
     counts["core_metric_um"] = out["metric"] * 1000.0
-    res = SearchResult("r0", "fixed", schedule, response, ce, summary, util, counts, wall,
-                       {"dkp": dkp, "dkf": dkf, "coarse": list(coarse), "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, **_cfg(config), **_machine_record(machine)})
+    res = SearchResult(
+        "r0",
+        "fixed",
+        schedule,
+        response,
+        ce,
+        summary,
+        util,
+        counts,
+        wall,
+        {
+            "dkp": dkp,
+            "dkf": dkf,
+            "coarse": list(coarse),
+            "tool": asdict(tool),
+            "tilt_deg": tilt_deg,
+            "yaw_deg": yaw_deg,
+            **_cfg(config),
+            **_machine_record(machine),
+        },
+    )
     # The initial gains of r0 are Table 3.2's (the other searches' default start).
     kp_i, kf_i = _gain_maps(machine, axes, None, None)
-    initial = _finish(machine, setpoints, q, te, axes, kp_i, kf_i, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction)
+    initial = _finish(
+        machine, setpoints, q, te, axes, kp_i, kf_i, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction
+    )
     return _against_initial(res, initial, config.fallback)
 
 
@@ -486,7 +563,9 @@ def _rst_setup(machine, setpoints, rst, axes, config: OgaConfig):
     if config.kglobal_range is not None:
         ranges = {a: tuple(map(float, config.kglobal_range)) for a in axes}
     else:
-        ranges, _ = global_gain_range(machine, setpoints, rst, axes, kglobal_min=config.kglobal_min, friction=config.friction)
+        ranges, _ = global_gain_range(
+            machine, setpoints, rst, axes, kglobal_min=config.kglobal_min, friction=config.friction
+        )
     return [laws[a] for a in axes], ranges
 
 
@@ -517,40 +596,106 @@ def _gap_summary(rows: Sequence[tuple[int, float, float, float]], lengths: Mappi
     }
 
 
-def _run_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, fixed_axes, initial_kp, initial_kf, config, rst=None):
+def _run_oga(
+    method,
+    machine,
+    setpoints,
+    gains,
+    tool,
+    tilt_deg,
+    yaw_deg,
+    axes,
+    fixed_axes,
+    initial_kp,
+    initial_kf,
+    config,
+    rst=None,
+):
     """One OGA search, or the T0 sweep of Table 3.8 with ``config.t0 == "sweep"``;
     then ``vs_initial``, the warning and the fallback (on the sweep's best)."""
     t0 = config.t0
     if isinstance(t0, str):
         if t0 != "sweep":
-            raise ValueError(f"`t0` must be a number in (0, 1] or \"sweep\" (Table 3.8), got {t0!r}")
+            raise ValueError(f'`t0` must be a number in (0, 1] or "sweep" (Table 3.8), got {t0!r}')
         t_start = time.perf_counter()
         runs = []
         for i, value in enumerate(SWEEP_T0[method], start=1):
-            res, initial = _search_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, fixed_axes, initial_kp, initial_kf,
-                                       replace(config, t0=value), rst)
+            res, initial = _search_oga(
+                method,
+                machine,
+                setpoints,
+                gains,
+                tool,
+                tilt_deg,
+                yaw_deg,
+                axes,
+                fixed_axes,
+                initial_kp,
+                initial_kf,
+                replace(config, t0=value),
+                rst,
+            )
             runs.append((f"R{method}{i}", value, res))
         # Best mean |ε_C|; ties to the earlier T0 of Table 3.8.
         best = min(range(len(runs)), key=lambda i: (runs[i][2].mean_abs_um, i))
         res = runs[best][2]
         start = float(initial[3]["mean_abs_um"])
-        res.counts["t0_sweep"] = [{"case": name, "t0": value, "mean_abs_um": r.mean_abs_um, "vs_initial": r.mean_abs_um / start - 1.0 if start > 0 else 0.0,
-                                   "time_s": r.wall_time_s, "chosen": i == best} for i, (name, value, r) in enumerate(runs)]
+        res.counts["t0_sweep"] = [
+            {
+                "case": name,
+                "t0": value,
+                "mean_abs_um": r.mean_abs_um,
+                "vs_initial": r.mean_abs_um / start - 1.0 if start > 0 else 0.0,
+                "time_s": r.wall_time_s,
+                "chosen": i == best,
+            }
+            for i, (name, value, r) in enumerate(runs)
+        ]
         res.counts["t0"] = runs[best][1]
         res.config["t0_mode"] = "sweep"
         res.wall_time_s = time.perf_counter() - t_start
         return _against_initial(res, initial, config.fallback)
     if t0 is not None and not isinstance(t0, (int, float)):
-        raise ValueError(f"`t0` must be a number in (0, 1] or \"sweep\" (Table 3.8), got {t0!r}")
-    res, initial = _search_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, fixed_axes, initial_kp, initial_kf, config, rst)
+        raise ValueError(f'`t0` must be a number in (0, 1] or "sweep" (Table 3.8), got {t0!r}')
+    res, initial = _search_oga(
+        method,
+        machine,
+        setpoints,
+        gains,
+        tool,
+        tilt_deg,
+        yaw_deg,
+        axes,
+        fixed_axes,
+        initial_kp,
+        initial_kf,
+        config,
+        rst,
+    )
     return _against_initial(res, initial, config.fallback)
 
 
-def _search_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, fixed_axes, initial_kp, initial_kf, config, rst=None):
+def _search_oga(
+    method,
+    machine,
+    setpoints,
+    gains,
+    tool,
+    tilt_deg,
+    yaw_deg,
+    axes,
+    fixed_axes,
+    initial_kp,
+    initial_kf,
+    config,
+    rst=None,
+):
     if gains not in GAIN_CASES:
         raise ValueError(f"`gains` must be one of {GAIN_CASES}, got {gains!r}")
     if rst is not None and gains != "global":
-        raise ValueError(f"the RST (GPC) position controller has no K^P or K^F: only gains=\"global\" can be tuned (Ch.4 §3.2), got {gains!r}")
+        raise ValueError(
+            f'the RST (GPC) position controller has no K^P or K^F: only gains="global" can be tuned (Ch.4 §3.2), got {gains!r}'
+        )
     tool = tool or Tool.ball(5.0)
     q = _joints(setpoints)
     te = sample_period(setpoints["t"].to_numpy())
@@ -571,9 +716,14 @@ def _search_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes
         raise ValueError(f"T0 must lie in (0, 1] (2.55), got {t0}")
     kp0, kf0 = _gain_maps(machine, axes, initial_kp, initial_kf)
     for a in axes:
-        for name, v, (lo, hi) in (("initial_kp", kp0[a], machine.kp_range(a)), ("initial_kf", kf0[a], machine.kf_range(a))):
+        for name, v, (lo, hi) in (
+            ("initial_kp", kp0[a], machine.kp_range(a)),
+            ("initial_kf", kf0[a], machine.kf_range(a)),
+        ):
             if rst is None and not (lo - 1e-12 <= v <= hi + 1e-12):
-                raise ValueError(f"`{name}` for axis {a} = {v} is outside the admissible range [{lo}, {hi}] (Table 3.1)")
+                raise ValueError(
+                    f"`{name}` for axis {a} = {v} is outside the admissible range [{lo}, {hi}] (Table 3.1)"
+                )
     laws, kg_ranges = None, {}
     if rst is not None:
         laws, kg_ranges = _rst_setup(machine, setpoints, rst, axes, config)
@@ -619,18 +769,34 @@ def _search_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes
     kp = dict(zip(axes, out["kp"]))
     kf = dict(zip(axes, out["kf"]))
     kg = dict(zip(axes, out["kg"]))
-    schedule, response, ce, summary, util = _finish(machine, setpoints, q, te, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction, rst)
+    schedule, response, ce, summary, util = _finish(
+        machine, setpoints, q, te, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction, rst
+    )
     for a, x in zip(axes, out["x"]):
         # The search's own trajectory and the straight re-simulation must agree exactly.
         if not np.array_equal(np.asarray(x), response[a].to_numpy()):
             raise RuntimeError(f"internal error: search trajectory of axis {a} differs from its re-simulation")
-    counts = {k: out[k] for k in ("simulated_candidates", "evaluated_combinations", "infeasible_hold_instants", "decisions", "total_cost",
-                                  "exhaustive_decisions", "descent_decisions", "descent_sweeps")}
+    counts = {
+        k: out[k]
+        for k in (
+            "simulated_candidates",
+            "evaluated_combinations",
+            "infeasible_hold_instants",
+            "decisions",
+            "total_cost",
+            "exhaustive_decisions",
+            "descent_decisions",
+            "descent_sweeps",
+        )
+    }
     counts["combination"] = config.combination
-    counts["combination_method"] = ("exhaustive product" if out["descent_decisions"] == 0 else
-                                    f"block-coordinate descent over {'axes and pairs of axes' if config.descent_pairs else 'axes'} from the hold candidate and uniform-step seeds"
-                                    if out["exhaustive_decisions"] == 0 else
-                                    f"exhaustive product up to {config.exhaustive_limit} combinations, block-coordinate descent over axes above")
+    counts["combination_method"] = (
+        "exhaustive product"
+        if out["descent_decisions"] == 0
+        else f"block-coordinate descent over {'axes and pairs of axes' if config.descent_pairs else 'axes'} from the hold candidate and uniform-step seeds"
+        if out["exhaustive_decisions"] == 0
+        else f"exhaustive product up to {config.exhaustive_limit} combinations, block-coordinate descent over axes above"
+    )
     if config.gap_check:
         last = len(q) - 1
         if method == "b":
@@ -641,13 +807,40 @@ def _search_oga(method, machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes
         counts["gap"] = _gap_summary(out["gap"], lengths)
     counts["t0"] = t0
     counts["horizon_starts"] = starts
-    cfg = {**_cfg(config), **_machine_record(machine), "p0": p0, "t0": t0, "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, "axes": list(axes),
-           "fixed_axes": list(fixed_axes), "initial_kp": kp0, "initial_kf": kf0, "kglobal_ranges": {a: list(kg_ranges[a]) for a in axes},
-           **_controller_record(rst, axes)}
+    cfg = {
+        **_cfg(config),
+        **_machine_record(machine),
+        "p0": p0,
+        "t0": t0,
+        "tool": asdict(tool),
+        "tilt_deg": tilt_deg,
+        "yaw_deg": yaw_deg,
+        "axes": list(axes),
+        "fixed_axes": list(fixed_axes),
+        "initial_kp": kp0,
+        "initial_kf": kf0,
+        "kglobal_ranges": {a: list(kg_ranges[a]) for a in axes},
+        **_controller_record(rst, axes),
+    }
     if rst is not None:
         cfg["initial_kp"] = cfg["initial_kf"] = {}
     res = SearchResult(f"OGA({method})", gains, schedule, response, ce, summary, util, counts, wall, cfg)
-    initial = _finish(machine, setpoints, q, te, axes, kp0, kf0, {a: 1.0 for a in axes}, tool, tilt_deg, yaw_deg, config.estimator, config.friction, rst)
+    initial = _finish(
+        machine,
+        setpoints,
+        q,
+        te,
+        axes,
+        kp0,
+        kf0,
+        {a: 1.0 for a in axes},
+        tool,
+        tilt_deg,
+        yaw_deg,
+        config.estimator,
+        config.friction,
+        rst,
+    )
     return res, initial
 
 
@@ -658,8 +851,13 @@ def _controller_record(rst, axes) -> dict[str, Any]:
     from .gpc import rst_laws
 
     laws = rst_laws(rst, axes)
-    return {"controller": "gpc", "rst": {a: {"r": list(map(float, r)), "s": list(map(float, s_)), "t": list(map(float, t_)), "t_first_power": tfp}
-                                         for a, (r, s_, t_, tfp) in laws.items()}}
+    return {
+        "controller": "gpc",
+        "rst": {
+            a: {"r": list(map(float, r)), "s": list(map(float, s_)), "t": list(map(float, t_)), "t_first_power": tfp}
+            for a, (r, s_, t_, tfp) in laws.items()
+        },
+    }
 
 
 def oga_a(
@@ -680,7 +878,21 @@ def oga_a(
     """OGA(a) (§2.3.6.1): Algorithm 1 horizons from the reference curvature,
     template (2.46)-(2.49) with k_l, amplitude grid U_a (2.51) with p0 and T0.
     ``rst``: run the GPC/RST position controller instead of P + FFW (gains="global" only)."""
-    return _run_oga("a", machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, tuple(fixed_axes), initial_kp, initial_kf, config, rst)
+    return _run_oga(
+        "a",
+        machine,
+        setpoints,
+        gains,
+        tool,
+        tilt_deg,
+        yaw_deg,
+        axes,
+        tuple(fixed_axes),
+        initial_kp,
+        initial_kf,
+        config,
+        rst,
+    )
 
 
 def oga_b(
@@ -701,7 +913,21 @@ def oga_b(
     """OGA(b) (§2.3.6.2): fixed horizon N, first-step candidates W_a (2.60),
     keep the first gain (2.61), recede by one sample.
     ``rst``: run the GPC/RST position controller instead of P + FFW (gains="global" only)."""
-    return _run_oga("b", machine, setpoints, gains, tool, tilt_deg, yaw_deg, axes, tuple(fixed_axes), initial_kp, initial_kf, config, rst)
+    return _run_oga(
+        "b",
+        machine,
+        setpoints,
+        gains,
+        tool,
+        tilt_deg,
+        yaw_deg,
+        axes,
+        tuple(fixed_axes),
+        initial_kp,
+        initial_kf,
+        config,
+        rst,
+    )
 
 
 def fixed(
@@ -729,15 +955,48 @@ def fixed(
         raise ValueError("the RST (GPC) position controller has no K^P or K^F: do not pass `kp`/`kf` with `rst`")
     kp0, kf0 = _gain_maps(machine, axes, kp, kf)
     t0 = time.perf_counter()
-    schedule, response, ce, summary, util = _finish(machine, setpoints, q, te, axes, kp0, kf0, {a: float(kglobal) for a in axes}, tool, tilt_deg, yaw_deg,
-                                                    config.estimator, config.friction, rst)
+    schedule, response, ce, summary, util = _finish(
+        machine,
+        setpoints,
+        q,
+        te,
+        axes,
+        kp0,
+        kf0,
+        {a: float(kglobal) for a in axes},
+        tool,
+        tilt_deg,
+        yaw_deg,
+        config.estimator,
+        config.friction,
+        rst,
+    )
     if rst is not None:
         kp0, kf0 = {}, {}
     # Nothing is searched: the result is its own initial schedule.
     counts = {"initial_mean_abs_um": float(summary["mean_abs_um"]), "vs_initial": 0.0, "fallback": False}
-    return SearchResult("fixed", "fixed", schedule, response, ce, summary, util, counts, time.perf_counter() - t0,
-                        {"kp": kp0, "kf": kf0, "kglobal": float(kglobal), "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, **_cfg(config),
-                         **_machine_record(machine), **_controller_record(rst, axes)})
+    return SearchResult(
+        "fixed",
+        "fixed",
+        schedule,
+        response,
+        ce,
+        summary,
+        util,
+        counts,
+        time.perf_counter() - t0,
+        {
+            "kp": kp0,
+            "kf": kf0,
+            "kglobal": float(kglobal),
+            "tool": asdict(tool),
+            "tilt_deg": tilt_deg,
+            "yaw_deg": yaw_deg,
+            **_cfg(config),
+            **_machine_record(machine),
+            **_controller_record(rst, axes),
+        },
+    )
 
 
 def optimise(
@@ -749,7 +1008,7 @@ def optimise(
     yaw_deg: float = 0.0,
     axes: Sequence[str] | None = None,
     *,
-    warm_start: "SearchResult | None" = None,
+    warm_start: SearchResult | None = None,
     knots: int = 100,
     placement: str = "time",
     transition: int | None = None,
@@ -835,8 +1094,12 @@ def optimise(
         sch = warm_start.schedule
         missing = [c for a in axes for c in (f"kp_{a}", f"kf_{a}", f"kg_{a}") if c not in sch.columns]
         if missing or sch.height != n:
-            raise ValueError(f"`warm_start` does not match these setpoints (missing {missing}, {sch.height} vs {n} samples)")
-        warm = [np.ascontiguousarray(sch.select(f"kp_{a}", f"kf_{a}", f"kg_{a}").to_numpy(), dtype=np.float64) for a in axes]
+            raise ValueError(
+                f"`warm_start` does not match these setpoints (missing {missing}, {sch.height} vs {n} samples)"
+            )
+        warm = [
+            np.ascontiguousarray(sch.select(f"kp_{a}", f"kf_{a}", f"kg_{a}").to_numpy(), dtype=np.float64) for a in axes
+        ]
     else:
         kp0, kf0 = _gain_maps(machine, axes, None, None)
         warm = [np.tile([kp0[a], kf0[a], 1.0], (n, 1)).astype(np.float64) for a in axes]
@@ -846,17 +1109,41 @@ def optimise(
     s = setpoints["s"].to_numpy() if "s" in setpoints.columns else np.arange(n, dtype=np.float64)
     ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te)
     kg_ranges = [_kglobal_range(machine, a, float(w[0, 0]), float(w[0, 1]), config) for a, w in zip(axes, warm)]
-    options = {"knots": knots, "placement": placement, "transition": transition, "reversal_knots": reversal_knots,
-               "reversal_spacing": reversal_spacing, "step": step, "min_step": min_step,
-               "max_evaluations": max_evaluations, "refine": refine, "refine_fraction": refine_fraction, "min_gap": min_gap, "stages": stages,
-               "level_step": level_step, "expand": expand, "screen": screen, "rule": rule, "neighbourhood": neighbourhood, "objective": objective, "smooth": smooth}
+    options = {
+        "knots": knots,
+        "placement": placement,
+        "transition": transition,
+        "reversal_knots": reversal_knots,
+        "reversal_spacing": reversal_spacing,
+        "step": step,
+        "min_step": min_step,
+        "max_evaluations": max_evaluations,
+        "refine": refine,
+        "refine_fraction": refine_fraction,
+        "min_gap": min_gap,
+        "stages": stages,
+        "level_step": level_step,
+        "expand": expand,
+        "screen": screen,
+        "rule": rule,
+        "neighbourhood": neighbourhood,
+        "objective": objective,
+        "smooth": smooth,
+    }
     t0 = time.perf_counter()
     out = _run_core(
         "whole-trajectory optimisation",
         _core.search_optimise,
-        machine._core, ref, te, q, [float(v) for v in s], list(axes),
-        ["none" if a in fixed_axes else gains for a in axes], warm,
-        np.array([machine.kp_range(a) for a in axes]), np.array([machine.kf_range(a) for a in axes]),
+        machine._core,
+        ref,
+        te,
+        q,
+        [float(v) for v in s],
+        list(axes),
+        ["none" if a in fixed_axes else gains for a in axes],
+        warm,
+        np.array([machine.kp_range(a) for a in axes]),
+        np.array([machine.kf_range(a) for a in axes]),
         np.array(kg_ranges, dtype=np.float64),
         **options,
         friction=config.friction,
@@ -865,32 +1152,79 @@ def optimise(
     kp = dict(zip(axes, out["kp"]))
     kf = dict(zip(axes, out["kf"]))
     kg = dict(zip(axes, out["kg"]))
-    schedule, response, ce, summary, util = _finish(machine, setpoints, q, te, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction)
+    schedule, response, ce, summary, util = _finish(
+        machine, setpoints, q, te, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction
+    )
     for a, x in zip(axes, out["x"]):
         if not np.array_equal(np.asarray(x), response[a].to_numpy()):
             raise RuntimeError(f"internal error: optimised trajectory of axis {a} differs from its re-simulation")
     names = ("kp", "kf", "kg")
     sched = {"kp": kp, "kf": kf, "kg": kg}
     knot_table = []
-    for st, a, w, samples, offsets in zip(out["knot_stages"], out["knot_axes"], out["knot_which"], out["knot_samples"], out["knot_values"]):
+    for st, a, w, samples, offsets in zip(
+        out["knot_stages"], out["knot_axes"], out["knot_which"], out["knot_samples"], out["knot_values"]
+    ):
         col = np.asarray(sched[names[w]][axes[a]])
         for j, (k, off) in enumerate(zip(samples, offsets)):
             # The gain the knot holds once its transition is over (or at the next knot).
             nxt = samples[j + 1] - 1 if j + 1 < len(samples) else n - 1
             held = float(col[min(int(k) + transition, nxt)])
-            knot_table.append({"stage": st, "axis": axes[a], "gain": names[w], "knot": j, "sample": int(k), "offset": float(off), "value": held})
+            knot_table.append(
+                {
+                    "stage": st,
+                    "axis": axes[a],
+                    "gain": names[w],
+                    "knot": j,
+                    "sample": int(k),
+                    "offset": float(off),
+                    "value": held,
+                }
+            )
     counts = {k: out[k] for k in ("evaluations", "iterations", "accepted", "inadmissible", "levels", "screen_undone")}
     counts["inadmissible_by"] = dict(zip(("v", "a", "j", "i", "di"), out["violated"]))
-    counts.update({"initial_metric": out["initial_metric"], "metric": out["metric"], "knots": knot_table,
-                   "memory_samples": dict(out["memory"]), "history": list(out["history"])})
+    counts.update(
+        {
+            "initial_metric": out["initial_metric"],
+            "metric": out["metric"],
+            "knots": knot_table,
+            "memory_samples": dict(out["memory"]),
+            "history": list(out["history"]),
+        }
+    )
     if objective == "mean_abs":
-        counts.update({"initial_metric_um": out["initial_metric"] * 1000.0, "metric_um": out["metric"] * 1000.0,
-                       "history_um": [h * 1000.0 for h in out["history"]]})
-    cfg = {**options, "warm_start": None if warm_start is None else warm_start.method,
-           "warm_start_gains": None if warm_start is None else warm_start.gains,
-           "tool": asdict(tool), "tilt_deg": tilt_deg, "yaw_deg": yaw_deg, "axes": list(axes), "fixed_axes": list(fixed_axes),
-           **_cfg(config), **_machine_record(machine)}
+        counts.update(
+            {
+                "initial_metric_um": out["initial_metric"] * 1000.0,
+                "metric_um": out["metric"] * 1000.0,
+                "history_um": [h * 1000.0 for h in out["history"]],
+            }
+        )
+    cfg = {
+        **options,
+        "warm_start": None if warm_start is None else warm_start.method,
+        "warm_start_gains": None if warm_start is None else warm_start.gains,
+        "tool": asdict(tool),
+        "tilt_deg": tilt_deg,
+        "yaw_deg": yaw_deg,
+        "axes": list(axes),
+        "fixed_axes": list(fixed_axes),
+        **_cfg(config),
+        **_machine_record(machine),
+    }
     res = SearchResult("optimise", gains, schedule, response, ce, summary, util, counts, wall, cfg)
-    initial = _finish(machine, setpoints, q, te, axes, {a: w[:, 0] for a, w in zip(axes, warm)}, {a: w[:, 1] for a, w in zip(axes, warm)},
-                      {a: w[:, 2] for a, w in zip(axes, warm)}, tool, tilt_deg, yaw_deg, config.estimator, config.friction)
+    initial = _finish(
+        machine,
+        setpoints,
+        q,
+        te,
+        axes,
+        {a: w[:, 0] for a, w in zip(axes, warm)},
+        {a: w[:, 1] for a, w in zip(axes, warm)},
+        {a: w[:, 2] for a, w in zip(axes, warm)},
+        tool,
+        tilt_deg,
+        yaw_deg,
+        config.estimator,
+        config.friction,
+    )
     return _against_initial(res, initial, config.fallback)

@@ -16,7 +16,7 @@ import polars as pl
 from . import _core
 from .machine import AXES, Machine
 
-GainSpec = Union[None, float, Mapping[str, Union[float, Sequence[float], np.ndarray]]]
+GainSpec = Union[None, float, Mapping[str, float | Sequence[float] | np.ndarray]]
 
 #: Columns a setpoint DataFrame must have (ARCHITECTURE.md).
 SETPOINT_COLUMNS = ("t", "X", "Y", "Z", "A", "C")
@@ -47,13 +47,17 @@ def sample_period(t: np.ndarray, name: str = "t") -> float:
     return te
 
 
-def _gain_arrays(spec: GainSpec, name: str, axes: Sequence[str], n: int, default: Mapping[str, float]) -> dict[str, np.ndarray]:
+def _gain_arrays(
+    spec: GainSpec, name: str, axes: Sequence[str], n: int, default: Mapping[str, float]
+) -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {}
     if spec is not None and not isinstance(spec, Mapping):
         try:
             value = float(spec)  # type: ignore[arg-type]
         except (TypeError, ValueError):
-            raise ValueError(f"`{name}` must be a number or a mapping axis -> number/array, got {type(spec).__name__}") from None
+            raise ValueError(
+                f"`{name}` must be a number or a mapping axis -> number/array, got {type(spec).__name__}"
+            ) from None
         spec = {a: value for a in axes}
     spec = dict(spec or {})
     unknown = set(spec) - set(AXES)
@@ -70,8 +74,9 @@ def _gain_arrays(spec: GainSpec, name: str, axes: Sequence[str], n: int, default
     return out
 
 
-
-def setpoint_arrays(setpoints: pl.DataFrame, axes: Sequence[str]) -> tuple[list[str], np.ndarray, float, dict[str, np.ndarray]]:
+def setpoint_arrays(
+    setpoints: pl.DataFrame, axes: Sequence[str]
+) -> tuple[list[str], np.ndarray, float, dict[str, np.ndarray]]:
     """Validated inputs of a simulation: the axis list, time column, its
     period Te and the five joint setpoint arrays. Errors name the column and sample."""
     if not isinstance(setpoints, pl.DataFrame):
@@ -119,6 +124,7 @@ def response_frame(setpoints, t, refs, axes, results, kps, kfs, kgs) -> pl.DataF
         cols[f"kf_{a}"] = kfs[a]
         cols[f"kg_{a}"] = kgs[a]
     return pl.DataFrame(cols)
+
 
 def simulate(
     machine: Machine,
@@ -212,7 +218,13 @@ def velocity_step_response(
     if axis not in AXES:
         raise ValueError(f"unknown axis name {axis!r} (expected one of {', '.join(AXES)})")
     return _core.velocity_step_response(
-        machine._core, axis, float(amplitude), float(te), float(duration), friction=friction, saturate_current=saturate_current
+        machine._core,
+        axis,
+        float(amplitude),
+        float(te),
+        float(duration),
+        friction=friction,
+        saturate_current=saturate_current,
     )
 
 

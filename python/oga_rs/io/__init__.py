@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import polars as pl
 
@@ -103,8 +103,14 @@ def write_toolpath(
     tmp = Path(tmp_name)
     try:
         if fmt == "apt":
-            write_apt(df, tmp, decimals=decimals, comments=list(comments or []), partno=partno,
-                      cutter=tuple(cutter) if cutter else None)
+            write_apt(
+                df,
+                tmp,
+                decimals=decimals,
+                comments=list(comments or []),
+                partno=partno,
+                cutter=tuple(cutter) if cutter else None,
+            )
         elif fmt == "gcode":
             write_gcode(df, tmp, decimals=decimals, comments=list(comments or []))
         elif fmt == "csv":

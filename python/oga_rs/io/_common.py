@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import os
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import polars as pl
@@ -202,8 +202,7 @@ def _check_reversals(path, lines, xyz, rapid, angle_deg) -> None:
             if c < cos_lim:
                 turn = np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
                 raise ToolpathError(
-                    f"reversal spike: the path turns by {turn:.1f} deg at this block "
-                    f"(limit {angle_deg:g} deg)",
+                    f"reversal spike: the path turns by {turn:.1f} deg at this block (limit {angle_deg:g} deg)",
                     path,
                     int(lines[s]),
                 )

@@ -86,9 +86,7 @@ def _statements(text: str):
             yield start, stmt
 
 
-def read_apt(
-    path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG
-) -> pl.DataFrame:
+def read_apt(path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG) -> pl.DataFrame:
     """Read an APT/CL file; see the module docstring for the dialect."""
     text = Path(path).read_text(encoding="utf-8", errors="replace")
     scale = 1.0  # mm per file unit
@@ -116,16 +114,12 @@ def read_apt(
 
         if major == "GOTO":
             if len(args) not in (3, 6):
-                raise ToolpathError(
-                    f"GOTO needs 3 (x,y,z) or 6 (x,y,z,i,j,k) values, got {len(args)}", path, line
-                )
+                raise ToolpathError(f"GOTO needs 3 (x,y,z) or 6 (x,y,z,i,j,k) values, got {len(args)}", path, line)
             v = [_number(a, path, line, "GOTO") for a in args]
             if motion_scale is None:
                 motion_scale = scale
             elif scale != motion_scale:
-                raise ToolpathError(
-                    "unit mismatch: UNITS changed after motion in other units", path, units_set_at
-                )
+                raise ToolpathError("unit mismatch: UNITS changed after motion in other units", path, units_set_at)
             lines.append(line)
             xyz.append((v[0] * scale, v[1] * scale, v[2] * scale))
             ijk.append(tuple(v[3:6]) if len(v) == 6 else axis)  # type: ignore[arg-type]

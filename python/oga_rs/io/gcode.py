@@ -170,7 +170,9 @@ def _parse(path: str | os.PathLike[str]) -> tuple[list[_Block], str]:
                 rot[1] = v
                 seen_rot = True
             elif a == "B":
-                raise ToolpathError("B axis word: this machine has A and C rotary axes (B3= for a tool vector)", path, line)
+                raise ToolpathError(
+                    "B axis word: this machine has A and C rotary axes (B3= for a tool vector)", path, line
+                )
             elif a == "F":
                 if v <= 0:
                     raise ToolpathError(f"feed must be positive, got F{v:g}", path, line)
@@ -219,9 +221,7 @@ def _parse(path: str | os.PathLike[str]) -> tuple[list[_Block], str]:
     return blocks, form
 
 
-def read_gcode(
-    path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG
-) -> pl.DataFrame:
+def read_gcode(path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG) -> pl.DataFrame:
     """Read ISO G-code into the toolpath table (see the module docstring)."""
     blocks, form = _parse(path)
     lines = [b.line for b in blocks]
@@ -254,9 +254,7 @@ def read_gcode_joints(path: str | os.PathLike[str]) -> pl.DataFrame:
     """
     blocks, form = _parse(path)
     if form == "vector":
-        raise ToolpathError(
-            "tool-vector program (A3/B3/C3): no joint values; use read_toolpath", path, blocks[0].line
-        )
+        raise ToolpathError("tool-vector program (A3/B3/C3): no joint values; use read_toolpath", path, blocks[0].line)
     feed = [None if (b.rapid or math.isnan(b.feed_mm)) else b.feed_mm / 1000.0 for b in blocks]
     return pl.DataFrame(
         {
@@ -273,9 +271,7 @@ def read_gcode_joints(path: str | os.PathLike[str]) -> pl.DataFrame:
     )
 
 
-def write_gcode(
-    df: pl.DataFrame, path: Path, *, decimals: int = 6, comments: list[str] | None = None
-) -> None:
+def write_gcode(df: pl.DataFrame, path: Path, *, decimals: int = 6, comments: list[str] | None = None) -> None:
     """Siemens 840D tool-vector form: ``N.. G1 X Y Z A3= B3= C3= F`` with
     modal words left out when their printed value does not change (all three
     vector components are written whenever one changes)."""

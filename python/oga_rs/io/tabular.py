@@ -48,11 +48,7 @@ def _from_frame(df: pl.DataFrame, line_of: np.ndarray, path, reversal_angle) -> 
         raise ToolpathError(f"missing column(s) {', '.join(missing)}; need x, y, z, i, j, k", path, None)
     xyz = np.column_stack([_numeric(df, c, line_of, path, required=True) for c in "xyz"])
     ijk = np.column_stack([_numeric(df, c, line_of, path, required=True) for c in "ijk"])
-    feed = (
-        _numeric(df, "feed", line_of, path, required=False)
-        if "feed" in df.columns
-        else np.full(len(df), np.nan)
-    )
+    feed = _numeric(df, "feed", line_of, path, required=False) if "feed" in df.columns else np.full(len(df), np.nan)
     extra = df.select([c for c in df.columns if c not in TOOLPATH_COLUMNS])
     return finish(path, line_of, xyz, ijk, feed, None, extra, reversal_angle=reversal_angle)
 
