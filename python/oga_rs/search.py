@@ -41,6 +41,29 @@ from .kinematics import fkt
 from .machine import AXES, Machine
 from .simulation import sample_period, simulate, tracking_summary
 
+__all__ = [
+    "BEST_T0_A",
+    "BEST_T0_B",
+    "COMBINATIONS",
+    "EXHAUSTIVE_LIMIT",
+    "GAIN_CASES",
+    "MOVING_TOL",
+    "SWEEP_T0",
+    "TABLE_3_2_KF",
+    "TABLE_3_2_KP",
+    "WORSE_RTOL",
+    "OgaConfig",
+    "SearchResult",
+    "WorseThanInitialWarning",
+    "best_fixed",
+    "fixed",
+    "horizon_starts",
+    "moving_axes",
+    "oga_a",
+    "oga_b",
+    "optimise",
+]
+
 #: Best fixed gains of Table 3.2 (thesis part): the default initial gains (2.45).
 TABLE_3_2_KP = {"Y": 1.2, "Z": 1.8, "A": 1.0}
 TABLE_3_2_KF = {"Y": 0.9, "Z": 0.8, "A": 0.9}
@@ -65,32 +88,54 @@ GAIN_CASES = ("kp", "kf", "both", "global")
 class OgaConfig:
     """Search settings; defaults are Table 3.4 (and the best T0 of Table 3.9).
 
-    p0 : number of potential values per gain (2.53); OGA(a) 10, OGA(b) 5.
-    t0 : variation factor T0 (2.55); ``None`` takes the best case of Table 3.9;
-        ``"sweep"`` runs the five T0 of Table 3.8 for the method (Ra1-Ra5 = 1,
-        0.2, 0.1, 0.05, 0.01; Rb1-Rb5 = 0.1, 0.05, 0.01, 0.001, 0.0001) and
-        returns the best, the sweep in ``counts["t0_sweep"]``.
-    k_l : length of the sinusoidal part of OGA(a)'s template (2.48), 0.3.
-    horizon : OGA(b)'s fixed horizon N (2.6), 25 samples (0.144 s at 6 ms).
-    c0 : Algorithm 1's linear-portion curvature bound, 0.02 mm^-1.
-    lambda_p, lambda_f : weights of (2.24), 0.
-    fallback : when a search ends with a larger mean |ε_C| than its initial
-        gains (it always warns then, :class:`WorseThanInitialWarning`), return
-        the initial schedule instead, with ``counts["fallback"] = True``.
-    combination : how a decision searches the product of the axes' candidate
-        sets: ``"exhaustive"`` (every combination, exact; refused above 2e7),
-        ``"descent"`` (block-coordinate descent over the axes from the best
-        of the hold candidate and the seeds where every axis takes the same
-        grid steps: each axis's candidates with the others fixed, then, with
-        ``descent_pairs``, each pair of axes' product, repeated to a fixed
-        point; never worse than holding), ``"auto"`` (exhaustive up to
-        ``exhaustive_limit`` combinations per decision, descent above).
-        ``counts`` says how many decisions each took.
-    gap_check : at every descent decision also enumerate the product (when it
-        is at most 2e7) and report the gap to the exhaustive optimum in
-        ``counts["gap"]`` (slow: for checks on reduced problems).
-    kglobal_range : admissible K^global; ``None`` gives (4.4)-(4.5) per axis:
+    Attributes
+    ----------
+    p0 : int or None
+        Number of potential values per gain (2.53); ``None``: OGA(a) 10, OGA(b) 5.
+    t0 : float, "sweep" or None
+        Variation factor T0 (2.55), unitless; ``None`` takes the best case of Table 3.9;
+        ``"sweep"`` runs the five T0 of Table 3.8 for the method (Ra1-Ra5 = 1, 0.2, 0.1,
+        0.05, 0.01; Rb1-Rb5 = 0.1, 0.05, 0.01, 0.001, 0.0001) and returns the best, the
+        sweep in ``counts["t0_sweep"]``.
+    k_l : float
+        Length of the sinusoidal part of OGA(a)'s template (2.48), fraction of the horizon (0.3).
+    horizon : int
+        OGA(b)'s fixed horizon N (2.6), samples (25: 0.144 s at 6 ms).
+    c0 : float
+        Algorithm 1's linear-portion curvature bound, mm⁻¹ (0.02).
+    lambda_p, lambda_f : float
+        Weights of (2.24) (0).
+    fallback : bool
+        When a search ends with a larger mean |ε_C| (µm) than its initial gains (it always
+        warns then, :class:`WorseThanInitialWarning`), return the initial schedule instead,
+        with ``counts["fallback"] = True``.
+    combination : {"auto", "exhaustive", "descent"}
+        How a decision searches the product of the axes' candidate sets: ``"exhaustive"``
+        (every combination, exact; refused above 2e7), ``"descent"`` (block-coordinate
+        descent over the axes from the best of the hold candidate and the seeds where every
+        axis takes the same grid steps: each axis's candidates with the others fixed, then,
+        with ``descent_pairs``, each pair of axes' product, repeated to a fixed point; never
+        worse than holding), ``"auto"`` (exhaustive up to ``exhaustive_limit`` combinations
+        per decision, descent above). ``counts`` says how many decisions each took.
+    exhaustive_limit : int
+        Combinations per decision up to which ``"auto"`` enumerates them all (2e4).
+    descent_pairs : bool
+        The descent also searches each pair of axes' product (not only single axes).
+    gap_check : bool
+        At every descent decision also enumerate the product (when it is at most 2e7) and
+        report the gap to the exhaustive optimum, % of cost (2.23), in ``counts["gap"]``
+        (slow: for checks on reduced problems).
+    kglobal_range : (float, float) or None
+        Admissible K^global (unitless); ``None`` gives (4.4)-(4.5) per axis:
         [kglobal_min, min(K^P,max / K^P_0, K^F,max / K^F_0)] with the initial gains.
+    kglobal_min : float
+        Lower bound of K^global when ``kglobal_range`` is ``None``.
+    friction : bool
+        Coulomb + viscous friction in the drive model.
+    estimator : str
+        Feed-vector estimator of the contour error (``"exact"`` or ``"thesis"``).
+    brute_force : bool
+        Evaluate every candidate by a full simulation (reference for the fast path).
     """
 
     p0: int | None = None
@@ -115,7 +160,33 @@ class OgaConfig:
 @dataclass
 class SearchResult:
     """Outcome of a search: the per-sample gain schedule, the simulated
-    response with it, contour errors, metrics and bookkeeping."""
+    response with it, contour errors, metrics and bookkeeping.
+
+    Attributes
+    ----------
+    method : str
+        ``"fixed"`` (given gains), ``"r0"`` (best fixed gains), ``"OGA(a)"``,
+        ``"OGA(b)"`` or ``"optimise"``.
+    gains : str
+        The tuned gains (``"fixed"``, ``"kp"``, ``"kf"``, ``"both"``, ``"global"``).
+    schedule : polars.DataFrame
+        ``t`` (s) and ``kp_<axis>`` (m/min/mm; rotary rad/min/mrad),
+        ``kf_<axis>``, ``kg_<axis>`` (unitless) per sample.
+    response : polars.DataFrame
+        The simulated response (:func:`oga_rs.simulate`'s columns).
+    contour : polars.DataFrame
+        Per-sample contour errors (:func:`oga_rs.contour_error`, mm).
+    metrics : dict
+        :func:`oga_rs.contour_summary` of ε_C (µm).
+    utilisation : polars.DataFrame
+        Per-axis tracking errors and utilisations (:func:`oga_rs.simulation.tracking_summary`).
+    counts : dict
+        Search statistics (candidates, infeasible instants, ...).
+    wall_time_s : float
+        Wall time of the search, s.
+    config : dict
+        The settings, gains, tool, machine and controller the result was made with.
+    """
 
     method: str
     gains: str
@@ -226,7 +297,7 @@ def _run_core(label: str, fn, *args, **kwargs):
             worker.join(0.1)
             if progress_bar is not None:
                 done, total = _core.progress()
-                progress_bar.update(task, completed=done, total=total or None)
+                progress_bar.update(task, completed=done, total=total or None)  # pyright: ignore[reportArgumentType]
     except KeyboardInterrupt:
         _core.cancel()
         worker.join()
@@ -260,9 +331,21 @@ MOVING_TOL = 1e-6
 
 
 def moving_axes(setpoints: pl.DataFrame, tol: float = MOVING_TOL) -> tuple[str, ...]:
-    """The axes whose setpoints span more than ``tol`` (mm or deg); the default
-    axis set of every search."""
-    return tuple(a for a in AXES if float(setpoints[a].max() - setpoints[a].min()) > tol)
+    """The axes whose setpoints span more than ``tol``; the default axis set of every search.
+
+    Parameters
+    ----------
+    setpoints : polars.DataFrame
+        Joint setpoints ``X, Y, Z`` (mm), ``A, C`` (deg).
+    tol : float
+        Largest span (max - min) that still counts as not moving, mm or deg (``MOVING_TOL``, 1e-6).
+
+    Returns
+    -------
+    tuple of str
+        The moving axes, in the order X, Y, Z, A, C.
+    """
+    return tuple(a for a in AXES if float(setpoints[a].max() - setpoints[a].min()) > tol)  # pyright: ignore[reportOperatorIssue, reportArgumentType]
 
 
 class WorseThanInitialWarning(UserWarning):
@@ -378,15 +461,15 @@ def _gain_maps(machine: Machine, axes: Sequence[str], kp: Mapping[str, float] | 
             raise ValueError(f"`{name}`: unknown axis name(s) {sorted(unknown)}")
     out_p, out_f = {}, {}
     for a in axes:
-        out_p[a] = float(kp.get(a, TABLE_3_2_KP.get(a, machine.axis(a)["gains"]["kp_nominal"])))
-        out_f[a] = float(kf.get(a, TABLE_3_2_KF.get(a, machine.axis(a)["gains"]["kf_nominal"])))
+        out_p[a] = float(kp.get(a, TABLE_3_2_KP.get(a, machine.axis(a)["gains"]["kp_nominal"])))  # pyright: ignore[reportArgumentType]
+        out_f[a] = float(kf.get(a, TABLE_3_2_KF.get(a, machine.axis(a)["gains"]["kf_nominal"])))  # pyright: ignore[reportArgumentType]
     return out_p, out_f
 
 
 def _kglobal_range(machine: Machine, axis: str, kp0: float, kf0: float, config: OgaConfig) -> tuple[float, float]:
     """(4.3)-(4.5): K^global,max = min(K^P,max/K^P*, K^F,max/K^F*)."""
     if config.kglobal_range is not None:
-        return tuple(map(float, config.kglobal_range))
+        return tuple(map(float, config.kglobal_range))  # pyright: ignore[reportReturnType]
     hi_p = machine.kp_range(axis)[1] / kp0 if kp0 > 0 else np.inf
     hi_f = machine.kf_range(axis)[1] / kf0 if kf0 > 0 else np.inf
     hi = float(min(hi_p, hi_f))
@@ -400,7 +483,22 @@ def horizon_starts(reference_cc: np.ndarray, c0: float = 0.02, min_length: float
     the reference C_C path, one C_C point per setpoint sample. Standstill
     samples (repeated points) take the curvature of the last moving sample.
     Portions shorter than ``min_length`` mm (the curvature of the few µm-long
-    steps of a final deceleration is noise) are merged into the previous one."""
+    steps of a final deceleration is noise) are merged into the previous one.
+
+    Parameters
+    ----------
+    reference_cc : numpy.ndarray (N, 3)
+        Reference contact points C_C, one per setpoint sample, mm.
+    c0 : float
+        Curvature bound of the linear portions, mm⁻¹.
+    min_length : float
+        Shortest portion kept on its own, mm.
+
+    Returns
+    -------
+    list of int
+        Sample indices where the horizons start (the first is 0).
+    """
     cc = np.asarray(reference_cc, dtype=np.float64)
     moved = np.concatenate([[True], np.linalg.norm(np.diff(cc, axis=0), axis=1) > 1e-9])
     idx = np.flatnonzero(moved)
@@ -478,8 +576,48 @@ def best_fixed(
     their product is at most ``exhaustive_limit``, otherwise searched on the
     coarse sub-grid (every ``coarse`` = (K^P, K^F)-th point; enumerated when
     that product is at most ``coarse_limit``, else a coordinate descent over
-    the axes from two seeds) and refined by an exact coordinate descent over
-    the axes on the full grid. ``result.counts["method"]`` names the path."""
+    the axes from seeds) and refined by an exact coordinate descent over the
+    axes on the full grid. ``result.counts["method"]`` names the path;
+    ``result.vs_initial`` compares with Table 3.2's gains (the other searches'
+    default start).
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine (drives, limits, K^P/K^F ranges of Table 3.1).
+    setpoints : polars.DataFrame
+        Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
+    tool : Tool, optional
+        The tool (default ``Tool.ball(5)``, mm).
+    tilt_deg, yaw_deg : float
+        Tool orientation θt, θn of Fig 1.3, deg.
+    axes : sequence of str, optional
+        Simulated axes (default: the moving ones, span > ``MOVING_TOL``).
+    dkp : float
+        Grid step of K^P, m/min/mm (0.1).
+    dkf : float
+        Grid step of K^F (0.01).
+    coarse : (int, int)
+        Coarse-grid strides (K^P, K^F steps) when the grid is too large to be exhaustive.
+    exhaustive_limit : int
+        Largest number of full-grid combinations searched exhaustively.
+    coarse_limit : int
+        Largest number of coarse-grid combinations enumerated; above it the coarse
+        stage is a coordinate descent over the axes (five axes).
+    config : OgaConfig
+        Search settings (Table 3.4; ``fallback`` applies).
+
+    Returns
+    -------
+    SearchResult
+        The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
+        response, contour errors (mm; metrics in µm) and bookkeeping.
+
+    Warns
+    -----
+    WorseThanInitialWarning
+        When the result's mean |ε_C| is above that of Table 3.2's gains.
+    """
     tool = tool or Tool.ball(5.0)
     q = _joints(setpoints)
     te = sample_period(setpoints["t"].to_numpy())
@@ -580,7 +718,7 @@ def _gap_summary(rows: Sequence[tuple[int, float, float, float]], lengths: Mappi
     Differences within the searches' tie tolerance (relative 1e-9, absolute
     TIE_ATOL_PER_POINT per point of the horizon, ``lengths[k]`` points) count as 0."""
     gaps = []
-    for k, hold, chosen, best in rows:
+    for k, _hold, chosen, best in rows:
         diff = chosen - best
         tol = 1e-9 * abs(best) + 2.0 * TIE_ATOL_PER_POINT * lengths[k]
         gaps.append(0.0 if diff <= tol else (100.0 * diff / best if best > 0 else float("inf")))
@@ -877,7 +1015,45 @@ def oga_a(
 ) -> SearchResult:
     """OGA(a) (§2.3.6.1): Algorithm 1 horizons from the reference curvature,
     template (2.46)-(2.49) with k_l, amplitude grid U_a (2.51) with p0 and T0.
-    ``rst``: run the GPC/RST position controller instead of P + FFW (gains="global" only)."""
+    ``rst``: run the GPC/RST position controller instead of P + FFW (gains="global" only).
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine (drives, limits, K^P/K^F ranges of Table 3.1).
+    setpoints : polars.DataFrame
+        Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
+    gains : {"kp", "kf", "both", "global"}
+        The tuned gains: case 1, 2, 3 or 4 (a1..a4 / b1..b4).
+    tool : Tool, optional
+        The tool (default ``Tool.ball(5)``, mm).
+    tilt_deg, yaw_deg : float
+        Tool orientation θt, θn of Fig 1.3, deg.
+    axes : sequence of str, optional
+        Simulated axes (default: the moving ones).
+    fixed_axes : sequence of str
+        Axes that keep their initial gains.
+    initial_kp, initial_kf : mapping of str to float, optional
+        Initial gains (2.45), K^P in m/min/mm (rotary rad/min/mrad), K^F
+        unitless; absent axes take Table 3.2's (else the machine's nominal ones).
+    config : OgaConfig
+        Search settings (Table 3.4).
+    rst : RST or mapping, optional
+        Run the GPC/RST position controller of Ch.4 §3 instead of P + FFW
+        (``gains="global"`` only).
+
+    Returns
+    -------
+    SearchResult
+        The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
+        response, contour errors (mm; metrics in µm) and bookkeeping.
+
+    Warns
+    -----
+    WorseThanInitialWarning
+        When the result's mean |ε_C| (µm) is above that of its initial gains
+        (``config.fallback=True`` then returns the initial schedule).
+    """
     return _run_oga(
         "a",
         machine,
@@ -912,7 +1088,45 @@ def oga_b(
 ) -> SearchResult:
     """OGA(b) (§2.3.6.2): fixed horizon N, first-step candidates W_a (2.60),
     keep the first gain (2.61), recede by one sample.
-    ``rst``: run the GPC/RST position controller instead of P + FFW (gains="global" only)."""
+    ``rst``: run the GPC/RST position controller instead of P + FFW (gains="global" only).
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine (drives, limits, K^P/K^F ranges of Table 3.1).
+    setpoints : polars.DataFrame
+        Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
+    gains : {"kp", "kf", "both", "global"}
+        The tuned gains: case 1, 2, 3 or 4 (a1..a4 / b1..b4).
+    tool : Tool, optional
+        The tool (default ``Tool.ball(5)``, mm).
+    tilt_deg, yaw_deg : float
+        Tool orientation θt, θn of Fig 1.3, deg.
+    axes : sequence of str, optional
+        Simulated axes (default: the moving ones).
+    fixed_axes : sequence of str
+        Axes that keep their initial gains.
+    initial_kp, initial_kf : mapping of str to float, optional
+        Initial gains (2.45), K^P in m/min/mm (rotary rad/min/mrad), K^F
+        unitless; absent axes take Table 3.2's (else the machine's nominal ones).
+    config : OgaConfig
+        Search settings (Table 3.4).
+    rst : RST or mapping, optional
+        Run the GPC/RST position controller of Ch.4 §3 instead of P + FFW
+        (``gains="global"`` only).
+
+    Returns
+    -------
+    SearchResult
+        The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
+        response, contour errors (mm; metrics in µm) and bookkeeping.
+
+    Warns
+    -----
+    WorseThanInitialWarning
+        When the result's mean |ε_C| (µm) is above that of its initial gains
+        (``config.fallback=True`` then returns the initial schedule).
+    """
     return _run_oga(
         "b",
         machine,
@@ -946,7 +1160,37 @@ def fixed(
     """Evaluate given fixed gains (no search), e.g. Table 3.2's or Table 3.3's.
     With ``rst`` the GPC/RST position controller runs instead of P + FFW, with
     the constant ``kglobal`` after it (``kp``/``kf`` must not be given): the
-    reference case f2a of Table 4.3 at K^global = 1."""
+    reference case f2a of Table 4.3 at K^global = 1.
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine (drives, limits, K^P/K^F ranges of Table 3.1).
+    setpoints : polars.DataFrame
+        Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
+    kp, kf : mapping of str to float, optional
+        The fixed gains, K^P in m/min/mm (rotary rad/min/mrad), K^F unitless;
+        absent axes take Table 3.2's (else the machine's nominal ones).
+    tool : Tool, optional
+        The tool (default ``Tool.ball(5)``, mm).
+    tilt_deg, yaw_deg : float
+        Tool orientation θt, θn of Fig 1.3, deg.
+    axes : sequence of str, optional
+        Simulated axes (default: the moving ones).
+    config : OgaConfig
+        Search settings (Table 3.4).
+    rst : RST or mapping, optional
+        Run the GPC/RST position controller of Ch.4 §3 instead of P + FFW
+        (``gains="global"`` only).
+    kglobal : float
+        Constant K^global after the RST controller (unitless).
+
+    Returns
+    -------
+    SearchResult
+        The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
+        response, contour errors (mm; metrics in µm) and bookkeeping.
+    """
     tool = tool or Tool.ball(5.0)
     q = _joints(setpoints)
     te = sample_period(setpoints["t"].to_numpy())
@@ -1081,6 +1325,69 @@ def optimise(
     than the warm start. ``counts`` holds the knot table, the measured drive
     memory (samples until a re-simulated state is bit-identical to the stored
     one again) and the search statistics.
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine (drives, limits, K^P/K^F ranges of Table 3.1).
+    setpoints : polars.DataFrame
+        Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
+    gains : {"kp", "kf", "both", "global"}
+        The tuned gains: case 1, 2, 3 or 4 (a1..a4 / b1..b4).
+    tool : Tool, optional
+        The tool (default ``Tool.ball(5)``, mm).
+    tilt_deg, yaw_deg : float
+        Tool orientation θt, θn of Fig 1.3, deg.
+    axes : sequence of str, optional
+        Simulated axes (default: the moving ones).
+    warm_start : SearchResult, optional
+        The base schedule (default: Table 3.2's gains).
+    knots : int
+        Knots per tuned gain.
+    placement : {"time", "arc"}
+        Knots at equal time or equal arc length.
+    transition : int, optional
+        Raised-cosine transition, samples.
+    reversal_knots : int
+        Extra knots at each velocity reversal.
+    reversal_spacing : int, optional
+        Spacing of the reversal knots, samples.
+    step, min_step : float
+        Initial and smallest pattern step, fractions of the gain range width.
+    max_evaluations : int
+        Largest number of trial evaluations.
+    refine : int
+        Refinement rounds.
+    refine_fraction : float
+        Fraction of knot intervals split per refinement.
+    min_gap : int
+        Shortest knot interval, samples.
+    stages : int
+        Knot layouts run in turn.
+    level_step : float
+        Step factor of each refinement.
+    expand : float
+        Step growth after a successful move.
+    screen : float
+        Early-stop tolerance of a trial's re-simulation (mm or deg, rad/s, A, V); 0: exact trials.
+    rule : {"per_sample", "reversal", "whole"}
+        Constraint rule against the warm start.
+    neighbourhood : int
+        Samples around each sample for ``rule="per_sample"``.
+    objective : {"mean_abs", "mean_square"}
+        mean |ε_C| (3.4) or mean ε_C².
+    smooth : float
+        Weight of the smoothness penalty (unitless).
+    fixed_axes : sequence of str
+        Axes that keep the warm start's gains.
+    config : OgaConfig
+        Search settings (Table 3.4).
+
+    Returns
+    -------
+    SearchResult
+        The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
+        response, contour errors (mm; metrics in µm) and bookkeeping.
     """
     if gains not in GAIN_CASES:
         raise ValueError(f"`gains` must be one of {GAIN_CASES}, got {gains!r}")
