@@ -306,6 +306,44 @@ fn descend<M: PathMetric>(
     (idx, v, evaluations, sweeps)
 }
 
+/// The best "common gains" point on the grid points `lists`: for every
+/// (K^P, K^F) of any axis's list, each axis at its point nearest it (grid steps
+/// as the unit, ties to the lowest index). Matched axis dynamics keep the
+/// contour error small, and a descent over one axis at a time cannot walk
+/// there (moving one axis alone breaks the match). Returns the point, its
+/// value and the evaluations.
+fn common_gains_seed<M: PathMetric>(
+    metric: &M,
+    joints_ref: &[[f64; 5]],
+    axes: &[FixedGridAxis],
+    grids: &[AxisGrid],
+    lists: &[Vec<usize>],
+    cfg: FixedGridConfig,
+) -> (Vec<usize>, f64, u64) {
+    let mut targets: Vec<(f64, f64)> =
+        grids.iter().zip(lists).flat_map(|(g, l)| l.iter().map(|&i| g.gains[i])).collect();
+    targets.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    targets.dedup();
+    let mut common: Vec<Vec<usize>> = targets
+        .iter()
+        .map(|&(kp, kf)| {
+            grids
+                .iter()
+                .zip(lists)
+                .map(|(g, list)| {
+                    let d =
+                        |i: &usize| ((g.gains[*i].0 - kp) / cfg.dkp).powi(2) + ((g.gains[*i].1 - kf) / cfg.dkf).powi(2);
+                    *list.iter().min_by(|a, b| d(a).total_cmp(&d(b)).then(a.cmp(b))).expect("grid lists are not empty")
+                })
+                .collect()
+        })
+        .collect();
+    common.dedup();
+    let values = evaluate_all(metric, joints_ref, axes, grids, &common, f64::INFINITY);
+    let ic = argmin(&values);
+    (common[ic].clone(), values[ic], values.len() as u64)
+}
+
 /// Step 1 when the coarse product is too large to enumerate: coordinate
 /// descent over single axes and pairs of axes on the coarse sub-grid from
 /// three seeds, the best end kept (the first on a tie): (a) each axis's coarse
@@ -354,32 +392,8 @@ fn coarse_descent<M: PathMetric>(
     let v_ind = evaluate_all(metric, joints_ref, axes, grids, &[independent.clone()], f64::INFINITY)[0];
     evaluations += 1;
     // (c): the targets are every coarse (K^P, K^F) of any axis.
-    let mut targets: Vec<(f64, f64)> =
-        grids.iter().zip(coarse).flat_map(|(g, l)| l.iter().map(|&i| g.gains[i])).collect();
-    targets.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-    targets.dedup();
-    let mut common: Vec<Vec<usize>> = targets
-        .iter()
-        .map(|&(kp, kf)| {
-            grids
-                .iter()
-                .zip(coarse)
-                .map(|(g, list)| {
-                    let d =
-                        |i: &usize| ((g.gains[*i].0 - kp) / cfg.dkp).powi(2) + ((g.gains[*i].1 - kf) / cfg.dkf).powi(2);
-                    *list
-                        .iter()
-                        .min_by(|a, b| d(a).total_cmp(&d(b)).then(a.cmp(b)))
-                        .expect("coarse lists are not empty")
-                })
-                .collect()
-        })
-        .collect();
-    common.dedup();
-    let values = evaluate_all(metric, joints_ref, axes, grids, &common, f64::INFINITY);
-    evaluations += values.len() as u64;
-    let ic = argmin(&values);
-    let (seed_c, v_c) = (common[ic].clone(), values[ic]);
+    let (seed_c, v_c, n) = common_gains_seed(metric, joints_ref, axes, grids, coarse, cfg);
+    evaluations += n;
     let mut best: Option<(Vec<usize>, f64)> = None;
     for (seed, v) in [(near, v_near), (independent, v_ind), (seed_c, v_c)] {
         let (i, val, n, _) = descend(metric, joints_ref, axes, grids, coarse, seed, v, true);
@@ -439,7 +453,7 @@ pub fn best_fixed<M: PathMetric>(
         evaluations += n;
         (idx, v, "exhaustive".to_string(), 0)
     } else {
-        // 1. coarse exhaustive.
+        // 1. the coarse sub-grid: enumerated, or a coordinate descent from seeds.
         let coarse: Vec<Vec<usize>> = axes
             .iter()
             .zip(&grids)
@@ -458,7 +472,8 @@ pub fn best_fixed<M: PathMetric>(
             })
             .collect();
         let coarse_product = coarse.iter().try_fold(1u64, |acc, l| acc.checked_mul(l.len() as u64));
-        let (seed, seed_v, step1) = if coarse_product.is_some_and(|p| p <= cfg.coarse_limit) {
+        let coarse_enumerated = coarse_product.is_some_and(|p| p <= cfg.coarse_limit);
+        let (seed, seed_v, step1) = if coarse_enumerated {
             let (idx, v, n) = exhaustive(metric, joints_ref, axes, &grids, &coarse);
             evaluations += n;
             (idx, v, "coarse-exhaustive")
@@ -468,8 +483,22 @@ pub fn best_fixed<M: PathMetric>(
             (idx, v, "coarse coordinate descent")
         };
         // 2. exact coordinate descent on the full grid.
-        let (idx, v, n, sweeps) = descend(metric, joints_ref, axes, &grids, &full_lists, seed, seed_v, false);
+        let (mut idx, mut v, n, mut sweeps) =
+            descend(metric, joints_ref, axes, &grids, &full_lists, seed, seed_v, false);
         evaluations += n;
+        if !coarse_enumerated {
+            // The coarse descent may end away from matched gains that lie between
+            // coarse points; a second descent starts from the best common-gains
+            // point of the full grid, the better end kept (the first on a tie).
+            let (seed, seed_v, n) = common_gains_seed(metric, joints_ref, axes, &grids, &full_lists, cfg);
+            evaluations += n;
+            let (i2, v2, n, s2) = descend(metric, joints_ref, axes, &grids, &full_lists, seed, seed_v, false);
+            evaluations += n;
+            sweeps += s2;
+            if v2 < v * (1.0 - TIE_RTOL) - METRIC_ATOL {
+                (idx, v) = (i2, v2);
+            }
+        }
         (idx, v, format!("{step1} + coordinate descent"), sweeps)
     };
     Ok(BestFixedOutcome {
