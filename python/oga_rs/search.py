@@ -356,12 +356,13 @@ class WorseThanInitialWarning(UserWarning):
 WORSE_RTOL = 1e-9
 
 
-def _against_initial(result: SearchResult, initial: tuple, fallback: bool) -> SearchResult:
+def _against_initial(result: SearchResult, initial: tuple, fallback: bool, stacklevel: int = 3) -> SearchResult:
     """Attach ``counts["vs_initial"]`` (mean |ε_C| relative to the simulated
     initial schedule, -0.2 = 20 % lower); warn when the search ended worse; with
     ``fallback`` return the initial schedule instead, flagged in ``counts``.
 
-    ``initial`` is the `_finish` tuple of the initial schedule."""
+    ``initial`` is the `_finish` tuple of the initial schedule; ``stacklevel``
+    makes the warning point at the caller of the public search function."""
     schedule, response, ce, summary, util = initial
     start = float(summary["mean_abs_um"])
     end = result.mean_abs_um
@@ -380,7 +381,7 @@ def _against_initial(result: SearchResult, initial: tuple, fallback: bool) -> Se
             f"{result.method} {result.gains} ended at mean |eps_C| {end:.4f} µm, worse than its initial gains' {start:.4f} µm "
             f"({vs * 100:+.1f} %); {what}",
             WorseThanInitialWarning,
-            stacklevel=3,
+            stacklevel=stacklevel,
         )
     if worse and fallback:
         counts = {**result.counts, "fallback": True, "searched_mean_abs_um": end, "vs_initial": 0.0}
@@ -577,7 +578,8 @@ def best_fixed(
     coarse sub-grid (every ``coarse`` = (K^P, K^F)-th point; enumerated when
     that product is at most ``coarse_limit``, else a coordinate descent over
     the axes from seeds) and refined by an exact coordinate descent over the
-    axes on the full grid. ``result.counts["method"]`` names the path;
+    axes on the full grid (after a coarse descent, also from the best point
+    where every axis takes the same gains, the better end kept). ``result.counts["method"]`` names the path;
     ``result.vs_initial`` compares with Table 3.2's gains (the other searches'
     default start).
 
@@ -792,7 +794,7 @@ def _run_oga(
         res.counts["t0"] = runs[best][1]
         res.config["t0_mode"] = "sweep"
         res.wall_time_s = time.perf_counter() - t_start
-        return _against_initial(res, initial, config.fallback)
+        return _against_initial(res, initial, config.fallback, stacklevel=4)
     if t0 is not None and not isinstance(t0, (int, float)):
         raise ValueError(f'`t0` must be a number in (0, 1] or "sweep" (Table 3.8), got {t0!r}')
     res, initial = _search_oga(
@@ -810,7 +812,7 @@ def _run_oga(
         config,
         rst,
     )
-    return _against_initial(res, initial, config.fallback)
+    return _against_initial(res, initial, config.fallback, stacklevel=4)
 
 
 def _search_oga(
