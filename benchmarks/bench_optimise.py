@@ -79,7 +79,7 @@ def gap_rows(m: oga_rs.Machine, samples: int = 300) -> list[str]:
         )
         print(rows[-1], flush=True)
     t = time.perf_counter()
-    red = {"dkp": 1.0, "dkf": 0.4}
+    red = {"dkp": 0.5, "dkf": 0.4}
     exh = search.best_fixed(m, sp, exhaustive_limit=10**9, **red, **kw)
     t_exh = time.perf_counter() - t
     t = time.perf_counter()
@@ -87,7 +87,7 @@ def gap_rows(m: oga_rs.Machine, samples: int = 300) -> list[str]:
     t_desc = time.perf_counter() - t
     gap = (desc.counts["core_metric_um"] / exh.counts["core_metric_um"] - 1) * 100
     rows.append(
-        f"| r0 | grid ΔK^P = 1, ΔK^F = 0.4 ({exh.counts['evaluations']:,} combinations) | 1 | {gap:.3f} % | {gap:.3f} % | {gap:.3f} % | "
+        f"| r0 | grid ΔK^P = 0.5, ΔK^F = 0.4 ({exh.counts['evaluations']:,} combinations) | 1 | {gap:.3f} % | {gap:.3f} % | {gap:.3f} % | "
         f"{'1' if gap > 1e-9 else '0'} of 1 | — | {t_desc:.1f} (exhaustive {t_exh:.1f}) |"
     )
     print(rows[-1], flush=True)

@@ -16,6 +16,12 @@ from oga_rs import search
 ROOT = Path(__file__).resolve().parents[1]
 PART = ROOT / "fixtures" / "parts" / "thesis_like_yza.cl"
 
+#: OGA(b) on the short setpoints can end worse than its initial gains (each decision is
+#: never worse than holding over its horizon; the whole trajectory can be): the search says
+#: so with WorseThanInitialWarning (tested in tests/test_search_scalable.py). The tests of
+#: other properties below let that warning pass; any other warning is still an error.
+ENDS_WORSE_OK = pytest.mark.filterwarnings("ignore::oga_rs.search.WorseThanInitialWarning")
+
 
 @pytest.fixture(scope="module")
 def short_setpoints(machine):
@@ -25,6 +31,7 @@ def short_setpoints(machine):
     return sp.head(min(sp.height, 260))
 
 
+@ENDS_WORSE_OK
 def test_oga_b3_separable_equals_brute_force(machine, short_setpoints):
     """ARCHITECTURE.md: simulating each axis's candidates once and combining them gives
     exactly the schedule of simulating every combination (OGA(b3), p0 = 3)."""
@@ -48,6 +55,7 @@ def test_oga_a3_separable_equals_brute_force(machine, short_setpoints):
     assert a.counts["decisions"] == len(a.counts["horizon_starts"])
 
 
+@ENDS_WORSE_OK
 def test_schedules_stay_in_admissible_ranges(machine, short_setpoints):
     """(2.44): every scheduled gain lies in the Table 3.1 ranges; (4.4) for K^global."""
     r = search.oga_b(machine, short_setpoints, gains="both", config=search.OgaConfig(p0=5, t0=0.5, horizon=8))
@@ -61,6 +69,7 @@ def test_schedules_stay_in_admissible_ranges(machine, short_setpoints):
     assert g.schedule["kg_Y"].min() >= 0.5 - 1e-12 and g.schedule["kg_Y"].max() <= 1.2 + 1e-12
 
 
+@ENDS_WORSE_OK
 def test_fixed_axes_keep_their_gains(machine, short_setpoints):
     r = search.oga_b(
         machine, short_setpoints, gains="kf", fixed_axes=("Z",), config=search.OgaConfig(p0=5, t0=0.5, horizon=8)
@@ -104,6 +113,7 @@ def test_counts_report_decisions_candidates_and_hold_infeasible_instants(machine
     assert any(r.schedule[f"kf_{a}"].n_unique() > 1 for a in r.config["axes"])
 
 
+@ENDS_WORSE_OK
 def test_save_and_load_round_trip(machine, short_setpoints, tmp_path):
     r = search.oga_b(machine, short_setpoints, gains="kf", config=search.OgaConfig(p0=3, t0=0.1, horizon=6))
     p = r.save(tmp_path / "res")

@@ -70,9 +70,12 @@ def test_descent_never_worse_than_holding_and_its_gap_on_a_reduced_five_axis_pro
     assert c["evaluated_combinations"] < c["decisions"] * 9**5 / 50
 
 
+@pytest.mark.filterwarnings("ignore::oga_rs.search.WorseThanInitialWarning")
 def test_auto_combination_is_the_exhaustive_product_on_three_axes(machine, three_axis_short):
     """Below ``exhaustive_limit`` the default ("auto") enumerates every combination: the
-    schedule is bit for bit that of ``combination="exhaustive"`` (OGA(b3), p0 = 3)."""
+    schedule is bit for bit that of ``combination="exhaustive"`` (OGA(b3), p0 = 3). (These
+    short setpoints end a little worse than the initial gains, +5.5 % at T0 = 0.05: the
+    warning is not what this test checks.)"""
     base = dict(p0=3, t0=0.05, horizon=6)
     auto = search.oga_b(machine, three_axis_short, gains="both", config=search.OgaConfig(**base))
     exh = search.oga_b(
@@ -80,7 +83,7 @@ def test_auto_combination_is_the_exhaustive_product_on_three_axes(machine, three
     )
     assert auto.schedule.equals(exh.schedule)
     assert auto.counts["exhaustive_decisions"] == auto.counts["decisions"] and auto.counts["descent_decisions"] == 0
-    # And above it the descent takes over (limit 0), never worse than the start.
+    # And above it the descent takes over (limit 0), with fewer combinations evaluated.
     desc = search.oga_b(machine, three_axis_short, gains="both", config=search.OgaConfig(**base, exhaustive_limit=0))
     assert desc.counts["descent_decisions"] == desc.counts["decisions"]
     assert desc.counts["evaluated_combinations"] < auto.counts["evaluated_combinations"]
@@ -103,16 +106,25 @@ def test_oga_a3_runs_on_five_axes_and_exhaustive_still_names_the_limit(machine, 
         )
 
 
-def test_best_fixed_on_five_axes_against_the_exhaustive_grid(machine, five_axis_short):
-    """r0 (Ch.3 §1.3) on five axes on a reduced grid (ΔK^P = 1, ΔK^F = 0.4: 3 x 3 points per
-    axis, 9^5 = 59 049 combinations): the coordinate descent path (coarse descent from two
-    seeds, then the full grid) against full enumeration; gap reported in % of mean |ε_C|."""
-    kw = dict(tilt_deg=12.0, dkp=1.0, dkf=0.4)
+@pytest.mark.parametrize("dkp", [1.0, 0.5])
+def test_best_fixed_on_five_axes_against_the_exhaustive_grid(machine, five_axis_short, dkp):
+    """r0 (Ch.3 §1.3) on five axes on a reduced grid (ΔK^F = 0.4; ΔK^P = 1: 3 x 3 points per
+    axis, of which the relative rule admits 4, 9, 10, 1, 6 on these setpoints = 2160
+    combinations; ΔK^P = 0.5: 21 120): the coordinate descent path (coarse descent from
+    three seeds, then the full grid from its end and from the best common-gains point)
+    against full enumeration; gap in % of mean |ε_C|. At ΔK^P = 1 the optimum is every
+    axis at (K^P, K^F) = (2, 0.4), between coarse points: a descent from the coarse end
+    alone stopped 55 % above it."""
+    kw = dict(tilt_deg=12.0, dkp=dkp, dkf=0.4)
     exh = search.best_fixed(machine, five_axis_short, exhaustive_limit=10**9, **kw)
     desc = search.best_fixed(machine, five_axis_short, exhaustive_limit=0, coarse_limit=0, coarse=(2, 2), **kw)
     assert exh.counts["method"] == "exhaustive"
     assert desc.counts["method"] == "coarse coordinate descent + coordinate descent"
-    assert desc.counts["evaluations"] < exh.counts["evaluations"] / 10
+    if dkp == 0.5:
+        # a product large enough to show that the descent does not enumerate it
+        assert exh.counts["evaluations"] > 10_000
+        assert desc.counts["evaluations"] < exh.counts["evaluations"] / 10
+    assert desc.counts["evaluations"] < exh.counts["evaluations"]
     gap = desc.counts["core_metric_um"] / exh.counts["core_metric_um"] - 1.0
     assert gap >= -1e-9, "the exhaustive optimum must be the lowest"
     assert gap <= 0.01, f"gap {gap * 100:.2f} %"
