@@ -1,6 +1,7 @@
 """The `oga` CLI: demo, simulate, exit codes."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -63,6 +64,17 @@ def test_usage_errors_exit_2(tmp_path, capsys):
     assert main(["simulate", str(tmp_path / "missing.parquet"), "-o", str(tmp_path / "o.parquet")]) == 2
     assert main(["simulate", str(oga_rs.cli.DEMO_SETPOINTS), "-o", str(tmp_path / "o.parquet"), "--kp", "Y"]) == 2
     assert main(["nosuchcommand"]) == 2
+
+
+@pytest.mark.parametrize(
+    ("value", "message"), [("best", 'expected "sweep" or a number'), ("2", r"must lie in \(0, 1\]")]
+)
+def test_demo_t0_is_checked_before_anything_runs(value, message, tmp_path, capsys):
+    """`oga demo --t0`: "sweep" or T0 in (0, 1] (2.55); anything else is a usage error naming it."""
+    assert main(["demo", "--t0", value, "-o", str(tmp_path / "rep")]) == 2
+    err = capsys.readouterr().err
+    assert "--t0" in err and re.search(message, err)
+    assert not (tmp_path / "rep").exists()
 
 
 def test_runtime_error_exit_1(tmp_path, capsys):

@@ -62,6 +62,19 @@ def test_demo_is_a_job():
     assert demo_job(DEMO_PART, "mikron_ucp710", 3.0, DEMO_PART.parent, quick=False).r0_mode == "search"
 
 
+def test_demo_t0_goes_into_the_oga_cases():
+    """`oga demo --t0`: the T0 sweep of Table 3.8 by default, Table 3.9's best T0 (no override)
+    with --quick, an explicit value or "sweep" in either mode."""
+    full = demo_job(DEMO_PART, "mikron_ucp710", 3.0, DEMO_PART.parent, quick=False)
+    quick = demo_job(DEMO_PART, "mikron_ucp710", 3.0, DEMO_PART.parent, quick=True)
+    assert [c.overrides for c in full.cases[1:3]] == [{"t0": "sweep"}, {"t0": "sweep"}]
+    assert [c.overrides for c in quick.cases[1:3]] == [{}, {}]
+    for q in (False, True):
+        for t0 in (0.05, "sweep"):
+            job = demo_job(DEMO_PART, "mikron_ucp710", 3.0, DEMO_PART.parent, quick=q, t0=t0)
+            assert [c.overrides for c in job.cases[1:3]] == [{"t0": t0}, {"t0": t0}]
+
+
 def test_run_and_batch_give_the_same_results(short_part, tmp_path):
     """The same job through `run_job` and through a batch of one part: bit-identical
     contour errors (3.4), r0 at Table 3.2's gains, OGA started from r0's gains."""
@@ -85,3 +98,45 @@ def test_run_and_batch_give_the_same_results(short_part, tmp_path):
         assert row["mean_abs_um"] == out["results"][label].mean_abs_um
         back = SearchResult.load(row["result_path"])
         assert back.schedule.equals(out["results"][label].schedule)
+
+
+@pytest.fixture(scope="module")
+def forty_block_part(tmp_path_factory):
+    """The first 40 blocks of the thesis-like part: OGA(b2) at T0 = 0.5 ends far worse than
+    Table 3.2's gains there (each decision is never worse than holding; the trajectory is)."""
+    p = tmp_path_factory.mktemp("part40") / "forty.cl"
+    oga_rs.write_toolpath(oga_rs.read_toolpath(DEMO_PART).head(40), p)
+    return p
+
+
+def test_a_case_worse_than_its_start_is_reported_not_raised(forty_block_part, tmp_path):
+    """`run_job` catches WorseThanInitialWarning (pytest runs with filterwarnings=error, so an
+    uncaught one would fail here): the run finishes, `search_warnings` names the case with
+    both mean |ε_C| (3.4), the row carries vs_initial > 0; with `fallback = true` in the
+    case the initial schedule comes back, flagged, and equals r0's."""
+    cases = {"run": ["r0", "b2"], "r0": "initial", "b2": {"p0": 5, "t0": 0.5, "horizon": 8}}
+    outputs = {"report": False, "export": "none", "overwrite": True}
+    job = job_from_mapping(
+        {"cases": cases, "outputs": {**outputs, "directory": str(tmp_path / "a")}}, part=forty_block_part
+    )
+    out = run_job(job)
+    rows = {r["case"]: r for r in out["rows"]}
+    assert rows["r0"]["vs_initial"] == 0.0 and rows["r0"]["fallback"] is False
+    b2 = rows["OGA(b2)"]
+    assert b2["vs_initial"] > 0.0 and b2["fallback"] is False
+    assert len(out["search_warnings"]) == 1
+    assert out["search_warnings"][0].startswith("OGA(b2): OGA(b) kf ended at mean |eps_C|")
+    assert (
+        f"{b2['mean_abs_um']:.4f} µm, worse than its initial gains' {rows['r0']['mean_abs_um']:.4f} µm"
+        in (out["search_warnings"][0])
+    )
+
+    cases["b2"]["fallback"] = True
+    job = job_from_mapping(
+        {"cases": cases, "outputs": {**outputs, "directory": str(tmp_path / "b")}}, part=forty_block_part
+    )
+    out = run_job(job)
+    rows = {r["case"]: r for r in out["rows"]}
+    assert rows["OGA(b2)"]["fallback"] is True and rows["OGA(b2)"]["vs_initial"] == 0.0
+    assert len(out["search_warnings"]) == 1 and "returning the initial schedule" in out["search_warnings"][0]
+    assert out["results"]["OGA(b2)"].mean_abs_um == out["results"]["r0"].mean_abs_um

@@ -53,6 +53,9 @@ def test_numpy_contour_error_equals_the_metric(machine, short):
     np.testing.assert_allclose(eps, core, rtol=0, atol=1e-12)
 
 
+# These 60 samples end worse than the initial gains (+146 % at λ^F = 0, +26 % at 0.01):
+# the search says so with WorseThanInitialWarning; this test compares schedules only.
+@pytest.mark.filterwarnings("ignore::oga_rs.search.WorseThanInitialWarning")
 @pytest.mark.parametrize("lambda_f", [0.0, 0.01])
 def test_numpy_oga_b2_gives_the_core_schedule(machine, short, lambda_f):
     """OGA(b2), p0 = 3, T0 = 0.1, N = 8, λ^F of (2.24): the NumPy reference and

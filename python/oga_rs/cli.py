@@ -222,7 +222,7 @@ def _results_table(title: str, rows: list[dict]) -> _ResultsTable:
     return _ResultsTable(title, rows)
 
 
-def demo_job(part: Path, machine: str, feed: float, output: Path, quick: bool, t0: float | str = "sweep") -> Job:
+def demo_job(part: Path, machine: str, feed: float, output: Path, quick: bool, t0: float | str | None = None) -> Job:
     """The job ``oga demo`` runs: r0, OGA(a2), OGA(b3) and the optimiser on one part.
 
     Parameters
@@ -236,11 +236,13 @@ def demo_job(part: Path, machine: str, feed: float, output: Path, quick: bool, t
     output : path
         The result folder (replaced results, report).
     quick : bool
-        r0 at Table 3.2's gains instead of the best-fixed-gain search, and a
+        r0 at Table 3.2's gains instead of the best-fixed-gain search, Table
+        3.9's best T0 instead of the sweep (unless ``t0`` says otherwise), and a
         3000-trial budget for the optimiser.
-    t0 : float or "sweep"
+    t0 : float, "sweep" or None
         Variation factor T0 (2.55, unitless) of OGA(a2) and OGA(b3): ``"sweep"``
-        runs Table 3.8's five values per method and keeps the best.
+        runs Table 3.8's five values per method and keeps the best; ``None``:
+        ``"sweep"``, or Table 3.9's best T0 with ``quick``.
 
     Returns
     -------
@@ -250,10 +252,13 @@ def demo_job(part: Path, machine: str, feed: float, output: Path, quick: bool, t
     """
     from .pipeline import CaseSpec, Job
 
+    if t0 is None:
+        t0 = None if quick else "sweep"
+    oga = {} if t0 is None else {"t0": t0}
     cases = [
         CaseSpec("r0", "r0", "fixed"),
-        CaseSpec("a2", "a", "kf", {"t0": t0}),
-        CaseSpec("b3", "b", "both", {"t0": t0}),
+        CaseSpec("a2", "a", "kf", dict(oga)),
+        CaseSpec("b3", "b", "both", dict(oga)),
         CaseSpec("optimise", "optimise", "both", {"max_evaluations": 3000} if quick else {}),
     ]
     return Job(
@@ -642,13 +647,17 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--format", choices=_PART_FORMATS, help=_FORMAT_HELP)
     d.add_argument("--feed", type=float, default=3.0, help="programmed feed F_prog, m/min (default 3)")
     d.add_argument("-o", "--output", default="oga-report", help="result folder (default ./oga-report)")
-    d.add_argument("--quick", action="store_true", help="use Table 3.2's gains as r0 instead of searching them")
+    d.add_argument(
+        "--quick",
+        action="store_true",
+        help="use Table 3.2's gains as r0 instead of searching them, and Table 3.9's best T0 instead of the sweep",
+    )
     d.add_argument(
         "--t0",
         type=_t0_arg,
-        default="sweep",
+        default=None,
         help='variation factor T0 (2.55) of OGA(a2) and OGA(b3): "sweep" (default) runs Table 3.8\'s five values '
-        "and keeps the best; a number in (0, 1] runs that one",
+        "and keeps the best; a number in (0, 1] runs that one (default with --quick: Table 3.9's best T0)",
     )
     d.set_defaults(func=cmd_demo)
 
