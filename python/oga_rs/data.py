@@ -85,6 +85,11 @@ def part_path(name: str, kind: str = "cl") -> Path:
         ``"cl"``: the APT/CL tool path (tool centre C_L and axis, mm);
         ``"cc"``: its CSV of contact points C_C (mm) and surface normals.
 
+    Returns
+    -------
+    pathlib.Path
+        The file.
+
     Raises
     ------
     FileNotFoundError
@@ -102,12 +107,28 @@ def part_path(name: str, kind: str = "cl") -> Path:
 
 
 def machines() -> list[str]:
-    """Names of the bundled machine descriptions (TOML), sorted."""
+    """Names of the bundled machine descriptions (TOML), sorted.
+
+    Returns
+    -------
+    list of str
+        Names accepted by :func:`machine_path` and the ``--machine`` options.
+    """
     return _names("machines", ".toml")
 
 
 def machine_path(name: str) -> Path:
     """Path of a bundled machine TOML (for :meth:`oga_rs.Machine.from_toml`).
+
+    Parameters
+    ----------
+    name : str
+        A name from :func:`machines` (``".toml"`` may be given).
+
+    Returns
+    -------
+    pathlib.Path
+        The file.
 
     Raises
     ------
@@ -118,22 +139,66 @@ def machine_path(name: str) -> Path:
 
 
 def jobs() -> list[str]:
-    """Names of the bundled example job files (``oga run``), sorted."""
+    """Names of the bundled example job files (``oga run``), sorted.
+
+    Returns
+    -------
+    list of str
+        Names accepted by :func:`job_path` and ``oga run NAME``.
+    """
     return _names("jobs", ".toml")
 
 
 def job_path(name: str) -> Path:
-    """Path of a bundled example job file; its relative ``part`` paths point at the bundled parts."""
+    """Path of a bundled example job file; its relative ``part`` paths point at the bundled parts.
+
+    Parameters
+    ----------
+    name : str
+        A name from :func:`jobs` (``".toml"`` may be given).
+
+    Returns
+    -------
+    pathlib.Path
+        The file.
+
+    Raises
+    ------
+    FileNotFoundError
+        ``name`` is not bundled; the message lists the bundled names.
+    """
     return _path("jobs", name, ".toml", jobs())
 
 
 def setpoints() -> list[str]:
-    """Names of the bundled setpoint tables (Parquet: ``t`` in s, axes in mm / deg)."""
+    """Names of the bundled setpoint tables (Parquet: ``t`` in s, axes in mm / deg).
+
+    Returns
+    -------
+    list of str
+        Names accepted by :func:`setpoints_path`.
+    """
     return _names("setpoints", ".parquet")
 
 
 def setpoints_path(name: str = "demo_yza") -> Path:
-    """Path of a bundled setpoint table (default: the demo's smooth Y-Z-A motion at T_e = 6 ms)."""
+    """Path of a bundled setpoint table.
+
+    Parameters
+    ----------
+    name : str
+        A name from :func:`setpoints` (default: the demo's smooth Y-Z-A motion at T_e = 6 ms).
+
+    Returns
+    -------
+    pathlib.Path
+        The Parquet file (``t`` in s, ``X, Y, Z`` in mm, ``A, C`` in deg).
+
+    Raises
+    ------
+    FileNotFoundError
+        ``name`` is not bundled; the message lists the bundled names.
+    """
     return _path("setpoints", name, ".parquet", setpoints())
 
 
@@ -157,6 +222,11 @@ def resolve_part(spec: str | Path) -> Path:
     spec : str or path-like
         A path (used when the file exists) or a name from :func:`parts`.
 
+    Returns
+    -------
+    pathlib.Path
+        The part-program file.
+
     Raises
     ------
     FileNotFoundError
@@ -166,5 +236,21 @@ def resolve_part(spec: str | Path) -> Path:
 
 
 def resolve_machine(spec: str | Path) -> Path:
-    """An existing machine TOML file, or the bundled machine of that name (see :func:`resolve_part`)."""
+    """An existing machine TOML file, or the bundled machine of that name (see :func:`resolve_part`).
+
+    Parameters
+    ----------
+    spec : str or path-like
+        A path (used when the file exists) or a name from :func:`machines`.
+
+    Returns
+    -------
+    pathlib.Path
+        The machine TOML file.
+
+    Raises
+    ------
+    FileNotFoundError
+        Neither; the message names ``spec`` and lists the bundled machines.
+    """
     return _resolve(spec, "machine file", ".toml", machines(), machine_path)
