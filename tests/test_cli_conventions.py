@@ -95,7 +95,12 @@ def test_wide_terminal_keeps_one_row_per_case(short_part, tmp_path, capsys, monk
     monkeypatch.setenv("COLUMNS", "200")
     assert main(["demo", "--part", str(short_part), "--quick", "-o", str(tmp_path / "rep")]) == 0
     out = capsys.readouterr().out
-    rows = [ln for ln in out.splitlines() if ln.lstrip("│┃ ").startswith(("r0 ", "OGA(a2)", "OGA(b3)", "optimise"))]
+    # table lines only (the "r0 gains: ..." line after the table also starts with "r0 ")
+    rows = [
+        ln
+        for ln in out.splitlines()
+        if ln.startswith(("│", "┃")) and ln.lstrip("│┃ ").startswith(("r0 ", "OGA(a2)", "OGA(b3)", "optimise"))
+    ]
     assert len(rows) == 4
 
 
