@@ -88,7 +88,7 @@ def part_path(name: str, kind: str = "cl") -> Path:
     Returns
     -------
     pathlib.Path
-        The file.
+        The file (extracted to a temporary file for a zipped install).
 
     Raises
     ------
@@ -112,7 +112,7 @@ def machines() -> list[str]:
     Returns
     -------
     list of str
-        Names accepted by :func:`machine_path` and the ``--machine`` options.
+        Names accepted by :func:`machine_path` and ``--machine``.
     """
     return _names("machines", ".toml")
 
@@ -128,7 +128,7 @@ def machine_path(name: str) -> Path:
     Returns
     -------
     pathlib.Path
-        The file.
+        The machine file.
 
     Raises
     ------
@@ -160,7 +160,7 @@ def job_path(name: str) -> Path:
     Returns
     -------
     pathlib.Path
-        The file.
+        The job file.
 
     Raises
     ------
@@ -187,12 +187,13 @@ def setpoints_path(name: str = "demo_yza") -> Path:
     Parameters
     ----------
     name : str
-        A name from :func:`setpoints` (default: the demo's smooth Y-Z-A motion at T_e = 6 ms).
+        A name from :func:`setpoints` (default: the demo's smooth Y-Z-A
+        motion at T_e = 6 ms).
 
     Returns
     -------
     pathlib.Path
-        The Parquet file (``t`` in s, ``X, Y, Z`` in mm, ``A, C`` in deg).
+        The Parquet file.
 
     Raises
     ------
@@ -236,7 +237,7 @@ def resolve_part(spec: str | Path) -> Path:
 
 
 def resolve_machine(spec: str | Path) -> Path:
-    """An existing machine TOML file, or the bundled machine of that name (see :func:`resolve_part`).
+    """An existing machine TOML file, or the bundled machine of that name.
 
     Parameters
     ----------
@@ -246,7 +247,7 @@ def resolve_machine(spec: str | Path) -> Path:
     Returns
     -------
     pathlib.Path
-        The machine TOML file.
+        The machine file.
 
     Raises
     ------
