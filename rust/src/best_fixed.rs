@@ -238,6 +238,7 @@ fn exhaustive<M: PathMetric>(
 /// each axis in turn scans all its points with the others fixed and moves to
 /// the best when it is better beyond the tie tolerance, until a sweep changes
 /// nothing. Returns the point, its value, the evaluations and the sweeps.
+#[allow(clippy::too_many_arguments)]
 fn descend<M: PathMetric>(
     metric: &M,
     joints_ref: &[[f64; 5]],
@@ -373,7 +374,7 @@ fn coarse_descent<M: PathMetric>(
             *list.iter().min_by(|a, b| d(a).total_cmp(&d(b)).then(a.cmp(b))).expect("coarse lists are not empty")
         })
         .collect();
-    let v_near = evaluate_all(metric, joints_ref, axes, grids, &[near.clone()], f64::INFINITY)[0];
+    let v_near = evaluate_all(metric, joints_ref, axes, grids, std::slice::from_ref(&near), f64::INFINITY)[0];
     let mut evaluations = 1u64;
     let mut independent = near.clone();
     for a in 0..axes.len() {
@@ -398,7 +399,7 @@ fn coarse_descent<M: PathMetric>(
     for (seed, v) in [(near, v_near), (independent, v_ind), (seed_c, v_c)] {
         let (i, val, n, _) = descend(metric, joints_ref, axes, grids, coarse, seed, v, true);
         evaluations += n;
-        if best.as_ref().is_none_or(|(_, bv)| val < bv * (1.0 - TIE_RTOL) - METRIC_ATOL) {
+        if best.as_ref().map_or(true, |(_, bv)| val < bv * (1.0 - TIE_RTOL) - METRIC_ATOL) {
             best = Some((i, val));
         }
     }
