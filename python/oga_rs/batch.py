@@ -81,6 +81,8 @@ SCHEMA = {
     "mean_abs_um": pl.Float64,
     "max_abs_um": pl.Float64,
     "improvement": pl.Float64,
+    "vs_initial": pl.Float64,
+    "fallback": pl.Boolean,
     "time_s": pl.Float64,
     "status": pl.String,
     "error": pl.String,
@@ -273,6 +275,8 @@ def _error_row(name: str, path: Path, msg: str, time_s: float) -> dict[str, Any]
         "mean_abs_um": None,
         "max_abs_um": None,
         "improvement": None,
+        "vs_initial": None,
+        "fallback": None,
         "time_s": time_s,
         "status": "error",
         "error": msg,
@@ -304,7 +308,8 @@ def run_part(name: str, path: str, settings: Mapping[str, Any], out_dir: str, ke
     -------
     list of dict
         One row per case (``mean_abs_um``/``max_abs_um`` in µm, ``time_s`` in s,
-        ``improvement`` against the first case), also written to
+        ``improvement`` against the first case, ``vs_initial`` against the case's
+        initial gains, ``fallback``), also written to
         ``out_dir/<name>/done.json``. Never raises for a part failure: the part
         gets one row with ``status = "error"``.
     """
@@ -338,6 +343,8 @@ def run_part(name: str, path: str, settings: Mapping[str, Any], out_dir: str, ke
                     "mean_abs_um": float(mean),
                     "max_abs_um": float(res.metrics["max_abs_um"]),
                     "improvement": None if not rows or first_mean == 0 else 1.0 - mean / first_mean,
+                    "vs_initial": res.vs_initial,
+                    "fallback": bool(res.counts.get("fallback", False)),
                     "time_s": out["times"][case],
                     "status": "ok",
                     "error": None,
@@ -468,7 +475,8 @@ def run_batch(
     -------
     polars.DataFrame
         One row per part and case (``part, file, case, samples, mean_abs_um,
-        max_abs_um, improvement`` (vs the first case), ``time_s`` (s),
+        max_abs_um, improvement`` (vs the first case), ``vs_initial`` (vs the
+        case's initial gains, unitless), ``fallback``, ``time_s`` (s),
         ``status, error, result_path``); a failing part has one ``error`` row.
         The same table is in ``out_dir/batch_results.parquet``;
         :func:`last_run_counts` gives the parts run, skipped and failed.

@@ -130,6 +130,7 @@ _RESULT_COLUMNS = (
     ("mean |ε_C|\nµm", "mean |ε_C| µm"),
     ("max |ε_C|\nµm", "max |ε_C| µm"),
     ("vs r0", "vs r0"),
+    ("vs\ninitial", "vs initial"),
     ("worst\nV/A/J", "worst V/A/J util"),
     ("worst\nI, ΔI", "worst I, ΔI util"),
     ("hold-\ninfeasible", "hold-infeasible"),
@@ -147,11 +148,43 @@ def _result_cells(r: dict) -> list[str]:
         f"{r['mean_abs_um']:.3f}",
         f"{r['max_abs_um']:.2f}",
         "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
+        _vs_initial_cell(r.get("vs_initial"), bool(r.get("fallback"))),
         f"[{style}]{kin:.3f}[/{style}]",
         f"{cur:.3f}",
         str(r["hold_infeasible"]),
         f"{r['time_s']:.2f}",
     ]
+
+
+def _vs_initial_cell(vs: float | None, fallback: bool = False) -> str:
+    """Mean |ε_C| against the case's initial gains; red when the search ended worse than it started."""
+    from .search import WORSE_RTOL
+
+    if fallback:
+        return "[red]worse: initial kept[/red]"
+    if vs is None:
+        return "-"
+    text = f"{vs * 100:+.1f} %"
+    return f"[red]{text} worse[/red]" if vs > WORSE_RTOL else text
+
+
+def _show_search_warnings(notes: list[str], console: Console) -> None:
+    """The cases that ended worse than their initial gains (WorseThanInitialWarning), in red."""
+    for n in notes:
+        console.print(f"[red]worse than its start:[/red] {escape(n)}", highlight=False, soft_wrap=True)
+
+
+def _t0_arg(text: str) -> str | float:
+    """``--t0``: "sweep" or a number in (0, 1]."""
+    if text == "sweep":
+        return text
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected "sweep" or a number in (0, 1], got {text!r}') from None
+    if not 0.0 < v <= 1.0:
+        raise argparse.ArgumentTypeError(f"T0 must lie in (0, 1] (2.55), got {text}")
+    return v
 
 
 class _ResultsTable:
@@ -189,7 +222,7 @@ def _results_table(title: str, rows: list[dict]) -> _ResultsTable:
     return _ResultsTable(title, rows)
 
 
-def demo_job(part: Path, machine: str, feed: float, output: Path, quick: bool) -> Job:
+def demo_job(part: Path, machine: str, feed: float, output: Path, quick: bool, t0: float | str | None = None) -> Job:
     """The job ``oga demo`` runs: r0, OGA(a2), OGA(b3) and the optimiser on one part.
 
     Parameters
@@ -203,8 +236,13 @@ def demo_job(part: Path, machine: str, feed: float, output: Path, quick: bool) -
     output : path
         The result folder (replaced results, report).
     quick : bool
-        r0 at Table 3.2's gains instead of the best-fixed-gain search, and a
+        r0 at Table 3.2's gains instead of the best-fixed-gain search, Table
+        3.9's best T0 instead of the sweep (unless ``t0`` says otherwise), and a
         3000-trial budget for the optimiser.
+    t0 : float, "sweep" or None
+        Variation factor T0 (2.55, unitless) of OGA(a2) and OGA(b3): ``"sweep"``
+        runs Table 3.8's five values per method and keeps the best; ``None``:
+        ``"sweep"``, or Table 3.9's best T0 with ``quick``.
 
     Returns
     -------
@@ -214,10 +252,13 @@ def demo_job(part: Path, machine: str, feed: float, output: Path, quick: bool) -
     """
     from .pipeline import CaseSpec, Job
 
+    if t0 is None:
+        t0 = None if quick else "sweep"
+    oga = {} if t0 is None else {"t0": t0}
     cases = [
         CaseSpec("r0", "r0", "fixed"),
-        CaseSpec("a2", "a", "kf"),
-        CaseSpec("b3", "b", "both"),
+        CaseSpec("a2", "a", "kf", dict(oga)),
+        CaseSpec("b3", "b", "both", dict(oga)),
         CaseSpec("optimise", "optimise", "both", {"max_evaluations": 3000} if quick else {}),
     ]
     return Job(
@@ -241,7 +282,7 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
     _load_machine(args.machine)  # a missing machine file is a usage error before anything runs
     part = _part_path(args.part) if args.part else DEMO_PART
     out_dir = Path(args.output)
-    job = demo_job(part, args.machine or "mikron_ucp710", args.feed, out_dir, args.quick)
+    job = demo_job(part, args.machine or "mikron_ucp710", args.feed, out_dir, args.quick, args.t0)
     job.part_format = args.format
 
     def planned(machine, setpoints, report, t_plan):
@@ -263,6 +304,7 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
                 {
                     "part": str(part),
                     "warnings": out["warnings"],
+                    "search_warnings": out["search_warnings"],
                     "samples": out["samples"],
                     "cases": rows,
                     "output": str(out_dir),
@@ -274,6 +316,7 @@ def cmd_demo(args: argparse.Namespace, console: Console) -> int:
     if "report_skipped" in out["paths"]:
         console.print(f"[yellow]no report:[/yellow] {escape(out['paths']['report_skipped'])}")
     console.print(_results_table("Contour error (3.4) and constraint utilisation (1.0 = at the limit)", rows))
+    _show_search_warnings(out["search_warnings"], console)
     r0 = out["results"]["r0"]
     console.print(
         f"r0 gains: K^P = {gains_of(r0, 'kp')}, K^F = {gains_of(r0, 'kf')}; results in {out_dir}/"
@@ -403,6 +446,7 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
                     "job": str(jp),
                     "part": str(job.part),
                     "warnings": out["warnings"],
+                    "search_warnings": out["search_warnings"],
                     "samples": out["samples"],
                     "te": out["te"],
                     "cycle_time_s": out["cycle_time_s"],
@@ -419,6 +463,7 @@ def cmd_run(args: argparse.Namespace, console: Console) -> int:
         f"{job.part.name}: {out['samples']} setpoints at Te = {out['te'] * 1e3:g} ms, cycle {out['cycle_time_s']:.2f} s"
     )
     console.print(_results_table("Contour error (3.4) and constraint utilisation (1.0 = at the limit)", rows))
+    _show_search_warnings(out["search_warnings"], console)
     console.print(
         f"results in {job.output}/" + (f", report {out['paths']['report']}" if "report" in out["paths"] else "")
     )
@@ -552,7 +597,17 @@ def cmd_batch(args: argparse.Namespace, console: Console) -> int:
         print(json.dumps({"output": str(out / "batch_results.parquet"), **counts, "rows": df.to_dicts()}))
     else:
         table = Table(title=f"batch {lib} ({counts['parts']} parts, {counts['skipped']} skipped as done)")
-        for head in ("part", "case", "samples", "mean |ε_C| µm", "max |ε_C| µm", "vs first", "time s", "status"):
+        for head in (
+            "part",
+            "case",
+            "samples",
+            "mean |ε_C| µm",
+            "max |ε_C| µm",
+            "vs first",
+            "vs initial",
+            "time s",
+            "status",
+        ):
             table.add_column(head, justify="right")
         for r in df.iter_rows(named=True):
             ok = r["status"] == "ok"
@@ -563,6 +618,7 @@ def cmd_batch(args: argparse.Namespace, console: Console) -> int:
                 f"{r['mean_abs_um']:.3f}" if ok else "-",
                 f"{r['max_abs_um']:.2f}" if ok else "-",
                 "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
+                _vs_initial_cell(r.get("vs_initial"), bool(r.get("fallback"))),
                 f"{r['time_s']:.2f}",
                 "[green]ok[/green]" if ok else f"[red]error[/red] {r['error']}",
             )
@@ -591,7 +647,18 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--format", choices=_PART_FORMATS, help=_FORMAT_HELP)
     d.add_argument("--feed", type=float, default=3.0, help="programmed feed F_prog, m/min (default 3)")
     d.add_argument("-o", "--output", default="oga-report", help="result folder (default ./oga-report)")
-    d.add_argument("--quick", action="store_true", help="use Table 3.2's gains as r0 instead of searching them")
+    d.add_argument(
+        "--quick",
+        action="store_true",
+        help="use Table 3.2's gains as r0 instead of searching them, and Table 3.9's best T0 instead of the sweep",
+    )
+    d.add_argument(
+        "--t0",
+        type=_t0_arg,
+        default=None,
+        help='variation factor T0 (2.55) of OGA(a2) and OGA(b3): "sweep" (default) runs Table 3.8\'s five values '
+        "and keeps the best; a number in (0, 1] runs that one (default with --quick: Table 3.9's best T0)",
+    )
     d.set_defaults(func=cmd_demo)
 
     bb = sub.add_parser("bench", help="run the reproducible benchmark suites -> benchmarks/results/RESULTS.md")

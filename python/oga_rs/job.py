@@ -30,7 +30,7 @@ from typing import Any
 from . import data
 from .machine import AXES
 from .pipeline import BUNDLED_MACHINES, CASE_GAINS, GPC_KGLOBAL_MIN, CaseSpec, Job, JobError, run_job
-from .search import TABLE_3_2_KF, TABLE_3_2_KP, OgaConfig
+from .search import COMBINATIONS, TABLE_3_2_KF, TABLE_3_2_KP, OgaConfig
 
 __all__ = [
     "CASE_GAINS",
@@ -60,6 +60,8 @@ CASE_KEYS = {
     "initial_kp",
     "initial_kf",
     "kglobal_min",
+    "fallback",
+    "combination",
 }
 OPTIMISE_KEYS = {"max_evaluations", "fixed_axes"}
 GPC_KEYS = {"lambda", "n1", "n2", "nu", "c_factors", "a", "b"}
@@ -133,7 +135,10 @@ r0 = "search"
 # Per-case overrides of the OgaConfig defaults (Table 3.4), e.g.:
 [cases.a2]
 p0 = 10              # potential values per gain (2.53)
-# t0 = 0.1           # variation factor T0 (2.55); absent: Table 3.9's best
+t0 = "sweep"         # variation factor T0 (2.55): "sweep" runs Table 3.8's five values and keeps
+                     # the best; a number (e.g. 0.1) runs that one; absent: Table 3.9's best
+# fallback = false   # true: a search that ends worse than its initial gains returns them
+# combination = "auto"  # "exhaustive" | "descent": how the axes' candidates are combined
 k_l = 0.3            # sinusoidal part of the template (2.48)
 # c0 = 0.02          # Algorithm 1's linear-portion curvature bound, 1/mm
 # lambda_p = 0.0     # weights of (2.24)
@@ -143,6 +148,7 @@ k_l = 0.3            # sinusoidal part of the template (2.48)
 
 [cases.b3]
 p0 = 5
+t0 = "sweep"
 horizon = 25         # receding horizon N, samples
 
 # OgaConfig fields for every case, r0 included ([cases.*] overrides win), e.g.:
@@ -473,11 +479,21 @@ def job_from_mapping(
             o["max_evaluations"] = ctx.integer(over, "max_evaluations", None, prefix, minimum=1)
         if "p0" in over:
             o["p0"] = ctx.integer(over, "p0", None, prefix, minimum=2)
-        if "t0" in over:
+        if "t0" in over and isinstance(over["t0"], str):
+            if over["t0"] != "sweep":
+                raise ctx.err(
+                    prefix + "t0", f'must be a number in (0, 1] (2.55) or "sweep" (Table 3.8), got {over["t0"]!r}'
+                )
+            o["t0"] = "sweep"
+        elif "t0" in over:
             t0 = ctx.num(over, "t0", None, prefix, positive=True)
             if t0 > 1.0:
                 raise ctx.err(prefix + "t0", f"must lie in (0, 1] (2.55), got {t0:g}")
             o["t0"] = t0
+        if "fallback" in over:
+            o["fallback"] = ctx.boolean(over, "fallback", False, prefix)
+        if "combination" in over:
+            o["combination"] = ctx.string(over, "combination", "auto", prefix, choices=COMBINATIONS)
         if "horizon" in over:
             o["horizon"] = ctx.integer(over, "horizon", None, prefix, minimum=1)
         for k in ("k_l", "c0"):
@@ -527,6 +543,11 @@ def _parse_config(d: Mapping[str, Any], ctx: _Ctx) -> dict[str, Any]:
         if not isinstance(v, list) or len(v) != 2:
             raise ctx.err("config.kglobal_range", f"must be a list [low, high], got {v!r}")
         c["kglobal_range"] = tuple(float(x) for x in v)
+    t0 = c.get("t0")
+    if isinstance(t0, str) and t0 != "sweep":
+        raise ctx.err("config.t0", f'must be a number in (0, 1] (2.55) or "sweep" (Table 3.8), got {t0!r}')
+    if "combination" in c:
+        c["combination"] = ctx.string(c, "combination", "auto", "config.", choices=COMBINATIONS)
     try:
         OgaConfig(**c)
     except (TypeError, ValueError) as e:

@@ -23,6 +23,7 @@ against r0.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -229,7 +230,10 @@ def summary_row(case: str, res: SearchResult, r0_mean: float | None) -> dict[str
         ``improvement`` (1 - mean / r0's mean, unitless, or ``None``), the worst
         utilisation of each constraint over the simulated axes (``v_util``,
         ``a_util``, ``j_util``, ``i_util``, ``di_util``; 1.0 = at the limit),
-        ``hold_infeasible`` (instants) and ``time_s`` (wall time of the search, s).
+        ``hold_infeasible`` (instants), ``vs_initial`` (mean |ε_C| against the
+        case's simulated initial gains, unitless: -0.2 = 20 % lower, ``None`` when
+        unknown), ``fallback`` (the search ended worse and returned its initial
+        schedule, ``OgaConfig.fallback``) and ``time_s`` (wall time of the search, s).
     """
     util = res.utilisation
 
@@ -248,6 +252,8 @@ def summary_row(case: str, res: SearchResult, r0_mean: float | None) -> dict[str
         "i_util": worst("i_util"),
         "di_util": worst("di_util"),
         "hold_infeasible": int(res.counts.get("infeasible_hold_instants", 0)),
+        "vs_initial": res.vs_initial,
+        "fallback": bool(res.counts.get("fallback", False)),
         "time_s": res.wall_time_s,
     }
 
@@ -350,7 +356,10 @@ def run_job(
         order), ``rows`` (:func:`summary_row` dictionaries), ``paths``
         (``results``: label → folder, ``exports``: label → file, ``report``:
         ``index.html``), ``times`` (label → wall time of the case, s),
-        ``samples`` (setpoints), ``te`` (s), ``plan_time_s`` (s),
+        ``samples`` (setpoints), ``warnings`` (the part reader's),
+        ``search_warnings`` (``"case: message"`` of every case that ended worse
+        than its initial gains, :class:`~oga_rs.search.WorseThanInitialWarning`,
+        caught here so that the run goes on), ``te`` (s), ``plan_time_s`` (s),
         ``cycle_time_s`` (s), ``machine`` and ``plan_report``.
     """
     from . import search
@@ -385,63 +394,75 @@ def run_job(
     times: dict[str, float] = {}
     r0 = None
     r0_key = None
+    # A search that ends worse than its initial gains warns (WorseThanInitialWarning);
+    # the run goes on, and the messages come back for the caller to show.
+    search_warnings: list[str] = []
     for spec in job.cases:
         key = spec.name if by_case_name else case_label(spec, rst is not None)
         say(key)
         t_case = time.perf_counter()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", search.WorseThanInitialWarning)
+            if spec.method == "r0":
+                cfg = search.OgaConfig(friction=job.friction, **job.config)
+                if rst is not None:
+                    # the GPC reference case f2a (Table 4.3): the RST controller with K^global = 1
+                    res = search.fixed(machine, setpoints, config=cfg, rst=rst, **common)
+                elif job.r0_mode == "search":
+                    res = search.best_fixed(machine, setpoints, config=cfg, **common)
+                else:
+                    res = search.fixed(
+                        machine, setpoints, kp=job.initial_kp or None, kf=job.initial_kf or None, config=cfg, **common
+                    )
+                r0 = res
+            else:
+                o = dict(spec.overrides)
+                fixed_axes = o.pop("fixed_axes", job.fixed_axes)
+                kp0 = dict(job.initial_kp)
+                kf0 = dict(job.initial_kf)
+                if job.from_r0 and r0 is not None:
+                    kp0.update(gains_of(r0, "kp"))
+                    kf0.update(gains_of(r0, "kf"))
+                kp0.update(o.pop("initial_kp", {}))
+                kf0.update(o.pop("initial_kf", {}))
+                o = {**job.config, **o}
+                if rst is not None:
+                    o.setdefault("kglobal_min", GPC_KGLOBAL_MIN)
+                    kp0, kf0 = {}, {}
+                if spec.method == "optimise":
+                    budget = {"max_evaluations": o.pop("max_evaluations")} if "max_evaluations" in o else {}
+                    cfg = search.OgaConfig(friction=job.friction, **o)
+                    res = search.optimise(
+                        machine,
+                        setpoints,
+                        gains=spec.gains,
+                        warm_start=r0,
+                        fixed_axes=fixed_axes,
+                        config=cfg,
+                        **budget,
+                        **common,
+                    )
+                else:
+                    cfg = search.OgaConfig(friction=job.friction, **o)
+                    fn = search.oga_a if spec.method == "a" else search.oga_b
+                    res = fn(
+                        machine,
+                        setpoints,
+                        gains=spec.gains,
+                        fixed_axes=fixed_axes,
+                        initial_kp=kp0 or None,
+                        initial_kf=kf0 or None,
+                        config=cfg,
+                        rst=rst,
+                        **common,
+                    )
+        for w in caught:
+            if issubclass(w.category, search.WorseThanInitialWarning):
+                search_warnings.append(f"{key}: {w.message}")
+            else:  # not ours to handle: pass it on unchanged
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
         if spec.method == "r0":
-            cfg = search.OgaConfig(friction=job.friction, **job.config)
-            if rst is not None:
-                # the GPC reference case f2a (Table 4.3): the RST controller with K^global = 1
-                res = search.fixed(machine, setpoints, config=cfg, rst=rst, **common)
-            elif job.r0_mode == "search":
-                res = search.best_fixed(machine, setpoints, config=cfg, **common)
-            else:
-                res = search.fixed(
-                    machine, setpoints, kp=job.initial_kp or None, kf=job.initial_kf or None, config=cfg, **common
-                )
-            r0, r0_key = res, key
-        else:
-            o = dict(spec.overrides)
-            fixed_axes = o.pop("fixed_axes", job.fixed_axes)
-            kp0 = dict(job.initial_kp)
-            kf0 = dict(job.initial_kf)
-            if job.from_r0 and r0 is not None:
-                kp0.update(gains_of(r0, "kp"))
-                kf0.update(gains_of(r0, "kf"))
-            kp0.update(o.pop("initial_kp", {}))
-            kf0.update(o.pop("initial_kf", {}))
-            o = {**job.config, **o}
-            if rst is not None:
-                o.setdefault("kglobal_min", GPC_KGLOBAL_MIN)
-                kp0, kf0 = {}, {}
-            if spec.method == "optimise":
-                budget = {"max_evaluations": o.pop("max_evaluations")} if "max_evaluations" in o else {}
-                cfg = search.OgaConfig(friction=job.friction, **o)
-                res = search.optimise(
-                    machine,
-                    setpoints,
-                    gains=spec.gains,
-                    warm_start=r0,
-                    fixed_axes=fixed_axes,
-                    config=cfg,
-                    **budget,
-                    **common,
-                )
-            else:
-                cfg = search.OgaConfig(friction=job.friction, **o)
-                fn = search.oga_a if spec.method == "a" else search.oga_b
-                res = fn(
-                    machine,
-                    setpoints,
-                    gains=spec.gains,
-                    fixed_axes=fixed_axes,
-                    initial_kp=kp0 or None,
-                    initial_kf=kf0 or None,
-                    config=cfg,
-                    rst=rst,
-                    **common,
-                )
+            r0_key = key
         results[key] = res
         times[key] = time.perf_counter() - t_case
     r0_mean = r0.mean_abs_um if r0 is not None else None
@@ -477,6 +498,7 @@ def run_job(
         "times": times,
         "samples": setpoints.height,
         "warnings": part_warnings,
+        "search_warnings": search_warnings,
         "plan_time_s": t_plan,
         "cycle_time_s": rep.cycle_time,
         "te": rep.te,

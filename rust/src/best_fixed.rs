@@ -58,11 +58,22 @@ pub struct FixedGridConfig {
     pub coarse_kf: usize,
     /// Use plain exhaustive search when the product of grid sizes is at most this.
     pub exhaustive_limit: u64,
+    /// Step 1 enumerates the coarse sub-grid when the product of its sizes is
+    /// at most this, and runs a coordinate descent on it otherwise (5 axes:
+    /// ~60⁵ ≈ 10⁹ coarse combinations).
+    pub coarse_limit: u64,
 }
 
 impl Default for FixedGridConfig {
     fn default() -> Self {
-        FixedGridConfig { dkp: 0.1, dkf: 0.01, coarse_kp: 5, coarse_kf: 10, exhaustive_limit: 200_000 }
+        FixedGridConfig {
+            dkp: 0.1,
+            dkf: 0.01,
+            coarse_kp: 5,
+            coarse_kf: 10,
+            exhaustive_limit: 200_000,
+            coarse_limit: 400_000,
+        }
     }
 }
 
@@ -223,6 +234,179 @@ fn exhaustive<M: PathMetric>(
     (decode(b), values[b], total as u64)
 }
 
+/// Exact block-coordinate descent over the axes on the grid points `lists`:
+/// each axis in turn scans all its points with the others fixed and moves to
+/// the best when it is better beyond the tie tolerance, until a sweep changes
+/// nothing. Returns the point, its value, the evaluations and the sweeps.
+#[allow(clippy::too_many_arguments)]
+fn descend<M: PathMetric>(
+    metric: &M,
+    joints_ref: &[[f64; 5]],
+    axes: &[FixedGridAxis],
+    grids: &[AxisGrid],
+    lists: &[Vec<usize>],
+    mut idx: Vec<usize>,
+    mut v: f64,
+    pairs: bool,
+) -> (Vec<usize>, f64, u64, usize) {
+    let mut evaluations = 0u64;
+    let mut sweeps = 0;
+    loop {
+        sweeps += 1;
+        let mut changed = false;
+        for a in 0..axes.len() {
+            let tuples: Vec<Vec<usize>> = lists[a]
+                .iter()
+                .map(|&c| {
+                    let mut t = idx.clone();
+                    t[a] = c;
+                    t
+                })
+                .collect();
+            let values = evaluate_all(metric, joints_ref, axes, grids, &tuples, v);
+            evaluations += values.len() as u64;
+            let b = argmin(&values);
+            let better = values[b] < v * (1.0 - TIE_RTOL) - METRIC_ATOL;
+            if better && lists[a][b] != idx[a] {
+                idx[a] = lists[a][b];
+                v = values[b];
+                changed = true;
+            }
+        }
+        if !changed && pairs {
+            // Blocks of two axes (their product) once the one-axis blocks are at a fixed point.
+            for a in 0..axes.len() {
+                for b in a + 1..axes.len() {
+                    let tuples: Vec<Vec<usize>> = lists[a]
+                        .iter()
+                        .flat_map(|&ca| {
+                            let idx = &idx;
+                            lists[b].iter().map(move |&cb| {
+                                let mut t = idx.clone();
+                                t[a] = ca;
+                                t[b] = cb;
+                                t
+                            })
+                        })
+                        .collect();
+                    let values = evaluate_all(metric, joints_ref, axes, grids, &tuples, v);
+                    evaluations += values.len() as u64;
+                    let best = argmin(&values);
+                    if values[best] < v * (1.0 - TIE_RTOL) - METRIC_ATOL && tuples[best] != idx {
+                        idx = tuples[best].clone();
+                        v = values[best];
+                        changed = true;
+                    }
+                }
+            }
+        }
+        if !changed || sweeps >= 20 {
+            break;
+        }
+    }
+    (idx, v, evaluations, sweeps)
+}
+
+/// The best "common gains" point on the grid points `lists`: for every
+/// (K^P, K^F) of any axis's list, each axis at its point nearest it (grid steps
+/// as the unit, ties to the lowest index). Matched axis dynamics keep the
+/// contour error small, and a descent over one axis at a time cannot walk
+/// there (moving one axis alone breaks the match). Returns the point, its
+/// value and the evaluations.
+fn common_gains_seed<M: PathMetric>(
+    metric: &M,
+    joints_ref: &[[f64; 5]],
+    axes: &[FixedGridAxis],
+    grids: &[AxisGrid],
+    lists: &[Vec<usize>],
+    cfg: FixedGridConfig,
+) -> (Vec<usize>, f64, u64) {
+    let mut targets: Vec<(f64, f64)> =
+        grids.iter().zip(lists).flat_map(|(g, l)| l.iter().map(|&i| g.gains[i])).collect();
+    targets.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    targets.dedup();
+    let mut common: Vec<Vec<usize>> = targets
+        .iter()
+        .map(|&(kp, kf)| {
+            grids
+                .iter()
+                .zip(lists)
+                .map(|(g, list)| {
+                    let d =
+                        |i: &usize| ((g.gains[*i].0 - kp) / cfg.dkp).powi(2) + ((g.gains[*i].1 - kf) / cfg.dkf).powi(2);
+                    *list.iter().min_by(|a, b| d(a).total_cmp(&d(b)).then(a.cmp(b))).expect("grid lists are not empty")
+                })
+                .collect()
+        })
+        .collect();
+    common.dedup();
+    let values = evaluate_all(metric, joints_ref, axes, grids, &common, f64::INFINITY);
+    let ic = argmin(&values);
+    (common[ic].clone(), values[ic], values.len() as u64)
+}
+
+/// Step 1 when the coarse product is too large to enumerate: coordinate
+/// descent over single axes and pairs of axes on the coarse sub-grid from
+/// three seeds, the best end kept (the first on a tie): (a) each axis's coarse
+/// point nearest its reference gains (grid steps as the unit), (b) each axis's
+/// best coarse point with the other axes at seed (a) (the axes taken
+/// independently), (c) the best "common gains" point: every axis at its coarse
+/// point nearest the same (K^P, K^F) (matched axis dynamics keep the contour
+/// error small, and one axis at a time cannot walk there).
+fn coarse_descent<M: PathMetric>(
+    metric: &M,
+    joints_ref: &[[f64; 5]],
+    axes: &[FixedGridAxis],
+    grids: &[AxisGrid],
+    coarse: &[Vec<usize>],
+    cfg: FixedGridConfig,
+) -> (Vec<usize>, f64, u64) {
+    let near: Vec<usize> = axes
+        .iter()
+        .zip(grids)
+        .zip(coarse)
+        .map(|((ax, g), list)| {
+            let d = |i: &usize| {
+                let (kp, kf) = g.gains[*i];
+                ((kp - ax.reference.0) / cfg.dkp).powi(2) + ((kf - ax.reference.1) / cfg.dkf).powi(2)
+            };
+            // Lowest distance, ties to the lowest index: deterministic.
+            *list.iter().min_by(|a, b| d(a).total_cmp(&d(b)).then(a.cmp(b))).expect("coarse lists are not empty")
+        })
+        .collect();
+    let v_near = evaluate_all(metric, joints_ref, axes, grids, std::slice::from_ref(&near), f64::INFINITY)[0];
+    let mut evaluations = 1u64;
+    let mut independent = near.clone();
+    for a in 0..axes.len() {
+        let tuples: Vec<Vec<usize>> = coarse[a]
+            .iter()
+            .map(|&c| {
+                let mut t = near.clone();
+                t[a] = c;
+                t
+            })
+            .collect();
+        let values = evaluate_all(metric, joints_ref, axes, grids, &tuples, v_near);
+        evaluations += values.len() as u64;
+        independent[a] = coarse[a][argmin(&values)];
+    }
+    let v_ind = evaluate_all(metric, joints_ref, axes, grids, &[independent.clone()], f64::INFINITY)[0];
+    evaluations += 1;
+    // (c): the targets are every coarse (K^P, K^F) of any axis.
+    let (seed_c, v_c, n) = common_gains_seed(metric, joints_ref, axes, grids, coarse, cfg);
+    evaluations += n;
+    let mut best: Option<(Vec<usize>, f64)> = None;
+    for (seed, v) in [(near, v_near), (independent, v_ind), (seed_c, v_c)] {
+        let (i, val, n, _) = descend(metric, joints_ref, axes, grids, coarse, seed, v, true);
+        evaluations += n;
+        if best.as_ref().map_or(true, |(_, bv)| val < bv * (1.0 - TIE_RTOL) - METRIC_ATOL) {
+            best = Some((i, val));
+        }
+    }
+    let (i, val) = best.expect("three seeds");
+    (i, val, evaluations)
+}
+
 /// Best fixed gains over the grid; `x_ref[a]` are the setpoints of `axes[a]`,
 /// `joints_ref` all five joints (for axes not simulated).
 #[allow(clippy::too_many_arguments)]
@@ -270,7 +454,7 @@ pub fn best_fixed<M: PathMetric>(
         evaluations += n;
         (idx, v, "exhaustive".to_string(), 0)
     } else {
-        // 1. coarse exhaustive.
+        // 1. the coarse sub-grid: enumerated, or a coordinate descent from seeds.
         let coarse: Vec<Vec<usize>> = axes
             .iter()
             .zip(&grids)
@@ -288,37 +472,35 @@ pub fn best_fixed<M: PathMetric>(
                 }
             })
             .collect();
-        let (mut idx, mut v, n) = exhaustive(metric, joints_ref, axes, &grids, &coarse);
-        evaluations += n;
+        let coarse_product = coarse.iter().try_fold(1u64, |acc, l| acc.checked_mul(l.len() as u64));
+        let coarse_enumerated = coarse_product.is_some_and(|p| p <= cfg.coarse_limit);
+        let (seed, seed_v, step1) = if coarse_enumerated {
+            let (idx, v, n) = exhaustive(metric, joints_ref, axes, &grids, &coarse);
+            evaluations += n;
+            (idx, v, "coarse-exhaustive")
+        } else {
+            let (idx, v, n) = coarse_descent(metric, joints_ref, axes, &grids, &coarse, cfg);
+            evaluations += n;
+            (idx, v, "coarse coordinate descent")
+        };
         // 2. exact coordinate descent on the full grid.
-        let mut sweeps = 0;
-        loop {
-            sweeps += 1;
-            let mut changed = false;
-            for a in 0..axes.len() {
-                let tuples: Vec<Vec<usize>> = full_lists[a]
-                    .iter()
-                    .map(|&c| {
-                        let mut t = idx.clone();
-                        t[a] = c;
-                        t
-                    })
-                    .collect();
-                let values = evaluate_all(metric, joints_ref, axes, &grids, &tuples, v);
-                evaluations += values.len() as u64;
-                let b = argmin(&values);
-                let better = values[b] < v * (1.0 - TIE_RTOL) - METRIC_ATOL;
-                if better && full_lists[a][b] != idx[a] {
-                    idx[a] = full_lists[a][b];
-                    v = values[b];
-                    changed = true;
-                }
-            }
-            if !changed || sweeps >= 20 {
-                break;
+        let (mut idx, mut v, n, mut sweeps) =
+            descend(metric, joints_ref, axes, &grids, &full_lists, seed, seed_v, false);
+        evaluations += n;
+        if !coarse_enumerated {
+            // The coarse descent may end away from matched gains that lie between
+            // coarse points; a second descent starts from the best common-gains
+            // point of the full grid, the better end kept (the first on a tie).
+            let (seed, seed_v, n) = common_gains_seed(metric, joints_ref, axes, &grids, &full_lists, cfg);
+            evaluations += n;
+            let (i2, v2, n, s2) = descend(metric, joints_ref, axes, &grids, &full_lists, seed, seed_v, false);
+            evaluations += n;
+            sweeps += s2;
+            if v2 < v * (1.0 - TIE_RTOL) - METRIC_ATOL {
+                (idx, v) = (i2, v2);
             }
         }
-        (idx, v, "coarse-exhaustive + coordinate descent".to_string(), sweeps)
+        (idx, v, format!("{step1} + coordinate descent"), sweeps)
     };
     Ok(BestFixedOutcome {
         kp: idx.iter().enumerate().map(|(a, &i)| grids[a].gains[i].0).collect(),
@@ -388,7 +570,14 @@ mod tests {
             &x,
             &joints,
             &axes,
-            FixedGridConfig { dkp: 0.2, dkf: 0.05, coarse_kp: 3, coarse_kf: 3, exhaustive_limit: 0 },
+            FixedGridConfig {
+                dkp: 0.2,
+                dkf: 0.05,
+                coarse_kp: 3,
+                coarse_kf: 3,
+                exhaustive_limit: 0,
+                ..Default::default()
+            },
             &metric,
             DriveOptions::default(),
         )
