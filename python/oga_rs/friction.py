@@ -198,7 +198,8 @@ def tune_compensation(
         def glitch(a: float, t: float) -> float:
             nonlocal evals
             evals += 1
-            return reversal_glitch(_with_pulse(base, axis, a, t), sp, axis, kp, kf, linear).glitch
+            # called only inside this iteration of the axis loop, so the loop variables are the current ones
+            return reversal_glitch(_with_pulse(base, axis, a, t), sp, axis, kp, kf, linear).glitch  # noqa: B023
 
         best = (off, 0.0, decays[0])
         for t in decays:
