@@ -28,6 +28,7 @@ SUITES = [
     "bench_kfmax.py",
     "bench_search.py",
     "bench_batch.py",
+    "bench_readers.py",
 ]
 
 

@@ -48,7 +48,7 @@ def rapid_rates(m: oga_rs.Machine, tp: pl.DataFrame) -> np.ndarray:
     dq = np.abs(np.diff(q, axis=0))
     ln = np.linalg.norm(np.diff(cl_u[:, :3], axis=0), axis=1)
     rate = []
-    for a, name in enumerate("XYZAC"):
+    for name in "XYZAC":
         ax = m.axis(name)
         lim = ax["limits"]
         v = lim.get("rapid", lim["v_max"])

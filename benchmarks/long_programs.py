@@ -113,7 +113,7 @@ def blade_finishing_5axis(target_blocks: int = 35_000, feed_m_min: float = 2.0) 
     z_top = 0.0
     # the blade centred on the C axis: its mid-chord at the workpiece origin
     x_off, y_off = -40.0, 0.0
-    for op in range(ops):
+    for _ in range(ops):
         ring_xy, ring_n = [], []
         for kind, p, nrm in pieces:
             q = p if not ring_xy else p[(1 if kind == "line" else 0) :]

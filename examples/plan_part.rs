@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use oga_rs::feedrate::{plan, PlanOptions};
+use oga_rs::feedrate::{plan, Motion, PlanOptions};
 use oga_rs::Machine;
 
 fn main() {
@@ -32,7 +32,7 @@ fn main() {
         opts.jerk_lp = mode == "lp";
     }
     let t0 = Instant::now();
-    let (sp, rep) = plan(&m, &rows, &vec![3.0; rows.len()], &opts).expect("plan");
+    let (sp, rep) = plan(&m, &rows, &vec![3.0; rows.len()], &vec![Motion::Feed; rows.len()], &opts).expect("plan");
     let dt = t0.elapsed().as_secs_f64();
     let _ = sp;
     println!(

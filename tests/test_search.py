@@ -16,6 +16,12 @@ from oga_rs import search
 ROOT = Path(__file__).resolve().parents[1]
 PART = ROOT / "fixtures" / "parts" / "thesis_like_yza.cl"
 
+#: OGA(b) on the short setpoints can end worse than its initial gains (each decision is
+#: never worse than holding over its horizon; the whole trajectory can be): the search says
+#: so with WorseThanInitialWarning (tested in tests/test_search_scalable.py). The tests of
+#: other properties below let that warning pass; any other warning is still an error.
+ENDS_WORSE_OK = pytest.mark.filterwarnings("ignore::oga_rs.search.WorseThanInitialWarning")
+
 
 @pytest.fixture(scope="module")
 def short_setpoints(machine):
@@ -25,6 +31,7 @@ def short_setpoints(machine):
     return sp.head(min(sp.height, 260))
 
 
+@ENDS_WORSE_OK
 def test_oga_b3_separable_equals_brute_force(machine, short_setpoints):
     """ARCHITECTURE.md: simulating each axis's candidates once and combining them gives
     exactly the schedule of simulating every combination (OGA(b3), p0 = 3)."""
@@ -48,6 +55,7 @@ def test_oga_a3_separable_equals_brute_force(machine, short_setpoints):
     assert a.counts["decisions"] == len(a.counts["horizon_starts"])
 
 
+@ENDS_WORSE_OK
 def test_schedules_stay_in_admissible_ranges(machine, short_setpoints):
     """(2.44): every scheduled gain lies in the Table 3.1 ranges; (4.4) for K^global."""
     r = search.oga_b(machine, short_setpoints, gains="both", config=search.OgaConfig(p0=5, t0=0.5, horizon=8))
@@ -61,6 +69,7 @@ def test_schedules_stay_in_admissible_ranges(machine, short_setpoints):
     assert g.schedule["kg_Y"].min() >= 0.5 - 1e-12 and g.schedule["kg_Y"].max() <= 1.2 + 1e-12
 
 
+@ENDS_WORSE_OK
 def test_fixed_axes_keep_their_gains(machine, short_setpoints):
     r = search.oga_b(
         machine, short_setpoints, gains="kf", fixed_axes=("Z",), config=search.OgaConfig(p0=5, t0=0.5, horizon=8)
@@ -99,11 +108,12 @@ def test_counts_report_decisions_candidates_and_hold_infeasible_instants(machine
     assert c["decisions"] * n_axes <= c["simulated_candidates"] <= 5 * n_axes * c["decisions"]
     assert c["decisions"] <= c["evaluated_combinations"] <= 5**n_axes * c["decisions"]
     assert 0 <= c["infeasible_hold_instants"] <= c["decisions"]
-    assert c["total_cost"] >= 0.0 and np.isfinite(r.mean_abs_um)
+    assert c["total_cost"] > 0.0 and np.isfinite(c["total_cost"]) and np.isfinite(r.mean_abs_um)
     # K^F really searched: more than the initial value appears on some axis.
     assert any(r.schedule[f"kf_{a}"].n_unique() > 1 for a in r.config["axes"])
 
 
+@ENDS_WORSE_OK
 def test_save_and_load_round_trip(machine, short_setpoints, tmp_path):
     r = search.oga_b(machine, short_setpoints, gains="kf", config=search.OgaConfig(p0=3, t0=0.1, horizon=6))
     p = r.save(tmp_path / "res")
@@ -179,7 +189,11 @@ def test_optimise_default_stages_refine_the_knots_and_keep_the_warm_start_rule(m
     assert 0 < per_stage[0] < per_stage[1] < per_stage[2], per_stage
     # stage 2 holds at most n / min_gap knots (+ reversal clusters) per gain and axis
     assert per_stage == {0: 6 * 8, 1: 6 * 16, 2: 6 * 32}, per_stage
-    assert r.counts["screen_undone"] >= 0 and r.config["screen"] == 1e-6
+    # screened trials: every undone move was a trial that passed the screen, so accepted
+    # moves and undone ones together never exceed the trials evaluated
+    assert r.config["screen"] == 1e-6
+    assert r.counts["accepted"] > 0
+    assert r.counts["accepted"] + r.counts["screen_undone"] <= r.counts["evaluations"], r.counts
     for col in ("v_util", "a_util", "j_util", "i_util", "di_util"):
         got = r.utilisation[col].to_numpy()
         ref = warm.utilisation[col].to_numpy()
@@ -262,13 +276,16 @@ def test_results_record_their_machine(machine, short_setpoints, tmp_path):
 
 
 def test_oga_a3_on_five_axes_names_the_combination_limit(machine):
-    """OGA(a3) on the 5-axis part enumerates (candidates per axis)^5 ≈ 4e9 combinations at
-    its first decision (Algorithm 1 with the separable evaluation, ARCHITECTURE.md): before
-    the limit this aborted the process with a 64 GB allocation failure; now it is a
-    ValueError that names the combination count and the ways out."""
+    """OGA(a3) on the 5-axis part with the exhaustive product enumerates (candidates per
+    axis)^5 ≈ 4e9 combinations at its first decision (Algorithm 1 with the separable
+    evaluation, ARCHITECTURE.md): before the limit this aborted the process with a 64 GB
+    allocation failure; now it is a ValueError that names the combination count and the
+    ways out. (The default combination, "auto", runs it: tests/test_search_scalable.py.)"""
     from pathlib import Path
 
     part = Path(PART).parent / "freeform_5axis.cl"
     sp = oga_rs.plan(machine, oga_rs.read_toolpath(part), feed=3.0)
     with pytest.raises(ValueError, match=r"combinations .* exceed 20000000; tune fewer axes"):
-        search.oga_a(machine, sp, gains="both", tilt_deg=12.0, config=search.OgaConfig(t0=0.1))
+        search.oga_a(
+            machine, sp, gains="both", tilt_deg=12.0, config=search.OgaConfig(t0=0.1, combination="exhaustive")
+        )

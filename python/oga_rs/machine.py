@@ -15,6 +15,9 @@ from typing import Any
 
 from . import _core
 
+__all__ = ["AXES", "Machine"]
+
+#: The five joints of the machine (Fig 2.1): linear X, Y, Z (mm), rotary A, C (deg).
 AXES: tuple[str, ...] = ("X", "Y", "Z", "A", "C")
 
 
@@ -22,7 +25,15 @@ class Machine:
     """A validated machine description.
 
     Build it with :meth:`from_toml` or :meth:`mikron_ucp710`; it is immutable,
-    :meth:`with_values` returns a modified copy.
+    :meth:`with_values` returns a modified copy. Units: mm, deg, s, m/min
+    (linear) or rpm (rotary), A; K^P in m/min/mm (rotary rad/min/mrad).
+
+    Parameters
+    ----------
+    core : oga_rs._core.MachineCore
+        The validated core description.
+    source : str, optional
+        Where it was read from (file path, "mikron_ucp710 (bundled)").
     """
 
     __slots__ = ("_core", "_data", "source")
@@ -50,9 +61,48 @@ class Machine:
         return cls(_core.MachineCore.from_toml_str(text), source=source or "TOML text")
 
     @classmethod
-    def mikron_ucp710(cls) -> Machine:
-        """The bundled Mikron UCP 710 (``fixtures/machines/mikron_ucp710.toml``)."""
-        return cls(_core.MachineCore.mikron_ucp710(), source="mikron_ucp710 (bundled)")
+    def mikron_ucp710(cls, friction: str = "stiction") -> Machine:
+        """The bundled Mikron UCP 710 (``fixtures/machines/mikron_ucp710.toml``).
+
+        Parameters
+        ----------
+        friction : {"stiction", "compensated", "regularised"}
+            Friction set-up of every axis (see :meth:`with_friction`); the
+            default is the file's, the thesis reproduction.
+
+        Returns
+        -------
+        Machine
+            The bundled machine description.
+        """
+        m = cls(_core.MachineCore.mikron_ucp710(), source="mikron_ucp710 (bundled)")
+        return m if friction == "stiction" else m.with_friction(friction)
+
+    def with_friction(self, variant: str) -> Machine:
+        """A copy with every axis switched to a friction variant.
+
+        Parameters
+        ----------
+        variant : {"stiction", "compensated", "regularised"}
+            ``"stiction"``: (A.9) with a stick state at V = 0, no compensation
+            (the bundled thesis reproduction). ``"compensated"``: the same law
+            with the CNC's friction compensation on (current pulse a_fc (A),
+            decay t_fc (s) of ``axes.<X>.friction_compensation``).
+            ``"regularised"``: (A.9) without a stick state, a line through the
+            band |V| < ``axes.<X>.friction.band`` (m/min, rev/min rotary).
+
+        Returns
+        -------
+        Machine
+            The copy (this machine is unchanged).
+
+        Raises
+        ------
+        ValueError
+            For an unknown variant name.
+        """
+        core = self._core.with_friction_variant(str(variant))
+        return Machine(core, source=f"{self.source} (friction: {variant})")
 
     def to_toml(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
         """Write every value back as TOML (lossless). Refuses to replace an
@@ -64,9 +114,28 @@ class Machine:
         p.write_text(header + self._core.to_toml_str(), encoding="utf-8")
         return p
 
-    def with_values(self, values: Mapping[str, float]) -> Machine:
-        """A copy with dotted-path values replaced, e.g. ``{"axes.Y.velocity_pi.kp": 0.7}``."""
-        core = self._core.with_values([(k, float(v)) for k, v in values.items()])
+    def with_values(self, values: Mapping[str, float | bool | str]) -> Machine:
+        """A copy with dotted-path values replaced.
+
+        Parameters
+        ----------
+        values : mapping of str to float, bool or str
+            Dotted paths of the machine TOML and their new values, e.g.
+            ``{"axes.Y.velocity_pi.kp": 0.7}`` (units of the file); switches
+            and names take ``bool`` / ``str`` (``{"axes.Y.friction.law": "regularised"}``).
+
+        Returns
+        -------
+        Machine
+            The copy, validated (this machine is unchanged).
+        """
+        numbers = [(k, float(v)) for k, v in values.items() if not isinstance(v, (bool, str))]
+        settings = [(k, v) for k, v in values.items() if isinstance(v, (bool, str))]
+        core = self._core
+        if numbers:
+            core = core.with_values(numbers)
+        if settings:
+            core = core.with_settings(settings)
         return Machine(core, source=f"{self.source} (modified)")
 
     # ------------------------------------------------------------- accessors
@@ -117,17 +186,13 @@ class Machine:
     def limits_internal(self, name: str) -> tuple[float, float, float]:
         """V^max, A^max, J^max of Table 2.2 in axis units: mm/s, mm/s^2, mm/s^3
         (linear) or deg/s, deg/s^2, deg/s^3 (rotary)."""
-        ax = self.axis(name)
-        lim = ax["limits"]
-        if ax["kind"] == "linear":
-            return lim["v_max"] * 1000.0 / 60.0, lim["a_max"] * 1000.0, lim["j_max"] * 1000.0
-        deg = 180.0 / 3.141592653589793
-        return lim["v_max"] * 6.0, lim["a_max"] * deg, lim["j_max"] * deg
+        self.axis(name)  # ValueError naming an unknown axis
+        return self._core.limits_internal(name)
 
     def current_increment_limit(self, name: str) -> float:
         """ΔI^max = k_I·I^n of (2.38), A per current-loop sample."""
-        cl = self.axis(name)["current_limit"]
-        return float(cl["k_i"] * cl["nominal"])
+        self.axis(name)
+        return self._core.current_increment_limit(name)
 
     def __eq__(self, other: object) -> bool:
         return isinstance(other, Machine) and self._core == other._core

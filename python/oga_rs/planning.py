@@ -35,21 +35,35 @@ out at the top of ``rust/src/feedrate.rs``; in short:
   distance the limits need), ``feed`` is the default for blocks without one,
   ``feed_override`` scales every cutting feed; rapids (``motion = "rapid"``)
   run at the machine's rapid rates, with exact stops where the motion
-  changes; the setpoints carry the ``motion`` of each sample;
+  changes;
 * every sample is then checked by the finite differences (2.30) (machine at
   rest before the first and after the last sample) and the plan is lowered
   locally and redone until no sample exceeds V^max, A^max, J^max of any axis
   or F_prog. Planning uses 98 % of the limits.
 
+Whole program (``rust/src/program.rs``): the A sign branch and C winding of
+every block are chosen for the whole toolpath at once (a shortest path over the
+IKT candidates with joint-motion cost), so the table does not flip where one
+branch covers the path; a toolpath with ``A, C`` columns (a joint program,
+:func:`oga_rs.kinematics.toolpath_from_joints`) keeps its programmed joints
+and winding. Where a cut cannot stay on one branch, :class:`PlanError` names
+the block (``flips="retract"`` plans a retract instead). Moves without C_L
+motion (``G0 A0 C0``) are planned in joint space. Every cutting sample's C_L
+and tool axis is checked against the programmed path (chord; slerp of the
+programmed axes, or joint-linear for joint programs): :class:`PlanError`
+names the worst block beyond the tolerance; the report gives the worst
+cutting and non-cutting deviations. The setpoints carry ``motion``: "feed"
+(cutting), "rapid", "retract".
+
 Public API: :func:`plan` (also ``oga_rs.plan``), :func:`utilisation`,
-:class:`PlanReport`.
+:class:`PlanReport`, :class:`PlanError`.
 """
 
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
 import polars as pl
@@ -60,11 +74,36 @@ from .kinematics import _core_of
 if TYPE_CHECKING:  # pragma: no cover
     from .machine import Machine
 
-__all__ = ["plan", "utilisation", "PlanReport", "SETPOINT_COLUMNS"]
+__all__ = ["plan", "utilisation", "PlanReport", "PlanError", "SETPOINT_COLUMNS", "MOTIONS"]
 
 AXES = ("X", "Y", "Z", "A", "C")
 SETPOINT_COLUMNS = ("t", "s", "X", "Y", "Z", "A", "C", "feed", "motion")
-MOTIONS = ("feed", "rapid")
+#: Values of the setpoints' ``motion`` column; anything but "feed" is non-cutting.
+MOTIONS = ("feed", "rapid", "retract")
+
+
+class PlanError(ValueError):
+    """The planner cannot follow the program at a block.
+
+    ``str(err)`` names the row, block and line and says what the program needs
+    and the ways out.
+
+    Attributes
+    ----------
+    message : str
+        The message.
+    row : int or None
+        The toolpath row (0-based).
+    block, line : int or None
+        The row's ``block`` / ``line`` values when the toolpath has them.
+    """
+
+    def __init__(self, message: str, row: int | None = None, block: int | None = None, line: int | None = None):
+        self.message = message
+        self.row, self.block, self.line = row, block, line
+        super().__init__(message)
+
+
 _REQUIRED = ("x", "y", "z", "i", "j", "k")
 
 
@@ -72,15 +111,53 @@ _REQUIRED = ("x", "y", "z", "i", "j", "k")
 class PlanReport:
     """Summary of a plan.
 
-    Times in s, lengths in mm. ``utilisation`` is the table of
-    :func:`utilisation` for the returned setpoints. ``lower_bound_time`` is the
-    time-optimal traversal under F_prog and the axis velocity and acceleration
-    limits only (no jerk), on the same path; ``ratio`` = cycle / lower bound.
-    ``max_deviation`` (mm) is the largest distance of the interpolated C_L from
-    the block chords, ``max_axis_deviation`` (deg) that of the tool axis from
-    the blocks' linear interpolation (both 0 for ``"linear"``);
-    ``linear_segments`` counts blocks the spline kept linear, ``corners`` the
-    points where it is cut (``stops`` of them are exact stops).
+    ``utilisation`` is the table of :func:`utilisation` for the returned
+    setpoints; ``lower_bound_time`` is the time-optimal traversal under F_prog
+    and the axis velocity and acceleration limits only (no jerk), on the same
+    path; ``ratio`` = cycle / lower bound.
+
+    Attributes
+    ----------
+    n_samples : int
+        Setpoint samples.
+    te : float
+        Sampling period, s.
+    cycle_time : float
+        Duration of the planned motion, s.
+    lower_bound_time : float
+        The V/A-only time-optimal traversal, s.
+    filter_time : float
+        Length of the jerk-limiting FIR filter, s.
+    iterations : int
+        Planning iterations (verification rounds).
+    path_length : float
+        Length of the C_L path, mm.
+    utilisation : polars.DataFrame
+        :func:`utilisation` of the setpoints (ratios unitless).
+    interpolation : str
+        ``"spline"`` or ``"linear"``.
+    sections, lp_sections : int
+        Planned sections (between exact stops) and those the jerk-limited LP won.
+    max_deviation : float
+        Largest distance of the interpolated C_L from the block chords, mm
+        (0 for ``"linear"``).
+    max_axis_deviation : float
+        Largest angle of the tool axis from the blocks' linear interpolation,
+        deg (0 for ``"linear"``).
+    linear_segments, corners, stops : int
+        Blocks the spline kept linear; points where it is cut; exact stops among them.
+    cutting_deviation, non_cutting_deviation : dict
+        The worst deviation of the planned samples (FKT of the setpoints) from
+        the programmed path on cutting ("feed") and on non-cutting samples:
+        ``cl_mm`` (C_L distance from the block chord, mm), ``cl_row``,
+        ``cl_block``, ``cl_line``, ``axis_deg`` (tool-axis angle from the
+        slerp of the programmed axes, or from the joint-linear axis for joint
+        programs, deg), ``axis_row``, ``axis_block``, ``axis_line`` (None where
+        the toolpath has no such samples or columns).
+    retracts : int
+        Flips planned as retracts (``flips="retract"``).
+    rotary_moves : int
+        Moves without C_L motion planned in joint space.
     """
 
     n_samples: int
@@ -99,6 +176,10 @@ class PlanReport:
     corners: int = 0
     sections: int = 1
     lp_sections: int = 0
+    cutting_deviation: dict = field(default_factory=dict)
+    non_cutting_deviation: dict = field(default_factory=dict)
+    retracts: int = 0
+    rotary_moves: int = 0
 
     @property
     def ratio(self) -> float:
@@ -125,15 +206,25 @@ def _table(peaks: np.ndarray, limits: np.ndarray) -> pl.DataFrame:
 def utilisation(machine: Machine, setpoints: Any, te: float | None = None, *, at_rest: bool = True) -> pl.DataFrame:
     """Per-axis utilisation of joint setpoints by the finite differences (2.30).
 
-    ``setpoints``: a DataFrame with columns ``X, Y, Z, A, C`` (mm, deg), or an
-    (N, 5) array. ``te`` defaults to the machine's T_e. With ``at_rest`` the
-    machine is taken at rest before the first and after the last sample (so
-    starting and stopping are checked too).
+    Parameters
+    ----------
+    machine : Machine
+        Limits V^max, A^max, J^max of Table 2.2.
+    setpoints : polars.DataFrame or array_like
+        Columns ``X, Y, Z, A, C`` (mm, deg), or an (N, 5) array.
+    te : float, optional
+        Sampling period, s (default: the machine's T_e).
+    at_rest : bool
+        Take the machine at rest before the first and after the last sample (so
+        starting and stopping are checked too).
 
-    Returns one row per axis: ``axis, v_peak, v_max, v_ratio, a_peak, a_max,
-    a_ratio, j_peak, j_max, j_ratio``; peaks and limits in mm/s, mm/s², mm/s³
-    (linear) or deg/s, deg/s², deg/s³ (rotary); ratios are peak / limit
-    (≤ 1 when every sample respects the limit).
+    Returns
+    -------
+    polars.DataFrame
+        One row per axis: ``axis, v_peak, v_max, v_ratio, a_peak, a_max,
+        a_ratio, j_peak, j_max, j_ratio``; peaks and limits in mm/s, mm/s²,
+        mm/s³ (linear) or deg/s, deg/s², deg/s³ (rotary); ratios are peak / limit
+        (≤ 1 when every sample respects the limit).
     """
     core = _core_of(machine)
     if isinstance(setpoints, pl.DataFrame):
@@ -165,6 +256,46 @@ def _row_label(df: pl.DataFrame, row: int) -> str:
     return ", ".join(parts)
 
 
+@overload
+def plan(
+    machine: Machine,
+    toolpath: pl.DataFrame,
+    feed: float = ...,
+    te: float | None = ...,
+    *,
+    return_report: Literal[False] = ...,
+    margin: float = ...,
+    interpolation: str = ...,
+    tolerance: float | None = ...,
+    corner_deg: float | None = ...,
+    axis_tolerance_deg: float | None = ...,
+    method: str = ...,
+    flips: str = ...,
+    path_tolerance: float | None = ...,
+    axis_gate_deg: float | None = ...,
+    clearance: float | None = ...,
+    feed_override: float | None = ...,
+) -> pl.DataFrame: ...
+@overload
+def plan(
+    machine: Machine,
+    toolpath: pl.DataFrame,
+    feed: float = ...,
+    te: float | None = ...,
+    *,
+    return_report: Literal[True],
+    margin: float = ...,
+    interpolation: str = ...,
+    tolerance: float | None = ...,
+    corner_deg: float | None = ...,
+    axis_tolerance_deg: float | None = ...,
+    method: str = ...,
+    flips: str = ...,
+    path_tolerance: float | None = ...,
+    axis_gate_deg: float | None = ...,
+    clearance: float | None = ...,
+    feed_override: float | None = ...,
+) -> tuple[pl.DataFrame, PlanReport]: ...
 def plan(
     machine: Machine,
     toolpath: pl.DataFrame,
@@ -178,6 +309,10 @@ def plan(
     corner_deg: float | None = None,
     axis_tolerance_deg: float | None = None,
     method: str = "auto",
+    flips: str = "error",
+    path_tolerance: float | None = None,
+    axis_gate_deg: float | None = None,
+    clearance: float | None = None,
     feed_override: float | None = None,
 ) -> pl.DataFrame | tuple[pl.DataFrame, PlanReport]:
     """Plans the setpoints of a G1 tool path.
@@ -189,12 +324,12 @@ def plan(
         One row per block with columns ``x, y, z`` (C_L, mm, workpiece frame),
         ``i, j, k`` (tool axis, workpiece frame) and optionally ``feed`` (m/min,
         the feed of the move *to* that block; null → ``feed``), ``motion``
-        (``"feed"`` or ``"rapid"``, the kind of the move to that block; absent
-        → every block ``"feed"``), ``block`` and ``line`` (used in error
-        messages). A rapid runs at the machine's rapid rates (``rapid`` per
-        axis in the machine file, V^max by default: the fastest straight
-        traverse no axis exceeds them on), whatever its ``feed``; a change
-        between feed and rapid is an exact stop.
+        ("feed" | "rapid", the move to that block; default "feed"), ``A, C``
+        (deg: a joint program's programmed joints, followed with their winding),
+        ``block`` and ``line`` (used in error messages). A rapid runs at the
+        machine's rapid rates (``rapid`` per axis in the machine file, V^max by
+        default: the fastest straight traverse no axis exceeds them on),
+        whatever its ``feed``; a change between feed and rapid is an exact stop.
     feed : float
         Feed F_prog for the blocks whose ``feed`` is null (or that have no
         ``feed`` column), m/min. Blocks with a feed keep it.
@@ -220,6 +355,21 @@ def plan(
         ``"auto"``: per section, the jerk-limited LP and the FIR candidates,
         the verified one with the fewest samples kept; ``"fir"``: the FIR
         candidates only (faster planning, longer cycles on curved parts).
+    flips : {"error", "retract"}
+        Where a cutting move cannot stay on one A sign branch: ``"error"``
+        raises :class:`PlanError` naming the block; ``"retract"`` stops,
+        retracts along the tool axis by ``clearance``, reorients the table
+        clear of the part and re-approaches (samples with motion "retract").
+    path_tolerance : float, optional
+        Gate on cutting samples: C_L distance from the block chords, mm
+        (default 0.01).
+    axis_gate_deg : float, optional
+        Gate on cutting samples: tool-axis angle from the programmed
+        interpolation, deg (default 0.5); also the angle above which a move is
+        a flip.
+    clearance : float, optional
+        Retract distance along the tool axis, mm (default: the machine file's
+        ``kinematics.retract_clearance``).
     feed_override : float, optional
         Factor on every feed move's feed (programmed or the default
         ``feed``), as a CNC's feed override: 1.2 runs the cuts at 120 %;
@@ -228,15 +378,20 @@ def plan(
     Returns
     -------
     polars.DataFrame
-        ``t, s, X, Y, Z, A, C, feed, motion``: time (s), arc length along C_L
-        (mm), the joint setpoints (mm, deg), the tool-tip speed (m/min,
-        backward difference of s) and the kind of the block move the sample
-        is on (``"feed"`` / ``"rapid"``: contour errors and searches can leave
-        non-cutting motion out). Sample k is at t = k·T_e; the first and the
+        ``t, s, X, Y, Z, A, C, feed, motion``: time (s), arc length along
+        C_L (mm), the joint setpoints (mm, deg), the tool-tip speed (m/min,
+        backward difference of s) and the motion ("feed", "rapid",
+        "retract"; anything but "feed" is non-cutting, which contour errors
+        and searches leave out). Sample k is at t = k·T_e; the first and the
         last samples are at rest.
 
     Raises
     ------
+    PlanError
+        A flip on a cutting move (with ``flips="error"``), programmed joints
+        out of range or off the tool axis, or a plan that leaves the
+        programmed path beyond the tolerance on a cutting move — naming the
+        row, block and line.
     ValueError
         Missing columns, fewer than 2 blocks, NaN/inf values, a non-unit tool
         axis, a zero-length path, an unreachable pose — naming the row.
@@ -271,15 +426,26 @@ def plan(
             raise ValueError(f"toolpath {_row_label(toolpath, r)}: feed must be > 0 m/min, got {f_np[r]!r}")
     else:
         f_np = np.full(toolpath.height, np.nan)
+    if flips not in ("error", "retract"):
+        raise ValueError(f'flips must be "error" or "retract", got {flips!r}')
+    motion = None
     if "motion" in toolpath.columns:
-        mo = toolpath["motion"]
-        bad = ~mo.is_in(list(MOTIONS)).fill_null(False).to_numpy()
+        mcol = toolpath["motion"].cast(pl.Utf8)
+        bad = ~mcol.is_in(["feed", "rapid"]).fill_null(False).to_numpy()
         if bad.any():
             r = int(np.argmax(bad))
-            raise ValueError(f'toolpath {_row_label(toolpath, r)}: motion must be "feed" or "rapid", got {mo[r]!r}')
-        rapid = (mo == "rapid").to_numpy()
-    else:
-        rapid = np.zeros(toolpath.height, dtype=bool)
+            raise ValueError(f'toolpath {_row_label(toolpath, r)}: motion must be "feed" or "rapid", got {mcol[r]!r}')
+        motion = np.ascontiguousarray((mcol == "rapid").to_numpy().astype(np.uint8))
+    joints = None
+    if "A" in toolpath.columns or "C" in toolpath.columns:
+        if not ("A" in toolpath.columns and "C" in toolpath.columns):
+            raise ValueError("toolpath has only one of the joint columns A, C (a joint program needs both)")
+        joints = toolpath.select([pl.col("A").cast(pl.Float64), pl.col("C").cast(pl.Float64)]).to_numpy()
+        bad = ~np.isfinite(joints)
+        if bad.any():
+            r, c = np.argwhere(bad)[0]
+            raise ValueError(f"toolpath {_row_label(toolpath, int(r))}: column {'AC'[c]} is {joints[r, c]!r}")
+        joints = np.ascontiguousarray(joints)
     if feed_override is not None:
         f_np = np.where(np.isnan(f_np), feed, f_np) * feed_override
         feed = feed * feed_override
@@ -296,10 +462,20 @@ def plan(
             corner_deg=corner_deg,
             axis_tolerance_deg=axis_tolerance_deg,
             method=method,
-            rapid=np.ascontiguousarray(rapid),
+            motion=motion,
+            joints=joints,
+            flips=flips,
+            path_tolerance=path_tolerance,
+            axis_gate_deg=axis_gate_deg,
+            clearance=clearance,
         )
     except ValueError as e:
         msg = str(e)
+        m = re.match(r"plan refused at sample (\d+): (.*)", msg, re.S)
+        if m:
+            r = int(m.group(1))
+            block, line = _block_line(toolpath, r)
+            raise PlanError(f"toolpath {_row_label(toolpath, r)}: {m.group(2)}", r, block, line) from None
         m = re.search(r"sample (\d+)", msg)
         if m:
             raise ValueError(f"toolpath {_row_label(toolpath, int(m.group(1)))}: {msg}") from None
@@ -315,10 +491,10 @@ def plan(
             "A": q[:, 3],
             "C": q[:, 4],
             "feed": out["feed"],
-            "motion": np.where(out["rapid"], "rapid", "feed"),
-        },
-        schema_overrides={"motion": pl.Utf8},
+            "motion": pl.Series(np.array(MOTIONS)[out["motion"]], dtype=pl.Utf8),
+        }
     )
+    _check_travel(machine, df)
     if not return_report:
         return df
     report = PlanReport(
@@ -338,5 +514,47 @@ def plan(
         corners=int(out["corners"]),
         sections=int(out["sections"]),
         lp_sections=int(out["lp_sections"]),
+        cutting_deviation=_deviation(toolpath, out, "cutting"),
+        non_cutting_deviation=_deviation(toolpath, out, "non_cutting"),
+        retracts=int(out["retracts"]),
+        rotary_moves=int(out["rotary_moves"]),
     )
     return df, report
+
+
+def _block_line(df: pl.DataFrame, row: int | None) -> tuple[int | None, int | None]:
+    if row is None or not (0 <= row < df.height):
+        return None, None
+    block = int(df["block"][row]) if "block" in df.columns else None
+    line = int(df["line"][row]) if "line" in df.columns else None
+    return block, line
+
+
+def _deviation(df: pl.DataFrame, out: dict, kind: str) -> dict:
+    d: dict[str, Any] = {}
+    for what, unit in (("cl", "mm"), ("axis", "deg")):
+        row = out[f"{kind}_{what}_row"]
+        d[f"{what}_{unit}"] = float(out[f"{kind}_{what}_deviation"])
+        d[f"{what}_row"] = None if row is None else int(row)
+        d[f"{what}_block"], d[f"{what}_line"] = _block_line(df, d[f"{what}_row"])
+    return d
+
+
+def _check_travel(machine, setpoints: pl.DataFrame) -> None:
+    """Refuse setpoints outside the X/Y/Z travel of the machine file
+    (``kinematics.x_range`` ...; absent: not checked), with the numbers."""
+    data = getattr(machine, "data", None)
+    kin = data.get("kinematics", {}) if isinstance(data, dict) else {}
+    for ax in "XYZ":
+        r = kin.get(f"{ax.lower()}_range")
+        if r is None or setpoints.height == 0:
+            continue
+        v = setpoints[ax].to_numpy()
+        bad = (v < r[0] - 1e-9) | (v > r[1] + 1e-9)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(
+                f"setpoint {i} (t = {float(setpoints['t'][i]):.3f} s): {ax} = {v[i]:.3f} mm leaves the travel "
+                f"[{r[0]:g}, {r[1]:g}] mm of the machine (the plan spans {ax} {v.min():.3f} .. {v.max():.3f} mm); "
+                "check the part's position (workpiece origin) and units"
+            )

@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -34,15 +35,47 @@ import numpy as np
 import polars as pl
 
 from . import _core
-from .contour import Tool, contour_error, contour_summary, default_window
+from .contour import Tool, _cutting_of, contour_error, contour_summary, default_window
 from .geometry import polyline_curvature, portions
 from .kinematics import fkt
 from .machine import AXES, Machine
 from .simulation import sample_period, simulate, tracking_summary
 
+__all__ = [
+    "BEST_T0_A",
+    "BEST_T0_B",
+    "COMBINATIONS",
+    "EXHAUSTIVE_LIMIT",
+    "GAIN_CASES",
+    "MOVING_TOL",
+    "SWEEP_T0",
+    "TABLE_3_2_KF",
+    "TABLE_3_2_KP",
+    "WORSE_RTOL",
+    "OgaConfig",
+    "SearchResult",
+    "WorseThanInitialWarning",
+    "best_fixed",
+    "fixed",
+    "horizon_starts",
+    "moving_axes",
+    "oga_a",
+    "oga_b",
+    "optimise",
+]
+
 #: Best fixed gains of Table 3.2 (thesis part): the default initial gains (2.45).
 TABLE_3_2_KP = {"Y": 1.2, "Z": 1.8, "A": 1.0}
 TABLE_3_2_KF = {"Y": 0.9, "Z": 0.8, "A": 0.9}
+
+#: The T0 values of the thesis's sweeps, Table 3.8: Ra1-Ra5 for OGA(a), Rb1-Rb5 for OGA(b).
+SWEEP_T0 = {"a": (1.0, 0.2, 0.1, 0.05, 0.01), "b": (0.1, 0.05, 0.01, 0.001, 0.0001)}
+
+#: How a decision combines the axes' candidates (``OgaConfig.combination``).
+COMBINATIONS = ("auto", "exhaustive", "descent")
+
+#: Combinations per decision up to which ``combination="auto"`` enumerates them all.
+EXHAUSTIVE_LIMIT = 20_000
 
 #: T0 of the best cases of Table 3.8/3.9 (Ra1 = 1, Ra3 = 0.1; Rb2 = 0.05, Rb3 = 0.01, Rb4 = 0.001).
 BEST_T0_A = {"kp": 1.0, "kf": 0.1, "both": 0.1, "global": 1.0}
@@ -55,18 +88,58 @@ GAIN_CASES = ("kp", "kf", "both", "global")
 class OgaConfig:
     """Search settings; defaults are Table 3.4 (and the best T0 of Table 3.9).
 
-    p0 : number of potential values per gain (2.53); OGA(a) 10, OGA(b) 5.
-    t0 : variation factor T0 (2.55); ``None`` takes the best case of Table 3.9.
-    k_l : length of the sinusoidal part of OGA(a)'s template (2.48), 0.3.
-    horizon : OGA(b)'s fixed horizon N (2.6), 25 samples (0.144 s at 6 ms).
-    c0 : Algorithm 1's linear-portion curvature bound, 0.02 mm^-1.
-    lambda_p, lambda_f : weights of (2.24), 0.
-    kglobal_range : admissible K^global; ``None`` gives (4.4)-(4.5) per axis:
+    Attributes
+    ----------
+    p0 : int or None
+        Number of potential values per gain (2.53); ``None``: OGA(a) 10, OGA(b) 5.
+    t0 : float, "sweep" or None
+        Variation factor T0 (2.55), unitless; ``None`` takes the best case of Table 3.9;
+        ``"sweep"`` runs the five T0 of Table 3.8 for the method (Ra1-Ra5 = 1, 0.2, 0.1,
+        0.05, 0.01; Rb1-Rb5 = 0.1, 0.05, 0.01, 0.001, 0.0001) and returns the best, the
+        sweep in ``counts["t0_sweep"]``.
+    k_l : float
+        Length of the sinusoidal part of OGA(a)'s template (2.48), fraction of the horizon (0.3).
+    horizon : int
+        OGA(b)'s fixed horizon N (2.6), samples (25: 0.144 s at 6 ms).
+    c0 : float
+        Algorithm 1's linear-portion curvature bound, mm⁻¹ (0.02).
+    lambda_p, lambda_f : float
+        Weights of (2.24) (0).
+    fallback : bool
+        When a search ends with a larger mean |ε_C| (µm) than its initial gains (it always
+        warns then, :class:`WorseThanInitialWarning`), return the initial schedule instead,
+        with ``counts["fallback"] = True``.
+    combination : {"auto", "exhaustive", "descent"}
+        How a decision searches the product of the axes' candidate sets: ``"exhaustive"``
+        (every combination, exact; refused above 2e7), ``"descent"`` (block-coordinate
+        descent over the axes from the best of the hold candidate and the seeds where every
+        axis takes the same grid steps: each axis's candidates with the others fixed, then,
+        with ``descent_pairs``, each pair of axes' product, repeated to a fixed point; never
+        worse than holding), ``"auto"`` (exhaustive up to ``exhaustive_limit`` combinations
+        per decision, descent above). ``counts`` says how many decisions each took.
+    exhaustive_limit : int
+        Combinations per decision up to which ``"auto"`` enumerates them all (2e4).
+    descent_pairs : bool
+        The descent also searches each pair of axes' product (not only single axes).
+    gap_check : bool
+        At every descent decision also enumerate the product (when it is at most 2e7) and
+        report the gap to the exhaustive optimum, % of cost (2.23), in ``counts["gap"]``
+        (slow: for checks on reduced problems).
+    kglobal_range : (float, float) or None
+        Admissible K^global (unitless); ``None`` gives (4.4)-(4.5) per axis:
         [kglobal_min, min(K^P,max / K^P_0, K^F,max / K^F_0)] with the initial gains.
+    kglobal_min : float
+        Lower bound of K^global when ``kglobal_range`` is ``None``.
+    friction : bool
+        Coulomb + viscous friction in the drive model.
+    estimator : str
+        Feed-vector estimator of the contour error (``"exact"`` or ``"thesis"``).
+    brute_force : bool
+        Evaluate every candidate by a full simulation (reference for the fast path).
     """
 
     p0: int | None = None
-    t0: float | None = None
+    t0: float | str | None = None
     k_l: float = 0.3
     horizon: int = 25
     c0: float = 0.02
@@ -77,12 +150,43 @@ class OgaConfig:
     friction: bool = True
     estimator: str = "exact"
     brute_force: bool = False
+    fallback: bool = False
+    combination: str = "auto"
+    exhaustive_limit: int = EXHAUSTIVE_LIMIT
+    descent_pairs: bool = True
+    gap_check: bool = False
 
 
 @dataclass
 class SearchResult:
     """Outcome of a search: the per-sample gain schedule, the simulated
-    response with it, contour errors, metrics and bookkeeping."""
+    response with it, contour errors, metrics and bookkeeping.
+
+    Attributes
+    ----------
+    method : str
+        ``"fixed"`` (given gains), ``"r0"`` (best fixed gains), ``"OGA(a)"``,
+        ``"OGA(b)"`` or ``"optimise"``.
+    gains : str
+        The tuned gains (``"fixed"``, ``"kp"``, ``"kf"``, ``"both"``, ``"global"``).
+    schedule : polars.DataFrame
+        ``t`` (s) and ``kp_<axis>`` (m/min/mm; rotary rad/min/mrad),
+        ``kf_<axis>``, ``kg_<axis>`` (unitless) per sample.
+    response : polars.DataFrame
+        The simulated response (:func:`oga_rs.simulate`'s columns).
+    contour : polars.DataFrame
+        Per-sample contour errors (:func:`oga_rs.contour_error`, mm).
+    metrics : dict
+        :func:`oga_rs.contour_summary` of ε_C (µm).
+    utilisation : polars.DataFrame
+        Per-axis tracking errors and utilisations (:func:`oga_rs.simulation.tracking_summary`).
+    counts : dict
+        Search statistics (candidates, infeasible instants, ...).
+    wall_time_s : float
+        Wall time of the search, s.
+    config : dict
+        The settings, gains, tool, machine and controller the result was made with.
+    """
 
     method: str
     gains: str
@@ -99,6 +203,13 @@ class SearchResult:
     def mean_abs_um(self) -> float:
         """ε̄ of (3.4), µm."""
         return float(self.metrics["mean_abs_um"])
+
+    @property
+    def vs_initial(self) -> float | None:
+        """Mean |ε_C| (3.4) relative to the simulated initial gains: -0.2 is 20 %
+        lower, +0.1 is 10 % worse (``None`` for results saved before it existed)."""
+        v = self.counts.get("vs_initial")
+        return None if v is None else float(v)
 
     def save(self, path: str | Path, *, overwrite: bool = False) -> Path:
         """Write ``path/`` with schedule/response/contour Parquet files and
@@ -186,7 +297,7 @@ def _run_core(label: str, fn, *args, **kwargs):
             worker.join(0.1)
             if progress_bar is not None:
                 done, total = _core.progress()
-                progress_bar.update(task, completed=done, total=total or None)
+                progress_bar.update(task, completed=done, total=total or None)  # pyright: ignore[reportArgumentType]
     except KeyboardInterrupt:
         _core.cancel()
         worker.join()
@@ -213,13 +324,115 @@ def _joints(setpoints: pl.DataFrame) -> np.ndarray:
     return q
 
 
-def moving_axes(setpoints: pl.DataFrame, tol: float = 1e-9) -> tuple[str, ...]:
-    """The axes whose setpoint changes."""
-    return tuple(a for a in AXES if float(setpoints[a].max() - setpoints[a].min()) > tol)
+#: An axis whose setpoints span less than this (mm or deg) does not move: a
+#: constant A of 25° stored with rounding noise must not make a 4-axis problem
+#: a 5-axis one.
+MOVING_TOL = 1e-6
 
 
-def _reference(machine: Machine, q: np.ndarray, tool: Tool, tilt_deg: float, yaw_deg: float, estimator: str, te: float):
-    """The contour reference with exactly the options `contour_error` uses."""
+def moving_axes(setpoints: pl.DataFrame, tol: float = MOVING_TOL) -> tuple[str, ...]:
+    """The axes whose setpoints span more than ``tol``; the default axis set of every search.
+
+    Parameters
+    ----------
+    setpoints : polars.DataFrame
+        Joint setpoints ``X, Y, Z`` (mm), ``A, C`` (deg).
+    tol : float
+        Largest span (max - min) that still counts as not moving, mm or deg (``MOVING_TOL``, 1e-6).
+
+    Returns
+    -------
+    tuple of str
+        The moving axes, in the order X, Y, Z, A, C.
+    """
+    return tuple(a for a in AXES if float(setpoints[a].max() - setpoints[a].min()) > tol)  # pyright: ignore[reportOperatorIssue, reportArgumentType]
+
+
+class WorseThanInitialWarning(UserWarning):
+    """A search ended with a larger mean |ε_C| (3.4) than its initial gains."""
+
+
+#: Relative slack before a result counts as worse than its initial gains (rounding).
+WORSE_RTOL = 1e-9
+
+
+def _against_initial(result: SearchResult, initial: tuple, fallback: bool, stacklevel: int = 3) -> SearchResult:
+    """Attach ``counts["vs_initial"]`` (mean |ε_C| relative to the simulated
+    initial schedule, -0.2 = 20 % lower); warn when the search ended worse; with
+    ``fallback`` return the initial schedule instead, flagged in ``counts``.
+
+    ``initial`` is the `_finish` tuple of the initial schedule; ``stacklevel``
+    makes the warning point at the caller of the public search function."""
+    schedule, response, ce, summary, util = initial
+    start = float(summary["mean_abs_um"])
+    end = result.mean_abs_um
+    vs = end / start - 1.0 if start > 0 else 0.0
+    result.counts["initial_mean_abs_um"] = start
+    result.counts["vs_initial"] = vs
+    result.counts["fallback"] = False
+    worse = end > start * (1.0 + WORSE_RTOL)
+    if worse:
+        what = (
+            "returning the initial schedule (fallback=True)"
+            if fallback
+            else 'pass fallback=True to get the initial schedule back, or try another T0 (t0="sweep")'
+        )
+        warnings.warn(
+            f"{result.method} {result.gains} ended at mean |eps_C| {end:.4f} µm, worse than its initial gains' {start:.4f} µm "
+            f"({vs * 100:+.1f} %); {what}",
+            WorseThanInitialWarning,
+            stacklevel=stacklevel,
+        )
+    if worse and fallback:
+        counts = {**result.counts, "fallback": True, "searched_mean_abs_um": end, "vs_initial": 0.0}
+        return SearchResult(
+            result.method,
+            result.gains,
+            schedule,
+            response,
+            ce,
+            summary,
+            util,
+            counts,
+            result.wall_time_s,
+            {**result.config, "fallback": True},
+        )
+    return result
+
+
+def _search_axes(axes: Sequence[str] | None, setpoints: pl.DataFrame) -> tuple[str, ...]:
+    """The axes a search simulates: the given ones, or with ``None`` the moving
+    ones (span > MOVING_TOL); an empty selection is an error naming ``axes``."""
+    if axes is None:
+        found = moving_axes(setpoints)
+        if not found:
+            raise ValueError(f"`axes`: no axis moves in these setpoints (every span <= {MOVING_TOL:g} mm or deg)")
+        return found
+    if isinstance(axes, str):
+        axes = [a.strip() for a in axes.split(",") if a.strip()]
+    out = tuple(axes)
+    if not out:
+        raise ValueError("`axes` is empty: name at least one axis, or pass None for the moving axes")
+    for a in out:
+        if a not in AXES:
+            raise ValueError(f"unknown axis name {a!r} in `axes` (expected one of {', '.join(AXES)})")
+    return out
+
+
+def _reference(
+    machine: Machine,
+    q: np.ndarray,
+    tool: Tool,
+    tilt_deg: float,
+    yaw_deg: float,
+    estimator: str,
+    te: float,
+    cutting: np.ndarray | None = None,
+):
+    """The contour reference with exactly the options `contour_error` uses;
+    ``cutting`` (the setpoints' :func:`oga_rs.contour._cutting_of`): samples
+    that do not cut count 0 in the objective, as they are left out of the
+    summary."""
     clu = fkt(machine, q)
     w = default_window(te)
     return _core.ContourReference(
@@ -233,6 +446,7 @@ def _reference(machine: Machine, q: np.ndarray, tool: Tool, tilt_deg: float, yaw
         drop_standstill=True,
         window_back=w,
         window_ahead=w,
+        cutting=cutting,
     )
 
 
@@ -261,15 +475,15 @@ def _gain_maps(machine: Machine, axes: Sequence[str], kp: Mapping[str, float] | 
             raise ValueError(f"`{name}`: unknown axis name(s) {sorted(unknown)}")
     out_p, out_f = {}, {}
     for a in axes:
-        out_p[a] = float(kp.get(a, TABLE_3_2_KP.get(a, machine.axis(a)["gains"]["kp_nominal"])))
-        out_f[a] = float(kf.get(a, TABLE_3_2_KF.get(a, machine.axis(a)["gains"]["kf_nominal"])))
+        out_p[a] = float(kp.get(a, TABLE_3_2_KP.get(a, machine.axis(a)["gains"]["kp_nominal"])))  # pyright: ignore[reportArgumentType]
+        out_f[a] = float(kf.get(a, TABLE_3_2_KF.get(a, machine.axis(a)["gains"]["kf_nominal"])))  # pyright: ignore[reportArgumentType]
     return out_p, out_f
 
 
 def _kglobal_range(machine: Machine, axis: str, kp0: float, kf0: float, config: OgaConfig) -> tuple[float, float]:
     """(4.3)-(4.5): K^global,max = min(K^P,max/K^P*, K^F,max/K^F*)."""
     if config.kglobal_range is not None:
-        return tuple(map(float, config.kglobal_range))
+        return tuple(map(float, config.kglobal_range))  # pyright: ignore[reportReturnType]
     hi_p = machine.kp_range(axis)[1] / kp0 if kp0 > 0 else np.inf
     hi_f = machine.kf_range(axis)[1] / kf0 if kf0 > 0 else np.inf
     hi = float(min(hi_p, hi_f))
@@ -283,7 +497,22 @@ def horizon_starts(reference_cc: np.ndarray, c0: float = 0.02, min_length: float
     the reference C_C path, one C_C point per setpoint sample. Standstill
     samples (repeated points) take the curvature of the last moving sample.
     Portions shorter than ``min_length`` mm (the curvature of the few µm-long
-    steps of a final deceleration is noise) are merged into the previous one."""
+    steps of a final deceleration is noise) are merged into the previous one.
+
+    Parameters
+    ----------
+    reference_cc : numpy.ndarray (N, 3)
+        Reference contact points C_C, one per setpoint sample, mm.
+    c0 : float
+        Curvature bound of the linear portions, mm⁻¹.
+    min_length : float
+        Shortest portion kept on its own, mm.
+
+    Returns
+    -------
+    list of int
+        Sample indices where the horizons start (the first is 0).
+    """
     cc = np.asarray(reference_cc, dtype=np.float64)
     moved = np.concatenate([[True], np.linalg.norm(np.diff(cc, axis=0), axis=1) > 1e-9])
     idx = np.flatnonzero(moved)
@@ -351,19 +580,65 @@ def best_fixed(
     dkf: float = 0.01,
     coarse: tuple[int, int] = (5, 10),
     exhaustive_limit: int = 200_000,
+    coarse_limit: int = 400_000,
     config: OgaConfig = OgaConfig(),
 ) -> SearchResult:
     """Best fixed gains r0 (Ch.3 §1.3): grid ΔK^P = 0.1, ΔK^F = 0.01 over the
     admissible ranges of Table 3.1, minimum mean |ε_C| (3.4), constraints
     (2.29)-(2.38) with the relative rule against the nominal gains (Table 3.3).
-    ``result.counts["method"]`` says whether the search was exhaustive or
-    coarse-exhaustive + coordinate descent."""
+    Each axis's grid is simulated once; the combinations are enumerated when
+    their product is at most ``exhaustive_limit``, otherwise searched on the
+    coarse sub-grid (every ``coarse`` = (K^P, K^F)-th point; enumerated when
+    that product is at most ``coarse_limit``, else a coordinate descent over
+    the axes from seeds) and refined by an exact coordinate descent over the
+    axes on the full grid (after a coarse descent, also from the best point
+    where every axis takes the same gains, the better end kept). ``result.counts["method"]`` names the path;
+    ``result.vs_initial`` compares with Table 3.2's gains (the other searches'
+    default start).
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine (drives, limits, K^P/K^F ranges of Table 3.1).
+    setpoints : polars.DataFrame
+        Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
+    tool : Tool, optional
+        The tool (default ``Tool.ball(5)``, mm).
+    tilt_deg, yaw_deg : float
+        Tool orientation θt, θn of Fig 1.3, deg.
+    axes : sequence of str, optional
+        Simulated axes (default: the moving ones, span > ``MOVING_TOL``).
+    dkp : float
+        Grid step of K^P, m/min/mm (0.1).
+    dkf : float
+        Grid step of K^F (0.01).
+    coarse : (int, int)
+        Coarse-grid strides (K^P, K^F steps) when the grid is too large to be exhaustive.
+    exhaustive_limit : int
+        Largest number of full-grid combinations searched exhaustively.
+    coarse_limit : int
+        Largest number of coarse-grid combinations enumerated; above it the coarse
+        stage is a coordinate descent over the axes (five axes).
+    config : OgaConfig
+        Search settings (Table 3.4; ``fallback`` applies).
+
+    Returns
+    -------
+    SearchResult
+        The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
+        response, contour errors (mm; metrics in µm) and bookkeeping.
+
+    Warns
+    -----
+    WorseThanInitialWarning
+        When the result's mean |ε_C| is above that of Table 3.2's gains.
+    """
     tool = tool or Tool.ball(5.0)
     q = _joints(setpoints)
     te = sample_period(setpoints["t"].to_numpy())
-    axes = tuple(axes or moving_axes(setpoints))
+    axes = _search_axes(axes, setpoints)
     _check_kinematic_feasibility(machine, q, te, axes)
-    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te)
+    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te, _cutting_of(setpoints))
     t0 = time.perf_counter()
     out = _run_core(
         "best fixed gains (r0)",
@@ -381,6 +656,7 @@ def best_fixed(
         coarse_kp=coarse[0],
         coarse_kf=coarse[1],
         exhaustive_limit=exhaustive_limit,
+        coarse_limit=coarse_limit,
         friction=config.friction,
     )
     wall = time.perf_counter() - t0
@@ -392,7 +668,7 @@ def best_fixed(
     )
     counts = {k: out[k] for k in ("method", "grid_sizes", "admissible_sizes", "simulations", "evaluations", "sweeps")}
     counts["core_metric_um"] = out["metric"] * 1000.0
-    return SearchResult(
+    res = SearchResult(
         "r0",
         "fixed",
         schedule,
@@ -413,6 +689,12 @@ def best_fixed(
             **_machine_record(machine),
         },
     )
+    # The initial gains of r0 are Table 3.2's (the other searches' default start).
+    kp_i, kf_i = _gain_maps(machine, axes, None, None)
+    initial = _finish(
+        machine, setpoints, q, te, axes, kp_i, kf_i, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction
+    )
+    return _against_initial(res, initial, config.fallback)
 
 
 def _machine_record(machine: Machine) -> dict[str, Any]:
@@ -440,7 +722,113 @@ def _rst_setup(machine, setpoints, rst, axes, config: OgaConfig):
     return [laws[a] for a in axes], ranges
 
 
+#: Absolute tie tolerance of a horizon cost per evaluated point, mm² (the core's
+#: TIE_ATOL_PER_POINT: contour errors 1 nm RMS apart are the same choice).
+TIE_ATOL_PER_POINT = 1e-12
+
+
+def _gap_summary(rows: Sequence[tuple[int, float, float, float]], lengths: Mapping[int, int]) -> dict[str, Any]:
+    """The descent's decisions against the exhaustive optimum: gap in % of the
+    exhaustive cost (2.23), its median, maximum and how often it is not zero.
+    Differences within the searches' tie tolerance (relative 1e-9, absolute
+    TIE_ATOL_PER_POINT per point of the horizon, ``lengths[k]`` points) count as 0."""
+    gaps = []
+    for k, _hold, chosen, best in rows:
+        diff = chosen - best
+        tol = 1e-9 * abs(best) + 2.0 * TIE_ATOL_PER_POINT * lengths[k]
+        gaps.append(0.0 if diff <= tol else (100.0 * diff / best if best > 0 else float("inf")))
+    g = np.asarray(gaps, dtype=np.float64)
+    return {
+        "decisions": len(rows),
+        "median_pct": float(np.median(g)) if g.size else 0.0,
+        "mean_pct": float(g.mean()) if g.size else 0.0,
+        "max_pct": float(g.max()) if g.size else 0.0,
+        "differ_fraction": float((g > 0).mean()) if g.size else 0.0,
+        "worse_than_hold": int(sum(1 for _, hold, chosen, _ in rows if chosen > hold * (1 + 1e-9))),
+        "table": [{"sample": int(k), "hold": h, "chosen": c, "exhaustive": b} for k, h, c, b in rows],
+    }
+
+
 def _run_oga(
+    method,
+    machine,
+    setpoints,
+    gains,
+    tool,
+    tilt_deg,
+    yaw_deg,
+    axes,
+    fixed_axes,
+    initial_kp,
+    initial_kf,
+    config,
+    rst=None,
+):
+    """One OGA search, or the T0 sweep of Table 3.8 with ``config.t0 == "sweep"``;
+    then ``vs_initial``, the warning and the fallback (on the sweep's best)."""
+    t0 = config.t0
+    if isinstance(t0, str):
+        if t0 != "sweep":
+            raise ValueError(f'`t0` must be a number in (0, 1] or "sweep" (Table 3.8), got {t0!r}')
+        t_start = time.perf_counter()
+        runs = []
+        for i, value in enumerate(SWEEP_T0[method], start=1):
+            res, initial = _search_oga(
+                method,
+                machine,
+                setpoints,
+                gains,
+                tool,
+                tilt_deg,
+                yaw_deg,
+                axes,
+                fixed_axes,
+                initial_kp,
+                initial_kf,
+                replace(config, t0=value),
+                rst,
+            )
+            runs.append((f"R{method}{i}", value, res))
+        # Best mean |ε_C|; ties to the earlier T0 of Table 3.8.
+        best = min(range(len(runs)), key=lambda i: (runs[i][2].mean_abs_um, i))
+        res = runs[best][2]
+        start = float(initial[3]["mean_abs_um"])
+        res.counts["t0_sweep"] = [
+            {
+                "case": name,
+                "t0": value,
+                "mean_abs_um": r.mean_abs_um,
+                "vs_initial": r.mean_abs_um / start - 1.0 if start > 0 else 0.0,
+                "time_s": r.wall_time_s,
+                "chosen": i == best,
+            }
+            for i, (name, value, r) in enumerate(runs)
+        ]
+        res.counts["t0"] = runs[best][1]
+        res.config["t0_mode"] = "sweep"
+        res.wall_time_s = time.perf_counter() - t_start
+        return _against_initial(res, initial, config.fallback, stacklevel=4)
+    if t0 is not None and not isinstance(t0, (int, float)):
+        raise ValueError(f'`t0` must be a number in (0, 1] or "sweep" (Table 3.8), got {t0!r}')
+    res, initial = _search_oga(
+        method,
+        machine,
+        setpoints,
+        gains,
+        tool,
+        tilt_deg,
+        yaw_deg,
+        axes,
+        fixed_axes,
+        initial_kp,
+        initial_kf,
+        config,
+        rst,
+    )
+    return _against_initial(res, initial, config.fallback, stacklevel=4)
+
+
+def _search_oga(
     method,
     machine,
     setpoints,
@@ -464,13 +852,15 @@ def _run_oga(
     tool = tool or Tool.ball(5.0)
     q = _joints(setpoints)
     te = sample_period(setpoints["t"].to_numpy())
-    axes = tuple(axes or moving_axes(setpoints))
+    axes = _search_axes(axes, setpoints)
     if not axes:
         raise ValueError("no axis moves in these setpoints")
     for a in (*axes, *fixed_axes):
         if a not in AXES:
             raise ValueError(f"unknown axis name {a!r} (expected one of {', '.join(AXES)})")
     _check_kinematic_feasibility(machine, q, te, axes)
+    if config.combination not in COMBINATIONS:
+        raise ValueError(f"`combination` must be one of {COMBINATIONS}, got {config.combination!r}")
     p0 = config.p0 if config.p0 is not None else (10 if method == "a" else 5)
     t0 = config.t0 if config.t0 is not None else (BEST_T0_A if method == "a" else BEST_T0_B)[gains]
     if p0 < 2:
@@ -492,7 +882,7 @@ def _run_oga(
         laws, kg_ranges = _rst_setup(machine, setpoints, rst, axes, config)
     else:
         kg_ranges = {a: _kglobal_range(machine, a, kp0[a], kf0[a], config) for a in axes}
-    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te)
+    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te, _cutting_of(setpoints))
     starts: list[int] = []
     if method == "a":
         starts = horizon_starts(np.asarray(ref.contacts()["cc"]), config.c0)
@@ -523,6 +913,10 @@ def _run_oga(
         brute_force=config.brute_force,
         friction=config.friction,
         rst=laws,
+        combination=config.combination,
+        exhaustive_limit=int(config.exhaustive_limit),
+        pairs=config.descent_pairs,
+        gap_check=config.gap_check,
     )
     wall = time.perf_counter() - t_start
     kp = dict(zip(axes, out["kp"]))
@@ -543,8 +937,28 @@ def _run_oga(
             "infeasible_hold_instants",
             "decisions",
             "total_cost",
+            "exhaustive_decisions",
+            "descent_decisions",
+            "descent_sweeps",
         )
     }
+    counts["combination"] = config.combination
+    counts["combination_method"] = (
+        "exhaustive product"
+        if out["descent_decisions"] == 0
+        else f"block-coordinate descent over {'axes and pairs of axes' if config.descent_pairs else 'axes'} from the hold candidate and uniform-step seeds"
+        if out["exhaustive_decisions"] == 0
+        else f"exhaustive product up to {config.exhaustive_limit} combinations, block-coordinate descent over axes above"
+    )
+    if config.gap_check:
+        last = len(q) - 1
+        if method == "b":
+            lengths = {k: min(config.horizon, last - k) for k, *_ in out["gap"]}
+        else:
+            ends = {s_: e for s_, e in zip(starts, [*starts[1:], last])}
+            lengths = {k: max(ends[k] - k, 1) for k, *_ in out["gap"]}
+        counts["gap"] = _gap_summary(out["gap"], lengths)
+    counts["t0"] = t0
     counts["horizon_starts"] = starts
     cfg = {
         **_cfg(config),
@@ -563,7 +977,24 @@ def _run_oga(
     }
     if rst is not None:
         cfg["initial_kp"] = cfg["initial_kf"] = {}
-    return SearchResult(f"OGA({method})", gains, schedule, response, ce, summary, util, counts, wall, cfg)
+    res = SearchResult(f"OGA({method})", gains, schedule, response, ce, summary, util, counts, wall, cfg)
+    initial = _finish(
+        machine,
+        setpoints,
+        q,
+        te,
+        axes,
+        kp0,
+        kf0,
+        {a: 1.0 for a in axes},
+        tool,
+        tilt_deg,
+        yaw_deg,
+        config.estimator,
+        config.friction,
+        rst,
+    )
+    return res, initial
 
 
 def _controller_record(rst, axes) -> dict[str, Any]:
@@ -599,7 +1030,45 @@ def oga_a(
 ) -> SearchResult:
     """OGA(a) (§2.3.6.1): Algorithm 1 horizons from the reference curvature,
     template (2.46)-(2.49) with k_l, amplitude grid U_a (2.51) with p0 and T0.
-    ``rst``: run the GPC/RST position controller instead of P + FFW (gains="global" only)."""
+    ``rst``: run the GPC/RST position controller instead of P + FFW (gains="global" only).
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine (drives, limits, K^P/K^F ranges of Table 3.1).
+    setpoints : polars.DataFrame
+        Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
+    gains : {"kp", "kf", "both", "global"}
+        The tuned gains: case 1, 2, 3 or 4 (a1..a4 / b1..b4).
+    tool : Tool, optional
+        The tool (default ``Tool.ball(5)``, mm).
+    tilt_deg, yaw_deg : float
+        Tool orientation θt, θn of Fig 1.3, deg.
+    axes : sequence of str, optional
+        Simulated axes (default: the moving ones).
+    fixed_axes : sequence of str
+        Axes that keep their initial gains.
+    initial_kp, initial_kf : mapping of str to float, optional
+        Initial gains (2.45), K^P in m/min/mm (rotary rad/min/mrad), K^F
+        unitless; absent axes take Table 3.2's (else the machine's nominal ones).
+    config : OgaConfig
+        Search settings (Table 3.4).
+    rst : RST or mapping, optional
+        Run the GPC/RST position controller of Ch.4 §3 instead of P + FFW
+        (``gains="global"`` only).
+
+    Returns
+    -------
+    SearchResult
+        The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
+        response, contour errors (mm; metrics in µm) and bookkeeping.
+
+    Warns
+    -----
+    WorseThanInitialWarning
+        When the result's mean |ε_C| (µm) is above that of its initial gains
+        (``config.fallback=True`` then returns the initial schedule).
+    """
     return _run_oga(
         "a",
         machine,
@@ -634,7 +1103,45 @@ def oga_b(
 ) -> SearchResult:
     """OGA(b) (§2.3.6.2): fixed horizon N, first-step candidates W_a (2.60),
     keep the first gain (2.61), recede by one sample.
-    ``rst``: run the GPC/RST position controller instead of P + FFW (gains="global" only)."""
+    ``rst``: run the GPC/RST position controller instead of P + FFW (gains="global" only).
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine (drives, limits, K^P/K^F ranges of Table 3.1).
+    setpoints : polars.DataFrame
+        Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
+    gains : {"kp", "kf", "both", "global"}
+        The tuned gains: case 1, 2, 3 or 4 (a1..a4 / b1..b4).
+    tool : Tool, optional
+        The tool (default ``Tool.ball(5)``, mm).
+    tilt_deg, yaw_deg : float
+        Tool orientation θt, θn of Fig 1.3, deg.
+    axes : sequence of str, optional
+        Simulated axes (default: the moving ones).
+    fixed_axes : sequence of str
+        Axes that keep their initial gains.
+    initial_kp, initial_kf : mapping of str to float, optional
+        Initial gains (2.45), K^P in m/min/mm (rotary rad/min/mrad), K^F
+        unitless; absent axes take Table 3.2's (else the machine's nominal ones).
+    config : OgaConfig
+        Search settings (Table 3.4).
+    rst : RST or mapping, optional
+        Run the GPC/RST position controller of Ch.4 §3 instead of P + FFW
+        (``gains="global"`` only).
+
+    Returns
+    -------
+    SearchResult
+        The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
+        response, contour errors (mm; metrics in µm) and bookkeeping.
+
+    Warns
+    -----
+    WorseThanInitialWarning
+        When the result's mean |ε_C| (µm) is above that of its initial gains
+        (``config.fallback=True`` then returns the initial schedule).
+    """
     return _run_oga(
         "b",
         machine,
@@ -668,11 +1175,41 @@ def fixed(
     """Evaluate given fixed gains (no search), e.g. Table 3.2's or Table 3.3's.
     With ``rst`` the GPC/RST position controller runs instead of P + FFW, with
     the constant ``kglobal`` after it (``kp``/``kf`` must not be given): the
-    reference case f2a of Table 4.3 at K^global = 1."""
+    reference case f2a of Table 4.3 at K^global = 1.
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine (drives, limits, K^P/K^F ranges of Table 3.1).
+    setpoints : polars.DataFrame
+        Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
+    kp, kf : mapping of str to float, optional
+        The fixed gains, K^P in m/min/mm (rotary rad/min/mrad), K^F unitless;
+        absent axes take Table 3.2's (else the machine's nominal ones).
+    tool : Tool, optional
+        The tool (default ``Tool.ball(5)``, mm).
+    tilt_deg, yaw_deg : float
+        Tool orientation θt, θn of Fig 1.3, deg.
+    axes : sequence of str, optional
+        Simulated axes (default: the moving ones).
+    config : OgaConfig
+        Search settings (Table 3.4).
+    rst : RST or mapping, optional
+        Run the GPC/RST position controller of Ch.4 §3 instead of P + FFW
+        (``gains="global"`` only).
+    kglobal : float
+        Constant K^global after the RST controller (unitless).
+
+    Returns
+    -------
+    SearchResult
+        The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
+        response, contour errors (mm; metrics in µm) and bookkeeping.
+    """
     tool = tool or Tool.ball(5.0)
     q = _joints(setpoints)
     te = sample_period(setpoints["t"].to_numpy())
-    axes = tuple(axes or moving_axes(setpoints))
+    axes = _search_axes(axes, setpoints)
     if rst is not None and (kp is not None or kf is not None):
         raise ValueError("the RST (GPC) position controller has no K^P or K^F: do not pass `kp`/`kf` with `rst`")
     kp0, kf0 = _gain_maps(machine, axes, kp, kf)
@@ -695,6 +1232,8 @@ def fixed(
     )
     if rst is not None:
         kp0, kf0 = {}, {}
+    # Nothing is searched: the result is its own initial schedule.
+    counts = {"initial_mean_abs_um": float(summary["mean_abs_um"]), "vs_initial": 0.0, "fallback": False}
     return SearchResult(
         "fixed",
         "fixed",
@@ -703,7 +1242,7 @@ def fixed(
         ce,
         summary,
         util,
-        {},
+        counts,
         time.perf_counter() - t0,
         {
             "kp": kp0,
@@ -801,13 +1340,76 @@ def optimise(
     than the warm start. ``counts`` holds the knot table, the measured drive
     memory (samples until a re-simulated state is bit-identical to the stored
     one again) and the search statistics.
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine (drives, limits, K^P/K^F ranges of Table 3.1).
+    setpoints : polars.DataFrame
+        Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
+    gains : {"kp", "kf", "both", "global"}
+        The tuned gains: case 1, 2, 3 or 4 (a1..a4 / b1..b4).
+    tool : Tool, optional
+        The tool (default ``Tool.ball(5)``, mm).
+    tilt_deg, yaw_deg : float
+        Tool orientation θt, θn of Fig 1.3, deg.
+    axes : sequence of str, optional
+        Simulated axes (default: the moving ones).
+    warm_start : SearchResult, optional
+        The base schedule (default: Table 3.2's gains).
+    knots : int
+        Knots per tuned gain.
+    placement : {"time", "arc"}
+        Knots at equal time or equal arc length.
+    transition : int, optional
+        Raised-cosine transition, samples.
+    reversal_knots : int
+        Extra knots at each velocity reversal.
+    reversal_spacing : int, optional
+        Spacing of the reversal knots, samples.
+    step, min_step : float
+        Initial and smallest pattern step, fractions of the gain range width.
+    max_evaluations : int
+        Largest number of trial evaluations.
+    refine : int
+        Refinement rounds.
+    refine_fraction : float
+        Fraction of knot intervals split per refinement.
+    min_gap : int
+        Shortest knot interval, samples.
+    stages : int
+        Knot layouts run in turn.
+    level_step : float
+        Step factor of each refinement.
+    expand : float
+        Step growth after a successful move.
+    screen : float
+        Early-stop tolerance of a trial's re-simulation (mm or deg, rad/s, A, V); 0: exact trials.
+    rule : {"per_sample", "reversal", "whole"}
+        Constraint rule against the warm start.
+    neighbourhood : int
+        Samples around each sample for ``rule="per_sample"``.
+    objective : {"mean_abs", "mean_square"}
+        mean |ε_C| (3.4) or mean ε_C².
+    smooth : float
+        Weight of the smoothness penalty (unitless).
+    fixed_axes : sequence of str
+        Axes that keep the warm start's gains.
+    config : OgaConfig
+        Search settings (Table 3.4).
+
+    Returns
+    -------
+    SearchResult
+        The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
+        response, contour errors (mm; metrics in µm) and bookkeeping.
     """
     if gains not in GAIN_CASES:
         raise ValueError(f"`gains` must be one of {GAIN_CASES}, got {gains!r}")
     tool = tool or Tool.ball(5.0)
     q = _joints(setpoints)
     te = sample_period(setpoints["t"].to_numpy())
-    axes = tuple(axes or moving_axes(setpoints))
+    axes = _search_axes(axes, setpoints)
     _check_kinematic_feasibility(machine, q, te, axes)
     n = len(q)
     if warm_start is not None:
@@ -827,7 +1429,7 @@ def optimise(
     transition = max(1, round(0.036 / te)) if transition is None else transition
     reversal_spacing = max(1, round(0.018 / te)) if reversal_spacing is None else reversal_spacing
     s = setpoints["s"].to_numpy() if "s" in setpoints.columns else np.arange(n, dtype=np.float64)
-    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te)
+    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te, _cutting_of(setpoints))
     kg_ranges = [_kglobal_range(machine, a, float(w[0, 0]), float(w[0, 1]), config) for a, w in zip(axes, warm)]
     options = {
         "knots": knots,
@@ -931,4 +1533,20 @@ def optimise(
         **_cfg(config),
         **_machine_record(machine),
     }
-    return SearchResult("optimise", gains, schedule, response, ce, summary, util, counts, wall, cfg)
+    res = SearchResult("optimise", gains, schedule, response, ce, summary, util, counts, wall, cfg)
+    initial = _finish(
+        machine,
+        setpoints,
+        q,
+        te,
+        axes,
+        {a: w[:, 0] for a, w in zip(axes, warm)},
+        {a: w[:, 1] for a, w in zip(axes, warm)},
+        {a: w[:, 2] for a, w in zip(axes, warm)},
+        tool,
+        tilt_deg,
+        yaw_deg,
+        config.estimator,
+        config.friction,
+    )
+    return _against_initial(res, initial, config.fallback)

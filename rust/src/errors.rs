@@ -19,9 +19,20 @@ pub enum OgaError {
     #[error("{}", format_input(name, *sample, message))]
     Input { name: String, sample: Option<usize>, message: String },
 
+    /// A string option names none of its choices (`expected` lists them as
+    /// the message shows them).
+    #[error("`{name}` must be {expected}, got {got:?}")]
+    UnknownOption { name: &'static str, expected: &'static str, got: String },
+
     /// The computation was cancelled (Ctrl-C) through `progress::request_cancel`.
     #[error("cancelled")]
     Cancelled,
+
+    /// The plan cannot follow the program at a block (a flip, a deviation
+    /// beyond the tolerance): `sample` is the toolpath row, the message says
+    /// what is needed and the ways out.
+    #[error("plan refused at sample {sample}: {message}")]
+    Plan { sample: usize, message: String },
 
     /// A pose cannot be reached inside the axis ranges.
     #[error("sample {sample}: {message}")]

@@ -102,6 +102,8 @@ use lp_section::plan_section_lp;
 use verify::limits;
 pub use verify::utilisation;
 
+use std::str::FromStr;
+
 use rayon::prelude::*;
 
 use crate::errors::{OgaError, Result};
@@ -119,7 +121,7 @@ pub enum Interpolation {
 }
 
 impl Interpolation {
-    pub fn name(&self) -> &'static str {
+    pub fn as_str(&self) -> &'static str {
         match self {
             Interpolation::Linear => "linear",
             Interpolation::Spline(_) => "spline",
@@ -127,17 +129,23 @@ impl Interpolation {
     }
 }
 
-/// Kind of a block's move (the toolpath's `motion` column, and per sample
-/// in [`Setpoints::motion`]).
+/// Kind of a block's move (the toolpath's `motion` column) and of each
+/// sample ([`Setpoints::motion`]). Anything but `Feed` is non-cutting:
+/// contour errors and the searches leave it out. The codes (`as u8`) are
+/// those of the Python binding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u8)]
 pub enum Motion {
     /// Cutting move at the block's programmed feed.
     #[default]
-    Feed,
+    Feed = 0,
     /// Rapid traverse (G0, APT RAPID): at the machine's rapid rates
-    /// ([`crate::machine::Axis::rapid_internal`]), not cutting; a change
-    /// between feed and rapid is an exact stop.
-    Rapid,
+    /// ([`crate::machine::Axis::rapid_internal`]), whatever its feed.
+    Rapid = 1,
+    /// The moves of a retract around a flip (`crate::program`): along the
+    /// tool axis and back at the default feed, and the reorientation clear
+    /// of the part.
+    Retract = 2,
 }
 
 impl Motion {
@@ -145,17 +153,71 @@ impl Motion {
         match self {
             Motion::Feed => "feed",
             Motion::Rapid => "rapid",
+            Motion::Retract => "retract",
+        }
+    }
+    pub fn is_cutting(&self) -> bool {
+        *self == Motion::Feed
+    }
+}
+
+impl FromStr for Motion {
+    type Err = OgaError;
+    fn from_str(s: &str) -> Result<Motion> {
+        match s {
+            "feed" => Ok(Motion::Feed),
+            "rapid" => Ok(Motion::Rapid),
+            "retract" => Ok(Motion::Retract),
+            other => Err(OgaError::input("motion", format!("{other:?} (expected \"feed\", \"rapid\" or \"retract\")"))),
         }
     }
 }
 
-impl std::str::FromStr for Motion {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
+/// "spline" (with the default [`SplineOptions`]) or "linear".
+impl FromStr for Interpolation {
+    type Err = OgaError;
+    fn from_str(s: &str) -> Result<Interpolation> {
         match s {
-            "feed" => Ok(Motion::Feed),
-            "rapid" => Ok(Motion::Rapid),
-            other => Err(format!("motion must be \"feed\" or \"rapid\", got {other:?}")),
+            "spline" => Ok(Interpolation::Spline(SplineOptions::default())),
+            "linear" => Ok(Interpolation::Linear),
+            _ => Err(OgaError::UnknownOption {
+                name: "interpolation",
+                expected: "\"spline\" or \"linear\"",
+                got: s.to_owned(),
+            }),
+        }
+    }
+}
+
+/// Which candidates plan a section: `Auto` the FIR candidates and the
+/// jerk-limited LP (step 5, [`PlanOptions::jerk_lp`]), `Fir` the FIR
+/// candidates only.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlanMethod {
+    Auto,
+    Fir,
+}
+
+impl PlanMethod {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlanMethod::Auto => "auto",
+            PlanMethod::Fir => "fir",
+        }
+    }
+    /// The value of [`PlanOptions::jerk_lp`] for this method.
+    pub fn jerk_lp(self) -> bool {
+        self == PlanMethod::Auto
+    }
+}
+
+impl FromStr for PlanMethod {
+    type Err = OgaError;
+    fn from_str(s: &str) -> Result<PlanMethod> {
+        match s {
+            "auto" => Ok(PlanMethod::Auto),
+            "fir" => Ok(PlanMethod::Fir),
+            _ => Err(OgaError::UnknownOption { name: "method", expected: "\"auto\" or \"fir\"", got: s.to_owned() }),
         }
     }
 }
@@ -173,9 +235,10 @@ pub const SPACE_WINDOWS: [f64; 7] = [1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0];
 /// Candidate end-rounding FIR lengths with [`SPACE_WINDOWS`], s.
 pub const SPACE_FIR_TIMES: [f64; 3] = [0.024, 0.06, 0.12];
 
-/// Largest section grid planned by the LP (beyond it the FIR candidates
-/// only: the interior-point cost grows about linearly, ~40 µs per point per
-/// round).
+/// Largest section grid planned by one LP among the FIR candidates; longer
+/// sections are planned by the windowed LP alone (the FIR candidates only if
+/// it fails): the interior-point cost grows about linearly, ~40 µs per point
+/// per round.
 pub const LP_MAX_GRID: usize = 40_000;
 
 /// Repair rounds of the LP candidate at most (it is one candidate among
@@ -218,6 +281,14 @@ pub struct PlanOptions {
     /// Also plan each section by the jerk-limited LP ([`jerk_lp`]) and
     /// keep it when it is faster (sections up to [`LP_MAX_GRID`] grid points).
     pub jerk_lp: bool,
+    /// (A, C) of every block in degrees, chosen by the caller (the whole-path
+    /// branch and winding of `crate::program`, or a joint program's own);
+    /// None: the IKT chain nearest to the previous block.
+    pub block_joints: Option<Vec<[f64; 2]>>,
+    /// With `block_joints` and the spline: the joint path takes A and C from
+    /// the joint spline itself (a joint program's interpolation, exact at the
+    /// blocks also on the A = 0 pole) instead of the IKT of its tool axis.
+    pub follow_joints: bool,
 }
 
 impl PlanOptions {
@@ -230,6 +301,8 @@ impl PlanOptions {
             filter_times: Vec::new(),
             interpolation: Interpolation::Spline(SplineOptions::default()),
             jerk_lp: true,
+            block_joints: None,
+            follow_joints: false,
         }
     }
 }
@@ -354,7 +427,35 @@ pub fn plan(
     if !(opts.margin > 0.0 && opts.margin <= 1.0) {
         return Err(OgaError::input("margin", format!("must lie in (0, 1], got {}", opts.margin)));
     }
-    let path = Path::new(machine, rows, feed, motion, opts.feed, opts.interpolation)?;
+    if opts.block_joints.as_ref().is_some_and(|j| j.len() != rows.len()) {
+        return Err(OgaError::input("block_joints", "needs one (A, C) per block"));
+    }
+    // Block joints outside the ranges cannot be followed: the IKT of the
+    // samples (which keeps the ranges) would jump to another pose, a joint
+    // step no feed makes feasible (the section loop would slow down without
+    // end). Refused here, naming the block.
+    if let Some(j) = &opts.block_joints {
+        let kin = &machine.kinematics;
+        let slack = crate::kinematics::RANGE_SLACK_DEG;
+        for (r, q) in j.iter().enumerate() {
+            let out_a = !(q[0] >= kin.a_range[0] - slack && q[0] <= kin.a_range[1] + slack);
+            let out_c = kin.c_range.is_some_and(|[lo, hi]| !(q[1] >= lo - slack && q[1] <= hi + slack));
+            if out_a || out_c {
+                return Err(OgaError::Plan {
+                    sample: r,
+                    message: format!(
+                        "block joints A = {:.6}°, C = {:.6}° lie outside the A range [{}, {}]°{}",
+                        q[0],
+                        q[1],
+                        kin.a_range[0],
+                        kin.a_range[1],
+                        kin.c_range.map(|c| format!(" or the C range [{}, {}]°", c[0], c[1])).unwrap_or_default()
+                    ),
+                });
+            }
+        }
+    }
+    let path = Path::new(machine, rows, feed, motion, opts.feed, opts.interpolation, opts.block_joints.as_deref())?;
     let lim = limits(machine);
     let tfs: Vec<f64> = if opts.filter_times.is_empty() { FILTER_TIMES.to_vec() } else { opts.filter_times.clone() };
     let mut filters: Vec<Filter> = tfs.iter().map(|&t| Filter::Time(t)).collect();
@@ -371,7 +472,10 @@ pub fn plan(
     bounds.extend(stop_points(machine, &path, opts));
     bounds.push(path.length());
     let mut grids = Vec::with_capacity(bounds.len() - 1);
-    let mut prev = start_pose(&machine.kinematics, &path.u);
+    let mut prev = match &opts.block_joints {
+        Some(j) => (j[path.row[0]][0], j[path.row[0]][1]),
+        None => start_pose(&machine.kinematics, &path.u),
+    };
     for w in bounds.windows(2) {
         let g = Grid::new(machine, &path, w[0], w[1], prev, opts.te, opts.margin)?;
         prev = (g.last[3], g.last[4]);
@@ -467,7 +571,7 @@ pub fn plan(
         stops: bounds.len() - 2,
         utilisation: util,
         limits: lim,
-        interpolation: opts.interpolation.name(),
+        interpolation: opts.interpolation.as_str(),
         max_deviation: path.max_deviation(),
         max_axis_deviation: path.max_axis_deviation(),
         linear_segments: path.spline.as_ref().map_or(path.n_seg(), |s| s.linear_segments),
@@ -484,6 +588,22 @@ pub fn plan(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn options_parse_and_name_themselves() {
+        // the strings of the Python API, and its error messages
+        for s in ["spline", "linear"] {
+            assert_eq!(s.parse::<Interpolation>().unwrap().as_str(), s);
+        }
+        for s in ["auto", "fir"] {
+            assert_eq!(s.parse::<PlanMethod>().unwrap().as_str(), s);
+        }
+        assert!(PlanMethod::Auto.jerk_lp() && !PlanMethod::Fir.jerk_lp());
+        let e = "cubic".parse::<Interpolation>().unwrap_err().to_string();
+        assert_eq!(e, "`interpolation` must be \"spline\" or \"linear\", got \"cubic\"");
+        let e = "lp".parse::<PlanMethod>().unwrap_err().to_string();
+        assert_eq!(e, "`method` must be \"auto\" or \"fir\", got \"lp\"");
+    }
 
     fn machine() -> Machine {
         Machine::mikron_ucp710()
@@ -516,6 +636,31 @@ mod tests {
         assert!(sp.feed.iter().all(|&f| f <= 3.0 * (1.0 + 1e-9)));
         let ratio = rep.cycle_time / rep.lower_bound_time;
         assert!(ratio < 1.3, "ratio {ratio} ({} vs {})", rep.cycle_time, rep.lower_bound_time);
+    }
+
+    #[test]
+    fn block_joints_outside_the_c_range_are_refused_naming_the_block() {
+        // The pose (A, C) = (3.054°, 100.817°) of u = (sin 3°, −0.01, ·) on
+        // the A ≥ 0 branch, with C limited to [−90°, 90°]: the samples' IKT
+        // would take the A ≤ 0 pose (C = −79.2°), a 180° C step at the first
+        // sample that no feed can make (the sections slowed down without end).
+        let mut m = machine();
+        m.kinematics.c_range = Some([-90.0, 90.0]);
+        let side = 3f64.to_radians().sin();
+        let u = [side, -0.01, (1.0 - side * side - 1e-4).sqrt()];
+        let rows = vec![[0.0, 0.0, 10.0, u[0], u[1], u[2]], [0.0, 0.0, 0.0, u[0], u[1], u[2]]];
+        let q = crate::kinematics::rotary_candidates(&m.kinematics, u);
+        let up = q.iter().find(|c| c.a > 0.0).unwrap();
+        assert!(up.c > 90.0, "{up:?}");
+        let mut opts = PlanOptions::new(&m, 3.0);
+        opts.block_joints = Some(vec![[up.a, up.c]; 2]);
+        match plan(&m, &rows, &[f64::NAN; 2], &[Motion::Feed; 2], &opts) {
+            Err(OgaError::Plan { sample, message }) => {
+                assert_eq!(sample, 0);
+                assert!(message.contains("C range [-90, 90]"), "{message}");
+            }
+            other => panic!("{:?}", other.map(|r| r.1.n_samples)),
+        }
     }
 
     #[test]

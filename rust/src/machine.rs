@@ -8,6 +8,7 @@
 //! (mm or deg, per second): one conversion boundary, here.
 
 use crate::errors::{OgaError, Result};
+use crate::friction::{FrictionLaw, FrictionVariant};
 use serde::{Deserialize, Serialize};
 
 /// The five axes, in the order used for every (N, 5) array: X Y Z A C.
@@ -69,6 +70,10 @@ pub struct MachineHeader {
     pub fine_interpolation_time: f64,
 }
 
+fn default_retract_clearance() -> f64 {
+    10.0
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Kinematics {
@@ -82,9 +87,22 @@ pub struct Kinematics {
     pub workpiece_origin: [f64; 3],
     /// Admissible A range, degrees.
     pub a_range: [f64; 2],
+    /// Distance the tool backs off along its axis before the table turns to
+    /// the other A sign branch in the middle of a cut (`flips = "retract"`),
+    /// and comes back after, mm.
+    #[serde(default = "default_retract_clearance")]
+    pub retract_clearance: f64,
     /// Admissible C range, degrees; absent means an endless rotary table.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub c_range: Option<[f64; 2]>,
+    /// Travel of the linear axes X, Y, Z in machine coordinates (the spindle
+    /// gauge point), mm; absent means not checked. Setpoints outside are refused.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x_range: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y_range: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_range: Option<[f64; 2]>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -104,6 +122,7 @@ pub struct KinematicLimits {
 
 /// Friction law (A.9): i_fr = a e^{bV} + c e^{dV} for V > 0 (odd extension for
 /// V < 0), stiction |i| <= i0 at V = 0. V in m/min (linear) or rev/min (rotary).
+/// See [`crate::friction`] for the two laws.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Friction {
@@ -112,6 +131,42 @@ pub struct Friction {
     pub c: f64,
     pub d: f64,
     pub i0: f64,
+    /// (A.9) with a stick state (default) or regularised through a band.
+    #[serde(default)]
+    pub law: FrictionLaw,
+    /// Half-width V_b of the regularised law's zero-velocity band, m/min
+    /// (rev/min rotary); used by `law = "regularised"` only, must be > 0.
+    #[serde(default = "default_friction_band")]
+    pub band: f64,
+}
+
+fn default_friction_band() -> f64 {
+    0.01
+}
+
+/// The CNC's friction (quadrant-error) compensation of one axis: a current
+/// feed-forward pulse a_fc·e^{−t/t_fc} in the new direction at each sign
+/// change of the setpoint velocity ([`crate::friction`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrictionCompensation {
+    /// Off: the drive is the uncompensated one, bit for bit.
+    pub enabled: bool,
+    /// Pulse amplitude a_fc, A.
+    pub amplitude: f64,
+    /// Decay time constant t_fc of the pulse, s.
+    pub decay: f64,
+    /// Setpoint acceleration from which the full amplitude applies, m/s^2
+    /// (rad/s^2 rotary); below it the amplitude scales down proportionally.
+    /// 0 means a constant amplitude.
+    #[serde(default)]
+    pub accel_ref: f64,
+}
+
+impl Default for FrictionCompensation {
+    fn default() -> Self {
+        FrictionCompensation { enabled: false, amplitude: 0.0, decay: 0.01, accel_ref: 0.0 }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -203,6 +258,9 @@ pub struct Axis {
     pub kind: AxisKind,
     pub limits: KinematicLimits,
     pub friction: Friction,
+    /// Absent: no compensation.
+    #[serde(default)]
+    pub friction_compensation: FrictionCompensation,
     pub motor: Motor,
     pub mechanics: Mechanics,
     pub velocity_pi: VelocityPi,
@@ -251,6 +309,38 @@ impl Machine {
         toml::to_string_pretty(self).map_err(|e| OgaError::MachineToml(e.to_string()))
     }
 
+    /// A copy with some numeric values replaced, each named by its dotted TOML
+    /// path (`axes.Y.velocity_pi.kp`, `name[i]` for an array element),
+    /// validated like a file; an unknown path is an error naming it.
+    pub fn with_values(&self, values: &[(String, f64)]) -> Result<Machine> {
+        let text = self.to_toml_string()?;
+        let mut doc: toml::Value = toml::from_str(&text).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+        for (path, v) in values {
+            set_path(&mut doc, path, *v)?;
+        }
+        let text = toml::to_string(&doc).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+        Machine::from_toml_str(&text)
+    }
+
+    /// A copy with some text or switch values replaced, each named by its
+    /// dotted TOML path (`axes.Y.friction.law` = "regularised",
+    /// `axes.Y.friction_compensation.enabled` = true), validated like a file;
+    /// an unknown path or a value of the wrong kind is an error naming it.
+    pub fn with_settings(&self, values: &[(String, MachineSetting)]) -> Result<Machine> {
+        let text = self.to_toml_string()?;
+        let mut doc: toml::Value = toml::from_str(&text).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+        for (path, v) in values {
+            let slot = table_leaf(&mut doc, path)?;
+            *slot = match (v, &*slot) {
+                (MachineSetting::Switch(b), toml::Value::Boolean(_)) => toml::Value::Boolean(*b),
+                (MachineSetting::Text(t), toml::Value::String(_)) => toml::Value::String(t.clone()),
+                _ => return Err(OgaError::field(path, "value of the wrong kind for this field")),
+            };
+        }
+        let text = toml::to_string(&doc).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+        Machine::from_toml_str(&text)
+    }
+
     pub fn axis(&self, id: AxisId) -> &Axis {
         match id {
             AxisId::X => &self.axes.x,
@@ -269,6 +359,20 @@ impl Machine {
             AxisId::A => &mut self.axes.a,
             AxisId::C => &mut self.axes.c,
         }
+    }
+
+    /// This machine with every axis switched to a friction set-up: the law
+    /// (stiction or regularised) and the friction compensation on or off; the
+    /// parameters (band, pulse amplitude and decay) stay the file's.
+    pub fn with_friction_variant(&self, variant: FrictionVariant) -> Machine {
+        let mut m = self.clone();
+        for id in AxisId::ALL {
+            let a = m.axis_mut(id);
+            a.friction.law =
+                if variant == FrictionVariant::Regularised { FrictionLaw::Regularised } else { FrictionLaw::Stiction };
+            a.friction_compensation.enabled = variant == FrictionVariant::Compensated;
+        }
+        m
     }
 
     /// Number of velocity-loop periods per position-loop period.
@@ -318,8 +422,18 @@ impl Machine {
             finite(&format!("kinematics.workpiece_origin[{i}]"), *v)?;
         }
         range("kinematics.a_range", k.a_range)?;
+        if !(k.retract_clearance.is_finite() && k.retract_clearance > 0.0) {
+            return Err(OgaError::field("kinematics.retract_clearance", "must be a finite distance > 0 mm"));
+        }
         if let Some(c) = k.c_range {
             range("kinematics.c_range", c)?;
+        }
+        for (name, r) in
+            [("kinematics.x_range", k.x_range), ("kinematics.y_range", k.y_range), ("kinematics.z_range", k.z_range)]
+        {
+            if let Some(r) = r {
+                range(name, r)?;
+            }
         }
         for id in AxisId::ALL {
             self.validate_axis(id)?;
@@ -354,6 +468,17 @@ impl Machine {
         finite(&p("friction.c"), a.friction.c)?;
         finite(&p("friction.d"), a.friction.d)?;
         non_negative(&p("friction.i0"), a.friction.i0)?;
+        positive(&p("friction.band"), a.friction.band)?;
+        let fc = &a.friction_compensation;
+        non_negative(&p("friction_compensation.amplitude"), fc.amplitude)?;
+        finite(&p("friction_compensation.decay"), fc.decay)?;
+        if fc.decay <= 0.0 {
+            return Err(OgaError::field(
+                p("friction_compensation.decay"),
+                format!("the pulse's decay time constant must be > 0 s, got {}", fc.decay),
+            ));
+        }
+        non_negative(&p("friction_compensation.accel_ref"), fc.accel_ref)?;
         positive(&p("motor.r"), a.motor.r)?;
         positive(&p("motor.l"), a.motor.l)?;
         non_negative(&p("motor.ke"), a.motor.ke)?;
@@ -563,9 +688,87 @@ impl Machine {
     }
 }
 
+/// A non-numeric machine value: an on/off switch or a name (see [`Machine::with_settings`]).
+#[derive(Clone, Debug, PartialEq)]
+pub enum MachineSetting {
+    Switch(bool),
+    Text(String),
+}
+
+/// The value at a dotted path (no array indices: text and switch fields are table keys).
+fn table_leaf<'a>(doc: &'a mut toml::Value, path: &str) -> crate::Result<&'a mut toml::Value> {
+    let mut cur = doc;
+    for key in path.split('.') {
+        let table = cur.as_table_mut().ok_or_else(|| OgaError::field(path, "not a table"))?;
+        cur = table.get_mut(key).ok_or_else(|| OgaError::field(path, format!("unknown field `{key}`")))?;
+    }
+    Ok(cur)
+}
+
+/// Sets the numeric value at dotted `path` of a TOML document (see
+/// [`Machine::with_values`]).
+fn set_path(doc: &mut toml::Value, path: &str, v: f64) -> crate::Result<()> {
+    let mut cur = doc;
+    let parts: Vec<&str> = path.split('.').collect();
+    for (i, key) in parts.iter().enumerate() {
+        let (name, index) = match key.find('[') {
+            Some(p) => {
+                let idx: usize =
+                    key[p + 1..].trim_end_matches(']').parse().map_err(|_| OgaError::field(path, "bad index"))?;
+                (&key[..p], Some(idx))
+            }
+            None => (*key, None),
+        };
+        let table = cur.as_table_mut().ok_or_else(|| OgaError::field(path, "not a table"))?;
+        let next = table.get_mut(name).ok_or_else(|| OgaError::field(path, format!("unknown field `{name}`")))?;
+        cur = match index {
+            Some(idx) => next
+                .as_array_mut()
+                .and_then(|a| a.get_mut(idx))
+                .ok_or_else(|| OgaError::field(path, "index out of range"))?,
+            None => next,
+        };
+        if i == parts.len() - 1 {
+            if !cur.is_float() && !cur.is_integer() {
+                return Err(OgaError::field(path, "not a numeric field"));
+            }
+            *cur = toml::Value::Float(v);
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn with_values_sets_dotted_paths_and_names_unknown_ones() {
+        let m = Machine::from_toml_str(MIKRON_UCP710_TOML).unwrap();
+        let m2 = m.with_values(&[("axes.Y.velocity_pi.kp".to_owned(), 0.8)]).unwrap();
+        assert_eq!(m2.axis(AxisId::Y).velocity_pi.kp, 0.8);
+        let e = m.with_values(&[("axes.Y.nope".to_owned(), 1.0)]).unwrap_err().to_string();
+        assert_eq!(e, "machine field `axes.Y.nope`: unknown field `nope`");
+    }
+
+    #[test]
+    fn with_settings_sets_switches_and_names_and_refuses_the_wrong_kind() {
+        let m = Machine::from_toml_str(MIKRON_UCP710_TOML).unwrap();
+        let m2 = m
+            .with_settings(&[
+                ("axes.Y.friction.law".to_owned(), MachineSetting::Text("regularised".to_owned())),
+                ("axes.Y.friction_compensation.enabled".to_owned(), MachineSetting::Switch(true)),
+            ])
+            .unwrap();
+        assert_eq!(m2.axis(AxisId::Y).friction.law, crate::friction::FrictionLaw::Regularised);
+        assert!(m2.axis(AxisId::Y).friction_compensation.enabled);
+        assert_eq!(m2.axis(AxisId::Z).friction.law, m.axis(AxisId::Z).friction.law);
+        let e = m
+            .with_settings(&[("axes.Y.friction.law".to_owned(), MachineSetting::Switch(true))])
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "machine field `axes.Y.friction.law`: value of the wrong kind for this field");
+    }
 
     #[test]
     fn bundled_machine_loads_and_round_trips() {
@@ -646,6 +849,49 @@ mod tests {
         m.axes.z.velocity_pi.feedback_delay = 32.0 * 1.25e-4;
         assert!(m.validate().is_ok());
         assert_eq!(m.feedback_delay_steps(AxisId::Z), 32);
+    }
+
+    #[test]
+    fn friction_parameters_are_validated_by_name() {
+        // A regularised band must be > 0 and the compensation pulse's decay
+        // time constant > 0; the error names the field.
+        for (bad, field) in [(0.0, "friction.band"), (-0.01, "friction.band")] {
+            let mut m = Machine::mikron_ucp710();
+            m.axes.a.friction.band = bad;
+            let err = m.validate().unwrap_err().to_string();
+            assert!(err.contains(&format!("axes.A.{field}")) && err.contains("> 0"), "{err}");
+        }
+        for bad in [-0.005, 0.0, f64::NAN] {
+            let mut m = Machine::mikron_ucp710();
+            m.axes.z.friction_compensation.decay = bad;
+            let err = m.validate().unwrap_err().to_string();
+            assert!(err.contains("axes.Z.friction_compensation.decay"), "{err}");
+        }
+        let mut m = Machine::mikron_ucp710();
+        m.axes.y.friction_compensation.amplitude = -1.0;
+        assert!(m.validate().unwrap_err().to_string().contains("axes.Y.friction_compensation.amplitude"));
+        let text = MIKRON_UCP710_TOML.replace("law = \"stiction\"", "law = \"coulomb\"");
+        assert!(text != MIKRON_UCP710_TOML);
+        let err = Machine::from_toml_str(&text).unwrap_err().to_string();
+        assert!(err.contains("coulomb"), "{err}");
+    }
+
+    #[test]
+    fn friction_variants_switch_law_and_compensation_only() {
+        let m = Machine::mikron_ucp710();
+        assert!(AxisId::ALL.iter().all(|&a| m.axis(a).friction.law == FrictionLaw::Stiction));
+        assert!(AxisId::ALL.iter().all(|&a| !m.axis(a).friction_compensation.enabled));
+        assert_eq!(m.with_friction_variant(FrictionVariant::Stiction), m);
+        let c = m.with_friction_variant(FrictionVariant::Compensated);
+        let r = m.with_friction_variant(FrictionVariant::Regularised);
+        for id in AxisId::ALL {
+            assert!(c.axis(id).friction_compensation.enabled);
+            assert_eq!(c.axis(id).friction.law, FrictionLaw::Stiction);
+            assert_eq!(r.axis(id).friction.law, FrictionLaw::Regularised);
+            assert!(!r.axis(id).friction_compensation.enabled);
+        }
+        let back = Machine::from_toml_str(&c.to_toml_string().unwrap()).unwrap();
+        assert_eq!(back, c);
     }
 
     #[test]

@@ -5,8 +5,8 @@ use std::sync::Arc;
 use pyo3::prelude::*;
 
 use super::guard;
-use crate::errors::OgaError;
-use crate::machine::Machine;
+use crate::friction::FrictionVariant;
+use crate::machine::{AxisId, Machine, MachineSetting};
 
 #[pyclass(name = "MachineCore", module = "oga_rs._core", frozen)]
 #[derive(Clone)]
@@ -41,16 +41,37 @@ impl PyMachine {
     /// Validated like a file; unknown paths are an error.
     fn with_values(&self, values: Vec<(String, f64)>) -> PyResult<Self> {
         let m = self.inner.clone();
-        let out = guard(move || {
-            let text = m.to_toml_string()?;
-            let mut doc: toml::Value = toml::from_str(&text).map_err(|e| OgaError::MachineToml(e.to_string()))?;
-            for (path, v) in &values {
-                set_path(&mut doc, path, *v)?;
-            }
-            let text = toml::to_string(&doc).map_err(|e| OgaError::MachineToml(e.to_string()))?;
-            Machine::from_toml_str(&text)
-        })?;
+        let out = guard(move || m.with_values(&values))?;
         Ok(PyMachine { inner: Arc::new(out) })
+    }
+
+    /// A copy with every axis switched to a friction variant: "stiction",
+    /// "compensated" or "regularised" (ValueError names a bad one).
+    fn with_friction_variant(&self, variant: &str) -> PyResult<Self> {
+        let m = self.inner.clone();
+        let variant = variant.to_owned();
+        let out = guard(move || Ok(m.with_friction_variant(variant.parse::<FrictionVariant>()?)))?;
+        Ok(PyMachine { inner: Arc::new(out) })
+    }
+
+    /// A copy with some text or switch values replaced, e.g.
+    /// `{"axes.Y.friction.law": "regularised"}` or a `bool` for `enabled`.
+    fn with_settings(&self, values: Vec<(String, Setting)>) -> PyResult<Self> {
+        let m = self.inner.clone();
+        let values: Vec<(String, MachineSetting)> = values.into_iter().map(|(k, v)| (k, v.into())).collect();
+        let out = guard(move || m.with_settings(&values))?;
+        Ok(PyMachine { inner: Arc::new(out) })
+    }
+
+    /// V^max, A^max, J^max of one axis in axis units per second, s², s³ (mm or deg).
+    fn limits_internal(&self, axis: &str) -> PyResult<(f64, f64, f64)> {
+        let ax = self.inner.axis(AxisId::parse(axis).map_err(super::to_py_err)?);
+        Ok((ax.v_max_internal(), ax.a_max_internal(), ax.j_max_internal()))
+    }
+
+    /// ΔI^max = k_I·I^n of (2.38), A per current-loop sample.
+    fn current_increment_limit(&self, axis: &str) -> PyResult<f64> {
+        Ok(self.inner.axis(AxisId::parse(axis).map_err(super::to_py_err)?).current_increment_limit())
     }
 
     fn __eq__(&self, other: &PyMachine) -> bool {
@@ -58,35 +79,20 @@ impl PyMachine {
     }
 }
 
-fn set_path(doc: &mut toml::Value, path: &str, v: f64) -> crate::Result<()> {
-    let mut cur = doc;
-    let parts: Vec<&str> = path.split('.').collect();
-    for (i, key) in parts.iter().enumerate() {
-        let (name, index) = match key.find('[') {
-            Some(p) => {
-                let idx: usize =
-                    key[p + 1..].trim_end_matches(']').parse().map_err(|_| OgaError::field(path, "bad index"))?;
-                (&key[..p], Some(idx))
-            }
-            None => (*key, None),
-        };
-        let table = cur.as_table_mut().ok_or_else(|| OgaError::field(path, "not a table"))?;
-        let next = table.get_mut(name).ok_or_else(|| OgaError::field(path, format!("unknown field `{name}`")))?;
-        cur = match index {
-            Some(idx) => next
-                .as_array_mut()
-                .and_then(|a| a.get_mut(idx))
-                .ok_or_else(|| OgaError::field(path, "index out of range"))?,
-            None => next,
-        };
-        if i == parts.len() - 1 {
-            if !cur.is_float() && !cur.is_integer() {
-                return Err(OgaError::field(path, "not a numeric field"));
-            }
-            *cur = toml::Value::Float(v);
+/// A text or on/off machine value handed over from Python.
+#[derive(FromPyObject)]
+pub enum Setting {
+    Switch(bool),
+    Text(String),
+}
+
+impl From<Setting> for MachineSetting {
+    fn from(s: Setting) -> Self {
+        match s {
+            Setting::Switch(b) => MachineSetting::Switch(b),
+            Setting::Text(t) => MachineSetting::Text(t),
         }
     }
-    Ok(())
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -26,6 +26,8 @@ pub struct Path {
     pub(super) row: Vec<usize>,
     /// Spline mode: the fitted spline (`cum` is then its arc length).
     pub(super) spline: Option<spline::Spline>,
+    /// The joint path takes A, C from the spline (`PlanOptions::follow_joints`).
+    pub(super) follow_joints: bool,
 }
 
 /// Tool axis in the workpiece frame from (A, C) in radians (components 3, 4):
@@ -63,7 +65,9 @@ impl Path {
     /// `rows`: [x, y, z, i, j, k] per block (mm, workpiece frame); `feed`: per
     /// block feed in m/min (NaN = programmed), the feed of the move *to* that
     /// block; `motion`: per block, the kind of that move (a rapid ignores
-    /// its feed and runs at the rapid rate of `machine`). Errors name the row.
+    /// its feed and runs at the rapid rate of `machine`); `joints`: (A, C)
+    /// per block in degrees when the caller chose them (else the IKT chain
+    /// nearest to the previous block). Errors name the row.
     pub fn new(
         machine: &Machine,
         rows: &[[f64; 6]],
@@ -71,6 +75,7 @@ impl Path {
         motion: &[Motion],
         programmed_m_min: f64,
         interpolation: Interpolation,
+        joints: Option<&[[f64; 2]]>,
     ) -> Result<Path> {
         let kin = &machine.kinematics;
         const NAME: &str = "toolpath";
@@ -95,6 +100,7 @@ impl Path {
             motion: Vec::new(),
             row: Vec::new(),
             spline: None,
+            follow_joints: false,
         };
         for (r, row) in rows.iter().enumerate() {
             if let Some(n) = row[..3].iter().position(|v| !v.is_finite()) {
@@ -163,10 +169,16 @@ impl Path {
             let (mut pa, mut pc) = start_pose(kin, &p.u);
             let mut pts = Vec::with_capacity(p.cl.len());
             for (v, (c, u)) in p.cl.iter().zip(&p.u).enumerate() {
-                let (a, cc) = kinematics::rotary_axes(kin, *u, pa, pc).ok_or_else(|| OgaError::Unreachable {
-                    sample: p.row[v],
-                    message: format!("tool axis u = ({:.9}, {:.9}, {:.9}) is outside the A/C ranges", u[0], u[1], u[2]),
-                })?;
+                let (a, cc) = match joints {
+                    Some(j) => (j[p.row[v]][0], j[p.row[v]][1]),
+                    None => kinematics::rotary_axes(kin, *u, pa, pc).ok_or_else(|| OgaError::Unreachable {
+                        sample: p.row[v],
+                        message: format!(
+                            "tool axis u = ({:.9}, {:.9}, {:.9}) is outside the A/C ranges",
+                            u[0], u[1], u[2]
+                        ),
+                    })?,
+                };
                 (pa, pc) = (a, cc);
                 pts.push([c[0], c[1], c[2], a.to_radians(), cc.to_radians(), 0.0]);
             }
@@ -188,7 +200,7 @@ impl Path {
             p.cum = cum;
             p.spline = Some(sp);
         }
-        p.rapid_speeds(machine)?;
+        p.rapid_speeds(machine, joints)?;
         Ok(p)
     }
 
@@ -196,8 +208,9 @@ impl Path {
     /// fastest traverse of the block's joint chord Δq with no axis over its
     /// rapid rate, length / max_a(|Δq_a| / rapid_a) (exact for a straight
     /// move at fixed orientation; the V^max caps of the plan hold in any
-    /// case).
-    fn rapid_speeds(&mut self, machine: &Machine) -> Result<()> {
+    /// case). The joints of the blocks are the caller's `joints` when given
+    /// (the branch and winding `crate::program` chose), else the IKT chain.
+    fn rapid_speeds(&mut self, machine: &Machine, joints: Option<&[[f64; 2]]>) -> Result<()> {
         if !self.motion.contains(&Motion::Rapid) {
             return Ok(());
         }
@@ -206,7 +219,14 @@ impl Path {
         let (mut pa, mut pc) = start_pose(kin, &self.u);
         let mut q = Vec::with_capacity(self.cl.len());
         for (v, (c, u)) in self.cl.iter().zip(&self.u).enumerate() {
-            let qv = kinematics::ikt_one(kin, &[c[0], c[1], c[2], u[0], u[1], u[2]], pa, pc, self.row[v])?;
+            let qv = match joints {
+                Some(j) => {
+                    let [a, cc] = j[self.row[v]];
+                    let x = kinematics::linear_axes(kin, *c, a, cc);
+                    [x[0], x[1], x[2], a, cc]
+                }
+                None => kinematics::ikt_one(kin, &[c[0], c[1], c[2], u[0], u[1], u[2]], pa, pc, self.row[v])?,
+            };
             (pa, pc) = (qv[3], qv[4]);
             q.push(qv);
         }
@@ -300,6 +320,23 @@ impl Path {
         let mut out = Vec::with_capacity(s.len());
         for (k, &sk) in s.iter().enumerate() {
             seg = self.seek(seg, sk);
+            if let (true, Some(sp)) = (self.follow_joints, &self.spline) {
+                let v = sp.segments[seg].eval_arc(sk - self.cum[seg]);
+                let (a, c) = (v[3].to_degrees(), v[4].to_degrees());
+                let slack = kinematics::RANGE_SLACK_DEG;
+                if a < kin.a_range[0] - slack || a > kin.a_range[1] + slack {
+                    return Err(OgaError::Unreachable {
+                        sample: self.row[seg + 1],
+                        message: format!(
+                            "(on the move to this block, s = {sk:.6} mm) the joint interpolation reaches A = {a:.6}°, outside the A range [{}, {}]°",
+                            kin.a_range[0], kin.a_range[1]
+                        ),
+                    });
+                }
+                let p = kinematics::linear_axes(kin, [v[0], v[1], v[2]], a, c);
+                out.push([p[0], p[1], p[2], a, c]);
+                continue;
+            }
             let q = kinematics::ikt_one(kin, &self.eval(seg, sk), pa, pc, k).map_err(|e| match e {
                 OgaError::Unreachable { message, .. } => OgaError::Unreachable {
                     sample: self.row[seg + 1],
