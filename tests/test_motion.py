@@ -166,6 +166,28 @@ def test_rotary_only_moves_are_planned(machine: Machine) -> None:
     assert (tail["motion"] == "rapid").all()
 
 
+def test_rotary_only_moves_keep_the_rapid_rate(machine: Machine) -> None:
+    # The rotary-only moves of rotary_only.mpf (A 5° -> -20° -> 0° -> 30°,
+    # about 25° each) under Table 2.2's A limits peak near 1.875·ΔA/T with T
+    # from the jerk bound, about 50 °/s (> 30 °/s); with the machine file's
+    # A rapid rate at 5 rpm (30 °/s) they keep it, by (2.30) differences.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        tp = read_toolpath(FIX / "rotary_only.mpf")
+    if "motion" not in tp.columns:
+        tp = tp.with_columns(motion=pl.when(pl.col("feed").is_null()).then(pl.lit("rapid")).otherwise(pl.lit("feed")))
+
+    def peak_a_rate(m: Machine) -> float:
+        sp = plan(m, tp, feed=1.2, method="fir")
+        s, a = sp["s"].to_numpy(), sp["A"].to_numpy()
+        still = np.diff(s) == 0.0  # samples pairs without C_L motion
+        return float(np.max(np.abs(np.diff(a))[still]) / m.te)
+
+    assert peak_a_rate(machine) > 30.0
+    slow = machine.with_values({"axes.A.limits.rapid": 5.0})
+    assert peak_a_rate(slow) <= 30.0 * (1 + 1e-9)
+
+
 def test_joint_program_rotary_return(machine: Machine) -> None:
     # CAMWorks-style 3+2: orientation set by G0 A-30 C45, two setups, G0 A0 C0 at the end.
     tp = _joint_toolpath(machine, "camworks_like.nc")

@@ -353,11 +353,14 @@ fn rotary_move(
     if (to[0] - from[0]).abs() < 1e-12 && (to[1] - from[1]).abs() < 1e-12 {
         return Ok(Vec::new());
     }
+    // No C_L feed to hold: the move runs as fast as the axes may traverse,
+    // each at most at its rapid rate (<= V^max; V^max when the machine file
+    // gives none).
     let lim: Vec<_> = crate::machine::AxisId::ALL
         .iter()
         .map(|&id| {
             let a = machine.axis(id);
-            (a.v_max_internal(), a.a_max_internal(), a.j_max_internal())
+            (a.rapid_internal().min(a.v_max_internal()), a.a_max_internal(), a.j_max_internal())
         })
         .collect();
     // Derivative bounds of q(λ) by differences on 64 cells.
