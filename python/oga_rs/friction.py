@@ -24,6 +24,19 @@ import polars as pl
 from .machine import AXES, Machine
 from .simulation import simulate
 
+__all__ = [
+    "GLITCH_WINDOW_S",
+    "TEST_KF",
+    "TEST_KP",
+    "GlitchResult",
+    "TunedAxis",
+    "circle_setpoints",
+    "quadrant_glitch_test",
+    "reversal_glitch",
+    "reversal_instants",
+    "tune_compensation",
+]
+
 #: Gains of the circular test: Table 3.2's best fixed gains (r0 of the thesis),
 #: X as Y and C as A.
 TEST_KP = {"X": 1.2, "Y": 1.2, "Z": 1.8, "A": 1.0, "C": 1.0}
@@ -44,20 +57,27 @@ def circle_setpoints(
 
     Parameters
     ----------
-    machine : the machine (its T_e).
-    plane : the two axes (first one on the cosine); a rotary axis takes
-        `radius` in degrees and the same angular rate.
-    radius : circle radius, mm (deg for a rotary axis).
-    feed : feed on the circle, m/min (the thesis's parts run at 3 m/min).
-    ramp_s : smooth start of the angular rate from rest, s.
-    settle_s : time at rest after the circle, s.
+    machine : Machine
+        The machine (its T_e).
+    plane : sequence of two str
+        The two axes (first one on the cosine); a rotary axis takes
+        ``radius`` in degrees and the same angular rate.
+    radius : float
+        Circle radius, mm (deg for a rotary axis).
+    feed : float
+        Feed on the circle, m/min (the thesis's parts run at 3 m/min).
+    ramp_s : float
+        Smooth start of the angular rate from rest, s.
+    settle_s : float
+        Time at rest after the circle, s.
 
     Returns
     -------
-    DataFrame with ``t`` (s) and ``X, Y, Z, A, C`` (mm, deg; the axes off the
-    plane at 0) and ``theta`` (rad). The circle starts just after a reversal
-    of the second axis, so each axis reverses twice at full feed: the first
-    at theta = pi and 2 pi, the second at 3 pi/2 and 5 pi/2.
+    polars.DataFrame
+        ``t`` (s) and ``X, Y, Z, A, C`` (mm, deg; the axes off the plane at
+        0) and ``theta`` (rad). The circle starts just after a reversal of
+        the second axis, so each axis reverses twice at full feed: the first
+        at theta = pi and 2 pi, the second at 3 pi/2 and 5 pi/2.
     """
     if len(plane) != 2 or plane[0] == plane[1] or any(a not in AXES for a in plane):
         raise ValueError(f"plane must name two different axes of {AXES}, got {tuple(plane)}")
@@ -86,7 +106,18 @@ def circle_setpoints(
 
 def reversal_instants(x: np.ndarray) -> np.ndarray:
     """Samples k where the setpoint velocity (x_k − x_{k−1}) changes sign
-    against the last nonzero one (the compensation's trigger)."""
+    against the last nonzero one (the compensation's trigger).
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Setpoints of one axis per sample, mm (deg).
+
+    Returns
+    -------
+    numpy.ndarray of int
+        The reversal samples, in order.
+    """
     v = np.diff(x, prepend=x[0])
     out, last = [], 0.0
     for k, vk in enumerate(v):
@@ -100,7 +131,19 @@ def reversal_instants(x: np.ndarray) -> np.ndarray:
 
 @dataclass
 class GlitchResult:
-    """Quadrant glitch of one axis on one test run."""
+    """Quadrant glitch of one axis on one test run.
+
+    Attributes
+    ----------
+    axis : str
+        The axis.
+    glitch : float
+        Worst peak |e − e_lin| after a reversal, mm (deg).
+    per_reversal : list of float
+        The peak after each reversal, mm (deg).
+    reversals : list of int
+        The reversal samples (:func:`reversal_instants`).
+    """
 
     axis: str
     glitch: float  #: worst peak |e − e_lin| after a reversal, mm (deg)
@@ -118,7 +161,27 @@ def reversal_glitch(
 ) -> GlitchResult:
     """Glitch of `axis` on `setpoints`: the peak of |e_k − e_k^lin| (mm or deg)
     in :data:`GLITCH_WINDOW_S` after each setpoint reversal of the axis,
-    e = x_ref − x, e^lin the same drive without friction."""
+    e = x_ref − x, e^lin the same drive without friction.
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine (its friction law and compensation as they are).
+    setpoints : polars.DataFrame
+        The test's setpoints (:func:`circle_setpoints`).
+    axis : str
+        The axis whose glitch is measured.
+    kp, kf : float, optional
+        K^P (m/min/mm, rotary rad/min/mrad) and K^F of the test; default
+        Table 3.2's (:data:`TEST_KP`, :data:`TEST_KF`).
+    linear : polars.DataFrame, optional
+        The frictionless response, when the caller already has it.
+
+    Returns
+    -------
+    GlitchResult
+        The worst peak and the peak after each reversal, mm (deg).
+    """
     kp = TEST_KP[axis] if kp is None else kp
     kf = TEST_KF[axis] if kf is None else kf
     r = simulate(machine, setpoints, kp={axis: kp}, kf={axis: kf}, axes=(axis,))
@@ -133,6 +196,22 @@ def reversal_glitch(
 
 @dataclass
 class TunedAxis:
+    """The tuned friction-compensation pulse of one axis.
+
+    Attributes
+    ----------
+    axis : str
+        The axis.
+    amplitude : float
+        Pulse amplitude a_fc, A.
+    decay : float
+        Pulse decay time t_fc, s.
+    glitch_off, glitch_on : float
+        Quadrant glitch without compensation and with the tuned pulse, mm (deg).
+    evaluations : int
+        Glitch simulations the tuning ran.
+    """
+
     axis: str
     amplitude: float  #: a_fc, A
     decay: float  #: t_fc, s
@@ -173,15 +252,21 @@ def tune_compensation(
 
     Parameters
     ----------
-    machine : the machine; its friction law is used as it is.
-    axes : axes to tune.
-    radius, feed : circle radius (mm, deg for rotary axes) and feed (m/min).
-    amplitudes, decays : coarse grid, A and s.
-    gains : ``{axis: (K^P, K^F)}`` of the test; default Table 3.2's.
+    machine : Machine
+        The machine; its friction law is used as it is.
+    axes : sequence of str
+        Axes to tune.
+    radius, feed : float
+        Circle radius (mm, deg for rotary axes) and feed (m/min).
+    amplitudes, decays : sequence of float, optional
+        Coarse grid, A and s.
+    gains : mapping of str to (float, float), optional
+        ``{axis: (K^P, K^F)}`` of the test; default Table 3.2's.
 
     Returns
     -------
-    ``{axis: TunedAxis}`` with the pulse and the glitch without and with it (mm or deg).
+    dict of str to TunedAxis
+        The pulse and the glitch without and with it (mm or deg), per axis.
     """
     out = {}
     for axis in axes:
@@ -230,11 +315,25 @@ def quadrant_glitch_test(
 ) -> pl.DataFrame:
     """The circular test: radial error of the actual path on the circle.
 
+    Parameters
+    ----------
+    machine : Machine
+        The machine.
+    plane : sequence of two str
+        The two axes of the circle (:func:`circle_setpoints`).
+    radius, feed : float
+        Circle radius (mm, deg for rotary axes) and feed (m/min).
+    gains : mapping of str to (float, float), optional
+        ``{axis: (K^P, K^F)}`` of the test; default Table 3.2's.
+    friction : bool
+        Simulate the drives with friction.
+
     Returns
     -------
-    DataFrame with ``t`` (s), ``theta`` (rad, setpoint angle) and
-    ``radial_err`` (actual radius − radius, µm; mm and deg are combined as
-    plane coordinates), plus the simulated response columns.
+    polars.DataFrame
+        ``t`` (s), ``theta`` (rad, setpoint angle) and ``radial_err``
+        (actual radius − radius, µm; mm and deg are combined as plane
+        coordinates), plus the simulated response columns.
     """
     sp = circle_setpoints(machine, plane, radius=radius, feed=feed)
     kp = {a: (gains or {}).get(a, (TEST_KP[a], TEST_KF[a]))[0] for a in plane}
