@@ -518,3 +518,23 @@ def test_setpoints_outside_the_travel_are_refused_with_the_numbers():
         plan(short, tp)
     with pytest.raises(ValueError, match="kinematics.x_range"):
         oga_rs.Machine.from_toml_text(text.replace("x_range = [-355.0, 355.0]", "x_range = [355.0, -355.0]"))
+
+
+@pytest.mark.parametrize(
+    "name, text, line",
+    [
+        # found by benchmarks/fuzz_readers.py: a CIRCLE's end point of 1.4e238 overflowed (OverflowError)
+        (
+            "huge.cl",
+            "MULTAX/ON\nGOTO/20,0,-1,0,0,1\nCIRCLE/0,0,-1,0,0,1,20\nGOTO/14.142135E237,14.1421356237,-1\n",
+            4,
+        ),
+        ("huge.ngc", "G21 G90 G94\nG1 X0 Y0 Z0 F100\nG1 X" + "9" * 400 + " Y1\n", 3),
+    ],
+)
+def test_numbers_out_of_range_are_refused_with_the_line(tmp_path, name, text, line):
+    p = tmp_path / name
+    p.write_text(text)
+    with pytest.raises(ToolpathError, match="out of range") as e:
+        read_toolpath_with_warnings(p)
+    assert e.value.line == line

@@ -44,6 +44,13 @@ REVERSAL_ANGLE_DEG = 170.0
 #: Two consecutive blocks closer than this (mm, and in |Δu|) are duplicates.
 DUPLICATE_TOLERANCE = 1e-9
 
+#: Largest magnitude a number of a part program may have, in any unit (1e9 mm
+#: is 1000 km): larger values are refused where they are read, so that the
+#: geometry downstream (arcs, frames, sums of squares) cannot overflow into
+#: inf or NaN. Found by benchmarks/fuzz_readers.py (a GOTO of 1.4e238 in a
+#: CIRCLE raised OverflowError).
+MAX_ABS_NUMBER = 1e9
+
 MM_PER_INCH = 25.4
 
 EXTENSIONS: dict[str, str] = {

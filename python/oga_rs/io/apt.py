@@ -79,7 +79,16 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from ._common import CHORD_TOLERANCE, MM_PER_INCH, REVERSAL_ANGLE_DEG, ToolpathError, check_extent, finish, warn
+from ._common import (
+    CHORD_TOLERANCE,
+    MAX_ABS_NUMBER,
+    MM_PER_INCH,
+    REVERSAL_ANGLE_DEG,
+    ToolpathError,
+    check_extent,
+    finish,
+    warn,
+)
 from ._path import PathBuilder
 
 #: Major words read without a warning: they move nothing.
@@ -158,7 +167,7 @@ _CYCLE_VALUE_WORDS = {"DEPTH", "STEP", "INCR", "CLEAR", "RAPTO", "DWELL", "MMPM"
 def _number(tok: str, path, line: int, what: str) -> float:
     try:  # fast path: plain decimal numbers (float() also takes inf, nan and 1_0: checked below)
         v = float(tok)
-        if math.isfinite(v) and "_" not in tok:
+        if abs(v) <= MAX_ABS_NUMBER and "_" not in tok:
             return v
     except ValueError:
         pass
@@ -168,6 +177,8 @@ def _number(tok: str, path, line: int, what: str) -> float:
     v = float(t.replace("d", "e").replace("D", "e"))
     if not math.isfinite(v):
         raise ToolpathError(f"non-finite number {t!r} in {what}", path, line)
+    if abs(v) > MAX_ABS_NUMBER:
+        raise ToolpathError(f"number {t!r} in {what} is out of range (|value| > {MAX_ABS_NUMBER:g})", path, line)
     return v
 
 

@@ -71,7 +71,16 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from ._common import CHORD_TOLERANCE, MM_PER_INCH, REVERSAL_ANGLE_DEG, ToolpathError, check_extent, finish, warn
+from ._common import (
+    CHORD_TOLERANCE,
+    MAX_ABS_NUMBER,
+    MM_PER_INCH,
+    REVERSAL_ANGLE_DEG,
+    ToolpathError,
+    check_extent,
+    finish,
+    warn,
+)
 from ._path import PathBuilder
 
 _NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)"
@@ -297,10 +306,15 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None):
                     break
                 raise ToolpathError(f"cannot parse {rest[:20]!r} (malformed number or word)", path, line)
             at = m.end()
-            if m.group("vec"):
-                vwords[m.group("vec")] = float(m.group("vnum"))
-            elif m.group("addr"):
-                words.append((m.group("addr"), float(m.group("num"))))
+            if m.group("vec") or m.group("addr"):
+                text = m.group("vnum") if m.group("vec") else m.group("num")
+                value = float(text)
+                if not abs(value) <= MAX_ABS_NUMBER:  # also catches a digit string too long for a float (inf)
+                    raise ToolpathError(f"number {text!r} is out of range (|value| > {MAX_ABS_NUMBER:g})", path, line)
+                if m.group("vec"):
+                    vwords[m.group("vec")] = value
+                else:
+                    words.append((m.group("addr"), value))
             else:
                 kw = m.group("kw")
                 if kw in _HARMLESS_KEYWORDS:
