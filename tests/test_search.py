@@ -97,6 +97,9 @@ def test_bit_identical_on_one_and_two_threads(short_setpoints, tmp_path):
     assert len(outs) == 1
 
 
+# On the setpoints of the whole-program planner (rotary_path.rs) this OGA(b2) ends 22.8 % above its
+# start (6.615 vs 5.389 µm); the test is about the counts, which hold either way.
+@ENDS_WORSE_OK
 def test_counts_report_decisions_candidates_and_hold_infeasible_instants(machine, short_setpoints):
     """OGA(b2) (2.59)-(2.61): one decision per instant, at most p0 candidates per axis and
     decision (W_a of (2.60), the hold candidate always among them), combinations = product of
