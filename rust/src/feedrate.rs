@@ -557,7 +557,13 @@ pub fn plan(
         .iter()
         .map(|&sk| {
             seg = path.seek(seg, sk);
-            path.motion[seg]
+            // A sample on a vertex (to rounding of the arc lengths) belongs
+            // to the move that ends there: the rest after a cut is cutting.
+            let mut on = seg;
+            while on > 0 && sk <= path.cum[on] + 1e-9 * path.cum[on].max(1.0) {
+                on -= 1;
+            }
+            path.motion[on]
         })
         .collect();
     let report = PlanReport {
