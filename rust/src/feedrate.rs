@@ -319,6 +319,9 @@ pub struct Setpoints {
     pub feed: Vec<f64>,
     /// Motion of the block move each sample lies on.
     pub motion: Vec<Motion>,
+    /// Row (index into the planned `rows`) of the block that move goes to;
+    /// a sample on a vertex belongs to the move that ends there.
+    pub row: Vec<usize>,
 }
 
 /// Peak |v|, |a|, |j| of one axis by (2.30), axis units (mm or deg) per s^n.
@@ -553,6 +556,7 @@ pub fn plan(
     let t: Vec<f64> = (0..n).map(|k| k as f64 * te).collect();
     let feed: Vec<f64> = (0..n).map(|k| if k == 0 { 0.0 } else { (s[k] - s[k - 1]) / te / MM_S_PER_M_MIN }).collect();
     let mut seg = 0;
+    let mut row = Vec::with_capacity(n);
     let motion: Vec<Motion> = s
         .iter()
         .map(|&sk| {
@@ -563,6 +567,7 @@ pub fn plan(
             while on > 0 && sk <= path.cum[on] + 1e-9 * path.cum[on].max(1.0) {
                 on -= 1;
             }
+            row.push(path.row[on + 1]);
             path.motion[on]
         })
         .collect();
@@ -588,7 +593,7 @@ pub fn plan(
         sections: n_sections,
         lp_sections,
     };
-    Ok((Setpoints { t, s, q, feed, motion }, report))
+    Ok((Setpoints { t, s, q, feed, motion, row }, report))
 }
 
 #[cfg(test)]

@@ -626,16 +626,19 @@ pub fn plan_program(
                     out.s.push(s0);
                     out.q.push(*out.q.last().unwrap());
                     mo.push(*mo.last().unwrap());
+                    out.row.push(*out.row.last().unwrap());
                 }
-                // Gate: walk the samples along the piece's chords.
-                let mut seg = 0usize;
+                // Gate: each sample against its block's chord.
                 let nseg = cl_u.len() - 1;
                 for (k, q) in sp.q.iter().enumerate() {
                     let p = kinematics::fkt_one(&machine.kinematics, q);
                     let cl = [p[0], p[1], p[2]];
                     let u = [p[3], p[4], p[5]];
-                    let (sg, lam, mut d) = foot(cl_u, cl, seg, nseg);
-                    seg = sg;
+                    // The chord of the block move the planner put the sample
+                    // on (a foot-point search can run ahead on paths that go
+                    // back and forth along one line, as drilling cycles do).
+                    let seg = sp.row[k].clamp(1, nseg) - 1;
+                    let (lam, mut d) = on_chord(cl_u, cl, seg);
                     let reference = if let Some(f) = fixed {
                         d = dist(cl, cl_of(f));
                         [f[3], f[4], f[5]]
@@ -662,6 +665,7 @@ pub fn plan_program(
                         non_cutting.add(row, d, dev);
                     }
                     mo.push(m);
+                    out.row.push(row);
                 }
                 out.s.extend(sp.s.iter().map(|s| s + s0));
                 out.q.extend_from_slice(&sp.q);
@@ -675,6 +679,7 @@ pub fn plan_program(
                         out.s.push(0.0);
                         out.q.push([p[0], p[1], p[2], from[0], from[1]]);
                         mo.push(*m);
+                        out.row.push(*row);
                         out.q[0]
                     }
                 };
@@ -688,6 +693,7 @@ pub fn plan_program(
                 out.s.push(s0);
                 out.q.push(start);
                 mo.push(*m);
+                out.row.push(*row);
                 // The programmed reorientation: the slerp between the two tool
                 // axes (CL programs) or joint-linear (joint programs).
                 let (u0, u1) = (axis_of_rotary(from[0], from[1]), axis_of_rotary(to[0], to[1]));
@@ -704,6 +710,7 @@ pub fn plan_program(
                     out.s.push(s0);
                     out.q.push(q);
                     mo.push(*m);
+                    out.row.push(*row);
                 }
             }
         }
@@ -743,47 +750,19 @@ fn unit(u: [f64; 3]) -> [f64; 3] {
     [u[0] / n, u[1] / n, u[2] / n]
 }
 
-/// Foot point of `p` on the chords of `cl_u`, walking forward from `seg`
-/// while a later segment (of the next four) is at least as close. Returns
-/// (segment, λ ∈ [0, 1], distance).
-fn foot(cl_u: &[[f64; 6]], p: [f64; 3], seg: usize, nseg: usize) -> (usize, f64, f64) {
-    let on = |s: usize| {
-        let a = cl_of(&cl_u[s]);
-        let b = cl_of(&cl_u[s + 1]);
-        let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-        let dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        let lam = if dd > 0.0 {
-            (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1] + (p[2] - a[2]) * d[2]) / dd).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let x = [a[0] + lam * d[0], a[1] + lam * d[1], a[2] + lam * d[2]];
-        (lam, dist(p, x))
+/// Foot point of `p` on the chord `seg` of `cl_u`: (λ ∈ [0, 1], distance).
+fn on_chord(cl_u: &[[f64; 6]], p: [f64; 3], seg: usize) -> (f64, f64) {
+    let a = cl_of(&cl_u[seg]);
+    let b = cl_of(&cl_u[seg + 1]);
+    let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    let lam = if dd > 0.0 {
+        (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1] + (p[2] - a[2]) * d[2]) / dd).clamp(0.0, 1.0)
+    } else {
+        0.0
     };
-    let mut best = seg;
-    let (mut bl, mut bd) = on(seg);
-    let mut s = seg;
-    loop {
-        let mut moved = false;
-        for step in 1..=4 {
-            if s + step >= nseg {
-                break;
-            }
-            let (l, d) = on(s + step);
-            if d <= bd {
-                best = s + step;
-                bl = l;
-                bd = d;
-                s += step;
-                moved = true;
-                break;
-            }
-        }
-        if !moved {
-            break;
-        }
-    }
-    (best, bl, bd)
+    let x = [a[0] + lam * d[0], a[1] + lam * d[1], a[2] + lam * d[2]];
+    (lam, dist(p, x))
 }
 
 /// Row index of a piece's error mapped back to the toolpath.
