@@ -215,3 +215,33 @@ def test_bad_options_are_named(machine: Machine) -> None:
         plan(machine, tp, flips="swing")
     with pytest.raises(ValueError, match="motion"):
         plan(machine, tp.with_columns(motion=pl.lit("fly")))
+
+
+@pytest.mark.parametrize("interpolation", ["spline", "linear"])
+def test_joint_program_turns_c_on_the_pole(machine: Machine, interpolation: str) -> None:
+    # A joint program that turns C by 90° while A = 0 (thesis §1.2: at A = 0
+    # the tool axis does not depend on C, so the IKT cannot recover C from u):
+    # the plan must take C from the program, not keep the previous C.
+    j = pl.DataFrame(
+        {
+            "block": [0, 1, 2, 3, 4],
+            "line": [1, 2, 3, 4, 5],
+            "X": [0.0, 0.0, 5.0, 10.0, 15.0],
+            "Y": [0.0] * 5,
+            "Z": [-40.0, -60.0, -60.0, -60.0, -60.0],
+            "A": [-20.0, -20.0, 0.0, 0.0, -20.0],
+            "C": [0.0, 0.0, 0.0, 90.0, 90.0],
+            "feed": [None, 1.5, 1.5, 1.5, 1.5],
+            "motion": ["rapid", "feed", "feed", "feed", "feed"],
+        }
+    )
+    tp = toolpath_from_joints(machine, j)
+    sp = plan(machine, tp, feed=1.5, method="fir", interpolation=interpolation)
+    c = sp["C"].to_numpy()
+    clu = fkt(machine, sp.select(list("XYZAC")).to_numpy())
+    # the sample nearest to block 3 (A = 0, C = 90 programmed)
+    k = int(np.argmin(np.linalg.norm(clu[:, :3] - tp.select(list("xyz")).to_numpy()[3], axis=1)))
+    assert c[k] == pytest.approx(90.0, abs=0.5)
+    assert c.min() >= -1e-6 and c.max() <= 90.0 + 1e-6
+    # and C turns during the move to block 3, not in a jump after it
+    assert np.abs(np.diff(c)).max() < 5.0

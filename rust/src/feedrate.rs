@@ -285,8 +285,8 @@ pub struct PlanOptions {
     /// branch and winding of `crate::program`, or a joint program's own);
     /// None: the IKT chain nearest to the previous block.
     pub block_joints: Option<Vec<[f64; 2]>>,
-    /// With `block_joints` and the spline: the joint path takes A and C from
-    /// the joint spline itself (a joint program's interpolation, exact at the
+    /// With `block_joints`: the joint path takes A and C from the program
+    /// (the joint spline, or joint-linear blocks in linear mode: exact at the
     /// blocks also on the A = 0 pole) instead of the IKT of its tool axis.
     pub follow_joints: bool,
 }
@@ -394,8 +394,11 @@ fn stop_points(machine: &Machine, path: &Path, opts: &PlanOptions) -> Vec<f64> {
         let sc = path.cum[v];
         let (lp, ln) = (path.cum[v] - path.cum[v - 1], path.cum[v + 1] - path.cum[v]);
         let eps = 1e-4 * lp.min(ln).min(1.0);
-        let at =
-            |seg: usize, s: f64, prev: (f64, f64)| kinematics::ikt_one(kin, &path.eval(seg, s), prev.0, prev.1, 0).ok();
+        let at = |seg: usize, s: f64, prev: (f64, f64)| match path.programmed_joints(machine, seg, s) {
+            Ok(Some(q)) => Some(q),
+            Ok(None) => kinematics::ikt_one(kin, &path.eval(seg, s), prev.0, prev.1, 0).ok(),
+            Err(_) => None,
+        };
         let Some(qc) = at(v - 1, sc, (0.0, 0.0)) else { continue };
         let p = (qc[3], qc[4]);
         let (Some(qm), Some(qn)) = (at(v - 1, sc - eps, p), at(v, sc + eps, p)) else { continue };
@@ -458,7 +461,16 @@ pub fn plan(
             }
         }
     }
-    let path = Path::new(machine, rows, feed, motion, opts.feed, opts.interpolation, opts.block_joints.as_deref())?;
+    let path = Path::new(
+        machine,
+        rows,
+        feed,
+        motion,
+        opts.feed,
+        opts.interpolation,
+        opts.block_joints.as_deref(),
+        opts.follow_joints,
+    )?;
     let lim = limits(machine);
     let tfs: Vec<f64> = if opts.filter_times.is_empty() { FILTER_TIMES.to_vec() } else { opts.filter_times.clone() };
     let mut filters: Vec<Filter> = tfs.iter().map(|&t| Filter::Time(t)).collect();

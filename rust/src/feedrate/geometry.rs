@@ -26,8 +26,11 @@ pub struct Path {
     pub(super) row: Vec<usize>,
     /// Spline mode: the fitted spline (`cum` is then its arc length).
     pub(super) spline: Option<spline::Spline>,
-    /// The joint path takes A, C from the spline (`PlanOptions::follow_joints`).
-    pub(super) follow_joints: bool,
+    /// A joint program's (A, C) per vertex, degrees, when the joint path
+    /// follows the program (`PlanOptions::follow_joints`): A and C then come
+    /// from the joint spline, or linearly between the vertices in linear mode,
+    /// instead of the IKT of the interpolated tool axis.
+    pub(super) vertex_joints: Option<Vec<[f64; 2]>>,
 }
 
 /// Tool axis in the workpiece frame from (A, C) in radians (components 3, 4):
@@ -67,7 +70,10 @@ impl Path {
     /// block; `motion`: per block, the kind of that move (a rapid ignores
     /// its feed and runs at the rapid rate of `machine`); `joints`: (A, C)
     /// per block in degrees when the caller chose them (else the IKT chain
-    /// nearest to the previous block). Errors name the row.
+    /// nearest to the previous block). `follow_joints` (with `joints`): the
+    /// joint path is the program's own (see [`Path::vertex_joints`]). Errors
+    /// name the row.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         machine: &Machine,
         rows: &[[f64; 6]],
@@ -76,6 +82,7 @@ impl Path {
         programmed_m_min: f64,
         interpolation: Interpolation,
         joints: Option<&[[f64; 2]]>,
+        follow_joints: bool,
     ) -> Result<Path> {
         let kin = &machine.kinematics;
         const NAME: &str = "toolpath";
@@ -100,7 +107,7 @@ impl Path {
             motion: Vec::new(),
             row: Vec::new(),
             spline: None,
-            follow_joints: false,
+            vertex_joints: None,
         };
         for (r, row) in rows.iter().enumerate() {
             if let Some(n) = row[..3].iter().position(|v| !v.is_finite()) {
@@ -200,6 +207,9 @@ impl Path {
             p.cum = cum;
             p.spline = Some(sp);
         }
+        if let (true, Some(j)) = (follow_joints, joints) {
+            p.vertex_joints = Some(p.row.iter().map(|&r| j[r]).collect());
+        }
         p.rapid_speeds(machine, joints)?;
         Ok(p)
     }
@@ -294,6 +304,20 @@ impl Path {
         let len = self.cum[seg + 1] - self.cum[seg];
         let t = ((s - self.cum[seg]) / len).clamp(0.0, 1.0);
         let (a, b) = (self.cl[seg], self.cl[seg + 1]);
+        if let Some(vj) = &self.vertex_joints {
+            // A joint program in linear mode: A and C linear over the block.
+            let (q0, q1) = (vj[seg], vj[seg + 1]);
+            let q = [
+                0.0,
+                0.0,
+                0.0,
+                (q0[0] + t * (q1[0] - q0[0])).to_radians(),
+                (q0[1] + t * (q1[1] - q0[1])).to_radians(),
+                0.0,
+            ];
+            let u = axis_of_joints(&q);
+            return [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2]), u[0], u[1], u[2]];
+        }
         let (u0, u1) = (self.u[seg], self.u[seg + 1]);
         let th = self.theta[seg];
         let (w0, w1) = if th < 1e-9 {
@@ -308,8 +332,47 @@ impl Path {
         [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2]), u[0], u[1], u[2]]
     }
 
-    /// Joint positions at increasing arc lengths, IKT chained from the
-    /// previous (A, C) `prev`.
+    /// A joint program's joint position at arc length s on segment `seg`
+    /// (None when the path does not follow program joints): A and C from the
+    /// joint spline, or linear over the block in linear mode; X, Y, Z put
+    /// C_L there. The spline may overshoot between blocks: leaving the A or
+    /// C range is an error naming the block.
+    pub(super) fn programmed_joints(&self, machine: &Machine, seg: usize, s: f64) -> Result<Option<[f64; 5]>> {
+        let Some(vj) = &self.vertex_joints else { return Ok(None) };
+        let kin = &machine.kinematics;
+        let (cl, a, c) = match &self.spline {
+            Some(sp) => {
+                let v = sp.segments[seg].eval_arc(s - self.cum[seg]);
+                ([v[0], v[1], v[2]], v[3].to_degrees(), v[4].to_degrees())
+            }
+            None => {
+                let v = self.eval(seg, s);
+                let t = ((s - self.cum[seg]) / (self.cum[seg + 1] - self.cum[seg])).clamp(0.0, 1.0);
+                let (q0, q1) = (vj[seg], vj[seg + 1]);
+                ([v[0], v[1], v[2]], q0[0] + t * (q1[0] - q0[0]), q0[1] + t * (q1[1] - q0[1]))
+            }
+        };
+        let slack = kinematics::RANGE_SLACK_DEG;
+        let out_a = !(a >= kin.a_range[0] - slack && a <= kin.a_range[1] + slack);
+        let out_c = kin.c_range.is_some_and(|[lo, hi]| !(c >= lo - slack && c <= hi + slack));
+        if out_a || out_c {
+            return Err(OgaError::Unreachable {
+                sample: self.row[seg + 1],
+                message: format!(
+                    "(on the move to this block, s = {s:.6} mm) the joint interpolation reaches A = {a:.6}°, C = {c:.6}°, outside the A range [{}, {}]°{}",
+                    kin.a_range[0],
+                    kin.a_range[1],
+                    kin.c_range.map(|r| format!(" or the C range [{}, {}]°", r[0], r[1])).unwrap_or_default()
+                ),
+            });
+        }
+        let p = kinematics::linear_axes(kin, cl, a, c);
+        Ok(Some([p[0], p[1], p[2], a, c]))
+    }
+
+    /// Joint positions at increasing arc lengths: a joint program's own
+    /// ([`Path::programmed_joints`]), else the IKT chained from the previous
+    /// (A, C) `prev`.
     pub(super) fn joints(&self, machine: &Machine, s: &[f64], prev: (f64, f64)) -> Result<Vec<[f64; 5]>> {
         let kin = &machine.kinematics;
         let mut seg = 0;
@@ -320,21 +383,8 @@ impl Path {
         let mut out = Vec::with_capacity(s.len());
         for (k, &sk) in s.iter().enumerate() {
             seg = self.seek(seg, sk);
-            if let (true, Some(sp)) = (self.follow_joints, &self.spline) {
-                let v = sp.segments[seg].eval_arc(sk - self.cum[seg]);
-                let (a, c) = (v[3].to_degrees(), v[4].to_degrees());
-                let slack = kinematics::RANGE_SLACK_DEG;
-                if a < kin.a_range[0] - slack || a > kin.a_range[1] + slack {
-                    return Err(OgaError::Unreachable {
-                        sample: self.row[seg + 1],
-                        message: format!(
-                            "(on the move to this block, s = {sk:.6} mm) the joint interpolation reaches A = {a:.6}°, outside the A range [{}, {}]°",
-                            kin.a_range[0], kin.a_range[1]
-                        ),
-                    });
-                }
-                let p = kinematics::linear_axes(kin, [v[0], v[1], v[2]], a, c);
-                out.push([p[0], p[1], p[2], a, c]);
+            if let Some(q) = self.programmed_joints(machine, seg, sk)? {
+                out.push(q);
                 continue;
             }
             let q = kinematics::ikt_one(kin, &self.eval(seg, sk), pa, pc, k).map_err(|e| match e {
