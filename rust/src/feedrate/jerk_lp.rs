@@ -173,8 +173,14 @@ fn solve_range(
     let mut slack = opts.slack;
     let mut last_t = f64::INFINITY;
     for _ in 0..opts.rounds.max(1) {
-        solve_once(p, &u, b, lo, hi)?;
-        solves += 1;
+        // A later round that the interior-point method cannot finish (its
+        // bounds U tight against b) keeps the best earlier round: every
+        // round's b is feasible.
+        match solve_once(p, &u, b, lo, hi) {
+            Ok(()) => solves += 1,
+            Err(_) if best.is_some() => break,
+            Err(e) => return Err(e),
+        }
         let t = traversal_time(&b[r0..=r1], p.h);
         if best.as_ref().map_or(true, |(tb, _, _)| t < *tb) {
             best = Some((t, b[lo..hi].to_vec(), u[r0..=r1].to_vec()));
@@ -367,8 +373,19 @@ fn solve_once(p: &Problem, u: &[f64], b: &mut [f64], lo: usize, hi: usize) -> Re
     }
     let a = CscMatrix::new_from_triplets(r, nv, rows, cols, vals);
     let pm = CscMatrix::<f64>::zeros((nv, nv));
-    // Maximise Σ b (per grid point, so the objective is O(1)).
-    let q: Vec<f64> = vec![-1.0 / nv as f64; nv];
+    // Maximise Σ w_i b_i with w_i ∝ B_i^(−3/2) at the section's speed bound
+    // B = `p.upper` (floored at the slow-motion speed h/T_step): the
+    // sensitivity of the traversal time to b_i (dt/db = −h/2 · b^(−3/2) per
+    // point). With jerk rows the feasible set has no pointwise-largest
+    // element, and plain Σ b trades a notch at a slow point (b → 0: seconds
+    // lost) for a little more speed beside it (milliseconds gained). The
+    // bound, not the round's U, so that the weights stay fixed while U
+    // closes in on b. Scaled by the fastest point's weight: a uniform bound
+    // gives exactly −1/n per point (per point so the objective is O(1)).
+    let floor = (h / p.step_time).powi(2);
+    let w: Vec<f64> = p.upper[lo..hi].iter().map(|&ui| ui.max(floor).powf(-1.5)).collect();
+    let wmin = w.iter().cloned().fold(f64::INFINITY, f64::min);
+    let q: Vec<f64> = w.iter().map(|wi| -(wi / wmin) / nv as f64).collect();
     let cones = [NonnegativeConeT(r)];
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
