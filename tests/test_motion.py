@@ -245,3 +245,29 @@ def test_joint_program_turns_c_on_the_pole(machine: Machine, interpolation: str)
     assert c.min() >= -1e-6 and c.max() <= 90.0 + 1e-6
     # and C turns during the move to block 3, not in a jump after it
     assert np.abs(np.diff(c)).max() < 5.0
+
+
+def test_contour_error_and_search_across_a_retract(machine_c90: Machine) -> None:
+    # A flip done as a retract: the C_L moves along the tool axis there, where
+    # the contact point (1.9) has no normal. The contour error (1.18)-(1.21)
+    # must still be defined over the cut, the retract samples count nothing,
+    # and a search runs on the plan.
+    from oga_rs import contour_error, search
+    from oga_rs.simulation import simulate
+
+    machine = machine_c90
+    tp = read_toolpath(FIX / "flip_needed.cl")
+    sp = plan(machine, tp, feed=2.0, flips="retract", method="fir")
+    cutting = (sp["motion"] == "feed").to_numpy()
+    assert (~cutting).sum() > 10
+    # the reference against itself: zero contour error on every cutting sample
+    ce0 = contour_error(machine, sp, sp)
+    assert np.isfinite(ce0["eps_c"].to_numpy()).all()
+    assert np.abs(ce0["eps_c"].to_numpy()[cutting]).max() < 1e-6  # mm: 1 nm
+    assert ce0["cutting"].to_numpy().tolist() == cutting.tolist()
+    res = simulate(machine, sp)
+    ce = contour_error(machine, sp, res)
+    e = np.abs(ce["eps_c"].to_numpy())
+    assert np.isfinite(e[cutting]).all() and e[cutting].max() > 0.0
+    r = search.fixed(machine, sp)
+    assert np.isfinite(r.metrics["mean_abs_um"]) and r.metrics["mean_abs_um"] > 0.0

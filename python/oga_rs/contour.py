@@ -199,6 +199,9 @@ def contour_error_cl(
         raise ValueError(
             f"`act_clu` has {act.shape[0]} samples but `ref_clu` has {ref.shape[0]}: both must be sampled at the same instants"
         )
+    cut = np.ones(ref.shape[0], dtype=bool) if cutting is None else np.asarray(cutting, dtype=bool).reshape(-1)
+    if cut.shape[0] != ref.shape[0]:
+        raise ValueError(f"`cutting` has {cut.shape[0]} values for {ref.shape[0]} samples")
     r = _reference(
         ref,
         tool,
@@ -212,12 +215,10 @@ def contour_error_cl(
         max_feed_angle_deg=float(max_feed_angle_deg),
         drop_standstill=bool(drop_standstill),
         flank_height=None if flank_height is None else float(flank_height),
+        cutting=None if cutting is None else cut,
     )
     df = _frame(r.evaluate(act))
     bound = np.asarray(r.cutter_bounds(act))
-    cut = np.ones(len(df), dtype=bool) if cutting is None else np.asarray(cutting, dtype=bool).reshape(-1)
-    if cut.shape[0] != len(df):
-        raise ValueError(f"`cutting` has {cut.shape[0]} values for {len(df)} samples")
     flagged = np.abs(df["eps_c"].to_numpy()) > bound  # NaN bound: never flagged
     return df.with_columns(pl.Series("cutter_bound", bound), pl.Series("flagged", flagged), pl.Series("cutting", cut))
 

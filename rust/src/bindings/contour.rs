@@ -74,11 +74,10 @@ impl PyContourReference {
                     drop_standstill,
                     flank_height,
                 };
-                let mut r = ContourReference::new(&rows, tool, tilt_deg, yaw_deg, opts)?;
-                if let Some(c) = cutting {
-                    r.set_cutting(c)?;
+                match cutting {
+                    Some(c) => ContourReference::with_cutting(&rows, tool, tilt_deg, yaw_deg, opts, c),
+                    None => ContourReference::new(&rows, tool, tilt_deg, yaw_deg, opts),
                 }
-                Ok(r)
             })
         })?;
         Ok(PyContourReference { inner: Arc::new(r) })

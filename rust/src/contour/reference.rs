@@ -79,6 +79,46 @@ pub(super) fn check_rows(name: &str, rows: &[f64]) -> Result<usize> {
     Ok(rows.len() / 6)
 }
 
+/// Feeds around the samples that do not cut. A vertex without a cutting
+/// sample takes the last cutting vertex's feed (the first one's, before it).
+/// A cut that starts after such a run starts as the path does at vertex 0:
+/// its first vertex takes the forward tangent of the next C_L vertices, its
+/// second the tangent through the first (the (1.10) parabola through the
+/// last three vertices would run along the re-approach, parallel to the tool
+/// axis). A vertex's samples are
+/// `first_sample_of_vertex[v]..first_sample_of_vertex[v + 1]`.
+fn hold_feed_off_cut(f_cl: &mut [V3], cl: &[V3], first_sample_of_vertex: &[u32], cutting: &[bool]) {
+    let nv = f_cl.len();
+    let cuts: Vec<bool> = (0..nv)
+        .map(|v| {
+            let a = first_sample_of_vertex[v] as usize;
+            let b = first_sample_of_vertex.get(v + 1).map_or(cutting.len(), |&x| x as usize);
+            cutting[a..b].iter().any(|&c| c)
+        })
+        .collect();
+    for v in 1..nv {
+        if cuts[v] && !cuts[v - 1] {
+            if let Some(f) = tangent_fwd(cl[v], cl[(v + 1).min(nv - 1)], cl.get(v + 2).copied(), 0.0) {
+                f_cl[v] = f;
+            }
+            if v + 1 < nv && cuts[v + 1] {
+                if let Some(f) = tangent_back(None, cl[v], cl[v + 1], Some(f_cl[v]), 0.0) {
+                    f_cl[v + 1] = f;
+                }
+            }
+        }
+    }
+    let Some(first) = cuts.iter().position(|&c| c) else { return };
+    let mut held = f_cl[first];
+    for v in 0..nv {
+        if cuts[v] {
+            held = f_cl[v];
+        } else {
+            f_cl[v] = held;
+        }
+    }
+}
+
 impl ContourReference {
     /// Builds the reference from `ref_clu`, row-major (N, 6) [x, y, z, i, j, k].
     pub fn new(
@@ -88,7 +128,25 @@ impl ContourReference {
         yaw_deg: f64,
         opts: ContourOptions,
     ) -> Result<ContourReference> {
-        Self::build(ref_clu, tool, tilt_deg, yaw_deg, opts, None)
+        Self::build(ref_clu, tool, tilt_deg, yaw_deg, opts, None, None)
+    }
+
+    /// [`ContourReference::new`] with the samples that cut (one per sample;
+    /// false for rapids and retracts, see `cutter_bound`). A vertex with no
+    /// cutting sample takes the feed direction of the last cutting vertex
+    /// before it (the first after it, for a leading run) in the contact
+    /// estimate: a retract moves C_L along the tool axis, where (1.9) has no
+    /// normal, and the contact point of a sample that does not cut only has
+    /// to stay defined and continuous, not to be a contact.
+    pub fn with_cutting(
+        ref_clu: &[f64],
+        tool: Tool,
+        tilt_deg: f64,
+        yaw_deg: f64,
+        opts: ContourOptions,
+        cutting: Vec<bool>,
+    ) -> Result<ContourReference> {
+        Self::build(ref_clu, tool, tilt_deg, yaw_deg, opts, None, Some(cutting))
     }
 
     /// The reference with the contact points given instead of estimated: the
@@ -104,7 +162,7 @@ impl ContourReference {
         opts: ContourOptions,
         given: GivenContacts<'_>,
     ) -> Result<ContourReference> {
-        Self::build(ref_clu, tool, tilt_deg, yaw_deg, opts, Some(given))
+        Self::build(ref_clu, tool, tilt_deg, yaw_deg, opts, Some(given), None)
     }
 
     fn build(
@@ -114,6 +172,7 @@ impl ContourReference {
         yaw_deg: f64,
         opts: ContourOptions,
         given: Option<GivenContacts<'_>>,
+        cutting: Option<Vec<bool>>,
     ) -> Result<ContourReference> {
         let tool = tool.validated()?;
         let pose = ToolPose::from_degrees(tilt_deg, yaw_deg, &tool)?;
@@ -218,6 +277,15 @@ impl ContourReference {
                 _ => tangent_back(Some(cl[i - 2]), cl[i - 1], cl[i], None, 0.0).unwrap(),
             })
             .collect_into_vec(&mut f_cl);
+        if let Some(c) = &cutting {
+            if c.len() != n_s {
+                return Err(OgaError::input(
+                    "cutting",
+                    format!("has {} values for {} reference samples", c.len(), n_s),
+                ));
+            }
+            hold_feed_off_cut(&mut f_cl, &cl, &first_sample_of_vertex, c);
+        }
         let mut r = ContourReference {
             tool,
             pose,
@@ -260,6 +328,9 @@ impl ContourReference {
         }
         let (cc, cl) = (std::mem::take(&mut r.cc), std::mem::take(&mut r.cl));
         (r.cc_line, r.cl_line) = rayon::join(|| Polyline::new(cc), || Polyline::new(cl));
+        if let Some(c) = cutting {
+            r.set_cutting(c)?;
+        }
         Ok(r)
     }
 
