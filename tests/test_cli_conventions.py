@@ -30,8 +30,8 @@ def test_json_before_or_after_the_subcommand(where, tmp_path, capsys):
     args = ["plan", "thesis_like_yza", "-o", str(out)]  # a bundled part name, not a path
     assert main(["--json", *args] if where == "before" else [*args, "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
-    # 859 samples at Te = 6 ms on thesis_like_yza (README: (1.11), (1.27), (2.30), thesis 852)
-    assert info["samples"] == 859 and info["output"] == str(out)
+    # 836 samples at Te = 6 ms on thesis_like_yza (README: (1.11), (1.27), (2.30), thesis 852)
+    assert info["samples"] == 836 and info["output"] == str(out)
 
 
 def test_demo_json_after_the_subcommand(short_part, tmp_path, capsys):

@@ -76,7 +76,7 @@ def test_friction_makes_k_f_zero_infeasible_at_reversals_only(part):
 @pytest.fixture(scope="module")
 def whole_part():
     """The FIR-planned part (method="fir", 1624 samples): the time-optimal LP plan
-    (859 samples) keeps Y and A at J^max along most of the part, which leaves no
+    (836 samples) keeps Y and A at J^max along most of the part, which leaves no
     headroom for any K^F > 0 (see test_time_optimal_plan_leaves_no_kf_headroom)."""
     return oga_rs.plan(M, oga_rs.read_toolpath("fixtures/parts/thesis_like_yza.cl"), feed=3.0, method="fir")
 

@@ -201,7 +201,7 @@ def test_thesis_like_yza_fir_only_sample_count():
 
 def test_thesis_like_yza_thesis_band():
     """Thesis §3 / Fig 3.1: 852 samples at Te = 6 ms with VPOp. The
-    jerk-limited LP (method="auto") gives 859 (5.15 s, 1.39x the V/A-only
+    jerk-limited LP (method="auto") gives 836 (5.01 s, 1.35x the V/A-only
     bound 3.70 s; the issue's 1.3x target is not met on this part); band
     700-1100, every sample within the limits by (2.30)."""
     sp, rep = _plan_part("thesis_like_yza", 0.006)
@@ -277,11 +277,6 @@ def _mp(motion, n):
     return pl.Series("motion", motion if motion is not None else ["feed"] * n, dtype=pl.Utf8)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="short sections: a FIR candidate still wins here and starts slowing 12 mm before the slow "
-    "block (the LP, which would need 5.3 mm, does not verify with fewer samples); long sections use the LP",
-)
 def test_slow_block_feed_applies_to_that_block_only():
     """A 2 mm block at 0.3 m/min between two 40 mm blocks at 3 m/min: the slow
     feed holds on its block only, and the deceleration into it starts no
