@@ -631,6 +631,123 @@ def cmd_batch(args: argparse.Namespace, console: Console) -> int:
     return 0
 
 
+def _pairs(items: list[str] | None, flag: str) -> dict[str, str]:
+    out = {}
+    for it in items or []:
+        key, sep, value = it.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise UsageError(f"{flag} expects NAME=VALUE, got {it!r}")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def _delays(spec: str | None) -> list[int] | None:
+    if spec is None:
+        return None
+    try:
+        if "-" in spec:
+            lo, hi = (int(x) for x in spec.split("-", 1))
+            out = list(range(lo, hi + 1))
+        else:
+            out = [int(x) for x in spec.split(",")]
+    except ValueError:
+        raise UsageError(f"--delays expects LO-HI or a comma list of integers, got {spec!r}") from None
+    if not out or min(out) < 0:
+        raise UsageError(f"--delays: dead times are whole velocity-loop periods >= 0, got {spec!r}")
+    return out
+
+
+def cmd_identify(args: argparse.Namespace, console: Console) -> int:
+    from .identification import fit_axis
+    from .identification_report import fit_summary, write_fit_report, write_machine_file
+
+    machine = _load_machine(args.machine)
+    if args.example_traces:
+        return _write_example_traces(args, machine, console)
+    if not args.step:
+        raise UsageError("give at least one --step record (or --example-traces DIR to write simulated ones)")
+    if args.output is None:
+        raise UsageError("give the identified machine file with -o/--output")
+    out = Path(args.output)
+    page = Path(args.report) if args.report else out.with_suffix(".html")
+    for target in (out, page):
+        if target.exists() and not args.force:
+            raise UsageError(f"{target} exists; pass --force to replace it")
+    for f in [*args.step, args.sweep, args.validate]:
+        if f is not None and not Path(f).is_file():
+            raise UsageError(f"trace file not found: {f}")
+    if args.validate and (args.kp is None or args.kf is None):
+        raise UsageError("--validate needs the --kp and --kf the trace was measured with")
+    fit = fit_axis(
+        [Path(f) for f in args.step],
+        Path(args.sweep) if args.sweep else None,
+        Path(args.validate) if args.validate else None,
+        machine=machine,
+        axis=args.axis,
+        kp=args.kp,
+        kf=args.kf,
+        columns=_pairs(args.column, "--column"),
+        units=_pairs(args.unit, "--unit"),
+        delays=_delays(args.delays),
+    )
+    write_machine_file(fit, out, force=args.force)
+    write_fit_report(fit, page, force=args.force)
+    summary = fit_summary(fit)
+    if args.json:
+        print(json.dumps({"output": str(out), "report": str(page), **summary}))
+        return 0
+    table = Table(title=f"axis {fit.axis} identified ({out})")
+    for head in ("value", "base", "identified"):
+        table.add_column(head, justify="right")
+    for k, v in summary["values"].items():
+        b = summary["base_values"][k]
+        fmt = (
+            (lambda x: "[" + ", ".join(f"{y:.4g}" for y in x) + "]") if isinstance(v, list) else (lambda x: f"{x:.6g}")
+        )
+        table.add_row(k, fmt(b), fmt(v))
+    console.print(table)
+    rms = ", ".join(f"{100 * r:.2f} %" for r in fit.loop.velocity_rms)
+    console.print(f"step fit: velocity RMS {rms} of the step", highlight=False)
+    if fit.friction is not None:
+        console.print(
+            f"friction fit: RMS {fit.friction.rms:.3g} A over {fit.friction.velocity.size} speeds", highlight=False
+        )
+    if fit.validation is not None:
+        v = fit.validation
+        console.print(
+            f"validation: tracking-error RMS difference {v.rms_diff:.3g} (measured RMS {v.rms_measured:.3g}; "
+            f"base model {v.rms_diff_base:.3g}) µm|mdeg",
+            highlight=False,
+        )
+    console.print(f"K^P,max = {fit.kp_max.k_max:.1f} (exact {fit.kp_max.k_exact:.3f}); page {page}", highlight=False)
+    return 0
+
+
+def _write_example_traces(args: argparse.Namespace, machine: Machine, console: Console) -> int:
+    from .synthetic_traces import measured_traces
+
+    folder = Path(args.example_traces)
+    traces = measured_traces(machine, args.axis, noise=args.noise, seed=args.seed)
+    files = {f"step_{k}.csv": df for k, df in enumerate(traces["steps"])}
+    files["sweep.csv"] = traces["sweep"]
+    files["position_loop.csv"] = traces["validation"]
+    for name in files:
+        if (folder / name).exists() and not args.force:
+            raise UsageError(f"{folder / name} exists; pass --force to replace it")
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, df in files.items():
+        df.write_csv(folder / name)
+    if args.json:
+        print(json.dumps({"folder": str(folder), "files": sorted(files), "kp": traces["kp"], "kf": traces["kf"]}))
+    else:
+        console.print(
+            f"{len(files)} simulated traces of axis {args.axis} ({args.noise * 100:g} % noise, seed {args.seed}) in {folder}; "
+            f"the position-loop trace ran at K^P = {traces['kp']:g}, K^F = {traces['kf']:g}",
+            highlight=False,
+        )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="oga", description="Variable-gain contouring control (OGA) for 5-axis machine tools."
@@ -730,6 +847,40 @@ def build_parser() -> argparse.ArgumentParser:
     j.add_argument("--format", choices=_PART_FORMATS, help=_FORMAT_HELP)
     j.add_argument("--overwrite", action="store_true", help="replace existing results (overrides outputs.overwrite)")
     j.set_defaults(func=cmd_run)
+
+    ii = sub.add_parser(
+        "identify",
+        help="fit an axis's drive model to measured traces -> machine TOML + HTML page of the fits",
+        description="Velocity-loop steps -> velocity PI, current-loop gain, speed-feedback dead time; a "
+        "constant-velocity sweep -> friction law (A.9); a position-loop trace -> validation (Fig 2.3); then "
+        "K^P,max (2.39) and the K^P/K^F ranges. Traces are CSV or Parquet with columns t, command, velocity, "
+        "current, position, setpoint; units in the header (velocity[m/min]) or by --unit.",
+    )
+    ii.add_argument("--axis", required=True, choices=("X", "Y", "Z", "A", "C"), help="the axis the traces belong to")
+    ii.add_argument("--machine", help="base machine TOML or bundled name (default: bundled Mikron UCP 710)")
+    ii.add_argument("--step", action="append", metavar="FILE", help="velocity-loop step record (repeat for several)")
+    ii.add_argument("--sweep", metavar="FILE", help="constant-velocity sweep (steady current at several speeds)")
+    ii.add_argument("--validate", metavar="FILE", help="position-loop trace with setpoint and position")
+    ii.add_argument("--kp", type=float, help="K^P of the --validate trace, m/min/mm (rotary rad/min/mrad)")
+    ii.add_argument("--kf", type=float, help="K^F of the --validate trace")
+    ii.add_argument("--column", action="append", metavar="NAME=HEADER", help="read column NAME from HEADER")
+    ii.add_argument("--unit", action="append", metavar="NAME=UNIT", help="unit of column NAME when the header has none")
+    ii.add_argument(
+        "--delays", help="speed-feedback dead times to try, velocity-loop periods (LO-HI or list; default 0-16)"
+    )
+    ii.add_argument("-o", "--output", help="identified machine TOML")
+    ii.add_argument("--report", help="HTML page of the fits (default: the output with .html)")
+    ii.add_argument("--force", action="store_true", help="replace existing output files")
+    ii.add_argument(
+        "--example-traces",
+        metavar="DIR",
+        help="write simulated measured traces of the base machine into DIR (CSV) and exit",
+    )
+    ii.add_argument(
+        "--noise", type=float, default=0.01, help="noise level of --example-traces (fraction, default 0.01)"
+    )
+    ii.add_argument("--seed", type=int, default=0, help="noise seed of --example-traces")
+    ii.set_defaults(func=cmd_identify)
     for sp in sub.choices.values():
         _add_global_options(sp, in_subcommand=True)
     return p
