@@ -286,3 +286,18 @@ def test_machine_text_keeps_comments_and_replaces_arrays():
     assert "ti = 0.0091  # a note" in edited
     assert edited.count("#") == text.count("#")
     assert oga_rs.Machine.from_toml_text(edited).axis("Z")["velocity_pi"]["ti"] == 0.0091
+
+
+def test_kf_range_from_a_reference_trajectory():
+    """K^F,max (2.43) of the identified Z on the thesis-like part equals the file's machine's there."""
+    from oga_rs.constraints import kf_max
+
+    sp = oga_rs.plan(TRUTH, oga_rs.read_toolpath(data.part_path("thesis_like_yza")), feed=3.0)
+    tr = measured_traces(TRUTH, "Z", noise=0.0)
+    fit = fit_axis(tr["steps"], tr["sweep"], machine=TRUTH, axis="Z", delays=[8], kf_setpoints=sp)
+    truth_kf, table = kf_max(TRUTH, sp, "Z")
+    assert not table["binding"].is_null().all()  # a constraint binds: the value means something
+    assert fit.kf_identified and fit.kf_range == pytest.approx((0.0, truth_kf), abs=0.011)
+    assert "K^F,max (2.43)" in fit.notes["axes.Z.gains.kf_range"]
+    with pytest.raises(ValueError, match="lacks column `Z`"):
+        fit_axis(tr["steps"][:1], machine=TRUTH, axis="Z", delays=[8], kf_setpoints=sp.drop("Z"))

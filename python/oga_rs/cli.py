@@ -673,7 +673,7 @@ def cmd_identify(args: argparse.Namespace, console: Console) -> int:
     for target in (out, page):
         if target.exists() and not args.force:
             raise UsageError(f"{target} exists; pass --force to replace it")
-    for f in [*args.step, args.sweep, args.validate]:
+    for f in [*args.step, args.sweep, args.validate, args.kf_setpoints]:
         if f is not None and not Path(f).is_file():
             raise UsageError(f"trace file not found: {f}")
     if args.validate and (args.kp is None or args.kf is None):
@@ -689,6 +689,7 @@ def cmd_identify(args: argparse.Namespace, console: Console) -> int:
         columns=_pairs(args.column, "--column"),
         units=_pairs(args.unit, "--unit"),
         delays=_delays(args.delays),
+        kf_setpoints=Path(args.kf_setpoints) if args.kf_setpoints else None,
     )
     write_machine_file(fit, out, force=args.force)
     write_fit_report(fit, page, force=args.force)
@@ -863,6 +864,11 @@ def build_parser() -> argparse.ArgumentParser:
     ii.add_argument("--validate", metavar="FILE", help="position-loop trace with setpoint and position")
     ii.add_argument("--kp", type=float, help="K^P of the --validate trace, m/min/mm (rotary rad/min/mrad)")
     ii.add_argument("--kf", type=float, help="K^F of the --validate trace")
+    ii.add_argument(
+        "--kf-setpoints",
+        metavar="FILE",
+        help="setpoints (oga plan output) for K^F,max (2.43); default: the --validate trace's",
+    )
     ii.add_argument("--column", action="append", metavar="NAME=HEADER", help="read column NAME from HEADER")
     ii.add_argument("--unit", action="append", metavar="NAME=UNIT", help="unit of column NAME when the header has none")
     ii.add_argument(

@@ -13,6 +13,13 @@ reference to f(V_m)/K_t that this project's drive applies by default is off
 during the step unless ``saturate_current=True``: K^P,max is a small-signal
 property, and a step that drives the clamp would identify the saturation, not
 the loop.
+
+:func:`fit_axis` is the same question asked of a real machine: its drive
+parameters are fitted to measured traces (velocity-loop steps, a
+constant-velocity sweep; :mod:`oga_rs.drive_fit`), an optional position-loop
+trace validates them (Fig 2.3), and :func:`identify_axis` on the identified
+drive gives K^P,max and the gain ranges for its machine file
+(:mod:`oga_rs.identification_report`, ``oga identify``).
 """
 
 from __future__ import annotations
@@ -352,6 +359,22 @@ def _read_step(source, axis, machine, columns, units, label) -> Trace:
     return tr
 
 
+def _reference_setpoints(source: TraceSource, axis: str) -> tuple[pl.DataFrame, str]:
+    """Setpoints for K^F,max: ``t`` and the axis column (other axes are not simulated)."""
+    if isinstance(source, pl.DataFrame):
+        df, name = source, "kf setpoints"
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise FileNotFoundError(f"setpoint file not found: {path}")
+        df = pl.read_parquet(path) if path.suffix.lower() == ".parquet" else pl.read_csv(path)
+        name = path.name
+    for c in ("t", axis):
+        if c not in df.columns:
+            raise ValueError(f"{name}: lacks column `{c}` (K^F,max needs the setpoints `t` and `{axis}`)")
+    return df, name
+
+
 def _fmt_pct(x: float) -> str:
     return f"{100.0 * x:.3g} %"
 
@@ -368,6 +391,7 @@ def fit_axis(
     columns: Mapping[str, str] | None = None,
     units: Mapping[str, str] | None = None,
     delays: Sequence[int] | None = None,
+    kf_setpoints: TraceSource | None = None,
     kf_step: float = 0.01,
     kf_limit: float = 3.0,
 ) -> AxisFit:
@@ -413,6 +437,10 @@ def fit_axis(
         Canonical column -> unit for headers without one.
     delays : sequence of int, optional
         Speed-feedback dead times tried, velocity-loop periods (default 0..16).
+    kf_setpoints : path or DataFrame, optional
+        Reference trajectory for K^F,max (2.43): setpoints as :func:`oga_rs.plan`
+        writes them (``t`` s and the axis column, mm or deg; ``.parquet`` or
+        ``.csv``). Default: the validation trace's setpoints.
     kf_step : float
         Grid step of K^F,max, unitless.
     kf_limit : float
@@ -438,6 +466,10 @@ def fit_axis(
     rotary = base.axis(axis)["kind"] == "rotary"
     if isinstance(steps, (str, os.PathLike, pl.DataFrame)):
         steps = [steps]
+    # The K^F,max trajectory is checked before the fits run.
+    kf_reference = None if kf_setpoints is None else _reference_setpoints(kf_setpoints, axis)
+    reference: pl.DataFrame | None = None
+    ref_name = ""
     step_traces = [_read_step(s, axis, base, columns, units, _label(s, f"step {k}")) for k, s in enumerate(steps)]
     if not step_traces:
         raise ValueError("fit_axis needs at least one step record")
@@ -549,23 +581,28 @@ def fit_axis(
     kf_done = False
     text = replace_values(base_text, values, notes)
     identified = Machine.from_toml_text(text, source=f"{base.source} (identified {axis})")
-    if val is not None:
-        kfm, table = kf_max(identified, frame, axis, kf_step=kf_step, kf_limit=kf_limit)
+    if kf_reference is not None:
+        reference, ref_name = kf_reference
+    elif val is not None:
+        reference, ref_name = frame, val.trace.name
+    if reference is not None:
+        kfm, table = kf_max(identified, reference, axis, kf_step=kf_step, kf_limit=kf_limit)
         if table["binding"].is_null().all():
             notes[f"{p}.gains.kp_range"] += (
                 f"; K^F range kept from the base file: no constraint binds up to K^F = {kf_limit:g} "
-                f"on the setpoints of {val.trace.name} (K^F,max (2.43) needs a more demanding trajectory)"
+                f"on the setpoints of {ref_name} (K^F,max (2.43) needs a more demanding trajectory)"
             )
         else:
             kf_range = (0.0, float(kfm))
             kf_done = True
             values[f"{p}.gains.kf_range"] = [0.0, float(kfm)]
             notes[f"{p}.gains.kf_range"] = (
-                f"upper bound: K^F,max (2.43) of the identified axis on the setpoints of {val.trace.name}, "
+                f"upper bound: K^F,max (2.43) of the identified axis on the setpoints of {ref_name}, "
                 "K^P in the range above"
             )
         text = replace_values(base_text, values, notes)
         identified = Machine.from_toml_text(text, source=f"{base.source} (identified {axis})")
+        sources["kf_setpoints"] = [ref_name]
     return AxisFit(
         axis=axis,
         base=base,

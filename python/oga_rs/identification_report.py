@@ -198,17 +198,32 @@ def _fig_validation(plt, fit: AxisFit):
     assert v is not None
     rotary = fit.base.axis(fit.axis)["kind"] == "rotary"
     eu = "mdeg" if rotary else "µm"
-    fig, ax = plt.subplots(figsize=(8, 3.2))
+    fig, (ax, dx) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
     t = v.trace.t - v.trace.t[0]
     ax.plot(t, v.measured_error * 1e3, color="#1f77b4", lw=1.0, label="measured")
-    ax.plot(t, v.model_error * 1e3, color="#d62728", lw=0.9, label=f"identified model (RMS diff {v.rms_diff:.3g} {eu})")
-    ax.plot(
-        t, v.base_error * 1e3, "--", color="#999", lw=0.8, label=f"base model (RMS diff {v.rms_diff_base:.3g} {eu})"
-    )
-    ax.set_xlabel("t, s")
+    ax.plot(t, v.model_error * 1e3, color="#d62728", lw=0.9, label="identified model")
+    ax.plot(t, v.base_error * 1e3, "--", color="#999", lw=0.8, label="base model")
     ax.set_ylabel(f"tracking error, {eu}")
     ax.set_title(f"{v.trace.name}: K^P = {v.kp:g}, K^F = {v.kf:g} (validation as Fig 2.3)", fontsize=9)
     ax.legend(fontsize=7)
+    dx.plot(
+        t,
+        (v.model_error - v.measured_error) * 1e3,
+        color="#d62728",
+        lw=0.8,
+        label=f"identified (RMS {v.rms_diff:.3g} {eu})",
+    )
+    dx.plot(
+        t,
+        (v.base_error - v.measured_error) * 1e3,
+        "--",
+        color="#999",
+        lw=0.8,
+        label=f"base (RMS {v.rms_diff_base:.3g} {eu})",
+    )
+    dx.set_xlabel("t, s")
+    dx.set_ylabel(f"model − measured, {eu}")
+    dx.legend(fontsize=7)
     fig.tight_layout()
     return fig
 
