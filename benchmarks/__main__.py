@@ -29,6 +29,7 @@ SUITES = [
     "bench_search.py",
     "bench_batch.py",
     "bench_readers.py",
+    "bench_identify.py",
 ]
 
 
