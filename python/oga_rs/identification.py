@@ -478,9 +478,8 @@ def fit_axis(
     sources: dict[str, list[str]] = {"steps": [t.name for t in step_traces]}
     p = f"axes.{axis}"
 
-    friction = None
+    # Every input is read and checked before the fits run.
     sweep_trace = None
-    work = base
     if sweep is not None:
         sweep_trace = read_trace(
             sweep,
@@ -491,6 +490,29 @@ def fit_axis(
             name=_label(sweep, "sweep"),
         )
         _check_command(base, axis, sweep_trace)
+    vt = None
+    if validation is not None:
+        if kp is None or kf is None:
+            raise ValueError("a validation trace needs the K^P and K^F it was measured with (kp=, kf=)")
+        vt = read_trace(
+            validation,
+            ("t", "setpoint", "position"),
+            rotary=rotary,
+            columns=columns,
+            units=units,
+            name=_label(validation, "validation"),
+        )
+        tv = float(base.data["machine"]["velocity_loop_period"])
+        if abs(vt.te / tv - round(vt.te / tv)) > 1e-6 or round(vt.te / tv) < 1:
+            raise ValueError(
+                f"{vt.name}: sampling period {vt.te:g} s is not a multiple of the velocity-loop period {tv:g} s"
+            )
+        if abs(vt.columns["position"][0] - vt.columns["setpoint"][0]) > 1e-3:
+            raise ValueError(f"{vt.name}: row 0: the position-loop trace must start at rest on its setpoint")
+
+    friction = None
+    work = base
+    if sweep_trace is not None:
         v, i, windows = steady_points(sweep_trace)
         for w0, w1 in windows:
             _check_not_saturated(base, axis, sweep_trace, slice(w0, w1))
@@ -526,6 +548,8 @@ def fit_axis(
     fitted = work.with_values(lvals)
     values.update(lvals)
     _check_model_not_saturated(fitted, axis, step_traces, loop)
+    if vt is not None:
+        sources["validation"] = [vt.name]
     worst_v = max(loop.velocity_rms)
     cur = [c for c in loop.current_rms if c is not None]
     fit_txt = f"velocity RMS {_fmt_pct(worst_v)} of the step" + (
@@ -536,23 +560,10 @@ def fit_axis(
         notes[k] = note
 
     val = None
-    if validation is not None:
-        if kp is None or kf is None:
-            raise ValueError("a validation trace needs the K^P and K^F it was measured with (kp=, kf=)")
-        vt = read_trace(
-            validation,
-            ("t", "setpoint", "position"),
-            rotary=rotary,
-            columns=columns,
-            units=units,
-            name=_label(validation, "validation"),
-        )
-        sources["validation"] = [vt.name]
+    if vt is not None:
         frame = pl.DataFrame({"t": vt.t - vt.t[0], **{a: np.zeros(vt.n) for a in AXES}}).with_columns(
             pl.Series(axis, vt.columns["setpoint"])
         )
-        if abs(vt.columns["position"][0] - vt.columns["setpoint"][0]) > 1e-3:
-            raise ValueError(f"{vt.name}: row 0: the position-loop trace must start at rest on its setpoint")
         sims = [
             simulate(m, frame, kp={axis: float(kp)}, kf={axis: float(kf)}, axes=(axis,))[f"{axis}_err"].to_numpy()
             for m in (fitted, base)
