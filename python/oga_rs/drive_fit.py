@@ -31,6 +31,9 @@ from . import _core
 from .machine import Machine
 from .traces import Trace
 
+#: Longest speed-feedback dead time the drive core holds, velocity-loop periods (rust/src/machine.rs).
+MAX_FEEDBACK_DELAY_STEPS = 32
+
 __all__ = [
     "FrictionFit",
     "LoopFit",
@@ -244,7 +247,8 @@ def fit_velocity_loop(
         Step records with ``command`` and ``velocity`` (m/min or rpm),
         optionally ``current`` (A), all at one sampling period.
     delays : sequence of int, optional
-        Dead times to try, velocity-loop periods (default 0..16).
+        Dead times to try, velocity-loop periods (default 0..16, extended
+        one by one while the best is the largest tried, up to 32).
     current_weight : float
         Weight of the current residuals (unitless).
 
@@ -285,7 +289,11 @@ def fit_velocity_loop(
 
     costs: dict[int, float] = {}
     best: tuple[float, int, np.ndarray, Callable[[np.ndarray], np.ndarray]] | None = None
-    for d in list(delays) if delays is not None else list(range(17)):
+    # Default grid 0..16 periods (2 ms at 125 µs), extended while the best
+    # dead time sits on its upper edge (up to the core's history length).
+    queue = list(delays) if delays is not None else list(range(17))
+    while queue:
+        d = queue.pop(0)
         core_d = base.with_values([(delay_key, d * tv)])
 
         def residual(logp: np.ndarray, core_d=core_d) -> np.ndarray:
@@ -300,6 +308,8 @@ def fit_velocity_loop(
         costs[int(d)] = cost
         if best is None or cost < best[0]:
             best = (cost, int(d), x, residual)
+        if delays is None and not queue and best[1] == d and d < MAX_FEEDBACK_DELAY_STEPS:
+            queue.append(d + 1)
     assert best is not None
     _, d, x, _ = best
     p = np.exp(x)
