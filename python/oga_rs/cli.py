@@ -669,8 +669,13 @@ def cmd_identify(args: argparse.Namespace, console: Console) -> int:
     if args.output is None:
         raise UsageError("give the identified machine file with -o/--output")
     out = Path(args.output)
-    page = Path(args.report) if args.report else out.with_suffix(".html")
-    for target in (out, page):
+    page = None if args.no_report else (Path(args.report) if args.report else out.with_suffix(".html"))
+    if page is not None:
+        import importlib.util
+
+        if importlib.util.find_spec("matplotlib") is None:
+            raise UsageError("the HTML page needs matplotlib: pip install 'oga-rs[plot]', or pass --no-report")
+    for target in (out, page) if page is not None else (out,):
         if target.exists() and not args.force:
             raise UsageError(f"{target} exists; pass --force to replace it")
     for f in [*args.step, args.sweep, args.validate, args.kf_setpoints]:
@@ -692,10 +697,11 @@ def cmd_identify(args: argparse.Namespace, console: Console) -> int:
         kf_setpoints=Path(args.kf_setpoints) if args.kf_setpoints else None,
     )
     write_machine_file(fit, out, force=args.force)
-    write_fit_report(fit, page, force=args.force)
+    if page is not None:
+        write_fit_report(fit, page, force=args.force)
     summary = fit_summary(fit)
     if args.json:
-        print(json.dumps({"output": str(out), "report": str(page), **summary}))
+        print(json.dumps({"output": str(out), "report": None if page is None else str(page), **summary}))
         return 0
     table = Table(title=f"axis {fit.axis} identified ({out})")
     for head in ("value", "base", "identified"):
@@ -720,7 +726,11 @@ def cmd_identify(args: argparse.Namespace, console: Console) -> int:
             f"base model {v.rms_diff_base:.3g}) µm|mdeg",
             highlight=False,
         )
-    console.print(f"K^P,max = {fit.kp_max.k_max:.1f} (exact {fit.kp_max.k_exact:.3f}); page {page}", highlight=False)
+    console.print(
+        f"K^P,max = {fit.kp_max.k_max:.1f} (exact {fit.kp_max.k_exact:.3f}); machine file {out}"
+        + ("" if page is None else f", page {page}"),
+        highlight=False,
+    )
     return 0
 
 
@@ -876,6 +886,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ii.add_argument("-o", "--output", help="identified machine TOML")
     ii.add_argument("--report", help="HTML page of the fits (default: the output with .html)")
+    ii.add_argument("--no-report", action="store_true", help="write the machine file only (no HTML page)")
     ii.add_argument("--force", action="store_true", help="replace existing output files")
     ii.add_argument(
         "--example-traces",
