@@ -25,6 +25,7 @@ import numpy as np
 
 import oga_rs
 from oga_rs.constraints import kf_max
+from oga_rs.drive_fit import friction_current
 from oga_rs.identification import fit_axis
 from oga_rs.synthetic_traces import measured_traces
 
@@ -93,6 +94,11 @@ def errors(truth, axis, fit):
         fit.values[f"axes.{axis}.velocity_pi.feedback_delay"] - a["velocity_pi"]["feedback_delay"]
     ) / a["velocity_pi"]["feedback_delay"]
     out["friction.i0"] = (fit.values[f"axes.{axis}.friction.i0"] - a["friction"]["i0"]) / a["friction"]["i0"]
+    # The law itself: largest error of the friction current over the swept speeds, relative to the true current.
+    v = np.geomspace(0.01, 0.83, 200) * a["limits"]["v_max"]
+    f = fit.friction
+    true = friction_current([a["friction"][k] for k in "abcd"], v)
+    out["friction law i(V)"] = float(np.max(np.abs(friction_current([f.a, f.b, f.c, f.d], v) - true) / np.abs(true)))
     return out
 
 
@@ -117,14 +123,15 @@ def main() -> None:
         "|---|---|" + "---|" * len(NOISE),
     ]
     for k in keys:
-        table, key = k.split(".")
+        table, _, key = k.partition(".")
         cells = []
         for p in NOISE:
             e = [abs(x[k]) for x in errs[p]]
             cells.append(
                 f"{100 * e[0]:.2g} %" if p == 0 else f"{100 * statistics.mean(e):.2g} % ({100 * max(e):.2g} %)"
             )
-        lines.append(f"| `{k}` | {truth.axis('Y')[table][key]:.6g} | " + " | ".join(cells) + " |")
+        ref = f"{truth.axis('Y')[table][key]:.6g}" if key else "(A.9) at 0.01-0.83 V^max"
+        lines.append(f"| `{k}` | {ref} | " + " | ".join(cells) + " |")
     lines += [
         "",
         "Linearised standard errors the fit reports (mean over the seeds), relative:",
@@ -160,8 +167,8 @@ def main() -> None:
         "## K^P,max of the identified axes at 1 % noise (seed 0) against Table 3.1",
         "",
         "| axis | K^P,max identified | exact | Table 3.1 | K^F,max identified | file's machine | largest relative error of a "
-        "loop value | of a friction value | validation RMS diff / measured RMS |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "loop value | of a friction value | of the friction law i(V) | validation RMS diff / measured RMS |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for axis in "YZA":
         f, _ = run(truth, axis, 0.01, 0)
@@ -169,12 +176,12 @@ def main() -> None:
         loop = max(
             abs(e[k]) for k in ("velocity_pi.kp", "velocity_pi.ti", "current_pi.kp", "velocity_pi.feedback_delay")
         )
-        fr = max(abs(e[k]) for k in e if k.startswith("friction"))
+        fr = max(abs(e[k]) for k in e if k.startswith("friction."))
         v = f.validation
         lines.append(
             f"| {axis} | {f.kp_max.k_max:.1f} | {f.kp_max.k_exact:.3f} | {TABLE_3_1[axis]} | "
             f"{f.kf_range[1]:g} | {kf_max(truth, thesis_like_setpoints(truth), axis)[0]:g} | {100 * loop:.2g} % | "
-            f"{100 * fr:.2g} % | {100 * v.rms_diff / v.rms_measured:.3g} % |"
+            f"{100 * fr:.2g} % | {100 * e['friction law i(V)']:.2g} % | {100 * v.rms_diff / v.rms_measured:.3g} % |"
         )
     lines += [
         "",
