@@ -301,3 +301,18 @@ def test_kf_range_from_a_reference_trajectory():
     assert "K^F,max (2.43)" in fit.notes["axes.Z.gains.kf_range"]
     with pytest.raises(ValueError, match="lacks column `Z`"):
         fit_axis(tr["steps"][:1], machine=TRUTH, axis="Z", delays=[8], kf_setpoints=sp.drop("Z"))
+
+
+def test_parquet_trace_and_cli_bad_input(exact, tmp_path, capsys):
+    """A Parquet record reads as its table; a bad CSV through `oga identify` names the column and line (exit 1)."""
+    pq = tmp_path / "step.parquet"
+    exact["steps"][2].write_parquet(pq)
+    from_file = _fit_steps([pq])
+    from_frame = _fit_steps([exact["steps"][2]])
+    assert _loop(from_file) == _loop(from_frame)
+    assert from_file.sources["steps"] == ["step.parquet"]
+    bad = tmp_path / "bad.csv"
+    exact["steps"][0].drop("command[m/min]").write_csv(bad)
+    assert main(["identify", "--axis", "Y", "--step", str(bad), "-o", str(tmp_path / "m.toml")]) == 1
+    assert "bad.csv: lacks column `command`" in capsys.readouterr().out
+    assert not (tmp_path / "m.toml").exists()
