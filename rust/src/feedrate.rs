@@ -364,12 +364,13 @@ pub fn plan(machine: &Machine, rows: &[[f64; 6]], feed: &[f64], opts: &PlanOptio
                 return Err(OgaError::Plan {
                     sample: r,
                     message: format!(
-                        "block joints A = {:.6}°, C = {:.6}° lie outside the A range [{}, {}]°{}",
+                        "block joints {t} = {:.6}°, C = {:.6}° lie outside the {t} range [{}, {}]°{}",
                         q[0],
                         q[1],
                         kin.a_range[0],
                         kin.a_range[1],
-                        kin.c_range.map(|c| format!(" or the C range [{}, {}]°", c[0], c[1])).unwrap_or_default()
+                        kin.c_range.map(|c| format!(" or the C range [{}, {}]°", c[0], c[1])).unwrap_or_default(),
+                        t = kin.kind.tilt_name()
                     ),
                 });
             }

@@ -1,40 +1,36 @@
-//! FKT / IKT of the Mikron UCP 710: an A/C tilting-rotary-table machine.
+//! FKT / IKT of a 5-axis machine with a tilting-rotary table: the kinds
+//! of [`KinematicsKind`], one convention per file (`table_ac.rs`: A/C, the
+//! Mikron UCP 710; `table_bc.rs`: B/C trunnion). This file holds what the
+//! kinds share.
 //!
-//! # Convention (ARCHITECTURE.md, thesis §1.2 and Fig 2.1's machine)
-//!
-//! Frames and joints, LinuxCNC style:
+//! # Frames (ARCHITECTURE.md, thesis §1.2 and Fig 2.1's machine)
 //!
 //! * machine frame: X, Y, Z position the spindle *gauge point* G = (X, Y, Z);
 //!   the tool is fixed along machine +Z, its tip is C_L,m = G − tool_length·e_z.
-//! * the table tilts by A about machine X, the rotary table turns by C about
-//!   the table normal. R_x(A) and R_z(C) are the usual *active*, right-handed
-//!   rotations (A, C in degrees):
-//!
-//!   ```text
-//!   R_x(A) = |1   0     0  |    R_z(C) = |cC  −sC  0|
-//!            |0  cA   −sA  |             |sC   cC  0|
-//!            |0  sA    cA  |             |0    0   1|
-//!   ```
+//! * the table tilts by the *tilt* axis T (A about machine X, or B about
+//!   machine Y), the rotary table turns by C about the table normal; R(T, C)
+//!   is the kind's rotation (`rotation` in its file).
 //! * a point p_w of the workpiece frame sits at machine position
-//!   p_m = P + R_x(A)·R_z(C)·(W + p_w), with the machine-file offsets
-//!   P = `kinematics.pivot` (machine position of the A/C axes intersection when
+//!   p_m = P + R(T, C)·(W + p_w), with the machine-file offsets
+//!   P = `kinematics.pivot` (machine position of the T/C axes intersection when
 //!   the gauge point is at X = Y = Z = 0) and W = `kinematics.workpiece_origin`
 //!   (the workpiece origin in the C-table frame, relative to the pivot).
 //! * tool axis seen in the workpiece frame (pointing from the tip to the
-//!   spindle): u_w = (R_x(A)R_z(C))ᵀ·e_z = (sin A sin C, sin A cos C, cos A).
-//!   With these active signs the formula of ARCHITECTURE.md holds exactly (no
-//!   sign flip on A or C is needed; `tests::tool_axis_formula` checks it).
+//!   spindle): u_w = R(T, C)ᵀ·e_z, the third row of R.
 //!
-//! FKT: C_L,w = (R_x(A)R_z(C))ᵀ·(G − L·e_z − P) − W, u_w as above.
-//! IKT: A, C from u_w (two branches: A ≥ 0 with C = atan2(i, j), A ≤ 0 with
-//! C + 180°); G = P + R_x(A)R_z(C)·(W + C_L,w) + L·e_z.
+//! FKT: C_L,w = R(T, C)ᵀ·(G − L·e_z − P) − W, u_w as above.
+//! IKT: T, C from u_w (two branches: T ≥ 0 with the kind's principal C, T ≤ 0
+//! with C + 180°); G = P + R(T, C)·(W + C_L,w) + L·e_z.
+//!
+//! Joint rows are [X, Y, Z, T, C]; `kinematics.a_range` is the range of T
+//! (read from the file's `a_range` or `b_range`, by kind).
 //!
 //! # IKT rules
 //! * the branch inside `a_range` (and `c_range` when the table is not endless)
-//!   closest (Euclidean in degrees over A, C) to the previous pose is taken;
+//!   closest (Euclidean in degrees over T, C) to the previous pose is taken;
 //! * C is unwrapped: the multiple of 360° nearest to the previous C;
-//! * at the singular pose A = 0 (|sin A| < [`SINGULAR_SIN_A`]) C keeps its
-//!   previous value and A is fitted by projection, so u is reproduced within
+//! * at the singular pose T = 0 (|sin T| < [`SINGULAR_SIN_A`]) C keeps its
+//!   previous value and T is fitted by projection, so u is reproduced within
 //!   `SINGULAR_SIN_A`;
 //! * u is normalised; |‖u‖ − 1| > [`UNIT_TOLERANCE`] or non-finite input is an
 //!   error naming the sample; a pose with no branch inside the ranges is
@@ -42,7 +38,16 @@
 //!
 //! Units: mm and degrees at this API.
 
+mod table_ac;
+mod table_bc;
+
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
 use crate::errors::{OgaError, Result};
+use crate::machine::AxisId;
 use crate::machine::{Kinematics, Machine};
 
 /// Accepted deviation of ‖u‖ from 1 before normalisation. CAM files print u
@@ -59,12 +64,122 @@ pub const SINGULAR_SIN_A: f64 = 1e-12;
 /// on a limit).
 pub const RANGE_SLACK_DEG: f64 = 1e-9;
 
+/// The kinematic structure of the machine (`[kinematics] kind`): which axis
+/// tilts the table. Each kind's convention is written at the top of its file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KinematicsKind {
+    /// Table tilting by A about machine X, rotary table C (`table_ac.rs`).
+    #[default]
+    TableAc,
+    /// Trunnion tilting by B about machine Y, rotary table C (`table_bc.rs`).
+    TableBc,
+}
+
+impl KinematicsKind {
+    pub const ALL: [KinematicsKind; 2] = [KinematicsKind::TableAc, KinematicsKind::TableBc];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            KinematicsKind::TableAc => "table_ac",
+            KinematicsKind::TableBc => "table_bc",
+        }
+    }
+
+    /// The tilting axis: A or B.
+    pub fn tilt_axis(self) -> AxisId {
+        match self {
+            KinematicsKind::TableAc => AxisId::A,
+            KinematicsKind::TableBc => AxisId::B,
+        }
+    }
+
+    /// Name of the tilting axis, "A" or "B".
+    pub fn tilt_name(self) -> &'static str {
+        self.tilt_axis().name()
+    }
+
+    /// The five joints in the order of every (N, 5) array: X, Y, Z, tilt, C.
+    pub fn axis_ids(self) -> [AxisId; 5] {
+        [AxisId::X, AxisId::Y, AxisId::Z, self.tilt_axis(), AxisId::C]
+    }
+
+    /// Their names ("X", "Y", "Z", "A" or "B", "C").
+    pub fn axis_names(self) -> [&'static str; 5] {
+        self.axis_ids().map(AxisId::name)
+    }
+
+    /// R(T, C) of the kind's convention, degrees.
+    #[inline]
+    pub fn rotation(self, t_deg: f64, c_deg: f64) -> [[f64; 3]; 3] {
+        match self {
+            KinematicsKind::TableAc => table_ac::rotation(t_deg, c_deg),
+            KinematicsKind::TableBc => table_bc::rotation(t_deg, c_deg),
+        }
+    }
+
+    /// The workpiece tool axis of rotary joints (T, C) in degrees.
+    #[inline]
+    pub fn tool_axis(self, t_deg: f64, c_deg: f64) -> [f64; 3] {
+        self.tool_axis_fn()(t_deg, c_deg)
+    }
+
+    /// [`Self::tool_axis`] as a plain function (for the path searches).
+    pub fn tool_axis_fn(self) -> fn(f64, f64) -> [f64; 3] {
+        match self {
+            KinematicsKind::TableAc => table_ac::tool_axis,
+            KinematicsKind::TableBc => table_bc::tool_axis,
+        }
+    }
+
+    /// The workpiece tool axis of rotary joints (T, C) in radians.
+    #[inline]
+    pub fn tool_axis_rad(self, t: f64, c: f64) -> [f64; 3] {
+        match self {
+            KinematicsKind::TableAc => table_ac::tool_axis_rad(t, c),
+            KinematicsKind::TableBc => table_bc::tool_axis_rad(t, c),
+        }
+    }
+
+    /// C (degrees, principal value) of the T ≥ 0 branch of a tool axis off
+    /// the pole, from its components i, j.
+    #[inline]
+    pub fn principal_c(self, i: f64, j: f64) -> f64 {
+        match self {
+            KinematicsKind::TableAc => table_ac::principal_c(i, j),
+            KinematicsKind::TableBc => table_bc::principal_c(i, j),
+        }
+    }
+
+    /// T (degrees) of a tool axis at the pole with C held at `c_deg`.
+    #[inline]
+    fn pole_tilt(self, u: [f64; 3], c_deg: f64) -> f64 {
+        match self {
+            KinematicsKind::TableAc => table_ac::pole_tilt(u, c_deg),
+            KinematicsKind::TableBc => table_bc::pole_tilt(u, c_deg),
+        }
+    }
+}
+
+impl fmt::Display for KinematicsKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for KinematicsKind {
+    type Err = OgaError;
+
+    fn from_str(s: &str) -> Result<Self> {
+        KinematicsKind::ALL.into_iter().find(|k| k.as_str() == s).ok_or_else(|| {
+            OgaError::field("kinematics.kind", format!("unknown kind {s:?} (expected \"table_ac\" or \"table_bc\")"))
+        })
+    }
+}
+
 #[inline]
-fn rot(a_deg: f64, c_deg: f64) -> [[f64; 3]; 3] {
-    let (sa, ca) = a_deg.to_radians().sin_cos();
-    let (sc, cc) = c_deg.to_radians().sin_cos();
-    // R_x(A)·R_z(C)
-    [[cc, -sc, 0.0], [ca * sc, ca * cc, -sa], [sa * sc, sa * cc, ca]]
+fn rot(kin: &Kinematics, t_deg: f64, c_deg: f64) -> [[f64; 3]; 3] {
+    kin.kind.rotation(t_deg, c_deg)
 }
 
 #[inline]
@@ -88,7 +203,7 @@ fn mul_t(r: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
 /// Forward kinematics of one pose q = [X, Y, Z, A, C] (mm, deg) →
 /// [x, y, z, i, j, k] (workpiece C_L in mm, unit tool axis).
 pub fn fkt_one(kin: &Kinematics, q: &[f64; 5]) -> [f64; 6] {
-    let r = rot(q[3], q[4]);
+    let r = rot(kin, q[3], q[4]);
     let rel = [q[0] - kin.pivot[0], q[1] - kin.pivot[1], q[2] - kin.tool_length - kin.pivot[2]];
     let w = mul_t(&r, rel);
     // u_w = Rᵀ e_z = third row of R.
@@ -104,7 +219,7 @@ pub fn fkt_one(kin: &Kinematics, q: &[f64; 5]) -> [f64; 6] {
 
 /// Joint position [X, Y, Z] for a workpiece C_L at given A, C (deg).
 pub fn linear_axes(kin: &Kinematics, cl: [f64; 3], a_deg: f64, c_deg: f64) -> [f64; 3] {
-    let r = rot(a_deg, c_deg);
+    let r = rot(kin, a_deg, c_deg);
     let p =
         mul(&r, [cl[0] + kin.workpiece_origin[0], cl[1] + kin.workpiece_origin[1], cl[2] + kin.workpiece_origin[2]]);
     [p[0] + kin.pivot[0], p[1] + kin.pivot[1], p[2] + kin.pivot[2] + kin.tool_length]
@@ -159,14 +274,13 @@ pub fn rotary_axes(kin: &Kinematics, u: [f64; 3], prev_a: f64, prev_c: f64) -> O
     if r < SINGULAR_SIN_A {
         // A = 0 singularity: C is free; keep it, fit A by projection on the
         // plane spanned by e_z and the C direction.
-        let (sc, cc) = prev_c.to_radians().sin_cos();
-        let a = (i * sc + j * cc).atan2(k).to_degrees();
+        let a = kin.kind.pole_tilt(u, prev_c);
         if in_a(a) {
             return Some((a, prev_c));
         }
         return None;
     }
-    let c1 = i.atan2(j).to_degrees();
+    let c1 = kin.kind.principal_c(i, j);
     let a1 = r.atan2(k).to_degrees(); // in (0, 180]
     let mut best: Option<(f64, f64, f64)> = None;
     for (a, c) in [(a1, c1), (-a1, c1 + 180.0)] {
@@ -211,7 +325,7 @@ pub fn rotary_candidates(kin: &Kinematics, u: [f64; 3]) -> Vec<RotaryCandidate> 
         let a = r.atan2(k).to_degrees();
         return if in_a(a) { vec![RotaryCandidate { a, c: 0.0, free_c: true }] } else { Vec::new() };
     }
-    let c1 = i.atan2(j).to_degrees();
+    let c1 = kin.kind.principal_c(i, j);
     let a1 = r.atan2(k).to_degrees(); // in (0, 180]
     let c2 = if c1 > 0.0 { c1 - 180.0 } else { c1 + 180.0 };
     [(a1, c1), (-a1, c2)]
@@ -221,13 +335,10 @@ pub fn rotary_candidates(kin: &Kinematics, u: [f64; 3]) -> Vec<RotaryCandidate> 
         .collect()
 }
 
-/// The tool axis of rotary joints (A, C) in degrees:
-/// u = (sin A sin C, sin A cos C, cos A).
+/// The tool axis of rotary joints (T, C) in degrees (the kind's convention).
 #[inline]
-pub fn axis_of_rotary(a_deg: f64, c_deg: f64) -> [f64; 3] {
-    let (sa, ca) = a_deg.to_radians().sin_cos();
-    let (sc, cc) = c_deg.to_radians().sin_cos();
-    [sa * sc, sa * cc, ca]
+pub fn axis_of_rotary(kin: &Kinematics, t_deg: f64, c_deg: f64) -> [f64; 3] {
+    kin.kind.tool_axis(t_deg, c_deg)
 }
 
 /// Inverse kinematics of one pose with the previous (A, C).
@@ -238,10 +349,11 @@ pub fn ikt_one(kin: &Kinematics, cl_u: &[f64; 6], prev_a: f64, prev_c: f64, samp
         }
     }
     let u = unit_axis([cl_u[3], cl_u[4], cl_u[5]], "cl_u", sample)?;
+    let t = kin.kind.tilt_name();
     let (a, c) = rotary_axes(kin, u, prev_a, prev_c).ok_or_else(|| OgaError::Unreachable {
         sample,
         message: format!(
-            "tool axis u = ({:.9}, {:.9}, {:.9}) needs |A| = {:.6}°, outside the A range [{}, {}]°{}",
+            "tool axis u = ({:.9}, {:.9}, {:.9}) needs |{t}| = {:.6}°, outside the {t} range [{}, {}]°{}",
             u[0],
             u[1],
             u[2],
@@ -263,7 +375,10 @@ pub fn ikt(machine: &Machine, cl_u: &[[f64; 6]], previous: Option<[f64; 5]>) -> 
     let (mut pa, mut pc) = match previous {
         Some(p) => {
             if !(p[3].is_finite() && p[4].is_finite()) {
-                return Err(OgaError::input("previous", "A and C of the previous pose must be finite"));
+                return Err(OgaError::input(
+                    "previous",
+                    format!("{} and C of the previous pose must be finite", kin.kind.tilt_name()),
+                ));
             }
             (p[3], p[4])
         }
@@ -286,11 +401,7 @@ pub fn fkt(machine: &Machine, q: &[[f64; 5]]) -> Result<Vec<[f64; 6]>> {
         .enumerate()
         .map(|(k, row)| {
             if let Some(n) = row.iter().position(|v| !v.is_finite()) {
-                return Err(OgaError::input_at(
-                    "q",
-                    k,
-                    format!("joint {} is {}", ["X", "Y", "Z", "A", "C"][n], row[n]),
-                ));
+                return Err(OgaError::input_at("q", k, format!("joint {} is {}", kin.kind.axis_names()[n], row[n])));
             }
             Ok(fkt_one(kin, row))
         })

@@ -9,40 +9,64 @@
 
 use crate::errors::{OgaError, Result};
 use crate::friction::{FrictionLaw, FrictionVariant};
+use crate::kinematics::KinematicsKind;
 use serde::{Deserialize, Serialize};
 
-/// The five axes, in the order used for every (N, 5) array: X Y Z A C.
+/// A joint of the machine. Every (N, 5) array holds X Y Z, the tilting axis
+/// (A on a `table_ac` machine, B on a `table_bc` one, [`KinematicsKind`]) and
+/// C, in that order: A and B share index 3.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum AxisId {
-    X = 0,
-    Y = 1,
-    Z = 2,
-    A = 3,
-    C = 4,
+    X,
+    Y,
+    Z,
+    A,
+    B,
+    C,
 }
 
 impl AxisId {
+    /// The joints of an A/C machine (the bundled Mikron), in array order; a
+    /// machine's own are [`Machine::axis_ids`].
     pub const ALL: [AxisId; 5] = [AxisId::X, AxisId::Y, AxisId::Z, AxisId::A, AxisId::C];
 
     pub fn name(self) -> &'static str {
-        ["X", "Y", "Z", "A", "C"][self as usize]
+        match self {
+            AxisId::X => "X",
+            AxisId::Y => "Y",
+            AxisId::Z => "Z",
+            AxisId::A => "A",
+            AxisId::B => "B",
+            AxisId::C => "C",
+        }
     }
 
+    /// Any of the six names, whatever the machine; [`Machine::axis_id`]
+    /// checks the name against a machine's kinematics.
     pub fn parse(name: &str) -> Result<AxisId> {
         match name {
             "X" => Ok(AxisId::X),
             "Y" => Ok(AxisId::Y),
             "Z" => Ok(AxisId::Z),
             "A" => Ok(AxisId::A),
+            "B" => Ok(AxisId::B),
             "C" => Ok(AxisId::C),
-            other => {
-                Err(OgaError::input("axes", format!("unknown axis name {other:?} (expected one of X, Y, Z, A, C)")))
-            }
+            other => Err(OgaError::input(
+                "axes",
+                format!("unknown axis name {other:?} (expected one of X, Y, Z, A, C or X, Y, Z, B, C)"),
+            )),
         }
     }
 
+    /// Column of the axis in every (N, 5) joint array.
     pub fn index(self) -> usize {
-        self as usize
+        match self {
+            AxisId::X => 0,
+            AxisId::Y => 1,
+            AxisId::Z => 2,
+            AxisId::A | AxisId::B => 3,
+            AxisId::C => 4,
+        }
     }
 }
 
@@ -70,6 +94,10 @@ pub struct MachineHeader {
     pub fine_interpolation_time: f64,
 }
 
+fn is_table_ac(k: &KinematicsKind) -> bool {
+    *k == KinematicsKind::TableAc
+}
+
 fn default_retract_clearance() -> f64 {
     10.0
 }
@@ -77,18 +105,23 @@ fn default_retract_clearance() -> f64 {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Kinematics {
+    /// Which axis tilts the table (`"table_ac"`, the default, or `"table_bc"`).
+    #[serde(default, skip_serializing_if = "is_table_ac")]
+    pub kind: KinematicsKind,
     /// Tool gauge length: distance from the spindle gauge point (the point the
     /// X, Y, Z axes position) to the tool tip C_L, mm.
     pub tool_length: f64,
-    /// Machine coordinates of the intersection of the A axis and the C-table
-    /// axis when the spindle gauge point is at X = Y = Z = 0, mm.
+    /// Machine coordinates of the intersection of the tilting axis (A or B) and
+    /// the C-table axis when the spindle gauge point is at X = Y = Z = 0, mm.
     pub pivot: [f64; 3],
     /// Workpiece origin expressed in the C-table frame (relative to the pivot), mm.
     pub workpiece_origin: [f64; 3],
-    /// Admissible A range, degrees.
+    /// Admissible range of the tilting axis, degrees: the file's `a_range` on
+    /// a `table_ac` machine, `b_range` on a `table_bc` one (renamed where the
+    /// file is read and written, [`Machine::from_toml_str`]).
     pub a_range: [f64; 2],
     /// Distance the tool backs off along its axis before the table turns to
-    /// the other A sign branch in the middle of a cut (`flips = "retract"`),
+    /// the other tilt sign branch in the middle of a cut (`flips = "retract"`),
     /// and comes back after, mm.
     #[serde(default = "default_retract_clearance")]
     pub retract_clearance: f64,
@@ -274,8 +307,10 @@ pub struct Axes {
     pub y: Axis,
     #[serde(rename = "Z")]
     pub z: Axis,
+    /// The tilting axis: `[axes.A]` on a `table_ac` machine, `[axes.B]` on a
+    /// `table_bc` one (renamed where the file is read and written).
     #[serde(rename = "A")]
-    pub a: Axis,
+    pub tilt: Axis,
     #[serde(rename = "C")]
     pub c: Axis,
 }
@@ -293,16 +328,66 @@ pub const KP_TO_PER_SECOND: f64 = 1000.0 / 60.0;
 
 impl Machine {
     /// Parse and validate a machine TOML text.
+    ///
+    /// The file names the tilting axis by the kinematics kind: `a_range` and
+    /// `[axes.A]` on `table_ac`, `b_range` and `[axes.B]` on `table_bc`; the
+    /// other kind's names are refused, naming the field.
     pub fn from_toml_str(text: &str) -> Result<Machine> {
-        let m: Machine = toml::from_str(text).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+        let doc: toml::Value = toml::from_str(text).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+        let kind = match doc.get("kinematics").and_then(|k| k.get("kind")) {
+            None => KinematicsKind::TableAc,
+            Some(toml::Value::String(s)) => s.parse::<KinematicsKind>()?,
+            Some(other) => {
+                return Err(OgaError::field(
+                    "kinematics.kind",
+                    format!("must be a string (\"table_ac\" or \"table_bc\"), got {other}"),
+                ))
+            }
+        };
+        let m: Machine = match kind {
+            KinematicsKind::TableAc => {
+                refuse_tilt_names(&doc, kind, "B")?;
+                toml::from_str(text).map_err(|e| OgaError::MachineToml(e.to_string()))?
+            }
+            KinematicsKind::TableBc => {
+                refuse_tilt_names(&doc, kind, "A")?;
+                let mut doc = doc;
+                rename_tilt(&mut doc, "B", "A");
+                doc.try_into().map_err(|e: toml::de::Error| OgaError::MachineToml(e.to_string()))?
+            }
+        };
         m.validate()?;
         Ok(m)
     }
 
     /// Serialise all values (round-trips exactly: f64 values are printed in
-    /// their shortest round-trip form).
+    /// their shortest round-trip form), the tilting axis under its kind's name.
     pub fn to_toml_string(&self) -> Result<String> {
-        toml::to_string_pretty(self).map_err(|e| OgaError::MachineToml(e.to_string()))
+        let tilt = self.kinematics.kind.tilt_name();
+        if tilt == "A" {
+            return toml::to_string_pretty(self).map_err(|e| OgaError::MachineToml(e.to_string()));
+        }
+        let mut doc = toml::Value::try_from(self).map_err(|e| OgaError::MachineToml(e.to_string()))?;
+        rename_tilt(&mut doc, "A", tilt);
+        toml::to_string_pretty(&doc).map_err(|e| OgaError::MachineToml(e.to_string()))
+    }
+
+    /// The machine's joints in array order: X, Y, Z, its tilting axis, C.
+    pub fn axis_ids(&self) -> [AxisId; 5] {
+        self.kinematics.kind.axis_ids()
+    }
+
+    /// The joint of this machine named `name`; an axis the machine does not
+    /// have (B on an A/C table) is an error naming the machine's axes.
+    pub fn axis_id(&self, name: &str) -> Result<AxisId> {
+        let ids = self.axis_ids();
+        ids.into_iter().find(|id| id.name() == name).ok_or_else(|| {
+            let names = self.kinematics.kind.axis_names().join(", ");
+            OgaError::input(
+                "axes",
+                format!("unknown axis name {name:?}: this {} machine has the axes {names}", self.kinematics.kind),
+            )
+        })
     }
 
     /// A copy with some numeric values replaced, each named by its dotted TOML
@@ -342,7 +427,7 @@ impl Machine {
             AxisId::X => &self.axes.x,
             AxisId::Y => &self.axes.y,
             AxisId::Z => &self.axes.z,
-            AxisId::A => &self.axes.a,
+            AxisId::A | AxisId::B => &self.axes.tilt,
             AxisId::C => &self.axes.c,
         }
     }
@@ -352,7 +437,7 @@ impl Machine {
             AxisId::X => &mut self.axes.x,
             AxisId::Y => &mut self.axes.y,
             AxisId::Z => &mut self.axes.z,
-            AxisId::A => &mut self.axes.a,
+            AxisId::A | AxisId::B => &mut self.axes.tilt,
             AxisId::C => &mut self.axes.c,
         }
     }
@@ -417,7 +502,7 @@ impl Machine {
         for (i, v) in k.workpiece_origin.iter().enumerate() {
             finite(&format!("kinematics.workpiece_origin[{i}]"), *v)?;
         }
-        range("kinematics.a_range", k.a_range)?;
+        range(&format!("kinematics.{}_range", k.kind.tilt_name().to_lowercase()), k.a_range)?;
         if !(k.retract_clearance.is_finite() && k.retract_clearance > 0.0) {
             return Err(OgaError::field("kinematics.retract_clearance", "must be a finite distance > 0 mm"));
         }
@@ -431,7 +516,7 @@ impl Machine {
                 range(name, r)?;
             }
         }
-        for id in AxisId::ALL {
+        for id in self.axis_ids() {
             self.validate_axis(id)?;
         }
         Ok(())
@@ -610,6 +695,43 @@ impl Axis {
     }
 }
 
+/// Refuses the tilting axis's names of the other kind (`other`: "A" or "B").
+fn refuse_tilt_names(doc: &toml::Value, kind: KinematicsKind, other: &str) -> Result<()> {
+    let own = kind.tilt_name();
+    let range = format!("{}_range", other.to_lowercase());
+    if doc.get("kinematics").and_then(|k| k.get(&range)).is_some() {
+        return Err(OgaError::field(
+            format!("kinematics.{range}"),
+            format!(
+                "a {kind} machine has no {other} axis: its tilting axis is {own}, give its range as kinematics.{}_range",
+                own.to_lowercase()
+            ),
+        ));
+    }
+    if doc.get("axes").and_then(|a| a.get(other)).is_some() {
+        return Err(OgaError::field(
+            format!("axes.{other}"),
+            format!("a {kind} machine has no {other} axis: its tilting axis is {own}, described in [axes.{own}]"),
+        ));
+    }
+    Ok(())
+}
+
+/// Renames the tilting axis's range and axis table from `from` to `to` ("A"/"B").
+fn rename_tilt(doc: &mut toml::Value, from: &str, to: &str) {
+    let (rf, rt) = (format!("{}_range", from.to_lowercase()), format!("{}_range", to.to_lowercase()));
+    if let Some(k) = doc.get_mut("kinematics").and_then(|k| k.as_table_mut()) {
+        if let Some(v) = k.remove(&rf) {
+            k.insert(rt, v);
+        }
+    }
+    if let Some(a) = doc.get_mut("axes").and_then(|a| a.as_table_mut()) {
+        if let Some(v) = a.remove(from) {
+            a.insert(to.to_owned(), v);
+        }
+    }
+}
+
 fn finite(field: &str, v: f64) -> Result<()> {
     if v.is_finite() {
         Ok(())
@@ -659,9 +781,17 @@ fn divides(field: &str, small: f64, of_field: &str, big: f64) -> Result<()> {
 /// works without locating data files).
 pub const MIKRON_UCP710_TOML: &str = include_str!("../../fixtures/machines/mikron_ucp710.toml");
 
+/// The bundled generic B/C trunnion (`fixtures/machines/generic_bc_trunnion.toml`).
+pub const GENERIC_BC_TRUNNION_TOML: &str = include_str!("../../fixtures/machines/generic_bc_trunnion.toml");
+
 impl Machine {
     pub fn mikron_ucp710() -> Machine {
         Machine::from_toml_str(MIKRON_UCP710_TOML).expect("the bundled machine file is valid (tested)")
+    }
+
+    /// The bundled generic B/C trunnion machine.
+    pub fn generic_bc_trunnion() -> Machine {
+        Machine::from_toml_str(GENERIC_BC_TRUNNION_TOML).expect("the bundled machine file is valid (tested)")
     }
 }
 
@@ -718,6 +848,52 @@ fn set_path(doc: &mut toml::Value, path: &str, v: f64) -> crate::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_bc_trunnion_reads_b_and_writes_it_back() {
+        let m = Machine::generic_bc_trunnion();
+        assert_eq!(m.kinematics.kind, KinematicsKind::TableBc);
+        assert_eq!(m.kinematics.a_range, [-110.0, 110.0]);
+        assert_eq!(m.axis_ids(), [AxisId::X, AxisId::Y, AxisId::Z, AxisId::B, AxisId::C]);
+        assert_eq!(m.axis_id("B").unwrap(), AxisId::B);
+        let e = m.axis_id("A").unwrap_err().to_string();
+        assert!(e.contains("\"A\"") && e.contains("X, Y, Z, B, C"), "{e}");
+        // The B axis is the Mikron's A drive.
+        assert_eq!(m.axis(AxisId::B), Machine::mikron_ucp710().axis(AxisId::A));
+        let text = m.to_toml_string().unwrap();
+        assert!(text.contains("b_range") && text.contains("[axes.B") && !text.contains("[axes.A"), "{text}");
+        assert!(text.contains("kind = \"table_bc\""));
+        assert_eq!(Machine::from_toml_str(&text).unwrap(), m);
+        let m2 = m
+            .with_values(&[("axes.B.velocity_pi.kp".to_owned(), 0.6), ("kinematics.b_range[0]".to_owned(), -30.0)])
+            .unwrap();
+        assert_eq!(m2.axis(AxisId::B).velocity_pi.kp, 0.6);
+        assert_eq!(m2.kinematics.a_range, [-30.0, 110.0]);
+        // The Mikron's text does not gain a kind line (table_ac is the default).
+        assert!(!Machine::mikron_ucp710().to_toml_string().unwrap().contains("kind = \"table_ac\""));
+    }
+
+    #[test]
+    fn the_other_kinds_axis_names_are_refused_naming_the_field() {
+        let bc_with_a = GENERIC_BC_TRUNNION_TOML.replace("b_range", "a_range");
+        let e = Machine::from_toml_str(&bc_with_a).unwrap_err().to_string();
+        assert!(e.contains("kinematics.a_range") && e.contains("table_bc") && e.contains("b_range"), "{e}");
+        let bc_with_axes_a = GENERIC_BC_TRUNNION_TOML.replace("[axes.B", "[axes.A");
+        let e = Machine::from_toml_str(&bc_with_axes_a).unwrap_err().to_string();
+        assert!(e.contains("axes.A") && e.contains("[axes.B]"), "{e}");
+        let ac_with_b = MIKRON_UCP710_TOML.replace("a_range", "b_range");
+        let e = Machine::from_toml_str(&ac_with_b).unwrap_err().to_string();
+        assert!(e.contains("kinematics.b_range") && e.contains("table_ac"), "{e}");
+        let bad_kind = GENERIC_BC_TRUNNION_TOML.replace("\"table_bc\"", "\"table_ab\"");
+        let e = Machine::from_toml_str(&bad_kind).unwrap_err().to_string();
+        assert!(e.contains("kinematics.kind") && e.contains("table_ab"), "{e}");
+        let inverted = GENERIC_BC_TRUNNION_TOML.replace("b_range = [-110.0, 110.0]", "b_range = [110.0, -110.0]");
+        let e = Machine::from_toml_str(&inverted).unwrap_err().to_string();
+        assert!(e.contains("kinematics.b_range"), "{e}");
+        let bad_b = GENERIC_BC_TRUNNION_TOML.replacen("kind = \"rotary\"", "kind = \"linear\"", 1);
+        let e = Machine::from_toml_str(&bad_b).unwrap_err().to_string();
+        assert!(e.contains("axes.B.kind"), "{e}");
+    }
 
     #[test]
     fn with_values_sets_dotted_paths_and_names_unknown_ones() {
@@ -817,7 +993,7 @@ mod tests {
         // time constant > 0; the error names the field.
         for (bad, field) in [(0.0, "friction.band"), (-0.01, "friction.band")] {
             let mut m = Machine::mikron_ucp710();
-            m.axes.a.friction.band = bad;
+            m.axes.tilt.friction.band = bad;
             let err = m.validate().unwrap_err().to_string();
             assert!(err.contains(&format!("axes.A.{field}")) && err.contains("> 0"), "{err}");
         }

@@ -41,7 +41,7 @@ use std::str::FromStr;
 
 use crate::errors::{OgaError, Result};
 use crate::feedrate::{self, PlanOptions, PlanReport, Setpoints, MM_S_PER_M_MIN};
-use crate::kinematics::{self, axis_of_rotary, RotaryCandidate};
+use crate::kinematics::{self, RotaryCandidate};
 use crate::machine::Machine;
 use crate::rotary_path::{angle, slerp, RotaryProblem};
 
@@ -219,7 +219,7 @@ fn choose_joints(machine: &Machine, axes: &[[f64; 3]], tol: f64) -> Result<crate
         c_range: kin.c_range,
         start: (0.0, c0),
         flip_tolerance: tol,
-        axis_of: axis_of_rotary,
+        axis_of: kin.kind.tool_axis_fn(),
     }
     .solve()
 }
@@ -253,21 +253,25 @@ fn nearest_pose(machine: &Machine, u: [f64; 3], near: [f64; 2]) -> Option<[f64; 
 /// Checks programmed joints against the tool axes and the ranges.
 fn check_programmed(machine: &Machine, axes: &[[f64; 3]], joints: &[[f64; 2]], tol: f64) -> Result<()> {
     let kin = &machine.kinematics;
+    let axis_of_rotary = kin.kind.tool_axis_fn();
     let slack = kinematics::RANGE_SLACK_DEG;
     for (r, (u, q)) in axes.iter().zip(joints).enumerate() {
         if !(q[0].is_finite() && q[1].is_finite()) {
             return Err(OgaError::input_at(
                 "toolpath",
                 r,
-                format!("programmed A, C = ({}, {}) not finite", q[0], q[1]),
+                format!("programmed {t}, C = ({}, {}) not finite", q[0], q[1], t = kin.kind.tilt_name()),
             ));
         }
         if q[0] < kin.a_range[0] - slack || q[0] > kin.a_range[1] + slack {
             return Err(OgaError::Plan {
                 sample: r,
                 message: format!(
-                    "programmed A = {:.6}° is outside the A range [{}, {}]°",
-                    q[0], kin.a_range[0], kin.a_range[1]
+                    "programmed {t} = {:.6}° is outside the {t} range [{}, {}]°",
+                    q[0],
+                    kin.a_range[0],
+                    kin.a_range[1],
+                    t = kin.kind.tilt_name()
                 ),
             });
         }
@@ -284,13 +288,14 @@ fn check_programmed(machine: &Machine, axes: &[[f64; 3]], joints: &[[f64; 2]], t
             return Err(OgaError::Plan {
                 sample: r,
                 message: format!(
-                    "programmed A = {:.6}°, C = {:.6}° give a tool axis {:.6}° from the block's (i, j, k) = ({:.9}, {:.9}, {:.9})",
+                    "programmed {t} = {:.6}°, C = {:.6}° give a tool axis {:.6}° from the block's (i, j, k) = ({:.9}, {:.9}, {:.9})",
                     q[0],
                     q[1],
                     th.to_degrees(),
                     u[0],
                     u[1],
-                    u[2]
+                    u[2],
+                    t = kin.kind.tilt_name()
                 ),
             });
         }
@@ -309,6 +314,7 @@ fn flip_message(
 ) -> String {
     let kin = &machine.kinematics;
     let (a_prev, c_prev) = joints[k - 1];
+    let t = kin.kind.tilt_name();
     // Where the branch of the blocks before the flip runs out of the range:
     // continue it (the IKT solution nearest to the previous one, ranges
     // ignored) until its A leaves the range.
@@ -316,7 +322,7 @@ fn flip_message(
     let need = (k..axes.len()).find_map(|j| {
         let [i, jj, kk] = axes[j];
         let r = (i * i + jj * jj).sqrt();
-        let (a1, c1) = (r.atan2(kk).to_degrees(), i.atan2(jj).to_degrees());
+        let (a1, c1) = (r.atan2(kk).to_degrees(), kin.kind.principal_c(i, jj));
         let near = |c: f64| c + 360.0 * ((p.1 - c) / 360.0).round();
         let x = (a1, near(c1));
         let y = (-a1, near(c1 + 180.0));
@@ -328,13 +334,13 @@ fn flip_message(
     });
     let need = match need {
         Some((j, a, c)) => format!(
-            "from row {j} on, the tool axes need A = {a:.3}°, C = {c:.3}° on the branch of the blocks before (A = {a_prev:.3}°, C = {c_prev:.3}°), outside the A range [{}, {}]°{}",
+            "from row {j} on, the tool axes need {t} = {a:.3}°, C = {c:.3}° on the branch of the blocks before ({t} = {a_prev:.3}°, C = {c_prev:.3}°), outside the {t} range [{}, {}]°{}",
             kin.a_range[0],
             kin.a_range[1],
             kin.c_range.map(|c| format!(" or the C range [{}, {}]°", c[0], c[1])).unwrap_or_default()
         ),
         None => format!(
-            "the tool axes cannot stay on the branch of the blocks before (A = {a_prev:.3}°, C = {c_prev:.3}°) inside the A range [{}, {}]°{}",
+            "the tool axes cannot stay on the branch of the blocks before ({t} = {a_prev:.3}°, C = {c_prev:.3}°) inside the {t} range [{}, {}]°{}",
             kin.a_range[0],
             kin.a_range[1],
             kin.c_range.map(|c| format!(" and the C range [{}, {}]°", c[0], c[1])).unwrap_or_default()
@@ -342,9 +348,9 @@ fn flip_message(
     };
     let (a1, c1) = joints[k];
     format!(
-        "orientation flip on a cutting move: {need}; the other branch (A = {a1:.3}°, C = {c1:.3}° here) swings the table across this move and the tool axis leaves the programmed one by {deviation_deg:.2}°. \
+        "orientation flip on a cutting move: {need}; the other branch ({t} = {a1:.3}°, C = {c1:.3}° here) swings the table across this move and the tool axis leaves the programmed one by {deviation_deg:.2}°. \
          Ways out: plan with flips=\"retract\" (exact stop, retract {clearance} mm along the tool axis, reorient clear of the part, re-approach), \
-         change the program's tool axes (lead/tilt) so that one A sign branch covers the cut, or fixture the part turned so that its orientations fall inside the A range"
+         change the program's tool axes (lead/tilt) so that one {t} sign branch covers the cut, or fixture the part turned so that its orientations fall inside the {t} range"
     )
 }
 
@@ -479,6 +485,7 @@ pub fn plan_program(
         axes.push(kinematics::unit_axis([row[3], row[4], row[5]], "toolpath", r)?);
     }
     let tol = opts.axis_tolerance_deg.to_radians();
+    let axis_of_rotary = machine.kinematics.kind.tool_axis_fn();
     // 1. joints per block.
     let (joints, flips): (Vec<[f64; 2]>, Vec<crate::rotary_path::Flip>) = match programmed {
         Some(p) => {
@@ -552,8 +559,8 @@ pub fn plan_program(
                 return Err(OgaError::Plan {
                     sample: r,
                     message: format!(
-                        "orientation flip on a cutting move that cannot be retracted here: neither the tool axis of the block before (A = {:.3}°, C = {:.3}°) nor this block's (A = {:.3}°, C = {:.3}°) has a pose on the other branch inside the ranges that continues the cut without a swing",
-                        joints[r - 1][0], joints[r - 1][1], joints[r][0], joints[r][1]
+                        "orientation flip on a cutting move that cannot be retracted here: neither the tool axis of the block before ({t} = {:.3}°, C = {:.3}°) nor this block's ({t} = {:.3}°, C = {:.3}°) has a pose on the other branch inside the ranges that continues the cut without a swing",
+                        joints[r - 1][0], joints[r - 1][1], joints[r][0], joints[r][1], t = machine.kinematics.kind.tilt_name()
                     ),
                 });
             };

@@ -260,7 +260,12 @@ impl RotaryProblem<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::{axis_of_rotary, rotary_candidates};
+    use crate::kinematics::{rotary_candidates, KinematicsKind};
+
+    /// u(A, C) of the Mikron's A/C table, the machine of these tests.
+    fn axis_of_rotary(a: f64, c: f64) -> [f64; 3] {
+        KinematicsKind::TableAc.tool_axis(a, c)
+    }
     use crate::machine::Machine;
 
     /// Tool axes in the workpiece y-z plane, u = (0, s, √(1 − s²)).

@@ -8,7 +8,6 @@ use super::guard;
 use super::machine::PyMachine;
 use crate::admissible::{self, KfSearch};
 use crate::drive::DriveOptions;
-use crate::machine::AxisId;
 
 /// K^F,max of one axis. Returns (kf_max, dict of per-K^P columns).
 #[pyfunction]
@@ -28,7 +27,7 @@ fn kf_max<'py>(
     gravity: bool,
     search: &str,
 ) -> PyResult<(f64, Bound<'py, PyDict>)> {
-    let id = AxisId::parse(axis).map_err(super::to_py_err)?;
+    let id = machine.inner.axis_id(axis).map_err(super::to_py_err)?;
     let search: KfSearch = search.parse().map_err(super::to_py_err)?;
     let (x, kp) = (x_ref.as_slice()?.to_vec(), kp_values.as_slice()?.to_vec());
     let m = machine.inner.clone();

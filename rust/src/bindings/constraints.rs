@@ -6,7 +6,6 @@ use pyo3::prelude::*;
 use super::guard;
 use super::machine::PyMachine;
 use crate::constraints::{per_sample_utilisation, AxisLimits};
-use crate::machine::AxisId;
 
 /// Per-sample utilisation (N, 5) = [v, a, j, i, di] of one axis response.
 #[pyfunction]
@@ -19,7 +18,7 @@ fn response_utilisation<'py>(
     i_util: PyReadonlyArray1<'py, f64>,
     di_abs: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let id = AxisId::parse(axis).map_err(super::to_py_err)?;
+    let id = machine.inner.axis_id(axis).map_err(super::to_py_err)?;
     let lim = AxisLimits::of(&machine.inner, id);
     let (x, iu, di) = (x.as_slice()?.to_vec(), i_util.as_slice()?.to_vec(), di_abs.as_slice()?.to_vec());
     let rows = py.allow_threads(move || guard(move || per_sample_utilisation(&lim, te, &x, &iu, &di)))?;

@@ -34,7 +34,7 @@ fn simulate_axes<'py>(
         return Err(pyo3::exceptions::PyValueError::new_err("axes, x_refs, kp, kf, kg must have the same length"));
     }
     let ids: Vec<AxisId> =
-        axes.iter().map(|a| AxisId::parse(a)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
+        axes.iter().map(|a| machine.inner.axis_id(a)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
     let own = |v: &Vec<PyReadonlyArray1<'py, f64>>| -> PyResult<Vec<Vec<f64>>> {
         v.iter().map(|a| Ok(a.as_slice()?.to_vec())).collect()
     };
@@ -73,7 +73,7 @@ fn velocity_step_response<'py>(
     saturate_current: bool,
     gravity: bool,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let id = AxisId::parse(axis).map_err(super::to_py_err)?;
+    let id = machine.inner.axis_id(axis).map_err(super::to_py_err)?;
     let m = machine.inner.clone();
     let options = DriveOptions { friction, saturate_current, gravity };
     let out = py.allow_threads(move || {
@@ -133,7 +133,7 @@ fn simulate_axes_rst<'py>(
         ));
     }
     let ids: Vec<AxisId> =
-        axes.iter().map(|a| AxisId::parse(a)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
+        axes.iter().map(|a| machine.inner.axis_id(a)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
     let own = |v: &Vec<PyReadonlyArray1<'py, f64>>| -> PyResult<Vec<Vec<f64>>> {
         v.iter().map(|a| Ok(a.as_slice()?.to_vec())).collect()
     };

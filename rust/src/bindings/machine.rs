@@ -6,7 +6,7 @@ use pyo3::prelude::*;
 
 use super::guard;
 use crate::friction::FrictionVariant;
-use crate::machine::{AxisId, Machine, MachineSetting};
+use crate::machine::{Machine, MachineSetting};
 
 #[pyclass(name = "MachineCore", module = "oga_rs._core", frozen)]
 #[derive(Clone)]
@@ -65,13 +65,13 @@ impl PyMachine {
 
     /// V^max, A^max, J^max of one axis in axis units per second, s², s³ (mm or deg).
     fn limits_internal(&self, axis: &str) -> PyResult<(f64, f64, f64)> {
-        let ax = self.inner.axis(AxisId::parse(axis).map_err(super::to_py_err)?);
+        let ax = self.inner.axis(self.inner.axis_id(axis).map_err(super::to_py_err)?);
         Ok((ax.v_max_internal(), ax.a_max_internal(), ax.j_max_internal()))
     }
 
     /// ΔI^max = k_I·I^n of (2.38), A per current-loop sample.
     fn current_increment_limit(&self, axis: &str) -> PyResult<f64> {
-        Ok(self.inner.axis(AxisId::parse(axis).map_err(super::to_py_err)?).current_increment_limit())
+        Ok(self.inner.axis(self.inner.axis_id(axis).map_err(super::to_py_err)?).current_increment_limit())
     }
 
     fn __eq__(&self, other: &PyMachine) -> bool {

@@ -41,8 +41,12 @@ fn rows<const W: usize>(name: &str, a: &PyReadonlyArray2<'_, f64>, n: usize) -> 
     Ok(v.rows().into_iter().map(|r| std::array::from_fn(|i| r[i])).collect())
 }
 
-fn parse_axes(axes: &[String], tuned: &[String]) -> PyResult<(Vec<AxisId>, Vec<Tuned>)> {
-    let ids = axes.iter().map(|a| AxisId::parse(a)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
+fn parse_axes(
+    machine: &crate::machine::Machine,
+    axes: &[String],
+    tuned: &[String],
+) -> PyResult<(Vec<AxisId>, Vec<Tuned>)> {
+    let ids = axes.iter().map(|a| machine.axis_id(a)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
     let tunes = tuned.iter().map(|t| tuned_of(t)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
     Ok((ids, tunes))
 }
@@ -135,7 +139,7 @@ fn search_oga<'py>(
     if tuned.len() != na {
         return Err(pyo3::exceptions::PyValueError::new_err("`tuned` needs one entry per axis"));
     }
-    let (ids, tunes) = parse_axes(&axes, &tuned)?;
+    let (ids, tunes) = parse_axes(&machine.inner, &axes, &tuned)?;
     let init = rows::<3>("initial", &initial, na)?;
     let kpr = rows::<2>("kp_range", &kp_range, na)?;
     let kfr = rows::<2>("kf_range", &kf_range, na)?;
@@ -232,7 +236,7 @@ fn search_best_fixed<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let q = joints("joints_ref", &joints_ref)?;
     let na = axes.len();
-    let (ids, _) = parse_axes(&axes, &[])?;
+    let (ids, _) = parse_axes(&machine.inner, &axes, &[])?;
     let kpr = rows::<2>("kp_range", &kp_range, na)?;
     let kfr = rows::<2>("kf_range", &kf_range, na)?;
     let refg = rows::<2>("reference_gains", &reference_gains, na)?;
@@ -327,7 +331,7 @@ fn search_optimise<'py>(
     if tuned.len() != na || warm.len() != na {
         return Err(pyo3::exceptions::PyValueError::new_err("`tuned` and `warm` need one entry per axis"));
     }
-    let (ids, tunes) = parse_axes(&axes, &tuned)?;
+    let (ids, tunes) = parse_axes(&machine.inner, &axes, &tuned)?;
     let kpr = rows::<2>("kp_range", &kp_range, na)?;
     let kfr = rows::<2>("kf_range", &kf_range, na)?;
     let kgr = rows::<2>("kg_range", &kg_range, na)?;

@@ -25,14 +25,8 @@ pub struct Path {
     pub(super) spline: Option<spline::Spline>,
     /// The joint path takes A, C from the spline (`PlanOptions::follow_joints`).
     pub(super) follow_joints: bool,
-}
-
-/// Tool axis in the workpiece frame from (A, C) in radians (components 3, 4):
-/// u = (sin A sin C, sin A cos C, cos A) (ARCHITECTURE.md).
-fn axis_of_joints(v: &[f64; 6]) -> [f64; 3] {
-    let (sa, ca) = v[3].sin_cos();
-    let (sc, cc) = v[4].sin_cos();
-    [sa * sc, sa * cc, ca]
+    /// The machine's kinematics kind: u(T, C) of the splined joints.
+    pub(super) kind: crate::kinematics::KinematicsKind,
 }
 
 /// (A, C) before the first block: a start on the A = 0 singularity takes the
@@ -90,6 +84,7 @@ impl Path {
             row: Vec::new(),
             spline: None,
             follow_joints: false,
+            kind: kin.kind,
         };
         for (r, row) in rows.iter().enumerate() {
             if let Some(n) = row[..3].iter().position(|v| !v.is_finite()) {
@@ -162,14 +157,18 @@ impl Path {
                     None => kinematics::rotary_axes(kin, *u, pa, pc).ok_or_else(|| OgaError::Unreachable {
                         sample: p.row[v],
                         message: format!(
-                            "tool axis u = ({:.9}, {:.9}, {:.9}) is outside the A/C ranges",
-                            u[0], u[1], u[2]
+                            "tool axis u = ({:.9}, {:.9}, {:.9}) is outside the {}/C ranges",
+                            u[0],
+                            u[1],
+                            u[2],
+                            kin.kind.tilt_name()
                         ),
                     })?,
                 };
                 (pa, pc) = (a, cc);
                 pts.push([c[0], c[1], c[2], a.to_radians(), cc.to_radians(), 0.0]);
             }
+            let axis_of_joints = |v: &[f64; 6]| kin.kind.tool_axis_rad(v[3], v[4]);
             let sp = spline::fit(&pts, &o, &axis_of_joints);
             let mut cum = Vec::with_capacity(pts.len());
             cum.push(0.0);
@@ -224,7 +223,7 @@ impl Path {
     pub(super) fn eval(&self, seg: usize, s: f64) -> [f64; 6] {
         if let Some(sp) = &self.spline {
             let v = sp.segments[seg].eval_arc(s - self.cum[seg]);
-            let u = axis_of_joints(&v);
+            let u = self.kind.tool_axis_rad(v[3], v[4]);
             return [v[0], v[1], v[2], u[0], u[1], u[2]];
         }
         let len = self.cum[seg + 1] - self.cum[seg];
@@ -264,8 +263,8 @@ impl Path {
                     return Err(OgaError::Unreachable {
                         sample: self.row[seg + 1],
                         message: format!(
-                            "(on the move to this block, s = {sk:.6} mm) the joint interpolation reaches A = {a:.6}°, outside the A range [{}, {}]°",
-                            kin.a_range[0], kin.a_range[1]
+                            "(on the move to this block, s = {sk:.6} mm) the joint interpolation reaches {t} = {a:.6}°, outside the {t} range [{}, {}]°",
+                            kin.a_range[0], kin.a_range[1], t = kin.kind.tilt_name()
                         ),
                     });
                 }
