@@ -375,12 +375,12 @@ def cmd_export(args: argparse.Namespace, console: Console) -> int:
         name, res = next(iter(cases.items()))
     axes = None
     if args.axes:
-        from .machine import AXES
+        from .machine import ALL_AXES
 
         axes = [a.strip() for a in args.axes.split(",") if a.strip()]
         for a in axes:
-            if a not in AXES:
-                raise UsageError(f"unknown axis {a!r} in --axes (expected one of {', '.join(AXES)})")
+            if a not in ALL_AXES:
+                raise UsageError(f"unknown axis {a!r} in --axes (expected one of {', '.join(ALL_AXES)})")
         have = [c[3:] for c in res.schedule.columns if c.startswith("kp_")]
         missing = [a for a in axes if a not in have]
         if missing:

@@ -13,7 +13,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
-from .machine import AXES, Machine
+from .machine import ALL_AXES, Machine
 from .simulation import sample_period
 
 __all__ = ["KINDS", "global_gain_max", "kf_max", "reversal_instants", "utilisation", "violations"]
@@ -43,7 +43,7 @@ def utilisation(machine: Machine, response: pl.DataFrame, axes: Sequence[str] | 
         increment (2.38)).
     """
     if axes is None:
-        axes = [a for a in AXES if f"{a}_i_util" in response.columns]
+        axes = [a for a in ALL_AXES if f"{a}_i_util" in response.columns]
     te = sample_period(response["t"].to_numpy())
     cols: dict[str, np.ndarray] = {"t": response["t"].to_numpy()}
     for a in axes:
@@ -166,8 +166,7 @@ def kf_max(
     """
     if not isinstance(setpoints, pl.DataFrame):
         raise TypeError(f"`setpoints` must be a polars DataFrame, got {type(setpoints).__name__}")
-    if axis not in AXES:
-        raise ValueError(f"unknown axis name {axis!r} (expected one of {', '.join(AXES)})")
+    machine.check_axis(axis)
     for c in ("t", axis):
         if c not in setpoints.columns:
             raise ValueError(f"`setpoints` lacks column {c!r}")

@@ -281,17 +281,17 @@ def reference_contacts(
     return pl.DataFrame(out)
 
 
-def _joints(df: Any, name: str) -> np.ndarray:
+def _joints(df: Any, name: str, joints: tuple[str, ...] = _JOINTS) -> np.ndarray:
     if not isinstance(df, pl.DataFrame):
-        raise ValueError(f"`{name}` must be a polars DataFrame with columns {', '.join(_JOINTS)}")
-    missing = [c for c in _JOINTS if c not in df.columns]
+        raise ValueError(f"`{name}` must be a polars DataFrame with columns {', '.join(joints)}")
+    missing = [c for c in joints if c not in df.columns]
     if missing:
         raise ValueError(f"`{name}` lacks the joint column(s) {', '.join(missing)}")
-    q = np.ascontiguousarray(df.select(_JOINTS).to_numpy().astype(np.float64))
+    q = np.ascontiguousarray(df.select(joints).to_numpy().astype(np.float64))
     bad = ~np.isfinite(q)
     if bad.any():
         row, col = np.argwhere(bad)[0]
-        raise ValueError(f"`{name}` column {_JOINTS[col]} at sample {row}: non-finite value")
+        raise ValueError(f"`{name}` column {joints[col]} at sample {row}: non-finite value")
     return q
 
 
@@ -325,7 +325,8 @@ def contour_error(
     machine : Machine
         The machine (its kinematics).
     setpoints, response : polars.DataFrame
-        Joint columns ``X, Y, Z`` (mm) and ``A, C`` (deg) sampled at the same
+        Joint columns ``X, Y, Z`` (mm) and the rotary axes ``A, C`` (``B, C``
+        on a B/C machine, :attr:`oga_rs.Machine.axes`; deg) sampled at the same
         instants (``t``, s, sets the default window; extra columns are ignored).
     tool : Tool, optional
         The tool (default ``Tool.ball(5)``, mm).
@@ -343,8 +344,11 @@ def contour_error(
         ``segment``, ``cutter_bound`` (mm), ``flagged`` and ``cutting`` (see
         :func:`contour_error_cl`).
     """
-    qr = _joints(setpoints, "setpoints")
-    qa = _joints(response, "response")
+    from .kinematics import _axes_of
+
+    joints = _axes_of(machine)
+    qr = _joints(setpoints, "setpoints", joints)
+    qa = _joints(response, "response", joints)
     if qr.shape[0] != qa.shape[0]:
         raise ValueError(
             f"`response` has {qa.shape[0]} samples but `setpoints` has {qr.shape[0]}: both must be sampled at the same instants"

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
-from .machine import AXES
+from .machine import ALL_AXES
 
 __all__ = ["GAIN_UNITS", "export_gains", "gain_table"]
 
@@ -62,8 +62,8 @@ def gain_table(result: Any, axes: Sequence[str] | None = None) -> tuple[pl.DataF
         axes = have
     else:
         for a in axes:
-            if a not in AXES:
-                raise ValueError(f"unknown axis {a!r} (expected one of {', '.join(AXES)})")
+            if a not in ALL_AXES:
+                raise ValueError(f"unknown axis {a!r} (expected one of {', '.join(ALL_AXES)})")
             if a not in have:
                 raise ValueError(f"axis {a} has no gain schedule in this result (scheduled axes: {', '.join(have)})")
     t = sched["t"].to_numpy().astype(np.float64)

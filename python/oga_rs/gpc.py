@@ -613,13 +613,13 @@ def simulate_nonlinear(
         currents A); ``kp_<axis>`` and ``kf_<axis>`` are NaN (no P + FFW gains),
         ``kg_<axis>`` the global gain.
     """
-    from .machine import AXES
     from .simulation import _gain_arrays, response_frame, setpoint_arrays
 
-    axes, t, te, refs = setpoint_arrays(setpoints, axes)
+    joints = machine.axes
+    axes, t, te, refs = setpoint_arrays(setpoints, axes, joints)
     n = t.size
     args = rst_laws(rst, axes)
-    kgs = _gain_arrays(kglobal, "kglobal", axes, n, {a: 1.0 for a in AXES})
+    kgs = _gain_arrays(kglobal, "kglobal", axes, n, {a: 1.0 for a in joints}, joints)
     results = _core.simulate_axes_rst(
         machine._core,
         te,

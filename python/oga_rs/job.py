@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from . import data
-from .machine import AXES
+from .machine import ALL_AXES
 from .pipeline import BUNDLED_MACHINES, CASE_GAINS, GPC_KGLOBAL_MIN, CaseSpec, Job, JobError, run_job
 from .search import COMBINATIONS, TABLE_3_2_KF, TABLE_3_2_KP, OgaConfig
 
@@ -279,8 +279,8 @@ class _Ctx:
         if not isinstance(v, list) or not all(isinstance(a, str) for a in v):
             raise self.err(prefix + key, f"must be a list of axis names, got {v!r}")
         for a in v:
-            if a not in AXES:
-                raise self.err(prefix + key, f"names unknown axis {a!r} (expected one of {', '.join(AXES)})")
+            if a not in ALL_AXES:
+                raise self.err(prefix + key, f"names unknown axis {a!r} (expected one of {', '.join(ALL_AXES)})")
         return list(v)
 
     def gains(self, d: Mapping[str, Any], key: str, prefix: str = "") -> dict[str, float]:
@@ -289,8 +289,8 @@ class _Ctx:
             raise self.err(prefix + key, f"must be a table AXIS = value, got {v!r}")
         out = {}
         for a in v:
-            if a not in AXES:
-                raise self.err(f"{prefix}{key}.{a}", f"is an unknown axis (expected one of {', '.join(AXES)})")
+            if a not in ALL_AXES:
+                raise self.err(f"{prefix}{key}.{a}", f"is an unknown axis (expected one of {', '.join(ALL_AXES)})")
             out[a] = self.num(v, a, None, prefix=f"{prefix}{key}.", positive=False, minimum=0.0)
         return out
 

@@ -1,15 +1,20 @@
-"""FKT / IKT of the Mikron UCP 710 A/C tilting-rotary-table machine.
+"""FKT / IKT of a tilting-rotary-table machine: ``[kinematics] kind``.
 
-Convention (ARCHITECTURE.md; written out at the top of ``rust/src/kinematics.rs``):
-the tool is fixed along machine +Z; the table tilts by A about machine X and the
-rotary table turns by C about the table normal. With the usual active rotations,
+Conventions (ARCHITECTURE.md; written out at the top of
+``rust/src/kinematics/table_ac.rs`` and ``table_bc.rs``): the tool is fixed
+along machine +Z; the table tilts by the tilt axis T and the rotary table turns
+by C about the table normal. ``kind = "table_ac"`` (the default, the Mikron UCP
+710): T = A about machine X, R = R_x(A) R_z(C), tool axis in the workpiece
+frame ``u_w = (sin A sin C, sin A cos C, cos A)``. ``kind = "table_bc"`` (a
+trunnion, LinuxCNC's xyzbc-trt): T = B about machine Y, R = R_y(B) R_z(C),
+``u_w = (-sin B cos C, sin B sin C, cos B)``. With the usual active rotations,
 a workpiece point ``p_w`` sits at machine position
-``p_m = pivot + R_x(A) R_z(C) (workpiece_origin + p_w)`` and the tool tip is
-``tool_length`` below the spindle gauge point ``(X, Y, Z)``. The tool axis in the
-workpiece frame is ``u_w = (sin A sin C, sin A cos C, cos A)``.
+``p_m = pivot + R (workpiece_origin + p_w)`` and the tool tip is
+``tool_length`` below the spindle gauge point ``(X, Y, Z)``. Joint arrays are
+``[X, Y, Z, T, C]`` (:attr:`oga_rs.Machine.axes`).
 
-IKT picks the branch inside the A (and C) range closest to the previous pose,
-unwraps C (no 360° jumps) and keeps C at A = 0. ``u`` is normalised; a norm off
+IKT picks the branch inside the T (and C) range closest to the previous pose,
+unwraps C (no 360° jumps) and keeps C at T = 0. ``u`` is normalised; a norm off
 1 by more than 1e-4, a non-finite value or an unreachable pose raises
 ``ValueError`` naming the sample (row) index.
 
@@ -40,6 +45,16 @@ def _core_of(machine: Any) -> _core.MachineCore:
     return core
 
 
+def _axes_of(machine: Any) -> tuple[str, ...]:
+    """The joint names of a Machine (or of a bare MachineCore), in array order."""
+    axes = getattr(machine, "axes", None)
+    if axes is not None:
+        return tuple(axes)
+    from .machine import Machine
+
+    return Machine(_core_of(machine)).axes
+
+
 def _as_rows(a: Any, width: int, name: str, columns: str) -> np.ndarray:
     arr = np.asarray(a, dtype=np.float64)
     if arr.ndim == 1 and arr.shape[0] == width:
@@ -59,20 +74,21 @@ def ikt(machine: Machine, cl_u: Any, previous: Any = None) -> np.ndarray:
         ``[x, y, z, i, j, k]``: tool tip C_L in the workpiece frame (mm) and tool
         axis u (unit vector, workpiece frame).
     previous : array (5,), optional
-        The pose ``[X, Y, Z, A, C]`` before row 0 (mm, deg); only A and C are
-        used, to choose the branch and unwrap C. Default A = C = 0.
+        The pose ``[X, Y, Z, T, C]`` before row 0 (mm, deg; T = A or B, the
+        machine's tilt axis); only T and C are used, to choose the branch and
+        unwrap C. Default T = C = 0.
 
     Returns
     -------
     ndarray (N, 5)
-        ``[X, Y, Z, A, C]`` in mm and degrees.
+        ``[X, Y, Z, T, C]`` in mm and degrees (the order of :attr:`Machine.axes`).
     """
     rows = _as_rows(cl_u, 6, "cl_u", "[x, y, z, i, j, k]")
     prev = None
     if previous is not None:
         prev = np.ascontiguousarray(np.asarray(previous, dtype=np.float64).reshape(-1))
         if prev.shape != (5,):
-            raise ValueError(f"`previous` must have 5 values [X, Y, Z, A, C], got shape {prev.shape}")
+            raise ValueError(f"`previous` must have 5 values [X, Y, Z, T, C], got shape {prev.shape}")
     return _core.ikt(_core_of(machine), rows, prev)
 
 
@@ -84,7 +100,7 @@ def fkt(machine: Machine, q: Any) -> np.ndarray:
     machine : Machine
         The machine (its kinematic chain).
     q : array_like (N, 5)
-        Joint positions ``[X, Y, Z, A, C]``, mm and deg.
+        Joint positions ``[X, Y, Z, T, C]`` (T = A or B, :attr:`Machine.axes`), mm and deg.
 
     Returns
     -------
@@ -92,7 +108,7 @@ def fkt(machine: Machine, q: Any) -> np.ndarray:
         ``[x, y, z, i, j, k]``: tool tip C_L in the workpiece frame (mm) and the
         unit tool axis.
     """
-    rows = _as_rows(q, 5, "q", "[X, Y, Z, A, C]")
+    rows = _as_rows(q, 5, "q", "[X, Y, Z, T, C]")
     return _core.fkt(_core_of(machine), rows)
 
 
@@ -104,16 +120,18 @@ def toolpath_from_joints(machine: Machine, joints: Any) -> Any:
     machine : Machine
         The machine (its kinematic chain).
     joints : polars.DataFrame
-        Columns ``X, Y, Z`` (mm), ``A, C`` (deg) per block, as
-        :func:`oga_rs.io.read_gcode_joints` returns them; ``block``, ``line``,
-        ``feed`` (m/min) and any further columns are carried over.
+        Columns ``X, Y, Z`` (mm) and the machine's rotary axes (``A, C`` or
+        ``B, C``, deg) per block, as :func:`oga_rs.io.read_gcode_joints`
+        returns them; ``block``, ``line``, ``feed`` (m/min) and any further
+        columns are carried over.
 
     Returns
     -------
     polars.DataFrame
         ``block, line, x, y, z, i, j, k, feed`` (C_L in the workpiece frame
-        by the FKT, mm; unit tool axis) plus the programmed ``A, C`` (deg).
-        :func:`oga_rs.plan` follows a table with ``A, C`` columns on the
+        by the FKT, mm; unit tool axis) plus the programmed rotary joints
+        (``A, C`` or ``B, C``, deg).
+        :func:`oga_rs.plan` follows a table with these columns on the
         programmed joint values and winding (C is not re-derived from the tool
         axis) and interpolates the joints linearly between blocks.
     """
@@ -121,15 +139,22 @@ def toolpath_from_joints(machine: Machine, joints: Any) -> Any:
 
     if not isinstance(joints, pl.DataFrame):
         raise TypeError(f"joints must be a polars DataFrame, got {type(joints).__name__}")
-    missing = [c for c in ("X", "Y", "Z", "A", "C") if c not in joints.columns]
+    axes = machine.axes
+    other = ({"A", "B"} - {machine.tilt_axis}).pop()
+    if other in joints.columns:
+        raise ValueError(
+            f"joints have the column {other}, but the {machine.kinematics_kind} machine {machine.name!r} has the "
+            f"axes {', '.join(axes)}"
+        )
+    missing = [c for c in axes if c not in joints.columns]
     if missing:
-        raise ValueError(f"joints lack the column(s) {', '.join(missing)} (needs X, Y, Z, A, C)")
-    q = joints.select([pl.col(c).cast(pl.Float64) for c in "XYZAC"]).to_numpy()
+        raise ValueError(f"joints lack the column(s) {', '.join(missing)} (needs {', '.join(axes)})")
+    q = joints.select([pl.col(c).cast(pl.Float64) for c in axes]).to_numpy()
     bad = ~np.isfinite(q)
     if bad.any():
         r, c = np.argwhere(bad)[0]
         where = f"row {r}" + (f", line {joints['line'][int(r)]}" if "line" in joints.columns else "")
-        raise ValueError(f"joints {where}: column {'XYZAC'[c]} is {q[r, c]!r}")
+        raise ValueError(f"joints {where}: column {axes[c]} is {q[r, c]!r}")
     p = fkt(machine, q)
     n = joints.height
     out = {
@@ -141,7 +166,7 @@ def toolpath_from_joints(machine: Machine, joints: Any) -> Any:
     out["feed"] = (
         joints["feed"].cast(pl.Float64) if "feed" in joints.columns else pl.Series([None] * n, dtype=pl.Float64)
     )
-    out["A"] = q[:, 3]
+    out[machine.tilt_axis] = q[:, 3]
     out["C"] = q[:, 4]
     df = pl.DataFrame(out)
     extra = [c for c in joints.columns if c not in df.columns and c not in ("X", "Y", "Z")]

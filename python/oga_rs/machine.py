@@ -15,10 +15,35 @@ from typing import Any
 
 from . import _core
 
-__all__ = ["AXES", "Machine"]
+__all__ = ["AXES", "ALL_AXES", "KINEMATICS_KINDS", "Machine", "frame_axes"]
 
-#: The five joints of the machine (Fig 2.1): linear X, Y, Z (mm), rotary A, C (deg).
+#: The five joints of the bundled Mikron (Fig 2.1): linear X, Y, Z (mm), rotary
+#: A, C (deg). A machine's own joints are :attr:`Machine.axes`.
 AXES: tuple[str, ...] = ("X", "Y", "Z", "A", "C")
+#: Every joint name a machine can have, in array order (A and B are the
+#: tilting axis of an A/C or a B/C table, column 3 of every joint array).
+ALL_AXES: tuple[str, ...] = ("X", "Y", "Z", "A", "B", "C")
+#: ``[kinematics] kind`` values and the tilting axis of each.
+KINEMATICS_KINDS: dict[str, str] = {"table_ac": "A", "table_bc": "B"}
+
+
+def frame_axes(columns) -> tuple[str, ...]:
+    """The joints a setpoint or response table holds, from its column names:
+    ``X, Y, Z, B, C`` when it has a B column and no A column (a B/C machine's),
+    else ``X, Y, Z, A, C``.
+
+    Parameters
+    ----------
+    columns : iterable of str
+        Column names (e.g. ``df.columns``).
+
+    Returns
+    -------
+    tuple of str
+        The five joint names in array order.
+    """
+    cols = set(columns)
+    return ("X", "Y", "Z", "B", "C") if "B" in cols and "A" not in cols else AXES
 
 
 class Machine:
@@ -54,6 +79,29 @@ class Machine:
         except ValueError as e:
             raise ValueError(f"{p}: {e}") from None
         return cls(core, source=str(p))
+
+    @classmethod
+    def bundled(cls, name: str) -> Machine:
+        """A bundled machine by name (``oga_rs.data.machines()``).
+
+        Parameters
+        ----------
+        name : str
+            ``"mikron_ucp710"`` (A/C table, the thesis's machine) or
+            ``"generic_bc_trunnion"`` (B/C trunnion, drive values assumed).
+
+        Returns
+        -------
+        Machine
+            The machine description.
+        """
+        from . import data
+
+        if name == "mikron_ucp710":
+            return cls.mikron_ucp710()
+        m = cls.from_toml(data.machine_path(name))
+        m.source = f"{name} (bundled)"
+        return m
 
     @classmethod
     def from_toml_text(cls, text: str, source: str | None = None) -> Machine:
@@ -153,10 +201,46 @@ class Machine:
         """All values as nested dicts (a copy)."""
         return tomllib.loads(self._core.to_toml_str())
 
+    @property
+    def kinematics_kind(self) -> str:
+        """``[kinematics] kind``: ``"table_ac"`` (A about X, then C) or ``"table_bc"`` (B about Y, then C)."""
+        return str(self._data["kinematics"].get("kind", "table_ac"))
+
+    @property
+    def tilt_axis(self) -> str:
+        """The axis that tilts the table: ``"A"`` or ``"B"``."""
+        return KINEMATICS_KINDS[self.kinematics_kind]
+
+    @property
+    def axes(self) -> tuple[str, ...]:
+        """The machine's five joints in array order: X, Y, Z (mm), the tilt axis and C (deg)."""
+        return ("X", "Y", "Z", self.tilt_axis, "C")
+
+    def check_axis(self, name: str, what: str = "axis name") -> str:
+        """``name`` if it is one of :attr:`axes`, else ``ValueError`` naming the machine's axes.
+
+        Parameters
+        ----------
+        name : str
+            An axis name.
+        what : str
+            How the message calls it (``"axis name"``, ``"column"``).
+
+        Returns
+        -------
+        str
+            ``name``.
+        """
+        if name not in self.axes:
+            raise ValueError(
+                f"unknown {what} {name!r}: the {self.kinematics_kind} machine {self.name!r} has the axes "
+                f"{', '.join(self.axes)}"
+            )
+        return name
+
     def axis(self, name: str) -> dict[str, Any]:
-        """Parameters of one axis (``"X"`` ... ``"C"``)."""
-        if name not in AXES:
-            raise ValueError(f"unknown axis name {name!r} (expected one of {', '.join(AXES)})")
+        """Parameters of one axis (one of :attr:`axes`)."""
+        self.check_axis(name)
         return self._data["axes"][name]
 
     def kp_range(self, name: str) -> tuple[float, float]:
@@ -172,7 +256,7 @@ class Machine:
     # ----------------------------------------------------------- kinematics
     def ikt(self, cl_u, previous=None):
         """Inverse kinematics: (N, 6) [x, y, z, i, j, k] workpiece C_L (mm) and
-        tool axis -> (N, 5) [X, Y, Z, A, C] (mm, deg). See :mod:`oga_rs.kinematics`."""
+        tool axis -> (N, 5) joints in the order of :attr:`axes` (mm, deg). See :mod:`oga_rs.kinematics`."""
         from .kinematics import ikt
 
         return ikt(self, cl_u, previous=previous)

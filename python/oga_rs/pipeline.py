@@ -174,7 +174,8 @@ def load_machine(spec: str) -> Machine:
     ----------
     spec : str
         ``"mikron_ucp710"`` (or ``"mikron"``) for the bundled Mikron UCP 710,
-        else the path of a machine TOML file.
+        the path of a machine TOML file, or the name of another bundled
+        machine (``oga_rs.data.machines()``, e.g. ``"generic_bc_trunnion"``).
 
     Returns
     -------
@@ -187,6 +188,10 @@ def load_machine(spec: str) -> Machine:
         return Machine.mikron_ucp710()
     mp = Path(spec)
     if not mp.exists():
+        from . import data
+
+        if spec in data.machines():
+            return Machine.bundled(spec)
         raise FileNotFoundError(f"machine file not found: {mp}")
     return Machine.from_toml(mp)
 

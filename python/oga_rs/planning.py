@@ -59,7 +59,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
-from .kinematics import _core_of
+from .kinematics import _axes_of, _core_of
 
 if TYPE_CHECKING:  # pragma: no cover
     from .machine import Machine
@@ -67,6 +67,8 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["plan", "utilisation", "PlanReport", "PlanError", "SETPOINT_COLUMNS", "MOTIONS"]
 
 AXES = ("X", "Y", "Z", "A", "C")
+#: The setpoint columns on the bundled A/C machine; a B/C machine has ``B`` for ``A``
+#: (the joints are :attr:`oga_rs.Machine.axes`).
 SETPOINT_COLUMNS = ("t", "s", "X", "Y", "Z", "A", "C", "feed", "motion")
 #: Values of the setpoints' ``motion`` column; anything but "feed" is non-cutting.
 MOTIONS = ("feed", "rapid", "retract")
@@ -176,10 +178,10 @@ class PlanReport:
         return self.cycle_time / self.lower_bound_time if self.lower_bound_time > 0 else float("inf")
 
 
-def _table(peaks: np.ndarray, limits: np.ndarray) -> pl.DataFrame:
+def _table(peaks: np.ndarray, limits: np.ndarray, axes: tuple[str, ...]) -> pl.DataFrame:
     return pl.DataFrame(
         {
-            "axis": list(AXES),
+            "axis": list(axes),
             "v_peak": peaks[:, 0],
             "v_max": limits[:, 0],
             "v_ratio": peaks[:, 0] / limits[:, 0],
@@ -201,7 +203,8 @@ def utilisation(machine: Machine, setpoints: Any, te: float | None = None, *, at
     machine : Machine
         Limits V^max, A^max, J^max of Table 2.2.
     setpoints : polars.DataFrame or array_like
-        Columns ``X, Y, Z, A, C`` (mm, deg), or an (N, 5) array.
+        Columns :attr:`Machine.axes` (``X, Y, Z, A, C`` or ``X, Y, Z, B, C``;
+        mm, deg), or an (N, 5) array in that order.
     te : float, optional
         Sampling period, s (default: the machine's T_e).
     at_rest : bool
@@ -217,19 +220,20 @@ def utilisation(machine: Machine, setpoints: Any, te: float | None = None, *, at
         (≤ 1 when every sample respects the limit).
     """
     core = _core_of(machine)
+    axes = _axes_of(machine)
     if isinstance(setpoints, pl.DataFrame):
-        missing = [c for c in AXES if c not in setpoints.columns]
+        missing = [c for c in axes if c not in setpoints.columns]
         if missing:
             raise ValueError(f"setpoints lack the column(s) {', '.join(missing)}")
-        q = setpoints.select(AXES).to_numpy().astype(np.float64)
+        q = setpoints.select(axes).to_numpy().astype(np.float64)
     else:
         q = np.asarray(setpoints, dtype=np.float64)
     if q.ndim != 2 or q.shape[1] != 5:
-        raise ValueError(f"setpoints must have shape (N, 5) [X, Y, Z, A, C], got {q.shape}")
+        raise ValueError(f"setpoints must have shape (N, 5) [{', '.join(axes)}], got {q.shape}")
     if te is None:
         te = float(getattr(machine, "te", None) or _machine_te(core))
     peaks, limits = _core.axis_utilisation(core, np.ascontiguousarray(q), float(te), at_rest)
-    return _table(peaks, limits)
+    return _table(peaks, limits, axes)
 
 
 def _machine_te(core: _core.MachineCore) -> float:
@@ -312,7 +316,8 @@ def plan(
         ``i, j, k`` (tool axis, workpiece frame) and optionally ``feed`` (m/min,
         the feed of the move *to* that block; null → ``feed``), ``motion``
         ("feed" | "rapid", the move to that block; default "feed"), ``A, C``
-        (deg: a joint program's programmed joints, followed with their winding),
+        on an A/C machine or ``B, C`` on a B/C one (deg: a joint program's
+        programmed joints, followed with their winding),
         ``block`` and ``line`` (used in error messages).
     feed : float
         Programmed feed F_prog, m/min.
@@ -339,7 +344,7 @@ def plan(
         the verified one with the fewest samples kept; ``"fir"``: the FIR
         candidates only (faster planning, longer cycles on curved parts).
     flips : {"error", "retract"}
-        Where a cutting move cannot stay on one A sign branch: ``"error"``
+        Where a cutting move cannot stay on one tilt (A or B) sign branch: ``"error"``
         raises :class:`PlanError` naming the block; ``"retract"`` stops,
         retracts along the tool axis by ``clearance``, reorients the table
         clear of the part and re-approaches (samples with motion "retract").
@@ -357,7 +362,8 @@ def plan(
     Returns
     -------
     polars.DataFrame
-        ``t, s, X, Y, Z, A, C, feed, motion``: time (s), arc length along
+        ``t, s, X, Y, Z, A, C, feed, motion`` (``B`` for ``A`` on a B/C
+        machine, :attr:`Machine.axes`): time (s), arc length along
         C_L (mm), the joint setpoints (mm, deg), the tool-tip speed (m/min,
         backward difference of s) and the motion ("feed", "rapid",
         "retract"). Sample k is at t = k·T_e; the first and the last samples
@@ -413,14 +419,27 @@ def plan(
             raise ValueError(f'toolpath {_row_label(toolpath, r)}: motion must be "feed" or "rapid", got {mcol[r]!r}')
         motion = np.ascontiguousarray((mcol == "rapid").to_numpy().astype(np.uint8))
     joints = None
-    if "A" in toolpath.columns or "C" in toolpath.columns:
-        if not ("A" in toolpath.columns and "C" in toolpath.columns):
-            raise ValueError("toolpath has only one of the joint columns A, C (a joint program needs both)")
-        joints = toolpath.select([pl.col("A").cast(pl.Float64), pl.col("C").cast(pl.Float64)]).to_numpy()
+    axes = _axes_of(machine)
+    tilt = axes[3]
+    other = "B" if tilt == "A" else "A"
+    if other in toolpath.columns:
+        kind = getattr(machine, "kinematics_kind", "")
+        raise ValueError(
+            f"toolpath {_row_label(toolpath, 0)}: has a joint column {other}, but the {kind} machine has the "
+            f"rotary axes {tilt}, C (a program for another machine kind)"
+        )
+    if tilt in toolpath.columns or "C" in toolpath.columns:
+        if not (tilt in toolpath.columns and "C" in toolpath.columns):
+            raise ValueError(
+                f"toolpath has only one of the joint columns {tilt}, C (a joint program needs both)"
+            )
+        joints = toolpath.select([pl.col(tilt).cast(pl.Float64), pl.col("C").cast(pl.Float64)]).to_numpy()
         bad = ~np.isfinite(joints)
         if bad.any():
             r, c = np.argwhere(bad)[0]
-            raise ValueError(f"toolpath {_row_label(toolpath, int(r))}: column {'AC'[c]} is {joints[r, c]!r}")
+            raise ValueError(
+                f"toolpath {_row_label(toolpath, int(r))}: column {(tilt, 'C')[c]} is {joints[r, c]!r}"
+            )
         joints = np.ascontiguousarray(joints)
     try:
         out = _core.plan(
@@ -461,7 +480,7 @@ def plan(
             "X": q[:, 0],
             "Y": q[:, 1],
             "Z": q[:, 2],
-            "A": q[:, 3],
+            tilt: q[:, 3],
             "C": q[:, 4],
             "feed": out["feed"],
             "motion": pl.Series(np.array(MOTIONS)[out["motion"]], dtype=pl.Utf8),
@@ -479,7 +498,7 @@ def plan(
         iterations=int(out["iterations"]),
         path_length=float(out["path_length"]),
         stops=int(out["stops"]),
-        utilisation=_table(out["peaks"], out["limits"]),
+        utilisation=_table(out["peaks"], out["limits"], axes),
         interpolation=str(out["interpolation"]),
         max_deviation=float(out["max_deviation"]),
         max_axis_deviation=float(out["max_axis_deviation"]),

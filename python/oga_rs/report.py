@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
-from .machine import AXES, Machine
+from .machine import ALL_AXES, Machine, frame_axes
 
 __all__ = ["figure_names", "load_results", "write_report"]
 
@@ -135,7 +135,7 @@ def _slug(name: str) -> str:
 
 
 def _axes_of(res) -> list[str]:
-    return [a for a in AXES if f"{a}_ref" in res.response.columns]
+    return [a for a in ALL_AXES if f"{a}_ref" in res.response.columns]
 
 
 def _unit(machine: Machine, axis: str) -> tuple[str, str]:
@@ -146,12 +146,12 @@ def _unit(machine: Machine, axis: str) -> tuple[str, str]:
 def _ref_joints(res) -> np.ndarray:
     r = res.response
     return np.column_stack(
-        [r[f"{a}_ref"].to_numpy() if f"{a}_ref" in r.columns else r[a].to_numpy() for a in AXES]
+        [r[f"{a}_ref"].to_numpy() if f"{a}_ref" in r.columns else r[a].to_numpy() for a in frame_axes(r.columns)]
     ).astype(np.float64)
 
 
 def _act_joints(res) -> np.ndarray:
-    return res.response.select(list(AXES)).to_numpy().astype(np.float64)
+    return res.response.select(list(frame_axes(res.response.columns))).to_numpy().astype(np.float64)
 
 
 def _te(res) -> float:
@@ -320,7 +320,7 @@ def _fig_currents(plt, name, res, machine):
 
 
 def _fig_compare(plt, cases, machine):
-    axes = sorted({a for res in cases.values() for a in _axes_of(res)}, key=AXES.index)
+    axes = sorted({a for res in cases.values() for a in _axes_of(res)}, key=ALL_AXES.index)
     n = 2 + len(axes)
     fig, ax = plt.subplots(n, 1, figsize=(10, 2.2 * n + 0.6), sharex=True)
     for (name, res), c in zip(cases.items(), _COLORS):
@@ -395,7 +395,7 @@ def _fig_nichols(plt, cases, machine):
     from . import linear
     from .identification import identify_axis
 
-    axes = sorted({a for res in cases.values() for a in _axes_of(res)}, key=AXES.index) or ["Y"]
+    axes = sorted({a for res in cases.values() for a in _axes_of(res)}, key=ALL_AXES.index) or ["Y"]
     fig, ax = plt.subplots(1, len(axes), figsize=(5.2 * len(axes), 4.8), squeeze=False)
     for i, a in enumerate(axes):
         a_ = ax[0][i]

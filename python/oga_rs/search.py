@@ -38,7 +38,7 @@ from . import _core
 from .contour import Tool, _cutting_of, contour_error, contour_summary, default_window
 from .geometry import polyline_curvature, portions
 from .kinematics import fkt
-from .machine import AXES, Machine
+from .machine import Machine, frame_axes
 from .simulation import sample_period, simulate, tracking_summary
 
 __all__ = [
@@ -311,16 +311,16 @@ def _run_core(label: str, fn, *args, **kwargs):
 
 
 # ------------------------------------------------------------------ helpers
-def _joints(setpoints: pl.DataFrame) -> np.ndarray:
+def _joints(setpoints: pl.DataFrame, joints: Sequence[str]) -> np.ndarray:
     if not isinstance(setpoints, pl.DataFrame):
         raise TypeError("`setpoints` must be a polars DataFrame (see oga_rs.plan)")
-    missing = [c for c in ("t", *AXES) if c not in setpoints.columns]
+    missing = [c for c in ("t", *joints) if c not in setpoints.columns]
     if missing:
         raise ValueError(f"`setpoints` lacks column(s) {missing}")
-    q = np.ascontiguousarray(setpoints.select(AXES).to_numpy().astype(np.float64))
+    q = np.ascontiguousarray(setpoints.select(joints).to_numpy().astype(np.float64))
     bad = np.argwhere(~np.isfinite(q))
     if bad.size:
-        raise ValueError(f"`setpoints.{AXES[bad[0][1]]}` at sample {bad[0][0]}: not finite")
+        raise ValueError(f"`setpoints.{joints[bad[0][1]]}` at sample {bad[0][0]}: not finite")
     return q
 
 
@@ -330,22 +330,28 @@ def _joints(setpoints: pl.DataFrame) -> np.ndarray:
 MOVING_TOL = 1e-6
 
 
-def moving_axes(setpoints: pl.DataFrame, tol: float = MOVING_TOL) -> tuple[str, ...]:
+def moving_axes(
+    setpoints: pl.DataFrame, tol: float = MOVING_TOL, joints: Sequence[str] | None = None
+) -> tuple[str, ...]:
     """The axes whose setpoints span more than ``tol``; the default axis set of every search.
 
     Parameters
     ----------
     setpoints : polars.DataFrame
-        Joint setpoints ``X, Y, Z`` (mm), ``A, C`` (deg).
+        Joint setpoints ``X, Y, Z`` (mm), ``A, C`` or ``B, C`` (deg).
     tol : float
         Largest span (max - min) that still counts as not moving, mm or deg (``MOVING_TOL``, 1e-6).
+    joints : sequence of str, optional
+        The machine's joints (:attr:`Machine.axes`); default: from the columns
+        (:func:`oga_rs.machine.frame_axes`).
 
     Returns
     -------
     tuple of str
-        The moving axes, in the order X, Y, Z, A, C.
+        The moving axes, in the order X, Y, Z, A (or B), C.
     """
-    return tuple(a for a in AXES if float(setpoints[a].max() - setpoints[a].min()) > tol)  # pyright: ignore[reportOperatorIssue, reportArgumentType]
+    joints = frame_axes(setpoints.columns) if joints is None else tuple(joints)
+    return tuple(a for a in joints if float(setpoints[a].max() - setpoints[a].min()) > tol)  # pyright: ignore[reportOperatorIssue, reportArgumentType]
 
 
 class WorseThanInitialWarning(UserWarning):
@@ -400,11 +406,11 @@ def _against_initial(result: SearchResult, initial: tuple, fallback: bool, stack
     return result
 
 
-def _search_axes(axes: Sequence[str] | None, setpoints: pl.DataFrame) -> tuple[str, ...]:
+def _search_axes(axes: Sequence[str] | None, setpoints: pl.DataFrame, joints: Sequence[str]) -> tuple[str, ...]:
     """The axes a search simulates: the given ones, or with ``None`` the moving
     ones (span > MOVING_TOL); an empty selection is an error naming ``axes``."""
     if axes is None:
-        found = moving_axes(setpoints)
+        found = moving_axes(setpoints, joints=joints)
         if not found:
             raise ValueError(f"`axes`: no axis moves in these setpoints (every span <= {MOVING_TOL:g} mm or deg)")
         return found
@@ -414,8 +420,8 @@ def _search_axes(axes: Sequence[str] | None, setpoints: pl.DataFrame) -> tuple[s
     if not out:
         raise ValueError("`axes` is empty: name at least one axis, or pass None for the moving axes")
     for a in out:
-        if a not in AXES:
-            raise ValueError(f"unknown axis name {a!r} in `axes` (expected one of {', '.join(AXES)})")
+        if a not in joints:
+            raise ValueError(f"unknown axis name {a!r} in `axes` (expected one of {', '.join(joints)})")
     return out
 
 
@@ -453,7 +459,7 @@ def _reference(
 def _check_kinematic_feasibility(machine: Machine, q: np.ndarray, te: float, axes: Sequence[str]) -> None:
     """A trajectory whose setpoints already violate Table 2.2 cannot be searched."""
     for a in axes:
-        i = AXES.index(a)
+        i = machine.axes.index(a)
         v_max, a_max, j_max = machine.limits_internal(a)
         x = q[:, i]
         v = np.diff(x) / te
@@ -470,7 +476,7 @@ def _gain_maps(machine: Machine, axes: Sequence[str], kp: Mapping[str, float] | 
     kp = dict(kp or {})
     kf = dict(kf or {})
     for name, m in (("initial_kp", kp), ("initial_kf", kf)):
-        unknown = set(m) - set(AXES)
+        unknown = set(m) - set(machine.axes)
         if unknown:
             raise ValueError(f"`{name}`: unknown axis name(s) {sorted(unknown)}")
     out_p, out_f = {}, {}
@@ -634,9 +640,9 @@ def best_fixed(
         When the result's mean |ε_C| is above that of Table 3.2's gains.
     """
     tool = tool or Tool.ball(5.0)
-    q = _joints(setpoints)
+    q = _joints(setpoints, machine.axes)
     te = sample_period(setpoints["t"].to_numpy())
-    axes = _search_axes(axes, setpoints)
+    axes = _search_axes(axes, setpoints, machine.axes)
     _check_kinematic_feasibility(machine, q, te, axes)
     ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te, _cutting_of(setpoints))
     t0 = time.perf_counter()
@@ -850,14 +856,14 @@ def _search_oga(
             f'the RST (GPC) position controller has no K^P or K^F: only gains="global" can be tuned (Ch.4 §3.2), got {gains!r}'
         )
     tool = tool or Tool.ball(5.0)
-    q = _joints(setpoints)
+    q = _joints(setpoints, machine.axes)
     te = sample_period(setpoints["t"].to_numpy())
-    axes = _search_axes(axes, setpoints)
+    axes = _search_axes(axes, setpoints, machine.axes)
     if not axes:
         raise ValueError("no axis moves in these setpoints")
     for a in (*axes, *fixed_axes):
-        if a not in AXES:
-            raise ValueError(f"unknown axis name {a!r} (expected one of {', '.join(AXES)})")
+        if a not in machine.axes:
+            raise ValueError(f"unknown axis name {a!r} (expected one of {', '.join(machine.axes)})")
     _check_kinematic_feasibility(machine, q, te, axes)
     if config.combination not in COMBINATIONS:
         raise ValueError(f"`combination` must be one of {COMBINATIONS}, got {config.combination!r}")
@@ -1207,9 +1213,9 @@ def fixed(
         response, contour errors (mm; metrics in µm) and bookkeeping.
     """
     tool = tool or Tool.ball(5.0)
-    q = _joints(setpoints)
+    q = _joints(setpoints, machine.axes)
     te = sample_period(setpoints["t"].to_numpy())
-    axes = _search_axes(axes, setpoints)
+    axes = _search_axes(axes, setpoints, machine.axes)
     if rst is not None and (kp is not None or kf is not None):
         raise ValueError("the RST (GPC) position controller has no K^P or K^F: do not pass `kp`/`kf` with `rst`")
     kp0, kf0 = _gain_maps(machine, axes, kp, kf)
@@ -1407,9 +1413,9 @@ def optimise(
     if gains not in GAIN_CASES:
         raise ValueError(f"`gains` must be one of {GAIN_CASES}, got {gains!r}")
     tool = tool or Tool.ball(5.0)
-    q = _joints(setpoints)
+    q = _joints(setpoints, machine.axes)
     te = sample_period(setpoints["t"].to_numpy())
-    axes = _search_axes(axes, setpoints)
+    axes = _search_axes(axes, setpoints, machine.axes)
     _check_kinematic_feasibility(machine, q, te, axes)
     n = len(q)
     if warm_start is not None:

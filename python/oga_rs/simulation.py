@@ -28,7 +28,8 @@ __all__ = [
 
 GainSpec = None | float | Mapping[str, float | Sequence[float] | np.ndarray]
 
-#: Columns a setpoint DataFrame must have (ARCHITECTURE.md).
+#: Columns a setpoint DataFrame must have on the bundled A/C machine (ARCHITECTURE.md);
+#: ``B`` for ``A`` on a B/C machine (``("t", *machine.axes)``).
 SETPOINT_COLUMNS = ("t", "X", "Y", "Z", "A", "C")
 
 
@@ -70,7 +71,12 @@ def sample_period(t: np.ndarray, name: str = "t") -> float:
 
 
 def _gain_arrays(
-    spec: GainSpec, name: str, axes: Sequence[str], n: int, default: Mapping[str, float]
+    spec: GainSpec,
+    name: str,
+    axes: Sequence[str],
+    n: int,
+    default: Mapping[str, float],
+    joints: Sequence[str] = AXES,
 ) -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {}
     if spec is not None and not isinstance(spec, Mapping):
@@ -82,9 +88,9 @@ def _gain_arrays(
             ) from None
         spec = {a: value for a in axes}
     spec = dict(spec or {})
-    unknown = set(spec) - set(AXES)
+    unknown = set(spec) - set(joints)
     if unknown:
-        raise ValueError(f"`{name}`: unknown axis name(s) {sorted(unknown)} (expected {', '.join(AXES)})")
+        raise ValueError(f"`{name}`: unknown axis name(s) {sorted(unknown)} (expected {', '.join(joints)})")
     for a in axes:
         v = spec.get(a, default[a])
         arr = np.asarray(v, dtype=np.float64)
@@ -97,16 +103,18 @@ def _gain_arrays(
 
 
 def setpoint_arrays(
-    setpoints: pl.DataFrame, axes: Sequence[str]
+    setpoints: pl.DataFrame, axes: Sequence[str], joints: Sequence[str] = AXES
 ) -> tuple[list[str], np.ndarray, float, dict[str, np.ndarray]]:
     """Validated inputs of a simulation. Errors name the column and sample.
 
     Parameters
     ----------
     setpoints : polars.DataFrame
-        ``t`` (s, uniform) and ``X, Y, Z, A, C`` (mm, deg).
+        ``t`` (s, uniform) and the joints (mm, deg).
     axes : sequence of str
         The axes to simulate.
+    joints : sequence of str
+        The machine's joints (:attr:`Machine.axes`; default ``X, Y, Z, A, C``).
 
     Returns
     -------
@@ -121,19 +129,19 @@ def setpoint_arrays(
     """
     if not isinstance(setpoints, pl.DataFrame):
         raise TypeError(f"`setpoints` must be a polars DataFrame, got {type(setpoints).__name__}")
-    missing = [c for c in SETPOINT_COLUMNS if c not in setpoints.columns]
+    missing = [c for c in ("t", *joints) if c not in setpoints.columns]
     if missing:
         raise ValueError(f"`setpoints` lacks column(s) {missing}")
     axes = list(axes)
     for a in axes:
-        if a not in AXES:
-            raise ValueError(f"unknown axis name {a!r} (expected one of {', '.join(AXES)})")
+        if a not in joints:
+            raise ValueError(f"unknown axis name {a!r} (expected one of {', '.join(joints)})")
     if len(set(axes)) != len(axes):
         raise ValueError(f"`axes` repeats an axis: {axes}")
     t = setpoints["t"].cast(pl.Float64).to_numpy()
     te = sample_period(t)
     refs = {}
-    for a in AXES:
+    for a in joints:
         arr = setpoints[a].cast(pl.Float64).to_numpy()
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
@@ -168,7 +176,7 @@ def response_frame(setpoints, t, refs, axes, results, kps, kfs, kgs) -> pl.DataF
     cols: dict[str, np.ndarray] = {"t": t}
     if "s" in setpoints.columns:
         cols["s"] = setpoints["s"].cast(pl.Float64).to_numpy()
-    for a in AXES:
+    for a in refs:
         cols[a] = refs[a]
     for a, r in zip(axes, results):
         cols[a] = r["x"]
@@ -194,7 +202,7 @@ def simulate(
     kp: GainSpec = ...,
     kf: GainSpec = ...,
     kglobal: GainSpec = ...,
-    axes: Sequence[str] = ...,
+    axes: Sequence[str] | None = ...,
     *,
     friction: bool = ...,
     saturate_current: bool = ...,
@@ -208,7 +216,7 @@ def simulate(
     kp: GainSpec = ...,
     kf: GainSpec = ...,
     kglobal: GainSpec = ...,
-    axes: Sequence[str] = ...,
+    axes: Sequence[str] | None = ...,
     *,
     friction: bool = ...,
     saturate_current: bool = ...,
@@ -221,7 +229,7 @@ def simulate(
     kp: GainSpec = None,
     kf: GainSpec = None,
     kglobal: GainSpec = None,
-    axes: Sequence[str] = ("Y", "Z", "A"),
+    axes: Sequence[str] | None = None,
     *,
     friction: bool = True,
     saturate_current: bool = True,
@@ -235,14 +243,16 @@ def simulate(
     machine : Machine
         The machine description.
     setpoints : polars.DataFrame
-        ``t`` (s, uniform) and ``X, Y, Z, A, C`` (mm, deg).
+        ``t`` (s, uniform) and the machine's joints :attr:`Machine.axes`
+        (``X, Y, Z, A, C`` or ``X, Y, Z, B, C``; mm, deg).
     kp, kf, kglobal : float, mapping or None
         A number for every simulated axis, or a mapping axis → number or
         per-sample schedule (array of the setpoints' length). K^P in m/min/mm
         (rotary rad/min/mrad), K^F and K^global unitless. Defaults: the
         machine's nominal K^P, K^F (Table 3.3) and K^global = 1.
-    axes : sequence of str
+    axes : sequence of str, optional
         The axes to simulate; the others follow their setpoints exactly.
+        Default: Y, Z and the tilt axis (A or B), the thesis's Y-Z-A set.
     friction : bool
         Coulomb + viscous friction (A.9, Table A.1).
     saturate_current : bool
@@ -267,15 +277,18 @@ def simulate(
         Only with ``return_currents=True``: ``t`` at the current-loop period
         T'_e (2.31), s, and one column ``I_a`` (A) per simulated axis.
     """
-    axes, t, te, refs = setpoint_arrays(setpoints, axes)
+    joints = machine.axes
+    if axes is None:
+        axes = ("Y", "Z", machine.tilt_axis)
+    axes, t, te, refs = setpoint_arrays(setpoints, axes, joints)
     n = t.size
 
-    nominal_kp = {a: machine.axis(a)["gains"]["kp_nominal"] for a in AXES}
-    nominal_kf = {a: machine.axis(a)["gains"]["kf_nominal"] for a in AXES}
-    ones = {a: 1.0 for a in AXES}
-    kps = _gain_arrays(kp, "kp", axes, n, nominal_kp)
-    kfs = _gain_arrays(kf, "kf", axes, n, nominal_kf)
-    kgs = _gain_arrays(kglobal, "kglobal", axes, n, ones)
+    nominal_kp = {a: machine.axis(a)["gains"]["kp_nominal"] for a in joints}
+    nominal_kf = {a: machine.axis(a)["gains"]["kf_nominal"] for a in joints}
+    ones = {a: 1.0 for a in joints}
+    kps = _gain_arrays(kp, "kp", axes, n, nominal_kp, joints)
+    kfs = _gain_arrays(kf, "kf", axes, n, nominal_kf, joints)
+    kgs = _gain_arrays(kglobal, "kglobal", axes, n, ones, joints)
 
     results = _core.simulate_axes(
         machine._core,
@@ -338,8 +351,7 @@ def velocity_step_response(
     numpy.ndarray
         Axis velocity in the unit of ``amplitude``, ``duration/te + 1`` samples.
     """
-    if axis not in AXES:
-        raise ValueError(f"unknown axis name {axis!r} (expected one of {', '.join(AXES)})")
+    machine.check_axis(axis)
     return _core.velocity_step_response(
         machine._core,
         axis,
@@ -376,7 +388,7 @@ def tracking_summary(machine: Machine, response: pl.DataFrame, axes: Sequence[st
         (unitless).
     """
     if axes is None:
-        axes = [a for a in AXES if f"{a}_err" in response.columns]
+        axes = [a for a in machine.axes if f"{a}_err" in response.columns]
     rows = []
     for a in axes:
         if f"{a}_err" not in response.columns:

@@ -90,6 +90,7 @@ def read_toolpath(
     chord_tolerance: float = CHORD_TOLERANCE,
     start: Sequence[float] | None = None,
     travel=None,
+    tilt_axis: str | None = None,
 ) -> pl.DataFrame:
     """Read a toolpath file into the toolpath table (see the module docstring).
 
@@ -112,7 +113,12 @@ def read_toolpath(
         G-code only: the position before the first block (mm), for programs
         whose first moves leave axes out.
     travel : ((xlo, xhi), (ylo, yhi), (zlo, zhi)) or Machine, optional
-        Machine travel (mm): a part that cannot fit it is refused.
+        Machine travel (mm): a part that cannot fit it is refused. A Machine
+        also gives the G-code reader its tilt axis (A or B).
+    tilt_axis : {"A", "B"}, optional
+        G-code only: the rotary word of joint blocks besides C (default: the
+        one of the Machine given as ``travel``, else "A"); the other one is
+        refused naming the line.
 
     Returns
     -------
@@ -129,8 +135,11 @@ def read_toolpath(
         kw["chord_tolerance"] = chord_tolerance
     if fmt == "gcode":
         kw["start"] = start
+        kw["tilt_axis"] = tilt_axis
     elif start is not None:
         raise ValueError("start applies to G-code only")
+    elif tilt_axis is not None:
+        raise ValueError("tilt_axis applies to G-code only")
     return _READERS[fmt](p, **kw)
 
 

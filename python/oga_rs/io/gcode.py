@@ -1,21 +1,30 @@
-"""ISO G-code (LinuxCNC / Fanuc / Sinumerik ISO) for the Mikron UCP 710 (A/C tilting-rotary table).
+"""ISO G-code (LinuxCNC / Fanuc / Sinumerik ISO) for a tilting-rotary table:
+A/C (the Mikron UCP 710, ``kinematics.kind = "table_ac"``, the default) or
+B/C (a trunnion, ``"table_bc"``).
+
+The machine's tilt axis (``tilt_axis``: "A" or "B"; by default the one of the
+machine given as ``travel``, else "A") decides which rotary word a program may
+use: on an A/C machine a B word is refused naming the line, on a B/C machine
+an A word is (a program posted for the other kind of machine).
 
 Two forms of 5-axis blocks are read:
 
-Joint form ``G1 X.. Y.. Z.. A.. C.. F..``
-    X, Y, Z, A, C are machine axis values (A, C in degrees). The tool axis in
-    the workpiece frame follows from the rotary axes alone,
-    u_w = (sin A sin C, sin A cos C, cos A) (ARCHITECTURE.md). **The x, y, z
+Joint form ``G1 X.. Y.. Z.. A.. C.. F..`` (``B..`` for ``A..`` on a B/C machine)
+    X, Y, Z, A (or B), C are machine axis values (A, B, C in degrees). The tool
+    axis in the workpiece frame follows from the rotary axes alone,
+    u_w = (sin A sin C, sin A cos C, cos A) on A/C (ARCHITECTURE.md),
+    u_w = (-sin B cos C, sin B sin C, cos B) on B/C
+    (``rust/src/kinematics/table_bc.rs``). **The x, y, z
     columns hold the programmed X, Y, Z as given**: turning them into the tool
     tip C_L in the workpiece frame needs the machine's kinematics (pivot,
     workpiece origin, tool length), so only for A = C = 0 (or a program
     written with the CNC's RTCP / TRAORI on) are they C_L. Use
     :func:`read_gcode_joints` and the machine kinematics for the full
-    conversion; :func:`read_toolpath` warns when A or C is not zero. B words
-    (B/C machines) are refused for now.
+    conversion; :func:`read_toolpath` warns when a rotary axis is not zero.
 Tool-vector form (Siemens 840D, ``TRAORI``) ``G1 X.. Y.. Z.. A3=.. B3=.. C3=.. F..``
     X, Y, Z are C_L in the workpiece frame and (A3, B3, C3) the tool axis
-    direction (normalised on reading). As on the Siemens control, when a
+    direction (normalised on reading); the same on either kind of machine
+    (the planner's IKT turns it into A/C or B/C). As on the Siemens control, when a
     block programs any of A3/B3/C3 the components it leaves out are zero;
     a block without any keeps the previous orientation.
 
@@ -57,8 +66,9 @@ ATRANS, ROT, AROT, SCALE, ASCALE, MIRROR, AMIRROR, CYCLE800, ...), TRAORI
 orientation by angles (A2=, LEAD=, TILT=, ORIEULER, ...), LinuxCNC
 parameters and expressions (``#1``, ``[...]``, o-codes), canned cycles
 G81–G89, cutter compensation G41/G42, G28/G30/G53/G92/G10/G52/G68/G51,
-splines G5, unknown G codes, keywords and addresses (U, V, W, B).
-Mixing joint A/C words with A3/B3/C3 in one file is an error.
+splines G5, unknown G codes, keywords and addresses (U, V, W, and the
+rotary word of the other machine kind).
+Mixing joint rotary words with A3/B3/C3 in one file is an error.
 """
 
 from __future__ import annotations
@@ -218,8 +228,28 @@ def _program_lines(text: str):
     )
 
 
-def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None):
+def tilt_axis_of(travel, tilt_axis: str | None) -> str:
+    """The tilt axis a reader accepts: ``tilt_axis`` if given, else the one of
+    the machine passed as ``travel`` (a :class:`oga_rs.Machine`), else "A"."""
+    if tilt_axis is None:
+        tilt_axis = getattr(travel, "tilt_axis", "A")
+    if tilt_axis not in ("A", "B"):
+        raise ValueError(f'tilt_axis must be "A" or "B", got {tilt_axis!r}')
+    return tilt_axis
+
+
+def _joint_axis(rot: np.ndarray, tilt_axis: str) -> np.ndarray:
+    """Workpiece tool axis of (tilt, C) rows in degrees (the kind's u_w)."""
+    t = np.radians(rot[:, 0])
+    c = np.radians(rot[:, 1])
+    if tilt_axis == "A":
+        return np.column_stack([np.sin(t) * np.sin(c), np.sin(t) * np.cos(c), np.cos(t)])
+    return np.column_stack([-np.sin(t) * np.cos(c), np.sin(t) * np.sin(c), np.cos(t)])
+
+
+def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None, tilt_axis: str = "A"):
     """(PathBuilder with the moves, orientation form 'joint' | 'vector' | 'none')."""
+    other_tilt = "B" if tilt_axis == "A" else "A"
     text = Path(path).read_text(encoding="utf-8-sig", errors="replace")
     out = PathBuilder(path, chord_tolerance)
     prog, outside = _program_lines(text)
@@ -238,7 +268,7 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None):
         pos = [math.nan, math.nan, math.nan]
     first_seen: list[int | None] = [None, None, None] if start is None else [0, 0, 0]
     backfilled = False
-    rot = [0.0, 0.0]  # A, C (deg)
+    rot = [0.0, 0.0]  # tilt (A or B), C (deg)
     vec = (0.0, 0.0, 1.0)
     feed_word: float = math.nan  # last F, in the file's units
     feed_units_scale = 1.0
@@ -291,7 +321,7 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None):
         if has_eq and _ORIENT_WORD.search(body):
             raise ToolpathError(
                 "TRAORI orientation by angles (A2=/B2=/C2=, LEAD=, TILT=) is not interpreted; post the tool axis as "
-                "A3=/B3=/C3= vectors or as joint A/C words",
+                f"A3=/B3=/C3= vectors or as joint {tilt_axis}/C words",
                 path,
                 line,
             )
@@ -401,15 +431,17 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None):
                         raise ToolpathError(f"incremental {a} (G91) from an unknown position", path, line)
                     target[idx] = target[idx] + v * scale
                 seen_lin[idx] = True
-            elif a == "A":
+            elif a == tilt_axis:
                 rot[0] = v if absolute else rot[0] + v
                 seen_rot = True
             elif a == "C":
                 rot[1] = v if absolute else rot[1] + v
                 seen_rot = True
-            elif a == "B":
+            elif a == other_tilt:
+                kind = "table_bc" if other_tilt == "B" else "table_ac"
                 raise ToolpathError(
-                    "B axis word: this reader's machine has A and C rotary axes (B/C machines are not supported yet; "
+                    f"{a} axis word: the machine has the rotary axes {tilt_axis} and C (a program for a "
+                    f"{other_tilt}/C machine: read it with a kinematics.kind = \"{kind}\" machine; "
                     "B3= is the Siemens tool vector)",
                     path,
                     line,
@@ -442,7 +474,7 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None):
             new_vec = vec
         if form_joint_line and form_vector_line:
             raise ToolpathError(
-                f"joint A/C words (line {form_joint_line}) mixed with tool-vector A3/B3/C3 words "
+                f"joint {tilt_axis}/C words (line {form_joint_line}) mixed with tool-vector A3/B3/C3 words "
                 f"(line {form_vector_line})",
                 path,
                 line,
@@ -626,19 +658,22 @@ def read_gcode(
     chord_tolerance: float = CHORD_TOLERANCE,
     start=None,
     travel=None,
+    tilt_axis: str | None = None,
 ) -> pl.DataFrame:
-    """Read ISO G-code into the toolpath table (see the module docstring)."""
-    out, form = _parse(path, chord_tolerance, start)
+    """Read ISO G-code into the toolpath table (see the module docstring).
+
+    ``tilt_axis`` ("A" or "B"): the rotary word joint blocks use besides C;
+    default: the one of the machine given as ``travel``, else "A"."""
+    tilt = tilt_axis_of(travel, tilt_axis)
+    out, form = _parse(path, chord_tolerance, start, tilt)
     lines, xyz, ijk, rot, feed, rapid, exempt, ops = out.arrays()
     check_extent(path, xyz, lines, out.declared_inch, travel)
     if form == "joint":
-        a = np.radians(rot[:, 0])
-        c = np.radians(rot[:, 1])
-        ijk = np.column_stack([np.sin(a) * np.sin(c), np.sin(a) * np.cos(c), np.cos(a)])
-        if np.any(a != 0) or np.any(c != 0):
+        ijk = _joint_axis(rot, tilt)
+        if np.any(rot[:, 0] != 0) or np.any(rot[:, 1] != 0):
             warn(
                 path,
-                "joint-space G-code (A/C words): x, y, z are the programmed machine X, Y, Z, "
+                f"joint-space G-code ({tilt}/C words): x, y, z are the programmed machine X, Y, Z, "
                 "not C_L in the workpiece frame; use read_gcode_joints and the machine kinematics "
                 "for the full conversion",
             )
@@ -646,12 +681,18 @@ def read_gcode(
 
 
 def read_gcode_joints(
-    path: str | os.PathLike[str], *, chord_tolerance: float = CHORD_TOLERANCE, start=None
+    path: str | os.PathLike[str],
+    *,
+    chord_tolerance: float = CHORD_TOLERANCE,
+    start=None,
+    tilt_axis: str | None = None,
+    machine=None,
 ) -> pl.DataFrame:
     """Joint-space G-code as machine axis values.
 
-    Columns ``block, line, X, Y, Z`` (mm), ``A, C`` (deg), ``feed`` (m/min,
-    null on G0 and before the first F) and ``motion`` ("feed" | "rapid").
+    Columns ``block, line, X, Y, Z`` (mm), ``A, C`` (``B, C`` on a B/C
+    machine; deg), ``feed`` (m/min, null on G0 and before the first F) and
+    ``motion`` ("feed" | "rapid").
     Arcs are sampled as in :func:`read_toolpath` (``chord_tolerance``, mm).
     A 3-axis program gives A = C = 0; a tool-vector program (A3/B3/C3) has
     no joint values and is refused. Duplicate consecutive blocks are kept
@@ -666,14 +707,19 @@ def read_gcode_joints(
     start : (x, y, z), optional
         The position before the first block, mm (programs whose first moves
         leave axes out).
+    tilt_axis : {"A", "B"}, optional
+        The machine's tilt axis; default: the one of ``machine``, else "A".
+    machine : Machine, optional
+        The machine the program is for (its tilt axis).
 
     Returns
     -------
     polars.DataFrame
-        ``block, line, X, Y, Z`` (mm), ``A, C`` (deg), ``feed`` (m/min),
-        ``motion``.
+        ``block, line, X, Y, Z`` (mm), ``A, C`` or ``B, C`` (deg), ``feed``
+        (m/min), ``motion``.
     """
-    out, form = _parse(path, chord_tolerance, start)
+    tilt = tilt_axis_of(machine, tilt_axis)
+    out, form = _parse(path, chord_tolerance, start, tilt)
     if form == "vector":
         raise ToolpathError("tool-vector program (A3/B3/C3): no joint values; use read_toolpath", path, out.lines[0])
     lines, xyz, _ijk, rot, feed, rapid, _exempt, _ops = out.arrays()
@@ -685,12 +731,12 @@ def read_gcode_joints(
             "X": xyz[:, 0],
             "Y": xyz[:, 1],
             "Z": xyz[:, 2],
-            "A": rot[:, 0],
+            tilt: rot[:, 0],
             "C": rot[:, 1],
             "feed": pl.Series(feed, dtype=pl.Float64, nan_to_null=True),
             "motion": pl.Series(np.where(rapid, "rapid", "feed"), dtype=pl.Utf8),
         },
-        schema_overrides={c: pl.Float64 for c in "XYZAC"},
+        schema_overrides={c: pl.Float64 for c in ("X", "Y", "Z", tilt, "C")},
     )
 
 
