@@ -228,7 +228,9 @@ def test_the_bc_part_is_regenerated_byte_for_byte(gen, tmp_path):
     n = cc.select("n_x", "n_y", "n_z").to_numpy()
     # ball tool (1.1): C_L = C_C + r (n - u); the profile and the axes stay in the X-Z plane
     np.testing.assert_allclose(
-        cl.select("x", "y", "z").to_numpy(), cl_from_cc_ball(cc.select("cc_x", "cc_y", "cc_z").to_numpy(), n, u, 5.0), atol=2e-8
+        cl.select("x", "y", "z").to_numpy(),
+        cl_from_cc_ball(cc.select("cc_x", "cc_y", "cc_z").to_numpy(), n, u, 5.0),
+        atol=2e-8,
     )
     assert np.all(cl["y"].to_numpy() == 0.0) and np.all(cl["j"].to_numpy() == 0.0)
 

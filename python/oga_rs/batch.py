@@ -131,12 +131,17 @@ def validate_settings(
                 )
     machine = s.get("machine", BUNDLED_MACHINES[0])
     if isinstance(machine, str) and machine and machine.lower() not in BUNDLED_MACHINES:
+        from . import data
+
         p = Path(machine).expanduser()
         if not p.is_absolute() and base_dir is not None:
             p = base_dir / p
-        if not p.is_file():
+        if p.is_file():
+            s["machine"] = str(p.resolve())
+        elif machine in data.machines():
+            s["machine"] = str(data.machine_path(machine))
+        else:
             raise JobError(f"{source}: `machine`: machine file not found: {p}")
-        s["machine"] = str(p.resolve())
     job_from_mapping(s, source, base_dir, part=_NO_PART)  # raises on any bad key or value
     return s
 

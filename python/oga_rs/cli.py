@@ -532,7 +532,7 @@ def cmd_simulate(args: argparse.Namespace, console: Console) -> int:
     out = Path(args.output)
     if out.exists() and not args.overwrite:
         raise UsageError(f"{out} exists; pass --overwrite to replace it")
-    axes = tuple(a.strip() for a in args.axes.split(","))
+    axes = tuple(a.strip() for a in args.axes.split(",")) if args.axes else ("Y", "Z", machine.tilt_axis)
     response = simulate(
         machine,
         setpoints,
@@ -803,10 +803,10 @@ def build_parser() -> argparse.ArgumentParser:
     pp.set_defaults(func=cmd_plan)
 
     s = sub.add_parser("simulate", help="simulate axis drives on a setpoint file")
-    s.add_argument("setpoints", help="setpoints .parquet or .csv with t, X, Y, Z, A, C")
+    s.add_argument("setpoints", help="setpoints .parquet or .csv with t and the machine axes (X, Y, Z, A or B, C)")
     s.add_argument("-o", "--output", required=True, help="response .parquet")
     s.add_argument("--machine")
-    s.add_argument("--axes", default="Y,Z,A")
+    s.add_argument("--axes", default=None, help="comma-separated axes to simulate (default: Y, Z and the tilt axis)")
     s.add_argument("--kp", nargs="*", metavar="AXIS=VALUE")
     s.add_argument("--kf", nargs="*", metavar="AXIS=VALUE")
     s.add_argument("--kglobal", nargs="*", metavar="AXIS=VALUE")

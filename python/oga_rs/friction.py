@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import polars as pl
 
-from .machine import AXES, Machine
+from .machine import Machine
 from .simulation import simulate
 
 __all__ = [
@@ -74,13 +74,15 @@ def circle_setpoints(
     Returns
     -------
     polars.DataFrame
-        ``t`` (s) and ``X, Y, Z, A, C`` (mm, deg; the axes off the plane at
+        ``t`` (s) and the machine's axes ``X, Y, Z, A, C`` (or ``B`` for
+        ``A``; mm, deg; the axes off the plane at
         0) and ``theta`` (rad). The circle starts just after a reversal of
         the second axis, so each axis reverses twice at full feed: the first
         at theta = pi and 2 pi, the second at 3 pi/2 and 5 pi/2.
     """
-    if len(plane) != 2 or plane[0] == plane[1] or any(a not in AXES for a in plane):
-        raise ValueError(f"plane must name two different axes of {AXES}, got {tuple(plane)}")
+    joints = machine.axes
+    if len(plane) != 2 or plane[0] == plane[1] or any(a not in joints for a in plane):
+        raise ValueError(f"plane must name two different axes of {joints}, got {tuple(plane)}")
     if not (radius > 0 and feed > 0 and ramp_s > 0 and settle_s >= 0):
         raise ValueError("radius, feed and ramp_s must be > 0 and settle_s >= 0")
     te = machine.te
@@ -98,10 +100,17 @@ def circle_setpoints(
 
     rate = omega * np.minimum(smooth(t / ramp_s), smooth((t_end - t) / ramp_s))
     theta = theta0 + np.concatenate([[0.0], np.cumsum(rate[1:]) * te])
-    cols = {a: np.zeros(t.size) for a in AXES}
+    cols = {a: np.zeros(t.size) for a in joints}
     cols[plane[0]] = radius * np.cos(theta)
     cols[plane[1]] = radius * np.sin(theta)
     return pl.DataFrame({"t": t, **cols, "theta": theta})
+
+
+def _test_gains(machine: Machine, axis: str) -> tuple[float, float]:
+    """(K^P, K^F) of the tests: Table 3.2's, or the machine's nominal gains
+    for an axis the table does not have (B of a B/C machine)."""
+    g = machine.axis(axis)["gains"]
+    return float(TEST_KP.get(axis, g["kp_nominal"])), float(TEST_KF.get(axis, g["kf_nominal"]))
 
 
 def reversal_instants(x: np.ndarray) -> np.ndarray:
@@ -182,8 +191,8 @@ def reversal_glitch(
     GlitchResult
         The worst peak and the peak after each reversal, mm (deg).
     """
-    kp = TEST_KP[axis] if kp is None else kp
-    kf = TEST_KF[axis] if kf is None else kf
+    kp = _test_gains(machine, axis)[0] if kp is None else kp
+    kf = _test_gains(machine, axis)[1] if kf is None else kf
     r = simulate(machine, setpoints, kp={axis: kp}, kf={axis: kf}, axes=(axis,))
     if linear is None:
         linear = simulate(machine, setpoints, kp={axis: kp}, kf={axis: kf}, axes=(axis,), friction=False)
@@ -232,7 +241,7 @@ def _with_pulse(machine: Machine, axis: str, amplitude: float, decay: float) -> 
 
 def tune_compensation(
     machine: Machine,
-    axes: Sequence[str] = AXES,
+    axes: Sequence[str] | None = None,
     radius: float = 10.0,
     feed: float = 3.0,
     amplitudes: Sequence[float] | None = None,
@@ -254,14 +263,15 @@ def tune_compensation(
     ----------
     machine : Machine
         The machine; its friction law is used as it is.
-    axes : sequence of str
-        Axes to tune.
+    axes : sequence of str, optional
+        Axes to tune (default: every axis of the machine).
     radius, feed : float
         Circle radius (mm, deg for rotary axes) and feed (m/min).
     amplitudes, decays : sequence of float, optional
         Coarse grid, A and s.
     gains : mapping of str to (float, float), optional
-        ``{axis: (K^P, K^F)}`` of the test; default Table 3.2's.
+        ``{axis: (K^P, K^F)}`` of the test; default Table 3.2's (the
+        machine's nominal gains for an axis the table does not have, e.g. B).
 
     Returns
     -------
@@ -269,10 +279,10 @@ def tune_compensation(
         The pulse and the glitch without and with it (mm or deg), per axis.
     """
     out = {}
-    for axis in axes:
+    for axis in machine.axes if axes is None else axes:
         other = "Y" if axis != "Y" else "Z"
         sp = circle_setpoints(machine, (axis, other), radius=radius, feed=feed)
-        kp, kf = (gains or {}).get(axis, (TEST_KP[axis], TEST_KF[axis]))
+        kp, kf = (gains or {}).get(axis, _test_gains(machine, axis))
         base = machine.with_values({f"axes.{axis}.friction_compensation.enabled": False})
         linear = simulate(base, sp, kp={axis: kp}, kf={axis: kf}, axes=(axis,), friction=False)
         off = reversal_glitch(base, sp, axis, kp, kf, linear).glitch
@@ -336,8 +346,8 @@ def quadrant_glitch_test(
         coordinates), plus the simulated response columns.
     """
     sp = circle_setpoints(machine, plane, radius=radius, feed=feed)
-    kp = {a: (gains or {}).get(a, (TEST_KP[a], TEST_KF[a]))[0] for a in plane}
-    kf = {a: (gains or {}).get(a, (TEST_KP[a], TEST_KF[a]))[1] for a in plane}
+    kp = {a: (gains or {}).get(a, _test_gains(machine, a))[0] for a in plane}
+    kf = {a: (gains or {}).get(a, _test_gains(machine, a))[1] for a in plane}
     r = simulate(machine, sp, kp=kp, kf=kf, axes=tuple(plane), friction=friction)
     p, q = (r[a].to_numpy() for a in plane)
     radial = (np.hypot(p, q) - radius) * 1e3

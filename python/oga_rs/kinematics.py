@@ -50,9 +50,10 @@ def _axes_of(machine: Any) -> tuple[str, ...]:
     axes = getattr(machine, "axes", None)
     if axes is not None:
         return tuple(axes)
-    from .machine import Machine
+    import tomllib
 
-    return Machine(_core_of(machine)).axes
+    kind = tomllib.loads(_core_of(machine).to_toml_str())["kinematics"].get("kind", "table_ac")
+    return ("X", "Y", "Z", "B" if kind == "table_bc" else "A", "C")
 
 
 def _as_rows(a: Any, width: int, name: str, columns: str) -> np.ndarray:

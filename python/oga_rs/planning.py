@@ -430,16 +430,12 @@ def plan(
         )
     if tilt in toolpath.columns or "C" in toolpath.columns:
         if not (tilt in toolpath.columns and "C" in toolpath.columns):
-            raise ValueError(
-                f"toolpath has only one of the joint columns {tilt}, C (a joint program needs both)"
-            )
+            raise ValueError(f"toolpath has only one of the joint columns {tilt}, C (a joint program needs both)")
         joints = toolpath.select([pl.col(tilt).cast(pl.Float64), pl.col("C").cast(pl.Float64)]).to_numpy()
         bad = ~np.isfinite(joints)
         if bad.any():
             r, c = np.argwhere(bad)[0]
-            raise ValueError(
-                f"toolpath {_row_label(toolpath, int(r))}: column {(tilt, 'C')[c]} is {joints[r, c]!r}"
-            )
+            raise ValueError(f"toolpath {_row_label(toolpath, int(r))}: column {(tilt, 'C')[c]} is {joints[r, c]!r}")
         joints = np.ascontiguousarray(joints)
     try:
         out = _core.plan(

@@ -441,7 +441,7 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None, tilt_axis
                 kind = "table_bc" if other_tilt == "B" else "table_ac"
                 raise ToolpathError(
                     f"{a} axis word: the machine has the rotary axes {tilt_axis} and C (a program for a "
-                    f"{other_tilt}/C machine: read it with a kinematics.kind = \"{kind}\" machine; "
+                    f'{other_tilt}/C machine: read it with a kinematics.kind = "{kind}" machine; '
                     "B3= is the Siemens tool vector)",
                     path,
                     line,
