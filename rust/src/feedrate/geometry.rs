@@ -26,19 +26,13 @@ pub struct Path {
     pub(super) row: Vec<usize>,
     /// Spline mode: the fitted spline (`cum` is then its arc length).
     pub(super) spline: Option<spline::Spline>,
-    /// A joint program's (A, C) per vertex, degrees, when the joint path
-    /// follows the program (`PlanOptions::follow_joints`): A and C then come
-    /// from the joint spline, or linearly between the vertices in linear mode,
-    /// instead of the IKT of the interpolated tool axis.
+    /// A joint program's (T, C) per vertex (T = A or B), degrees, when the
+    /// joint path follows the program (`PlanOptions::follow_joints`): T and C
+    /// then come from the joint spline, or linearly between the vertices in
+    /// linear mode, instead of the IKT of the interpolated tool axis.
     pub(super) vertex_joints: Option<Vec<[f64; 2]>>,
-}
-
-/// Tool axis in the workpiece frame from (A, C) in radians (components 3, 4):
-/// u = (sin A sin C, sin A cos C, cos A) (ARCHITECTURE.md).
-fn axis_of_joints(v: &[f64; 6]) -> [f64; 3] {
-    let (sa, ca) = v[3].sin_cos();
-    let (sc, cc) = v[4].sin_cos();
-    [sa * sc, sa * cc, ca]
+    /// The machine's kinematics kind: u(T, C) of the splined joints.
+    pub(super) kind: crate::kinematics::KinematicsKind,
 }
 
 /// (A, C) before the first block: a start on the A = 0 singularity takes the
@@ -108,6 +102,7 @@ impl Path {
             row: Vec::new(),
             spline: None,
             vertex_joints: None,
+            kind: kin.kind,
         };
         for (r, row) in rows.iter().enumerate() {
             if let Some(n) = row[..3].iter().position(|v| !v.is_finite()) {
@@ -181,8 +176,11 @@ impl Path {
                     None => kinematics::rotary_axes(kin, *u, pa, pc).ok_or_else(|| OgaError::Unreachable {
                         sample: p.row[v],
                         message: format!(
-                            "tool axis u = ({:.9}, {:.9}, {:.9}) is outside the A/C ranges",
-                            u[0], u[1], u[2]
+                            "tool axis u = ({:.9}, {:.9}, {:.9}) is outside the {}/C ranges",
+                            u[0],
+                            u[1],
+                            u[2],
+                            kin.kind.tilt_name()
                         ),
                     })?,
                 };
@@ -198,6 +196,7 @@ impl Path {
                     forced[sgm + 1] = true;
                 }
             }
+            let axis_of_joints = |v: &[f64; 6]| kin.kind.tool_axis_rad(v[3], v[4]);
             let sp = spline::fit_with_breaks(&pts, &o, &axis_of_joints, &forced);
             let mut cum = Vec::with_capacity(pts.len());
             cum.push(0.0);
@@ -298,24 +297,18 @@ impl Path {
     pub(super) fn eval(&self, seg: usize, s: f64) -> [f64; 6] {
         if let Some(sp) = &self.spline {
             let v = sp.segments[seg].eval_arc(s - self.cum[seg]);
-            let u = axis_of_joints(&v);
+            let u = self.kind.tool_axis_rad(v[3], v[4]);
             return [v[0], v[1], v[2], u[0], u[1], u[2]];
         }
         let len = self.cum[seg + 1] - self.cum[seg];
         let t = ((s - self.cum[seg]) / len).clamp(0.0, 1.0);
         let (a, b) = (self.cl[seg], self.cl[seg + 1]);
         if let Some(vj) = &self.vertex_joints {
-            // A joint program in linear mode: A and C linear over the block.
+            // A joint program in linear mode: T and C linear over the block.
             let (q0, q1) = (vj[seg], vj[seg + 1]);
-            let q = [
-                0.0,
-                0.0,
-                0.0,
-                (q0[0] + t * (q1[0] - q0[0])).to_radians(),
-                (q0[1] + t * (q1[1] - q0[1])).to_radians(),
-                0.0,
-            ];
-            let u = axis_of_joints(&q);
+            let u = self
+                .kind
+                .tool_axis_rad((q0[0] + t * (q1[0] - q0[0])).to_radians(), (q0[1] + t * (q1[1] - q0[1])).to_radians());
             return [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2]), u[0], u[1], u[2]];
         }
         let (u0, u1) = (self.u[seg], self.u[seg + 1]);
@@ -359,10 +352,11 @@ impl Path {
             return Err(OgaError::Unreachable {
                 sample: self.row[seg + 1],
                 message: format!(
-                    "(on the move to this block, s = {s:.6} mm) the joint interpolation reaches A = {a:.6}°, C = {c:.6}°, outside the A range [{}, {}]°{}",
+                    "(on the move to this block, s = {s:.6} mm) the joint interpolation reaches {t} = {a:.6}°, C = {c:.6}°, outside the {t} range [{}, {}]°{}",
                     kin.a_range[0],
                     kin.a_range[1],
-                    kin.c_range.map(|r| format!(" or the C range [{}, {}]°", r[0], r[1])).unwrap_or_default()
+                    kin.c_range.map(|r| format!(" or the C range [{}, {}]°", r[0], r[1])).unwrap_or_default(),
+                    t = kin.kind.tilt_name()
                 ),
             });
         }
