@@ -55,12 +55,12 @@ use crate::machine::{Kinematics, Machine};
 /// not a unit vector at all (a direction or a typo), which is refused.
 pub const UNIT_TOLERANCE: f64 = 1e-4;
 
-/// Below this |sin A| the tool axis is taken as the table normal (A = 0
+/// Below this |sin T| (T: the tilt, A or B) the tool axis is taken as the table normal (T = 0
 /// singularity) and C keeps its previous value. Small enough that the tool
 /// axis round trip stays within 1e-12.
 pub const SINGULAR_SIN_A: f64 = 1e-12;
 
-/// Slack on the A / C ranges, degrees (absorbs the rounding of a pose exactly
+/// Slack on the tilt (A or B) and C ranges, degrees (absorbs the rounding of a pose exactly
 /// on a limit).
 pub const RANGE_SLACK_DEG: f64 = 1e-9;
 
@@ -200,7 +200,7 @@ fn mul_t(r: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
     ]
 }
 
-/// Forward kinematics of one pose q = [X, Y, Z, A, C] (mm, deg) →
+/// Forward kinematics of one pose q = [X, Y, Z, T, C] (mm, deg; T = A or B) →
 /// [x, y, z, i, j, k] (workpiece C_L in mm, unit tool axis).
 pub fn fkt_one(kin: &Kinematics, q: &[f64; 5]) -> [f64; 6] {
     let r = rot(kin, q[3], q[4]);
@@ -217,7 +217,7 @@ pub fn fkt_one(kin: &Kinematics, q: &[f64; 5]) -> [f64; 6] {
     ]
 }
 
-/// Joint position [X, Y, Z] for a workpiece C_L at given A, C (deg).
+/// Joint position [X, Y, Z] for a workpiece C_L at given tilt T and C (deg).
 pub fn linear_axes(kin: &Kinematics, cl: [f64; 3], a_deg: f64, c_deg: f64) -> [f64; 3] {
     let r = rot(kin, a_deg, c_deg);
     let p =
@@ -251,8 +251,8 @@ pub fn unit_axis(u: [f64; 3], name: &str, sample: usize) -> Result<[f64; 3]> {
     Ok([u[0] / n, u[1] / n, u[2] / n])
 }
 
-/// Rotary joints (A, C) in degrees for a unit tool axis `u`, given the
-/// previous (A, C). Returns `None` when no branch lies inside the ranges.
+/// Rotary joints (T, C) in degrees (T = A or B) for a unit tool axis `u`,
+/// given the previous (T, C). Returns `None` when no branch lies inside the ranges.
 pub fn rotary_axes(kin: &Kinematics, u: [f64; 3], prev_a: f64, prev_c: f64) -> Option<(f64, f64)> {
     let [i, j, k] = u;
     let r = (i * i + j * j).sqrt();
@@ -272,7 +272,7 @@ pub fn rotary_axes(kin: &Kinematics, u: [f64; 3], prev_a: f64, prev_c: f64) -> O
         }
     };
     if r < SINGULAR_SIN_A {
-        // A = 0 singularity: C is free; keep it, fit A by projection on the
+        // T = 0 singularity: C is free; keep it, fit T by projection on the
         // plane spanned by e_z and the C direction.
         let a = kin.kind.pole_tilt(u, prev_c);
         if in_a(a) {
@@ -298,14 +298,13 @@ pub fn rotary_axes(kin: &Kinematics, u: [f64; 3], prev_a: f64, prev_c: f64) -> O
 }
 
 /// One IKT solution of a tool axis on the rotary joints, before a winding is
-/// chosen: A in degrees and C as its principal value (any C + 360°·n is the
-/// same pose). `free_c`: the axis is on the A = 0 singularity, where every C
-/// gives the same tool axis (`c` is then meaningless; the path keeps the C it
-/// arrives with).
+/// chosen: the tilt T (A or B, field `a`) in degrees and C as its principal
+/// value (any C + 360°·n is the same pose). `free_c`: the axis is on the
+/// T = 0 singularity, where every C gives the same tool axis (`c` is then
+/// meaningless; the path keeps the C it arrives with).
 ///
 /// The planner chooses among the candidates of all blocks at once
-/// (`crate::rotary_path`); a machine of another kind provides its own
-/// candidates in the same form.
+/// (`crate::rotary_path`), whatever the kinematics kind.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RotaryCandidate {
     pub a: f64,
@@ -313,10 +312,11 @@ pub struct RotaryCandidate {
     pub free_c: bool,
 }
 
-/// The IKT solutions of a unit tool axis whose A lies inside `a_range`: at
-/// most two (A ≥ 0 with C = atan2(i, j), and A ≤ 0 with C + 180°), one on the
-/// A = 0 singularity. Empty when the axis is out of reach. The C range (a
-/// table that is not endless) restricts the windings, not the candidates.
+/// The IKT solutions of a unit tool axis whose tilt T lies inside `a_range`:
+/// at most two (T ≥ 0 with the kind's principal C, e.g. atan2(i, j) on A/C,
+/// atan2(j, −i) on B/C, and T ≤ 0 with C + 180°), one on the T = 0
+/// singularity. Empty when the axis is out of reach. The C range (a table
+/// that is not endless) restricts the windings, not the candidates.
 pub fn rotary_candidates(kin: &Kinematics, u: [f64; 3]) -> Vec<RotaryCandidate> {
     let [i, j, k] = u;
     let r = (i * i + j * j).sqrt();
@@ -341,7 +341,7 @@ pub fn axis_of_rotary(kin: &Kinematics, t_deg: f64, c_deg: f64) -> [f64; 3] {
     kin.kind.tool_axis(t_deg, c_deg)
 }
 
-/// Inverse kinematics of one pose with the previous (A, C).
+/// Inverse kinematics of one pose with the previous (T, C).
 pub fn ikt_one(kin: &Kinematics, cl_u: &[f64; 6], prev_a: f64, prev_c: f64, sample: usize) -> Result<[f64; 5]> {
     for (n, v) in cl_u[..3].iter().enumerate() {
         if !v.is_finite() {
@@ -368,8 +368,8 @@ pub fn ikt_one(kin: &Kinematics, cl_u: &[f64; 6], prev_a: f64, prev_c: f64, samp
 }
 
 /// Vectorised IKT: rows [x, y, z, i, j, k] (mm, unit vector) → rows
-/// [X, Y, Z, A, C] (mm, deg). `previous` is the pose before the first row
-/// (default A = C = 0); branch choice and C unwrapping follow the rows in order.
+/// [X, Y, Z, T, C] (mm, deg; T = A or B). `previous` is the pose before the
+/// first row (default T = C = 0); branch choice and C unwrapping follow the rows in order.
 pub fn ikt(machine: &Machine, cl_u: &[[f64; 6]], previous: Option<[f64; 5]>) -> Result<Vec<[f64; 5]>> {
     let kin = &machine.kinematics;
     let (mut pa, mut pc) = match previous {
@@ -394,7 +394,7 @@ pub fn ikt(machine: &Machine, cl_u: &[[f64; 6]], previous: Option<[f64; 5]>) -> 
     Ok(out)
 }
 
-/// Vectorised FKT: rows [X, Y, Z, A, C] → rows [x, y, z, i, j, k].
+/// Vectorised FKT: rows [X, Y, Z, T, C] → rows [x, y, z, i, j, k].
 pub fn fkt(machine: &Machine, q: &[[f64; 5]]) -> Result<Vec<[f64; 6]>> {
     let kin = &machine.kinematics;
     q.iter()
