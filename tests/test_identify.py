@@ -316,3 +316,27 @@ def test_parquet_trace_and_cli_bad_input(exact, tmp_path, capsys):
     assert main(["identify", "--axis", "Y", "--step", str(bad), "-o", str(tmp_path / "m.toml")]) == 1
     assert "bad.csv: lacks column `command`" in capsys.readouterr().out
     assert not (tmp_path / "m.toml").exists()
+
+
+def test_b_axis_of_a_bc_trunnion_is_identified():
+    # The B/C trunnion's B drive is the Mikron's A drive (generic_bc_trunnion.toml):
+    # the same traces give the same fit, bit for bit, on B as on the Mikron's A,
+    # close to the truth (a rotary drive's exact traces: within 3e-5 relative,
+    # where the LM stops; Y's reach 1e-6), and the validation runs on B.
+    fits = {}
+    for m, ax in ((TRUTH, "A"), (oga_rs.Machine.bundled("generic_bc_trunnion"), "B")):
+        d = m.axis(ax)
+        wrong = m.with_values({f"axes.{ax}.velocity_pi.kp": 0.8 * d["velocity_pi"]["kp"], f"axes.{ax}.friction.a": 1.5})
+        tr = measured_traces(m, ax, noise=0.0)
+        fits[ax] = fit_axis(
+            tr["steps"], tr["sweep"], tr["validation"], machine=wrong, axis=ax, kp=tr["kp"], kf=tr["kf"]
+        )
+        truth = (d["velocity_pi"]["kp"], d["velocity_pi"]["ti"], d["current_pi"]["kp"])
+        np.testing.assert_allclose(_loop(fits[ax]), truth, rtol=1e-4)
+        assert fits[ax].validation is not None
+    assert _loop(fits["B"]) == _loop(fits["A"])
+    assert [getattr(fits["B"].friction, k) for k in ("a", "b", "c", "d", "i0")] == [
+        getattr(fits["A"].friction, k) for k in ("a", "b", "c", "d", "i0")
+    ]
+    with pytest.raises(ValueError, match="expected one of X, Y, Z, B, C"):
+        fit_axis(tr["steps"], machine=oga_rs.Machine.bundled("generic_bc_trunnion"), axis="A")

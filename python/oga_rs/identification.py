@@ -43,7 +43,7 @@ from .drive_fit import (
     steady_points,
     velocity_command_response,
 )
-from .machine import AXES, Machine
+from .machine import Machine
 from .machine_text import replace_values
 from .simulation import simulate, velocity_step_response
 from .traces import Trace, read_trace
@@ -460,9 +460,9 @@ def fit_axis(
         that are not finite, time not increasing or not uniform, a record not
         starting at rest, too short, over V^max or at the current limit.
     """
-    if axis not in AXES:
-        raise ValueError(f"unknown axis name {axis!r} (expected one of {', '.join(AXES)})")
     base, base_text = _base_machine(machine)
+    if axis not in base.axes:
+        raise ValueError(f"unknown axis name {axis!r} (expected one of {', '.join(base.axes)})")
     rotary = base.axis(axis)["kind"] == "rotary"
     if isinstance(steps, (str, os.PathLike, pl.DataFrame)):
         steps = [steps]
@@ -561,7 +561,7 @@ def fit_axis(
 
     val = None
     if vt is not None:
-        frame = pl.DataFrame({"t": vt.t - vt.t[0], **{a: np.zeros(vt.n) for a in AXES}}).with_columns(
+        frame = pl.DataFrame({"t": vt.t - vt.t[0], **{a: np.zeros(vt.n) for a in base.axes}}).with_columns(
             pl.Series(axis, vt.columns["setpoint"])
         )
         sims = [

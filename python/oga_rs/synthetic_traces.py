@@ -164,7 +164,8 @@ def measured_traces(
     sweep = _noisy(machine, axis, 0.001, sweep_command([f * v_max for f in SWEEP_FRACTIONS], 0.001), noise, rng)
     setpoints = pl.read_parquet(data.setpoints_path("demo_yza"))
     kp = float(machine.axis(axis)["gains"]["kp_nominal"] if kp is None else kp)
-    frame = setpoints.select(["t", *AXES])
+    # the bundled setpoints are the Mikron's (A/C): column 3 is the tilt axis
+    frame = setpoints.select(["t", *AXES]).rename({"A": machine.tilt_axis} if machine.tilt_axis != "A" else {})
     resp = simulate(machine, frame, kp={axis: kp}, kf={axis: float(kf)}, axes=(axis,))
     x = resp[axis].to_numpy()
     rotary = machine.axis(axis)["kind"] == "rotary"
