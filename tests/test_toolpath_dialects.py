@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import math
 import random
-import shutil
-import subprocess
 import warnings
 from pathlib import Path
 
 import numpy as np
 import polars as pl
 import pytest
+from benchmarks import rs274_oracle
 
 from oga_rs import read_toolpath
 from oga_rs.io import CHORD_TOLERANCE, ToolpathError, ToolpathWarning, read_gcode_joints, read_toolpath_with_warnings
@@ -260,6 +259,36 @@ def test_gcode_arcs_in_three_planes_with_ijk_r_turns_and_helix():
     assert set(df["motion"].to_list()) == {"rapid", "feed"} and df["motion"][0] == "rapid"
 
 
+def test_gcode_full_circles_from_centre_words_alone():
+    """RS274/NGC centre format: a G2/G3 block with I/J/K but no end point words
+    ends where it starts, a full circle (also a bare ``I J`` block while G2 is
+    modal); these blocks were skipped as "no axis words" before, dropping the
+    cut. Inch program: every length x 25.4."""
+    df = read_toolpath(DIA / "linuxcnc_full_circles.ngc", reversal_angle=None)  # the circles start at sharp turns
+    mm = 25.4
+    cases = [  # line, centre (in), axis, radius (in), sweep
+        (5, (1.5, 1.5, 0), (0, 0, -1), math.sqrt(0.5), 2 * math.pi),  # G2 I.5 J.5
+        (6, (0.75, 1, 0), (0, 0, -1), 0.25, 2 * math.pi),  # modal G2, I-.25 J0
+        (8, (1.5, 1, 0.6), (0, 1, 0), math.sqrt(0.5), 2 * math.pi),  # G18 G3
+        (9, (1, 1, -0.1), (-1, 0, 0), 0.2, 2 * math.pi),  # G19 G2
+        (10, (1.5, 1, 0.1), (0, 0, 1), 0.5, 4 * math.pi),  # end words = start, P2
+    ]
+    for line, centre, axis, radius, turn in cases:
+        pts = _arc_with_start(df, line)
+        sweep, _ = _check_arc(pts, np.multiply(centre, mm), axis, radius * mm)
+        assert sweep == pytest.approx(turn, abs=1e-9), line
+        np.testing.assert_allclose(pts[-1], pts[0], atol=1e-9)
+
+
+def test_gcode_radius_arc_without_end_words_is_refused_naming_the_line(tmp_path):
+    """The radius format cannot describe a full circle (rs274: "X and Y words
+    missing for arc in xy plane"): refused, not skipped."""
+    p = tmp_path / "r_only.ngc"
+    p.write_text("G21 G17\nG0 X0 Y0 Z0\nG1 X1 F100\nG2 R5\nG0 Z5\nM2\n")
+    with pytest.raises(ToolpathError, match=r"r_only.ngc:4: radius-format arc \(R\) without end point words X/Y"):
+        read_toolpath(p)
+
+
 def test_gcode_inverse_time_feed():
     """G93: F is the inverse of the block time in minutes; the row feed is length x F."""
     df, notes = read_toolpath_with_warnings(DIA / "linuxcnc_g93.ngc")
@@ -363,74 +392,51 @@ def test_sinumerik_harmless_words_are_ignored(tmp_path):
 
 
 # ------------------------------------------------------------------ rs274 oracle
-_CANON = {"STRAIGHT_TRAVERSE", "STRAIGHT_FEED", "ARC_FEED"}
-
-
-def _rs274_moves(src: Path, tmp_path: Path):
-    """The canonical moves LinuxCNC's stand-alone interpreter prints."""
-    out = tmp_path / (src.stem + ".canon")
-    subprocess.run(["rs274", "-g", str(src), str(out)], check=True, capture_output=True, timeout=60, cwd=tmp_path)
-    moves = []
-    rate = math.nan
-    for ln in out.read_text().splitlines():
-        at = ln.find("SET_FEED_RATE(")
-        if at >= 0:
-            rate = float(ln[at + 14 : ln.index(")", at)])
-        for name in _CANON:
-            at = ln.find(name + "(")
-            if at >= 0:
-                args = [float(v) for v in ln[at + len(name) + 1 : ln.rindex(")")].split(",")]
-                moves.append((name, args, rate))
-    return moves
-
-
-@pytest.mark.skipif(shutil.which("rs274") is None, reason="LinuxCNC's rs274 (Debian linuxcnc-uspace) is not installed")
-@pytest.mark.parametrize("name", ["linuxcnc_arcs.ngc", "linuxcnc_g93.ngc"])
+@pytest.mark.skipif(not rs274_oracle.available(), reason="LinuxCNC's rs274 (Debian linuxcnc-uspace) is not installed")
+@pytest.mark.parametrize("name", ["linuxcnc_arcs.ngc", "linuxcnc_g93.ngc", "linuxcnc_full_circles.ngc"])
 def test_gcode_rows_follow_the_linuxcnc_interpreter(tmp_path, name):
     """Every canonical move of rs274 ends at the last row of its block, with
     the oracle's feed (mm/min, also for G93 inverse time) wherever the block
     moves X, Y or Z; every ARC_FEED's rows lie on the oracle's circle and
-    sweep its direction and turns."""
+    sweep its direction and turns (benchmarks/rs274_oracle.py)."""
     src = tmp_path / name
     src.write_text((DIA / name).read_text())
-    moves = _rs274_moves(src, tmp_path)
+    oracle = rs274_oracle.run(src, tmp_path)
+    assert oracle.error is None and oracle.moves
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ToolpathWarning)
         df = read_toolpath(src, reversal_angle=None)
         j = read_gcode_joints(src)
-    xyz = j.select("X", "Y", "Z").to_numpy()
-    lines = j["line"].to_numpy()
-    ends = np.r_[np.flatnonzero(np.diff(lines)), len(lines) - 1]  # last row of each block
-    assert len(moves) == len(ends), (len(moves), len(ends))
-    feed = j["feed"].to_numpy()
-    for (kind, a, rate), e in zip(moves, ends):
-        if kind != "STRAIGHT_TRAVERSE" and not math.isnan(feed[e]):
-            assert feed[e] * 1000 == pytest.approx(rate, abs=1e-3)  # the oracle prints 4 decimals
-        elif kind != "STRAIGHT_TRAVERSE":
-            assert rate > 0 and np.allclose(xyz[e], xyz[e - 1])  # null only for rotary-only G93 blocks
-        if kind != "ARC_FEED":
-            np.testing.assert_allclose(xyz[e], a[:3], atol=1e-4)
-            np.testing.assert_allclose(j[["A", "C"]].row(int(e)), [a[3], a[5]], atol=1e-4)
-            continue
-        # ARC_FEED(first_end, second_end, first_axis, second_axis, rotation, axis_end_point, a, b, c, ...)
-        f_end, s_end, f_c, s_c, rotation, ax_end = a[:6]
-        start = np.flatnonzero(lines == lines[e])[0]
-        pts = xyz[start - 1 : e + 1]
-        # the plane from the oracle's end point: which coordinates are (first, second, normal)
-        for fa, sa, na in ((0, 1, 2), (2, 0, 1), (1, 2, 0)):
-            if abs(xyz[e][fa] - f_end) < 1e-4 and abs(xyz[e][sa] - s_end) < 1e-4 and abs(xyz[e][na] - ax_end) < 1e-4:
-                break
-        else:
-            pytest.fail(f"arc end {xyz[e]} is not the oracle's ({f_end}, {s_end}, {ax_end})")
-        d = np.column_stack([pts[:, fa] - f_c, pts[:, sa] - s_c])
-        rad = np.hypot(d[:, 0], d[:, 1])
-        np.testing.assert_allclose(rad, rad[0], atol=1e-6)
-        ang = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
-        sweep = ang[-1] - ang[0]
-        turns = int(abs(rotation))
-        assert np.sign(sweep) == np.sign(rotation)
-        assert 2 * math.pi * (turns - 1) < abs(sweep) <= 2 * math.pi * turns + 1e-9
+    assert rs274_oracle.disagreements(oracle.moves, j) == []
     assert df.height == j.height
+
+
+def test_the_oracle_comparison_catches_a_misread_move():
+    """The comparison itself can fail: a row moved by 1e-3 mm, a feed off by
+    1 mm/min and a missing block are each reported."""
+    j = pl.DataFrame(
+        {
+            "line": [1, 2, 3],
+            "X": [0.0, 10.0, 10.0],
+            "Y": [0.0, 0.0, 5.0],
+            "Z": [0.0] * 3,
+            "A": [0.0] * 3,
+            "C": [0.0] * 3,
+            "feed": [None, 1.0, 1.0],
+        }
+    )
+    mv = rs274_oracle.CanonicalMove
+    good = [
+        mv("STRAIGHT_TRAVERSE", (0, 0, 0, 0, 0, 0), math.nan),
+        mv("STRAIGHT_FEED", (10, 0, 0, 0, 0, 0), 1000.0),
+        mv("STRAIGHT_FEED", (10, 5, 0, 0, 0, 0), 1000.0),
+    ]
+    assert rs274_oracle.disagreements(good, j) == []
+    off = good[:2] + [mv("STRAIGHT_FEED", (10, 5.001, 0, 0, 0, 0), 1000.0)]
+    assert [m for m in rs274_oracle.disagreements(off, j) if m.startswith("line 3: end")]
+    slow = good[:2] + [mv("STRAIGHT_FEED", (10, 5, 0, 0, 0, 0), 999.0)]
+    assert [m for m in rs274_oracle.disagreements(slow, j) if "feed" in m]
+    assert rs274_oracle.disagreements(good[:2], j) == ["2 canonical moves, 3 blocks read"]
 
 
 # ------------------------------------------------------------------ fuzz (small; the 1e5 run is benchmarks/fuzz_readers.py)

@@ -178,12 +178,14 @@ class _Refused(Exception):
 
 
 def _strip_comments(raw: str, path, line: int) -> str:
-    body = raw.split(";", 1)[0]
-    if "(" not in body and ")" not in body:
-        return body.strip()
+    """The block without its comments: ``( ... )`` (not nested in RS274/NGC,
+    counted here so that a stray parenthesis is named) and everything after a
+    ``;`` that is outside parentheses (a ``;`` inside ``( )`` is comment text)."""
+    if "(" not in raw and ")" not in raw:
+        return raw.split(";", 1)[0].strip()
     out = []
     depth = 0
-    for ch in body:
+    for ch in raw:
         if ch == "(":
             depth += 1
         elif ch == ")":
@@ -191,6 +193,8 @@ def _strip_comments(raw: str, path, line: int) -> str:
                 raise ToolpathError("unbalanced ')'", path, line)
             depth -= 1
         elif depth == 0:
+            if ch == ";":
+                break
             out.append(ch)
     if depth:
         raise ToolpathError("unclosed '(' comment", path, line)
@@ -486,7 +490,17 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None, tilt_axis
         if turns is not None and not is_arc:
             turns = None  # P of other words (G64 P.. is handled above as ignored)
         ends = any(a == "M" and v in (2, 30) for a, v in words)
-        if not (any(seen_lin) or seen_rot or vwords):
+        if is_arc and not any(seen_lin) and radius is not None:
+            fa, sa, _ = _PLANES[plane]
+            raise ToolpathError(
+                f"radius-format arc (R) without end point words {'XYZ'[fa]}/{'XYZ'[sa]} (G{plane}): "
+                "a full circle needs the centre form I/J/K",
+                path,
+                line,
+            )
+        # An arc block with centre words but no end point words is a full circle
+        # about that centre (RS274/NGC; LinuxCNC's interpreter agrees).
+        if not (any(seen_lin) or seen_rot or vwords or is_arc):
             if ends:
                 ended_at = line
             continue
