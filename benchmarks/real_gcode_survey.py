@@ -9,12 +9,14 @@ and its 5-axis demos (``configs/sim/axis/vismach/5axis/*/demos``):
 Each ``.ngc``/``.nc`` file is read with
 :func:`oga_rs.io.gcode.read_gcode_joints` (tilt axis B when the file name
 says ``bc``/``xyzab``-free B words, else A) and run through ``rs274``
-(:mod:`benchmarks.rs274_oracle`). Outcome per file:
+(:mod:`benchmarks.rs274_oracle`), both starting at the origin. Outcome per file:
 
 * **read, agrees**: every canonical move is followed (end points, feeds, arcs);
 * **read, DISAGREES**: the reader accepted the file but its rows differ from
   the oracle's moves — a misread, the outcome that must not occur;
 * **refused**: the reader raised ``ToolpathError`` (the message and line are listed);
+* LinuxCNC's 5-axis demos switch kinematics with the remapped codes M428-M430
+  (configuration, no motion): the oracle runs on a copy without those lines;
 * **oracle refused**: rs274 itself stopped on an error (the file needs a
   configuration, a subroutine path or a remap the stand-alone interpreter
   does not have); the reader's outcome is still listed.
@@ -23,6 +25,7 @@ says ``bc``/``xyzab``-free B words, else A) and run through ``rs274``
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import tempfile
 import time
@@ -34,6 +37,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks import rs274_oracle  # noqa: E402
 from oga_rs.io import ToolpathError, ToolpathWarning, read_gcode_joints  # noqa: E402
+
+#: rs274 starts from the machine origin; the reader is given the same start so
+#: that a first block programming only some axes (e.g. ``G0 Z2``) compares
+#: (without ``start`` the reader back-fills them from the first block that has
+#: them and warns).
+START = (0.0, 0.0, 0.0)
+#: The kinematics-switching remaps of LinuxCNC's 5-axis sim configurations.
+REMAP = re.compile(r"(?im)^\s*M4(28|29|30)\b.*$")
 
 
 def survey(files: list[Path]) -> list[dict]:
@@ -47,7 +58,7 @@ def survey(files: list[Path]) -> list[dict]:
             try:
                 with warnings.catch_warnings(record=True) as caught:
                     warnings.simplefilter("always", ToolpathWarning)
-                    j = read_gcode_joints(f, tilt_axis=tilt)
+                    j = read_gcode_joints(f, tilt_axis=tilt, start=START)
                 row["ours"] = "read"
                 row["rows"] = j.height
                 row["warnings"] = len(caught)
@@ -61,6 +72,13 @@ def survey(files: list[Path]) -> list[dict]:
                 j = None
             row["read_s"] = time.perf_counter() - t
             oracle = rs274_oracle.run(f, work)
+            if oracle.error and REMAP.search(oracle.error):
+                # M428-M430 switch the LinuxCNC sim's kinematics (TCP on/off): configuration
+                # remaps that move nothing and that the stand-alone interpreter does not have
+                bare = work / f"noremap_{f.name}"
+                bare.write_text(REMAP.sub("", f.read_text(errors="replace")))
+                oracle = rs274_oracle.run(bare, work)
+                row["oracle_note"] = "oracle run without the M428-M430 remap lines"
             row["oracle_moves"] = len(oracle.moves)
             row["oracle_error"] = oracle.error
             if j is not None and oracle.error is None:
@@ -96,6 +114,8 @@ def table(rows: list[dict], roots: list[Path]) -> list[str]:
     ]
     for r in sorted(rows, key=lambda r: (r["verdict"], str(r["file"]))):
         note = r.get("message") or "; ".join(r.get("diff", [])) or (r["oracle_error"] or "")
+        if r.get("oracle_note"):
+            note = f"{note}; {r['oracle_note']}" if note else r["oracle_note"]
         if r["verdict"].startswith("read (oracle") and r["oracle_error"]:
             note = f"oracle: {r['oracle_error']}"
         elif r["verdict"] == "refused (oracle refused too)":

@@ -139,9 +139,29 @@ def disagreements(moves: list[CanonicalMove], joints: pl.DataFrame, tilt_axis: s
     lines = joints["line"].to_numpy()
     feed = joints["feed"].to_numpy().astype(float)
     ends = np.r_[np.flatnonzero(np.diff(lines)), len(lines) - 1] if len(lines) else np.zeros(0, dtype=int)
-    if len(moves) != len(ends):
-        return [f"{len(moves)} canonical moves, {len(ends)} blocks read"]
     tilt_at = 3 if tilt_axis == "A" else 4
+    # Straight moves that go nowhere are compared on neither side: the oracle
+    # emits some for modal words (G40 with G0 active), the reader keeps a
+    # repeated block as its own row. Arcs are always kept (a full circle ends
+    # where it starts).
+    pose = np.column_stack([xyz, rot])
+    first = np.r_[0, ends[:-1] + 1] if len(ends) else ends
+    single = ends == first
+    prev_pose = np.vstack([np.zeros((1, 5)), pose[ends[:-1]]]) if len(ends) else pose[:0]
+    keep_ours = ~(single & np.all(np.abs(pose[ends] - prev_pose) <= 1e-12, axis=1))
+    ends = ends[keep_ours]
+    kept, last = [], (0.0, 0.0, 0.0, 0.0, 0.0)
+    for mv in moves:
+        here = (*mv.args[:3], mv.args[tilt_at], mv.args[5]) if mv.kind != "ARC_FEED" else None
+        if here is None or here != last:
+            kept.append(mv)
+        if here is not None:
+            last = here
+        else:
+            last = (math.nan,) * 5  # an arc's end is not compared here: never skip the move after it
+    moves = kept
+    if len(moves) != len(ends):
+        return [f"{len(moves)} canonical moves, {len(ends)} blocks read (moves that go nowhere left out)"]
     out: list[str] = []
     for mv, e in zip(moves, ends):
         a, line = mv.args, int(lines[e])
@@ -169,8 +189,11 @@ def disagreements(moves: list[CanonicalMove], joints: pl.DataFrame, tilt_axis: s
         pts = xyz[max(start - 1, 0) : e + 1]
         d = np.column_stack([pts[:, fa] - f_c, pts[:, sa] - s_c])
         rad = np.hypot(d[:, 0], d[:, 1])
-        # the printed centre is rounded to tol/2 per coordinate: distances to it vary by up to 1.41 tol
-        if np.abs(rad - rad[0]).max() > 1.5 * tol + 1e-9 * rad[0]:
+        # The printed centre is rounded to tol/2 per coordinate: distances to it vary
+        # by up to 1.41 tol. A program's end point may also sit off its circle by
+        # its own rounding (|r_end - r_start|, allowed by both interpreters).
+        spiral = abs(rad[-1] - rad[0])
+        if np.abs(rad - rad[0]).max() > 1.5 * tol + spiral + 1e-9 * rad[0]:
             out.append(f"line {line}: arc rows off the oracle's circle by {np.abs(rad - rad[0]).max():.3g} mm")
         ang = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
         sweep = ang[-1] - ang[0]

@@ -417,7 +417,7 @@ def test_the_oracle_comparison_catches_a_misread_move():
     j = pl.DataFrame(
         {
             "line": [1, 2, 3],
-            "X": [0.0, 10.0, 10.0],
+            "X": [1.0, 10.0, 10.0],
             "Y": [0.0, 0.0, 5.0],
             "Z": [0.0] * 3,
             "A": [0.0] * 3,
@@ -427,7 +427,7 @@ def test_the_oracle_comparison_catches_a_misread_move():
     )
     mv = rs274_oracle.CanonicalMove
     good = [
-        mv("STRAIGHT_TRAVERSE", (0, 0, 0, 0, 0, 0), math.nan),
+        mv("STRAIGHT_TRAVERSE", (1, 0, 0, 0, 0, 0), math.nan),
         mv("STRAIGHT_FEED", (10, 0, 0, 0, 0, 0), 1000.0),
         mv("STRAIGHT_FEED", (10, 5, 0, 0, 0, 0), 1000.0),
     ]
@@ -436,7 +436,9 @@ def test_the_oracle_comparison_catches_a_misread_move():
     assert [m for m in rs274_oracle.disagreements(off, j) if m.startswith("line 3: end")]
     slow = good[:2] + [mv("STRAIGHT_FEED", (10, 5, 0, 0, 0, 0), 999.0)]
     assert [m for m in rs274_oracle.disagreements(slow, j) if "feed" in m]
-    assert rs274_oracle.disagreements(good[:2], j) == ["2 canonical moves, 3 blocks read"]
+    assert rs274_oracle.disagreements(good[:2], j) == [
+        "2 canonical moves, 3 blocks read (moves that go nowhere left out)"
+    ]
 
 
 # ------------------------------------------------------------------ fuzz (small; the 1e5 run is benchmarks/fuzz_readers.py)
