@@ -114,6 +114,7 @@ def table(rows: list[dict], roots: list[Path]) -> list[str]:
     ]
     for r in sorted(rows, key=lambda r: (r["verdict"], str(r["file"]))):
         note = r.get("message") or "; ".join(r.get("diff", [])) or (r["oracle_error"] or "")
+        note = note.replace(str(r["file"]), name(r["file"]))
         if r.get("oracle_note"):
             note = f"{note}; {r['oracle_note']}" if note else r["oracle_note"]
         if r["verdict"].startswith("read (oracle") and r["oracle_error"]:

@@ -11,7 +11,9 @@ Run: python benchmarks/thesis_tables.py [--quick | --table-4-7 | --friction-vari
 --table-4-7: only the Table 4.7 analogue, printed, nothing written;
 --friction-variants: r0, OGA(a1-a4), OGA(b1-b4) at the thesis's best T0 of
 Table 3.9, the optimiser and Table 3.1's K^F,max for the friction variants of
-the machine file (stiction, compensated, regularised) side by side, written to
+the machine file (stiction, compensated, regularised) and the stiction model on
+a reference planned with jerk headroom ("headroom": every J^max × 0.4 for
+planning, the full limits for the response) side by side, written to
 benchmarks/results/friction_variants.md; each variant's rows are also cached in
 benchmarks/results/friction_variants/<name>.json so that the variants can run
 one at a time.)
@@ -164,25 +166,41 @@ THESIS_BEST_T0 = {
     "b4": ("Rb4", 0.001),
 }
 TABLE_3_1_KF_MAX = {"Y": 1.08, "Z": 1.95, "A": 1.52}
-VARIANTS = ("stiction", "compensated", "regularised")
+# Not a friction variant: the stiction model on setpoints planned with every
+# J^max scaled by this factor (the response is still judged against the full
+# limits of Table 2.2). Fig 2.12: K^F,max grows with the reference's jerk
+# headroom; 0.4 is the smallest headroom on a 0.1 grid at which (2.42)-(2.43)
+# gives Table 3.1's K_Y^F,max on this part (1.02 at 0.4, 0.75 at 0.5).
+HEADROOM_JERK_SCALE = 0.4
+VARIANTS = ("stiction", "compensated", "regularised", "headroom")
 VARIANT_LABEL = {
     "stiction": "stiction, no compensation (today)",
     "compensated": "stiction, tuned compensation",
     "regularised": "regularised (A.9), no compensation",
+    "headroom": f"stiction, reference planned at {HEADROOM_JERK_SCALE:g}·J^max",
 }
 
 
 def friction_variant_rows(variant: str) -> dict:
     """All numbers of one friction variant on the thesis-like part (machine read
-    from the fixture file, so freshly tuned values count without a rebuild)."""
+    from the fixture file, so freshly tuned values count without a rebuild);
+    "headroom" keeps the stiction model and plans the setpoints with
+    HEADROOM_JERK_SCALE·J^max."""
     import json
 
     import numpy as np
 
     from oga_rs.constraints import kf_max, utilisation
 
-    m = oga_rs.Machine.from_toml(ROOT / "fixtures" / "machines" / "mikron_ucp710.toml").with_friction(variant)
-    sp = oga_rs.plan(m, oga_rs.read_toolpath(ROOT / "fixtures" / "parts" / "thesis_like_yza.cl"), feed=3.0)
+    m = oga_rs.Machine.from_toml(ROOT / "fixtures" / "machines" / "mikron_ucp710.toml")
+    planner = m
+    if variant == "headroom":
+        planner = m.with_values(
+            {f"axes.{a}.limits.j_max": m.axis(a)["limits"]["j_max"] * HEADROOM_JERK_SCALE for a in m.axes}
+        )
+    else:
+        m = m.with_friction(variant)
+    sp = oga_rs.plan(planner, oga_rs.read_toolpath(ROOT / "fixtures" / "parts" / "thesis_like_yza.cl"), feed=3.0)
     out: dict = {"variant": variant, "samples": sp.height}
     t = time.perf_counter()
     r0 = search.best_fixed(m, sp)
