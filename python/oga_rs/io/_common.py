@@ -253,7 +253,10 @@ def finish(
         "j": ijk[:, 1],
         "k": ijk[:, 2],
         "feed": pl.Series("feed", feed, dtype=pl.Float64, nan_to_null=True),
-        "motion": pl.Series("motion", np.where(rapid, "rapid", "feed"), dtype=pl.Utf8),
+        # built by polars: a NumPy string array takes ~100x longer to convert
+        "motion": pl.select(
+            pl.when(pl.Series(rapid, dtype=pl.Boolean)).then(pl.lit("rapid")).otherwise(pl.lit("feed")).alias("motion")
+        ).to_series(),
         "operation": pl.Series("operation", ops.tolist(), dtype=pl.Utf8),
     }
     df = pl.DataFrame(data)

@@ -748,7 +748,11 @@ def read_gcode_joints(
             tilt: rot[:, 0],
             "C": rot[:, 1],
             "feed": pl.Series(feed, dtype=pl.Float64, nan_to_null=True),
-            "motion": pl.Series(np.where(rapid, "rapid", "feed"), dtype=pl.Utf8),
+            "motion": pl.select(
+                pl.when(pl.Series(rapid, dtype=pl.Boolean)).then(pl.lit("rapid")).otherwise(pl.lit("feed"))
+            )
+            .to_series()
+            .alias("motion"),
         },
         schema_overrides={c: pl.Float64 for c in ("X", "Y", "Z", tilt, "C")},
     )
