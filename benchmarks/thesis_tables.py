@@ -253,7 +253,7 @@ def friction_variants_table(runs: dict[str, dict]) -> list[str]:
     rows = [
         "## Friction variants side by side (issue 21)",
         "",
-        f"Thesis-like part, {next(iter(runs.values()))['samples']} samples at 6 ms; mean |ε_C| (3.4) in µm, "
+        "Thesis-like part (samples at 6 ms per column: the headroom column's reference is slower); mean |ε_C| (3.4) in µm, "
         "relative change against the variant's own r0; OGA at the thesis's best T0 (Table 3.9); hold-infeasible = "
         "decisions at which holding the gains already violates a constraint (of the decisions in brackets); "
         "utilisation = worst max |·|/limit of r0 over Y, Z, A (axis in brackets); K^F,max by (2.42)-(2.43) on this part.",
@@ -265,6 +265,7 @@ def friction_variants_table(runs: dict[str, dict]) -> list[str]:
     def cells(f):
         return " | ".join(f(runs[v]) for v in names)
 
+    rows.append("| setpoints (samples at 6 ms) | 852 | " + cells(lambda r: str(r["samples"])) + " |")
     rows.append("| r0 (best fixed gains) | 14.4 | " + cells(lambda r: f"{r['r0']['mean']:.3f}") + " |")
     rows.append(
         "| r0 gains K^P; K^F (Y, Z, A) | 1.2, 1.8, 1; 0.9, 0.8, 0.9 | "
