@@ -62,7 +62,7 @@
 //!    and keeps all but its last [`LP_OVERLAP`] points, the next one starts
 //!    from the kept speeds; a repair re-solves from the first window it
 //!    touches.
-//! 5b. **Feeds and rapids.** Each block keeps its feed (the grid's feed bound
+//!    5b. **Feeds and rapids.** Each block keeps its feed (the grid's feed bound
 //!    is per segment, minimum of both at a vertex); a rapid's feed is its
 //!    rapid path speed (the per-axis rapid rates over its joint chord);
 //!    a change between feed and rapid is an exact stop. Grid spacing and
