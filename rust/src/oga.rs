@@ -1046,7 +1046,10 @@ mod tests {
         }
     }
 
-    fn toy() -> (Machine, Vec<Vec<f64>>, Vec<[f64; 5]>, Vec<SearchAxis>) {
+    /// A toy case: the machine, the axes' position references, the joint setpoints and the searched axes.
+    type Toy = (Machine, Vec<Vec<f64>>, Vec<[f64; 5]>, Vec<SearchAxis>);
+
+    fn toy() -> Toy {
         let m = Machine::mikron_ucp710();
         let n = 60;
         let y: Vec<f64> = (0..n).map(|k| 5.0 * (1.0 - (k as f64 * 0.08).cos())).collect();
@@ -1187,8 +1190,11 @@ mod tests {
         .unwrap()
     }
 
+    /// [`Toy`]'s parts and the axes' RST loops.
+    type ToyRst = (Machine, Vec<Vec<f64>>, Vec<[f64; 5]>, Vec<SearchAxis>, Vec<crate::axis_loop::RstLoop>);
+
     /// Two RST axes (Y, Z) at Te = 1 ms tuning K^global in [0.9, 1.6] (Table 4.6's range kind).
-    fn toy_rst() -> (Machine, Vec<Vec<f64>>, Vec<[f64; 5]>, Vec<SearchAxis>, Vec<crate::axis_loop::RstLoop>) {
+    fn toy_rst() -> ToyRst {
         let m = Machine::mikron_ucp710();
         let n = 300;
         let y: Vec<f64> = (0..n).map(|k| 2.0 * (1.0 - (k as f64 * 0.012).cos())).collect();

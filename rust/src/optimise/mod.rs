@@ -1151,10 +1151,12 @@ mod tests {
             assert!(out.metric < out.initial_metric * 0.99, "{} vs {}", out.metric, out.initial_metric);
             assert!(out.history.windows(2).all(|w| w[1] < w[0]));
             assert!(out.accepted > 0 && out.memory.rejoined > 0);
+            // `a` indexes the two axes of several parallel arrays (warm, out.*, c.axes, c.x).
+            #[allow(clippy::needless_range_loop)]
             for a in 0..2 {
                 let sched: Vec<Gains> =
                     (0..n).map(|k| Gains { kp: out.kp[a][k], kf: out.kf[a][k], kg: out.kg[a][k] }).collect();
-                assert_eq!(full_x(&c, a, &sched), out.x[a]);
+                assert_eq!(full_x(c, a, &sched), out.x[a]);
                 assert!(
                     out.kp[a].iter().all(|&v| (0.9..=2.7).contains(&v))
                         && out.kf[a].iter().all(|&v| (0.0..=1.08).contains(&v))
