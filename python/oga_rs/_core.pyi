@@ -268,7 +268,7 @@ def search_oga(
     gravity: bool = True,
     rst: Sequence[tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], int]] | None = None,
     combination: str = "auto",
-    exhaustive_limit: int = 20000,
+    exhaustive_limit: int = ...,
     pairs: bool = True,
     gap_check: bool = False,
 ) -> dict[str, Any]:
@@ -276,7 +276,8 @@ def search_oga(
     (lists of per-axis arrays), simulated_candidates, evaluated_combinations, infeasible_hold_instants,
     decisions, total_cost, exhaustive_decisions, descent_decisions, descent_sweeps, gap (with
     `gap_check`: (sample, hold, chosen, exhaustive) costs per descent decision). `combination`:
-    "auto" (exhaustive up to `exhaustive_limit` combinations per decision, block-coordinate
+    "auto" (exhaustive up to `exhaustive_limit` combinations per decision, default the core's
+    oga::EXHAUSTIVE_LIMIT, block-coordinate
     descent over the axes above), "exhaustive" or "descent". With `rst` (one (r, s, t, t_first_power) per axis) the axes run the RST
     position controller with K^global after it (only tuned "global"/"none"; kp, kf come back 0)."""
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import os
 from importlib import resources
 from importlib.resources.abc import Traversable
 from pathlib import Path
@@ -203,7 +204,7 @@ def setpoints_path(name: str = "demo_yza") -> Path:
     return _path("setpoints", name, ".parquet", setpoints())
 
 
-def _resolve(spec: str | Path, kind: str, suffix: str, names: list[str], lookup) -> Path:
+def _resolve(spec: str | os.PathLike[str], kind: str, suffix: str, names: list[str], lookup) -> Path:
     p = Path(spec).expanduser()
     if p.exists():
         return p
@@ -215,7 +216,7 @@ def _resolve(spec: str | Path, kind: str, suffix: str, names: list[str], lookup)
     raise FileNotFoundError(f"{kind} not found: {spec} (neither a file nor a bundled name; bundled: {available})")
 
 
-def resolve_part(spec: str | Path) -> Path:
+def resolve_part(spec: str | os.PathLike[str]) -> Path:
     """An existing part-program file, or the bundled part of that name.
 
     Parameters
@@ -236,7 +237,7 @@ def resolve_part(spec: str | Path) -> Path:
     return _resolve(spec, "part program", ".cl", parts(), part_path)
 
 
-def resolve_machine(spec: str | Path) -> Path:
+def resolve_machine(spec: str | os.PathLike[str]) -> Path:
     """An existing machine TOML file, or the bundled machine of that name.
 
     Parameters

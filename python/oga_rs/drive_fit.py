@@ -316,7 +316,8 @@ def fit_velocity_loop(
     residual_best = best[3]
     r_best = residual_best(x)
     # Parameters are fitted as logarithms: their standard errors are relative errors.
-    rel_std = tuple(float(v) for v in _standard_errors(_jacobian(residual_best, x, r_best, 1e-5), r_best))
+    s_kp, s_ti, s_ckp = map(float, _standard_errors(_jacobian(residual_best, x, r_best, 1e-5), r_best))
+    rel_std = (s_kp, s_ti, s_ckp)
     core = base.with_values([(delay_key, d * tv), *zip(names, map(float, p))])
     model = model_of(core)
     vr = [
@@ -330,12 +331,12 @@ def fit_velocity_loop(
     return LoopFit(float(p[0]), float(p[1]), float(p[2]), d * tv, vr, cr, costs, rel_std, model)
 
 
-def friction_current(params: Sequence[float], v: np.ndarray) -> np.ndarray:
+def friction_current(params: Sequence[float] | np.ndarray, v: np.ndarray) -> np.ndarray:
     """Sliding friction current (A.9) plus a constant load, at velocity ``v``.
 
     Parameters
     ----------
-    params : sequence of float
+    params : sequence of float or numpy.ndarray
         ``a`` (A), ``b`` (per m/min), ``c`` (A), ``d`` (per m/min) and
         optionally ``i_g`` (A, constant load such as gravity).
     v : numpy.ndarray
@@ -516,7 +517,7 @@ def fit_friction(velocity: np.ndarray, current: np.ndarray, *, name: str = "swee
         return friction_current(th, v) - i
 
     r = resid(theta)
-    std = _standard_errors(_jacobian(resid, theta, r, 1e-7), r)
+    s_a, s_b, s_c, s_d, s_ig = map(float, _standard_errors(_jacobian(resid, theta, r, 1e-7), r))
     return FrictionFit(
-        a, float(x[0]), c, float(x[1]), a + c, ig, v, i, float(np.sqrt(sse / v.size)), tuple(map(float, std))
+        a, float(x[0]), c, float(x[1]), a + c, ig, v, i, float(np.sqrt(sse / v.size)), (s_a, s_b, s_c, s_d, s_ig)
     )

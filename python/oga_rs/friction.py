@@ -110,7 +110,9 @@ def _test_gains(machine: Machine, axis: str) -> tuple[float, float]:
     """(K^P, K^F) of the tests: Table 3.2's, or the machine's nominal gains
     for an axis the table does not have (B of a B/C machine)."""
     g = machine.axis(axis)["gains"]
-    return float(TEST_KP.get(axis, g["kp_nominal"])), float(TEST_KF.get(axis, g["kf_nominal"]))
+    kp = TEST_KP[axis] if axis in TEST_KP else g["kp_nominal"]
+    kf = TEST_KF[axis] if axis in TEST_KF else g["kf_nominal"]
+    return float(kp), float(kf)
 
 
 def reversal_instants(x: np.ndarray) -> np.ndarray:

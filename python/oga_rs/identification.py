@@ -560,7 +560,7 @@ def fit_axis(
         notes[k] = note
 
     val = None
-    if vt is not None:
+    if vt is not None and kp is not None and kf is not None:  # a trace comes with both (checked when read)
         frame = pl.DataFrame({"t": vt.t - vt.t[0], **{a: np.zeros(vt.n) for a in base.axes}}).with_columns(
             pl.Series(axis, vt.columns["setpoint"])
         )

@@ -144,10 +144,11 @@ def _fig_steps(plt, fit: AxisFit):
             ax.legend(fontsize=7)
         if with_current:
             ax = axs[1][j]
-            if tr.has("current"):
+            current_rms = fit.loop.current_rms[j]  # None exactly for a record without current
+            if tr.has("current") and current_rms is not None:
                 ax.plot(t_ms, tr.columns["current"], ".", ms=2, color="#1f77b4", label="measured")
                 ax.plot(t_ms, mod["current"], color="#d62728", lw=1.0, label="model")
-                ax.set_title(f"current RMS {100 * fit.loop.current_rms[j]:.2f} % of the peak", fontsize=8)
+                ax.set_title(f"current RMS {100 * current_rms:.2f} % of the peak", fontsize=8)
             ax.set_ylabel("current, A")
             ax.set_xlabel("t, ms")
         else:

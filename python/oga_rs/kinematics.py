@@ -158,7 +158,7 @@ def toolpath_from_joints(machine: Machine, joints: Any) -> Any:
         raise ValueError(f"joints {where}: column {axes[c]} is {q[r, c]!r}")
     p = fkt(machine, q)
     n = joints.height
-    out = {
+    out: dict[str, pl.Series | np.ndarray] = {
         "block": joints["block"] if "block" in joints.columns else pl.Series(np.arange(n, dtype=np.int64)),
         "line": joints["line"] if "line" in joints.columns else pl.Series(np.arange(1, n + 1, dtype=np.int64)),
     }

@@ -11,12 +11,16 @@ from __future__ import annotations
 
 import re
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 
 __all__ = ["replace_values"]
 
 
-def _literal(v: float | Sequence[float]) -> str:
+#: A TOML value the editor writes: a number, or an array of numbers (list or tuple).
+Value = float | list[float] | tuple[float, ...]
+
+
+def _literal(v: Value) -> str:
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_literal(x) for x in v) + "]"
     return repr(float(v))
@@ -37,7 +41,7 @@ def _lookup(doc: dict, path: str):
 
 def replace_values(
     text: str,
-    values: Mapping[str, float | Sequence[float]],
+    values: Mapping[str, Value],
     notes: Mapping[str, str] | None = None,
     header: str | None = None,
 ) -> str:
@@ -47,9 +51,9 @@ def replace_values(
     ----------
     text : str
         The TOML text.
-    values : mapping of str to float or sequence of float
+    values : mapping of str to float or list/tuple of float
         Dotted path (``"axes.Y.velocity_pi.kp"``) -> new value (numbers in the
-        file's units; sequences are written as arrays). Written with ``repr``,
+        file's units; lists and tuples are written as arrays). Written with ``repr``,
         so the file reads back to the same bits.
     notes : mapping of str to str, optional
         Dotted path -> comment written after the value (replacing the old one).

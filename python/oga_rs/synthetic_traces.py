@@ -18,6 +18,7 @@ position-loop trace at the machine's T_e.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TypedDict
 
 import numpy as np
 import polars as pl
@@ -27,7 +28,7 @@ from .drive_fit import velocity_command_response
 from .machine import AXES, Machine
 from .simulation import simulate
 
-__all__ = ["ENCODER_RESOLUTION", "measured_traces", "step_command", "sweep_command"]
+__all__ = ["ENCODER_RESOLUTION", "MeasuredTraces", "measured_traces", "step_command", "sweep_command"]
 
 #: Encoder resolution of the simulated measurement: (linear mm, rotary deg).
 ENCODER_RESOLUTION = (1e-4, 1e-4)
@@ -116,6 +117,32 @@ def _noisy(machine, axis, te, command, p, rng) -> pl.DataFrame:
     )
 
 
+class MeasuredTraces(TypedDict):
+    """The simulated identification experiments of :func:`measured_traces`.
+
+    Attributes
+    ----------
+    steps : list of polars.DataFrame
+        Velocity steps (amplitudes of :data:`STEP_FRACTIONS` × V^max, both
+        directions; columns ``t[s]``, ``command[m/min]``, ``velocity[m/min]``,
+        ``current[A]``, ``position[mm]``, rotary rpm and deg).
+    sweep : polars.DataFrame
+        The constant-velocity sweep, same columns.
+    validation : polars.DataFrame
+        Position-loop trace ``t[s]``, ``setpoint[mm]``, ``position[mm]`` (rotary deg).
+    kp : float
+        K^P of that trace, m/min/mm (rotary rad/min/mrad).
+    kf : float
+        K^F of that trace, unitless.
+    """
+
+    steps: list[pl.DataFrame]
+    sweep: pl.DataFrame
+    validation: pl.DataFrame
+    kp: float
+    kf: float
+
+
 def measured_traces(
     machine: Machine,
     axis: str,
@@ -124,7 +151,7 @@ def measured_traces(
     seed: int = 0,
     kp: float | None = None,
     kf: float = 1.0,
-) -> dict[str, list[pl.DataFrame] | pl.DataFrame]:
+) -> MeasuredTraces:
     """Simulate the identification experiments on ``machine`` and add measurement noise.
 
     Parameters
@@ -145,13 +172,10 @@ def measured_traces(
 
     Returns
     -------
-    dict
-        ``steps``: list of DataFrames (amplitudes of :data:`STEP_FRACTIONS` × V^max,
-        both directions; columns ``t[s]``, ``command[m/min]``,
-        ``velocity[m/min]``, ``current[A]``, ``position[mm]``, rotary rpm and
-        deg); ``sweep``: one DataFrame of the same columns; ``validation``: a
-        position-loop trace ``t[s]``, ``setpoint[mm]``, ``position[mm]`` on the
-        bundled demo setpoints of the axis; ``kp``, ``kf`` of that trace.
+    MeasuredTraces
+        ``steps``, ``sweep`` and ``validation`` traces (columns in
+        :class:`MeasuredTraces`), the validation trace on the bundled demo
+        setpoints of the axis; ``kp``, ``kf`` of that trace.
     """
     rng = np.random.default_rng(seed)
     v_max = machine.axis(axis)["limits"]["v_max"]

@@ -44,6 +44,8 @@ class PathBuilder:
         self.op: list[str | None] = []
         # per arc: entry index, centre, axis n, e1, radius, sweep, axial start, axial rise, u0, rot0
         self._arcs: list[tuple] = []
+        # the program declared inches (G20): the extent check then expects inch-sized travel
+        self.declared_inch = False
 
     def __len__(self) -> int:
         return len(self.lines)

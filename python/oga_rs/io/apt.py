@@ -469,7 +469,7 @@ def read_apt(
                     "ORIGIN shifts the following motion; a non-zero ORIGIN is not supported", path, line
                 )
         elif first in REFUSED_MOTION or major in REFUSED_MOTION:
-            raise ToolpathError(REFUSED_MOTION.get(major, REFUSED_MOTION.get(first)), path, line)
+            raise ToolpathError(REFUSED_MOTION[major if major in REFUSED_MOTION else first], path, line)
         elif first not in KNOWN_IGNORED and major not in KNOWN_IGNORED:
             unknown.setdefault(major, line)
 

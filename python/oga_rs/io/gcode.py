@@ -588,10 +588,10 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None, tilt_axis
                 rot1=rot_now,
                 what=f"G{motion} arc",
             )
-            if feed_mode == 93:
+            if feed_mode == 93 and block_f is not None:  # a G93 block without F was refused above
                 out.feed[-1] = length * block_f / 1000.0
         else:
-            if feed_mode == 93 and not rapid:
+            if feed_mode == 93 and not rapid and block_f is not None:  # a G93 block without F was refused above
                 known = [i for i in range(3) if not (math.isnan(pos[i]) or math.isnan(target[i]))]
                 length = math.sqrt(sum((target[i] - pos[i]) ** 2 for i in known))
                 if length > 0:
@@ -773,7 +773,8 @@ def write_gcode(df: pl.DataFrame, path: Path, *, decimals: int = 6, comments: li
         else np.full(len(x), np.nan)
     )
     rapid = (df["motion"] == "rapid").fill_null(False).to_numpy() if "motion" in df.columns else np.isnan(feed)
-    prev = {"G": None, "X": None, "Y": None, "Z": None, "V": None, "F": None}
+    # the last printed value of each modal word (V: the tool vector's three components)
+    prev: dict[str, str | tuple[str, str, str] | None] = dict.fromkeys(("G", "X", "Y", "Z", "V", "F"))
     n = 0
     for r in range(len(x)):
         words = []

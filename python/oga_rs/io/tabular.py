@@ -70,9 +70,9 @@ def read_csv(
     path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG, travel=None
 ) -> pl.DataFrame:
     try:
-        header = pl.read_csv(path, n_rows=0).columns
+        header = pl.read_csv(os.fspath(path), n_rows=0).columns
         overrides = {c: pl.String for c in (*REQUIRED, "feed", "motion", "operation") if c in header}
-        df = pl.read_csv(path, schema_overrides=overrides, infer_schema_length=None)
+        df = pl.read_csv(os.fspath(path), schema_overrides=overrides, infer_schema_length=None)
     except pl.exceptions.PolarsError as e:
         raise ToolpathError(f"cannot read CSV: {e}", path, None) from e
     line_of = np.arange(len(df), dtype=np.int64) + 2
@@ -89,7 +89,7 @@ def read_parquet(
     path: str | os.PathLike[str], *, reversal_angle: float | None = REVERSAL_ANGLE_DEG, travel=None
 ) -> pl.DataFrame:
     try:
-        df = pl.read_parquet(path)
+        df = pl.read_parquet(os.fspath(path))
     except pl.exceptions.PolarsError as e:
         raise ToolpathError(f"cannot read Parquet: {e}", path, None) from e
     if len(df) == 0:
