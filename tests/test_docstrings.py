@@ -103,3 +103,43 @@ def test_the_checker_sees_a_missing_parameter():
     section = _section(inspect.getdoc(f), "Parameters")
     assert section is not None and _documented_names(section) == {"a"}
     assert _section(inspect.getdoc(f), "Returns") is not None
+
+
+@pytest.mark.parametrize("obj", list(_callables()))
+def test_shared_text_is_filled_in(obj):
+    """Docstrings that take shared parameter text (`oga_rs._docstrings.Shared`) read it in full:
+    no ``%(name)s`` placeholder or ``{field}`` mark of a template is left."""
+    doc = inspect.getdoc(obj) or ""
+    assert "%(" not in doc
+    assert not re.search(r"\{(path|also|listing|suffix|file|input)\}", doc)
+
+
+def test_shared_blocks_indent_as_their_placeholder():
+    """A block lands at its placeholder's indentation, nested blocks too; an unknown name is refused."""
+    from oga_rs._docstrings import Shared
+
+    docs = Shared(
+        x="""
+        x : float
+            Length, mm.
+    """,
+        xy="""
+        %(x)s
+        y : float
+            Width, {unit}.
+    """,
+    )
+
+    @docs.using(unit="mm")
+    def f(x, y):
+        """Area.
+
+        Parameters
+        ----------
+        %(xy)s
+        """
+
+    section = _section(inspect.getdoc(f), "Parameters")
+    assert section == "x : float\n    Length, mm.\ny : float\n    Width, mm."
+    with pytest.raises(KeyError, match="nope"):
+        docs.fill("    %(nope)s\n")

@@ -21,6 +21,8 @@ from importlib import resources
 from importlib.resources.abc import Traversable
 from pathlib import Path
 
+from ._docstrings import Shared
+
 __all__ = [
     "jobs",
     "job_path",
@@ -33,6 +35,35 @@ __all__ = [
     "setpoints",
     "setpoints_path",
 ]
+
+#: Docstring text shared by the listings and look-ups below (``%(listing)s`` etc.).
+_DOCS = Shared(
+    listing="""
+        Returns
+        -------
+        list of str
+            Names accepted by :func:`{path}`{also}.
+    """,
+    bundled_path="""
+        Parameters
+        ----------
+        name : str
+            A name from :func:`{listing}` (``"{suffix}"`` may be given).
+
+        Returns
+        -------
+        pathlib.Path
+            The {file}.
+
+        %(not_bundled)s
+    """,
+    not_bundled="""
+        Raises
+        ------
+        FileNotFoundError
+            ``name`` is not bundled; the message lists the bundled names.
+    """,
+)
 
 #: Suffix of a part's contact-point (CC) companion file next to its CL file.
 _CC_SUFFIX = "_cc.csv"
@@ -64,17 +95,16 @@ def _path(kind: str, name: str, suffix: str, listing: list[str]) -> Path:
     return _EXTRACTED.enter_context(resources.as_file(res))
 
 
+@_DOCS.using(path="part_path", also=", ``oga demo --part`` and ``oga plan``")
 def parts() -> list[str]:
     """Names of the bundled part programs (APT/CL files), sorted.
 
-    Returns
-    -------
-    list of str
-        Names accepted by :func:`part_path`, ``oga demo --part`` and ``oga plan``.
+    %(listing)s
     """
     return _names("parts", ".cl")
 
 
+@_DOCS
 def part_path(name: str, kind: str = "cl") -> Path:
     """Path of a bundled part program, valid for reading.
 
@@ -91,10 +121,7 @@ def part_path(name: str, kind: str = "cl") -> Path:
     pathlib.Path
         The file (extracted to a temporary file for a zipped install).
 
-    Raises
-    ------
-    FileNotFoundError
-        ``name`` is not bundled; the message lists the bundled names.
+    %(not_bundled)s
     """
     if kind not in ("cl", "cc"):
         raise ValueError(f"kind must be 'cl' or 'cc', got {kind!r}")
@@ -107,81 +134,52 @@ def part_path(name: str, kind: str = "cl") -> Path:
     return cc
 
 
+@_DOCS.using(path="machine_path", also=" and ``--machine``")
 def machines() -> list[str]:
     """Names of the bundled machine descriptions (TOML), sorted.
 
-    Returns
-    -------
-    list of str
-        Names accepted by :func:`machine_path` and ``--machine``.
+    %(listing)s
     """
     return _names("machines", ".toml")
 
 
+@_DOCS.using(listing="machines", suffix=".toml", file="machine file")
 def machine_path(name: str) -> Path:
     """Path of a bundled machine TOML (for :meth:`oga_rs.Machine.from_toml`).
 
-    Parameters
-    ----------
-    name : str
-        A name from :func:`machines` (``".toml"`` may be given).
-
-    Returns
-    -------
-    pathlib.Path
-        The machine file.
-
-    Raises
-    ------
-    FileNotFoundError
-        ``name`` is not bundled; the message lists the bundled names.
+    %(bundled_path)s
     """
     return _path("machines", name, ".toml", machines())
 
 
+@_DOCS.using(path="job_path", also=" and ``oga run NAME``")
 def jobs() -> list[str]:
     """Names of the bundled example job files (``oga run``), sorted.
 
-    Returns
-    -------
-    list of str
-        Names accepted by :func:`job_path` and ``oga run NAME``.
+    %(listing)s
     """
     return _names("jobs", ".toml")
 
 
+@_DOCS.using(listing="jobs", suffix=".toml", file="job file")
 def job_path(name: str) -> Path:
     """Path of a bundled example job file; its relative ``part`` paths point at the bundled parts.
 
-    Parameters
-    ----------
-    name : str
-        A name from :func:`jobs` (``".toml"`` may be given).
-
-    Returns
-    -------
-    pathlib.Path
-        The job file.
-
-    Raises
-    ------
-    FileNotFoundError
-        ``name`` is not bundled; the message lists the bundled names.
+    %(bundled_path)s
     """
     return _path("jobs", name, ".toml", jobs())
 
 
+@_DOCS.using(path="setpoints_path", also="")
 def setpoints() -> list[str]:
     """Names of the bundled setpoint tables (Parquet: ``t`` in s, axes in mm / deg).
 
-    Returns
-    -------
-    list of str
-        Names accepted by :func:`setpoints_path`.
+    %(listing)s
     """
     return _names("setpoints", ".parquet")
 
 
+@_DOCS
 def setpoints_path(name: str = "demo_yza") -> Path:
     """Path of a bundled setpoint table.
 
@@ -196,10 +194,7 @@ def setpoints_path(name: str = "demo_yza") -> Path:
     pathlib.Path
         The Parquet file.
 
-    Raises
-    ------
-    FileNotFoundError
-        ``name`` is not bundled; the message lists the bundled names.
+    %(not_bundled)s
     """
     return _path("setpoints", name, ".parquet", setpoints())
 

@@ -36,6 +36,7 @@ import polars as pl
 
 from . import _core
 from .constraints import KINDS, reversal_instants, utilisation
+from .linear import _DOCS as _LINEAR_DOCS
 from .linear import MaxGain, _arr, _float, _int, max_gain
 
 __all__ = [
@@ -59,6 +60,26 @@ __all__ = [
 ]
 
 F64 = npt.NDArray[np.float64]
+
+#: Parameter descriptions shared by the functions below (``%(rst_plant)s`` etc. in their docstrings).
+_DOCS = _LINEAR_DOCS.with_blocks(
+    plant="""
+        a, b : array_like
+            The CARIMA/plant model A(q⁻¹) y = B(q⁻¹) u(t−1), coefficients in q⁻¹
+            (y in mm or deg, u the velocity command in mm/s or deg/s, as (4.10)).
+    """,
+    rst_plant="""
+        rst : RST
+            The controller.
+        %(plant)s
+    """,
+    margin_bounds="""
+        gm_db : float
+            Required gain margin, dB.
+        pm_deg : float
+            Required phase margin, deg.
+    """,
+)
 
 #: λ grid of Ch.4 §3.3.2: [0.0001 : 0.0001 : 0.01].
 THESIS_LAMBDA_GRID: F64 = np.round(np.arange(1, 101) * 1e-4, 12)  # pyright: ignore[reportAssignmentType]
@@ -139,6 +160,7 @@ class RSTMargins(NamedTuple):
     stable: bool
 
 
+@_DOCS
 def design(a: npt.ArrayLike, b: npt.ArrayLike, c: npt.ArrayLike, n1: int, n2: int, nu: int, lam: float) -> RST:
     """GPC synthesis (4.6)–(4.9): the RST controller for the CARIMA model (a, b, c).
 
@@ -149,9 +171,7 @@ def design(a: npt.ArrayLike, b: npt.ArrayLike, c: npt.ArrayLike, n1: int, n2: in
 
     Parameters
     ----------
-    a, b : array_like
-        The CARIMA/plant model A(q⁻¹) y = B(q⁻¹) u(t−1), coefficients in q⁻¹
-        (y in mm or deg, u the velocity command in mm/s or deg/s, as (4.10)).
+    %(plant)s
     c : array_like
         The noise polynomial C(q⁻¹), coefficients in q⁻¹.
     n1, n2 : int
@@ -174,6 +194,7 @@ def design(a: npt.ArrayLike, b: npt.ArrayLike, c: npt.ArrayLike, n1: int, n2: in
     return RST(r, s, t, int(tfp), k, int(dc), dict(a=a_, b=b_, c=c_, n1=n1_, n2=n2_, nu=nu_, lam=lam_))
 
 
+@_DOCS
 def loop(rst: RST, a: npt.ArrayLike, b: npt.ArrayLike) -> tuple[F64, F64]:
     """Open loop broken at the plant input: (num, den) of R·q⁻¹B/(S·A).
 
@@ -182,11 +203,7 @@ def loop(rst: RST, a: npt.ArrayLike, b: npt.ArrayLike) -> tuple[F64, F64]:
 
     Parameters
     ----------
-    rst : RST
-        The controller.
-    a, b : array_like
-        The CARIMA/plant model A(q⁻¹) y = B(q⁻¹) u(t−1), coefficients in q⁻¹
-        (y in mm or deg, u the velocity command in mm/s or deg/s, as (4.10)).
+    %(rst_plant)s
 
     Returns
     -------
@@ -196,18 +213,14 @@ def loop(rst: RST, a: npt.ArrayLike, b: npt.ArrayLike) -> tuple[F64, F64]:
     return _core.gpc_loop_tf(*rst._core_args(), _arr(a, "a"), _arr(b, "b"))
 
 
+@_DOCS
 def margins(rst: RST, a: npt.ArrayLike, b: npt.ArrayLike, dt: float, k_global: float = 1.0) -> RSTMargins:
     """Margins of the RST loop with the global gain K^global (Fig 4.16/4.17).
 
     Parameters
     ----------
-    rst : RST
-        The controller.
-    a, b : array_like
-        The CARIMA/plant model A(q⁻¹) y = B(q⁻¹) u(t−1), coefficients in q⁻¹
-        (y in mm or deg, u the velocity command in mm/s or deg/s, as (4.10)).
-    dt : float
-        Sampling period, s.
+    %(rst_plant)s
+    %(dt)s
     k_global : float
         K^global multiplying the controller output (unitless).
 
@@ -223,6 +236,7 @@ def margins(rst: RST, a: npt.ArrayLike, b: npt.ArrayLike, dt: float, k_global: f
     )
 
 
+@_DOCS
 def max_global_gain(
     rst: RST,
     a: npt.ArrayLike,
@@ -236,17 +250,9 @@ def max_global_gain(
 
     Parameters
     ----------
-    rst : RST
-        The controller.
-    a, b : array_like
-        The CARIMA/plant model A(q⁻¹) y = B(q⁻¹) u(t−1), coefficients in q⁻¹
-        (y in mm or deg, u the velocity command in mm/s or deg/s, as (4.10)).
-    dt : float
-        Sampling period, s.
-    gm_db : float
-        Required gain margin, dB.
-    pm_deg : float
-        Required phase margin, deg.
+    %(rst_plant)s
+    %(dt)s
+    %(margin_bounds)s
     step : float
         Grid step of K^global (unitless).
 
@@ -259,6 +265,7 @@ def max_global_gain(
     return max_gain(num, den, dt, gm_db=gm_db, pm_deg=pm_deg, scale=1.0, step=step)
 
 
+@_DOCS
 def simulate(
     rst: RST,
     a: npt.ArrayLike,
@@ -272,11 +279,7 @@ def simulate(
 
     Parameters
     ----------
-    rst : RST
-        The controller.
-    a, b : array_like
-        The CARIMA/plant model A(q⁻¹) y = B(q⁻¹) u(t−1), coefficients in q⁻¹
-        (y in mm or deg, u the velocity command in mm/s or deg/s, as (4.10)).
+    %(rst_plant)s
     w : array_like
         Setpoint samples for t = 0…n−1, mm or deg (0 before, held at its last
         value after, for the look-ahead of T(q): pad leading zeros to see the
@@ -297,16 +300,13 @@ def simulate(
     )
 
 
+@_DOCS
 def step(rst: RST, a: npt.ArrayLike, b: npt.ArrayLike, n: int, *, k_global: float = 1.0) -> tuple[F64, F64]:
     """Unit-step response of the RST loop.
 
     Parameters
     ----------
-    rst : RST
-        The controller.
-    a, b : array_like
-        The CARIMA/plant model A(q⁻¹) y = B(q⁻¹) u(t−1), coefficients in q⁻¹
-        (y in mm or deg, u the velocity command in mm/s or deg/s, as (4.10)).
+    %(rst_plant)s
     n : int
         Number of samples.
     k_global : float
@@ -320,6 +320,7 @@ def step(rst: RST, a: npt.ArrayLike, b: npt.ArrayLike, n: int, *, k_global: floa
     return simulate(rst, a, b, np.ones(_int(n, "n")), k_global=k_global)
 
 
+@_DOCS
 def lambda_sweep(
     a: npt.ArrayLike,
     b: npt.ArrayLike,
@@ -337,17 +338,14 @@ def lambda_sweep(
 
     Parameters
     ----------
-    a, b : array_like
-        The CARIMA/plant model A(q⁻¹) y = B(q⁻¹) u(t−1), coefficients in q⁻¹
-        (y in mm or deg, u the velocity command in mm/s or deg/s, as (4.10)).
+    %(plant)s
     c : array_like
         C(q⁻¹), coefficients in q⁻¹.
     n1, n2, nu : int
         Horizons, samples.
     lams : array_like, optional
         The λ values (default :data:`THESIS_LAMBDA_GRID`).
-    dt : float
-        Sampling period, s.
+    %(dt)s
 
     Returns
     -------
@@ -452,6 +450,7 @@ def rst_laws(rst, axes) -> dict[str, tuple[F64, F64, F64, int]]:
     return out
 
 
+@_DOCS
 def global_gain_range(
     machine,
     setpoints,
@@ -492,10 +491,7 @@ def global_gain_range(
         Scan step of K^global.
     kglobal_limit : float
         Largest K^global scanned.
-    gm_db : float
-        Required gain margin, dB.
-    pm_deg : float
-        Required phase margin, deg.
+    %(margin_bounds)s
     friction : bool
         Friction in the drive model.
 
@@ -700,6 +696,7 @@ def _mean_abs_um(machine, setpoints, response, tool, tilt_deg, yaw_deg) -> float
     return float(contour_summary(ce)["mean_abs_um"])
 
 
+@_DOCS
 def best_lambda(
     machine,
     setpoints: pl.DataFrame,
@@ -745,10 +742,7 @@ def best_lambda(
         The tool (default ball r = 5 mm).
     tilt_deg, yaw_deg : float
         Tool orientation, deg (tilt 0: the 3-axis part of Ch.4).
-    gm_db : float
-        Required gain margin, dB.
-    pm_deg : float
-        Required phase margin, deg.
+    %(margin_bounds)s
     friction : bool
         Friction in the drive model.
     max_evaluations : int

@@ -31,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _core
+from ._docstrings import Shared
 
 __all__ = [
     "Margins",
@@ -58,6 +59,36 @@ F64 = npt.NDArray[np.float64]
 
 #: K^P in m/min/mm → loop gain in 1/s.
 KP_SCALE = 1000.0 / 60.0
+
+#: Parameter descriptions shared by the functions below (``%(tf)s`` etc. in their docstrings).
+_DOCS = Shared(
+    tf="""
+        num : array_like
+            Numerator coefficients in q⁻¹ (``num[i]`` multiplies q⁻ⁱ).
+        den : array_like
+            Denominator coefficients in q⁻¹, ``den[0] != 0``.
+    """,
+    dt="""
+        dt : float
+            Sampling period, s.
+    """,
+    w="""
+        w : array_like
+            Frequencies, rad/s.
+    """,
+    response="""
+        Parameters
+        ----------
+        %(tf)s
+        n : int
+            Number of samples.
+
+        Returns
+        -------
+        numpy.ndarray
+            The response to {input}, ``n`` samples.
+    """,
+)
 
 
 class Margins(NamedTuple):
@@ -176,6 +207,7 @@ def series(num1: ArrayLike, den1: ArrayLike, num2: ArrayLike, den2: ArrayLike) -
     return _core.linear_series(_arr(num1, "num1"), _arr(den1, "den1"), _arr(num2, "num2"), _arr(den2, "den2"))
 
 
+@_DOCS
 def with_integrator(num: ArrayLike, den: ArrayLike, te: float = 0.006) -> tuple[F64, F64]:
     """Series with the position integrator (3.2), ``te/(1 − q⁻¹)``.
 
@@ -183,10 +215,7 @@ def with_integrator(num: ArrayLike, den: ArrayLike, te: float = 0.006) -> tuple[
 
     Parameters
     ----------
-    num : array_like
-        Numerator coefficients in q⁻¹ (``num[i]`` multiplies q⁻ⁱ).
-    den : array_like
-        Denominator coefficients in q⁻¹, ``den[0] != 0``.
+    %(tf)s
     te : float
         Sampling period, s (6 ms in Ch.3, 1 ms in Ch.4 §3).
 
@@ -237,15 +266,13 @@ def force_integrator(den: ArrayLike, method: str | Sequence[float] = "ls") -> F6
 # ------------------------------------------------------------------ time responses
 
 
+@_DOCS
 def lsim(num: ArrayLike, den: ArrayLike, u: ArrayLike) -> F64:
     """Output of num/den for the input samples ``u``, from rest.
 
     Parameters
     ----------
-    num : array_like
-        Numerator coefficients in q⁻¹ (``num[i]`` multiplies q⁻ⁱ).
-    den : array_like
-        Denominator coefficients in q⁻¹, ``den[0] != 0``.
+    %(tf)s
     u : array_like
         Input samples (any unit).
 
@@ -257,42 +284,20 @@ def lsim(num: ArrayLike, den: ArrayLike, u: ArrayLike) -> F64:
     return _core.linear_lsim(_arr(num, "num"), _arr(den, "den"), _arr(u, "u"))
 
 
+@_DOCS.using(input="a unit step")
 def step_response(num: ArrayLike, den: ArrayLike, n: int) -> F64:
     """Unit-step response, samples 0 … n−1 (step applied at sample 0).
 
-    Parameters
-    ----------
-    num : array_like
-        Numerator coefficients in q⁻¹ (``num[i]`` multiplies q⁻ⁱ).
-    den : array_like
-        Denominator coefficients in q⁻¹, ``den[0] != 0``.
-    n : int
-        Number of samples.
-
-    Returns
-    -------
-    numpy.ndarray
-        The response to a unit step, ``n`` samples.
+    %(response)s
     """
     return _core.linear_step_response(_arr(num, "num"), _arr(den, "den"), _int(n, "n"))
 
 
+@_DOCS.using(input="a unit impulse at sample 0")
 def impulse_response(num: ArrayLike, den: ArrayLike, n: int) -> F64:
     """Unit-impulse response, samples 0 … n−1.
 
-    Parameters
-    ----------
-    num : array_like
-        Numerator coefficients in q⁻¹ (``num[i]`` multiplies q⁻ⁱ).
-    den : array_like
-        Denominator coefficients in q⁻¹, ``den[0] != 0``.
-    n : int
-        Number of samples.
-
-    Returns
-    -------
-    numpy.ndarray
-        The response to a unit impulse at sample 0, ``n`` samples.
+    %(response)s
     """
     return _core.linear_impulse_response(_arr(num, "num"), _arr(den, "den"), _int(n, "n"))
 
@@ -324,19 +329,15 @@ def frequencies(dt: float, n: int = 500, decades: float = 4.0) -> F64:
     return np.logspace(np.log10(wn) - float(decades), np.log10(wn), _int(n, "n", 2))
 
 
+@_DOCS
 def freqresp(num: ArrayLike, den: ArrayLike, dt: float, w: ArrayLike) -> npt.NDArray[np.complex128]:
     """Complex frequency response G(exp(j·w·dt)) at ``w``.
 
     Parameters
     ----------
-    num : array_like
-        Numerator coefficients in q⁻¹ (``num[i]`` multiplies q⁻ⁱ).
-    den : array_like
-        Denominator coefficients in q⁻¹, ``den[0] != 0``.
-    dt : float
-        Sampling period, s.
-    w : array_like
-        Frequencies, rad/s.
+    %(tf)s
+    %(dt)s
+    %(w)s
 
     Returns
     -------
@@ -347,6 +348,7 @@ def freqresp(num: ArrayLike, den: ArrayLike, dt: float, w: ArrayLike) -> npt.NDA
     return re + 1j * im
 
 
+@_DOCS
 def nichols(num: ArrayLike, den: ArrayLike, dt: float, w: ArrayLike) -> tuple[F64, F64]:
     """Black–Nichols data ``(phase_deg, gain_db)`` at ``w``.
 
@@ -355,14 +357,9 @@ def nichols(num: ArrayLike, den: ArrayLike, dt: float, w: ArrayLike) -> tuple[F6
 
     Parameters
     ----------
-    num : array_like
-        Numerator coefficients in q⁻¹ (``num[i]`` multiplies q⁻ⁱ).
-    den : array_like
-        Denominator coefficients in q⁻¹, ``den[0] != 0``.
-    dt : float
-        Sampling period, s.
-    w : array_like
-        Frequencies, rad/s.
+    %(tf)s
+    %(dt)s
+    %(w)s
 
     Returns
     -------
@@ -405,15 +402,13 @@ def is_stable(den: ArrayLike) -> bool:
     return _core.linear_is_stable_poly(_arr(den, "den"))
 
 
+@_DOCS
 def closed_loop_stable(num: ArrayLike, den: ArrayLike, k: float = 1.0) -> bool:
     """Whether the unity negative-feedback loop around k·num/den is stable.
 
     Parameters
     ----------
-    num : array_like
-        Numerator coefficients in q⁻¹ (``num[i]`` multiplies q⁻ⁱ).
-    den : array_like
-        Denominator coefficients in q⁻¹, ``den[0] != 0``.
+    %(tf)s
     k : float
         Loop gain (unitless, multiplies num/den).
 
@@ -425,6 +420,7 @@ def closed_loop_stable(num: ArrayLike, den: ArrayLike, k: float = 1.0) -> bool:
     return _core.linear_closed_loop_stable(_arr(num, "num"), _arr(den, "den"), _float(k, "k"))
 
 
+@_DOCS
 def margin(num: ArrayLike, den: ArrayLike, dt: float) -> Margins:
     """Gain and phase margins of the loop num/den sampled at ``dt``.
 
@@ -433,12 +429,8 @@ def margin(num: ArrayLike, den: ArrayLike, dt: float) -> Margins:
 
     Parameters
     ----------
-    num : array_like
-        Numerator coefficients in q⁻¹ (``num[i]`` multiplies q⁻ⁱ).
-    den : array_like
-        Denominator coefficients in q⁻¹, ``den[0] != 0``.
-    dt : float
-        Sampling period, s.
+    %(tf)s
+    %(dt)s
 
     Returns
     -------
@@ -448,6 +440,7 @@ def margin(num: ArrayLike, den: ArrayLike, dt: float) -> Margins:
     return Margins(*_core.linear_margin(_arr(num, "num"), _arr(den, "den"), _float(dt, "dt")))
 
 
+@_DOCS
 def max_gain(
     num: ArrayLike,
     den: ArrayLike,
@@ -465,12 +458,8 @@ def max_gain(
 
     Parameters
     ----------
-    num : array_like
-        Numerator coefficients in q⁻¹ (``num[i]`` multiplies q⁻ⁱ).
-    den : array_like
-        Denominator coefficients in q⁻¹, ``den[0] != 0``.
-    dt : float
-        Sampling period, s.
+    %(tf)s
+    %(dt)s
     gm_db : float
         Required gain margin, dB (15 in (2.28)).
     pm_deg : float

@@ -26,7 +26,7 @@ from __future__ import annotations
 import json
 import time
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -35,6 +35,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
+from ._docstrings import Shared
 from .contour import Tool, _cutting_of, contour_error, contour_summary, default_window
 from .geometry import polyline_curvature, portions
 from .kinematics import fkt
@@ -82,6 +83,53 @@ BEST_T0_A = {"kp": 1.0, "kf": 0.1, "both": 0.1, "global": 1.0}
 BEST_T0_B = {"kp": 0.05, "kf": 0.001, "both": 0.01, "global": 0.05}
 
 GAIN_CASES = ("kp", "kf", "both", "global")
+
+
+#: Parameter and result descriptions shared by the searches (``%(inputs)s``, ``%(returns)s``, … in their docstrings).
+_DOCS = Shared(
+    target="""
+        machine : Machine
+            The machine (drives, limits, K^P/K^F ranges of Table 3.1).
+        setpoints : polars.DataFrame
+            Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
+    """,
+    gains="""
+        gains : {"kp", "kf", "both", "global"}
+            The tuned gains: case 1, 2, 3 or 4 (a1..a4 / b1..b4).
+    """,
+    pose="""
+        tool : Tool, optional
+            The tool (default ``Tool.ball(5)``, mm).
+        tilt_deg, yaw_deg : float
+            Tool orientation θt, θn of Fig 1.3, deg.
+    """,
+    axes="""
+        axes : sequence of str, optional
+            Simulated axes (default: the moving ones).
+    """,
+    inputs="""
+        %(target)s
+        %(gains)s
+        %(pose)s
+        %(axes)s
+    """,
+    config="""
+        config : OgaConfig
+            Search settings (Table 3.4).
+    """,
+    rst="""
+        rst : RST or mapping, optional
+            Run the GPC/RST position controller of Ch.4 §3 instead of P + FFW
+            (``gains="global"`` only).
+    """,
+    returns="""
+        Returns
+        -------
+        SearchResult
+            The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
+            response, contour errors (mm; metrics in µm) and bookkeeping.
+    """,
+)
 
 
 @dataclass(frozen=True)
@@ -574,6 +622,7 @@ def _finish(
 
 
 # ----------------------------------------------------------------- searches
+@_DOCS
 def best_fixed(
     machine: Machine,
     setpoints: pl.DataFrame,
@@ -604,14 +653,8 @@ def best_fixed(
 
     Parameters
     ----------
-    machine : Machine
-        The machine (drives, limits, K^P/K^F ranges of Table 3.1).
-    setpoints : polars.DataFrame
-        Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
-    tool : Tool, optional
-        The tool (default ``Tool.ball(5)``, mm).
-    tilt_deg, yaw_deg : float
-        Tool orientation θt, θn of Fig 1.3, deg.
+    %(target)s
+    %(pose)s
     axes : sequence of str, optional
         Simulated axes (default: the moving ones, span > ``MOVING_TOL``).
     dkp : float
@@ -628,11 +671,7 @@ def best_fixed(
     config : OgaConfig
         Search settings (Table 3.4; ``fallback`` applies).
 
-    Returns
-    -------
-    SearchResult
-        The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
-        response, contour errors (mm; metrics in µm) and bookkeeping.
+    %(returns)s
 
     Warns
     -----
@@ -755,23 +794,10 @@ def _gap_summary(rows: Sequence[tuple[int, float, float, float]], lengths: Mappi
     }
 
 
-def _run_oga(
-    method,
-    machine,
-    setpoints,
-    gains,
-    tool,
-    tilt_deg,
-    yaw_deg,
-    axes,
-    fixed_axes,
-    initial_kp,
-    initial_kf,
-    config,
-    rst=None,
-):
-    """One OGA search, or the T0 sweep of Table 3.8 with ``config.t0 == "sweep"``;
-    then ``vs_initial``, the warning and the fallback (on the sweep's best)."""
+def _run_oga(method: str, config: OgaConfig, search_with: Callable[[OgaConfig], tuple[SearchResult, tuple]]):
+    """One OGA search (``search_with(config)``), or the T0 sweep of Table 3.8 with
+    ``config.t0 == "sweep"`` (one search per T0); then ``vs_initial``, the
+    warning and the fallback (on the sweep's best)."""
     t0 = config.t0
     if isinstance(t0, str):
         if t0 != "sweep":
@@ -779,21 +805,7 @@ def _run_oga(
         t_start = time.perf_counter()
         runs = []
         for i, value in enumerate(SWEEP_T0[method], start=1):
-            res, initial = _search_oga(
-                method,
-                machine,
-                setpoints,
-                gains,
-                tool,
-                tilt_deg,
-                yaw_deg,
-                axes,
-                fixed_axes,
-                initial_kp,
-                initial_kf,
-                replace(config, t0=value),
-                rst,
-            )
+            res, initial = search_with(replace(config, t0=value))
             runs.append((f"R{method}{i}", value, res))
         # Best mean |ε_C|; ties to the earlier T0 of Table 3.8.
         best = min(range(len(runs)), key=lambda i: (runs[i][2].mean_abs_um, i))
@@ -816,21 +828,7 @@ def _run_oga(
         return _against_initial(res, initial, config.fallback, stacklevel=4)
     if t0 is not None and not isinstance(t0, (int, float)):
         raise ValueError(f'`t0` must be a number in (0, 1] or "sweep" (Table 3.8), got {t0!r}')
-    res, initial = _search_oga(
-        method,
-        machine,
-        setpoints,
-        gains,
-        tool,
-        tilt_deg,
-        yaw_deg,
-        axes,
-        fixed_axes,
-        initial_kp,
-        initial_kf,
-        config,
-        rst,
-    )
+    res, initial = search_with(config)
     return _against_initial(res, initial, config.fallback, stacklevel=4)
 
 
@@ -1019,152 +1017,92 @@ def _controller_record(rst, axes) -> dict[str, Any]:
     }
 
 
-def oga_a(
-    machine: Machine,
-    setpoints: pl.DataFrame,
-    gains: str = "kf",
-    tool: Tool | None = None,
-    tilt_deg: float = 5.0,
-    yaw_deg: float = 0.0,
-    axes: Sequence[str] | None = None,
-    *,
-    fixed_axes: Sequence[str] = (),
-    initial_kp: Mapping[str, float] | None = None,
-    initial_kf: Mapping[str, float] | None = None,
-    config: OgaConfig = OgaConfig(),
-    rst: Any = None,
-) -> SearchResult:
+#: The parameters, result and warning of OGA(a) and OGA(b) (one text for both).
+_OGA_DOC = _DOCS.fill("""
+    Parameters
+    ----------
+    %(inputs)s
+    fixed_axes : sequence of str
+        Axes that keep their initial gains.
+    initial_kp, initial_kf : mapping of str to float, optional
+        Initial gains (2.45), K^P in m/min/mm (rotary rad/min/mrad), K^F
+        unitless; absent axes take Table 3.2's (else the machine's nominal ones).
+    %(config)s
+    %(rst)s
+
+    %(returns)s
+
+    Warns
+    -----
+    WorseThanInitialWarning
+        When the result's mean |ε_C| (µm) is above that of its initial gains
+        (``config.fallback=True`` then returns the initial schedule).
+    """)
+
+
+def _oga_variant(variant: str, default_gains: str, summary: str):
+    """The public function of OGA(``variant``): one signature and one docstring
+    for both variants, which differ in the search and the default gains case."""
+
+    def search(
+        machine: Machine,
+        setpoints: pl.DataFrame,
+        gains: str = default_gains,
+        tool: Tool | None = None,
+        tilt_deg: float = 5.0,
+        yaw_deg: float = 0.0,
+        axes: Sequence[str] | None = None,
+        *,
+        fixed_axes: Sequence[str] = (),
+        initial_kp: Mapping[str, float] | None = None,
+        initial_kf: Mapping[str, float] | None = None,
+        config: OgaConfig = OgaConfig(),
+        rst: Any = None,
+    ) -> SearchResult:
+        def search_with(cfg: OgaConfig) -> tuple[SearchResult, tuple]:
+            return _search_oga(
+                variant,
+                machine,
+                setpoints,
+                gains,
+                tool,
+                tilt_deg,
+                yaw_deg,
+                axes,
+                tuple(fixed_axes),
+                initial_kp,
+                initial_kf,
+                cfg,
+                rst,
+            )
+
+        return _run_oga(variant, config, search_with)
+
+    search.__name__ = search.__qualname__ = f"oga_{variant}"
+    search.__doc__ = summary + _OGA_DOC
+    return search
+
+
+oga_a = _oga_variant(
+    "a",
+    "kf",
     """OGA(a) (§2.3.6.1): Algorithm 1 horizons from the reference curvature,
     template (2.46)-(2.49) with k_l, amplitude grid U_a (2.51) with p0 and T0.
     ``rst``: run the GPC/RST position controller instead of P + FFW (gains="global" only).
+""",
+)
 
-    Parameters
-    ----------
-    machine : Machine
-        The machine (drives, limits, K^P/K^F ranges of Table 3.1).
-    setpoints : polars.DataFrame
-        Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
-    gains : {"kp", "kf", "both", "global"}
-        The tuned gains: case 1, 2, 3 or 4 (a1..a4 / b1..b4).
-    tool : Tool, optional
-        The tool (default ``Tool.ball(5)``, mm).
-    tilt_deg, yaw_deg : float
-        Tool orientation θt, θn of Fig 1.3, deg.
-    axes : sequence of str, optional
-        Simulated axes (default: the moving ones).
-    fixed_axes : sequence of str
-        Axes that keep their initial gains.
-    initial_kp, initial_kf : mapping of str to float, optional
-        Initial gains (2.45), K^P in m/min/mm (rotary rad/min/mrad), K^F
-        unitless; absent axes take Table 3.2's (else the machine's nominal ones).
-    config : OgaConfig
-        Search settings (Table 3.4).
-    rst : RST or mapping, optional
-        Run the GPC/RST position controller of Ch.4 §3 instead of P + FFW
-        (``gains="global"`` only).
-
-    Returns
-    -------
-    SearchResult
-        The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
-        response, contour errors (mm; metrics in µm) and bookkeeping.
-
-    Warns
-    -----
-    WorseThanInitialWarning
-        When the result's mean |ε_C| (µm) is above that of its initial gains
-        (``config.fallback=True`` then returns the initial schedule).
-    """
-    return _run_oga(
-        "a",
-        machine,
-        setpoints,
-        gains,
-        tool,
-        tilt_deg,
-        yaw_deg,
-        axes,
-        tuple(fixed_axes),
-        initial_kp,
-        initial_kf,
-        config,
-        rst,
-    )
-
-
-def oga_b(
-    machine: Machine,
-    setpoints: pl.DataFrame,
-    gains: str = "both",
-    tool: Tool | None = None,
-    tilt_deg: float = 5.0,
-    yaw_deg: float = 0.0,
-    axes: Sequence[str] | None = None,
-    *,
-    fixed_axes: Sequence[str] = (),
-    initial_kp: Mapping[str, float] | None = None,
-    initial_kf: Mapping[str, float] | None = None,
-    config: OgaConfig = OgaConfig(),
-    rst: Any = None,
-) -> SearchResult:
+oga_b = _oga_variant(
+    "b",
+    "both",
     """OGA(b) (§2.3.6.2): fixed horizon N, first-step candidates W_a (2.60),
     keep the first gain (2.61), recede by one sample.
     ``rst``: run the GPC/RST position controller instead of P + FFW (gains="global" only).
-
-    Parameters
-    ----------
-    machine : Machine
-        The machine (drives, limits, K^P/K^F ranges of Table 3.1).
-    setpoints : polars.DataFrame
-        Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
-    gains : {"kp", "kf", "both", "global"}
-        The tuned gains: case 1, 2, 3 or 4 (a1..a4 / b1..b4).
-    tool : Tool, optional
-        The tool (default ``Tool.ball(5)``, mm).
-    tilt_deg, yaw_deg : float
-        Tool orientation θt, θn of Fig 1.3, deg.
-    axes : sequence of str, optional
-        Simulated axes (default: the moving ones).
-    fixed_axes : sequence of str
-        Axes that keep their initial gains.
-    initial_kp, initial_kf : mapping of str to float, optional
-        Initial gains (2.45), K^P in m/min/mm (rotary rad/min/mrad), K^F
-        unitless; absent axes take Table 3.2's (else the machine's nominal ones).
-    config : OgaConfig
-        Search settings (Table 3.4).
-    rst : RST or mapping, optional
-        Run the GPC/RST position controller of Ch.4 §3 instead of P + FFW
-        (``gains="global"`` only).
-
-    Returns
-    -------
-    SearchResult
-        The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
-        response, contour errors (mm; metrics in µm) and bookkeeping.
-
-    Warns
-    -----
-    WorseThanInitialWarning
-        When the result's mean |ε_C| (µm) is above that of its initial gains
-        (``config.fallback=True`` then returns the initial schedule).
-    """
-    return _run_oga(
-        "b",
-        machine,
-        setpoints,
-        gains,
-        tool,
-        tilt_deg,
-        yaw_deg,
-        axes,
-        tuple(fixed_axes),
-        initial_kp,
-        initial_kf,
-        config,
-        rst,
-    )
+""",
+)
 
 
+@_DOCS
 def fixed(
     machine: Machine,
     setpoints: pl.DataFrame,
@@ -1185,32 +1123,18 @@ def fixed(
 
     Parameters
     ----------
-    machine : Machine
-        The machine (drives, limits, K^P/K^F ranges of Table 3.1).
-    setpoints : polars.DataFrame
-        Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
+    %(target)s
     kp, kf : mapping of str to float, optional
         The fixed gains, K^P in m/min/mm (rotary rad/min/mrad), K^F unitless;
         absent axes take Table 3.2's (else the machine's nominal ones).
-    tool : Tool, optional
-        The tool (default ``Tool.ball(5)``, mm).
-    tilt_deg, yaw_deg : float
-        Tool orientation θt, θn of Fig 1.3, deg.
-    axes : sequence of str, optional
-        Simulated axes (default: the moving ones).
-    config : OgaConfig
-        Search settings (Table 3.4).
-    rst : RST or mapping, optional
-        Run the GPC/RST position controller of Ch.4 §3 instead of P + FFW
-        (``gains="global"`` only).
+    %(pose)s
+    %(axes)s
+    %(config)s
+    %(rst)s
     kglobal : float
         Constant K^global after the RST controller (unitless).
 
-    Returns
-    -------
-    SearchResult
-        The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
-        response, contour errors (mm; metrics in µm) and bookkeeping.
+    %(returns)s
     """
     tool = tool or Tool.ball(5.0)
     q = _joints(setpoints, machine.axes)
@@ -1264,6 +1188,7 @@ def fixed(
     )
 
 
+@_DOCS
 def optimise(
     machine: Machine,
     setpoints: pl.DataFrame,
@@ -1349,18 +1274,7 @@ def optimise(
 
     Parameters
     ----------
-    machine : Machine
-        The machine (drives, limits, K^P/K^F ranges of Table 3.1).
-    setpoints : polars.DataFrame
-        Planned joint setpoints: ``t`` (s, uniform) and ``X, Y, Z`` (mm), ``A, C`` (deg).
-    gains : {"kp", "kf", "both", "global"}
-        The tuned gains: case 1, 2, 3 or 4 (a1..a4 / b1..b4).
-    tool : Tool, optional
-        The tool (default ``Tool.ball(5)``, mm).
-    tilt_deg, yaw_deg : float
-        Tool orientation θt, θn of Fig 1.3, deg.
-    axes : sequence of str, optional
-        Simulated axes (default: the moving ones).
+    %(inputs)s
     warm_start : SearchResult, optional
         The base schedule (default: Table 3.2's gains).
     knots : int
@@ -1401,14 +1315,9 @@ def optimise(
         Weight of the smoothness penalty (unitless).
     fixed_axes : sequence of str
         Axes that keep the warm start's gains.
-    config : OgaConfig
-        Search settings (Table 3.4).
+    %(config)s
 
-    Returns
-    -------
-    SearchResult
-        The schedule (K^P m/min/mm, K^F and K^global unitless per sample), the
-        response, contour errors (mm; metrics in µm) and bookkeeping.
+    %(returns)s
     """
     if gains not in GAIN_CASES:
         raise ValueError(f"`gains` must be one of {GAIN_CASES}, got {gains!r}")
