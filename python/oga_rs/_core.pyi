@@ -80,23 +80,17 @@ def linear_identify_arx(u: _F64, y: _F64, na: int, nb: int, delay: int) -> tuple
 def linear_force_integrator(den: _F64, weights: _F64 | None = None) -> _F64: ...
 
 # ---------------------------------------------------------------- gpc (rust/src/bindings/gpc.rs)
-# An RST controller crosses as (r, s, t, t_first_power).
+# An RST controller crosses as one tuple (r, s, t, t_first_power).
+_Rst = tuple[_F64, _F64, _F64, int]
 
 def gpc_design(
     a: _F64, b: _F64, c: _F64, n1: int, n2: int, nu: int, lam: float
 ) -> tuple[_F64, _F64, _F64, int, _F64, int]: ...
-def gpc_loop_tf(r: _F64, s: _F64, t: _F64, t_first_power: int, a: _F64, b: _F64) -> tuple[_F64, _F64]: ...
-def gpc_margins(
-    r: _F64, s: _F64, t: _F64, t_first_power: int, a: _F64, b: _F64, dt: float, k_global: float
-) -> tuple[float, float, float, float, bool]: ...
-def gpc_closed_loop_stable(
-    r: _F64, s: _F64, t: _F64, t_first_power: int, a: _F64, b: _F64, k_global: float
-) -> bool: ...
+def gpc_loop_tf(rst: _Rst, a: _F64, b: _F64) -> tuple[_F64, _F64]: ...
+def gpc_margins(rst: _Rst, a: _F64, b: _F64, dt: float, k_global: float) -> tuple[float, float, float, float, bool]: ...
+def gpc_closed_loop_stable(rst: _Rst, a: _F64, b: _F64, k_global: float) -> bool: ...
 def gpc_simulate(
-    r: _F64,
-    s: _F64,
-    t: _F64,
-    t_first_power: int,
+    rst: _Rst,
     a: _F64,
     b: _F64,
     w: _F64,

@@ -210,7 +210,7 @@ def loop(rst: RST, a: npt.ArrayLike, b: npt.ArrayLike) -> tuple[F64, F64]:
     num, den : numpy.ndarray
         The open loop, coefficients in q⁻¹ (unitless loop gain).
     """
-    return _core.gpc_loop_tf(*rst._core_args(), _arr(a, "a"), _arr(b, "b"))
+    return _core.gpc_loop_tf(rst._core_args(), _arr(a, "a"), _arr(b, "b"))
 
 
 @_DOCS
@@ -230,9 +230,7 @@ def margins(rst: RST, a: npt.ArrayLike, b: npt.ArrayLike, dt: float, k_global: f
         Gain margin (dB), phase margin (deg), crossover frequencies (rad/s), closed-loop stability.
     """
     return RSTMargins(
-        *_core.gpc_margins(
-            *rst._core_args(), _arr(a, "a"), _arr(b, "b"), _float(dt, "dt"), _float(k_global, "k_global")
-        )
+        *_core.gpc_margins(rst._core_args(), _arr(a, "a"), _arr(b, "b"), _float(dt, "dt"), _float(k_global, "k_global"))
     )
 
 
@@ -296,7 +294,7 @@ def simulate(
     """
     d = None if d_in is None else _arr(d_in, "d_in")
     return _core.gpc_simulate(
-        *rst._core_args(), _arr(a, "a"), _arr(b, "b"), _arr(w, "w"), _float(k_global, "k_global"), d
+        rst._core_args(), _arr(a, "a"), _arr(b, "b"), _arr(w, "w"), _float(k_global, "k_global"), d
     )
 
 

@@ -1,5 +1,5 @@
-//! Bindings of `crate::gpc`. An RST controller crosses as its three
-//! coefficient arrays plus `t_first_power`.
+//! Bindings of `crate::gpc`. An RST controller crosses as one tuple
+//! [`RstArg`]: its three coefficient arrays plus `t_first_power`.
 
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
@@ -8,13 +8,11 @@ use super::guard;
 use super::linear::{arr, vec, Arr};
 use crate::gpc::{self, Rst};
 
-fn rst_from(
-    r: &PyReadonlyArray1<'_, f64>,
-    s: &PyReadonlyArray1<'_, f64>,
-    t: &PyReadonlyArray1<'_, f64>,
-    t_first_power: i32,
-) -> Rst {
-    Rst { r: vec(r), s: vec(s), t: vec(t), t_first_power, k: Vec::new(), delta_cancelled: 0 }
+/// An RST law as Python passes it: `(r, s, t, t_first_power)` (`gpc.RST._core_args`).
+pub(super) type RstArg<'py> = (PyReadonlyArray1<'py, f64>, PyReadonlyArray1<'py, f64>, PyReadonlyArray1<'py, f64>, i32);
+
+fn rst_from((r, s, t, t_first_power): &RstArg<'_>) -> Rst {
+    Rst { r: vec(r), s: vec(s), t: vec(t), t_first_power: *t_first_power, k: Vec::new(), delta_cancelled: 0 }
 }
 
 #[pyfunction]
@@ -35,36 +33,28 @@ fn gpc_design<'py>(
 }
 
 #[pyfunction]
-#[allow(clippy::too_many_arguments)]
 fn gpc_loop_tf<'py>(
     py: Python<'py>,
-    r: PyReadonlyArray1<'py, f64>,
-    s: PyReadonlyArray1<'py, f64>,
-    t: PyReadonlyArray1<'py, f64>,
-    t_first_power: i32,
+    rst: RstArg<'py>,
     a: PyReadonlyArray1<'py, f64>,
     b: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<(Arr<'py>, Arr<'py>)> {
-    let rst = rst_from(&r, &s, &t, t_first_power);
+    let rst = rst_from(&rst);
     let (a, b) = (vec(&a), vec(&b));
     let (n, d) = guard(move || gpc::loop_tf(&rst, &a, &b))?;
     Ok((arr(py, n), arr(py, d)))
 }
 
 #[pyfunction]
-#[allow(clippy::too_many_arguments)]
 fn gpc_margins<'py>(
     py: Python<'py>,
-    r: PyReadonlyArray1<'py, f64>,
-    s: PyReadonlyArray1<'py, f64>,
-    t: PyReadonlyArray1<'py, f64>,
-    t_first_power: i32,
+    rst: RstArg<'py>,
     a: PyReadonlyArray1<'py, f64>,
     b: PyReadonlyArray1<'py, f64>,
     dt: f64,
     k_global: f64,
 ) -> PyResult<(f64, f64, f64, f64, bool)> {
-    let rst = rst_from(&r, &s, &t, t_first_power);
+    let rst = rst_from(&rst);
     let (a, b) = (vec(&a), vec(&b));
     py.allow_threads(move || {
         guard(move || {
@@ -76,37 +66,29 @@ fn gpc_margins<'py>(
 }
 
 #[pyfunction]
-#[allow(clippy::too_many_arguments)]
 fn gpc_closed_loop_stable(
-    r: PyReadonlyArray1<'_, f64>,
-    s: PyReadonlyArray1<'_, f64>,
-    t: PyReadonlyArray1<'_, f64>,
-    t_first_power: i32,
+    rst: RstArg<'_>,
     a: PyReadonlyArray1<'_, f64>,
     b: PyReadonlyArray1<'_, f64>,
     k_global: f64,
 ) -> PyResult<bool> {
-    let rst = rst_from(&r, &s, &t, t_first_power);
+    let rst = rst_from(&rst);
     let (a, b) = (vec(&a), vec(&b));
     guard(move || Ok(crate::linear::is_stable_poly(&gpc::closed_loop_poly(&rst, &a, &b, k_global)?)))
 }
 
 #[pyfunction]
-#[pyo3(signature = (r, s, t, t_first_power, a, b, w, k_global=1.0, d_in=None))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (rst, a, b, w, k_global=1.0, d_in=None))]
 fn gpc_simulate<'py>(
     py: Python<'py>,
-    r: PyReadonlyArray1<'py, f64>,
-    s: PyReadonlyArray1<'py, f64>,
-    t: PyReadonlyArray1<'py, f64>,
-    t_first_power: i32,
+    rst: RstArg<'py>,
     a: PyReadonlyArray1<'py, f64>,
     b: PyReadonlyArray1<'py, f64>,
     w: PyReadonlyArray1<'py, f64>,
     k_global: f64,
     d_in: Option<PyReadonlyArray1<'py, f64>>,
 ) -> PyResult<(Arr<'py>, Arr<'py>)> {
-    let rst = rst_from(&r, &s, &t, t_first_power);
+    let rst = rst_from(&rst);
     let (a, b, w) = (vec(&a), vec(&b), vec(&w));
     let d = d_in.as_ref().map(vec);
     let (y, u) = py.allow_threads(move || guard(move || gpc::simulate(&rst, &a, &b, &w, k_global, d.as_deref())))?;

@@ -1,7 +1,7 @@
 //! Search bindings: best fixed gains, OGA(a), OGA(b). Arrays in, dict out,
 //! GIL released for the whole search.
 
-use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -82,8 +82,8 @@ fn tuned_of(s: &str) -> crate::Result<Tuned> {
     }
 }
 
-/// One RST law per axis: (r, s, t, t_first_power).
-type RstArgs<'py> = Vec<(PyReadonlyArray1<'py, f64>, PyReadonlyArray1<'py, f64>, PyReadonlyArray1<'py, f64>, i32)>;
+/// One RST law per axis.
+type RstArgs<'py> = Vec<super::gpc::RstArg<'py>>;
 
 /// OGA(a) (`method="a"`, horizon `starts`, `k_l`) or OGA(b) (`method="b"`, `horizon`)
 /// on the P + FFW loop, or with `rst` (one law per axis) on the RST loop of Fig 4.15.
