@@ -62,6 +62,55 @@ pub enum Tuned {
     Global,
 }
 
+impl Tuned {
+    pub const ALL: [Tuned; 5] = [Tuned::None, Tuned::Kp, Tuned::Kf, Tuned::Both, Tuned::Global];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Tuned::None => "none",
+            Tuned::Kp => "kp",
+            Tuned::Kf => "kf",
+            Tuned::Both => "both",
+            Tuned::Global => "global",
+        }
+    }
+}
+
+impl std::str::FromStr for Tuned {
+    type Err = OgaError;
+    fn from_str(s: &str) -> Result<Tuned> {
+        Tuned::ALL.into_iter().find(|t| t.as_str() == s).ok_or_else(|| {
+            OgaError::input("tuned", format!("unknown gain selection {s:?} (kp, kf, both, global, none)"))
+        })
+    }
+}
+
+/// The variant of the search: OGA(a) (§2.3.6.1) or OGA(b) (§2.3.6.2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    A,
+    B,
+}
+
+impl Method {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Method::A => "a",
+            Method::B => "b",
+        }
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = OgaError;
+    fn from_str(s: &str) -> Result<Method> {
+        [Method::A, Method::B]
+            .into_iter()
+            .find(|m| m.as_str() == s)
+            .ok_or_else(|| OgaError::input("method", format!("unknown method {s:?} (a or b)")))
+    }
+}
+
 /// One simulated axis of a search.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SearchAxis {
@@ -1142,6 +1191,20 @@ mod tests {
         }
         let e = "beam".parse::<Combination>().unwrap_err().to_string();
         assert!(e.contains("combination") && e.contains("beam"), "{e}");
+    }
+
+    #[test]
+    fn tuned_and_method_names_parse_and_unknown_ones_name_the_field() {
+        for t in Tuned::ALL {
+            assert_eq!(t.as_str().parse::<Tuned>().unwrap(), t);
+        }
+        for m in [Method::A, Method::B] {
+            assert_eq!(m.as_str().parse::<Method>().unwrap(), m);
+        }
+        let e = "kg".parse::<Tuned>().unwrap_err().to_string();
+        assert!(e.contains("tuned") && e.contains("\"kg\""), "{e}");
+        let e = "c".parse::<Method>().unwrap_err().to_string();
+        assert!(e.contains("method") && e.contains("\"c\""), "{e}");
     }
 
     #[test]

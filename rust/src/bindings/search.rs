@@ -15,7 +15,7 @@ use crate::drive::{DriveOptions, Gains};
 use crate::errors::OgaError;
 use crate::machine::AxisId;
 use crate::objective::ContourObjective;
-use crate::oga::{oga_a, oga_a_loops, oga_b, oga_b_loops, Combination, Decide, Grid, Mode, SearchAxis, Tuned};
+use crate::oga::{oga_a, oga_a_loops, oga_b, oga_b_loops, Combination, Decide, Grid, Method, Mode, SearchAxis, Tuned};
 use crate::optimise::{optimise, OptimiseConfig, Placement, Rule, Term};
 use crate::position_controller::RstLaw;
 
@@ -47,7 +47,7 @@ fn parse_axes(
     tuned: &[String],
 ) -> PyResult<(Vec<AxisId>, Vec<Tuned>)> {
     let ids = axes.iter().map(|a| machine.axis_id(a)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
-    let tunes = tuned.iter().map(|t| tuned_of(t)).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
+    let tunes = tuned.iter().map(|t| t.parse()).collect::<crate::Result<_>>().map_err(super::to_py_err)?;
     Ok((ids, tunes))
 }
 
@@ -69,17 +69,6 @@ fn schedule_dict<'py>(
         d.set_item(key, v.into_iter().map(|a| a.into_pyarray(py)).collect::<Vec<_>>())?;
     }
     Ok(d)
-}
-
-fn tuned_of(s: &str) -> crate::Result<Tuned> {
-    match s {
-        "none" => Ok(Tuned::None),
-        "kp" => Ok(Tuned::Kp),
-        "kf" => Ok(Tuned::Kf),
-        "both" => Ok(Tuned::Both),
-        "global" => Ok(Tuned::Global),
-        _ => Err(OgaError::input("tuned", format!("unknown gain selection {s:?} (kp, kf, both, global, none)"))),
-    }
 }
 
 /// One RST law per axis.
@@ -183,16 +172,16 @@ fn search_oga<'py>(
                     .zip(laws)
                     .map(|(a, law)| Ok(RstLoop { drive: AxisDrive::new(&m, a.axis, te, options)?, law }))
                     .collect::<crate::Result<_>>()?;
-                return match method.as_str() {
-                    "a" => oga_a_loops(&m, &loops, &x_ref, &q, &search_axes, grid, &starts, k_l, &objective, mode),
-                    "b" => oga_b_loops(&m, &loops, &x_ref, &q, &search_axes, grid, horizon, &objective, mode),
-                    other => Err(OgaError::input("method", format!("unknown method {other:?} (a or b)"))),
+                return match method.parse::<Method>()? {
+                    Method::A => {
+                        oga_a_loops(&m, &loops, &x_ref, &q, &search_axes, grid, &starts, k_l, &objective, mode)
+                    }
+                    Method::B => oga_b_loops(&m, &loops, &x_ref, &q, &search_axes, grid, horizon, &objective, mode),
                 };
             }
-            match method.as_str() {
-                "a" => oga_a(&m, te, &x_ref, &q, &search_axes, grid, &starts, k_l, &objective, options, mode),
-                "b" => oga_b(&m, te, &x_ref, &q, &search_axes, grid, horizon, &objective, options, mode),
-                other => Err(OgaError::input("method", format!("unknown method {other:?} (a or b)"))),
+            match method.parse::<Method>()? {
+                Method::A => oga_a(&m, te, &x_ref, &q, &search_axes, grid, &starts, k_l, &objective, options, mode),
+                Method::B => oga_b(&m, te, &x_ref, &q, &search_axes, grid, horizon, &objective, options, mode),
             }
         })
     })?;
@@ -353,23 +342,9 @@ fn search_optimise<'py>(
             lambda_f: 0.0,
         })
         .collect();
-    let bad = |field: &str, msg: String| super::to_py_err(OgaError::input(field, msg));
-    let placement = match placement {
-        "arc" => Placement::Arc,
-        "time" => Placement::Time,
-        other => return Err(bad("placement", format!("must be \"arc\" or \"time\", got {other:?}"))),
-    };
-    let rule = match rule {
-        "per_sample" => Rule::PerSample { neighbourhood },
-        "reversal" => Rule::Reversal,
-        "whole" => Rule::Whole,
-        other => return Err(bad("rule", format!("must be \"per_sample\", \"reversal\" or \"whole\", got {other:?}"))),
-    };
-    let term = match objective {
-        "mean_abs" => Term::MeanAbs,
-        "mean_square" => Term::MeanSquare,
-        other => return Err(bad("objective", format!("must be \"mean_abs\" or \"mean_square\", got {other:?}"))),
-    };
+    let placement: Placement = placement.parse().map_err(super::to_py_err)?;
+    let rule = Rule::from_name(rule, neighbourhood).map_err(super::to_py_err)?;
+    let term: Term = objective.parse().map_err(super::to_py_err)?;
     let x_ref = axis_columns(&ids, &q);
     let m = machine.inner.clone();
     let r = reference.inner.clone();

@@ -2,6 +2,11 @@
 //! before the fast loop of [`super::AxisDrive::velocity_step`] regrouped them:
 //! the reference that bounds what the regrouping changes (tests: ≤ 1e-12 mm)
 //! and the baseline of its speed-up (examples/bench_drive.rs, same process).
+//!
+//! The steps the fast loop did not regroup (velocity PI, compensation pulse,
+//! clamp, anti-windup, sliding friction) are repeated here on purpose, so
+//! that the reference reads as one function in the order of the equations and
+//! stays what it is when the fast loop changes; `duplicates` lists the pair.
 
 use super::{AxisDrive, AxisInput, CurrentSink, CurrentStats, DriveOptions, DriveState, Gains};
 use crate::errors::Result;

@@ -63,6 +63,25 @@ pub enum Placement {
     Time,
 }
 
+impl Placement {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Placement::Arc => "arc",
+            Placement::Time => "time",
+        }
+    }
+}
+
+impl std::str::FromStr for Placement {
+    type Err = OgaError;
+    fn from_str(s: &str) -> Result<Placement> {
+        [Placement::Arc, Placement::Time]
+            .into_iter()
+            .find(|p| p.as_str() == s)
+            .ok_or_else(|| OgaError::input("placement", format!("must be \"arc\" or \"time\", got {s:?}")))
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OptimiseConfig {
     /// Initial knots per gain (≥ 1).
@@ -976,6 +995,27 @@ mod tests {
     use crate::machine::AxisId;
     use crate::objective::ContourObjective;
     use crate::tool::Tool;
+
+    #[test]
+    fn option_names_parse_and_unknown_ones_name_the_field() {
+        for p in [Placement::Arc, Placement::Time] {
+            assert_eq!(p.as_str().parse::<Placement>().unwrap(), p);
+        }
+        for t in [Term::MeanAbs, Term::MeanSquare] {
+            assert_eq!(t.as_str().parse::<Term>().unwrap(), t);
+        }
+        for r in [Rule::PerSample { neighbourhood: 3 }, Rule::Reversal, Rule::Whole] {
+            assert_eq!(Rule::from_name(r.as_str(), 3).unwrap(), r);
+        }
+        for (e, field) in [
+            ("knot".parse::<Placement>().unwrap_err(), "placement"),
+            ("max".parse::<Term>().unwrap_err(), "objective"),
+            (Rule::from_name("local", 0).unwrap_err(), "rule"),
+        ] {
+            let e = e.to_string();
+            assert!(e.contains(field), "{e}");
+        }
+    }
 
     /// A Y–Z loop with a Z reversal, from rest to rest, at Te = 6 ms.
     struct Case {

@@ -36,6 +36,30 @@ pub enum Rule {
     Whole,
 }
 
+impl Rule {
+    /// The name of the rule's kind (the Python option).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Rule::PerSample { .. } => "per_sample",
+            Rule::Reversal => "reversal",
+            Rule::Whole => "whole",
+        }
+    }
+
+    /// The rule named `name`; `neighbourhood` is the window of `"per_sample"`.
+    pub fn from_name(name: &str, neighbourhood: usize) -> crate::errors::Result<Rule> {
+        [Rule::PerSample { neighbourhood }, Rule::Reversal, Rule::Whole]
+            .into_iter()
+            .find(|r| r.as_str() == name)
+            .ok_or_else(|| {
+                crate::errors::OgaError::input(
+                    "rule",
+                    format!("must be \"per_sample\", \"reversal\" or \"whole\", got {name:?}"),
+                )
+            })
+    }
+}
+
 /// The warm start of one axis as the rules need it: per-sample utilisation,
 /// response positions and K^P schedule (the reversal runs' settling time).
 pub struct WarmAxis<'a> {

@@ -176,12 +176,28 @@ pub enum Term {
 }
 
 impl Term {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Term::MeanAbs => "mean_abs",
+            Term::MeanSquare => "mean_square",
+        }
+    }
+
     #[inline]
     pub fn of(self, e: f64) -> f64 {
         match self {
             Term::MeanAbs => e.abs(),
             Term::MeanSquare => e * e,
         }
+    }
+}
+
+impl std::str::FromStr for Term {
+    type Err = crate::errors::OgaError;
+    fn from_str(s: &str) -> crate::errors::Result<Term> {
+        [Term::MeanAbs, Term::MeanSquare].into_iter().find(|t| t.as_str() == s).ok_or_else(|| {
+            crate::errors::OgaError::input("objective", format!("must be \"mean_abs\" or \"mean_square\", got {s:?}"))
+        })
     }
 }
 
