@@ -2,6 +2,7 @@
 
 import json
 import math
+import socket
 
 import numpy as np
 import polars as pl
@@ -135,6 +136,29 @@ def test_dask_local_cluster_matches_local(local_run, library, tmp_path):
     assert df.select(cols).equals(ref.select(cols))
     assert (tmp_path / "dask" / "batch_results.parquet").exists()
     assert (tmp_path / "dask" / "yza" / "b2" / "result.json").exists()
+
+
+def test_dask_engine_starts_when_another_cluster_holds_port_8787(library, tmp_path):
+    """The scheduler's HTTP routes default to port 8787 even without a dashboard;
+    with another cluster on it, distributed moves to a free port and warns,
+    which (under filterwarnings = error, as in a user's strict test suite)
+    failed the whole batch ("Cluster failed to start"). Holding the port here
+    reproduces it; the batch must run."""
+    pytest.importorskip("distributed")
+    holder = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    try:
+        holder.bind(("0.0.0.0", 8787))
+        holder.listen(1)
+    except OSError:
+        pass  # something else holds 8787 already: the same situation
+    try:
+        one = tmp_path / "one"
+        one.mkdir()
+        (one / "yza.cl").write_bytes((library / "yza.cl").read_bytes())
+        df = batch.run_batch(one, SETTINGS, out_dir=tmp_path / "out", engine="dask", workers=1, progress=False)
+        assert batch.last_run_counts()["failed"] == 0 and df.height >= 1
+    finally:
+        holder.close()
 
 
 def test_cli_batch(library, tmp_path, capsys, monkeypatch):

@@ -40,6 +40,7 @@ import tempfile
 import time
 import tomllib
 import traceback
+import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -621,14 +622,22 @@ def _run_dask(todo, s, out, scheduler, workers, finished, advance) -> None:
     futures = []
     try:
         if scheduler is None:
-            cluster = LocalCluster(
-                n_workers=workers or 2,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,  # pyright: ignore[reportArgumentType]  (None: no dashboard)
-                silence_logs=logging.ERROR,
-                env={"RAYON_NUM_THREADS": "1"},
-            )
+            with warnings.catch_warnings():
+                # Without a dashboard the scheduler still serves its HTTP routes on
+                # port 8787 by default, and moves to a free port with a UserWarning
+                # when another cluster holds it: harmless here, nothing uses them
+                # (tornado drops the socket of the failed bind unclosed, hence the
+                # ResourceWarning).
+                warnings.filterwarnings("ignore", message=r"Port \d+ is already in use", category=UserWarning)
+                warnings.filterwarnings("ignore", message=r"unclosed <socket", category=ResourceWarning)
+                cluster = LocalCluster(
+                    n_workers=workers or 2,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,  # pyright: ignore[reportArgumentType]  (None: no dashboard)
+                    silence_logs=logging.ERROR,
+                    env={"RAYON_NUM_THREADS": "1"},
+                )
             client = Client(cluster)
         else:
             client = Client(scheduler)
