@@ -108,7 +108,7 @@ use rayon::prelude::*;
 
 use crate::errors::{OgaError, Result};
 use crate::kinematics;
-use crate::machine::{AxisId, Machine};
+use crate::machine::Machine;
 use crate::spline::SplineOptions;
 
 /// Geometric interpolation between blocks.
@@ -442,24 +442,17 @@ pub fn plan(
     // end). Refused here, naming the block.
     if let Some(j) = &opts.block_joints {
         let kin = &machine.kinematics;
-        let slack = crate::kinematics::RANGE_SLACK_DEG;
-        for (r, q) in j.iter().enumerate() {
-            let out_a = !(q[0] >= kin.a_range[0] - slack && q[0] <= kin.a_range[1] + slack);
-            let out_c = kin.c_range.is_some_and(|[lo, hi]| !(q[1] >= lo - slack && q[1] <= hi + slack));
-            if out_a || out_c {
-                return Err(OgaError::Plan {
-                    sample: r,
-                    message: format!(
-                        "block joints {t} = {:.6}°, C = {:.6}° lie outside the {t} range [{}, {}]°{}",
-                        q[0],
-                        q[1],
-                        kin.a_range[0],
-                        kin.a_range[1],
-                        kin.c_range.map(|c| format!(" or the C range [{}, {}]°", c[0], c[1])).unwrap_or_default(),
-                        t = kin.kind.tilt_name()
-                    ),
-                });
-            }
+        if let Some(r) = j.iter().position(|q| kin.outside_ranges(q[0], q[1]).is_some()) {
+            return Err(OgaError::Plan {
+                sample: r,
+                message: format!(
+                    "block joints {t} = {:.6}°, C = {:.6}° lie outside {}",
+                    j[r][0],
+                    j[r][1],
+                    kin.ranges_text("or"),
+                    t = kin.kind.tilt_name()
+                ),
+            });
         }
     }
     let path = Path::new(
@@ -562,7 +555,7 @@ pub fn plan(
         if u.v > l.v * (1.0 + 1e-9) || u.a > l.a * (1.0 + 1e-9) || u.j > l.j * (1.0 + 1e-9) {
             return Err(OgaError::input(
                 "toolpath",
-                format!("internal: joined sections exceed the limits of axis {}", AxisId::ALL[a].name()),
+                format!("internal: joined sections exceed the limits of axis {}", machine.axis_ids()[a].name()),
             ));
         }
     }

@@ -64,6 +64,47 @@ pub const SINGULAR_SIN_A: f64 = 1e-12;
 /// on a limit).
 pub const RANGE_SLACK_DEG: f64 = 1e-9;
 
+/// Which admissible range a joint pose leaves ([`Kinematics::outside_ranges`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OutsideRanges {
+    /// The tilt T (A or B) is outside `a_range`.
+    pub tilt: bool,
+    /// C is outside `c_range` (never on an endless table).
+    pub c: bool,
+}
+
+/// The range rule of the IKT, for every caller that checks given joints
+/// (a joint program, the planner's block joints, a joint spline between
+/// blocks): each range widened by [`RANGE_SLACK_DEG`], NaN outside it; an
+/// endless table has no C range to leave.
+impl Kinematics {
+    pub fn in_tilt_range(&self, t_deg: f64) -> bool {
+        t_deg >= self.a_range[0] - RANGE_SLACK_DEG && t_deg <= self.a_range[1] + RANGE_SLACK_DEG
+    }
+
+    pub fn in_c_range(&self, c_deg: f64) -> bool {
+        self.c_range.map_or(true, |[lo, hi]| c_deg >= lo - RANGE_SLACK_DEG && c_deg <= hi + RANGE_SLACK_DEG)
+    }
+
+    /// None when (T, C) in degrees lies inside both ranges, else which it leaves.
+    pub fn outside_ranges(&self, t_deg: f64, c_deg: f64) -> Option<OutsideRanges> {
+        let out = OutsideRanges { tilt: !self.in_tilt_range(t_deg), c: !self.in_c_range(c_deg) };
+        (out.tilt || out.c).then_some(out)
+    }
+
+    /// "the A range [lo, hi]°", followed on a table that is not endless by
+    /// " `joiner` the C range [lo, hi]°" (`joiner`: "or", "and").
+    pub fn ranges_text(&self, joiner: &str) -> String {
+        format!(
+            "the {} range [{}, {}]°{}",
+            self.kind.tilt_name(),
+            self.a_range[0],
+            self.a_range[1],
+            self.c_range.map(|c| format!(" {joiner} the C range [{}, {}]°", c[0], c[1])).unwrap_or_default()
+        )
+    }
+}
+
 /// The kinematic structure of the machine (`[kinematics] kind`): which axis
 /// tilts the table. Each kind's convention is written at the top of its file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
@@ -256,19 +297,16 @@ pub fn unit_axis(u: [f64; 3], name: &str, sample: usize) -> Result<[f64; 3]> {
 pub fn rotary_axes(kin: &Kinematics, u: [f64; 3], prev_a: f64, prev_c: f64) -> Option<(f64, f64)> {
     let [i, j, k] = u;
     let r = (i * i + j * j).sqrt();
-    let in_a = |a: f64| a >= kin.a_range[0] - RANGE_SLACK_DEG && a <= kin.a_range[1] + RANGE_SLACK_DEG;
+    let in_a = |a: f64| kin.in_tilt_range(a);
     // C inside c_range, the multiple of 360° nearest to prev_c that fits.
     let fit_c = |c: f64| -> Option<f64> {
         let c0 = unwrap_near(c, prev_c);
         match kin.c_range {
             None => Some(c0),
-            Some([lo, hi]) => {
-                let ok = |x: f64| x >= lo - RANGE_SLACK_DEG && x <= hi + RANGE_SLACK_DEG;
-                [c0, c0 - 360.0, c0 + 360.0, c0 - 720.0, c0 + 720.0]
-                    .into_iter()
-                    .filter(|&x| ok(x))
-                    .min_by(|x, y| (x - prev_c).abs().total_cmp(&(y - prev_c).abs()))
-            }
+            Some(_) => [c0, c0 - 360.0, c0 + 360.0, c0 - 720.0, c0 + 720.0]
+                .into_iter()
+                .filter(|&x| kin.in_c_range(x))
+                .min_by(|x, y| (x - prev_c).abs().total_cmp(&(y - prev_c).abs())),
         }
     };
     if r < SINGULAR_SIN_A {
@@ -320,7 +358,7 @@ pub struct RotaryCandidate {
 pub fn rotary_candidates(kin: &Kinematics, u: [f64; 3]) -> Vec<RotaryCandidate> {
     let [i, j, k] = u;
     let r = (i * i + j * j).sqrt();
-    let in_a = |a: f64| a >= kin.a_range[0] - RANGE_SLACK_DEG && a <= kin.a_range[1] + RANGE_SLACK_DEG;
+    let in_a = |a: f64| kin.in_tilt_range(a);
     if r < SINGULAR_SIN_A {
         let a = r.atan2(k).to_degrees();
         return if in_a(a) { vec![RotaryCandidate { a, c: 0.0, free_c: true }] } else { Vec::new() };
@@ -353,14 +391,12 @@ pub fn ikt_one(kin: &Kinematics, cl_u: &[f64; 6], prev_a: f64, prev_c: f64, samp
     let (a, c) = rotary_axes(kin, u, prev_a, prev_c).ok_or_else(|| OgaError::Unreachable {
         sample,
         message: format!(
-            "tool axis u = ({:.9}, {:.9}, {:.9}) needs |{t}| = {:.6}°, outside the {t} range [{}, {}]°{}",
+            "tool axis u = ({:.9}, {:.9}, {:.9}) needs |{t}| = {:.6}°, outside {}",
             u[0],
             u[1],
             u[2],
             u[2].clamp(-1.0, 1.0).acos().to_degrees(),
-            kin.a_range[0],
-            kin.a_range[1],
-            kin.c_range.map(|c| format!(" or the C range [{}, {}]°", c[0], c[1])).unwrap_or_default()
+            kin.ranges_text("or")
         ),
     })?;
     let p = linear_axes(kin, [cl_u[0], cl_u[1], cl_u[2]], a, c);
@@ -414,6 +450,24 @@ mod tests {
 
     fn m() -> Machine {
         Machine::mikron_ucp710()
+    }
+
+    /// The one range rule of given joints: the slack on both ends, NaN
+    /// outside, no C range on an endless table; and its text.
+    #[test]
+    fn outside_ranges_keeps_the_slack_and_names_the_ranges() {
+        let mut k = m().kinematics;
+        assert_eq!(k.a_range, [-120.0, 30.0]);
+        assert_eq!(k.outside_ranges(30.0 + 0.5 * RANGE_SLACK_DEG, 1e6), None);
+        assert_eq!(k.outside_ranges(30.0 + 2.0 * RANGE_SLACK_DEG, 0.0), Some(OutsideRanges { tilt: true, c: false }));
+        assert_eq!(k.outside_ranges(f64::NAN, f64::NAN), Some(OutsideRanges { tilt: true, c: false }));
+        assert_eq!(k.ranges_text("or"), "the A range [-120, 30]°");
+        k.c_range = Some([-90.0, 90.0]);
+        assert_eq!(k.outside_ranges(0.0, -90.0 - 0.5 * RANGE_SLACK_DEG), None);
+        assert_eq!(k.outside_ranges(0.0, 91.0), Some(OutsideRanges { tilt: false, c: true }));
+        assert_eq!(k.outside_ranges(0.0, f64::NAN), Some(OutsideRanges { tilt: false, c: true }));
+        assert_eq!(k.ranges_text("and"), "the A range [-120, 30]° and the C range [-90, 90]°");
+        assert!(Machine::generic_bc_trunnion().kinematics.ranges_text("or").starts_with("the B range"));
     }
 
     /// Tiny deterministic generator (no dev-dependency needed).

@@ -220,7 +220,6 @@ fn nearest_pose(machine: &Machine, u: [f64; 3], near: [f64; 2]) -> Option<[f64; 
 fn check_programmed(machine: &Machine, axes: &[[f64; 3]], joints: &[[f64; 2]], tol: f64) -> Result<()> {
     let kin = &machine.kinematics;
     let axis_of_rotary = kin.kind.tool_axis_fn();
-    let slack = kinematics::RANGE_SLACK_DEG;
     for (r, (u, q)) in axes.iter().zip(joints).enumerate() {
         if !(q[0].is_finite() && q[1].is_finite()) {
             return Err(OgaError::input_at(
@@ -229,25 +228,27 @@ fn check_programmed(machine: &Machine, axes: &[[f64; 3]], joints: &[[f64; 2]], t
                 format!("programmed {t}, C = ({}, {}) not finite", q[0], q[1], t = kin.kind.tilt_name()),
             ));
         }
-        if q[0] < kin.a_range[0] - slack || q[0] > kin.a_range[1] + slack {
-            return Err(OgaError::Plan {
-                sample: r,
-                message: format!(
-                    "programmed {t} = {:.6}° is outside the {t} range [{}, {}]°",
-                    q[0],
-                    kin.a_range[0],
-                    kin.a_range[1],
-                    t = kin.kind.tilt_name()
-                ),
-            });
-        }
-        if let Some([lo, hi]) = kin.c_range {
-            if q[1] < lo - slack || q[1] > hi + slack {
+        match kin.outside_ranges(q[0], q[1]) {
+            Some(out) if out.tilt => {
+                return Err(OgaError::Plan {
+                    sample: r,
+                    message: format!(
+                        "programmed {t} = {:.6}° is outside the {t} range [{}, {}]°",
+                        q[0],
+                        kin.a_range[0],
+                        kin.a_range[1],
+                        t = kin.kind.tilt_name()
+                    ),
+                });
+            }
+            Some(_) => {
+                let [lo, hi] = kin.c_range.expect("only a C range can be left");
                 return Err(OgaError::Plan {
                     sample: r,
                     message: format!("programmed C = {:.6}° is outside the C range [{lo}, {hi}]°", q[1]),
                 });
             }
+            None => {}
         }
         let th = angle(axis_of_rotary(q[0], q[1]), *u);
         if th > tol {
@@ -300,16 +301,12 @@ fn flip_message(
     });
     let need = match need {
         Some((j, a, c)) => format!(
-            "from row {j} on, the tool axes need {t} = {a:.3}°, C = {c:.3}° on the branch of the blocks before ({t} = {a_prev:.3}°, C = {c_prev:.3}°), outside the {t} range [{}, {}]°{}",
-            kin.a_range[0],
-            kin.a_range[1],
-            kin.c_range.map(|c| format!(" or the C range [{}, {}]°", c[0], c[1])).unwrap_or_default()
+            "from row {j} on, the tool axes need {t} = {a:.3}°, C = {c:.3}° on the branch of the blocks before ({t} = {a_prev:.3}°, C = {c_prev:.3}°), outside {}",
+            kin.ranges_text("or")
         ),
         None => format!(
-            "the tool axes cannot stay on the branch of the blocks before ({t} = {a_prev:.3}°, C = {c_prev:.3}°) inside the {t} range [{}, {}]°{}",
-            kin.a_range[0],
-            kin.a_range[1],
-            kin.c_range.map(|c| format!(" and the C range [{}, {}]°", c[0], c[1])).unwrap_or_default()
+            "the tool axes cannot stay on the branch of the blocks before ({t} = {a_prev:.3}°, C = {c_prev:.3}°) inside {}",
+            kin.ranges_text("and")
         ),
     };
     let (a1, c1) = joints[k];

@@ -221,7 +221,7 @@ pub(super) fn plan_section(
         let s: Vec<f64> = sl.iter().map(|x| grid.s0 + x).collect();
         let q = path.joints(machine, &s, grid.prev)?;
         // Verification by (2.30) against the full limits.
-        let found = verify(grid, &lim, te, &sl, &s, &q, reach);
+        let found = verify(grid, &lim, &machine.kinematics.kind.axis_names(), te, &sl, &s, &q, reach);
         if found.worst.0 <= 1.0 {
             return Ok(Candidate { s, q, tf, iterations: iteration, lp: false });
         }

@@ -345,17 +345,12 @@ impl Path {
                 ([v[0], v[1], v[2]], q0[0] + t * (q1[0] - q0[0]), q0[1] + t * (q1[1] - q0[1]))
             }
         };
-        let slack = kinematics::RANGE_SLACK_DEG;
-        let out_a = !(a >= kin.a_range[0] - slack && a <= kin.a_range[1] + slack);
-        let out_c = kin.c_range.is_some_and(|[lo, hi]| !(c >= lo - slack && c <= hi + slack));
-        if out_a || out_c {
+        if kin.outside_ranges(a, c).is_some() {
             return Err(OgaError::Unreachable {
                 sample: self.row[seg + 1],
                 message: format!(
-                    "(on the move to this block, s = {s:.6} mm) the joint interpolation reaches {t} = {a:.6}°, C = {c:.6}°, outside the {t} range [{}, {}]°{}",
-                    kin.a_range[0],
-                    kin.a_range[1],
-                    kin.c_range.map(|r| format!(" or the C range [{}, {}]°", r[0], r[1])).unwrap_or_default(),
+                    "(on the move to this block, s = {s:.6} mm) the joint interpolation reaches {t} = {a:.6}°, C = {c:.6}°, outside {}",
+                    kin.ranges_text("or"),
                     t = kin.kind.tilt_name()
                 ),
             });

@@ -416,6 +416,37 @@ fn solve_once(p: &Problem, u: &[f64], b: &mut [f64], lo: usize, hi: usize) -> Re
 mod tests {
     use super::*;
 
+    /// The data of a straight single-axis move (q_s = 1, no curvature) with
+    /// the speed bound `upper`, sampled at T_e = 10 ms.
+    struct Line {
+        qs: Vec<f64>,
+        zero: Vec<f64>,
+        zero3: Vec<[f64; SPANS]>,
+        ones: Vec<f64>,
+        upper: Vec<f64>,
+    }
+
+    impl Line {
+        fn new(upper: Vec<f64>) -> Line {
+            let n = upper.len();
+            Line { qs: vec![1.0; n], zero: vec![0.0; n], zero3: vec![[0.0; SPANS]; n], ones: vec![1.0; n], upper }
+        }
+
+        /// The LP on a grid of spacing `h` (mm) with the axis limits `a`, `j`.
+        fn problem(&self, h: f64, a: f64, j: f64) -> Problem<'_> {
+            Problem {
+                h,
+                step_time: 0.01 / 0.75,
+                te: 0.01,
+                span_unit: h,
+                upper: &self.upper,
+                axes: vec![AxisPath { qs: &self.qs, qss: &self.zero, qsss: &self.zero3, a, j }],
+                ascale: &self.ones,
+                jscale: &self.ones,
+            }
+        }
+    }
+
     /// A straight single-axis move: the jerk-limited rest-to-rest time with
     /// V, A, J is known in closed form (third-order S-curve).
     #[test]
@@ -423,22 +454,10 @@ mod tests {
         let (len, v, a, j) = (100.0f64, 50.0f64, 1000.0f64, 5000.0f64);
         let h = 0.05;
         let n = (len / h) as usize + 1;
-        let qs = vec![1.0; n];
-        let zero = vec![0.0; n];
-        let zero3 = vec![[0.0; SPANS]; n];
-        let upper = vec![v * v; n];
-        let ones = vec![1.0; n];
-        let p = Problem {
-            h,
-            step_time: 0.01 / 0.75,
-            te: 0.01,
-            span_unit: h,
-            upper: &upper,
-            axes: vec![AxisPath { qs: &qs, qss: &zero, qsss: &zero3, a, j }],
-            ascale: &ones,
-            jscale: &ones,
-        };
-        let (b, _, _) = solve(&p, &Options::default(), &upper).unwrap();
+        let line = Line::new(vec![v * v; n]);
+        let p = line.problem(h, a, j);
+        let upper = &line.upper;
+        let (b, _, _) = solve(&p, &Options::default(), upper).unwrap();
         let t = traversal_time(&b, h);
         // S-curve: v/a + a/j to reach v (a is reached: v ≥ a²/j), cruise the rest.
         let t_acc = v / a + a / j;
@@ -458,32 +477,20 @@ mod tests {
         let (len, v, a, j) = (400.0f64, 50.0f64, 1000.0f64, 5000.0f64);
         let h = 0.1;
         let n = (len / h) as usize + 1;
-        let qs = vec![1.0; n];
-        let zero = vec![0.0; n];
-        let zero3 = vec![[0.0; SPANS]; n];
         // a slow stretch in the middle (a slow block): 10 mm/s over 4 mm
-        let upper: Vec<f64> = (0..n).map(|i| if (i as f64 * h - 200.0).abs() < 2.0 { 100.0 } else { v * v }).collect();
-        let ones = vec![1.0; n];
-        let p = Problem {
-            h,
-            step_time: 0.01 / 0.75,
-            te: 0.01,
-            span_unit: h,
-            upper: &upper,
-            axes: vec![AxisPath { qs: &qs, qss: &zero, qsss: &zero3, a, j }],
-            ascale: &ones,
-            jscale: &ones,
-        };
-        let (b1, _, _) = solve(&p, &Options::default(), &upper).unwrap();
+        let line = Line::new((0..n).map(|i| if (i as f64 * h - 200.0).abs() < 2.0 { 100.0 } else { v * v }).collect());
+        let p = line.problem(h, a, j);
+        let upper = &line.upper;
+        let (b1, _, _) = solve(&p, &Options::default(), upper).unwrap();
         let win = Windows { size: 900, keep: 700 };
-        let (bw, uw, _) = solve_windowed(&p, &Options::default(), &upper, win, None).unwrap();
+        let (bw, uw, _) = solve_windowed(&p, &Options::default(), upper, win, None).unwrap();
         let (t1, tw) = (traversal_time(&b1, h), traversal_time(&bw, h));
         assert!(tw <= t1 * 1.005, "windowed {tw} s vs one LP {t1} s");
         let t_acc = v / a + a / j;
         let s_acc = v * t_acc / 2.0;
         let t_exact = 2.0 * t_acc + (len - 4.0 - 2.0 * s_acc) / v;
         assert!(tw >= t_exact * 0.995, "faster than possible: {tw} vs {t_exact}");
-        assert!(bw.iter().zip(&upper).all(|(b, u)| *b <= u * (1.0 + 1e-9)));
+        assert!(bw.iter().zip(upper).all(|(b, u)| *b <= u * (1.0 + 1e-9)));
         assert!(bw.windows(2).all(|w| (w[1] - w[0]).abs() <= 2.0 * a * h * 1.01));
         assert!(bw[0] == 0.0 && bw[n - 1] == 0.0 && uw.len() == n);
         // re-solving with nothing changed reuses every window: same profile

@@ -131,7 +131,7 @@ pub(super) fn plan_section_lp(
         let sl = if fir_len > 1 { fir(&s1, fir_len) } else { s1 };
         let s: Vec<f64> = sl.iter().map(|x| grid.s0 + x).collect();
         let q = path.joints(machine, &s, grid.prev)?;
-        let found = verify(grid, &lim, te, &sl, &s, &q, reach);
+        let found = verify(grid, &lim, &machine.kinematics.kind.axis_names(), te, &sl, &s, &q, reach);
         if found.worst.0 <= 1.0 {
             return Ok(Candidate { s, q, tf: fir_len as f64 * te, iterations: iteration, lp: true });
         }

@@ -82,10 +82,13 @@ impl Violations {
 }
 
 /// Verification of sampled setpoints by (2.30) against the full limits `lim`
-/// (machine at rest before and after) and the tool-tip feed.
+/// (machine at rest before and after) and the tool-tip feed; `names`: the
+/// machine's joint names for the diagnostics (X, Y, Z, A or B, C).
+#[allow(clippy::too_many_arguments)]
 pub(super) fn verify(
     grid: &Grid,
     lim: &[AxisUse; 5],
+    names: &[&str; 5],
     te: f64,
     sl: &[f64],
     s: &[f64],
@@ -115,7 +118,7 @@ pub(super) fn verify(
     };
     differences(q, te, true, |k, ax, vv, aa, jj| {
         let l = &lim[ax];
-        let name = AxisId::ALL[ax].name();
+        let name = names[ax];
         if vv.abs() > l.v * tol {
             hit(
                 k,
@@ -151,4 +154,32 @@ pub(super) fn verify(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::feedrate::{Interpolation, Motion, Path};
+
+    /// The diagnostics name the machine's own joints: a jump of the tilting
+    /// axis on the B/C trunnion is a "B" excess, on the A/C Mikron an "A" one.
+    #[test]
+    fn diagnostics_name_the_machines_tilting_axis() {
+        for (m, tilt) in [(Machine::generic_bc_trunnion(), "B"), (Machine::mikron_ucp710(), "A")] {
+            let rows = [[0.0, 0.0, 0.0, 0.0, 0.0, 1.0], [0.0, 10.0, 0.0, 0.0, 0.0, 1.0]];
+            let path =
+                Path::new(&m, &rows, &[f64::NAN; 2], &[Motion::Feed; 2], 1.0, Interpolation::Linear, None, false)
+                    .unwrap();
+            let grid = Grid::new(&m, &path, 0.0, 10.0, (0.0, 0.0), m.machine.te, 0.98).unwrap();
+            let sl: Vec<f64> = (0..=100).map(|k| 0.1 * k as f64).collect();
+            let mut q: Vec<[f64; 5]> = sl.iter().map(|&s| [0.0, s, 0.0, 0.0, 0.0]).collect();
+            for p in &mut q[50..] {
+                p[3] = 5.0; // a 5° step of the tilt between two samples
+            }
+            let names = m.kinematics.kind.axis_names();
+            let found = verify(&grid, &limits(&m), &names, m.machine.te, &sl, &sl, &q, 4);
+            assert!(found.worst.0 > 1.0);
+            assert!(found.worst.1.starts_with(&format!("axis {tilt} ")), "{}", found.worst.1);
+        }
+    }
 }
