@@ -681,6 +681,31 @@ mod tests {
     }
 
     #[test]
+    fn a_slow_block_beyond_a_stop_does_not_slow_the_rapid_before_it() {
+        // A 9 mm rapid down to a peck at 0.15 m/min (2.5 mm/s): the change
+        // from rapid to feed is an exact stop, so the rapid is planned at its
+        // own rate. It used to take the peck's feed at its last grid point,
+        // which the FIR erosion spread over the whole rapid (3.6 s for 9 mm).
+        let m = machine();
+        let rows =
+            vec![[0.0, 0.0, 10.0, 0.0, 0.0, 1.0], [0.0, 0.0, 1.0, 0.0, 0.0, 1.0], [0.0, 0.0, -2.0, 0.0, 0.0, 1.0]];
+        let feed = [f64::NAN, f64::NAN, 0.15];
+        let motion = [Motion::Rapid, Motion::Rapid, Motion::Feed];
+        let opts = PlanOptions::new(&m, 3.0);
+        let (sp, rep) = plan(&m, &rows, &feed, &motion, &opts).unwrap();
+        check(&m, &sp, opts.te);
+        assert_eq!(rep.sections, 2);
+        let rapid_top = sp.feed.iter().zip(&sp.motion).filter(|(_, &k)| k == Motion::Rapid).map(|(f, _)| *f);
+        let peck_top = sp.feed.iter().zip(&sp.motion).filter(|(_, &k)| k == Motion::Feed).map(|(f, _)| *f);
+        let (rapid_top, peck_top) = (rapid_top.fold(0.0, f64::max), peck_top.fold(0.0, f64::max));
+        assert!(peck_top <= 0.15 * (1.0 + 1e-9), "{peck_top}");
+        assert!(rapid_top > 5.0, "rapid at {rapid_top} m/min");
+        // the peck itself: 3 mm at 2.5 mm/s, 1.2 s and its start and stop
+        let t_rapid = sp.motion.iter().filter(|&&k| k == Motion::Rapid).count() as f64 * opts.te;
+        assert!(t_rapid < 0.5, "rapid {t_rapid} s, cycle {} s", rep.cycle_time);
+    }
+
+    #[test]
     fn sharp_corner() {
         let m = machine();
         let rows =

@@ -157,16 +157,23 @@ impl Grid {
             out
         };
         let (qs, qss, qsss) = (widen(&aqs), widen(&aqss), widen(&aqsss));
+        // F at a grid point: the least feed of the blocks within ±2h of it,
+        // inside the section only (its ends are at rest: the block beyond a
+        // stop does not slow the section down, nor, through the FIR erosion,
+        // its neighbourhood).
         let mut feed = vec![0.0; n];
         let mut seg = path.seek(0, s0);
         for i in 0..n {
-            seg = path.seek(seg, s[i]);
-            let mut f = path.feed[seg];
-            if seg + 1 < path.n_seg() && (path.cum[seg + 1] - s[i]).abs() <= 2.0 * h {
-                f = f.min(path.feed[seg + 1]);
+            let (lo, hi) = ((s[i] - 2.0 * h).max(s0), (s[i] + 2.0 * h).min(s1));
+            seg = path.seek(seg, lo);
+            while seg + 1 < path.n_seg() && path.cum[seg + 1] <= lo {
+                seg += 1;
             }
-            if seg > 0 && (s[i] - path.cum[seg]).abs() <= 2.0 * h {
-                f = f.min(path.feed[seg - 1]);
+            let mut f = path.feed[seg];
+            let mut k = seg + 1;
+            while k < path.n_seg() && path.cum[k] < hi {
+                f = f.min(path.feed[k]);
+                k += 1;
             }
             feed[i] = f;
         }
