@@ -54,7 +54,10 @@
 //!    cell lasts longer than T_e). Its repair lowers, where samples exceed a
 //!    limit, that kind of limit in the LP (velocity bound, A or J), since a
 //!    lower speed bound alone does not cure a jerk excess. Of all verified
-//!    candidates the one with the fewest samples is kept. Sections of more
+//!    candidates the one with the fewest samples is kept. The LP is tried
+//!    only where the fastest FIR candidate takes more than
+//!    (1 + [`LP_MIN_GAIN`]) times the section's V/A-only time (below
+//!    which no plan goes). Sections of more
 //!    than [`LP_MAX_GRID`] grid points are planned by the LP alone (FIRs
 //!    only if it fails), on a grid of [`LP_LONG_STRIDE`] planner cells, in
 //!    overlapping windows of [`LP_WINDOW`] points
@@ -63,7 +66,8 @@
 //!    from the kept speeds; a repair re-solves from the first window it
 //!    touches.
 //!    5b. **Feeds and rapids.** Each block keeps its feed (the grid's feed bound
-//!    is per segment, minimum of both at a vertex); a rapid's feed is its
+//!    is per segment, minimum of both at a vertex, blocks beyond the
+//!    section's stops left out); a rapid's feed is its
 //!    rapid path speed (the per-axis rapid rates over its joint chord);
 //!    a change between feed and rapid is an exact stop. Grid spacing and
 //!    erosion use the section's own top feed.
@@ -240,6 +244,11 @@ pub const SPACE_FIR_TIMES: [f64; 3] = [0.024, 0.06, 0.12];
 /// it fails): the interior-point cost grows about linearly, ~40 µs per point
 /// per round.
 pub const LP_MAX_GRID: usize = 40_000;
+
+/// A section's jerk-limited LP is tried only when the fastest FIR candidate
+/// takes more than (1 + this) times the section's V/A-only time, the least
+/// any plan can take.
+pub const LP_MIN_GAIN: f64 = 0.02;
 
 /// Repair rounds of the LP candidate at most (it is one candidate among
 /// several: a section it cannot verify quickly keeps the FIR plans).
@@ -490,10 +499,12 @@ pub fn plan(
         prev = (g.last[3], g.last[4]);
         grids.push(g);
     }
-    let lb: f64 = grids.iter().map(|g| lower_bound(g, &lim)).sum();
+    let lbs: Vec<f64> = grids.iter().map(|g| lower_bound(g, &lim)).collect();
+    let lb: f64 = lbs.iter().sum();
     let best: Vec<Candidate> = grids
         .par_iter()
-        .map(|g| {
+        .zip(&lbs)
+        .map(|(g, &lb_g)| {
             // Long sections: the windowed LP alone when it verifies (the FIR
             // candidates erode every cap over their window and cost a
             // repair loop each on the whole section).
@@ -510,7 +521,12 @@ pub fn plan(
             let budget = first.iter().filter_map(|r| r.as_ref().ok()).map(|c| c.s.len()).min().unwrap_or(MAX_SAMPLES);
             let mut rest: Vec<Result<Candidate>> =
                 filters[n_time..].par_iter().map(|&f| plan_section(machine, &path, g, opts, f, budget)).collect();
-            if opts.jerk_lp && g.n <= LP_MAX_GRID {
+            // The LP cannot beat the V/A-only time: where a FIR candidate is
+            // already within LP_MIN_GAIN of it (slow straight moves, short
+            // rapids), the LP's interior-point rounds would buy nothing.
+            let fir_best = first.iter().chain(&rest).filter_map(|r| r.as_ref().ok()).map(|c| c.s.len()).min();
+            let lp_may_gain = fir_best.is_none_or(|k| (k - 1) as f64 * opts.te > (1.0 + LP_MIN_GAIN) * lb_g);
+            if opts.jerk_lp && g.n <= LP_MAX_GRID && lp_may_gain {
                 rest.push(plan_section_lp(machine, &path, g, opts, budget));
             }
             let mut best: Option<Candidate> = None;

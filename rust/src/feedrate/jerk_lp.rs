@@ -78,6 +78,11 @@ pub struct Problem<'a> {
     pub jscale: &'a [f64],
 }
 
+/// Relative |x × y| below which two rows' coefficient vectors count as
+/// parallel (the stencils' rounding is ~1e-12; a row so dropped is met to
+/// this fraction of its limit, which the planning margin covers).
+const PARALLEL_TOL: f64 = 1e-9;
+
 /// Options of [`solve`].
 #[derive(Debug, Clone, Copy)]
 pub struct Options {
@@ -335,23 +340,72 @@ fn solve_once(p: &Problem, u: &[f64], b: &mut [f64], lo: usize, hi: usize) -> Re
         r += 1;
     }
     let factor = jerk_factor(u, h, p.step_time);
-    for ax in &p.axes {
+    // The acceleration and jerk rows of axis `ax` at point i: coefficients
+    // on b_{i−1}, b_i, b_{i+1}, and their limits.
+    let rows_at = |ax: &AxisPath, i: usize| -> ([f64; 3], [f64; 3], f64, f64) {
+        let (qs, qss) = (ax.qs[i], ax.qss[i]);
+        // acceleration: q_s (b_{i+1} − b_{i−1})/(4h) + q_ss b_i
+        let acc = [-qs / (4.0 * h), qss, qs / (4.0 * h)];
+        // jerk: ṡ_eff (q_s b''/2 + 3/2 q_ss b' + q_sss b)
+        let f = factor[i];
+        let qsss = ax.qsss[i][span(p, u[i])];
+        let jerk = [
+            f * (qs / (2.0 * h * h) - 1.5 * qss / (2.0 * h)),
+            f * (-qs / (h * h) + qsss),
+            f * (qs / (2.0 * h * h) + 1.5 * qss / (2.0 * h)),
+        ];
+        (acc, jerk, ax.a * p.ascale[i], ax.j * p.jscale[i])
+    };
+    // A row parallel (up to sign) to a longer one of another axis at the
+    // same point is implied by it (both pairs are ±row ≤ 1): dropped. On a
+    // straight stretch every axis's rows are parallel (a 3+2 line: one axis
+    // instead of three), which shrinks the interior-point system.
+    let na = p.axes.len();
+    let mut keep = vec![[true; 2]; (r1 - r0 + 1) * na];
+    if na > 1 {
+        let parallel = |x: &[f64; 3], y: &[f64; 3]| {
+            let c = [x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]];
+            let n2 = |v: &[f64; 3]| v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+            n2(&c) <= PARALLEL_TOL * PARALLEL_TOL * n2(x) * n2(y)
+        };
+        let norm = |v: &[f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         for i in r0..=r1 {
-            let (qs, qss) = (ax.qs[i], ax.qss[i]);
+            let rows: Vec<[[f64; 3]; 2]> = p
+                .axes
+                .iter()
+                .map(|ax| {
+                    let (acc, jerk, al, jl) = rows_at(ax, i);
+                    [acc.map(|v| v / al), jerk.map(|v| v / jl)]
+                })
+                .collect();
+            for kind in 0..2 {
+                let row = |a: usize| &rows[a][kind];
+                for a in 0..na {
+                    let la = norm(row(a));
+                    let dominated = (0..na).any(|b| {
+                        let lb = norm(row(b));
+                        b != a && (lb > la || (lb == la && b < a)) && parallel(row(a), row(b))
+                    });
+                    keep[(i - r0) * na + a][kind] = !dominated;
+                }
+            }
+        }
+    }
+    for (ai, ax) in p.axes.iter().enumerate() {
+        for i in r0..=r1 {
             let ii = i as isize;
-            // acceleration: q_s (b_{i+1} − b_{i−1})/(4h) + q_ss b_i
-            let acc = [(ii - 1, -qs / (4.0 * h)), (ii, qss), (ii + 1, qs / (4.0 * h))];
-            // jerk: ṡ_eff (q_s b''/2 + 3/2 q_ss b' + q_sss b)
-            let f = factor[i];
-            let qsss = ax.qsss[i][span(p, u[i])];
-            let jerk = [
-                (ii - 1, f * (qs / (2.0 * h * h) - 1.5 * qss / (2.0 * h))),
-                (ii, f * (-qs / (h * h) + qsss)),
-                (ii + 1, f * (qs / (2.0 * h * h) + 1.5 * qss / (2.0 * h))),
-            ];
-            let (al, jl) = (ax.a * p.ascale[i], ax.j * p.jscale[i]);
-            for (terms, lim, sign) in [(acc, al, 1.0), (acc, al, -1.0), (jerk, jl, 1.0), (jerk, jl, -1.0)] {
-                if terms.iter().all(|&(k, v)| col(k).is_none() || v == 0.0) {
+            let (acc, jerk, al, jl) = rows_at(ax, i);
+            let idx = [ii - 1, ii, ii + 1];
+            let acc: [(isize, f64); 3] = std::array::from_fn(|k| (idx[k], acc[k]));
+            let jerk: [(isize, f64); 3] = std::array::from_fn(|k| (idx[k], jerk[k]));
+            let [keep_acc, keep_jerk] = keep[(i - r0) * na + ai];
+            for (terms, lim, wanted, sign) in [
+                (acc, al, keep_acc, 1.0),
+                (acc, al, keep_acc, -1.0),
+                (jerk, jl, keep_jerk, 1.0),
+                (jerk, jl, keep_jerk, -1.0),
+            ] {
+                if !wanted || terms.iter().all(|&(k, v)| col(k).is_none() || v == 0.0) {
                     continue;
                 }
                 let mut given = 0.0;
@@ -465,6 +519,31 @@ mod tests {
         let t_exact = 2.0 * t_acc + (len - 2.0 * s_acc) / v;
         assert!(t >= t_exact * 0.995, "faster than the exact S-curve: {t} vs {t_exact}");
         assert!(t <= t_exact * 1.05, "LP profile {t} s vs S-curve {t_exact} s");
+    }
+
+    /// A second axis moving in proportion to the first (a straight line
+    /// seen by two linear axes) with rows parallel to the first's: its rows
+    /// are implied and dropped, the LP has the first axis's rows only and
+    /// the same optimum as the first axis alone.
+    #[test]
+    fn parallel_rows_of_another_axis_are_implied() {
+        let (len, v, a, j) = (20.0f64, 50.0f64, 1000.0f64, 5000.0f64);
+        let h = 0.05;
+        let n = (len / h) as usize + 1;
+        let line = Line::new(vec![v * v; n]);
+        let alone = line.problem(h, a, j);
+        let half: Vec<f64> = line.qs.iter().map(|q| 0.5 * q).collect();
+        let mut both = line.problem(h, a, j);
+        both.axes.push(AxisPath { qs: &half, qss: &line.zero, qsss: &line.zero3, a, j });
+        let (b1, _, _) = solve(&alone, &Options::default(), &line.upper).unwrap();
+        let (b2, _, _) = solve(&both, &Options::default(), &line.upper).unwrap();
+        assert_eq!(b1, b2);
+        // a second axis that is not parallel (it turns: q_ss ≠ 0) keeps its rows and slows the move
+        let bend = vec![1.0; n]; // q_ss b ≤ A: ṡ ≤ 31.6 mm/s
+        let mut turning = line.problem(h, a, j);
+        turning.axes.push(AxisPath { qs: &half, qss: &bend, qsss: &line.zero3, a, j });
+        let (b3, _, _) = solve(&turning, &Options::default(), &line.upper).unwrap();
+        assert!(traversal_time(&b3, h) > traversal_time(&b1, h) * 1.01);
     }
 
     /// The windowed receding horizon on a long straight move: the same
