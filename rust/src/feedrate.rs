@@ -525,7 +525,7 @@ pub fn plan(
             // already within LP_MIN_GAIN of it (slow straight moves, short
             // rapids), the LP's interior-point rounds would buy nothing.
             let fir_best = first.iter().chain(&rest).filter_map(|r| r.as_ref().ok()).map(|c| c.s.len()).min();
-            let lp_may_gain = fir_best.is_none_or(|k| (k - 1) as f64 * opts.te > (1.0 + LP_MIN_GAIN) * lb_g);
+            let lp_may_gain = fir_best.map_or(true, |k| (k - 1) as f64 * opts.te > (1.0 + LP_MIN_GAIN) * lb_g);
             if opts.jerk_lp && g.n <= LP_MAX_GRID && lp_may_gain {
                 rest.push(plan_section_lp(machine, &path, g, opts, budget));
             }
