@@ -5,8 +5,10 @@ Writes, in a temporary folder, an APT file and a G-code file of 35 000
 straight blocks, and the same number of blocks where every second one is an
 arc (APT ``CIRCLE/`` + GOTO, G-code ``G2/G3`` with I/J: 30 deg fillets of
 r = 5 mm, each sampled into ~14 rows at the default 1e-3 mm chordal
-tolerance) and times ``read_toolpath`` (best of 5, same process). Prints the
-times, the rows produced and the ratio arcs / lines per format.
+tolerance) and times ``read_toolpath`` (best of 5, same process, the two
+files read alternately). Prints wall and CPU times, the rows produced and the
+ratio arcs / lines per format; the CPU ratio is the figure (on a shared
+machine the wall times carry the other jobs' load).
 
     python benchmarks/bench_readers.py
 """
@@ -14,6 +16,7 @@ times, the rows produced and the ratio arcs / lines per format.
 from __future__ import annotations
 
 import math
+import os
 import sys
 import tempfile
 import time
@@ -70,21 +73,33 @@ def _gcode(n: int, arcs: bool) -> str:
     return "\n".join(out) + "\nM30\n"
 
 
-def _best(path: Path) -> tuple[float, int]:
-    best = math.inf
-    rows = 0
+def _once(path: Path) -> tuple[float, float, int]:
+    """(wall s, CPU s of this process, rows) of one read."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    df = read_toolpath(path)
+    return time.perf_counter() - w0, time.process_time() - c0, df.height
+
+
+def _pair(lines: Path, arcs: Path) -> dict[str, tuple[float, float, int]]:
+    """Best of REPEATS for each file, the two reads alternating, so that the
+    load of a shared machine weighs on both alike (the ratio is the figure)."""
+    best = {"lines": (math.inf, math.inf, 0), "arcs": (math.inf, math.inf, 0)}
     for _ in range(REPEATS):
-        t0 = time.perf_counter()
-        df = read_toolpath(path)
-        best = min(best, time.perf_counter() - t0)
-        rows = df.height
-    return best, rows
+        for key, path in (("lines", lines), ("arcs", arcs)):
+            w, c, rows = _once(path)
+            bw, bc, _ = best[key]
+            best[key] = (min(bw, w), min(bc, c), rows)
+    return best
 
 
 def main() -> None:
-    print(f"## bench_readers: read_toolpath on {N} blocks (best of {REPEATS})")
+    print(f"## bench_readers: read_toolpath on {N} blocks (best of {REPEATS}, lines and arcs alternating)")
     print()
-    print("| format | blocks | lines only: s | rows | half arcs: s | rows | arcs / lines |")
+    print(f"load average at the start: {os.getloadavg()[0]:.2f} (2 cores)")
+    print()
+    print(
+        "| format | blocks | lines only: wall s (CPU s) | rows | half arcs: wall s (CPU s) | rows | arcs / lines, CPU (wall) |"
+    )
     print("|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as d:
         for fmt, make, ext in (("APT", _apt, "cl"), ("G-code", _gcode, "ngc")):
@@ -92,9 +107,12 @@ def main() -> None:
             ap = Path(d) / f"arcs.{ext}"
             lp.write_text(make(N, False))
             ap.write_text(make(N, True))
-            tl, rl = _best(lp)
-            ta, ra = _best(ap)
-            print(f"| {fmt} | {N} | {tl:.3f} | {rl} | {ta:.3f} | {ra} | {ta / tl:.2f} |")
+            b = _pair(lp, ap)
+            (wl, cl, rl), (wa, ca, ra) = b["lines"], b["arcs"]
+            print(
+                f"| {fmt} | {N} | {wl:.3f} ({cl:.3f}) | {rl} | {wa:.3f} ({ca:.3f}) | {ra} | "
+                f"**{ca / cl:.2f}** ({wa / wl:.2f}) |"
+            )
     print()
     print("NURBS records are refused by name (not interpreted), so no NURBS timing.")
 

@@ -357,11 +357,13 @@ def oga_b2(
 def from_setpoints(machine, setpoints, tool, tilt_deg: float = 5.0, yaw_deg: float = 0.0, estimator: str = "exact"):
     """The joint array and the NumPy contour evaluator for planned setpoints,
     with the same reference options as oga_rs.search (merged standstill, window (2.22))."""
-    from oga_rs import search
+    from oga_rs import Setpoints, search
     from oga_rs.contour import default_window
 
-    q = np.ascontiguousarray(setpoints.select(AXES).to_numpy().astype(np.float64))
-    ref = search._reference(machine, q, tool, tilt_deg, yaw_deg, estimator, machine.te)
+    # every sample cuts here: the NumPy evaluator has no cutting mask
+    sp = Setpoints.of(setpoints.drop("motion", strict=False), machine.axes)
+    q = sp.q
+    ref = search._reference(machine, sp, tool, tilt_deg, yaw_deg, estimator)
     contour = ContourNumpy(machine, q, ref.contacts(), tool, tilt_deg, yaw_deg, default_window(machine.te))
     if len(contour.cl) != ref.n_vertices:
         raise RuntimeError(

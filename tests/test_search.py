@@ -149,8 +149,7 @@ def test_algorithm_1_gives_nine_horizons_on_the_thesis_like_part(machine):
     nine horizons whose lengths match the Δs^h,k listed under Table 3.4
     (8.3126 ... 8.7577 mm) within 0.2 mm (the part was generated with those portions)."""
     sp = oga_rs.plan(machine, oga_rs.read_toolpath(PART), feed=3.0)
-    q = sp.select(oga_rs.AXES).to_numpy()
-    ref = search._reference(machine, q, oga_rs.Tool.ball(5.0), 5.0, 0.0, "exact", machine.te)
+    ref = search._reference(machine, oga_rs.Setpoints.of(sp, machine.axes), oga_rs.Tool.ball(5.0), 5.0, 0.0, "exact")
     starts = search.horizon_starts(np.asarray(ref.contacts()["cc"]))
     assert len(starts) == 9
     s = sp["s"].to_numpy()

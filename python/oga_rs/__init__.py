@@ -11,6 +11,7 @@ from .contour import Tool, contour_error, contour_summary
 from .io import read_toolpath, write_toolpath
 from .machine import AXES, Machine
 from .planning import PlanError, PlanReport, plan
+from .setpoints import Setpoints
 from .simulation import simulate, velocity_step_response
 
 __all__ = [
@@ -18,6 +19,7 @@ __all__ = [
     "Machine",
     "PlanError",
     "PlanReport",
+    "Setpoints",
     "Tool",
     "__version__",
     "contour_error",

@@ -83,9 +83,10 @@ def linear_force_integrator(den: _F64, weights: _F64 | None = None) -> _F64: ...
 # An RST controller crosses as one tuple (r, s, t, t_first_power).
 _Rst = tuple[_F64, _F64, _F64, int]
 
-def gpc_design(
-    a: _F64, b: _F64, c: _F64, n1: int, n2: int, nu: int, lam: float
-) -> tuple[_F64, _F64, _F64, int, _F64, int]: ...
+_GpcSpec = tuple[_F64, _F64, _F64, int, int, int]
+"""A GPC design problem: A, B, C (coefficients in q⁻¹), N1, N2, Nu."""
+
+def gpc_design(spec: _GpcSpec, lam: float) -> tuple[_F64, _F64, _F64, int, _F64, int]: ...
 def gpc_loop_tf(rst: _Rst, a: _F64, b: _F64) -> tuple[_F64, _F64]: ...
 def gpc_margins(rst: _Rst, a: _F64, b: _F64, dt: float, k_global: float) -> tuple[float, float, float, float, bool]: ...
 def gpc_closed_loop_stable(rst: _Rst, a: _F64, b: _F64, k_global: float) -> bool: ...
@@ -98,7 +99,7 @@ def gpc_simulate(
     d_in: _F64 | None = None,
 ) -> tuple[_F64, _F64]: ...
 def gpc_lambda_sweep(
-    a: _F64, b: _F64, c: _F64, n1: int, n2: int, nu: int, lams: _F64, dt: float
+    spec: _GpcSpec, lams: _F64, dt: float
 ) -> tuple[_F64, _F64, _F64, _F64, _F64, npt.NDArray[np.bool_], _F64, _F64]: ...
 
 # --- kinematics (rust/src/bindings/kinematics.rs) ---------------------------
@@ -157,6 +158,8 @@ def axis_utilisation(
     """(peaks (5, 3), limits (5, 3)): |v|, |a|, |j| by (2.30), mm or deg per s^n."""
 
 # --- contour error (rust/src/bindings/contour.rs) ---------------------------
+def tool_kind(kind: str, big_r: float, r: float) -> str:
+    """Checks a tool (kind, radii in mm) and returns the kind's canonical name."""
 
 @final
 class ContourReference:
@@ -238,6 +241,15 @@ def progress() -> tuple[int, int]: ...
 def cancel() -> None: ...
 
 # --- searches (rust/src/oga.rs, best_fixed.rs, optimise.rs) ---
+EXHAUSTIVE_LIMIT: int
+"""oga::EXHAUSTIVE_LIMIT: combinations per decision enumerated by "auto"."""
+COMBINATIONS: list[str]
+"""oga::Combination::NAMES."""
+FIXED_EXHAUSTIVE_LIMIT: int
+"""best_fixed::FIXED_EXHAUSTIVE_LIMIT."""
+FIXED_COARSE_LIMIT: int
+"""best_fixed::FIXED_COARSE_LIMIT."""
+
 def search_oga(
     machine: MachineCore,
     reference: ContourReference,
@@ -288,8 +300,8 @@ def search_best_fixed(
     dkf: float = 0.01,
     coarse_kp: int = 5,
     coarse_kf: int = 10,
-    exhaustive_limit: int = 200000,
-    coarse_limit: int = 400000,
+    exhaustive_limit: int = ...,
+    coarse_limit: int = ...,
     friction: bool = True,
     saturate_current: bool = True,
     gravity: bool = True,

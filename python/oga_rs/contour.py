@@ -34,6 +34,8 @@ import numpy as np
 import polars as pl
 
 from . import _core
+from .setpoints import Setpoints
+from .setpoints import cutting_of as _cutting_of
 
 ContourReference = _core.ContourReference
 
@@ -71,18 +73,8 @@ class Tool:
     r: float
 
     def __post_init__(self) -> None:
-        if self.kind not in ("ball", "toric", "flat"):
-            raise ValueError(f"tool kind must be 'ball', 'toric' or 'flat', got {self.kind!r}")
-        for name in ("R", "r"):
-            v = getattr(self, name)
-            if not np.isfinite(v):
-                raise ValueError(f"tool.{name} must be finite, got {v}")
-        if self.kind in ("ball", "toric") and not self.r > 0:
-            raise ValueError(f"tool.r must be > 0 mm, got {self.r}")
-        if not self.R > 0:
-            raise ValueError(f"tool.R must be > 0 mm, got {self.R}")
-        if self.r > self.R:
-            raise ValueError(f"tool.r = {self.r} mm exceeds tool.R = {self.R} mm")
+        # the core checks the kind and radii as it will use them ("cylindrical" is "flat")
+        object.__setattr__(self, "kind", _core.tool_kind(str(self.kind), float(self.R), float(self.r)))
 
     @classmethod
     def ball(cls, r: float) -> Tool:
@@ -113,15 +105,6 @@ def _reference(ref_clu: np.ndarray, tool: Tool, tilt_deg: float, yaw_deg: float,
     return _core.ContourReference(
         ref_clu, tool.kind, tool.R, tool.r, float(tilt_deg), float(yaw_deg), estimator=str(estimator), **opts
     )
-
-
-def _cutting_of(setpoints: pl.DataFrame) -> np.ndarray | None:
-    """Per sample, does the setpoint cut: its ``motion`` is "feed" (None
-    without a ``motion`` column: every sample cuts). The reference mask of
-    :func:`contour_error` and of the searches' objective."""
-    if "motion" not in setpoints.columns:
-        return None
-    return (setpoints["motion"] == "feed").fill_null(True).to_numpy()
 
 
 def contour_error_cl(
@@ -305,7 +288,7 @@ def default_window(te: float) -> int:
 
 def contour_error(
     machine: Any,
-    setpoints: pl.DataFrame,
+    setpoints: pl.DataFrame | Setpoints,
     response: pl.DataFrame,
     tool: Tool | None = None,
     tilt_deg: float = 5.0,
@@ -325,7 +308,7 @@ def contour_error(
     ----------
     machine : Machine
         The machine (its kinematics).
-    setpoints, response : polars.DataFrame
+    setpoints, response : polars.DataFrame (setpoints also :class:`oga_rs.setpoints.Setpoints`)
         Joint columns ``X, Y, Z`` (mm) and the rotary axes ``A, C`` (``B, C``
         on a B/C machine, :attr:`oga_rs.Machine.axes`; deg) sampled at the same
         instants (``t``, s, sets the default window; extra columns are ignored).
@@ -348,7 +331,11 @@ def contour_error(
     from .kinematics import _axes_of
 
     joints = _axes_of(machine)
-    qr = _joints(setpoints, "setpoints", joints)
+    if isinstance(setpoints, Setpoints):
+        qr = Setpoints.of(setpoints, joints).q
+        setpoints = setpoints.frame
+    else:
+        qr = _joints(setpoints, "setpoints", joints)
     qa = _joints(response, "response", joints)
     if qr.shape[0] != qa.shape[0]:
         raise ValueError(

@@ -38,6 +38,7 @@ from . import _core
 from .constraints import KINDS, reversal_instants, utilisation
 from .linear import _DOCS as _LINEAR_DOCS
 from .linear import MaxGain, _arr, _float, _int, max_gain
+from .setpoints import Setpoints
 
 __all__ = [
     "BestLambda",
@@ -160,6 +161,11 @@ class RSTMargins(NamedTuple):
     stable: bool
 
 
+def _design_spec(a, b, c, n1, n2, nu) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int, int]:
+    """A GPC design problem as the core takes it (one tuple, as :meth:`RST._core_args`)."""
+    return _arr(a, "a"), _arr(b, "b"), _arr(c, "c"), _int(n1, "n1", 1), _int(n2, "n2", 1), _int(nu, "nu", 1)
+
+
 @_DOCS
 def design(a: npt.ArrayLike, b: npt.ArrayLike, c: npt.ArrayLike, n1: int, n2: int, nu: int, lam: float) -> RST:
     """GPC synthesis (4.6)–(4.9): the RST controller for the CARIMA model (a, b, c).
@@ -187,10 +193,10 @@ def design(a: npt.ArrayLike, b: npt.ArrayLike, c: npt.ArrayLike, n1: int, n2: in
     RST
         The controller.
     """
-    a_, b_, c_ = _arr(a, "a"), _arr(b, "b"), _arr(c, "c")
-    n1_, n2_, nu_ = _int(n1, "n1", 1), _int(n2, "n2", 1), _int(nu, "nu", 1)
+    spec = _design_spec(a, b, c, n1, n2, nu)
+    a_, b_, c_, n1_, n2_, nu_ = spec
     lam_ = _float(lam, "lam")
-    r, s, t, tfp, k, dc = _core.gpc_design(a_, b_, c_, n1_, n2_, nu_, lam_)
+    r, s, t, tfp, k, dc = _core.gpc_design(spec, lam_)
     return RST(r, s, t, int(tfp), k, int(dc), dict(a=a_, b=b_, c=c_, n1=n1_, n2=n2_, nu=nu_, lam=lam_))
 
 
@@ -354,16 +360,7 @@ def lambda_sweep(
     import polars as pl
 
     lam_arr = THESIS_LAMBDA_GRID if lams is None else _arr(lams, "lams")
-    cols = _core.gpc_lambda_sweep(
-        _arr(a, "a"),
-        _arr(b, "b"),
-        _arr(c, "c"),
-        _int(n1, "n1", 1),
-        _int(n2, "n2", 1),
-        _int(nu, "nu", 1),
-        lam_arr,
-        _float(dt, "dt"),
-    )
+    cols = _core.gpc_lambda_sweep(_design_spec(a, b, c, n1, n2, nu), lam_arr, _float(dt, "dt"))
     names = ["lam", "gm_db", "pm_deg", "w_gm", "w_pm", "stable", "r1", "t1"]
     return pl.DataFrame(dict(zip(names, cols)))
 
@@ -505,7 +502,8 @@ def global_gain_range(
     rst_map = {a: (rst[a] if isinstance(rst, Mapping) else rst) for a in axes}
     if not (step > 0 and np.isfinite(step)):
         raise ValueError(f"`step` must be > 0, got {step}")
-    te = float(np.median(np.diff(setpoints["t"].to_numpy())))
+    sp = Setpoints.of(setpoints, machine.axes)
+    te = float(np.median(np.diff(sp.t)))
     k_stab, b_stab = {}, {}
     for a in axes:
         p = rst_map[a].params
@@ -517,7 +515,7 @@ def global_gain_range(
         k_stab[a], b_stab[a] = float(mg.k_max), mg.binding
 
     def worst(kg: float) -> dict[str, np.ndarray]:
-        resp = simulate_nonlinear(machine, setpoints, rst_map, axes=axes, kglobal=kg, friction=friction)
+        resp = simulate_nonlinear(machine, sp, rst_map, axes=axes, kglobal=kg, friction=friction)
         u = utilisation(machine, resp, axes)
         return {a: np.array([u[f"{a}_{k}_util"].max() for k in KINDS]) for a in axes}
 

@@ -76,6 +76,13 @@ _DOCS = Shared(
         w : array_like
             Frequencies, rad/s.
     """,
+    at_frequencies="""
+        Parameters
+        ----------
+        %(tf)s
+        %(dt)s
+        %(w)s
+    """,
     response="""
         Parameters
         ----------
@@ -333,11 +340,7 @@ def frequencies(dt: float, n: int = 500, decades: float = 4.0) -> F64:
 def freqresp(num: ArrayLike, den: ArrayLike, dt: float, w: ArrayLike) -> npt.NDArray[np.complex128]:
     """Complex frequency response G(exp(j·w·dt)) at ``w``.
 
-    Parameters
-    ----------
-    %(tf)s
-    %(dt)s
-    %(w)s
+    %(at_frequencies)s
 
     Returns
     -------
@@ -355,11 +358,7 @@ def nichols(num: ArrayLike, den: ArrayLike, dt: float, w: ArrayLike) -> tuple[F6
     The phase is unwrapped along ``w`` and shifted so that its first point lies
     in (−360°, 0°], as on the thesis's Figs 3.5 and 4.17.
 
-    Parameters
-    ----------
-    %(tf)s
-    %(dt)s
-    %(w)s
+    %(at_frequencies)s
 
     Returns
     -------

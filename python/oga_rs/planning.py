@@ -409,10 +409,6 @@ def plan(
         raise ValueError(f"toolpath lacks the column(s) {', '.join(missing)} (needs x, y, z, i, j, k; feed optional)")
     if toolpath.height < 2:
         raise ValueError(f"toolpath needs at least 2 blocks, got {toolpath.height}")
-    if method not in ("auto", "fir"):
-        raise ValueError(f'method must be "auto" or "fir", got {method!r}')
-    if interpolation not in ("spline", "linear"):
-        raise ValueError(f'interpolation must be "spline" or "linear", got {interpolation!r}')
     if not (np.isfinite(feed) and feed > 0):
         raise ValueError(f"feed must be > 0 m/min, got {feed}")
     if feed_override is not None and not (np.isfinite(feed_override) and feed_override > 0):
@@ -432,8 +428,6 @@ def plan(
             raise ValueError(f"toolpath {_row_label(toolpath, r)}: feed must be > 0 m/min, got {f_np[r]!r}")
     else:
         f_np = np.full(toolpath.height, np.nan)
-    if flips not in ("error", "retract"):
-        raise ValueError(f'flips must be "error" or "retract", got {flips!r}')
     motion = None
     if "motion" in toolpath.columns:
         mcol = toolpath["motion"].cast(pl.Utf8)

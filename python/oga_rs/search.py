@@ -36,11 +36,12 @@ import polars as pl
 
 from . import _core
 from ._docstrings import Shared
-from .contour import Tool, _cutting_of, contour_error, contour_summary, default_window
+from .contour import Tool, contour_error, contour_summary, default_window
 from .geometry import polyline_curvature, portions
 from .kinematics import fkt
 from .machine import Machine, frame_axes
-from .simulation import sample_period, simulate, tracking_summary
+from .setpoints import MOVING_TOL, Setpoints
+from .simulation import simulate, tracking_summary
 
 __all__ = [
     "BEST_T0_A",
@@ -73,10 +74,10 @@ TABLE_3_2_KF = {"Y": 0.9, "Z": 0.8, "A": 0.9}
 SWEEP_T0 = {"a": (1.0, 0.2, 0.1, 0.05, 0.01), "b": (0.1, 0.05, 0.01, 0.001, 0.0001)}
 
 #: How a decision combines the axes' candidates (``OgaConfig.combination``).
-COMBINATIONS = ("auto", "exhaustive", "descent")
+COMBINATIONS: tuple[str, ...] = tuple(_core.COMBINATIONS)
 
 #: Combinations per decision up to which ``combination="auto"`` enumerates them all.
-EXHAUSTIVE_LIMIT = 20_000
+EXHAUSTIVE_LIMIT: int = _core.EXHAUSTIVE_LIMIT
 
 #: T0 of the best cases of Table 3.8/3.9 (Ra1 = 1, Ra3 = 0.1; Rb2 = 0.05, Rb3 = 0.01, Rb4 = 0.001).
 BEST_T0_A = {"kp": 1.0, "kf": 0.1, "both": 0.1, "global": 1.0}
@@ -359,25 +360,6 @@ def _run_core(label: str, fn, *args, **kwargs):
 
 
 # ------------------------------------------------------------------ helpers
-def _joints(setpoints: pl.DataFrame, joints: Sequence[str]) -> np.ndarray:
-    if not isinstance(setpoints, pl.DataFrame):
-        raise TypeError("`setpoints` must be a polars DataFrame (see oga_rs.plan)")
-    missing = [c for c in ("t", *joints) if c not in setpoints.columns]
-    if missing:
-        raise ValueError(f"`setpoints` lacks column(s) {missing}")
-    q = np.ascontiguousarray(setpoints.select(joints).to_numpy().astype(np.float64))
-    bad = np.argwhere(~np.isfinite(q))
-    if bad.size:
-        raise ValueError(f"`setpoints.{joints[bad[0][1]]}` at sample {bad[0][0]}: not finite")
-    return q
-
-
-#: An axis whose setpoints span less than this (mm or deg) does not move: a
-#: constant A of 25° stored with rounding noise must not make a 4-axis problem
-#: a 5-axis one.
-MOVING_TOL = 1e-6
-
-
 def moving_axes(
     setpoints: pl.DataFrame, tol: float = MOVING_TOL, joints: Sequence[str] | None = None
 ) -> tuple[str, ...]:
@@ -398,6 +380,8 @@ def moving_axes(
     tuple of str
         The moving axes, in the order X, Y, Z, A (or B), C.
     """
+    if isinstance(setpoints, Setpoints):
+        return Setpoints.of(setpoints, joints).moving(tol)
     joints = frame_axes(setpoints.columns) if joints is None else tuple(joints)
     return tuple(a for a in joints if float(setpoints[a].max() - setpoints[a].min()) > tol)  # pyright: ignore[reportOperatorIssue, reportArgumentType]
 
@@ -454,41 +438,12 @@ def _against_initial(result: SearchResult, initial: tuple, fallback: bool, stack
     return result
 
 
-def _search_axes(axes: Sequence[str] | None, setpoints: pl.DataFrame, joints: Sequence[str]) -> tuple[str, ...]:
-    """The axes a search simulates: the given ones, or with ``None`` the moving
-    ones (span > MOVING_TOL); an empty selection is an error naming ``axes``."""
-    if axes is None:
-        found = moving_axes(setpoints, joints=joints)
-        if not found:
-            raise ValueError(f"`axes`: no axis moves in these setpoints (every span <= {MOVING_TOL:g} mm or deg)")
-        return found
-    if isinstance(axes, str):
-        axes = [a.strip() for a in axes.split(",") if a.strip()]
-    out = tuple(axes)
-    if not out:
-        raise ValueError("`axes` is empty: name at least one axis, or pass None for the moving axes")
-    for a in out:
-        if a not in joints:
-            raise ValueError(f"unknown axis name {a!r} in `axes` (expected one of {', '.join(joints)})")
-    return out
-
-
-def _reference(
-    machine: Machine,
-    q: np.ndarray,
-    tool: Tool,
-    tilt_deg: float,
-    yaw_deg: float,
-    estimator: str,
-    te: float,
-    cutting: np.ndarray | None = None,
-):
+def _reference(machine: Machine, sp: Setpoints, tool: Tool, tilt_deg: float, yaw_deg: float, estimator: str):
     """The contour reference with exactly the options `contour_error` uses;
-    ``cutting`` (the setpoints' :func:`oga_rs.contour._cutting_of`): samples
-    that do not cut count 0 in the objective, as they are left out of the
-    summary."""
-    clu = fkt(machine, q)
-    w = default_window(te)
+    samples that do not cut (:meth:`Setpoints.cutting`) count 0 in the
+    objective, as they are left out of the summary."""
+    clu = fkt(machine, sp.q)
+    w = default_window(sp.te)
     return _core.ContourReference(
         clu,
         tool.kind,
@@ -500,24 +455,8 @@ def _reference(
         drop_standstill=True,
         window_back=w,
         window_ahead=w,
-        cutting=cutting,
+        cutting=sp.cutting(),
     )
-
-
-def _check_kinematic_feasibility(machine: Machine, q: np.ndarray, te: float, axes: Sequence[str]) -> None:
-    """A trajectory whose setpoints already violate Table 2.2 cannot be searched."""
-    for a in axes:
-        i = machine.axes.index(a)
-        v_max, a_max, j_max = machine.limits_internal(a)
-        x = q[:, i]
-        v = np.diff(x) / te
-        for name, val, lim in (("velocity", v, v_max), ("acceleration", np.diff(v) / te, a_max)):
-            k = np.flatnonzero(np.abs(val) > lim * (1 + 1e-6))
-            if k.size:
-                raise ValueError(
-                    f"setpoints of axis {a} violate the {name} limit at sample {k[0] + 1} "
-                    f"({abs(val[k[0]]):.4g} > {lim:.4g}); plan them with oga_rs.plan first"
-                )
 
 
 def _gain_maps(machine: Machine, axes: Sequence[str], kp: Mapping[str, float] | None, kf: Mapping[str, float] | None):
@@ -584,9 +523,7 @@ def horizon_starts(reference_cc: np.ndarray, c0: float = 0.02, min_length: float
 
 def _finish(
     machine,
-    setpoints,
-    q,
-    te,
+    sp: Setpoints,
     axes,
     kp_sched,
     kf_sched,
@@ -598,26 +535,25 @@ def _finish(
     friction,
     rst=None,
 ):
+    n = len(sp)
     if rst is None:
-        response = simulate(
-            machine, setpoints, kp=kp_sched, kf=kf_sched, kglobal=kg_sched, axes=axes, friction=friction
-        )
+        response = simulate(machine, sp, kp=kp_sched, kf=kf_sched, kglobal=kg_sched, axes=axes, friction=friction)
     else:
         from .gpc import simulate_nonlinear
 
-        response = simulate_nonlinear(machine, setpoints, rst, axes=axes, kglobal=kg_sched, friction=friction)
-        nan = np.full(len(q), np.nan)  # an RST loop has no K^P, K^F
+        response = simulate_nonlinear(machine, sp, rst, axes=axes, kglobal=kg_sched, friction=friction)
+        nan = np.full(n, np.nan)  # an RST loop has no K^P, K^F
         kp_sched = {a: nan for a in axes}
         kf_sched = {a: nan for a in axes}
-    ce = contour_error(machine, setpoints, response, tool=tool, tilt_deg=tilt_deg, yaw_deg=yaw_deg, estimator=estimator)
+    ce = contour_error(machine, sp, response, tool=tool, tilt_deg=tilt_deg, yaw_deg=yaw_deg, estimator=estimator)
     summary = contour_summary(ce)
-    cols: dict[str, Any] = {"t": setpoints["t"].to_numpy()}
-    if "s" in setpoints.columns:
-        cols["s"] = setpoints["s"].to_numpy()
+    cols: dict[str, Any] = {"t": sp.frame["t"].to_numpy()}
+    if "s" in sp.frame.columns:
+        cols["s"] = sp.frame["s"].to_numpy()
     for a in axes:
-        cols[f"kp_{a}"] = np.asarray(kp_sched[a], dtype=np.float64) * np.ones(len(q))
-        cols[f"kf_{a}"] = np.asarray(kf_sched[a], dtype=np.float64) * np.ones(len(q))
-        cols[f"kg_{a}"] = np.asarray(kg_sched[a], dtype=np.float64) * np.ones(len(q))
+        cols[f"kp_{a}"] = np.asarray(kp_sched[a], dtype=np.float64) * np.ones(n)
+        cols[f"kf_{a}"] = np.asarray(kf_sched[a], dtype=np.float64) * np.ones(n)
+        cols[f"kg_{a}"] = np.asarray(kg_sched[a], dtype=np.float64) * np.ones(n)
     return pl.DataFrame(cols), response, ce, summary, tracking_summary(machine, response, axes)
 
 
@@ -625,7 +561,7 @@ def _finish(
 @_DOCS
 def best_fixed(
     machine: Machine,
-    setpoints: pl.DataFrame,
+    setpoints: pl.DataFrame | Setpoints,
     tool: Tool | None = None,
     tilt_deg: float = 5.0,
     yaw_deg: float = 0.0,
@@ -634,8 +570,8 @@ def best_fixed(
     dkp: float = 0.1,
     dkf: float = 0.01,
     coarse: tuple[int, int] = (5, 10),
-    exhaustive_limit: int = 200_000,
-    coarse_limit: int = 400_000,
+    exhaustive_limit: int = _core.FIXED_EXHAUSTIVE_LIMIT,
+    coarse_limit: int = _core.FIXED_COARSE_LIMIT,
     config: OgaConfig = OgaConfig(),
 ) -> SearchResult:
     """Best fixed gains r0 (Ch.3 §1.3): grid ΔK^P = 0.1, ΔK^F = 0.01 over the
@@ -679,11 +615,11 @@ def best_fixed(
         When the result's mean |ε_C| is above that of Table 3.2's gains.
     """
     tool = tool or Tool.ball(5.0)
-    q = _joints(setpoints, machine.axes)
-    te = sample_period(setpoints["t"].to_numpy())
-    axes = _search_axes(axes, setpoints, machine.axes)
-    _check_kinematic_feasibility(machine, q, te, axes)
-    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te, _cutting_of(setpoints))
+    sp = Setpoints.of(setpoints, machine.axes)
+    q, te = sp.q, sp.te
+    axes = sp.search_axes(axes)
+    sp.check_limits(machine.limits_internal, axes)
+    ref = _reference(machine, sp, tool, tilt_deg, yaw_deg, config.estimator)
     t0 = time.perf_counter()
     out = _run_core(
         "best fixed gains (r0)",
@@ -709,7 +645,7 @@ def best_fixed(
     kf = dict(zip(axes, out["kf"]))
     kg = {a: 1.0 for a in axes}
     schedule, response, ce, summary, util = _finish(
-        machine, setpoints, q, te, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction
+        machine, sp, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction
     )
     counts = {k: out[k] for k in ("method", "grid_sizes", "admissible_sizes", "simulations", "evaluations", "sweeps")}
     counts["core_metric_um"] = out["metric"] * 1000.0
@@ -736,9 +672,7 @@ def best_fixed(
     )
     # The initial gains of r0 are Table 3.2's (the other searches' default start).
     kp_i, kf_i = _gain_maps(machine, axes, None, None)
-    initial = _finish(
-        machine, setpoints, q, te, axes, kp_i, kf_i, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction
-    )
+    initial = _finish(machine, sp, axes, kp_i, kf_i, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction)
     return _against_initial(res, initial, config.fallback)
 
 
@@ -854,17 +788,15 @@ def _search_oga(
             f'the RST (GPC) position controller has no K^P or K^F: only gains="global" can be tuned (Ch.4 §3.2), got {gains!r}'
         )
     tool = tool or Tool.ball(5.0)
-    q = _joints(setpoints, machine.axes)
-    te = sample_period(setpoints["t"].to_numpy())
-    axes = _search_axes(axes, setpoints, machine.axes)
+    sp = Setpoints.of(setpoints, machine.axes)
+    q, te = sp.q, sp.te
+    axes = sp.search_axes(axes)
     if not axes:
         raise ValueError("no axis moves in these setpoints")
     for a in (*axes, *fixed_axes):
         if a not in machine.axes:
             raise ValueError(f"unknown axis name {a!r} (expected one of {', '.join(machine.axes)})")
-    _check_kinematic_feasibility(machine, q, te, axes)
-    if config.combination not in COMBINATIONS:
-        raise ValueError(f"`combination` must be one of {COMBINATIONS}, got {config.combination!r}")
+    sp.check_limits(machine.limits_internal, axes)
     p0 = config.p0 if config.p0 is not None else (10 if method == "a" else 5)
     t0 = config.t0 if config.t0 is not None else (BEST_T0_A if method == "a" else BEST_T0_B)[gains]
     if p0 < 2:
@@ -883,10 +815,10 @@ def _search_oga(
                 )
     laws, kg_ranges = None, {}
     if rst is not None:
-        laws, kg_ranges = _rst_setup(machine, setpoints, rst, axes, config)
+        laws, kg_ranges = _rst_setup(machine, sp, rst, axes, config)
     else:
         kg_ranges = {a: _kglobal_range(machine, a, kp0[a], kf0[a], config) for a in axes}
-    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te, _cutting_of(setpoints))
+    ref = _reference(machine, sp, tool, tilt_deg, yaw_deg, config.estimator)
     starts: list[int] = []
     if method == "a":
         starts = horizon_starts(np.asarray(ref.contacts()["cc"]), config.c0)
@@ -927,7 +859,7 @@ def _search_oga(
     kf = dict(zip(axes, out["kf"]))
     kg = dict(zip(axes, out["kg"]))
     schedule, response, ce, summary, util = _finish(
-        machine, setpoints, q, te, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction, rst
+        machine, sp, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction, rst
     )
     for a, x in zip(axes, out["x"]):
         # The search's own trajectory and the straight re-simulation must agree exactly.
@@ -984,9 +916,7 @@ def _search_oga(
     res = SearchResult(f"OGA({method})", gains, schedule, response, ce, summary, util, counts, wall, cfg)
     initial = _finish(
         machine,
-        setpoints,
-        q,
-        te,
+        sp,
         axes,
         kp0,
         kf0,
@@ -1046,7 +976,7 @@ def _oga_variant(variant: str, default_gains: str, summary: str):
 
     def search(
         machine: Machine,
-        setpoints: pl.DataFrame,
+        setpoints: pl.DataFrame | Setpoints,
         gains: str = default_gains,
         tool: Tool | None = None,
         tilt_deg: float = 5.0,
@@ -1105,7 +1035,7 @@ oga_b = _oga_variant(
 @_DOCS
 def fixed(
     machine: Machine,
-    setpoints: pl.DataFrame,
+    setpoints: pl.DataFrame | Setpoints,
     kp: Mapping[str, float] | None = None,
     kf: Mapping[str, float] | None = None,
     tool: Tool | None = None,
@@ -1137,18 +1067,15 @@ def fixed(
     %(returns)s
     """
     tool = tool or Tool.ball(5.0)
-    q = _joints(setpoints, machine.axes)
-    te = sample_period(setpoints["t"].to_numpy())
-    axes = _search_axes(axes, setpoints, machine.axes)
+    sp = Setpoints.of(setpoints, machine.axes)
+    axes = sp.search_axes(axes)
     if rst is not None and (kp is not None or kf is not None):
         raise ValueError("the RST (GPC) position controller has no K^P or K^F: do not pass `kp`/`kf` with `rst`")
     kp0, kf0 = _gain_maps(machine, axes, kp, kf)
     t0 = time.perf_counter()
     schedule, response, ce, summary, util = _finish(
         machine,
-        setpoints,
-        q,
-        te,
+        sp,
         axes,
         kp0,
         kf0,
@@ -1191,7 +1118,7 @@ def fixed(
 @_DOCS
 def optimise(
     machine: Machine,
-    setpoints: pl.DataFrame,
+    setpoints: pl.DataFrame | Setpoints,
     gains: str = "kf",
     tool: Tool | None = None,
     tilt_deg: float = 5.0,
@@ -1322,10 +1249,10 @@ def optimise(
     if gains not in GAIN_CASES:
         raise ValueError(f"`gains` must be one of {GAIN_CASES}, got {gains!r}")
     tool = tool or Tool.ball(5.0)
-    q = _joints(setpoints, machine.axes)
-    te = sample_period(setpoints["t"].to_numpy())
-    axes = _search_axes(axes, setpoints, machine.axes)
-    _check_kinematic_feasibility(machine, q, te, axes)
+    sp = Setpoints.of(setpoints, machine.axes)
+    q, te = sp.q, sp.te
+    axes = sp.search_axes(axes)
+    sp.check_limits(machine.limits_internal, axes)
     n = len(q)
     if warm_start is not None:
         sch = warm_start.schedule
@@ -1343,8 +1270,8 @@ def optimise(
     # Durations of the defaults (measured at Te = 6 ms: 6 and 3 samples) kept at any Te.
     transition = max(1, round(0.036 / te)) if transition is None else transition
     reversal_spacing = max(1, round(0.018 / te)) if reversal_spacing is None else reversal_spacing
-    s = setpoints["s"].to_numpy() if "s" in setpoints.columns else np.arange(n, dtype=np.float64)
-    ref = _reference(machine, q, tool, tilt_deg, yaw_deg, config.estimator, te, _cutting_of(setpoints))
+    s = sp.frame["s"].to_numpy() if "s" in sp.frame.columns else np.arange(n, dtype=np.float64)
+    ref = _reference(machine, sp, tool, tilt_deg, yaw_deg, config.estimator)
     kg_ranges = [_kglobal_range(machine, a, float(w[0, 0]), float(w[0, 1]), config) for a, w in zip(axes, warm)]
     options = {
         "knots": knots,
@@ -1390,7 +1317,7 @@ def optimise(
     kf = dict(zip(axes, out["kf"]))
     kg = dict(zip(axes, out["kg"]))
     schedule, response, ce, summary, util = _finish(
-        machine, setpoints, q, te, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction
+        machine, sp, axes, kp, kf, kg, tool, tilt_deg, yaw_deg, config.estimator, config.friction
     )
     for a, x in zip(axes, out["x"]):
         if not np.array_equal(np.asarray(x), response[a].to_numpy()):
@@ -1451,9 +1378,7 @@ def optimise(
     res = SearchResult("optimise", gains, schedule, response, ce, summary, util, counts, wall, cfg)
     initial = _finish(
         machine,
-        setpoints,
-        q,
-        te,
+        sp,
         axes,
         {a: w[:, 0] for a, w in zip(axes, warm)},
         {a: w[:, 1] for a, w in zip(axes, warm)},

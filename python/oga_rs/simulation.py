@@ -15,6 +15,7 @@ import polars as pl
 
 from . import _core
 from .machine import AXES, Machine
+from .setpoints import Setpoints, sample_period
 
 __all__ = [
     "SETPOINT_COLUMNS",
@@ -31,43 +32,6 @@ GainSpec = None | float | Mapping[str, float | Sequence[float] | np.ndarray]
 #: Columns a setpoint DataFrame must have on the bundled A/C machine (ARCHITECTURE.md);
 #: ``B`` for ``A`` on a B/C machine (``("t", *machine.axes)``).
 SETPOINT_COLUMNS = ("t", "X", "Y", "Z", "A", "C")
-
-
-def sample_period(t: np.ndarray, name: str = "t") -> float:
-    """The uniform sampling period of a time column, s.
-
-    Raises ``ValueError`` naming the first sample where ``t`` is not finite,
-    not increasing, or not uniformly spaced (relative 1e-6).
-
-    Parameters
-    ----------
-    t : numpy.ndarray
-        Time samples, s.
-    name : str
-        Column name in error messages.
-
-    Returns
-    -------
-    float
-        The period T_e, s.
-    """
-    t = np.asarray(t, dtype=np.float64)
-    if t.ndim != 1 or t.size < 2:
-        raise ValueError(f"`{name}` needs at least 2 samples")
-    bad = np.flatnonzero(~np.isfinite(t))
-    if bad.size:
-        raise ValueError(f"`{name}` at sample {bad[0]}: not finite ({t[bad[0]]})")
-    dt = np.diff(t)
-    nonmono = np.flatnonzero(dt <= 0.0)
-    if nonmono.size:
-        k = nonmono[0] + 1
-        raise ValueError(f"`{name}` at sample {k}: time is not increasing ({t[k - 1]} -> {t[k]})")
-    te = float((t[-1] - t[0]) / (t.size - 1))
-    off = np.flatnonzero(np.abs(dt - te) > 1e-6 * te + 1e-12)
-    if off.size:
-        k = off[0] + 1
-        raise ValueError(f"`{name}` at sample {k}: non-uniform sampling (step {dt[k - 1]} s, mean {te} s)")
-    return te
 
 
 def _gain_arrays(
@@ -103,13 +67,13 @@ def _gain_arrays(
 
 
 def setpoint_arrays(
-    setpoints: pl.DataFrame, axes: Sequence[str], joints: Sequence[str] = AXES
+    setpoints: pl.DataFrame | Setpoints, axes: Sequence[str], joints: Sequence[str] = AXES
 ) -> tuple[list[str], np.ndarray, float, dict[str, np.ndarray]]:
     """Validated inputs of a simulation. Errors name the column and sample.
 
     Parameters
     ----------
-    setpoints : polars.DataFrame
+    setpoints : polars.DataFrame or Setpoints
         ``t`` (s, uniform) and the joints (mm, deg).
     axes : sequence of str
         The axes to simulate.
@@ -127,26 +91,15 @@ def setpoint_arrays(
     refs : dict of str to numpy.ndarray
         The five joint setpoint arrays, mm or deg.
     """
-    if not isinstance(setpoints, pl.DataFrame):
-        raise TypeError(f"`setpoints` must be a polars DataFrame, got {type(setpoints).__name__}")
-    missing = [c for c in ("t", *joints) if c not in setpoints.columns]
-    if missing:
-        raise ValueError(f"`setpoints` lacks column(s) {missing}")
+    sp = Setpoints.of(setpoints, joints)
     axes = list(axes)
     for a in axes:
         if a not in joints:
             raise ValueError(f"unknown axis name {a!r} (expected one of {', '.join(joints)})")
     if len(set(axes)) != len(axes):
         raise ValueError(f"`axes` repeats an axis: {axes}")
-    t = setpoints["t"].cast(pl.Float64).to_numpy()
-    te = sample_period(t)
-    refs = {}
-    for a in joints:
-        arr = setpoints[a].cast(pl.Float64).to_numpy()
-        bad = np.flatnonzero(~np.isfinite(arr))
-        if bad.size:
-            raise ValueError(f"`setpoints.{a}` at sample {bad[0]}: not finite ({arr[bad[0]]})")
-        refs[a] = np.ascontiguousarray(arr)
+    t, te = sp.t, sp.te
+    refs = {a: sp.column(a) for a in joints}
     return axes, t, te, refs
 
 
@@ -155,7 +108,7 @@ def response_frame(setpoints, t, refs, axes, results, kps, kfs, kgs) -> pl.DataF
 
     Parameters
     ----------
-    setpoints : polars.DataFrame
+    setpoints : polars.DataFrame or Setpoints
         The setpoints (``s``, mm, is carried over when present).
     t : numpy.ndarray
         Time samples, s.
@@ -173,9 +126,10 @@ def response_frame(setpoints, t, refs, axes, results, kps, kfs, kgs) -> pl.DataF
     polars.DataFrame
         The columns described in :func:`simulate`.
     """
+    frame = setpoints.frame if isinstance(setpoints, Setpoints) else setpoints
     cols: dict[str, np.ndarray] = {"t": t}
-    if "s" in setpoints.columns:
-        cols["s"] = setpoints["s"].cast(pl.Float64).to_numpy()
+    if "s" in frame.columns:
+        cols["s"] = frame["s"].cast(pl.Float64).to_numpy()
     for a in refs:
         cols[a] = refs[a]
     for a, r in zip(axes, results):
@@ -198,7 +152,7 @@ def response_frame(setpoints, t, refs, axes, results, kps, kfs, kgs) -> pl.DataF
 @overload
 def simulate(
     machine: Machine,
-    setpoints: pl.DataFrame,
+    setpoints: pl.DataFrame | Setpoints,
     kp: GainSpec = ...,
     kf: GainSpec = ...,
     kglobal: GainSpec = ...,
@@ -212,7 +166,7 @@ def simulate(
 @overload
 def simulate(
     machine: Machine,
-    setpoints: pl.DataFrame,
+    setpoints: pl.DataFrame | Setpoints,
     kp: GainSpec = ...,
     kf: GainSpec = ...,
     kglobal: GainSpec = ...,
@@ -225,7 +179,7 @@ def simulate(
 ) -> tuple[pl.DataFrame, pl.DataFrame]: ...
 def simulate(
     machine: Machine,
-    setpoints: pl.DataFrame,
+    setpoints: pl.DataFrame | Setpoints,
     kp: GainSpec = None,
     kf: GainSpec = None,
     kglobal: GainSpec = None,

@@ -49,6 +49,13 @@ pub struct FixedGridAxis {
     pub reference: (f64, f64),
 }
 
+/// Full-grid combinations searched exhaustively at most (3 axes at the
+/// default steps: about 10⁵).
+pub const FIXED_EXHAUSTIVE_LIMIT: u64 = 200_000;
+/// Coarse sub-grid combinations enumerated at most before step 1 becomes a
+/// coordinate descent.
+pub const FIXED_COARSE_LIMIT: u64 = 400_000;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FixedGridConfig {
     pub dkp: f64,
@@ -71,8 +78,8 @@ impl Default for FixedGridConfig {
             dkf: 0.01,
             coarse_kp: 5,
             coarse_kf: 10,
-            exhaustive_limit: 200_000,
-            coarse_limit: 400_000,
+            exhaustive_limit: FIXED_EXHAUSTIVE_LIMIT,
+            coarse_limit: FIXED_COARSE_LIMIT,
         }
     }
 }

@@ -163,6 +163,16 @@ impl Motion {
     pub fn is_cutting(&self) -> bool {
         *self == Motion::Feed
     }
+    /// The motion of a program block from its code (`Motion as u8`, the
+    /// array form the bindings pass): a block is programmed as a feed or a
+    /// rapid; retracts are the planner's own.
+    pub fn of_block(code: u8, block: usize) -> Result<Motion> {
+        match code {
+            0 => Ok(Motion::Feed),
+            1 => Ok(Motion::Rapid),
+            other => Err(OgaError::input("motion", format!("block {block}: code {other} (0 feed, 1 rapid)"))),
+        }
+    }
 }
 
 impl FromStr for Motion {

@@ -159,6 +159,10 @@ pub enum Combination {
 }
 
 impl Combination {
+    /// Every name [`FromStr`](std::str::FromStr) accepts (the job file and the
+    /// Python layer offer these choices).
+    pub const NAMES: [&'static str; 3] = ["auto", "exhaustive", "descent"];
+
     pub fn as_str(self) -> &'static str {
         match self {
             Combination::Exhaustive => "exhaustive",

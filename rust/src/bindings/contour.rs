@@ -222,7 +222,17 @@ impl PyContourReference {
     }
 }
 
+/// Checks a tool (kind name, outer radius `big_r` and corner radius `r`,
+/// mm) as the core will use it and returns the kind's canonical name.
+#[pyfunction]
+fn tool_kind(kind: &str, big_r: f64, r: f64) -> PyResult<&'static str> {
+    let kind: crate::tool::ToolKind = kind.parse().map_err(super::to_py_err)?;
+    Tool::of_kind(kind, big_r, r).map_err(super::to_py_err)?;
+    Ok(kind.as_str())
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyContourReference>()?;
+    m.add_function(wrap_pyfunction!(tool_kind, m)?)?;
     Ok(())
 }

@@ -71,14 +71,9 @@ fn plan<'py>(
             }
             a.iter()
                 .enumerate()
-                .map(|(k, &c)| match c {
-                    0 => Ok(Motion::Feed),
-                    1 => Ok(Motion::Rapid),
-                    other => {
-                        Err(PyValueError::new_err(format!("`motion` at block {k}: code {other} (0 feed, 1 rapid)")))
-                    }
-                })
-                .collect::<PyResult<_>>()?
+                .map(|(k, &c)| Motion::of_block(c, k))
+                .collect::<crate::Result<_>>()
+                .map_err(to_py_err)?
         }
     };
     let joints: Option<Vec<[f64; 2]>> = match joints {

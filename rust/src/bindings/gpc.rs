@@ -11,22 +11,22 @@ use crate::gpc::{self, Rst};
 /// An RST law as Python passes it: `(r, s, t, t_first_power)` (`gpc.RST._core_args`).
 pub(super) type RstArg<'py> = (PyReadonlyArray1<'py, f64>, PyReadonlyArray1<'py, f64>, PyReadonlyArray1<'py, f64>, i32);
 
+/// A GPC design problem as Python passes it: the model A, B, C (coefficients
+/// in q⁻¹) and the horizons N1, N2, Nu (`gpc._design_spec`).
+type GpcSpec<'py> =
+    (PyReadonlyArray1<'py, f64>, PyReadonlyArray1<'py, f64>, PyReadonlyArray1<'py, f64>, usize, usize, usize);
+
 fn rst_from((r, s, t, t_first_power): &RstArg<'_>) -> Rst {
     Rst { r: vec(r), s: vec(s), t: vec(t), t_first_power: *t_first_power, k: Vec::new(), delta_cancelled: 0 }
 }
 
 #[pyfunction]
-#[allow(clippy::too_many_arguments)]
 fn gpc_design<'py>(
     py: Python<'py>,
-    a: PyReadonlyArray1<'py, f64>,
-    b: PyReadonlyArray1<'py, f64>,
-    c: PyReadonlyArray1<'py, f64>,
-    n1: usize,
-    n2: usize,
-    nu: usize,
+    spec: GpcSpec<'py>,
     lam: f64,
 ) -> PyResult<(Arr<'py>, Arr<'py>, Arr<'py>, i32, Arr<'py>, usize)> {
+    let (a, b, c, n1, n2, nu) = spec;
     let (a, b, c) = (vec(&a), vec(&b), vec(&c));
     let rst = py.allow_threads(move || guard(move || gpc::design(&a, &b, &c, n1, n2, nu, lam)))?;
     Ok((arr(py, rst.r), arr(py, rst.s), arr(py, rst.t), rst.t_first_power, arr(py, rst.k), rst.delta_cancelled))
@@ -98,18 +98,13 @@ fn gpc_simulate<'py>(
 type SweepOut<'py> = (Arr<'py>, Arr<'py>, Arr<'py>, Arr<'py>, Arr<'py>, Bound<'py, PyArray1<bool>>, Arr<'py>, Arr<'py>);
 
 #[pyfunction]
-#[allow(clippy::too_many_arguments)]
 fn gpc_lambda_sweep<'py>(
     py: Python<'py>,
-    a: PyReadonlyArray1<'py, f64>,
-    b: PyReadonlyArray1<'py, f64>,
-    c: PyReadonlyArray1<'py, f64>,
-    n1: usize,
-    n2: usize,
-    nu: usize,
+    spec: GpcSpec<'py>,
     lams: PyReadonlyArray1<'py, f64>,
     dt: f64,
 ) -> PyResult<SweepOut<'py>> {
+    let (a, b, c, n1, n2, nu) = spec;
     let (a, b, c, lams) = (vec(&a), vec(&b), vec(&c), vec(&lams));
     let rows = py.allow_threads(move || guard(move || gpc::lambda_sweep(&a, &b, &c, n1, n2, nu, &lams, dt)))?;
     let col = |f: &dyn Fn(&gpc::SweepRow) -> f64| rows.iter().map(f).collect::<Vec<f64>>();

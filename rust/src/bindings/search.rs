@@ -201,7 +201,7 @@ fn search_oga<'py>(
 
 /// Best fixed gains on the (ΔK^P, ΔK^F) grid (Ch.3 §1.3).
 #[pyfunction]
-#[pyo3(signature = (machine, reference, te, joints_ref, axes, kp_range, kf_range, reference_gains, dkp=0.1, dkf=0.01, coarse_kp=5, coarse_kf=10, exhaustive_limit=200_000, coarse_limit=400_000, friction=true, saturate_current=true, gravity=true))]
+#[pyo3(signature = (machine, reference, te, joints_ref, axes, kp_range, kf_range, reference_gains, dkp=0.1, dkf=0.01, coarse_kp=5, coarse_kf=10, exhaustive_limit=crate::best_fixed::FIXED_EXHAUSTIVE_LIMIT, coarse_limit=crate::best_fixed::FIXED_COARSE_LIMIT, friction=true, saturate_current=true, gravity=true))]
 #[allow(clippy::too_many_arguments)]
 fn search_best_fixed<'py>(
     py: Python<'py>,
@@ -412,6 +412,11 @@ fn search_optimise<'py>(
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // The core's defaults and choices, so that Python states none of its own.
+    m.add("EXHAUSTIVE_LIMIT", crate::oga::EXHAUSTIVE_LIMIT)?;
+    m.add("COMBINATIONS", Combination::NAMES)?;
+    m.add("FIXED_EXHAUSTIVE_LIMIT", crate::best_fixed::FIXED_EXHAUSTIVE_LIMIT)?;
+    m.add("FIXED_COARSE_LIMIT", crate::best_fixed::FIXED_COARSE_LIMIT)?;
     m.add_function(wrap_pyfunction!(search_optimise, m)?)?;
     m.add_function(wrap_pyfunction!(search_oga, m)?)?;
     m.add_function(wrap_pyfunction!(search_best_fixed, m)?)?;
