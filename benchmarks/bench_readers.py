@@ -10,7 +10,7 @@ files read alternately). Prints wall and CPU times, the rows produced and the
 ratio arcs / lines per format; the CPU ratio is the figure (on a shared
 machine the wall times carry the other jobs' load).
 
-    python benchmarks/bench_readers.py
+    python benchmarks/bench_readers.py          # BENCH_REPEATS=9 for more repeats
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python"))
 from oga_rs.io import read_toolpath  # noqa: E402
 
 N = 35_000
-REPEATS = 5
+REPEATS = int(os.environ.get("BENCH_REPEATS", "5"))
 
 
 def _apt(n: int, arcs: bool) -> str:
@@ -92,6 +92,13 @@ def _pair(lines: Path, arcs: Path) -> dict[str, tuple[float, float, int]]:
     return best
 
 
+def _chords_apt(rows) -> str:
+    """The same path as GOTOs only: every row the arc file reads into."""
+    out = ["UNITS/MM", "MULTAX/ON", "FEDRAT/MMPM,3000"]
+    out += [f"GOTO/{x:.6f},{y:.6f},{z:.6f},{i:.9f},{j:.9f},{k:.9f}" for x, y, z, i, j, k in rows]
+    return "\n".join(out) + "\nFINI\n"
+
+
 def main() -> None:
     print(f"## bench_readers: read_toolpath on {N} blocks (best of {REPEATS}, lines and arcs alternating)")
     print()
@@ -101,6 +108,7 @@ def main() -> None:
         "| format | blocks | lines only: wall s (CPU s) | rows | half arcs: wall s (CPU s) | rows | arcs / lines, CPU (wall) |"
     )
     print("|---|---|---|---|---|---|---|")
+    chords = None
     with tempfile.TemporaryDirectory() as d:
         for fmt, make, ext in (("APT", _apt, "cl"), ("G-code", _gcode, "ngc")):
             lp = Path(d) / f"lines.{ext}"
@@ -113,6 +121,17 @@ def main() -> None:
                 f"| {fmt} | {N} | {wl:.3f} ({cl:.3f}) | {rl} | {wa:.3f} ({ca:.3f}) | {ra} | "
                 f"**{ca / cl:.2f}** ({wa / wl:.2f}) |"
             )
+            if fmt == "APT":
+                chords = Path(d) / "chords.cl"
+                chords.write_text(_chords_apt(read_toolpath(ap).select("x", "y", "z", "i", "j", "k").iter_rows()))
+                c = _pair(chords, ap)
+                (wc, cc, rc), (wa2, ca2, _) = c["lines"], c["arcs"]
+        print()
+        print(
+            f"The same APT path written as {rc} GOTOs (the rows the arc file reads into): "
+            f"{wc:.3f} s ({cc:.3f} s CPU), against {wa2:.3f} s ({ca2:.3f} s CPU) for the arc file: "
+            f"the arcs read {cc / ca2:.1f}x faster than their chords."
+        )
     print()
     print("NURBS records are refused by name (not interpreted), so no NURBS timing.")
 

@@ -180,7 +180,7 @@ def finish(
     extra: pl.DataFrame | None = None,
     *,
     reversal_angle: float | None = REVERSAL_ANGLE_DEG,
-    operation: Sequence[str | None] | np.ndarray | None = None,
+    operation: Sequence[str | None] | np.ndarray | pl.Series | None = None,
     exempt: np.ndarray | None = None,
 ) -> pl.DataFrame:
     """Validate parsed blocks and build the toolpath DataFrame.
@@ -199,7 +199,12 @@ def finish(
     n = len(lines)
     rapid = np.zeros(n, dtype=bool) if rapid is None else np.asarray(rapid, dtype=bool)
     exempt = np.zeros(n, dtype=bool) if exempt is None else np.asarray(exempt, dtype=bool)
-    ops = np.full(n, None, dtype=object) if operation is None else np.asarray(operation, dtype=object)
+    if operation is None:
+        ops = pl.Series("operation", [None] * n, dtype=pl.Utf8)
+    elif isinstance(operation, pl.Series):
+        ops = operation.cast(pl.Utf8).alias("operation")
+    else:
+        ops = pl.Series("operation", list(operation), dtype=pl.Utf8)
 
     def at(idx: int) -> int:
         return int(lines[idx])
@@ -235,7 +240,7 @@ def finish(
             )
             keep = ~same
             lines, xyz, ijk, feed, rapid = lines[keep], xyz[keep], ijk[keep], feed[keep], rapid[keep]
-            exempt, ops = exempt[keep], ops[keep]
+            exempt, ops = exempt[keep], ops.filter(pl.Series(keep))
             if extra is not None:
                 extra = extra.filter(pl.Series(keep))
             n = len(lines)
@@ -257,7 +262,7 @@ def finish(
         "motion": pl.select(
             pl.when(pl.Series(rapid, dtype=pl.Boolean)).then(pl.lit("rapid")).otherwise(pl.lit("feed")).alias("motion")
         ).to_series(),
-        "operation": pl.Series("operation", ops.tolist(), dtype=pl.Utf8),
+        "operation": ops,
     }
     df = pl.DataFrame(data)
     if extra is not None and extra.width:

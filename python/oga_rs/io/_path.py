@@ -15,8 +15,10 @@ are interpolated linearly in the angle (the tool axis renormalised).
 from __future__ import annotations
 
 import math
+from array import array
 
 import numpy as np
+import polars as pl
 
 from ._common import RADIUS_TOLERANCE, ToolpathError
 
@@ -24,6 +26,56 @@ from ._common import RADIUS_TOLERANCE, ToolpathError
 MIN_STEPS_PER_TURN = 8
 #: An arc may not need more samples than this (a tolerance far too small for its radius).
 MAX_SAMPLES_PER_ARC = 1_000_000
+
+
+def arc_geometry(path, line, p0, p1, centre, axis, radius, extra_turns, full_if_closed, what):
+    """One arc's checks and geometry, scalar: the reference of
+    :meth:`PathBuilder._geometry` and the source of its messages. Returns
+    (unit axis, start radius, sweep rad); raises ToolpathError at ``line``."""
+    nx, ny, nz = axis
+    nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if not (nn > 0.5 and math.isfinite(nn)):
+        raise ToolpathError(f"{what}: axis ({nx:g}, {ny:g}, {nz:g}) is not a direction", path, line)
+    nx, ny, nz = nx / nn, ny / nn, nz / nn
+    cx, cy, cz = centre
+    d0 = (p0[0] - cx, p0[1] - cy, p0[2] - cz)
+    d1 = (p1[0] - cx, p1[1] - cy, p1[2] - cz)
+    a0 = d0[0] * nx + d0[1] * ny + d0[2] * nz
+    a1 = d1[0] * nx + d1[1] * ny + d1[2] * nz
+    r0v = (d0[0] - a0 * nx, d0[1] - a0 * ny, d0[2] - a0 * nz)
+    r1v = (d1[0] - a1 * nx, d1[1] - a1 * ny, d1[2] - a1 * nz)
+    r0 = math.sqrt(r0v[0] ** 2 + r0v[1] ** 2 + r0v[2] ** 2)
+    r1 = math.sqrt(r1v[0] ** 2 + r1v[1] ** 2 + r1v[2] ** 2)
+    if not (math.isfinite(r0) and math.isfinite(r1)):
+        raise ToolpathError(f"{what}: non-finite geometry", path, line)
+    tol_r = RADIUS_TOLERANCE + 1e-5 * max(r0, r1)
+    if r0 <= tol_r:
+        raise ToolpathError(f"{what}: the start point lies on the axis (radius {r0:.6g} mm)", path, line)
+    if abs(r1 - r0) > tol_r:
+        raise ToolpathError(
+            f"{what}: the end point is not on the circle: radius {r0:.6g} mm at the start, {r1:.6g} mm at "
+            f"the end (tolerance {tol_r:.3g} mm); check the centre and the plane",
+            path,
+            line,
+        )
+    if radius is not None and abs(abs(radius) - r0) > tol_r:
+        raise ToolpathError(
+            f"{what}: programmed radius {abs(radius):.6g} mm but the start point is {r0:.6g} mm from the centre",
+            path,
+            line,
+        )
+    cr = (r0v[1] * r1v[2] - r0v[2] * r1v[1], r0v[2] * r1v[0] - r0v[0] * r1v[2], r0v[0] * r1v[1] - r0v[1] * r1v[0])
+    sin_t = (cr[0] * nx + cr[1] * ny + cr[2] * nz) / (r0 * r1)
+    cos_t = (r0v[0] * r1v[0] + r0v[1] * r1v[1] + r0v[2] * r1v[2]) / (r0 * r1)
+    theta = math.atan2(sin_t, cos_t)
+    if abs(theta) * r0 <= tol_r:  # end at the start angle
+        theta = 2.0 * math.pi if full_if_closed else 0.0
+    elif theta < 0.0:
+        theta += 2.0 * math.pi
+    theta += 2.0 * math.pi * extra_turns
+    if theta <= 0.0:
+        raise ToolpathError(f"{what}: zero sweep", path, line)
+    return (nx, ny, nz), r0, theta
 
 
 class PathBuilder:
@@ -34,31 +86,56 @@ class PathBuilder:
             raise ValueError(f"chord_tolerance must be > 0 mm, got {chord_tolerance!r}")
         self.path = path
         self.tol = float(chord_tolerance)
-        self.lines: list[int] = []
-        self.xyz: list[tuple[float, float, float]] = []
-        self.ijk: list[tuple[float, float, float]] = []
-        self.rot: list[tuple[float, float]] = []
-        self.feed: list[float] = []
-        self.rapid: list[bool] = []
-        self.exempt: list[bool] = []
-        self.op: list[str | None] = []
-        # per arc: entry index, centre, axis n, e1, radius, sweep, axial start, axial rise, u0, rot0
-        self._arcs: list[tuple] = []
+        # typed buffers: appending is as cheap as to a list, and NumPy reads them without conversion
+        self.lines = array("q")
+        self.xyz = array("d")  # 3 per row
+        self.ijk = array("d")  # 3 per row
+        self.rot = array("d")  # 2 per row
+        self.feed = array("d")
+        self.rapid = array("b")
+        self.exempt = array("b")
+        # operation names as codes into _op_names (an object array of names per row is slow to expand and convert)
+        self.op = array("q")
+        self._op_names: list[str | None] = [None]
+        self._op_code: dict[str | None, int] = {None: 0}
+        # per arc, as programmed (typed buffers, read by NumPy at the end): the row
+        # of its end point, start point, centre, axis, u0, rot0 (3, 3, 3, 3, 2
+        # per arc), radius (NaN: none), extra turns, full_if_closed, G93 1/min
+        # (NaN: none); its name for messages
+        self._arc_row = array("q")
+        self._arc_vec = array("d")  # p0, centre, axis, u0, rot0: 14 per arc
+        self._arc_radius = array("d")
+        self._arc_turns = array("q")
+        self._arc_full = array("b")
+        self._arc_inverse = array("d")
+        self._arc_what: list[str] = []
         # the program declared inches (G20): the extent check then expects inch-sized travel
         self.declared_inch = False
+
+    def points(self) -> np.ndarray:
+        """The rows' end points so far, (N, 3) mm (a copy)."""
+        return np.frombuffer(self.xyz, dtype=np.float64).reshape(-1, 3).copy()
+
+    def set_points(self, xyz: np.ndarray) -> None:
+        """Replace the rows' end points (N, 3) mm (a reader filling in axes not yet programmed)."""
+        self.xyz = array("d", np.ascontiguousarray(xyz, dtype=np.float64).ravel())
 
     def __len__(self) -> int:
         return len(self.lines)
 
     def move(self, line, p, u, feed_m_min, rapid, op, rot=(0.0, 0.0), exempt=False) -> None:
         self.lines.append(line)
-        self.xyz.append(p)
-        self.ijk.append(u)
-        self.rot.append(rot)
+        self.xyz.extend(p)
+        self.ijk.extend(u)
+        self.rot.extend(rot)
         self.feed.append(feed_m_min)
         self.rapid.append(rapid)
         self.exempt.append(exempt)
-        self.op.append(op)
+        code = self._op_code.get(op)
+        if code is None:
+            code = self._op_code[op] = len(self._op_names)
+            self._op_names.append(op)
+        self.op.append(code)
 
     def arc(
         self,
@@ -78,63 +155,98 @@ class PathBuilder:
         rot0=(0.0, 0.0),
         rot1=(0.0, 0.0),
         what="arc",
-    ) -> float:
+        inverse_time=None,
+    ) -> None:
         """Add an arc from ``p0`` to ``p1`` (mm) about ``centre`` and the unit
         ``axis`` (counterclockwise about it), after ``extra_turns`` full turns.
         An end point at the start angle is a full turn when ``full_if_closed``.
-        ``radius`` (if given) must match the start radius. Returns the arc
-        length (mm). Refuses (ToolpathError at ``line``) a zero radius, an end
-        point off the circle or a radius that does not match."""
-        path = self.path
-        nx, ny, nz = axis
-        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
-        if not (nn > 0.5 and math.isfinite(nn)):
-            raise ToolpathError(f"{what}: axis ({nx:g}, {ny:g}, {nz:g}) is not a direction", path, line)
-        nx, ny, nz = nx / nn, ny / nn, nz / nn
-        cx, cy, cz = centre
-        d0 = (p0[0] - cx, p0[1] - cy, p0[2] - cz)
-        d1 = (p1[0] - cx, p1[1] - cy, p1[2] - cz)
-        a0 = d0[0] * nx + d0[1] * ny + d0[2] * nz
-        a1 = d1[0] * nx + d1[1] * ny + d1[2] * nz
-        r0v = (d0[0] - a0 * nx, d0[1] - a0 * ny, d0[2] - a0 * nz)
-        r1v = (d1[0] - a1 * nx, d1[1] - a1 * ny, d1[2] - a1 * nz)
-        r0 = math.sqrt(r0v[0] ** 2 + r0v[1] ** 2 + r0v[2] ** 2)
-        r1 = math.sqrt(r1v[0] ** 2 + r1v[1] ** 2 + r1v[2] ** 2)
-        if not (math.isfinite(r0) and math.isfinite(r1)):
-            raise ToolpathError(f"{what}: non-finite geometry", path, line)
-        tol_r = RADIUS_TOLERANCE + 1e-5 * max(r0, r1)
-        if r0 <= tol_r:
-            raise ToolpathError(f"{what}: the start point lies on the axis (radius {r0:.6g} mm)", path, line)
-        if abs(r1 - r0) > tol_r:
-            raise ToolpathError(
-                f"{what}: the end point is not on the circle: radius {r0:.6g} mm at the start, {r1:.6g} mm at "
-                f"the end (tolerance {tol_r:.3g} mm); check the centre and the plane",
-                path,
-                line,
+        ``radius`` (if given) must match the start radius. With
+        ``inverse_time`` (G93, 1/min) the feed is the arc length times it.
+
+        The geometry is checked for all arcs at once in :meth:`arrays` (a
+        ToolpathError at the arc's line for a zero radius, an end point off the
+        circle or a radius that does not match; see :func:`arc_geometry`):
+        per-arc Python work here would cost several times a straight block."""
+        self.move(line, p1, u1, feed_m_min, False, op, rot1)
+        self._arc_row.append(len(self.lines) - 1)
+        vec = self._arc_vec
+        vec.extend(p0)
+        vec.extend(centre)
+        vec.extend(axis)
+        vec.extend(u0)
+        vec.extend(rot0)
+        self._arc_radius.append(math.nan if radius is None else radius)
+        self._arc_turns.append(extra_turns)
+        self._arc_full.append(full_if_closed)
+        self._arc_inverse.append(math.nan if inverse_time is None else inverse_time)
+        self._arc_what.append(what)
+
+    def _arc_data(self) -> dict[str, np.ndarray]:
+        """The arcs' buffers as arrays (one row per arc)."""
+        vec = np.frombuffer(self._arc_vec, dtype=np.float64).reshape(-1, 14)
+        return {
+            "row": np.frombuffer(self._arc_row, dtype=np.int64),
+            "p0": vec[:, 0:3],
+            "centre": vec[:, 3:6],
+            "axis": vec[:, 6:9],
+            "u0": vec[:, 9:12],
+            "rot0": vec[:, 12:14],
+            "radius": np.frombuffer(self._arc_radius, dtype=np.float64),
+            "turns": np.frombuffer(self._arc_turns, dtype=np.int64),
+            "full": np.frombuffer(self._arc_full, dtype=np.int8).astype(bool),
+            "inverse": np.frombuffer(self._arc_inverse, dtype=np.float64),
+        }
+
+    def _geometry(self, arcs: dict[str, np.ndarray], xyz: np.ndarray, lines: np.ndarray):
+        """Per arc (vectorised): centre, unit axis n, e1, radius, sweep, axial
+        start and rise; the first arc that fails a check raises through
+        :func:`arc_geometry`, which says why."""
+        idx, p0, c, ax = arcs["row"], arcs["p0"], arcs["centre"], arcs["axis"]
+        radius, turns, full = arcs["radius"], arcs["turns"], arcs["full"]
+        p1 = xyz[idx]
+        with np.errstate(all="ignore"):
+            nn = np.sqrt(ax[:, 0] * ax[:, 0] + ax[:, 1] * ax[:, 1] + ax[:, 2] * ax[:, 2])
+            n = ax / nn[:, None]
+            d0, d1 = p0 - c, p1 - c
+            a0 = d0[:, 0] * n[:, 0] + d0[:, 1] * n[:, 1] + d0[:, 2] * n[:, 2]
+            a1 = d1[:, 0] * n[:, 0] + d1[:, 1] * n[:, 1] + d1[:, 2] * n[:, 2]
+            r0v = d0 - a0[:, None] * n
+            r1v = d1 - a1[:, None] * n
+            r0 = np.sqrt(r0v[:, 0] ** 2 + r0v[:, 1] ** 2 + r0v[:, 2] ** 2)
+            r1 = np.sqrt(r1v[:, 0] ** 2 + r1v[:, 1] ** 2 + r1v[:, 2] ** 2)
+            tol_r = RADIUS_TOLERANCE + 1e-5 * np.maximum(r0, r1)
+            cr = np.cross(r0v, r1v)
+            sin_t = (cr[:, 0] * n[:, 0] + cr[:, 1] * n[:, 1] + cr[:, 2] * n[:, 2]) / (r0 * r1)
+            cos_t = (r0v[:, 0] * r1v[:, 0] + r0v[:, 1] * r1v[:, 1] + r0v[:, 2] * r1v[:, 2]) / (r0 * r1)
+            theta = np.arctan2(sin_t, cos_t)
+            closed = np.abs(theta) * r0 <= tol_r
+            theta = np.where(
+                closed, np.where(full, 2.0 * math.pi, 0.0), np.where(theta < 0.0, theta + 2.0 * math.pi, theta)
             )
-        if radius is not None and abs(abs(radius) - r0) > tol_r:
-            raise ToolpathError(
-                f"{what}: programmed radius {abs(radius):.6g} mm but the start point is {r0:.6g} mm from the centre",
-                path,
-                line,
+            theta = theta + 2.0 * math.pi * turns
+            bad = (
+                ~((nn > 0.5) & np.isfinite(nn))
+                | ~(np.isfinite(r0) & np.isfinite(r1))
+                | (r0 <= tol_r)
+                | (np.abs(r1 - r0) > tol_r)
+                | (~np.isnan(radius) & (np.abs(np.abs(radius) - r0) > tol_r))
+                | ~(theta > 0.0)
             )
-        cr = (r0v[1] * r1v[2] - r0v[2] * r1v[1], r0v[2] * r1v[0] - r0v[0] * r1v[2], r0v[0] * r1v[1] - r0v[1] * r1v[0])
-        sin_t = (cr[0] * nx + cr[1] * ny + cr[2] * nz) / (r0 * r1)
-        cos_t = (r0v[0] * r1v[0] + r0v[1] * r1v[1] + r0v[2] * r1v[2]) / (r0 * r1)
-        theta = math.atan2(sin_t, cos_t)
-        if abs(theta) * r0 <= tol_r:  # end at the start angle
-            theta = 2.0 * math.pi if full_if_closed else 0.0
-        elif theta < 0.0:
-            theta += 2.0 * math.pi
-        theta += 2.0 * math.pi * extra_turns
-        if theta <= 0.0:
-            raise ToolpathError(f"{what}: zero sweep", path, line)
-        rise = a1 - a0
-        e1 = (r0v[0] / r0, r0v[1] / r0, r0v[2] / r0)
-        idx = len(self.lines)
-        self.move(line, tuple(p1), tuple(u1), feed_m_min, False, op, rot1)
-        self._arcs.append((idx, (cx, cy, cz), (nx, ny, nz), e1, r0, theta, a0, rise, tuple(u0), tuple(rot0)))
-        return math.hypot(theta * r0, rise)
+        for k in np.flatnonzero(bad):
+            arc_geometry(
+                self.path,
+                int(lines[idx[k]]),
+                tuple(p0[k]),
+                tuple(p1[k]),
+                tuple(c[k]),
+                tuple(ax[k]),
+                None if math.isnan(radius[k]) else float(radius[k]),
+                int(turns[k]),
+                bool(full[k]),
+                self._arc_what[k],
+            )  # raises (a borderline case the vector test flagged but the scalar check passes goes on)
+        e1 = r0v / r0[:, None]
+        return idx, c, n, e1, r0, theta, a0, a1 - a0
 
     def steps(self, radius: float, sweep: float) -> int:
         """Samples of an arc of ``radius`` (mm) and ``sweep`` (rad)."""
@@ -144,23 +256,36 @@ class PathBuilder:
         n = math.ceil(sweep / step - 1e-12)
         return max(1, n)
 
+    def step_counts(self, radius: np.ndarray, sweep: np.ndarray) -> np.ndarray:
+        """:meth:`steps` of many arcs at once."""
+        with np.errstate(all="ignore"):
+            c = 1.0 - self.tol / radius
+            step = np.where(c > -1.0, 2.0 * np.arccos(np.maximum(c, -1.0)), math.pi)
+        step = np.minimum(step, 2.0 * math.pi / MIN_STEPS_PER_TURN)
+        return np.maximum(1, np.ceil(sweep / step - 1e-12)).astype(np.int64)
+
     def arrays(self):
-        """(lines, xyz, ijk, rot, feed, rapid, exempt, op) with the arcs expanded."""
-        lines = np.asarray(self.lines, dtype=np.int64)
-        xyz = np.asarray(self.xyz, dtype=np.float64).reshape(-1, 3)
-        ijk = np.asarray(self.ijk, dtype=np.float64).reshape(-1, 3)
-        rot = np.asarray(self.rot, dtype=np.float64).reshape(-1, 2)
-        feed = np.asarray(self.feed, dtype=np.float64)
-        rapid = np.asarray(self.rapid, dtype=bool)
-        exempt = np.asarray(self.exempt, dtype=bool)
-        op = np.asarray(self.op, dtype=object)
-        if not self._arcs:
-            return lines, xyz, ijk, rot, feed, rapid, exempt, op
-        idx = np.array([a[0] for a in self._arcs], dtype=np.int64)
-        radius = np.array([a[4] for a in self._arcs])
-        sweep = np.array([a[5] for a in self._arcs])
+        """(lines, xyz, ijk, rot, feed, rapid, exempt, operation) with the arcs
+        expanded; ``operation`` a polars string Series (null: none)."""
+        lines = np.frombuffer(self.lines, dtype=np.int64).copy()
+        xyz = self.points()
+        ijk = np.frombuffer(self.ijk, dtype=np.float64).reshape(-1, 3).copy()
+        rot = np.frombuffer(self.rot, dtype=np.float64).reshape(-1, 2).copy()
+        feed = np.frombuffer(self.feed, dtype=np.float64).copy()
+        rapid = np.frombuffer(self.rapid, dtype=np.int8).astype(bool)
+        exempt = np.frombuffer(self.exempt, dtype=np.int8).astype(bool)
+        op = np.frombuffer(self.op, dtype=np.int64).copy()
+        if not self._arc_row:
+            return lines, xyz, ijk, rot, feed, rapid, exempt, self._operations(op)
+        arcs = self._arc_data()
+        idx, centre_a, n_a, e1_a, radius, sweep, axial0, rise = self._geometry(arcs, xyz, lines)
+        inverse = arcs["inverse"]
+        timed = ~np.isnan(inverse)
+        if timed.any():  # G93: F is 1/min, the feed the arc length per that time
+            length = np.hypot(sweep * radius, rise)
+            feed[idx[timed]] = length[timed] * inverse[timed] / 1000.0
         counts = np.ones(len(lines), dtype=np.int64)
-        nsteps = np.array([self.steps(r, s) for r, s in zip(radius, sweep)], dtype=np.int64)
+        nsteps = self.step_counts(radius, sweep)
         big = nsteps > MAX_SAMPLES_PER_ARC
         if big.any():
             b = int(np.argmax(big))
@@ -180,30 +305,33 @@ class PathBuilder:
         k = within + 1
         nrep = np.repeat(nsteps, nsteps)
         t = k / nrep
-        centre = np.repeat(np.array([a[1] for a in self._arcs]), nsteps, axis=0)
-        n = np.repeat(np.array([a[2] for a in self._arcs]), nsteps, axis=0)
-        e1 = np.repeat(np.array([a[3] for a in self._arcs]), nsteps, axis=0)
-        e2 = np.cross(n, e1)
+        centre = np.repeat(centre_a, nsteps, axis=0)
+        n = np.repeat(n_a, nsteps, axis=0)
+        e1 = np.repeat(e1_a, nsteps, axis=0)
+        e2 = np.repeat(np.cross(n_a, e1_a), nsteps, axis=0)
         r = np.repeat(radius, nsteps)[:, None]
         phi = (np.repeat(sweep, nsteps) * t)[:, None]
-        axial = (
-            np.repeat(np.array([a[6] for a in self._arcs]), nsteps)
-            + np.repeat(np.array([a[7] for a in self._arcs]), nsteps) * t
-        )[:, None]
+        axial = (np.repeat(axial0, nsteps) + np.repeat(rise, nsteps) * t)[:, None]
         pts = centre + r * (np.cos(phi) * e1 + np.sin(phi) * e2) + axial * n
         last = k == nrep
         pts[last] = xyz[idx]
         out[1][arc_rows] = pts
-        u0 = np.repeat(np.array([a[8] for a in self._arcs]), nsteps, axis=0)
-        u1 = np.repeat(ijk[idx], nsteps, axis=0)
+        u0 = np.repeat(arcs["u0"], nsteps, axis=0)
+        u1_a = ijk[idx]
+        u1 = np.repeat(u1_a, nsteps, axis=0)
         tt = t[:, None]
         u = u0 + tt * (u1 - u0)
         norm = np.linalg.norm(u, axis=1, keepdims=True)
         norm[norm == 0] = 1.0
-        u = u / norm * np.linalg.norm(u1, axis=1, keepdims=True)
+        u = u / norm * np.repeat(np.linalg.norm(u1_a, axis=1, keepdims=True), nsteps, axis=0)
         u[last] = ijk[idx]
         out[2][arc_rows] = u
-        rot0 = np.repeat(np.array([a[9] for a in self._arcs]), nsteps, axis=0)
+        rot0 = np.repeat(arcs["rot0"], nsteps, axis=0)
         rot1 = np.repeat(rot[idx], nsteps, axis=0)
         out[3][arc_rows] = rot0 + tt * (rot1 - rot0)
+        out[7] = self._operations(out[7])
         return tuple(out)
+
+    def _operations(self, codes: np.ndarray) -> pl.Series:
+        """The operation name of each row (null: none)."""
+        return pl.Series("operation", self._op_names, dtype=pl.Utf8).gather(codes)

@@ -196,16 +196,21 @@ def _statements(text: str):
         if sep and _continues(comment):
             comment_goes_on = True
         body = body.rstrip()
-        if not pending:
-            start = no
         if body.endswith("$"):
+            if not pending:
+                start = no
             pending.append(body[:-1])
             continue
-        pending.append(body)
-        stmt = " ".join(p.strip() for p in pending).strip()
-        pending = []
+        if pending:  # the last line of a continued statement
+            pending.append(body)
+            stmt = " ".join(p.strip() for p in pending).strip()
+            pending = []
+            if stmt:
+                yield start, stmt
+            continue
+        stmt = body.lstrip()  # a one-line statement (most of them)
         if stmt:
-            yield start, stmt
+            yield no, stmt
     if pending:
         stmt = " ".join(p.strip() for p in pending).strip()
         if stmt:
@@ -535,10 +540,24 @@ def _feed_value(value: float, word: str | None, scale: float, rpm: float | None,
     return value * factor
 
 
+def _plain(v: list[float]) -> bool:
+    """All values finite and within MAX_ABS_NUMBER (min/max skip a NaN that is not first: the sum is NaN then)."""
+    total = sum(v)
+    return total == total and -MAX_ABS_NUMBER <= min(v) and max(v) <= MAX_ABS_NUMBER
+
+
 def _circle(args: list[str], scale: float, path, line: int, to_ref):
     """CIRCLE arguments → (line, centre, axis, radius or None, extra turns)."""
     turns = 0
     a = list(args)
+    if len(a) in (6, 7, 11):  # the common case, all numbers: no TIMES word to look for
+        try:
+            v = [float(t) for t in a]
+        except ValueError:
+            v = None
+        # float() also takes inf, nan and 1_0: those go the checked way below (a NaN fails both bounds)
+        if v is not None and _plain(v) and "_" not in "".join(a):
+            return _circle_values(v, scale, path, line, to_ref, turns)
     up = [t.upper() for t in a]
     if "TIMES" in up:
         at = up.index("TIMES")
@@ -557,6 +576,11 @@ def _circle(args: list[str], scale: float, path, line: int, to_ref):
             line,
         )
     v = [_number(t, path, line, "CIRCLE") for t in a]
+    return _circle_values(v, scale, path, line, to_ref, turns)
+
+
+def _circle_values(v: list[float], scale: float, path, line: int, to_ref, turns: int):
+    """The checked CIRCLE values (6, 7 or 11 numbers) → (line, centre, axis, radius or None, extra turns)."""
     centre = (v[0] * scale, v[1] * scale, v[2] * scale)
     n = (v[3], v[4], v[5])
     norm = math.sqrt(sum(c * c for c in n))

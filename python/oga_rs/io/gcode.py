@@ -572,7 +572,7 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None, tilt_axis
                 if turns != int(turns) or turns < 1:
                     raise ToolpathError(f"arc turns P must be a whole number >= 1, got P{turns:g}", path, line)
                 extra = int(turns) - 1
-            length = out.arc(
+            out.arc(
                 line,
                 tuple(pos),
                 tuple(target),
@@ -587,9 +587,9 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None, tilt_axis
                 rot0=rot_before,
                 rot1=rot_now,
                 what=f"G{motion} arc",
+                # a G93 block without F was refused above
+                inverse_time=block_f if feed_mode == 93 else None,
             )
-            if feed_mode == 93 and block_f is not None:  # a G93 block without F was refused above
-                out.feed[-1] = length * block_f / 1000.0
         else:
             if feed_mode == 93 and not rapid and block_f is not None:  # a G93 block without F was refused above
                 known = [i for i in range(3) if not (math.isnan(pos[i]) or math.isnan(target[i]))]
@@ -607,7 +607,7 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None, tilt_axis
     form = "vector" if form_vector_line else ("joint" if form_joint_line else "none")
     if not len(out):
         raise ToolpathError("no motion blocks (G0/G1/G2/G3 with axis words)", path, None)
-    xyz = np.asarray(out.xyz, dtype=np.float64)
+    xyz = out.points()
     missing = [a for a, f in zip("XYZ", first_seen) if f is None]
     if missing:
         raise ToolpathError(f"missing field: {', '.join(missing)} never programmed", path, out.lines[0])
@@ -617,7 +617,7 @@ def _parse(path, chord_tolerance: float = CHORD_TOLERANCE, start=None, tilt_axis
             nan = np.isnan(col)
             if nan.any():
                 col[nan] = col[int(np.argmax(~nan))]  # before the first value: that value
-        out.xyz = [tuple(r) for r in xyz]
+        out.set_points(xyz)
         backfilled = True
     if backfilled:
         warn(
