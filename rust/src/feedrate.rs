@@ -87,10 +87,12 @@
 //!
 //! # Layout
 //! Step 1 in `geometry`, steps 2–3 and the lower bound in `bounds`, step 4 in
-//! `fir`, step 5 in `lp_section` (with the solver [`jerk_lp`]), step 6 in
+//! `fir`, step 5 in `lp_section` (with the sequential LP [`jerk_lp`] and
+//! its interior-point solver [`banded_ipm`]), step 6 in
 //! `verify`; the sections, stops and the choice among candidates ([`plan`])
 //! here.
 
+pub mod banded_ipm;
 mod bounds;
 mod fir;
 mod geometry;
@@ -251,8 +253,8 @@ pub const SPACE_FIR_TIMES: [f64; 3] = [0.024, 0.06, 0.12];
 
 /// Largest section grid planned by one LP among the FIR candidates; longer
 /// sections are planned by the windowed LP alone (the FIR candidates only if
-/// it fails): the interior-point cost grows about linearly, ~40 µs per point
-/// per round.
+/// it fails): the interior-point cost grows linearly (banded normal
+/// equations, [`banded_ipm`]), ~20 µs per LP point per round.
 pub const LP_MAX_GRID: usize = 40_000;
 
 /// A section's jerk-limited LP is tried only when the fastest FIR candidate

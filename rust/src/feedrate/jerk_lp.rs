@@ -27,11 +27,17 @@
 //!
 //! The grid's first and last points are at rest (b = 0), with s̈ = 0 outside the
 //! section (the machine rests before and after).
+//!
+//! Each LP is solved by the banded interior-point method of
+//! [`super::banded_ipm`] (every row is a stencil over three neighbouring
+//! grid points); its answer lies inside every row, so each round's b is
+//! feasible as the U update above assumes.
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+use std::str::FromStr;
 
 use crate::errors::{OgaError, Result};
+
+use super::banded_ipm::{self, BandRow, BandedLp};
 
 /// One axis's signed geometric derivatives on the grid and its limits.
 pub struct AxisPath<'a> {
@@ -83,9 +89,45 @@ pub struct Problem<'a> {
 /// this fraction of its limit, which the planning margin covers).
 const PARALLEL_TOL: f64 = 1e-9;
 
+/// The interior-point method that solves each LP: `Banded` the
+/// predictor–corrector on the banded normal equations ([`banded_ipm`],
+/// default: O(n) per iteration), `Clarabel` the general sparse conic solver
+/// (the reference; its answer may exceed a row by its tolerance).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LpSolver {
+    Banded,
+    Clarabel,
+}
+
+impl LpSolver {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LpSolver::Banded => "banded",
+            LpSolver::Clarabel => "clarabel",
+        }
+    }
+}
+
+impl FromStr for LpSolver {
+    type Err = OgaError;
+    fn from_str(s: &str) -> Result<LpSolver> {
+        match s {
+            "banded" => Ok(LpSolver::Banded),
+            "clarabel" => Ok(LpSolver::Clarabel),
+            _ => Err(OgaError::UnknownOption {
+                name: "lp_solver",
+                expected: "\"banded\" or \"clarabel\"",
+                got: s.to_owned(),
+            }),
+        }
+    }
+}
+
 /// Options of [`solve`].
 #[derive(Debug, Clone, Copy)]
 pub struct Options {
+    /// The LP solver.
+    pub solver: LpSolver,
     /// LP rounds of the U update.
     pub rounds: usize,
     /// Initial σ of the U update (see [`solve`]).
@@ -96,7 +138,7 @@ pub struct Options {
 
 impl Default for Options {
     fn default() -> Self {
-        Options { rounds: 8, slack: 0.25, rtol: 2e-4 }
+        Options { solver: LpSolver::Banded, rounds: 8, slack: 0.25, rtol: 2e-4 }
     }
 }
 
@@ -181,7 +223,7 @@ fn solve_range(
         // A later round that the interior-point method cannot finish (its
         // bounds U tight against b) keeps the best earlier round: every
         // round's b is feasible.
-        match solve_once(p, &u, b, lo, hi) {
+        match solve_once(p, opts.solver, &u, b, lo, hi) {
             Ok(()) => solves += 1,
             Err(_) if best.is_some() => break,
             Err(e) => return Err(e),
@@ -300,14 +342,45 @@ pub fn solve_windowed(
     Ok((b, u, solves))
 }
 
-/// One LP: max Σ b over the free points `lo..hi` subject to b ≤ U and the
-/// linear acceleration and pseudo-jerk rows at the points lo − 1 ..= hi that
-/// involve a free point; the other values of `b` are given. Writes the
-/// solution into `b[lo..hi]`.
-fn solve_once(p: &Problem, u: &[f64], b: &mut [f64], lo: usize, hi: usize) -> Result<()> {
+/// One LP: max Σ w_i b_i over the free points `lo..hi` subject to b ≤ U
+/// and the linear acceleration and pseudo-jerk rows at the points
+/// lo − 1 ..= hi that involve a free point; the other values of `b` are
+/// given. Writes the solution into `b[lo..hi]`.
+fn solve_once(p: &Problem, solver: LpSolver, u: &[f64], b: &mut [f64], lo: usize, hi: usize) -> Result<()> {
+    let n = u.len();
+    let (lp, scale) = build_lp(p, u, b, lo, hi);
+    let x = match solver {
+        LpSolver::Banded => {
+            banded_ipm::solve(&lp, &banded_ipm::Settings::default()).map(|s| s.x).map_err(|e| e.to_string())
+        }
+        LpSolver::Clarabel => banded_ipm::solve_reference(&lp),
+    }
+    .map_err(|e| {
+        OgaError::input(
+            "planner",
+            format!("jerk-limited LP did not solve ({e}) on grid points {lo}..{hi} of a section of {n} grid points"),
+        )
+    })?;
+    // The banded solver's x lies inside every row (see `banded_ipm`) and
+    // inside the box [0, U/scale]; the clamp only removes the padding
+    // variables' and Clarabel's tolerance.
+    for i in lo..hi {
+        b[i] = (x[i - lo] * scale).clamp(0.0, u[i]);
+    }
+    Ok(())
+}
+
+/// Width of the LP rows: a stencil over b_{i−1}, b_i, b_{i+1}.
+const ROW_WIDTH: usize = 3;
+
+/// The LP of [`solve_once`] on the free points `lo..hi` (columns
+/// 0..hi − lo, padded with free dummy columns to at least [`ROW_WIDTH`]) in
+/// x = b/scale, every row divided by its limit; returns it and the scale.
+fn build_lp(p: &Problem, u: &[f64], b: &[f64], lo: usize, hi: usize) -> (BandedLp<ROW_WIDTH>, f64) {
     let n = u.len();
     let h = p.h;
     let nv = hi - lo;
+    let ncol = nv.max(ROW_WIDTH);
     let (r0, r1) = (lo - 1, hi.min(n - 1));
     let col = |i: isize| -> Option<usize> { (i >= lo as isize && i < hi as isize).then(|| (i - lo as isize) as usize) };
     let known = |i: isize| -> f64 {
@@ -317,28 +390,15 @@ fn solve_once(p: &Problem, u: &[f64], b: &mut [f64], lo: usize, hi: usize) -> Re
             b[i as usize]
         }
     };
-    let mut rows: Vec<usize> = Vec::new();
-    let mut cols: Vec<usize> = Vec::new();
-    let mut vals: Vec<f64> = Vec::new();
-    let mut rhs: Vec<f64> = Vec::new();
-    let mut r = 0usize;
     // Variables x = b/scale and rows divided by their limit: every bound is
     // O(1), which the interior-point method needs (raw b is up to 10⁴ (mm/s)²
     // and the jerk coefficients ~10⁵).
     let scale = u[r0..=r1].iter().cloned().fold(0.0, f64::max).max(1e-12);
-    // 0 ≤ b_i ≤ U_i
-    for (c, &ui) in u[lo..hi].iter().enumerate() {
-        rows.push(r);
-        cols.push(c);
-        vals.push(1.0);
-        rhs.push(ui / scale);
-        r += 1;
-        rows.push(r);
-        cols.push(c);
-        vals.push(-1.0);
-        rhs.push(0.0);
-        r += 1;
-    }
+    // 0 ≤ b_i ≤ U_i; a bound U_i = 0 (or below the solver's resolution) is
+    // widened to 1e-15·scale, which the caller's clamp to U removes.
+    let mut upper: Vec<f64> = u[lo..hi].iter().map(|&ui| (ui / scale).max(1e-15)).collect();
+    upper.resize(ncol, 1.0);
+    let lower = vec![0.0; ncol];
     let factor = jerk_factor(u, h, p.step_time);
     // The acceleration and jerk rows of axis `ax` at point i: coefficients
     // on b_{i−1}, b_i, b_{i+1}, and their limits.
@@ -357,7 +417,7 @@ fn solve_once(p: &Problem, u: &[f64], b: &mut [f64], lo: usize, hi: usize) -> Re
         (acc, jerk, ax.a * p.ascale[i], ax.j * p.jscale[i])
     };
     // A row parallel (up to sign) to a longer one of another axis at the
-    // same point is implied by it (both pairs are ±row ≤ 1): dropped. On a
+    // same point is implied by it (both are −1 ≤ row ≤ 1): dropped. On a
     // straight stretch every axis's rows are parallel (a 3+2 line: one axis
     // instead of three), which shrinks the interior-point system.
     let na = p.axes.len();
@@ -369,15 +429,13 @@ fn solve_once(p: &Problem, u: &[f64], b: &mut [f64], lo: usize, hi: usize) -> Re
             n2(&c) <= PARALLEL_TOL * PARALLEL_TOL * n2(x) * n2(y)
         };
         let norm = |v: &[f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let mut rows: Vec<[[f64; 3]; 2]> = Vec::with_capacity(na);
         for i in r0..=r1 {
-            let rows: Vec<[[f64; 3]; 2]> = p
-                .axes
-                .iter()
-                .map(|ax| {
-                    let (acc, jerk, al, jl) = rows_at(ax, i);
-                    [acc.map(|v| v / al), jerk.map(|v| v / jl)]
-                })
-                .collect();
+            rows.clear();
+            rows.extend(p.axes.iter().map(|ax| {
+                let (acc, jerk, al, jl) = rows_at(ax, i);
+                [acc.map(|v| v / al), jerk.map(|v| v / jl)]
+            }));
             for kind in 0..2 {
                 let row = |a: usize| &rows[a][kind];
                 for a in 0..na {
@@ -391,42 +449,33 @@ fn solve_once(p: &Problem, u: &[f64], b: &mut [f64], lo: usize, hi: usize) -> Re
             }
         }
     }
+    let mut rows = Vec::with_capacity((r1 - r0 + 1) * na * 2);
     for (ai, ax) in p.axes.iter().enumerate() {
         for i in r0..=r1 {
             let ii = i as isize;
             let (acc, jerk, al, jl) = rows_at(ax, i);
-            let idx = [ii - 1, ii, ii + 1];
-            let acc: [(isize, f64); 3] = std::array::from_fn(|k| (idx[k], acc[k]));
-            let jerk: [(isize, f64); 3] = std::array::from_fn(|k| (idx[k], jerk[k]));
             let [keep_acc, keep_jerk] = keep[(i - r0) * na + ai];
-            for (terms, lim, wanted, sign) in [
-                (acc, al, keep_acc, 1.0),
-                (acc, al, keep_acc, -1.0),
-                (jerk, jl, keep_jerk, 1.0),
-                (jerk, jl, keep_jerk, -1.0),
-            ] {
-                if !wanted || terms.iter().all(|&(k, v)| col(k).is_none() || v == 0.0) {
+            // the row's columns: i − 1 ..= i + 1, shifted into 0..ncol
+            let first = (ii - 1 - lo as isize).clamp(0, (ncol - ROW_WIDTH) as isize) as usize;
+            for (terms, lim, wanted) in [(acc, al, keep_acc), (jerk, jl, keep_jerk)] {
+                let idx = [ii - 1, ii, ii + 1];
+                if !wanted || (0..3).all(|k| col(idx[k]).is_none() || terms[k] == 0.0) {
                     continue;
                 }
+                // −1 ≤ (Σ_free v·b + Σ_given v·b)/lim ≤ 1
+                let mut coef = [0.0; ROW_WIDTH];
                 let mut given = 0.0;
-                for &(k, v) in terms.iter() {
-                    if let Some(c) = col(k) {
-                        if v != 0.0 {
-                            rows.push(r);
-                            cols.push(c);
-                            vals.push(sign * v * scale / lim);
-                        }
-                    } else {
-                        given += v * known(k);
+                for k in 0..3 {
+                    match col(idx[k]) {
+                        Some(c) => coef[c - first] += terms[k] * scale / lim,
+                        None => given += terms[k] * known(idx[k]),
                     }
                 }
-                rhs.push(1.0 - sign * given / lim);
-                r += 1;
+                let g = given / lim;
+                rows.push(BandRow { start: first, coef, lo: -1.0 - g, hi: 1.0 - g });
             }
         }
     }
-    let a = CscMatrix::new_from_triplets(r, nv, rows, cols, vals);
-    let pm = CscMatrix::<f64>::zeros((nv, nv));
     // Maximise Σ w_i b_i with w_i ∝ B_i^(−3/2) at the section's speed bound
     // B = `p.upper` (floored at the slow-motion speed h/T_step): the
     // sensitivity of the traversal time to b_i (dt/db = −h/2 · b^(−3/2) per
@@ -439,31 +488,9 @@ fn solve_once(p: &Problem, u: &[f64], b: &mut [f64], lo: usize, hi: usize) -> Re
     let floor = (h / p.step_time).powi(2);
     let w: Vec<f64> = p.upper[lo..hi].iter().map(|&ui| ui.max(floor).powf(-1.5)).collect();
     let wmin = w.iter().cloned().fold(f64::INFINITY, f64::min);
-    let q: Vec<f64> = w.iter().map(|wi| -(wi / wmin) / nv as f64).collect();
-    let cones = [NonnegativeConeT(r)];
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .max_iter(200)
-        .build()
-        .map_err(|e| OgaError::input("planner", format!("LP settings: {e:?}")))?;
-    let mut solver = DefaultSolver::new(&pm, &q, &a, &rhs, &cones, settings)
-        .map_err(|e| OgaError::input("planner", format!("LP setup: {e:?}")))?;
-    solver.solve();
-    match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-        other => {
-            return Err(OgaError::input(
-                "planner",
-                format!(
-                "jerk-limited LP did not solve ({other:?}) on grid points {lo}..{hi} of a section of {n} grid points"
-            ),
-            ))
-        }
-    }
-    for i in lo..hi {
-        b[i] = (solver.solution.x[i - lo] * scale).clamp(0.0, u[i]);
-    }
-    Ok(())
+    let mut c: Vec<f64> = w.iter().map(|wi| -(wi / wmin) / nv as f64).collect();
+    c.resize(ncol, 0.0);
+    (BandedLp { c, lower, upper, rows }, scale)
 }
 
 #[cfg(test)]
@@ -499,6 +526,148 @@ mod tests {
                 jscale: &self.ones,
             }
         }
+    }
+
+    /// A quarter circle of radius `r` (mm) traversed by two axes X, Y, with
+    /// the speed bound `v` (mm/s): curvature couples the acceleration and
+    /// jerk rows of both axes (none is dropped as parallel).
+    struct Arc {
+        qs: [Vec<f64>; 2],
+        qss: [Vec<f64>; 2],
+        qsss: [Vec<[f64; SPANS]>; 2],
+        ones: Vec<f64>,
+        upper: Vec<f64>,
+    }
+
+    impl Arc {
+        fn new(r: f64, v: f64, h: f64) -> Arc {
+            let n = (0.5 * std::f64::consts::PI * r / h) as usize + 1;
+            let th = |i: usize| i as f64 * h / r;
+            let qs = [(0..n).map(|i| -th(i).sin()).collect(), (0..n).map(|i| th(i).cos()).collect()];
+            let qss = [(0..n).map(|i| -th(i).cos() / r).collect(), (0..n).map(|i| -th(i).sin() / r).collect()];
+            let qsss = [
+                (0..n).map(|i| [th(i).sin() / (r * r); SPANS]).collect(),
+                (0..n).map(|i| [-th(i).cos() / (r * r); SPANS]).collect(),
+            ];
+            Arc { qs, qss, qsss, ones: vec![1.0; n], upper: vec![v * v; n] }
+        }
+
+        fn problem(&self, h: f64, a: f64, j: f64) -> Problem<'_> {
+            Problem {
+                h,
+                step_time: 0.01 / 0.75,
+                te: 0.01,
+                span_unit: h,
+                upper: &self.upper,
+                axes: (0..2)
+                    .map(|k| AxisPath { qs: &self.qs[k], qss: &self.qss[k], qsss: &self.qsss[k], a, j })
+                    .collect(),
+                ascale: &self.ones,
+                jscale: &self.ones,
+            }
+        }
+    }
+
+    /// The banded interior-point solver against Clarabel on the jerk LPs
+    /// of a curved section: the first LP of the whole grid, and a window
+    /// whose first points are given by an earlier solution (the windowed
+    /// planner's joint): same optimum to 1e-6 (relative), and the banded
+    /// answer inside every row exactly; the whole sequential LP gives the
+    /// same traversal time with either solver to 1e-4.
+    #[test]
+    fn banded_solver_matches_clarabel_on_jerk_lps() {
+        use crate::feedrate::banded_ipm::tests::feasible;
+        let h = 0.1;
+        let arc = Arc::new(20.0, 80.0, h);
+        let p = arc.problem(h, 1000.0, 5000.0);
+        let n = arc.upper.len();
+        let (b_full, u_full, _) = solve(&p, &Options::default(), &arc.upper).unwrap();
+        for (lo, hi) in [(1, n - 1), (n / 3, n - 1)] {
+            let mut b = b_full.clone();
+            for x in &mut b[lo..hi] {
+                *x = 0.0;
+            }
+            let (lp, _) = build_lp(&p, &u_full, &b, lo, hi);
+            let sol = banded_ipm::solve(&lp, &banded_ipm::Settings::default()).unwrap();
+            assert!(feasible(&lp, &sol.x), "window {lo}..{hi}: banded answer outside a row");
+            let x_ref = banded_ipm::solve_reference(&lp).unwrap();
+            let obj_ref: f64 = lp.c.iter().zip(&x_ref).map(|(c, x)| c * x).sum();
+            assert!(
+                (sol.objective - obj_ref).abs() <= 1e-6 * obj_ref.abs().max(1.0),
+                "window {lo}..{hi}: banded {} vs Clarabel {obj_ref}",
+                sol.objective
+            );
+        }
+        let clarabel = Options { solver: LpSolver::Clarabel, ..Options::default() };
+        let (b_ref, _, _) = solve(&p, &clarabel, &arc.upper).unwrap();
+        let (t, t_ref) = (traversal_time(&b_full, h), traversal_time(&b_ref, h));
+        assert!((t - t_ref).abs() <= 1e-4 * t_ref, "SLP time banded {t} s vs Clarabel {t_ref} s");
+    }
+
+    /// Per-solve time of the banded solver and of Clarabel on the same
+    /// jerk LPs (a 300 mm two-axis arc, 3000 grid points, and a window of
+    /// it after given points; a 300 mm straight line): a benchmark, run by
+    /// `benchmarks/bench_lp_solvers.py` (ignored in the test suite; no
+    /// timing is asserted). Prints the times and their ratio.
+    #[test]
+    #[ignore]
+    fn lp_solver_speed() {
+        use std::time::Instant;
+        let h = 0.1;
+        let arc = Arc::new(300.0 / (0.5 * std::f64::consts::PI), 80.0, h);
+        let line = Line::new(vec![2500.0; 3001]);
+        let cases: Vec<(&str, Problem)> =
+            vec![("arc, 2 axes", arc.problem(h, 1000.0, 5000.0)), ("line, 1 axis", line.problem(h, 1000.0, 5000.0))];
+        println!(
+            "| LP | variables | rows | banded iterations | banded (ms) | Clarabel (ms) | Clarabel / banded | objective rel. diff |"
+        );
+        println!("|---|---|---|---|---|---|---|---|");
+        for (name, p) in &cases {
+            let n = p.upper.len();
+            let (b_full, u_full, _) = solve(p, &Options::default(), p.upper).unwrap();
+            for (what, lo) in [("whole", 1), ("window after given points", n / 3)] {
+                let mut b = b_full.clone();
+                for x in &mut b[lo..n - 1] {
+                    *x = 0.0;
+                }
+                let (lp, _) = build_lp(p, &u_full, &b, lo, n - 1);
+                let reps = 5;
+                let t0 = Instant::now();
+                let mut sol = None;
+                for _ in 0..reps {
+                    sol = Some(banded_ipm::solve(&lp, &banded_ipm::Settings::default()).unwrap());
+                }
+                let tb = t0.elapsed().as_secs_f64() / reps as f64;
+                let t0 = Instant::now();
+                let mut x_ref = Vec::new();
+                for _ in 0..reps {
+                    x_ref = banded_ipm::solve_reference(&lp).unwrap();
+                }
+                let tc = t0.elapsed().as_secs_f64() / reps as f64;
+                let obj_ref: f64 = lp.c.iter().zip(&x_ref).map(|(c, x)| c * x).sum();
+                let sol = sol.unwrap();
+                let obj = sol.objective;
+                println!(
+                    "| {name}, {what} | {} | {} | {} | {:.2} | {:.2} | {:.0} | {:.1e} |",
+                    lp.c.len(),
+                    lp.rows.len(),
+                    sol.iterations,
+                    1e3 * tb,
+                    1e3 * tc,
+                    tc / tb,
+                    (obj - obj_ref).abs() / obj_ref.abs()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn lp_solver_parses_and_names_itself() {
+        for s in ["banded", "clarabel"] {
+            assert_eq!(s.parse::<LpSolver>().unwrap().as_str(), s);
+        }
+        let e = "osqp".parse::<LpSolver>().unwrap_err().to_string();
+        assert_eq!(e, "`lp_solver` must be \"banded\" or \"clarabel\", got \"osqp\"");
     }
 
     /// A straight single-axis move: the jerk-limited rest-to-rest time with
