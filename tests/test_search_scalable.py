@@ -2,6 +2,9 @@
 exhaustive product of (2.59)-(2.61), best fixed gains (Ch.3 §1.3) on five axes, the T0 sweep
 of Table 3.8, the comparison with the initial gains, moving-axis detection and bad input."""
 
+import os
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -60,7 +63,8 @@ def test_descent_never_worse_than_holding_and_its_gap_on_a_reduced_five_axis_pro
     ]
     assert gap["median_pct"] == pytest.approx(float(np.median(pct)), abs=1e-12)
     assert gap["max_pct"] == pytest.approx(max(pct), abs=1e-12)
-    # A regression bound on this reduced problem (measured 2.0 %; the issue's target is 1 % on
+    # A regression bound on this reduced problem (measured 1.14 % with the pair screen, 1.76 %
+    # with every pair block exact; the issue's target is 1 % on
     # the median decision, met with the thesis's horizon N = 25 at T0 = 0.1, not at T0 = 0.01:
     # benchmarks/results/optimise_freeform_5axis.md has the table).
     assert gap["median_pct"] <= 5.0, gap
@@ -106,41 +110,43 @@ def test_oga_a3_runs_on_five_axes_and_exhaustive_still_names_the_limit(machine, 
         )
 
 
-@pytest.mark.parametrize(
-    "dkp",
-    [
-        1.0,
-        pytest.param(
-            0.5,
-            marks=pytest.mark.xfail(
-                reason="target missed: on the whole-program planner's setpoints (rotary_path.rs) the descent "
-                "ends 3.01 % above the exhaustive optimum at dK^P = 0.5 (target <= 1 %)",
-                strict=True,
-            ),
-        ),
-    ],
-)
+@pytest.mark.parametrize("dkp", [1.0, 0.5, 0.25])
 def test_best_fixed_on_five_axes_against_the_exhaustive_grid(machine, five_axis_short, dkp):
     """r0 (Ch.3 §1.3) on five axes on a reduced grid (ΔK^F = 0.4; ΔK^P = 1: 3 x 3 points per
     axis, of which the relative rule admits 4, 9, 10, 1, 6 on these setpoints = 2160
-    combinations; ΔK^P = 0.5: 21 120): the coordinate descent path (coarse descent from
-    three seeds, then the full grid from its end and from the best common-gains point)
-    against full enumeration; gap in % of mean |ε_C|. At ΔK^P = 1 the optimum is every
-    axis at (K^P, K^F) = (2, 0.4), between coarse points: a descent from the coarse end
-    alone stopped 55 % above it."""
+    combinations; ΔK^P = 0.5: 21 120; ΔK^P = 0.25: 470 400): the descent path (coarse
+    descent from three seeds and 32 spread starts, then the full grid from its end, from the
+    best common-gains point and from 32 spread starts) against full enumeration; gap in % of
+    mean |ε_C|. At ΔK^P = 1 the optimum is every axis at (K^P, K^F) = (2, 0.4), between
+    coarse points: a descent from the coarse end alone stopped 55 % above it. At ΔK^P = 0.5
+    the descents from the seeds alone end 3.01 % above the optimum (every move of 1-3 axes
+    towards it is worse; 16 of the spread starts reach it, 8 do not)."""
     kw = dict(tilt_deg=12.0, dkp=dkp, dkf=0.4)
     exh = search.best_fixed(machine, five_axis_short, exhaustive_limit=10**9, **kw)
     desc = search.best_fixed(machine, five_axis_short, exhaustive_limit=0, coarse_limit=0, coarse=(2, 2), **kw)
     assert exh.counts["method"] == "exhaustive"
-    assert desc.counts["method"] == "coarse coordinate descent + coordinate descent"
+    assert desc.counts["method"] == (
+        "coarse coordinate descent from 32 spread starts + coordinate descent from 32 spread starts"
+    )
+    # Where the product is large enough, the descent evaluates a fraction of it (on 2160
+    # combinations the 65 starts cost more than enumerating them).
     if dkp == 0.5:
-        # a product large enough to show that the descent does not enumerate it
-        assert exh.counts["evaluations"] > 10_000
-        assert desc.counts["evaluations"] < exh.counts["evaluations"] / 10
-    assert desc.counts["evaluations"] < exh.counts["evaluations"]
+        assert desc.counts["evaluations"] < exh.counts["evaluations"] / 3
+    if dkp == 0.25:
+        assert exh.counts["evaluations"] > 400_000
+        assert desc.counts["evaluations"] < exh.counts["evaluations"] / 20
     gap = desc.counts["core_metric_um"] / exh.counts["core_metric_um"] - 1.0
     assert gap >= -1e-9, "the exhaustive optimum must be the lowest"
     assert gap <= 0.01, f"gap {gap * 100:.2f} %"
+    if dkp == 0.5:
+        # Without the spread starts the seeds' descents stop 3.01 % above the optimum.
+        seeds_only = search.best_fixed(
+            machine, five_axis_short, exhaustive_limit=0, coarse_limit=0, coarse=(2, 2), starts=0, **kw
+        )
+        assert seeds_only.counts["method"] == "coarse coordinate descent + coordinate descent"
+        assert seeds_only.counts["core_metric_um"] / exh.counts["core_metric_um"] - 1.0 > 0.02
+    with pytest.raises(ValueError, match="starts"):
+        search.best_fixed(machine, five_axis_short, starts=-1, **kw)
 
 
 def test_t0_sweep_returns_the_best_of_table_3_8(machine, three_axis_short):
@@ -229,3 +235,43 @@ def test_empty_axes_are_named(machine, three_axis_short):
         search.oga_a(machine, still)
     with pytest.raises(ValueError, match="combination"):
         search.oga_b(machine, three_axis_short, config=search.OgaConfig(combination="greedy"))
+
+
+def test_screened_pairs_evaluate_fewer_combinations_and_never_end_above_holding(machine, five_axis_short):
+    """OGA(b3) (2.59)-(2.61) on five axes, p0 = 3: the descent's pair phase rated by the
+    linearised estimate (``pair_screen`` = 32 best-rated moves evaluated exactly) against every
+    pair block evaluated exactly (``pair_screen=0``); both never above holding (gap_check rows)."""
+    base = dict(p0=3, t0=0.05, horizon=6, combination="descent", gap_check=True)
+    rows = {}
+    for ps in (0, 32):
+        r = search.oga_b(
+            machine, five_axis_short, gains="both", tilt_deg=12.0, config=search.OgaConfig(pair_screen=ps, **base)
+        )
+        assert all(row["chosen"] <= row["hold"] * (1 + 1e-9) + 1e-18 for row in r.counts["gap"]["table"])
+        rows[ps] = r.counts
+    assert "linearised screen" in rows[32]["combination_method"]
+    assert "linearised screen" not in rows[0]["combination_method"]
+    # 10 pairs x 81 moves per exact pair phase against about 45 + 32 screened ones.
+    assert rows[32]["evaluated_combinations"] < rows[0]["evaluated_combinations"] / 3
+    with pytest.raises(ValueError, match="pair_screen"):
+        search.oga_b(machine, five_axis_short, gains="both", config=search.OgaConfig(pair_screen=-1, **base))
+
+
+def test_five_axis_searches_are_bit_identical_on_one_and_two_threads(five_axis_short, tmp_path):
+    """Determinism of the scalable paths (screened descent of OGA(b3), r0's spread starts):
+    the same schedules with RAYON_NUM_THREADS = 1 and 2."""
+    sp_path = tmp_path / "sp.parquet"
+    five_axis_short.write_parquet(sp_path)
+    code = (
+        "import oga_rs, polars as pl, hashlib; from oga_rs import search;"
+        "m=oga_rs.Machine.mikron_ucp710();"
+        f"sp=pl.read_parquet({str(sp_path)!r});"
+        "a=search.oga_b(m,sp,gains='both',tilt_deg=12.0,config=search.OgaConfig(p0=3,t0=0.05,horizon=6,combination='descent'));"
+        "b=search.best_fixed(m,sp,tilt_deg=12.0,dkp=0.5,dkf=0.4,exhaustive_limit=0,coarse_limit=0,coarse=(2,2));"
+        "print(hashlib.sha256(a.schedule.to_numpy().tobytes()+b.schedule.to_numpy().tobytes()).hexdigest())"
+    )
+    outs = set()
+    for threads in ("1", "2"):
+        env = dict(os.environ, RAYON_NUM_THREADS=threads)
+        outs.add(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout)
+    assert len(outs) == 1

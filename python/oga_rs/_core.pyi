@@ -249,6 +249,10 @@ FIXED_EXHAUSTIVE_LIMIT: int
 """best_fixed::FIXED_EXHAUSTIVE_LIMIT."""
 FIXED_COARSE_LIMIT: int
 """best_fixed::FIXED_COARSE_LIMIT."""
+FIXED_STARTS: int
+"""best_fixed::FIXED_STARTS: spread starts of the coarse descent."""
+PAIR_SCREEN_TOP: int
+"""oga::PAIR_SCREEN_TOP: pair moves evaluated exactly after the linearised screen."""
 
 def search_oga(
     machine: MachineCore,
@@ -276,6 +280,7 @@ def search_oga(
     combination: str = "auto",
     exhaustive_limit: int = ...,
     pairs: bool = True,
+    pair_screen: int = ...,
     gap_check: bool = False,
 ) -> dict[str, Any]:
     """OGA(a) (method "a", horizon `starts`) or OGA(b) (method "b", `horizon`). Keys: kp, kf, kg, x
@@ -284,7 +289,9 @@ def search_oga(
     `gap_check`: (sample, hold, chosen, exhaustive) costs per descent decision). `combination`:
     "auto" (exhaustive up to `exhaustive_limit` combinations per decision, default the core's
     oga::EXHAUSTIVE_LIMIT, block-coordinate
-    descent over the axes above), "exhaustive" or "descent". With `rst` (one (r, s, t, t_first_power) per axis) the axes run the RST
+    descent over the axes above), "exhaustive" or "descent"; `pair_screen` (default the core's
+    oga::PAIR_SCREEN_TOP): the descent's two-axis moves evaluated exactly per pair phase after a
+    linearised screen, 0 for every pair block exactly. With `rst` (one (r, s, t, t_first_power) per axis) the axes run the RST
     position controller with K^global after it (only tuned "global"/"none"; kp, kf come back 0)."""
 
 def search_best_fixed(
@@ -302,6 +309,7 @@ def search_best_fixed(
     coarse_kf: int = 10,
     exhaustive_limit: int = ...,
     coarse_limit: int = ...,
+    starts: int = ...,
     friction: bool = True,
     saturate_current: bool = True,
     gravity: bool = True,

@@ -170,6 +170,11 @@ class OgaConfig:
         Combinations per decision up to which ``"auto"`` enumerates them all (2e4).
     descent_pairs : bool
         The descent also searches each pair of axes' product (not only single axes).
+    pair_screen : int
+        With ``descent_pairs``: 0 evaluates every pair of axes' product exactly; n > 0 (32)
+        rates every two-axis move by a linearised estimate of the horizon cost (the
+        per-sample contour errors of the single-axis moves added up, module
+        ``linear_screen``) and evaluates only the n best-rated moves exactly.
     gap_check : bool
         At every descent decision also enumerate the product (when it is at most 2e7) and
         report the gap to the exhaustive optimum, % of cost (2.23), in ``counts["gap"]``
@@ -203,6 +208,7 @@ class OgaConfig:
     combination: str = "auto"
     exhaustive_limit: int = EXHAUSTIVE_LIMIT
     descent_pairs: bool = True
+    pair_screen: int = _core.PAIR_SCREEN_TOP
     gap_check: bool = False
 
 
@@ -558,6 +564,20 @@ def _finish(
 
 
 # ----------------------------------------------------------------- searches
+def _pair_text(config: OgaConfig) -> str:
+    """The descent's blocks as ``counts["combination_method"]`` names them."""
+    if config.pair_screen:
+        return f"axes and pairs of axes (the {config.pair_screen} best of a linearised screen of every pair move)"
+    return "axes and pairs of axes"
+
+
+def _count(name: str, value: int) -> int:
+    """A count setting (an int >= 0), checked; the error names the setting."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise ValueError(f"{name}: expected an integer >= 0, got {value!r}")
+    return int(value)
+
+
 @_DOCS
 def best_fixed(
     machine: Machine,
@@ -572,6 +592,7 @@ def best_fixed(
     coarse: tuple[int, int] = (5, 10),
     exhaustive_limit: int = _core.FIXED_EXHAUSTIVE_LIMIT,
     coarse_limit: int = _core.FIXED_COARSE_LIMIT,
+    starts: int = _core.FIXED_STARTS,
     config: OgaConfig = OgaConfig(),
 ) -> SearchResult:
     """Best fixed gains r0 (Ch.3 §1.3): grid ΔK^P = 0.1, ΔK^F = 0.01 over the
@@ -604,6 +625,13 @@ def best_fixed(
     coarse_limit : int
         Largest number of coarse-grid combinations enumerated; above it the coarse
         stage is a coordinate descent over the axes (five axes).
+    starts : int
+        Extra starts of that descent, spread over the grid by a fixed
+        pseudo-random sequence (same result on every run), on each level whose
+        lists hold at most 2000 admissible points in all (the coarse grid; the
+        full grid when small). The descent moves one or two axes at a time, and
+        ε_C can need several axes to change together; more starts reach more
+        of its basins. 0 keeps only the seeds.
     config : OgaConfig
         Search settings (Table 3.4; ``fallback`` applies).
 
@@ -638,6 +666,7 @@ def best_fixed(
         coarse_kf=coarse[1],
         exhaustive_limit=exhaustive_limit,
         coarse_limit=coarse_limit,
+        starts=_count("starts", starts),
         friction=config.friction,
     )
     wall = time.perf_counter() - t0
@@ -852,6 +881,7 @@ def _search_oga(
         combination=config.combination,
         exhaustive_limit=int(config.exhaustive_limit),
         pairs=config.descent_pairs,
+        pair_screen=_count("pair_screen", config.pair_screen),
         gap_check=config.gap_check,
     )
     wall = time.perf_counter() - t_start
@@ -882,7 +912,7 @@ def _search_oga(
     counts["combination_method"] = (
         "exhaustive product"
         if out["descent_decisions"] == 0
-        else f"block-coordinate descent over {'axes and pairs of axes' if config.descent_pairs else 'axes'} from the hold candidate and uniform-step seeds"
+        else f"block-coordinate descent over {_pair_text(config) if config.descent_pairs else 'axes'} from the hold candidate and uniform-step seeds"
         if out["exhaustive_decisions"] == 0
         else f"exhaustive product up to {config.exhaustive_limit} combinations, block-coordinate descent over axes above"
     )

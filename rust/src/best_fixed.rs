@@ -56,6 +56,9 @@ pub const FIXED_EXHAUSTIVE_LIMIT: u64 = 200_000;
 /// coordinate descent.
 pub const FIXED_COARSE_LIMIT: u64 = 400_000;
 
+/// Default [`FixedGridConfig::starts`]: spread starts of the coarse descent.
+pub const FIXED_STARTS: usize = 32;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FixedGridConfig {
     pub dkp: f64,
@@ -69,6 +72,10 @@ pub struct FixedGridConfig {
     /// at most this, and runs a coordinate descent on it otherwise (5 axes:
     /// ~60⁵ ≈ 10⁹ coarse combinations).
     pub coarse_limit: u64,
+    /// Extra starts of the coordinate descent, spread over the grid by a fixed
+    /// pseudo-random sequence, on every level whose lists hold at most
+    /// [`MULTISTART_POINTS`] points in all (the coarse grid; the full grid when small).
+    pub starts: usize,
 }
 
 impl Default for FixedGridConfig {
@@ -80,6 +87,7 @@ impl Default for FixedGridConfig {
             coarse_kf: 10,
             exhaustive_limit: FIXED_EXHAUSTIVE_LIMIT,
             coarse_limit: FIXED_COARSE_LIMIT,
+            starts: FIXED_STARTS,
         }
     }
 }
@@ -352,6 +360,83 @@ fn common_gains_seed<M: PathMetric>(
     (common[ic].clone(), values[ic], values.len() as u64)
 }
 
+/// A level of the grid takes the extra starts when its lists hold at most
+/// this many points in all (one sweep of a descent evaluates that many).
+pub const MULTISTART_POINTS: usize = 2_000;
+
+/// The `n` extra starts on the points `lists`: a fixed pseudo-random sequence
+/// (splitmix64), the same on every run and thread count.
+fn spread_starts(lists: &[Vec<usize>], n: usize) -> Vec<Vec<usize>> {
+    let mut state = 0x5EED_0F0A_u64;
+    let mut next = move || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    (0..n).map(|_| lists.iter().map(|l| l[(next() % l.len() as u64) as usize]).collect()).collect()
+}
+
+/// Multi-start descent: from every seed (and [`FixedGridConfig::starts`] spread
+/// starts when the lists are small enough), a descent over single axes; the
+/// best end (the first on a tie) then also descends with pairs of axes when
+/// `pairs`. The cost of ε_C has many local optima of single and pair moves (the
+/// axes' errors cancel only when several change together: from one end of the
+/// 5-axis reduced test every move of 1–3 axes towards the optimum is 3–15×
+/// worse); starts spread over the grid reach more basins. Returns the point,
+/// its value, the evaluations and the sweeps.
+#[allow(clippy::too_many_arguments)]
+fn multistart<M: PathMetric>(
+    metric: &M,
+    joints_ref: &[[f64; 5]],
+    axes: &[FixedGridAxis],
+    grids: &[AxisGrid],
+    lists: &[Vec<usize>],
+    seeds: Vec<(Vec<usize>, f64)>,
+    cfg: FixedGridConfig,
+    pairs: bool,
+) -> (Vec<usize>, f64, u64, usize) {
+    let mut evaluations = 0u64;
+    let mut sweeps = 0;
+    let mut seeds = seeds;
+    let points: usize = lists.iter().map(|l| l.len()).sum();
+    if points <= MULTISTART_POINTS && cfg.starts > 0 {
+        let spread = spread_starts(lists, cfg.starts);
+        let values = evaluate_all_full(metric, joints_ref, axes, grids, &spread);
+        evaluations += values.len() as u64;
+        seeds.extend(spread.into_iter().zip(values));
+    }
+    let mut best: Option<(Vec<usize>, f64)> = None;
+    for (seed, v) in seeds {
+        let (i, val, n, s) = descend(metric, joints_ref, axes, grids, lists, seed, v, false);
+        evaluations += n;
+        sweeps += s;
+        if best.as_ref().map_or(true, |(_, bv)| val < bv * (1.0 - TIE_RTOL) - METRIC_ATOL) {
+            best = Some((i, val));
+        }
+    }
+    let (mut idx, mut v) = best.expect("at least one seed");
+    if pairs {
+        let (i, val, n, s) = descend(metric, joints_ref, axes, grids, lists, idx, v, true);
+        evaluations += n;
+        sweeps += s;
+        (idx, v) = (i, val);
+    }
+    (idx, v, evaluations, sweeps)
+}
+
+/// Values of every tuple, without pruning (each is a start, not a rival).
+fn evaluate_all_full<M: PathMetric>(
+    metric: &M,
+    joints_ref: &[[f64; 5]],
+    axes: &[FixedGridAxis],
+    grids: &[AxisGrid],
+    tuples: &[Vec<usize>],
+) -> Vec<f64> {
+    tuples.par_iter().map(|idx| evaluate_bounded(metric, joints_ref, axes, grids, idx, f64::INFINITY)).collect()
+}
+
 /// Step 1 when the coarse product is too large to enumerate: coordinate
 /// descent over single axes and pairs of axes on the coarse sub-grid from
 /// three seeds, the best end kept (the first on a tie): (a) each axis's coarse
@@ -402,15 +487,17 @@ fn coarse_descent<M: PathMetric>(
     // (c): the targets are every coarse (K^P, K^F) of any axis.
     let (seed_c, v_c, n) = common_gains_seed(metric, joints_ref, axes, grids, coarse, cfg);
     evaluations += n;
-    let mut best: Option<(Vec<usize>, f64)> = None;
-    for (seed, v) in [(near, v_near), (independent, v_ind), (seed_c, v_c)] {
-        let (i, val, n, _) = descend(metric, joints_ref, axes, grids, coarse, seed, v, true);
-        evaluations += n;
-        if best.as_ref().map_or(true, |(_, bv)| val < bv * (1.0 - TIE_RTOL) - METRIC_ATOL) {
-            best = Some((i, val));
-        }
-    }
-    let (i, val) = best.expect("three seeds");
+    let (i, val, n, _) = multistart(
+        metric,
+        joints_ref,
+        axes,
+        grids,
+        coarse,
+        vec![(near, v_near), (independent, v_ind), (seed_c, v_c)],
+        cfg,
+        true,
+    );
+    evaluations += n;
     (i, val, evaluations)
 }
 
@@ -490,24 +577,31 @@ pub fn best_fixed<M: PathMetric>(
             evaluations += n;
             (idx, v, "coarse coordinate descent")
         };
-        // 2. exact coordinate descent on the full grid.
-        let (mut idx, mut v, n, mut sweeps) =
-            descend(metric, joints_ref, axes, &grids, &full_lists, seed, seed_v, false);
-        evaluations += n;
+        // 2. exact coordinate descent on the full grid from step 1's point and,
+        // after a coarse descent, also from the best common-gains point of the
+        // full grid (the coarse descent may end away from matched gains that
+        // lie between coarse points) and from spread starts when the full grid
+        // is small; the best end kept (the first on a tie).
+        let mut seeds = vec![(seed, seed_v)];
         if !coarse_enumerated {
-            // The coarse descent may end away from matched gains that lie between
-            // coarse points; a second descent starts from the best common-gains
-            // point of the full grid, the better end kept (the first on a tie).
             let (seed, seed_v, n) = common_gains_seed(metric, joints_ref, axes, &grids, &full_lists, cfg);
             evaluations += n;
-            let (i2, v2, n, s2) = descend(metric, joints_ref, axes, &grids, &full_lists, seed, seed_v, false);
-            evaluations += n;
-            sweeps += s2;
-            if v2 < v * (1.0 - TIE_RTOL) - METRIC_ATOL {
-                (idx, v) = (i2, v2);
-            }
+            seeds.push((seed, seed_v));
         }
-        (idx, v, format!("{step1} + coordinate descent"), sweeps)
+        let full_cfg = if coarse_enumerated { FixedGridConfig { starts: 0, ..cfg } } else { cfg };
+        let (idx, v, n, sweeps) = multistart(metric, joints_ref, axes, &grids, &full_lists, seeds, full_cfg, false);
+        evaluations += n;
+        let full_points: usize = full_lists.iter().map(|l| l.len()).sum();
+        let coarse_points: usize = coarse.iter().map(|l| l.len()).sum();
+        let spread = |points: usize| {
+            if !coarse_enumerated && cfg.starts > 0 && points <= MULTISTART_POINTS {
+                format!(" from {} spread starts", cfg.starts)
+            } else {
+                String::new()
+            }
+        };
+        let method = format!("{step1}{} + coordinate descent{}", spread(coarse_points), spread(full_points));
+        (idx, v, method, sweeps)
     };
     Ok(BestFixedOutcome {
         kp: idx.iter().enumerate().map(|(a, &i)| grids[a].gains[i].0).collect(),

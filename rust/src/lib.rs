@@ -15,6 +15,7 @@ pub mod friction;
 pub mod gpc;
 pub mod kinematics;
 pub mod linear;
+pub mod linear_screen;
 pub mod machine;
 pub mod memory;
 pub mod objective;

@@ -68,6 +68,11 @@ impl HorizonCost for ContourObjective<'_> {
         }
         sum
     }
+
+    fn errors(&self, state: &ActualState, q: &[[f64; 5]]) -> Option<Vec<f64>> {
+        let mut st = *state;
+        Some(q.iter().map(|p| self.eps(&mut st, p)).collect())
+    }
 }
 
 /// Mean |ε_C| (3.4) over a whole trajectory (samples 0..N).

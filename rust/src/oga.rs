@@ -49,6 +49,13 @@ pub trait HorizonCost: Sync {
         let _ = limit;
         self.cost(state, q)
     }
+    /// The signed per-point errors whose squares sum to [`HorizonCost::cost`],
+    /// for the linearised pair screen (`linear_screen`); `None` when the cost
+    /// has no such form (every pair block is then evaluated exactly).
+    fn errors(&self, state: &Self::State, q: &[[f64; 5]]) -> Option<Vec<f64>> {
+        let _ = (state, q);
+        None
+    }
 }
 
 /// Which gains an axis tunes (Fig 2.7 b–d, Ch.4 global gain).
@@ -195,6 +202,10 @@ pub const EXHAUSTIVE_LIMIT: usize = 20_000;
 /// pathological plateaus of the tolerance).
 pub const MAX_DESCENT_SWEEPS: usize = 50;
 
+/// Two-axis moves evaluated exactly per pair phase of a screened descent
+/// ([`Decide::pair_screen`]).
+pub const PAIR_SCREEN_TOP: usize = 32;
+
 /// How the searches decide: the evaluation mode and the combination method.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Decide {
@@ -205,6 +216,11 @@ pub struct Decide {
     /// The descent also moves blocks of two axes (their candidate product)
     /// once the one-axis blocks are at a fixed point.
     pub pairs: bool,
+    /// With `pairs`: 0 evaluates every pair block exactly; n > 0 rates every
+    /// two-axis move by the linearised estimate of `linear_screen` (from the
+    /// per-point errors of the single-axis moves) and evaluates only the n
+    /// best-rated exactly (the real cost decides).
+    pub pair_screen: usize,
     /// At each descent decision whose product is at most [`MAX_COMBINATIONS`],
     /// also enumerate every combination and record the gap
     /// ([`SearchOutcome::gap`]); the descent's choice is still the one applied.
@@ -218,6 +234,7 @@ impl From<Mode> for Decide {
             combination: Combination::Auto,
             exhaustive_limit: EXHAUSTIVE_LIMIT,
             pairs: true,
+            pair_screen: PAIR_SCREEN_TOP,
             gap_check: false,
         }
     }
@@ -235,6 +252,9 @@ pub struct GapSample {
     /// Cost of the exhaustive optimum.
     pub exhaustive: f64,
 }
+
+/// A descent move: the combination (candidate index per axis) and its cost.
+type Move = (Vec<usize>, f64);
 
 /// One decision: chosen candidate index per axis, its cost, combinations
 /// evaluated, whether the descent chose it and its sweeps.
@@ -682,37 +702,164 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
                     evaluated += block.len().saturating_sub(1) as u64;
                 }
             }
-            if !changed {
-                // Two-axis blocks only once the one-axis blocks are at a fixed point.
-                for &(a, b) in &pairs {
-                    let block: Vec<Vec<usize>> = trials[a]
-                        .admissible
-                        .iter()
-                        .flat_map(|&ca| {
-                            let cur = &cur;
-                            trials[b].admissible.iter().map(move |&cb| {
-                                let mut idx = cur.clone();
-                                idx[a] = ca;
-                                idx[b] = cb;
-                                idx
-                            })
-                        })
-                        .collect();
-                    if let Some((idx, v, n)) = self.best_move(k, len, states, trials, cstate, &cur, j, &block) {
-                        cur = idx;
-                        j = v;
-                        changed = true;
+            if !changed && !pairs.is_empty() && self.decide.pair_screen > 0 {
+                // Two-axis moves only once the one-axis blocks are at a fixed point.
+                match self.screened_pairs(k, len, states, trials, cstate, &cur, j) {
+                    Some((moved, n)) => {
                         evaluated += n;
-                    } else {
-                        evaluated += block.len().saturating_sub(1) as u64;
+                        if let Some((idx, v)) = moved {
+                            cur = idx;
+                            j = v;
+                            changed = true;
+                        }
+                    }
+                    None => {
+                        changed =
+                            self.pair_blocks(k, len, states, trials, cstate, &pairs, &mut cur, &mut j, &mut evaluated)
                     }
                 }
+            } else if !changed {
+                changed = self.pair_blocks(k, len, states, trials, cstate, &pairs, &mut cur, &mut j, &mut evaluated);
             }
             if !changed || sweeps >= MAX_DESCENT_SWEEPS {
                 break;
             }
         }
         (cur, j, hold, evaluated, sweeps)
+    }
+
+    /// Every two-axis block (their product) in turn, moving to its best
+    /// combination when that improves; true when some block moved.
+    #[allow(clippy::too_many_arguments)]
+    fn pair_blocks(
+        &self,
+        k: usize,
+        len: usize,
+        states: &[L::State],
+        trials: &[AxisTrials],
+        cstate: &C::State,
+        pairs: &[(usize, usize)],
+        cur: &mut Vec<usize>,
+        j: &mut f64,
+        evaluated: &mut u64,
+    ) -> bool {
+        let mut changed = false;
+        for &(a, b) in pairs {
+            let block: Vec<Vec<usize>> = trials[a]
+                .admissible
+                .iter()
+                .flat_map(|&ca| {
+                    let cur = &*cur;
+                    trials[b].admissible.iter().map(move |&cb| {
+                        let mut idx = cur.clone();
+                        idx[a] = ca;
+                        idx[b] = cb;
+                        idx
+                    })
+                })
+                .collect();
+            if let Some((idx, v, n)) = self.best_move(k, len, states, trials, cstate, cur, *j, &block) {
+                *cur = idx;
+                *j = v;
+                changed = true;
+                *evaluated += n;
+            } else {
+                *evaluated += block.len().saturating_sub(1) as u64;
+            }
+        }
+        changed
+    }
+
+    /// The pair phase by the linearised screen: the per-point errors of the
+    /// current combination and of every single-axis move give the estimate of
+    /// every two-axis move (`linear_screen::Screen::best_pairs`, plus the λ
+    /// terms); the [`Decide::pair_screen`] best-rated are evaluated exactly and
+    /// the best taken when it improves beyond the tie tolerance. `None` when
+    /// the cost gives no per-point errors; else the move (if any) and the
+    /// evaluations.
+    #[allow(clippy::too_many_arguments)]
+    fn screened_pairs(
+        &self,
+        k: usize,
+        len: usize,
+        states: &[L::State],
+        trials: &[AxisTrials],
+        cstate: &C::State,
+        cur: &[usize],
+        j: f64,
+    ) -> Option<(Option<Move>, u64)> {
+        let base = self.errors(k, len, states, trials, cstate, cur)?;
+        let singles: Vec<(usize, usize)> =
+            trials.iter().enumerate().flat_map(|(a, t)| t.admissible.iter().map(move |&c| (a, c))).collect();
+        let errors: Vec<Option<Vec<f64>>> = singles
+            .par_iter()
+            .map(|&(a, c)| {
+                if c == cur[a] {
+                    return None;
+                }
+                let mut idx = cur.to_vec();
+                idx[a] = c;
+                self.errors(k, len, states, trials, cstate, &idx)
+            })
+            .collect();
+        let mut evaluated = 1 + errors.iter().filter(|e| e.is_some()).count() as u64;
+        let mut deltas: Vec<Vec<Vec<f64>>> = trials.iter().map(|t| Vec::with_capacity(t.admissible.len())).collect();
+        let mut extra: Vec<Vec<f64>> = trials.iter().map(|t| Vec::with_capacity(t.admissible.len())).collect();
+        let mut base_pick = vec![0; trials.len()];
+        for (&(a, c), e) in singles.iter().zip(&errors) {
+            if c == cur[a] {
+                base_pick[a] = deltas[a].len();
+            }
+            let cand = &trials[a].cands[c];
+            extra[a].push(self.axes[a].lambda_p * cand.dk2_p + self.axes[a].lambda_f * cand.dk2_f);
+            deltas[a].push(match e {
+                Some(e) => e.iter().zip(&base).map(|(x, b)| x - b).collect(),
+                None => vec![0.0; base.len()],
+            });
+        }
+        let weights = vec![1.0; base.len()];
+        let screen = crate::linear_screen::Screen::with_unary(&base, &weights, &deltas, &extra);
+        let block: Vec<Vec<usize>> = screen
+            .best_pairs(&base_pick, self.decide.pair_screen)
+            .into_iter()
+            .map(|r| r.pick.iter().enumerate().map(|(a, &p)| trials[a].admissible[p]).collect())
+            .collect();
+        let mut with_cur = vec![cur.to_vec()];
+        with_cur.extend(block);
+        let moved = self.best_move(k, len, states, trials, cstate, cur, j, &with_cur).map(|(idx, v, n)| {
+            evaluated += n;
+            (idx, v)
+        });
+        if moved.is_none() {
+            evaluated += with_cur.len() as u64 - 1;
+        }
+        Some((moved, evaluated))
+    }
+
+    /// Per-point errors of one combination (Separable mode: the simulated
+    /// candidates; BruteForce: simulated afresh), `None` without that form.
+    fn errors(
+        &self,
+        k: usize,
+        len: usize,
+        states: &[L::State],
+        trials: &[AxisTrials],
+        cstate: &C::State,
+        idx: &[usize],
+    ) -> Option<Vec<f64>> {
+        let owned: Vec<Vec<f64>>;
+        let pos: Vec<&[f64]> = match self.decide.mode {
+            Mode::Separable => idx.iter().enumerate().map(|(a, &c)| trials[a].positions[c].as_slice()).collect(),
+            Mode::BruteForce => {
+                owned = idx
+                    .iter()
+                    .enumerate()
+                    .map(|(a, &c)| self.simulate(a, &states[a], k, &trials[a].cands[c].gains).0)
+                    .collect();
+                owned.iter().map(|v| v.as_slice()).collect()
+            }
+        };
+        self.cost.errors(cstate, &self.joints(k, len, &pos))
     }
 
     /// The best of the combinations `block` when it is better than the current
@@ -1166,6 +1313,7 @@ mod tests {
             combination: Combination::Exhaustive,
             exhaustive_limit: 0,
             pairs: true,
+            pair_screen: 0,
             gap_check: false,
         };
         // Single-axis blocks only: on two axes a pair block is the whole product.

@@ -77,7 +77,7 @@ type RstArgs<'py> = Vec<super::gpc::RstArg<'py>>;
 /// OGA(a) (`method="a"`, horizon `starts`, `k_l`) or OGA(b) (`method="b"`, `horizon`)
 /// on the P + FFW loop, or with `rst` (one law per axis) on the RST loop of Fig 4.15.
 #[pyfunction]
-#[pyo3(signature = (machine, reference, te, joints_ref, axes, tuned, initial, kp_range, kf_range, kg_range, lambdas, p0, t0, method, horizon=25, starts=vec![], k_l=0.3, brute_force=false, friction=true, saturate_current=true, gravity=true, rst=None, combination="auto", exhaustive_limit=crate::oga::EXHAUSTIVE_LIMIT, pairs=true, gap_check=false))]
+#[pyo3(signature = (machine, reference, te, joints_ref, axes, tuned, initial, kp_range, kf_range, kg_range, lambdas, p0, t0, method, horizon=25, starts=vec![], k_l=0.3, brute_force=false, friction=true, saturate_current=true, gravity=true, rst=None, combination="auto", exhaustive_limit=crate::oga::EXHAUSTIVE_LIMIT, pairs=true, pair_screen=crate::oga::PAIR_SCREEN_TOP, gap_check=false))]
 #[allow(clippy::too_many_arguments)]
 fn search_oga<'py>(
     py: Python<'py>,
@@ -106,6 +106,7 @@ fn search_oga<'py>(
     combination: &str,
     exhaustive_limit: usize,
     pairs: bool,
+    pair_screen: usize,
     gap_check: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let combination: Combination = combination.parse().map_err(super::to_py_err)?;
@@ -152,7 +153,7 @@ fn search_oga<'py>(
     let method = method.to_owned();
     let options = DriveOptions { friction, saturate_current, gravity };
     let mode = if brute_force { Mode::BruteForce } else { Mode::Separable };
-    let mode = Decide { mode, combination, exhaustive_limit, pairs, gap_check };
+    let mode = Decide { mode, combination, exhaustive_limit, pairs, pair_screen, gap_check };
     let out = py.allow_threads(move || {
         guard(move || {
             if q.is_empty() {
@@ -201,7 +202,7 @@ fn search_oga<'py>(
 
 /// Best fixed gains on the (ΔK^P, ΔK^F) grid (Ch.3 §1.3).
 #[pyfunction]
-#[pyo3(signature = (machine, reference, te, joints_ref, axes, kp_range, kf_range, reference_gains, dkp=0.1, dkf=0.01, coarse_kp=5, coarse_kf=10, exhaustive_limit=crate::best_fixed::FIXED_EXHAUSTIVE_LIMIT, coarse_limit=crate::best_fixed::FIXED_COARSE_LIMIT, friction=true, saturate_current=true, gravity=true))]
+#[pyo3(signature = (machine, reference, te, joints_ref, axes, kp_range, kf_range, reference_gains, dkp=0.1, dkf=0.01, coarse_kp=5, coarse_kf=10, exhaustive_limit=crate::best_fixed::FIXED_EXHAUSTIVE_LIMIT, coarse_limit=crate::best_fixed::FIXED_COARSE_LIMIT, starts=crate::best_fixed::FIXED_STARTS, friction=true, saturate_current=true, gravity=true))]
 #[allow(clippy::too_many_arguments)]
 fn search_best_fixed<'py>(
     py: Python<'py>,
@@ -219,6 +220,7 @@ fn search_best_fixed<'py>(
     coarse_kf: usize,
     exhaustive_limit: u64,
     coarse_limit: u64,
+    starts: usize,
     friction: bool,
     saturate_current: bool,
     gravity: bool,
@@ -247,6 +249,7 @@ fn search_best_fixed<'py>(
         coarse_kf: coarse_kf.max(1),
         exhaustive_limit,
         coarse_limit,
+        starts,
     };
     let options = DriveOptions { friction, saturate_current, gravity };
     let out = py.allow_threads(move || {
@@ -417,6 +420,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("COMBINATIONS", Combination::NAMES)?;
     m.add("FIXED_EXHAUSTIVE_LIMIT", crate::best_fixed::FIXED_EXHAUSTIVE_LIMIT)?;
     m.add("FIXED_COARSE_LIMIT", crate::best_fixed::FIXED_COARSE_LIMIT)?;
+    m.add("FIXED_STARTS", crate::best_fixed::FIXED_STARTS)?;
+    m.add("PAIR_SCREEN_TOP", crate::oga::PAIR_SCREEN_TOP)?;
     m.add_function(wrap_pyfunction!(search_optimise, m)?)?;
     m.add_function(wrap_pyfunction!(search_oga, m)?)?;
     m.add_function(wrap_pyfunction!(search_best_fixed, m)?)?;
