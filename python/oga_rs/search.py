@@ -602,9 +602,12 @@ def best_fixed(
     their product is at most ``exhaustive_limit``, otherwise searched on the
     coarse sub-grid (every ``coarse`` = (K^P, K^F)-th point; enumerated when
     that product is at most ``coarse_limit``, else a coordinate descent over
-    the axes from seeds) and refined by an exact coordinate descent over the
-    axes on the full grid (after a coarse descent, also from the best point
-    where every axis takes the same gains, the better end kept). ``result.counts["method"]`` names the path;
+    the axes from seeds and ``starts`` spread starts) and refined by an exact
+    coordinate descent over the axes on the full grid (after a coarse descent,
+    also from the best point where every axis takes the same gains, the better
+    end kept; on a large grid within a window of one coarse stride that moves
+    with the descent, only the points it needs simulated, and
+    ``counts["admissible_sizes"]`` then counts the simulated points). ``result.counts["method"]`` names the path;
     ``result.vs_initial`` compares with Table 3.2's gains (the other searches'
     default start).
 

@@ -2,18 +2,24 @@
 //! the constant K^P, K^F per axis on the grid ΔK^P = 0.1, ΔK^F = 0.01 over the
 //! admissible ranges with the smallest mean |ε_C| (3.4), under the constraints.
 //!
-//! Each axis's grid is simulated once over the whole trajectory (axes are
-//! independent). The full Cartesian product over three axes (~2·10^10
+//! Each axis's grid points are simulated once over the whole trajectory (axes
+//! are independent). The full Cartesian product over three axes (~2·10^10
 //! combinations) is too large, so the combinations are searched
 //! 1. exhaustively on a coarse sub-grid (every `coarse_kp`-th K^P and
-//!    `coarse_kf`-th K^F value of each axis), then
+//!    `coarse_kf`-th K^F value of each axis) or, when that product is too
+//!    large too (five axes), by coordinate descent on it from seeds and
+//!    spread starts, then
 //! 2. by exact coordinate descent on the full grid: each axis in turn scans
-//!    all its grid points with the others fixed, until a sweep changes nothing.
+//!    its grid points with the others fixed, until a sweep changes nothing.
+//!    After a coarse descent on a large grid, the scan covers one coarse
+//!    stride around the current point, the window moving with it, and the
+//!    points are simulated on demand (a fraction of the grid), from the
+//!    coarse end and from the best common-gains point.
 //!
-//! Step 2 is exact per axis; the combination is a local optimum of the full
-//! grid seeded by the global optimum of the coarse grid. A test compares it
-//! with brute force on a reduced grid. [`BestFixedOutcome::method`] says
-//! which was used ("exhaustive" when the product is small enough).
+//! Step 2 is exact per axis (per window); the combination is a local optimum
+//! of the full grid. Tests compare it with brute force on reduced grids.
+//! [`BestFixedOutcome::method`] says which path was used ("exhaustive" when
+//! the product is small enough).
 
 use std::sync::atomic::{AtomicU64, Ordering as AtomicOrdering};
 
@@ -113,61 +119,124 @@ pub fn grid_values(range: [f64; 2], d: f64) -> Vec<f64> {
     (0..=n).map(|i| ((range[0] + i as f64 * d) / d).round() * d).map(|v| (v * 1e12).round() / 1e12).collect()
 }
 
+/// One axis's grid; its points are simulated on demand ([`AxisGrid::simulate`]):
+/// a descent on five axes needs a small part of it.
 struct AxisGrid {
     gains: Vec<(f64, f64)>,
+    /// Positions per point (empty until simulated).
     x: Vec<Vec<f64>>,
+    simulated: Vec<bool>,
+    /// Simulated points that satisfy the constraints, ascending.
     ok: Vec<usize>,
+    /// The reference gains' utilisation (the relative rule).
+    reference_util: Utilisation,
+    /// K^F values per K^P row (point i is K^P row i / nkf, K^F column i % nkf).
+    nkf: usize,
+    simulations: u64,
 }
 
-fn simulate_grid(
+fn simulate_point(
     machine: &Machine,
     te: f64,
     x_ref: &[f64],
-    ax: &FixedGridAxis,
-    cfg: &FixedGridConfig,
+    axis: AxisId,
+    lim: &AxisLimits,
+    (kp, kf): (f64, f64),
     options: DriveOptions,
-) -> Result<AxisGrid> {
-    let kps = grid_values(ax.kp_range, cfg.dkp);
-    let kfs = grid_values(ax.kf_range, cfg.dkf);
-    let mut gains: Vec<(f64, f64)> = kps.iter().flat_map(|&p| kfs.iter().map(move |&f| (p, f))).collect();
-    gains.push(ax.reference);
-    let lim = AxisLimits::of(machine, ax.axis);
-    let sims: Vec<(Vec<f64>, Utilisation)> = gains
-        .par_iter()
-        .map(|&(kp, kf)| {
-            let inp = AxisInput {
-                axis: ax.axis,
-                x_ref,
-                kp: Schedule::Const(kp),
-                kf: Schedule::Const(kf),
-                kg: Schedule::Const(1.0),
-            };
-            let r = simulate_axis(machine, te, &inp, options)?;
-            let stats: Vec<CurrentStats> = (1..r.x.len())
-                .map(|k| CurrentStats {
-                    i_abs_max: r.i_abs_max[k],
-                    di_abs_max: r.di_abs_max[k],
-                    i_util_max: r.i_util_max[k],
-                })
-                .collect();
-            let u = window_utilisation(&lim, te, [r.x[0]; 3], &r.x[1..], &stats);
-            Ok((r.x, u))
+) -> Result<(Vec<f64>, Utilisation)> {
+    let inp = AxisInput { axis, x_ref, kp: Schedule::Const(kp), kf: Schedule::Const(kf), kg: Schedule::Const(1.0) };
+    let r = simulate_axis(machine, te, &inp, options)?;
+    let stats: Vec<CurrentStats> = (1..r.x.len())
+        .map(|k| CurrentStats { i_abs_max: r.i_abs_max[k], di_abs_max: r.di_abs_max[k], i_util_max: r.i_util_max[k] })
+        .collect();
+    let u = window_utilisation(lim, te, [r.x[0]; 3], &r.x[1..], &stats);
+    Ok((r.x, u))
+}
+
+/// Where an axis's setpoints and drive options live, for on-demand simulation.
+struct GridSource<'a> {
+    machine: &'a Machine,
+    te: f64,
+    x_ref: &'a [f64],
+    axis: AxisId,
+    options: DriveOptions,
+}
+
+impl AxisGrid {
+    /// The grid of `ax` with only its reference gains simulated.
+    fn new(src: &GridSource, ax: &FixedGridAxis, cfg: &FixedGridConfig) -> Result<AxisGrid> {
+        let kps = grid_values(ax.kp_range, cfg.dkp);
+        let kfs = grid_values(ax.kf_range, cfg.dkf);
+        let gains: Vec<(f64, f64)> = kps.iter().flat_map(|&p| kfs.iter().map(move |&f| (p, f))).collect();
+        let lim = AxisLimits::of(src.machine, src.axis);
+        let (_, reference_util) =
+            simulate_point(src.machine, src.te, src.x_ref, src.axis, &lim, ax.reference, src.options)?;
+        Ok(AxisGrid {
+            x: vec![Vec::new(); gains.len()],
+            simulated: vec![false; gains.len()],
+            ok: Vec::new(),
+            reference_util,
+            nkf: kfs.len(),
+            simulations: 1,
+            gains,
         })
-        .collect::<Result<_>>()?;
-    let reference_util = sims.last().expect("reference simulated").1;
-    gains.pop();
-    let mut x = Vec::with_capacity(gains.len());
-    let mut ok = Vec::new();
-    for (i, (xi, u)) in sims.into_iter().take(gains.len()).enumerate() {
-        if admissible(&u, &reference_util, TIE_RTOL) {
-            ok.push(i);
+    }
+
+    /// Simulates the points of `want` not simulated yet (in parallel) and
+    /// records which satisfy the constraints.
+    fn simulate(&mut self, src: &GridSource, want: &[usize]) -> Result<()> {
+        let mut todo: Vec<usize> = want.iter().copied().filter(|&i| !self.simulated[i]).collect();
+        todo.sort_unstable();
+        todo.dedup();
+        if todo.is_empty() {
+            return Ok(());
         }
-        x.push(xi);
+        let lim = AxisLimits::of(src.machine, src.axis);
+        let sims: Vec<(Vec<f64>, Utilisation)> = todo
+            .par_iter()
+            .map(|&i| simulate_point(src.machine, src.te, src.x_ref, src.axis, &lim, self.gains[i], src.options))
+            .collect::<Result<_>>()?;
+        for (i, (x, u)) in todo.iter().zip(sims) {
+            self.simulated[*i] = true;
+            self.x[*i] = x;
+            if admissible(&u, &self.reference_util, TIE_RTOL) {
+                self.ok.push(*i);
+            }
+        }
+        self.ok.sort_unstable();
+        self.simulations += todo.len() as u64;
+        Ok(())
     }
-    if ok.is_empty() {
-        return Err(OgaError::input(ax.axis.name(), "no grid gain satisfies the constraints"));
+
+    fn simulate_all(&mut self, src: &GridSource, ax: &FixedGridAxis) -> Result<()> {
+        let all: Vec<usize> = (0..self.gains.len()).collect();
+        self.simulate(src, &all)?;
+        if self.ok.is_empty() {
+            return Err(OgaError::input(ax.axis.name(), "no grid gain satisfies the constraints"));
+        }
+        Ok(())
     }
-    Ok(AxisGrid { gains, x, ok })
+
+    /// The coarse-stride points of the grid.
+    fn coarse_points(&self, cfg: &FixedGridConfig) -> Vec<usize> {
+        (0..self.gains.len())
+            .filter(|&i| (i / self.nkf) % cfg.coarse_kp == 0 && (i % self.nkf) % cfg.coarse_kf == 0)
+            .collect()
+    }
+
+    /// The points within one coarse stride of point `c` (K^P and K^F).
+    fn window(&self, c: usize, cfg: &FixedGridConfig) -> Vec<usize> {
+        let (rp, rf) = ((c / self.nkf) as i64, (c % self.nkf) as i64);
+        let rows = (self.gains.len() / self.nkf) as i64;
+        let (wp, wf) = (cfg.coarse_kp as i64, cfg.coarse_kf as i64);
+        let mut out = Vec::new();
+        for p in (rp - wp).max(0)..=(rp + wp).min(rows - 1) {
+            for f in (rf - wf).max(0)..=(rf + wf).min(self.nkf as i64 - 1) {
+                out.push((p * self.nkf as i64 + f) as usize);
+            }
+        }
+        out
+    }
 }
 
 fn evaluate_bounded<M: PathMetric>(
@@ -501,6 +570,49 @@ fn coarse_descent<M: PathMetric>(
     (i, val, evaluations)
 }
 
+/// K^F step of the common-gains targets of the on-demand path.
+pub const COMMON_KF_STEP: f64 = 0.05;
+
+/// The common-gains points of the on-demand path: for every target (K^P on
+/// the grid, K^F every [`COMMON_KF_STEP`]) within the axes' ranges, every axis
+/// at its grid point nearest the target (simulated on demand); targets where
+/// some axis's point violates the constraints are dropped. Matched axis
+/// dynamics keep ε_C small, and the coarse grid can miss them between its
+/// points. Returns the points and their values (every one evaluated in full).
+fn on_demand_common_seed<M: PathMetric>(
+    metric: &M,
+    joints_ref: &[[f64; 5]],
+    axes: &[FixedGridAxis],
+    grids: &mut [AxisGrid],
+    srcs: &[GridSource],
+    cfg: &FixedGridConfig,
+) -> Result<(Vec<Vec<usize>>, Vec<f64>)> {
+    let lo = |f: fn(&FixedGridAxis) -> [f64; 2]| axes.iter().map(|a| f(a)[0]).fold(f64::INFINITY, f64::min);
+    let hi = |f: fn(&FixedGridAxis) -> [f64; 2]| axes.iter().map(|a| f(a)[1]).fold(f64::NEG_INFINITY, f64::max);
+    let kps = grid_values([lo(|a| a.kp_range), hi(|a| a.kp_range)], cfg.dkp);
+    let kfs = grid_values([lo(|a| a.kf_range), hi(|a| a.kf_range)], COMMON_KF_STEP.max(cfg.dkf));
+    let nearest = |g: &AxisGrid, kp: f64, kf: f64| -> usize {
+        let d = |i: usize| ((g.gains[i].0 - kp) / cfg.dkp).powi(2) + ((g.gains[i].1 - kf) / cfg.dkf).powi(2);
+        (0..g.gains.len()).min_by(|&a, &b| d(a).total_cmp(&d(b)).then(a.cmp(&b))).expect("grids are not empty")
+    };
+    let mut points: Vec<Vec<usize>> = Vec::new();
+    for &kp in &kps {
+        for &kf in &kfs {
+            let t: Vec<usize> = grids.iter().map(|g| nearest(g, kp, kf)).collect();
+            if !points.contains(&t) {
+                points.push(t);
+            }
+        }
+    }
+    for (a, (g, src)) in grids.iter_mut().zip(srcs).enumerate() {
+        let want: Vec<usize> = points.iter().map(|t| t[a]).collect();
+        g.simulate(src, &want)?;
+    }
+    points.retain(|t| t.iter().zip(grids.iter()).all(|(i, g)| g.ok.binary_search(i).is_ok()));
+    let values = evaluate_all_full(metric, joints_ref, axes, grids, &points);
+    Ok((points, values))
+}
+
 /// Best fixed gains over the grid; `x_ref[a]` are the setpoints of `axes[a]`,
 /// `joints_ref` all five joints (for axes not simulated).
 #[allow(clippy::too_many_arguments)]
@@ -530,17 +642,41 @@ pub fn best_fixed<M: PathMetric>(
             }
         }
     }
+    let srcs: Vec<GridSource> =
+        axes.iter().zip(x_ref).map(|(ax, x)| GridSource { machine, te, x_ref: x, axis: ax.axis, options }).collect();
     crate::progress::start(axes.len() as u64 + 1);
     let mut grids: Vec<AxisGrid> = Vec::with_capacity(axes.len());
-    for (ax, x) in axes.iter().zip(x_ref) {
-        grids.push(simulate_grid(machine, te, x, ax, &cfg, options)?);
+    for (ax, src) in axes.iter().zip(&srcs) {
+        grids.push(AxisGrid::new(src, ax, &cfg)?);
+    }
+    // Large grids whose coarse product is too large to enumerate (five axes)
+    // are simulated on demand: the coarse points, then windows around the
+    // descent's path. Otherwise every point is simulated, as the exhaustive
+    // and coarse-enumerated paths need.
+    let grid_product = grids.iter().try_fold(1u64, |acc, g| acc.checked_mul(g.gains.len() as u64));
+    let grid_points: usize = grids.iter().map(|g| g.gains.len()).sum();
+    let mut on_demand = grid_points > MULTISTART_POINTS && !grid_product.is_some_and(|p| p <= cfg.exhaustive_limit);
+    if on_demand {
+        for ((g, src), ax) in grids.iter_mut().zip(&srcs).zip(axes) {
+            let coarse = g.coarse_points(&cfg);
+            g.simulate(src, &coarse)?;
+            if g.ok.is_empty() {
+                g.simulate_all(src, ax)?;
+            }
+        }
+        let coarse_product = grids.iter().try_fold(1u64, |acc, g| acc.checked_mul(g.ok.len() as u64));
+        on_demand = !coarse_product.is_some_and(|p| p <= cfg.coarse_limit);
+    }
+    for ((g, src), ax) in grids.iter_mut().zip(&srcs).zip(axes) {
+        if !on_demand {
+            g.simulate_all(src, ax)?;
+        }
         crate::progress::advance(1);
         if crate::progress::cancelled() {
             return Err(OgaError::Cancelled);
         }
     }
-    let simulations = grids.iter().map(|g| g.gains.len() as u64 + 1).sum();
-    let product: u64 = grids.iter().map(|g| g.ok.len() as u64).product();
+    let product: u64 = if on_demand { u64::MAX } else { grids.iter().map(|g| g.ok.len() as u64).product() };
     let full_lists: Vec<Vec<usize>> = grids.iter().map(|g| g.ok.clone()).collect();
     let mut evaluations = 0u64;
     let (idx, value, method, sweeps) = if product <= cfg.exhaustive_limit {
@@ -577,31 +713,80 @@ pub fn best_fixed<M: PathMetric>(
             evaluations += n;
             (idx, v, "coarse coordinate descent")
         };
-        // 2. exact coordinate descent on the full grid from step 1's point and,
-        // after a coarse descent, also from the best common-gains point of the
-        // full grid (the coarse descent may end away from matched gains that
-        // lie between coarse points) and from spread starts when the full grid
-        // is small; the best end kept (the first on a tie).
-        let mut seeds = vec![(seed, seed_v)];
-        if !coarse_enumerated {
-            let (seed, seed_v, n) = common_gains_seed(metric, joints_ref, axes, &grids, &full_lists, cfg);
-            evaluations += n;
-            seeds.push((seed, seed_v));
-        }
-        let full_cfg = if coarse_enumerated { FixedGridConfig { starts: 0, ..cfg } } else { cfg };
-        let (idx, v, n, sweeps) = multistart(metric, joints_ref, axes, &grids, &full_lists, seeds, full_cfg, false);
-        evaluations += n;
-        let full_points: usize = full_lists.iter().map(|l| l.len()).sum();
-        let coarse_points: usize = coarse.iter().map(|l| l.len()).sum();
-        let spread = |points: usize| {
-            if !coarse_enumerated && cfg.starts > 0 && points <= MULTISTART_POINTS {
+        if on_demand {
+            // 2. coordinate descent on the full grid within one coarse stride
+            // of the current point (its points simulated on demand), the
+            // window moved to each end until the descent stays put.
+            let mut sweeps = 0;
+            let mut best: Option<(Vec<usize>, f64)> = None;
+            let (common, common_v) = on_demand_common_seed(metric, joints_ref, axes, &mut grids, &srcs, &cfg)?;
+            evaluations += common.len() as u64;
+            let mut starts = vec![(seed, seed_v)];
+            if let Some(b) = (!common.is_empty()).then(|| argmin(&common_v)) {
+                starts.push((common[b].clone(), common_v[b]));
+            }
+            for (start, start_v) in starts {
+                let (mut idx, mut v) = (start, start_v);
+                loop {
+                    let mut lists = Vec::with_capacity(axes.len());
+                    for ((g, src), &c) in grids.iter_mut().zip(&srcs).zip(&idx) {
+                        let window = g.window(c, &cfg);
+                        g.simulate(src, &window)?;
+                        lists
+                            .push(window.into_iter().filter(|i| g.ok.binary_search(i).is_ok()).collect::<Vec<usize>>());
+                    }
+                    let (i, val, n, s) = descend(metric, joints_ref, axes, &grids, &lists, idx.clone(), v, false);
+                    evaluations += n;
+                    sweeps += s;
+                    if i == idx {
+                        break;
+                    }
+                    (idx, v) = (i, val);
+                }
+                if best.as_ref().map_or(true, |(_, bv)| v < bv * (1.0 - TIE_RTOL) - METRIC_ATOL) {
+                    best = Some((idx, v));
+                }
+            }
+            let (idx, v) = best.expect("two starts");
+            let coarse_points: usize = coarse.iter().map(|l| l.len()).sum();
+            let spread = if cfg.starts > 0 && coarse_points <= MULTISTART_POINTS {
                 format!(" from {} spread starts", cfg.starts)
             } else {
                 String::new()
+            };
+            let simulated: u64 = grids.iter().map(|g| g.simulations).sum();
+            let method = format!(
+                "{step1}{spread} + coordinate descent in moving windows of one coarse stride from its end \
+                 and from the best common-gains point ({simulated} of {grid_points} grid points simulated)"
+            );
+            (idx, v, method, sweeps)
+        } else {
+            // 2. exact coordinate descent on the full grid from step 1's point and,
+            // after a coarse descent, also from the best common-gains point of the
+            // full grid (the coarse descent may end away from matched gains that
+            // lie between coarse points) and from spread starts when the full grid
+            // is small; the best end kept (the first on a tie).
+            let mut seeds = vec![(seed, seed_v)];
+            if !coarse_enumerated {
+                let (seed, seed_v, n) = common_gains_seed(metric, joints_ref, axes, &grids, &full_lists, cfg);
+                evaluations += n;
+                seeds.push((seed, seed_v));
             }
-        };
-        let method = format!("{step1}{} + coordinate descent{}", spread(coarse_points), spread(full_points));
-        (idx, v, method, sweeps)
+            let full_cfg = if coarse_enumerated { FixedGridConfig { starts: 0, ..cfg } } else { cfg };
+            let (idx, v, n, sweeps) = multistart(metric, joints_ref, axes, &grids, &full_lists, seeds, full_cfg, false);
+            evaluations += n;
+            let full_points: usize = full_lists.iter().map(|l| l.len()).sum();
+            let coarse_points: usize = coarse.iter().map(|l| l.len()).sum();
+            let spread = |points: usize| {
+                if !coarse_enumerated && cfg.starts > 0 && points <= MULTISTART_POINTS {
+                    format!(" from {} spread starts", cfg.starts)
+                } else {
+                    String::new()
+                }
+            };
+            let method = format!("{step1}{} + coordinate descent{}", spread(coarse_points), spread(full_points));
+            (idx, v, method, sweeps)
+        }
     };
     Ok(BestFixedOutcome {
         kp: idx.iter().enumerate().map(|(a, &i)| grids[a].gains[i].0).collect(),
@@ -610,7 +795,7 @@ pub fn best_fixed<M: PathMetric>(
         method,
         grid_sizes: grids.iter().map(|g| g.gains.len()).collect(),
         admissible_sizes: grids.iter().map(|g| g.ok.len()).collect(),
-        simulations,
+        simulations: grids.iter().map(|g| g.simulations).sum(),
         evaluations,
         sweeps,
     })
@@ -686,5 +871,32 @@ mod tests {
         assert_eq!(refined.method, "coarse-exhaustive + coordinate descent");
         assert_eq!((refined.kp.clone(), refined.kf.clone()), (brute.kp.clone(), brute.kf.clone()));
         assert!(refined.evaluations < brute.evaluations);
+    }
+
+    #[test]
+    fn on_demand_windows_find_the_brute_force_optimum_and_simulate_part_of_the_grid() {
+        // 21 x 51 + 19 x 51 = 2040 grid points (> MULTISTART_POINTS), coarse product
+        // above coarse_limit = 0: the on-demand path, against full enumeration.
+        let m = Machine::mikron_ucp710();
+        let n = 150;
+        let y: Vec<f64> = (0..n).map(|k| 8.0 * (1.0 - (k as f64 * 0.04).cos())).collect();
+        let z: Vec<f64> = (0..n).map(|k| 3.0 * (k as f64 * 0.03).sin()).collect();
+        let joints: Vec<[f64; 5]> = (0..n).map(|k| [0.0, y[k], z[k], 0.0, 0.0]).collect();
+        let axes = [
+            FixedGridAxis { axis: AxisId::Y, kp_range: [0.9, 2.9], kf_range: [0.5, 1.0], reference: (1.5, 1.0) },
+            FixedGridAxis { axis: AxisId::Z, kp_range: [0.9, 2.7], kf_range: [0.5, 1.0], reference: (3.5, 1.0) },
+        ];
+        let metric = MeanAbsTracking { refs: joints.clone() };
+        let x = vec![y, z];
+        let run = |cfg: FixedGridConfig| {
+            best_fixed(&m, 0.006, &x, &joints, &axes, cfg, &metric, DriveOptions::default()).unwrap()
+        };
+        let brute = run(FixedGridConfig { exhaustive_limit: u64::MAX, ..Default::default() });
+        assert_eq!(brute.method, "exhaustive");
+        let lazy = run(FixedGridConfig { exhaustive_limit: 0, coarse_limit: 0, ..Default::default() });
+        assert!(lazy.method.contains("moving windows"), "{}", lazy.method);
+        assert!(lazy.simulations < brute.simulations / 2, "{} of {}", lazy.simulations, brute.simulations);
+        assert!(lazy.metric <= brute.metric * (1.0 + 1e-9) + METRIC_ATOL, "{} vs {}", lazy.metric, brute.metric);
+        assert!(lazy.metric >= brute.metric * (1.0 - 1e-9) - METRIC_ATOL);
     }
 }
