@@ -105,24 +105,28 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
     rows = [
         f"### {name}: {sp.height} samples at Te = {te * 1e3:g} ms, tilt {tilt:g}°",
         "",
-        "| case | mean abs eps_C (µm) | vs r0 | vs initial gains | time (s) | notes |",
-        "|---|---|---|---|---|---|",
+        "| case | mean abs eps_C (µm) | vs r0 | vs initial gains | wall (s) | CPU (s) | load (1 min) | notes |",
+        "|---|---|---|---|---|---|---|---|",
     ]
+    cpu_r0 = None
     if r0 is None:
+        c0 = time.process_time()
         r0 = search.best_fixed(m, sp, **kw) if r0_mode == "best" else search.fixed(m, sp, **kw)
+        cpu_r0 = time.process_time() - c0
     elif r0.schedule.height != sp.height:
         raise ValueError(f"the given r0 has {r0.schedule.height} samples, the {name} setpoints {sp.height}")
     t_r0 = r0.wall_time_s
     kp0 = {c.split("_")[1]: float(r0.schedule[c][0]) for c in r0.schedule.columns if c.startswith("kp_")}
     kf0 = {c.split("_")[1]: float(r0.schedule[c][0]) for c in r0.schedule.columns if c.startswith("kf_")}
 
-    def row(case: str, res: search.SearchResult, dt: float, notes: str = "") -> None:
+    def row(case: str, res: search.SearchResult, dt: float, cpu: float | None, notes: str = "") -> None:
         vs = res.vs_initial
         vs_txt = (
             "—" if vs is None else f"{vs * 100:+.1f} %" + (" (worse than its start)" if vs > search.WORSE_RTOL else "")
         )
+        cpu_txt = "—" if cpu is None else f"{cpu:.1f}"
         rows.append(
-            f"| {case} | {res.mean_abs_um:.3f} | {(res.mean_abs_um / r0.mean_abs_um - 1) * 100:+.1f} % | {vs_txt} | {dt:.1f} | {notes} |"
+            f"| {case} | {res.mean_abs_um:.3f} | {(res.mean_abs_um / r0.mean_abs_um - 1) * 100:+.1f} % | {vs_txt} | {dt:.1f} | {cpu_txt} | {os.getloadavg()[0]:.1f} | {notes} |"
         )
         print(rows[-1], flush=True)
 
@@ -130,6 +134,7 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
         f"r0 ({'best fixed' if r0_mode == 'best' else 'Table 3.2'})",
         r0,
         t_r0,
+        cpu_r0,
         f"K^P {kp0}, K^F {kf0}" + (f"; {r0.counts['method']}" if r0_mode == "best" else ""),
     )
     cfg = {"initial_kp": kp0, "initial_kf": kf0}
@@ -142,15 +147,15 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
     ):
         if case in too_slow:
             rows.append(
-                f"| {case} | — | — | — | not run: (p0²)^5 combinations per decision (OGA(a3) over the 2e7 limit, OGA(b3) over 8 min in session 3) |"
+                f"| {case} | — | — | — | — | — | — | not run: (p0²)^5 combinations per decision (OGA(a3) over the 2e7 limit, OGA(b3) over 8 min in session 3) |"
             )
             continue
-        t = time.perf_counter()
+        t, c0 = time.perf_counter(), time.process_time()
         with warnings.catch_warnings():
             # Raw results (no fallback): a worse end shows in the "vs initial gains" column.
             warnings.simplefilter("ignore", search.WorseThanInitialWarning)
             res = fn(m, sp, gains=gains, config=search.OgaConfig(t0=t0), **cfg, **kw)
-        row(case, res, time.perf_counter() - t, _combination_note(res))
+        row(case, res, time.perf_counter() - t, time.process_time() - c0, _combination_note(res))
         if case.startswith("OGA(b3)"):
             b3 = res
     starts = [("r0", r0, {}), ("OGA(b3)", b3, {}), ("r0, reversal rule", r0, {"rule": "reversal"})]
@@ -162,7 +167,8 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
             f"optimise from {label}",
             res,
             time.perf_counter() - t,
-            f"CPU {time.process_time() - c0:.1f} s, {c['evaluations']} trials, {c['accepted']} moves, {c['screen_undone']} undone by the exact re-check, "
+            time.process_time() - c0,
+            f"{c['evaluations']} trials, {c['accepted']} moves, {c['screen_undone']} undone by the exact re-check, "
             f"{c['inadmissible']} rejected by (2.29)-(2.38) {c['inadmissible_by']}, screened window median {c['memory_samples']['median']} samples",
         )
     rows.append("")
