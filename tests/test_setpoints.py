@@ -99,7 +99,7 @@ def test_plan_options_are_refused_by_the_core_naming_the_field(machine, call, fi
 def test_search_and_tool_options_are_refused_by_the_core(machine, planned):
     with pytest.raises(ValueError, match="combination"):
         search.oga_b(machine, planned, config=search.OgaConfig(combination="greedy"))
-    with pytest.raises(ValueError, match="unknown tool kind \"cone\""):
+    with pytest.raises(ValueError, match='unknown tool kind "cone"'):
         oga_rs.Tool("cone", 2.0, 1.0)
     assert oga_rs.Tool("cylindrical", 3.0, 0.0).kind == "flat"
     assert search.COMBINATIONS == ("auto", "exhaustive", "descent")

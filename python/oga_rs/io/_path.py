@@ -329,8 +329,7 @@ class PathBuilder:
         rot0 = np.repeat(arcs["rot0"], nsteps, axis=0)
         rot1 = np.repeat(rot[idx], nsteps, axis=0)
         out[3][arc_rows] = rot0 + tt * (rot1 - rot0)
-        out[7] = self._operations(out[7])
-        return tuple(out)
+        return (*out[:7], self._operations(out[7]))
 
     def _operations(self, codes: np.ndarray) -> pl.Series:
         """The operation name of each row (null: none)."""
