@@ -57,7 +57,9 @@
 //!    candidates the one with the fewest samples is kept. The LP is tried
 //!    only where the fastest FIR candidate takes more than
 //!    (1 + [`LP_MIN_GAIN`]) times the section's V/A-only time (below
-//!    which no plan goes). Sections of more
+//!    which no plan goes), and given up as soon as its rounds are projected
+//!    ([`jerk_lp::projected_time`]) to end where it can no longer take
+//!    fewer samples than the best FIR candidate. Sections of more
 //!    than [`LP_MAX_GRID`] grid points are planned by the LP alone (FIRs
 //!    only if it fails), on a grid of [`LP_LONG_STRIDE`] planner cells, in
 //!    overlapping windows of [`LP_WINDOW`] points
@@ -521,7 +523,7 @@ pub fn plan(
             // candidates erode every cap over their window and cost a
             // repair loop each on the whole section).
             if opts.jerk_lp && g.n > LP_MAX_GRID {
-                if let Ok(c) = plan_section_lp(machine, &path, g, opts, MAX_SAMPLES) {
+                if let Ok(c) = plan_section_lp(machine, &path, g, opts, MAX_SAMPLES, f64::INFINITY) {
                     return Ok(c);
                 }
             }
@@ -539,7 +541,10 @@ pub fn plan(
             let fir_best = first.iter().chain(&rest).filter_map(|r| r.as_ref().ok()).map(|c| c.s.len()).min();
             let lp_may_gain = fir_best.map_or(true, |k| (k - 1) as f64 * opts.te > (1.0 + LP_MIN_GAIN) * lb_g);
             if opts.jerk_lp && g.n <= LP_MAX_GRID && lp_may_gain {
-                rest.push(plan_section_lp(machine, &path, g, opts, budget));
+                // A profile of continuous time T takes at least T/T_e + 1
+                // samples: from (k − 1)·T_e on it cannot beat k samples.
+                let give_up = fir_best.map_or(f64::INFINITY, |k| (k - 1) as f64 * opts.te);
+                rest.push(plan_section_lp(machine, &path, g, opts, budget, give_up));
             }
             let mut best: Option<Candidate> = None;
             let mut first_err = None;

@@ -200,13 +200,16 @@ fn row_dot<const W: usize>(r: &BandRow<W>, x: &[f64]) -> f64 {
     acc
 }
 
-/// Largest α ≤ `a` with w + α·dw ≥ 0.
+/// Largest α with w + α·dw ≥ 0 (w > 0; infinite when dw ≥ 0). The step
+/// length is the minimum of these over all components, taken in separate
+/// running minima so that the divisions do not wait for each other (the
+/// minimum of a set does not depend on the order).
 #[inline]
-fn step_to_boundary(a: f64, w: f64, dw: f64) -> f64 {
+fn ratio_to_boundary(w: f64, dw: f64) -> f64 {
     if dw < 0.0 {
-        a.min(-w / dw)
+        -w / dw
     } else {
-        a
+        f64::INFINITY
     }
 }
 
@@ -388,14 +391,16 @@ pub fn solve<const W: usize>(lp: &BandedLp<W>, settings: &Settings) -> Result<So
                 tmp[i] = rhs[i] - tmp[i];
             }
             chol.solve_factored(tmp);
-            let (mut ap, mut ad) = (1.0f64, 1.0f64);
+            let mut m = [1.0f64; 4];
             for i in 0..n {
                 let dx = out.x[i] + tmp[i];
                 out.x[i] = dx;
                 out.zl[i] = (-rc_l(i) - zl[i] * dx) / wl[i];
                 out.zu[i] = (-rc_u(i) + zu[i] * dx) / wu[i];
-                ap = step_to_boundary(step_to_boundary(ap, wl[i], dx), wu[i], -dx);
-                ad = step_to_boundary(step_to_boundary(ad, zl[i], out.zl[i]), zu[i], out.zu[i]);
+                m[0] = m[0].min(ratio_to_boundary(wl[i], dx));
+                m[1] = m[1].min(ratio_to_boundary(wu[i], -dx));
+                m[2] = m[2].min(ratio_to_boundary(zl[i], out.zl[i]));
+                m[3] = m[3].min(ratio_to_boundary(zu[i], out.zu[i]));
             }
             let o = &mut out.rows;
             for (k, r) in rows.iter().enumerate() {
@@ -404,10 +409,12 @@ pub fn solve<const W: usize>(lp: &BandedLp<W>, settings: &Settings) -> Result<So
                 o.t[k] = rl[k] + adx;
                 o.y[k] = (-rc_s(k) - y[k] * o.s[k]) * inv_s[k];
                 o.v[k] = (-rc_t(k) - v[k] * o.t[k]) * inv_t[k];
-                ap = step_to_boundary(step_to_boundary(ap, s[k], o.s[k]), t[k], o.t[k]);
-                ad = step_to_boundary(step_to_boundary(ad, y[k], o.y[k]), v[k], o.v[k]);
+                m[0] = m[0].min(ratio_to_boundary(s[k], o.s[k]));
+                m[1] = m[1].min(ratio_to_boundary(t[k], o.t[k]));
+                m[2] = m[2].min(ratio_to_boundary(y[k], o.y[k]));
+                m[3] = m[3].min(ratio_to_boundary(v[k], o.v[k]));
             }
-            (ap, ad)
+            (m[0].min(m[1]), m[2].min(m[3]))
         };
 
         let (ap, ad) = newton(None, &mut aff, &mut rhs, &mut tmp);

@@ -134,12 +134,52 @@ pub struct Options {
     pub slack: f64,
     /// Stop when a round improves the traversal time by less than this fraction.
     pub rtol: f64,
+    /// Give up (an error) once a round's projected traversal time reaches
+    /// this, s ([`projected_time`]; infinite: never). The planner passes the
+    /// time that would no longer beat its other candidates. Only for grids
+    /// solved as one LP: a window's time is not the section's.
+    pub give_up: f64,
 }
 
 impl Default for Options {
     fn default() -> Self {
-        Options { solver: LpSolver::Banded, rounds: 8, slack: 0.25, rtol: 2e-4 }
+        Options { solver: LpSolver::Banded, rounds: 8, slack: 0.25, rtol: 2e-4, give_up: f64::INFINITY }
     }
+}
+
+/// What the rounds after one that took t (s) are taken to gain at most,
+/// once the gains have begun to shrink: this many times that round's own
+/// gain over the round before, ...
+///
+/// The gains shrink from round to round with the U update's σ (× 0.6 per
+/// round: the rest of such a geometric series is 1.5× the last gain); the
+/// first rounds can gain more than the one before them (a straight line:
+/// 4 %, then 9 %), hence no projection before the gains shrink. A
+/// projection, not a bound. On the LP rounds of the long-file benchmarks
+/// and the bundled parts (984 sections, 5 068 rounds) it was exceeded 30
+/// times, all on one 33-point section shape (2.1 % more after a round that
+/// gained 0.3 %), where it did not reach the give-up time.
+pub const REMAINING_GAIN: f64 = 2.0;
+
+/// ... or this share of t, whichever is more (rounds that gain little can
+/// be followed by a few that gain a little more).
+pub const REMAINING_SHARE: f64 = 0.01;
+
+/// The traversal time the sequential LP is projected to end at, at best,
+/// after rounds that took `times` (s, in order): from the last round's
+/// time t, the larger of [`REMAINING_GAIN`] × its gain and
+/// [`REMAINING_SHARE`] × t off. Minus infinity (no projection) before a
+/// third round, or while the last gain exceeds the one before it.
+pub fn projected_time(times: &[f64]) -> f64 {
+    let [before, previous, t] = match times {
+        [.., a, b, c] => [*a, *b, *c],
+        _ => return f64::NEG_INFINITY,
+    };
+    let gain = (previous - t).max(0.0);
+    if gain > (before - previous).max(0.0) {
+        return f64::NEG_INFINITY;
+    }
+    t - (REMAINING_GAIN * gain).max(REMAINING_SHARE * t)
 }
 
 /// Traversal time of a profile b on a grid of spacing h (piecewise-constant
@@ -219,6 +259,7 @@ fn solve_range(
     let mut solves = 0;
     let mut slack = opts.slack;
     let mut last_t = f64::INFINITY;
+    let mut times = Vec::with_capacity(opts.rounds.max(1));
     for _ in 0..opts.rounds.max(1) {
         // A later round that the interior-point method cannot finish (its
         // bounds U tight against b) keeps the best earlier round: every
@@ -231,6 +272,16 @@ fn solve_range(
         let t = traversal_time(&b[r0..=r1], p.h);
         if best.as_ref().map_or(true, |(tb, _, _)| t < *tb) {
             best = Some((t, b[lo..hi].to_vec(), u[r0..=r1].to_vec()));
+        }
+        times.push(t);
+        if projected_time(&times) >= opts.give_up {
+            return Err(OgaError::input(
+                "planner",
+                format!(
+                    "jerk-limited LP given up: round time {t:.6} s, projected no better than {:.6} s",
+                    opts.give_up
+                ),
+            ));
         }
         let done = t >= last_t * (1.0 - opts.rtol);
         last_t = t;
@@ -310,6 +361,7 @@ pub fn solve_windowed(
     if n < win.size + 2 || n < 3 {
         return solve(p, opts, start);
     }
+    let opts = &Options { give_up: f64::INFINITY, ..*opts };
     let start: Vec<f64> = p.upper.iter().zip(start).map(|(a, b)| a.max(0.0).min(b.max(0.0))).collect();
     let mut u = start.clone();
     let mut b = vec![0.0; n];
@@ -688,6 +740,34 @@ mod tests {
         let t_exact = 2.0 * t_acc + (len - 2.0 * s_acc) / v;
         assert!(t >= t_exact * 0.995, "faster than the exact S-curve: {t} vs {t_exact}");
         assert!(t <= t_exact * 1.05, "LP profile {t} s vs S-curve {t_exact} s");
+    }
+
+    /// Giving up: an SLP whose rounds are projected to end above `give_up`
+    /// stops with an error naming it; one that ends below it (here by 5 %)
+    /// runs every round and gives the same profile bit for bit as without
+    /// the option. The projection itself: none before three rounds or while
+    /// the gains grow, else the larger of twice the last gain and
+    /// REMAINING_SHARE of the time off.
+    #[test]
+    fn give_up_stops_a_losing_slp_only() {
+        assert_eq!(projected_time(&[2.0, 1.0]), f64::NEG_INFINITY);
+        assert_eq!(projected_time(&[105.0, 104.0, 100.0]), f64::NEG_INFINITY);
+        assert_eq!(projected_time(&[130.0, 120.0, 110.0, 100.0]), 80.0);
+        assert!((projected_time(&[100.0, 99.5, 99.4]) - 98.406).abs() < 1e-12);
+        assert!((projected_time(&[100.0, 99.0, 99.5]) - 98.505).abs() < 1e-12);
+        let (len, v, a, j) = (100.0f64, 50.0f64, 1000.0f64, 5000.0f64);
+        let h = 0.05;
+        let line = Line::new(vec![v * v; (len / h) as usize + 1]);
+        let p = line.problem(h, a, j);
+        let (b, u, solves) = solve(&p, &Options::default(), &line.upper).unwrap();
+        assert!(solves >= 2, "{solves} rounds: nothing to project");
+        let t = traversal_time(&b, h);
+        let near = Options { give_up: 1.05 * t, ..Options::default() };
+        let (b2, u2, solves2) = solve(&p, &near, &line.upper).unwrap();
+        assert_eq!((b2, u2, solves2), (b, u, solves));
+        let far = Options { give_up: 0.9 * t, ..Options::default() };
+        let e = solve(&p, &far, &line.upper).unwrap_err().to_string();
+        assert!(e.contains("given up"), "{e}");
     }
 
     /// A second axis moving in proportion to the first (a straight line

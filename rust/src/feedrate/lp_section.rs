@@ -17,12 +17,18 @@ use super::{PlanOptions, LP_LONG_STRIDE, LP_MAX_GRID, LP_MAX_REPAIRS, LP_OVERLAP
 /// ([`super::jerk_lp`]) on the section's grid, sampled at T_e without a
 /// filter; the same verification/repair loop as [`super::fir::plan_section`] lowers the
 /// bound U locally where a sample violates a limit.
+///
+/// `give_up` (s): the candidate is abandoned (an error) once a round's
+/// projected traversal time ([`jerk_lp::projected_time`], across the
+/// repair rounds too) reaches it: the caller passes the time at which the
+/// profile could no longer beat the best other candidate (infinite: never).
 pub(super) fn plan_section_lp(
     machine: &Machine,
     path: &Path,
     grid: &Grid,
     opts: &PlanOptions,
     max_samples: usize,
+    give_up: f64,
 ) -> Result<Candidate> {
     let te = opts.te;
     let lim = limits(machine);
@@ -82,7 +88,8 @@ pub(super) fn plan_section_lp(
     // Each repair round warm-starts from the previous round's bound U, with
     // the small final slack (the profile only changes near the repairs).
     let mut u_start = u0.clone();
-    let mut lp_opts = jerk_lp::Options::default();
+    let mut lp_opts = jerk_lp::Options { give_up, ..jerk_lp::Options::default() };
+    let mut times = Vec::new();
     let windows = jerk_lp::Windows { size: LP_WINDOW, keep: LP_WINDOW - LP_OVERLAP };
     let mut prev: Option<(Vec<f64>, Vec<f64>)> = None;
     let mut changed = 0usize;
@@ -112,6 +119,16 @@ pub(super) fn plan_section_lp(
         };
         let reuse = prev.as_ref().map(|(b, u): &(Vec<f64>, Vec<f64>)| (&b[..], &u[..], changed));
         let (b, u_end, _) = jerk_lp::solve_windowed(&problem, &lp_opts, &u_start, windows, reuse)?;
+        // The first call's rounds are projected inside the SLP; from there
+        // on, each repair is one more round (from its third on).
+        let time = jerk_lp::traversal_time(&b, hl);
+        times.push(time);
+        if jerk_lp::projected_time(&times) >= give_up {
+            return Err(OgaError::input(
+                "toolpath",
+                format!("jerk-limited LP given up at verification round {iteration}: {time:.6} s, projected ≥ {give_up:.6} s"),
+            ));
+        }
         u_start = u_end.clone();
         lp_opts.slack = lp_opts.slack.min(0.02);
         lp_opts.rounds = 1;
