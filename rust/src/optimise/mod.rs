@@ -51,7 +51,7 @@ use crate::oga::{SearchAxis, Tuned};
 
 pub use knots::expand;
 pub use rule::Rule;
-use track::{AxisTrack, TermTrack};
+use track::{AxisTrack, TermTrack, TrackWindow};
 pub use track::{SampleMetric, Term};
 
 /// Where the initial knots go.
@@ -427,18 +427,29 @@ impl<'a, M: SampleMetric> Search<'a, M> {
 
     /// Writes an accepted move into the knots, offsets, schedule and tracks;
     /// returns the samples it changed, (axis, first, end) with the trajectory
-    /// changed on first+1..end (None: the schedule did not change).
-    fn apply(&mut self, mv: &Move, scr: &mut Scratch) -> Option<(usize, usize, usize)> {
+    /// changed on first+1..end (None: the schedule did not change). `undo`
+    /// receives what it overwrote, for [`Search::undo`].
+    fn apply(&mut self, mv: &Move, scr: &mut Scratch, undo: &mut Undo<M::State>) -> Option<(usize, usize, usize)> {
         let (gend, changed) = self.move_gains(mv, scr);
         let gi = mv.gi;
         let a = self.gains[gi].axis;
         let kj = self.gains[gi].samples[mv.j];
+        undo.gi = gi;
+        undo.j = mv.j;
+        undo.value = self.gains[gi].values[mv.j];
+        undo.penalty = self.penalty;
+        undo.kj = kj;
+        undo.off.clear();
+        undo.off.extend_from_slice(&self.off[gi][kj..gend]);
+        undo.changed = changed;
         self.penalty += self.penalty_delta(gi, mv.j, mv.value);
         self.gains[gi].values[mv.j] = mv.value;
         self.off[gi][kj..gend].copy_from_slice(&scr.off[..gend - kj]);
         if !changed {
             return None;
         }
+        undo.sched.clear();
+        undo.sched.extend_from_slice(&self.sched[a][kj..kj + scr.gains.len()]);
         for (i, gk) in scr.gains.iter().enumerate() {
             self.sched[a][kj + i] = *gk;
         }
@@ -454,7 +465,7 @@ impl<'a, M: SampleMetric> Search<'a, M> {
             Some(&mut states),
             0.0,
         );
-        self.tracks[a].splice(kj, &scr.x, &scr.stats, &states);
+        self.tracks[a].splice(kj, &scr.x, &scr.stats, &states, Some(&mut undo.track));
         let metric = self.metric;
         let term = self.cfg.term;
         // Joints after the splice are the stored ones of every axis.
@@ -468,8 +479,27 @@ impl<'a, M: SampleMetric> Search<'a, M> {
             }
             q
         };
-        self.terms.apply(metric, term, kj + 1, end, joint);
+        self.terms.apply(metric, term, kj + 1, end, joint, Some(&mut undo.terms));
         Some((a, kj, end))
+    }
+
+    /// Takes back the last [`Search::apply`]: every value it overwrote is put
+    /// back, and the running sums are re-summed in the same order, so the
+    /// state is bit for bit the one before it.
+    fn undo(&mut self, undo: &mut Undo<M::State>) {
+        let (gi, kj) = (undo.gi, undo.kj);
+        let a = self.gains[gi].axis;
+        self.penalty = undo.penalty;
+        self.gains[gi].values[undo.j] = undo.value;
+        self.off[gi][kj..kj + undo.off.len()].copy_from_slice(&undo.off);
+        if !undo.changed {
+            return;
+        }
+        self.sched[a][kj..kj + undo.sched.len()].copy_from_slice(&undo.sched);
+        let w = std::mem::take(&mut undo.track);
+        self.tracks[a].splice(kj, &w.x, &w.stats, &w.states, None);
+        undo.track = w;
+        self.terms.undo(kj + 1, &undo.terms);
     }
 
     /// Offset bounds of each knot: beyond them the clamp saturates over the
@@ -775,25 +805,46 @@ struct Run {
     window_count: usize,
 }
 
-/// Snapshot of the mutable search state (restored if a batch fails its exact check).
-type Snapshot<S> = (Vec<KnotGain>, Vec<Vec<f64>>, Vec<Vec<Gains>>, Vec<AxisTrack>, TermTrack<S>, f64);
+/// What one [`Search::apply`] overwrote (see [`Search::undo`]); the buffers
+/// are reused from move to move.
+struct Undo<S> {
+    gi: usize,
+    j: usize,
+    /// The knot's value before the move.
+    value: f64,
+    penalty: f64,
+    /// The knot's sample.
+    kj: usize,
+    /// Offsets of the gain from kj on.
+    off: Vec<f64>,
+    /// Whether the schedule (and so the track and terms) changed.
+    changed: bool,
+    /// Gains of the axis from kj on.
+    sched: Vec<Gains>,
+    /// Track samples kj+1.. of the axis.
+    track: TrackWindow,
+    /// (term k, matching state k + 1) from k = kj + 1 on.
+    terms: Vec<(f64, S)>,
+}
+
+impl<S> Default for Undo<S> {
+    fn default() -> Self {
+        Undo {
+            gi: 0,
+            j: 0,
+            value: 0.0,
+            penalty: 0.0,
+            kj: 0,
+            off: Vec::new(),
+            changed: false,
+            sched: Vec::new(),
+            track: TrackWindow::default(),
+            terms: Vec::new(),
+        }
+    }
+}
 
 impl<M: SampleMetric> Search<'_, M> {
-    fn snapshot(&self) -> Snapshot<M::State> {
-        (
-            self.gains.clone(),
-            self.off.clone(),
-            self.sched.clone(),
-            self.tracks.clone(),
-            self.terms.clone(),
-            self.penalty,
-        )
-    }
-
-    fn restore(&mut self, s: Snapshot<M::State>) {
-        (self.gains, self.off, self.sched, self.tracks, self.terms, self.penalty) = s;
-    }
-
     /// One refinement: split the knot intervals with the largest Σ of terms
     /// (the error left there), keeping the schedule identical.
     fn refine(&mut self) {
@@ -858,6 +909,7 @@ impl Run {
         let mut steps: Vec<f64> = widths.iter().map(|w| step0 * w).collect();
         let active = |i: usize, steps: &[f64]| widths[i] > 0.0 && steps[i] >= cfg.min_step * widths[i];
         let mut scratch = Scratch::default();
+        let mut undo = Undo::default();
         loop {
             let mut queue: std::collections::VecDeque<usize> =
                 order.iter().copied().filter(|&i| active(i, &steps)).collect();
@@ -912,8 +964,7 @@ impl Run {
                         .min_by(|p, q| p.1.delta.total_cmp(&q.1.delta));
                     let accepted = match best {
                         Some(&(mv, t)) => {
-                            let before = search.snapshot();
-                            let span = search.apply(mv, &mut scratch);
+                            let span = search.apply(mv, &mut scratch, &mut undo);
                             // A screened trial saw a shortened window: the exact
                             // one must respect the rule too (samples whose (2.30)
                             // differences see the change: first+1 ..= end+2).
@@ -934,7 +985,7 @@ impl Run {
                                 if !exact_ok {
                                     self.screen_undone += 1;
                                 }
-                                search.restore(before);
+                                search.undo(&mut undo);
                                 false
                             }
                         }
@@ -1152,7 +1203,7 @@ mod tests {
                 "move {gi}/{j} at {}: memory {mem}, window {window}, rejoined {joined}",
                 search.gains[gi].samples[j]
             );
-            search.apply(&mv, &mut scr);
+            search.apply(&mv, &mut scr, &mut Undo::default());
             // Full re-simulation of the modified schedule.
             let a = search.gains[gi].axis;
             let g = &search.gains[gi];
@@ -1176,6 +1227,49 @@ mod tests {
         }
         assert!(rejoined >= 3, "the drive memory is finite: {rejoined} of 6 windows rejoined");
         assert!(admissible >= 3, "{admissible} of 6 moves admissible");
+    }
+
+    #[test]
+    fn undo_restores_the_search_state_bit_for_bit() {
+        // A rejected move is taken back from what apply overwrote (not from a
+        // copy of the whole state): knots, offsets, schedule, tracks and the
+        // terms and running sums of (3.4) must be the ones before, bit for bit.
+        let n = 400;
+        let c = case(n, Tuned::Both);
+        let warm = warm_of(&c, n, true);
+        let obj = ContourObjective::new(&c.m.kinematics, &c.reference, c.joints[0]);
+        let mut search =
+            prepare(&c.m, 0.006, &c.x, &c.joints, &c.s, &c.axes, &warm, cfg(), &obj, DriveOptions::default()).unwrap();
+        let state = |s: &Search<'_, ContourObjective>| {
+            format!(
+                "{:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?}",
+                s.gains,
+                s.off,
+                s.sched,
+                s.tracks.iter().map(|t| (&t.x, &t.stats, &t.states)).collect::<Vec<_>>(),
+                s.terms.terms,
+                s.terms.cum,
+                s.terms.states.iter().map(|st| (st.k, st.seg_l, st.seg_c, st.lam_c, st.lam_l)).collect::<Vec<_>>(),
+                s.penalty,
+                s.objective()
+            )
+        };
+        let mut scr = Scratch::default();
+        let mut undo = Undo::default();
+        let mut changed = 0;
+        for (gi, j, dv) in [(0, 2, 0.3), (1, 3, -0.2), (2, 1, 0.25), (3, 5, 0.1), (3, 7, -0.3), (0, 0, 0.0)] {
+            // A kept move first, so that the undone one starts from a modified state.
+            search.apply(&Move { gi, j: (j + 1) % 8, value: dv * 0.5 }, &mut scr, &mut undo);
+            let before = state(&search);
+            let span = search.apply(&Move { gi, j, value: dv }, &mut scr, &mut undo);
+            if span.is_some() {
+                changed += 1;
+                assert_ne!(state(&search), before, "move {gi}/{j} changes the state");
+            }
+            search.undo(&mut undo);
+            assert_eq!(state(&search), before, "undo of move {gi}/{j}");
+        }
+        assert!(changed >= 4, "{changed} of 6 moves changed the schedule");
     }
 
     /// The done-means of issue 8 on one outcome: initial metric = the warm

@@ -66,6 +66,15 @@ pub fn close_state(a: &DriveState, b: &DriveState, atol: f64) -> bool {
         && a.speed_history.iter().zip(&b.speed_history).all(|(p, q)| near(*p, *q))
 }
 
+/// Samples start+1.. of a track (positions, statistics, states), as
+/// [`AxisTrack::splice`] takes them.
+#[derive(Debug, Clone, Default)]
+pub struct TrackWindow {
+    pub x: Vec<f64>,
+    pub stats: Vec<CurrentStats>,
+    pub states: Vec<DriveState>,
+}
+
 /// One axis's stored trajectory for the current schedule.
 #[derive(Debug, Clone)]
 pub struct AxisTrack {
@@ -144,8 +153,26 @@ impl AxisTrack {
         n
     }
 
-    /// Writes a window computed by [`AxisTrack::window`] (with states) into the track.
-    pub fn splice(&mut self, start: usize, x: &[f64], stats: &[CurrentStats], states: &[DriveState]) {
+    /// Writes a window computed by [`AxisTrack::window`] (with states) into
+    /// the track; `saved` (when given) receives the overwritten samples, for
+    /// another `splice` that puts them back.
+    pub fn splice(
+        &mut self,
+        start: usize,
+        x: &[f64],
+        stats: &[CurrentStats],
+        states: &[DriveState],
+        saved: Option<&mut TrackWindow>,
+    ) {
+        if let Some(w) = saved {
+            let r = start + 1..start + 1 + x.len();
+            w.x.clear();
+            w.x.extend_from_slice(&self.x[r.clone()]);
+            w.stats.clear();
+            w.stats.extend_from_slice(&self.stats[r.clone()]);
+            w.states.clear();
+            w.states.extend_from_slice(&self.states[r]);
+        }
         for i in 0..x.len() {
             self.x[start + 1 + i] = x[i];
             self.stats[start + 1 + i] = stats[i];
@@ -254,6 +281,8 @@ impl<S: Copy> TermTrack<S> {
 
     /// [`TermTrack::window`] that stores the new states and terms and updates
     /// the running sums; returns the end of the recomputed range.
+    /// `saved` (when given) receives the overwritten (term k, state k + 1)
+    /// of every recomputed sample, in order, for [`TermTrack::undo`].
     pub fn apply<M: SampleMetric<State = S>>(
         &mut self,
         metric: &M,
@@ -261,11 +290,18 @@ impl<S: Copy> TermTrack<S> {
         k0: usize,
         changed_end: usize,
         joints: impl Fn(usize) -> [f64; 5],
+        mut saved: Option<&mut Vec<(f64, S)>>,
     ) -> usize {
         let n = self.terms.len();
         let mut st = self.states[k0];
         let mut end = n;
+        if let Some(v) = saved.as_deref_mut() {
+            v.clear();
+        }
         for k in k0..n {
+            if let Some(v) = saved.as_deref_mut() {
+                v.push((self.terms[k], self.states[k + 1]));
+            }
             self.terms[k] = term.of(metric.error(&mut st, &joints(k)));
             let rejoined = k + 1 >= changed_end && metric.same(&st, &self.states[k + 1]);
             // Stored even when rejoined: the fields that differ are outputs of
@@ -278,6 +314,17 @@ impl<S: Copy> TermTrack<S> {
         }
         self.resum(k0);
         end
+    }
+
+    /// Puts back what [`TermTrack::apply`] from `k0` overwrote (its `saved`
+    /// list); the running sums are re-summed in the same order, so they are
+    /// bit for bit the ones before the apply.
+    pub fn undo(&mut self, k0: usize, saved: &[(f64, S)]) {
+        for (i, &(t, st)) in saved.iter().enumerate() {
+            self.terms[k0 + i] = t;
+            self.states[k0 + i + 1] = st;
+        }
+        self.resum(k0);
     }
 
     /// Recomputes the running sums from sample `k0` on.
