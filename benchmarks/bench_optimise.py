@@ -105,8 +105,8 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
     rows = [
         f"### {name}: {sp.height} samples at Te = {te * 1e3:g} ms, tilt {tilt:g}°",
         "",
-        "| case | mean abs eps_C (µm) | vs r0 | vs initial gains | wall (s) | CPU (s) | load (1 min) | notes |",
-        "|---|---|---|---|---|---|---|---|",
+        "| case | mean abs eps_C (µm) | vs r0 | vs initial gains | wall (s) | CPU (s) | load (1 min) | ended (UTC) | notes |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     cpu_r0 = None
     if r0 is None:
@@ -126,7 +126,7 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
         )
         cpu_txt = "—" if cpu is None else f"{cpu:.1f}"
         rows.append(
-            f"| {case} | {res.mean_abs_um:.3f} | {(res.mean_abs_um / r0.mean_abs_um - 1) * 100:+.1f} % | {vs_txt} | {dt:.1f} | {cpu_txt} | {os.getloadavg()[0]:.1f} | {notes} |"
+            f"| {case} | {res.mean_abs_um:.3f} | {(res.mean_abs_um / r0.mean_abs_um - 1) * 100:+.1f} % | {vs_txt} | {dt:.1f} | {cpu_txt} | {os.getloadavg()[0]:.1f} | {time.strftime("%H:%M:%S", time.gmtime())} | {notes} |"
         )
         print(rows[-1], flush=True)
 
@@ -147,7 +147,7 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
     ):
         if case in too_slow:
             rows.append(
-                f"| {case} | — | — | — | — | — | — | not run: (p0²)^5 combinations per decision (OGA(a3) over the 2e7 limit, OGA(b3) over 8 min in session 3) |"
+                f"| {case} | — | — | — | — | — | — | — | not run: (p0²)^5 combinations per decision (OGA(a3) over the 2e7 limit, OGA(b3) over 8 min in session 3) |"
             )
             continue
         t, c0 = time.perf_counter(), time.process_time()
@@ -189,7 +189,9 @@ def main(argv: list[str] | None = None) -> int:
         "+ 8 knots every 18 ms at each velocity reversal, per gain, K^P and K^F of every axis, steps from 0.1 "
         "down to 1e-4 of the range, trials screened at 1e-6 and accepted moves re-checked exactly, per-sample "
         "relative rule against the warm start (unless the row says otherwise), 200 000 trials at most.",
-        f"Machine load (1-min average) at the start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores.",
+        f"Started {time.strftime('%Y-%m-%d %H:%M:%S', time.gmtime())} UTC at a machine load (1-min average) of "
+        f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; each row says when it ended and the load then. "
+        "CPU is the process's user + system time over all threads.",
         "",
     ]
     for name in args.parts.split(","):

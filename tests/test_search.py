@@ -217,6 +217,9 @@ def test_optimise_bad_options_name_the_field_and_reversal_knots_are_dense(machin
         ("stages", 0),
         ("screen", -1.0),
         ("expand", 0.5),
+        ("early_min_step", -1e-3),
+        ("stage_step", 0.0),
+        ("stage_step", 1.5),
     ):
         with pytest.raises(ValueError, match=field):
             search.optimise(machine, short_setpoints, gains="kf", **{field: value}, max_evaluations=10)

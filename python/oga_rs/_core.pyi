@@ -341,6 +341,8 @@ def search_optimise(
     min_gap: int = 2,
     stages: int = 3,
     level_step: float = 0.5,
+    early_min_step: float = 0.0,
+    stage_step: float = 1.0,
     expand: float = 1.0,
     screen: float = 1e-6,
     rule: str = "per_sample",

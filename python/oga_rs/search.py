@@ -1172,6 +1172,8 @@ def optimise(
     min_gap: int = 2,
     stages: int = 3,
     level_step: float = 0.5,
+    early_min_step: float = 0.0,
+    stage_step: float = 1.0,
     expand: float = 1.0,
     screen: float = 1e-6,
     rule: str = "per_sample",
@@ -1261,6 +1263,12 @@ def optimise(
         Knot layouts run in turn.
     level_step : float
         Step factor of each refinement.
+    early_min_step : float
+        Convergence step of every stage but the last, fraction of the range
+        width (0: ``min_step``); a coarser one leaves more of the budget to
+        the last, finest stage.
+    stage_step : float
+        Stage L starts with the step ``step * stage_step**L``, in (0, 1].
     expand : float
         Step growth after a successful move.
     screen : float
@@ -1320,6 +1328,8 @@ def optimise(
         "min_gap": min_gap,
         "stages": stages,
         "level_step": level_step,
+        "early_min_step": early_min_step,
+        "stage_step": stage_step,
         "expand": expand,
         "screen": screen,
         "rule": rule,

@@ -119,6 +119,14 @@ pub struct OptimiseConfig {
     pub stages: usize,
     /// Initial step of level L is `step · level_step^L`.
     pub level_step: f64,
+    /// Convergence threshold of every stage but the last, as `min_step`
+    /// (0: `min_step`). A coarser threshold there hands the budget to the
+    /// last stage's finest knots, which start from the earlier stages'
+    /// result anyway.
+    pub early_min_step: f64,
+    /// Initial step of stage L is `step · stage_step^L` (times `level_step^l`
+    /// at its refinement level l): a later stage starts close to the optimum.
+    pub stage_step: f64,
     /// Factor on a knot's step after an accepted move (1 = keep the step;
     /// 2 = the classic expanding pattern search), capped by the level's step.
     pub expand: f64,
@@ -156,6 +164,8 @@ impl Default for OptimiseConfig {
             min_gap: 2,
             stages: 3,
             level_step: 0.5,
+            early_min_step: 0.0,
+            stage_step: 1.0,
             expand: 1.0,
             screen: 1e-6,
             rule: Rule::PerSample { neighbourhood: 0 },
@@ -567,6 +577,12 @@ fn prepare<'a, M: SampleMetric>(
     if !(cfg.level_step > 0.0 && cfg.level_step <= 1.0) {
         return Err(OgaError::input("level_step", format!("must lie in (0, 1], got {}", cfg.level_step)));
     }
+    if !(cfg.early_min_step >= 0.0 && cfg.early_min_step.is_finite()) {
+        return Err(OgaError::input("early_min_step", format!("must be >= 0, got {}", cfg.early_min_step)));
+    }
+    if !(cfg.stage_step > 0.0 && cfg.stage_step <= 1.0) {
+        return Err(OgaError::input("stage_step", format!("must lie in (0, 1], got {}", cfg.stage_step)));
+    }
     if !(cfg.screen >= 0.0 && cfg.screen.is_finite()) {
         return Err(OgaError::input("screen", format!("must be a finite tolerance >= 0, got {}", cfg.screen)));
     }
@@ -754,12 +770,18 @@ pub fn optimise<M: SampleMetric>(
             // The smoothness penalty is on the current stage's offsets only.
             run.best = search.objective();
         }
+        let min_step = if stage + 1 < cfg.stages && cfg.early_min_step > 0.0 {
+            cfg.early_min_step.max(cfg.min_step)
+        } else {
+            cfg.min_step
+        };
+        let stage_step0 = if stage == 0 { cfg.step } else { cfg.step * cfg.stage_step.powi(stage as i32) };
         for level in 0..=cfg.refine {
             run.levels += 1;
             if level > 0 {
                 search.refine();
             }
-            if !run.level(&mut search, cfg.step * cfg.level_step.powi(level as i32))? {
+            if !run.level(&mut search, stage_step0 * cfg.level_step.powi(level as i32), min_step)? {
                 break 'stages;
             }
         }
@@ -896,7 +918,7 @@ impl Run {
     /// improving move halves its step; a knot whose trial windows meet a
     /// window changed earlier in the round is stale and goes back to the
     /// queue (re-evaluated in the next round).
-    fn level<M: SampleMetric>(&mut self, search: &mut Search<'_, M>, step0: f64) -> Result<bool> {
+    fn level<M: SampleMetric>(&mut self, search: &mut Search<'_, M>, step0: f64, min_step: f64) -> Result<bool> {
         let cfg = search.cfg;
         let mut slots: Vec<(usize, usize)> =
             search.gains.iter().enumerate().flat_map(|(gi, g)| (0..g.samples.len()).map(move |j| (gi, j))).collect();
@@ -907,7 +929,7 @@ impl Run {
             (0..stride).flat_map(|p| (0..BATCH).map(move |q| p + q * stride)).filter(|&i| i < m).collect();
         let widths: Vec<f64> = slots.iter().map(|&(gi, _)| search.width(gi)).collect();
         let mut steps: Vec<f64> = widths.iter().map(|w| step0 * w).collect();
-        let active = |i: usize, steps: &[f64]| widths[i] > 0.0 && steps[i] >= cfg.min_step * widths[i];
+        let active = |i: usize, steps: &[f64]| widths[i] > 0.0 && steps[i] >= min_step * widths[i];
         let mut scratch = Scratch::default();
         let mut undo = Undo::default();
         loop {
