@@ -39,6 +39,9 @@ PARTS = {
 }
 
 
+COARSE_EARLY = {"early_min_step": 3e-3, "stage_step": 0.5}
+
+
 def _combination_note(res: search.SearchResult) -> str:
     c = res.counts
     if "descent_decisions" not in c:
@@ -95,7 +98,13 @@ def gap_rows(m: oga_rs.Machine, samples: int = 300) -> list[str]:
     return rows
 
 
-def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult | None = None) -> list[str]:
+def run_part(
+    m: oga_rs.Machine,
+    name: str,
+    r0_mode: str,
+    r0: search.SearchResult | None = None,
+    optimise_only: bool = False,
+) -> list[str]:
     """Rows of one part; `r0` (best fixed gains on the same setpoints) is reused when given."""
     te, tilt, axes, too_slow = PARTS[name]
     if "best_fixed" in too_slow:
@@ -126,7 +135,7 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
         )
         cpu_txt = "—" if cpu is None else f"{cpu:.1f}"
         rows.append(
-            f"| {case} | {res.mean_abs_um:.3f} | {(res.mean_abs_um / r0.mean_abs_um - 1) * 100:+.1f} % | {vs_txt} | {dt:.1f} | {cpu_txt} | {os.getloadavg()[0]:.1f} | {time.strftime("%H:%M:%S", time.gmtime())} | {notes} |"
+            f"| {case} | {res.mean_abs_um:.3f} | {(res.mean_abs_um / r0.mean_abs_um - 1) * 100:+.1f} % | {vs_txt} | {dt:.1f} | {cpu_txt} | {os.getloadavg()[0]:.1f} | {time.strftime('%H:%M:%S', time.gmtime())} | {notes} |"
         )
         print(rows[-1], flush=True)
 
@@ -139,12 +148,13 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
     )
     cfg = {"initial_kp": kp0, "initial_kf": kf0}
     b3 = None
-    for case, fn, gains, t0 in (
+    oga_rows = () if optimise_only else (
         ("OGA(a2) Ra3", search.oga_a, "kf", 0.1),
         ("OGA(a3) Ra3", search.oga_a, "both", 0.1),
         ("OGA(b2) Rb4", search.oga_b, "kf", 0.001),
         ("OGA(b3) Rb3", search.oga_b, "both", 0.01),
-    ):
+    )
+    for case, fn, gains, t0 in oga_rows:
         if case in too_slow:
             rows.append(
                 f"| {case} | — | — | — | — | — | — | — | not run: (p0²)^5 combinations per decision (OGA(a3) over the 2e7 limit, OGA(b3) over 8 min in session 3) |"
@@ -158,7 +168,16 @@ def run_part(m: oga_rs.Machine, name: str, r0_mode: str, r0: search.SearchResult
         row(case, res, time.perf_counter() - t, time.process_time() - c0, _combination_note(res))
         if case.startswith("OGA(b3)"):
             b3 = res
-    starts = [("r0", r0, {}), ("OGA(b3)", b3, {}), ("r0, reversal rule", r0, {"rule": "reversal"})]
+    # The last row: the reversal rule with coarse early stages (every stage but the last
+    # converges at 3e-3 of the range, stage L starts at 0.1 * 0.5^L), the budget going to
+    # the finest knots.
+    starts = [
+        ("r0", r0, {}),
+        ("OGA(b3)", b3, {}),
+        ("r0, reversal rule", r0, {"rule": "reversal"}),
+        ("r0, reversal rule, early_min_step=3e-3, stage_step=0.5", r0, {"rule": "reversal", **COARSE_EARLY}),
+        ("r0, early_min_step=3e-3, stage_step=0.5", r0, COARSE_EARLY),
+    ]
     for label, warm, opts in (s for s in starts if s[1] is not None):
         t, c0 = time.perf_counter(), time.process_time()
         res = search.optimise(m, sp, gains="both", warm_start=warm, **opts, **kw)
@@ -180,6 +199,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--parts", default=",".join(PARTS))
     ap.add_argument("--r0", choices=("best", "table"), default="best")
     ap.add_argument("--no-gap", action="store_true", help="skip the gap-vs-exhaustive table on reduced 5-axis problems")
+    ap.add_argument(
+        "--optimise-only", action="store_true", help="r0 and the optimiser rows only (no OGA rows, so no start from OGA(b3))"
+    )
     args = ap.parse_args(argv)
     m = oga_rs.Machine.mikron_ucp710()
     head = [
@@ -196,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     ]
     for name in args.parts.split(","):
         dest = ROOT / "benchmarks" / "results" / f"optimise_{name}.md"
-        body = run_part(m, name, args.r0)
+        body = run_part(m, name, args.r0, optimise_only=args.optimise_only)
         if name == "freeform_5axis" and not args.no_gap:
             body += gap_rows(m)
         dest.write_text(

@@ -51,7 +51,7 @@ use crate::oga::{SearchAxis, Tuned};
 
 pub use knots::expand;
 pub use rule::Rule;
-use track::{AxisTrack, TermTrack, TrackWindow};
+use track::{AxisTrack, TermTrack, TrackWindow, WindowEnd};
 pub use track::{SampleMetric, Term};
 
 /// Where the initial knots go.
@@ -190,7 +190,9 @@ pub struct KnotGain {
 }
 
 /// Drive memory measured over the trials: samples from the last changed gain
-/// until the re-simulated state is bit-identical to the stored one.
+/// until the re-simulated state is bit-identical to the stored one (to within
+/// the screen). Trials ended at a rule violation inside their window are not
+/// counted: their window stops there.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct MemoryStats {
     /// Trials whose state rejoined before the end of the trajectory.
@@ -384,7 +386,15 @@ impl<'a, M: SampleMetric> Search<'a, M> {
         }
         let gain_end = kj + scr.gains.len();
         let track = &self.tracks[a];
-        let end = track.window(
+        let lim = &self.limits[a];
+        let allowed = &self.allowed[a];
+        let te = self.te;
+        // The rule on every sample whose differences (2.30) or currents
+        // change, in sample order: inside the window as soon as the sample is
+        // simulated (a violation ends the trial there: nothing after it can
+        // make the move admissible), then the two samples after the window.
+        let mut violated = None;
+        let ended = track.window_until(
             &self.drives[a],
             &self.x_ref[a],
             &self.sched[a],
@@ -394,18 +404,35 @@ impl<'a, M: SampleMetric> Search<'a, M> {
             &mut scr.stats,
             None,
             self.cfg.screen,
+            |k, xw, sw| {
+                let xa = |i: usize| if i > kj { xw[i - kj - 1] } else { track.x[i] };
+                violated = rule::violation(&rule::sample_utilisation(lim, te, xa, &sw[k - kj - 1], k), &allowed[k]);
+                violated.is_some()
+            },
         );
+        let end = match ended {
+            WindowEnd::Rejoined(end) => end,
+            WindowEnd::Stopped(k) => {
+                // Only this axis's samples up to k decide the verdict: the
+                // trial depends on nothing after k + 2.
+                let c = violated.expect("the window stops at a violation only");
+                return Trial {
+                    delta: f64::INFINITY,
+                    admissible: false,
+                    violated: c as u8,
+                    lo,
+                    hi: (k + 3).min(n).max(gend),
+                    memory: None,
+                };
+            }
+        };
         // Samples kj+1..=last were re-simulated; from `end` on they are the stored ones.
         let last = end.min(n - 1);
         let memory = Some((end.saturating_sub(gain_end), end - kj, end < n));
         let xw = &scr.x;
         let xa = |k: usize| if k > kj && k <= last { xw[k - kj - 1] } else { track.x[k] };
-        // The rule on every sample whose differences (2.30) or currents change.
-        let lim = &self.limits[a];
-        let allowed = &self.allowed[a];
-        for (k, allow) in allowed.iter().enumerate().take((last + 2).min(n - 1) + 1).skip(kj + 1) {
-            let st = if k <= last { &scr.stats[k - kj - 1] } else { &track.stats[k] };
-            let u = rule::sample_utilisation(lim, self.te, xa, st, k);
+        for (k, allow) in allowed.iter().enumerate().take((last + 2).min(n - 1) + 1).skip(last + 1) {
+            let u = rule::sample_utilisation(lim, te, xa, &track.stats[k], k);
             if let Some(c) = rule::violation(&u, allow) {
                 return Trial {
                     delta: f64::INFINITY,
@@ -1200,6 +1227,7 @@ mod tests {
         let obj = ContourObjective::new(&c.m.kinematics, &c.reference, c.joints[0]);
         let mut rejoined = 0;
         let mut admissible = 0;
+        let mut stopped = 0;
         for (gi, j, dv) in [(0, 2, 0.3), (1, 3, -0.2), (2, 1, 0.25), (3, 5, 0.1), (1, 0, 0.15), (3, 7, -0.3)] {
             let mut search =
                 prepare(&c.m, 0.006, &c.x, &c.joints, &c.s, &c.axes, &warm, cfg(), &obj, DriveOptions::default())
@@ -1216,16 +1244,29 @@ mod tests {
             let mv = Move { gi, j, value: dv };
             let mut scr = Scratch::default();
             let t = search.trial(&mv, &mut scr);
-            let (mem, window, joined) = t.memory.expect("the move changes the schedule");
-            if joined {
-                rejoined += 1;
-                assert!(window < n - search.gains[gi].samples[j], "the window stops before the end");
+            match t.memory {
+                Some((mem, window, joined)) => {
+                    if joined {
+                        assert!(window < n - search.gains[gi].samples[j], "the window stops before the end");
+                    }
+                    eprintln!(
+                        "move {gi}/{j} at {}: memory {mem}, window {window}, rejoined {joined}",
+                        search.gains[gi].samples[j]
+                    );
+                }
+                // A changed schedule without a window: the trial stopped at a
+                // violation of the rule inside it.
+                None => {
+                    assert!(!t.admissible && t.violated < 5, "move {gi}/{j} changes the schedule");
+                    stopped += 1;
+                }
             }
-            eprintln!(
-                "move {gi}/{j} at {}: memory {mem}, window {window}, rejoined {joined}",
-                search.gains[gi].samples[j]
-            );
-            search.apply(&mv, &mut scr, &mut Undo::default());
+            // The exact window of the applied move (no rule stop): its drive memory.
+            if let Some((_, _, end)) = search.apply(&mv, &mut scr, &mut Undo::default()) {
+                if end < n {
+                    rejoined += 1;
+                }
+            }
             // Full re-simulation of the modified schedule.
             let a = search.gains[gi].axis;
             let g = &search.gains[gi];
@@ -1247,6 +1288,7 @@ mod tests {
                 assert!(t.delta != 0.0);
             }
         }
+        eprintln!("{stopped} of 6 trials stopped at a violation");
         assert!(rejoined >= 3, "the drive memory is finite: {rejoined} of 6 windows rejoined");
         assert!(admissible >= 3, "{admissible} of 6 moves admissible");
     }

@@ -75,6 +75,15 @@ pub struct TrackWindow {
     pub states: Vec<DriveState>,
 }
 
+/// How a re-simulated window ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WindowEnd {
+    /// The state rejoined the stored one at this sample (n: never).
+    Rejoined(usize),
+    /// The stop test held at this sample.
+    Stopped(usize),
+}
+
 /// One axis's stored trajectory for the current schedule.
 #[derive(Debug, Clone)]
 pub struct AxisTrack {
@@ -122,9 +131,32 @@ impl AxisTrack {
         gains: &[Gains],
         x: &mut Vec<f64>,
         stats: &mut Vec<CurrentStats>,
-        mut states: Option<&mut Vec<DriveState>>,
+        states: Option<&mut Vec<DriveState>>,
         screen: f64,
     ) -> usize {
+        match self.window_until(drive, x_ref, sched, start, gains, x, stats, states, screen, |_, _, _| false) {
+            WindowEnd::Rejoined(end) => end,
+            WindowEnd::Stopped(_) => unreachable!("the window never stops early without a stop test"),
+        }
+    }
+
+    /// [`AxisTrack::window`] that calls `stop(k, x, stats)` once sample k's
+    /// position and statistics are the last entries of `x` and `stats`, and
+    /// ends the window at the first k for which it returns true.
+    #[allow(clippy::too_many_arguments)]
+    pub fn window_until(
+        &self,
+        drive: &AxisDrive,
+        x_ref: &[f64],
+        sched: &[Gains],
+        start: usize,
+        gains: &[Gains],
+        x: &mut Vec<f64>,
+        stats: &mut Vec<CurrentStats>,
+        mut states: Option<&mut Vec<DriveState>>,
+        screen: f64,
+        mut stop: impl FnMut(usize, &[f64], &[CurrentStats]) -> bool,
+    ) -> WindowEnd {
         let n = x_ref.len();
         let gain_end = start + gains.len();
         x.clear();
@@ -142,15 +174,18 @@ impl AxisTrack {
             if let Some(v) = states.as_deref_mut() {
                 v.push(st);
             }
+            if stop(k + 1, x, stats) {
+                return WindowEnd::Stopped(k + 1);
+            }
             if k + 1 >= gain_end {
                 let stored = &self.states[k + 1];
                 let done = if screen > 0.0 { close_state(&st, stored, screen) } else { same_state(&st, stored) };
                 if done {
-                    return k + 1;
+                    return WindowEnd::Rejoined(k + 1);
                 }
             }
         }
-        n
+        WindowEnd::Rejoined(n)
     }
 
     /// Writes a window computed by [`AxisTrack::window`] (with states) into
