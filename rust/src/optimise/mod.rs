@@ -1474,6 +1474,36 @@ mod tests {
     }
 
     #[test]
+    fn coarse_early_stages_spend_fewer_trials_and_keep_every_done_means() {
+        // early_min_step / stage_step: the earlier stages stop at a coarser
+        // step and later ones start at a smaller one; the outcome keeps the
+        // guarantees of `check_outcome` (exact, admissible against the warm
+        // start, never worse) and uses fewer trials than the plain stages.
+        let n = 400;
+        let c = case(n, Tuned::Both);
+        let obj = ContourObjective::new(&c.m.kinematics, &c.reference, c.joints[0]);
+        let warm = warm_of(&c, n, true);
+        let plain = OptimiseConfig { stages: 3, max_evaluations: 100_000, screen: 1e-7, ..cfg() };
+        let coarse = OptimiseConfig { early_min_step: 0.05, stage_step: 0.5, ..plain };
+        let run = |cfg: OptimiseConfig| {
+            optimise(&c.m, 0.006, &c.x, &c.joints, &c.s, &c.axes, &warm, cfg, &obj, DriveOptions::default()).unwrap()
+        };
+        let (p, q) = (run(plain), run(coarse));
+        check_outcome(&c, &obj, &warm, &q, n);
+        assert!(q.evaluations < p.evaluations, "{} vs {}", q.evaluations, p.evaluations);
+        assert_eq!(q.levels, 3);
+        for (field, bad) in [
+            ("early_min_step", OptimiseConfig { early_min_step: -1.0, ..plain }),
+            ("stage_step", OptimiseConfig { stage_step: 0.0, ..plain }),
+        ] {
+            let e = optimise(&c.m, 0.006, &c.x, &c.joints, &c.s, &c.axes, &warm, bad, &obj, DriveOptions::default())
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(field), "{e}");
+        }
+    }
+
+    #[test]
     fn bit_identical_on_one_and_two_threads_and_refinement_only_improves() {
         let n = 300;
         let c = case(n, Tuned::Kf);
