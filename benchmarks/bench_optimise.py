@@ -148,11 +148,15 @@ def run_part(
     )
     cfg = {"initial_kp": kp0, "initial_kf": kf0}
     b3 = None
-    oga_rows = () if optimise_only else (
-        ("OGA(a2) Ra3", search.oga_a, "kf", 0.1),
-        ("OGA(a3) Ra3", search.oga_a, "both", 0.1),
-        ("OGA(b2) Rb4", search.oga_b, "kf", 0.001),
-        ("OGA(b3) Rb3", search.oga_b, "both", 0.01),
+    oga_rows = (
+        ()
+        if optimise_only
+        else (
+            ("OGA(a2) Ra3", search.oga_a, "kf", 0.1),
+            ("OGA(a3) Ra3", search.oga_a, "both", 0.1),
+            ("OGA(b2) Rb4", search.oga_b, "kf", 0.001),
+            ("OGA(b3) Rb3", search.oga_b, "both", 0.01),
+        )
     )
     for case, fn, gains, t0 in oga_rows:
         if case in too_slow:
@@ -200,7 +204,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--r0", choices=("best", "table"), default="best")
     ap.add_argument("--no-gap", action="store_true", help="skip the gap-vs-exhaustive table on reduced 5-axis problems")
     ap.add_argument(
-        "--optimise-only", action="store_true", help="r0 and the optimiser rows only (no OGA rows, so no start from OGA(b3))"
+        "--optimise-only",
+        action="store_true",
+        help="r0 and the optimiser rows only (no OGA rows, so no start from OGA(b3))",
     )
     args = ap.parse_args(argv)
     m = oga_rs.Machine.mikron_ucp710()
