@@ -56,6 +56,28 @@ def response_utilisation(
     di_abs: npt.NDArray[np.float64],
 ) -> npt.NDArray[np.float64]: ...
 
+# --- toolpath readers' last steps (rust/src/arc_rows.rs, rust/src/toolpath_checks.rs) ---
+def arc_rows(
+    blocks: npt.NDArray[np.float64],
+    arcs: npt.NDArray[np.float64],
+    end_row: npt.NDArray[np.int64],
+    steps: npt.NDArray[np.int64],
+    cos_phi: npt.NDArray[np.float64],
+    sin_phi: npt.NDArray[np.float64],
+) -> npt.NDArray[np.float64]: ...
+def toolpath_checks(
+    xyz: npt.NDArray[np.float64],
+    ijk: npt.NDArray[np.float64],
+    free: npt.NDArray[np.bool_],
+    unit_tolerance: float,
+    duplicate_tolerance: float,
+    reversal_cos: float | None = None,
+) -> tuple[
+    tuple[int | None, tuple[int, float] | None, tuple[int, float] | None],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.bool_],
+]: ...
+
 # ---------------------------------------------------------------- linear (rust/src/bindings/linear.rs)
 # Polynomials in q^-1 as float64 arrays; complex results as (real, imag).
 

@@ -3,6 +3,7 @@
 //! compiled only with the `python` feature (maturin builds it).
 
 pub mod admissible;
+pub mod arc_rows;
 pub mod axis_loop;
 pub mod best_fixed;
 pub mod constraints;
@@ -27,6 +28,7 @@ pub mod progress;
 pub mod rotary_path;
 pub mod spline;
 pub mod tool;
+pub mod toolpath_checks;
 
 pub use errors::{OgaError, Result};
 pub use machine::{AxisId, Machine};

@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
+from .. import _core
+
 #: Columns every toolpath DataFrame carries, in this order.
 TOOLPATH_COLUMNS: tuple[str, ...] = ("block", "line", "x", "y", "z", "i", "j", "k", "feed", "motion", "operation")
 
@@ -193,8 +195,8 @@ def finish(
     ``operation`` gives each block's operation name (None = none).
     """
     lines = np.asarray(lines, dtype=np.int64)
-    xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
-    ijk = np.asarray(ijk, dtype=np.float64).reshape(-1, 3)
+    xyz = np.ascontiguousarray(xyz, dtype=np.float64).reshape(-1, 3)
+    ijk = np.ascontiguousarray(ijk, dtype=np.float64).reshape(-1, 3)
     feed = np.asarray(feed, dtype=np.float64).reshape(-1)
     n = len(lines)
     rapid = np.zeros(n, dtype=bool) if rapid is None else np.asarray(rapid, dtype=bool)
@@ -209,44 +211,45 @@ def finish(
     def at(idx: int) -> int:
         return int(lines[idx])
 
-    bad = ~np.isfinite(xyz).all(axis=1) | ~np.isfinite(ijk).all(axis=1)
-    if bad.any():
-        raise ToolpathError("non-finite coordinate", path, at(int(np.argmax(bad))))
+    free = rapid | exempt
+    reversal_cos = None if reversal_angle is None else float(np.cos(np.radians(reversal_angle)))
+    # one pass in the core (toolpath_checks.rs): finite, unit axes, duplicates, reversals
+    (non_finite, non_unit, reversal), axes, same = _core.toolpath_checks(
+        xyz, ijk, free, UNIT_TOLERANCE, DUPLICATE_TOLERANCE, reversal_cos
+    )
+    if non_finite is not None:
+        raise ToolpathError("non-finite coordinate", path, at(non_finite))
     badf = np.isinf(feed) | (feed <= 0)
     if badf.any():
         raise ToolpathError("feed must be positive and finite", path, at(int(np.argmax(badf))))
-
-    norm = np.linalg.norm(ijk, axis=1)
-    off = np.abs(norm - 1.0) > UNIT_TOLERANCE
-    if off.any():
-        b = int(np.argmax(off))
+    if non_unit is not None:
+        b, norm_b = non_unit
         raise ToolpathError(
-            f"tool axis is not a unit vector: |u| = {norm[b]:.6g} (tolerance {UNIT_TOLERANCE:g})", path, at(b)
+            f"tool axis is not a unit vector: |u| = {norm_b:.6g} (tolerance {UNIT_TOLERANCE:g})", path, at(b)
         )
-    if n:
-        ijk = ijk / norm[:, None]
-
-    if n > 1:
-        same = np.zeros(n, dtype=bool)
-        dp = np.abs(np.diff(xyz, axis=0)).max(axis=1)
-        du = np.abs(np.diff(ijk, axis=0)).max(axis=1)
-        same[1:] = (dp <= DUPLICATE_TOLERANCE) & (du <= DUPLICATE_TOLERANCE)
-        ndup = int(same.sum())
-        if ndup:
-            warnings.warn(
-                f"{path}: dropped {ndup} duplicate consecutive block{'s' if ndup != 1 else ''} (no motion)",
-                ToolpathWarning,
-                stacklevel=3,
-            )
-            keep = ~same
-            lines, xyz, ijk, feed, rapid = lines[keep], xyz[keep], ijk[keep], feed[keep], rapid[keep]
-            exempt, ops = exempt[keep], ops.filter(pl.Series(keep))
-            if extra is not None:
-                extra = extra.filter(pl.Series(keep))
-            n = len(lines)
-
-    if reversal_angle is not None and n > 2:
-        _check_reversals(path, lines, xyz, rapid | exempt, reversal_angle)
+    ijk = axes
+    ndup = int(np.count_nonzero(same))
+    if ndup:
+        warnings.warn(
+            f"{path}: dropped {ndup} duplicate consecutive block{'s' if ndup != 1 else ''} (no motion)",
+            ToolpathWarning,
+            stacklevel=3,
+        )
+    if reversal is not None:
+        b, cos_turn = reversal
+        turn = np.degrees(np.arccos(np.clip(cos_turn, -1.0, 1.0)))
+        raise ToolpathError(
+            f"reversal spike: the path turns by {turn:.1f} deg at this block (limit {reversal_angle:g} deg)",
+            path,
+            at(b),
+        )
+    if ndup:
+        keep = ~same
+        lines, xyz, ijk, feed, rapid = lines[keep], xyz[keep], ijk[keep], feed[keep], rapid[keep]
+        exempt, ops = exempt[keep], ops.filter(pl.Series(keep))
+        if extra is not None:
+            extra = extra.filter(pl.Series(keep))
+        n = len(lines)
 
     data: dict[str, object] = {
         "block": pl.Series("block", np.arange(n, dtype=np.int64)),
@@ -268,31 +271,6 @@ def finish(
     if extra is not None and extra.width:
         df = df.with_columns(extra.drop([c for c in extra.columns if c in TOOLPATH_COLUMNS]).get_columns())
     return df
-
-
-def _check_reversals(path, lines, xyz, rapid, angle_deg) -> None:
-    """A block whose incoming and outgoing C_L segments turn by more than
-    ``angle_deg`` is a reversal spike. Zero-length segments (pure
-    reorientations) are skipped; rapid moves (retracts, plunges) are exempt
-    (a segment carries the motion mode of the block it ends at)."""
-    seg = np.diff(xyz, axis=0)
-    length = np.linalg.norm(seg, axis=1)
-    idx = np.flatnonzero(length > DUPLICATE_TOLERANCE)  # moving segments, in order
-    if len(idx) < 2:
-        return
-    feed_seg = ~rapid[idx + 1]
-    a, b = idx[:-1], idx[1:]
-    pair = feed_seg[:-1] & feed_seg[1:]  # consecutive moving segments, neither of them rapid
-    c = np.einsum("ij,ij->i", seg[a], seg[b]) / (length[a] * length[b])
-    bad = pair & (c < np.cos(np.radians(angle_deg)))
-    if bad.any():
-        k = int(np.argmax(bad))
-        turn = np.degrees(np.arccos(np.clip(c[k], -1.0, 1.0)))
-        raise ToolpathError(
-            f"reversal spike: the path turns by {turn:.1f} deg at this block (limit {angle_deg:g} deg)",
-            path,
-            int(lines[b[k]]),
-        )
 
 
 #: Without a machine, a part declared in inches whose bounding box diagonal
@@ -327,7 +305,9 @@ def check_extent(path, xyz: np.ndarray, lines, declared_inch: bool, travel) -> N
     :data:`PLAUSIBLE_INCH_DIAGONAL_MM`."""
     if len(xyz) == 0:
         return
-    lo, hi = xyz.min(axis=0), xyz.max(axis=0)
+    # per column: NumPy's min(axis=0) of an (N, 3) array is several times slower
+    lo = np.array([xyz[:, c].min() for c in range(3)])
+    hi = np.array([xyz[:, c].max() for c in range(3)])
     span = hi - lo
     diag = float(np.linalg.norm(span))
     dims = " x ".join(f"{v:.1f}" for v in span)

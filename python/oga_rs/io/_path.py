@@ -20,6 +20,7 @@ from array import array
 import numpy as np
 import polars as pl
 
+from .. import _core
 from ._common import RADIUS_TOLERANCE, ToolpathError
 
 #: At least this many samples per full turn, whatever the tolerance.
@@ -169,12 +170,7 @@ class PathBuilder:
         per-arc Python work here would cost several times a straight block."""
         self.move(line, p1, u1, feed_m_min, False, op, rot1)
         self._arc_row.append(len(self.lines) - 1)
-        vec = self._arc_vec
-        vec.extend(p0)
-        vec.extend(centre)
-        vec.extend(axis)
-        vec.extend(u0)
-        vec.extend(rot0)
+        self._arc_vec.extend((*p0, *centre, *axis, *u0, *rot0))
         self._arc_radius.append(math.nan if radius is None else radius)
         self._arc_turns.append(extra_turns)
         self._arc_full.append(full_if_closed)
@@ -296,40 +292,19 @@ class PathBuilder:
                 int(lines[idx[b]]),
             )
         counts[idx] = nsteps
-        src = np.repeat(np.arange(len(lines)), counts)
-        out = [a[src] for a in (lines, xyz, ijk, rot, feed, rapid, exempt, op)]
-        # rows of each arc: k = 1..N, the last one the end point itself
-        starts = np.cumsum(counts) - counts  # first output row of each entry
+        # np.repeat, not a gather through an index array: several times faster
+        out = [np.repeat(a, counts) for a in (lines, feed, rapid, exempt, op)]
+        # the arcs' parameters t = k/N, k = 1..N, and cos, sin of phi = sweep t in NumPy (its
+        # trigonometry, as before); the rows themselves in the core (arc_rows.rs)
         within = np.arange(nsteps.sum()) - np.repeat(np.cumsum(nsteps) - nsteps, nsteps)  # 0..N-1 per arc
-        arc_rows = np.repeat(starts[idx], nsteps) + within
-        k = within + 1
-        nrep = np.repeat(nsteps, nsteps)
-        t = k / nrep
-        centre = np.repeat(centre_a, nsteps, axis=0)
-        n = np.repeat(n_a, nsteps, axis=0)
-        e1 = np.repeat(e1_a, nsteps, axis=0)
-        e2 = np.repeat(np.cross(n_a, e1_a), nsteps, axis=0)
-        r = np.repeat(radius, nsteps)[:, None]
-        phi = (np.repeat(sweep, nsteps) * t)[:, None]
-        axial = (np.repeat(axial0, nsteps) + np.repeat(rise, nsteps) * t)[:, None]
-        pts = centre + r * (np.cos(phi) * e1 + np.sin(phi) * e2) + axial * n
-        last = k == nrep
-        pts[last] = xyz[idx]
-        out[1][arc_rows] = pts
-        u0 = np.repeat(arcs["u0"], nsteps, axis=0)
-        u1_a = ijk[idx]
-        u1 = np.repeat(u1_a, nsteps, axis=0)
-        tt = t[:, None]
-        u = u0 + tt * (u1 - u0)
-        norm = np.linalg.norm(u, axis=1, keepdims=True)
-        norm[norm == 0] = 1.0
-        u = u / norm * np.repeat(np.linalg.norm(u1_a, axis=1, keepdims=True), nsteps, axis=0)
-        u[last] = ijk[idx]
-        out[2][arc_rows] = u
-        rot0 = np.repeat(arcs["rot0"], nsteps, axis=0)
-        rot1 = np.repeat(rot[idx], nsteps, axis=0)
-        out[3][arc_rows] = rot0 + tt * (rot1 - rot0)
-        return (*out[:7], self._operations(out[7]))
+        t = (within + 1) / np.repeat(nsteps, nsteps)
+        phi = np.repeat(sweep, nsteps) * t
+        geometry = np.column_stack([centre_a, n_a, e1_a, radius, axial0, rise, arcs["u0"], arcs["rot0"]])
+        rows = _core.arc_rows(
+            np.column_stack([xyz, ijk, rot]), geometry, np.ascontiguousarray(idx), nsteps, np.cos(phi), np.sin(phi)
+        )
+        lines_o, feed_o, rapid_o, exempt_o, op_o = out
+        return lines_o, rows[:, 0:3], rows[:, 3:6], rows[:, 6:8], feed_o, rapid_o, exempt_o, self._operations(op_o)
 
     def _operations(self, codes: np.ndarray) -> pl.Series:
         """The operation name of each row (null: none)."""

@@ -552,11 +552,11 @@ def _circle(args: list[str], scale: float, path, line: int, to_ref):
     a = list(args)
     if len(a) in (6, 7, 11):  # the common case, all numbers: no TIMES word to look for
         try:
-            v = [float(t) for t in a]
+            v = list(map(float, a))
         except ValueError:
             v = None
         # float() also takes inf, nan and 1_0: those go the checked way below (a NaN fails both bounds)
-        if v is not None and _plain(v) and "_" not in "".join(a):
+        if v is not None and _plain(v) and not any("_" in t for t in a):
             return _circle_values(v, scale, path, line, to_ref, turns)
     up = [t.upper() for t in a]
     if "TIMES" in up:
@@ -583,7 +583,7 @@ def _circle_values(v: list[float], scale: float, path, line: int, to_ref, turns:
     """The checked CIRCLE values (6, 7 or 11 numbers) → (line, centre, axis, radius or None, extra turns)."""
     centre = (v[0] * scale, v[1] * scale, v[2] * scale)
     n = (v[3], v[4], v[5])
-    norm = math.sqrt(sum(c * c for c in n))
+    norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
     if abs(norm - 1.0) > 1e-3:
         raise ToolpathError(f"CIRCLE: axis ({v[3]:g}, {v[4]:g}, {v[5]:g}) is not a unit vector", path, line)
     centre, n = to_ref(centre, n)

@@ -16,6 +16,7 @@ mod kinematics;
 mod linear;
 mod machine;
 mod search;
+mod toolpath_rows;
 
 /// Core errors become `ValueError` with the core's message (field, sample...);
 /// a cancelled computation becomes `KeyboardInterrupt`.
@@ -71,5 +72,6 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     feedrate::register(m)?;
     contour::register(m)?;
     search::register(m)?;
+    toolpath_rows::register(m)?;
     Ok(())
 }
