@@ -354,6 +354,14 @@ def read_apt(
         pos, axis = p, u
 
     for line, stmt in _statements(text):
+        if stmt.startswith("CIRCLE/"):  # the arc record as posts write it: no generic statement parsing
+            last_goto_nvals = 0
+            if cycle is not None:
+                raise ToolpathError("CIRCLE inside an active CYCLE", path, line)
+            rest = stmt[7:]
+            args = [a.strip() for a in rest.split(",")] if rest.strip() else []
+            circle, circle_used = _circle(args, scale, path, line, to_ref), False
+            continue
         if _LEADING_NUMBER.match(stmt):
             if not last_goto_nvals:
                 raise ToolpathError(f"a line of numbers outside a GOTO: {stmt[:40]!r}", path, line)
@@ -549,15 +557,15 @@ def _plain(v: list[float]) -> bool:
 def _circle(args: list[str], scale: float, path, line: int, to_ref):
     """CIRCLE arguments → (line, centre, axis, radius or None, extra turns)."""
     turns = 0
-    a = list(args)
-    if len(a) in (6, 7, 11):  # the common case, all numbers: no TIMES word to look for
+    if len(args) in (6, 7, 11):  # the common case, all numbers: no TIMES word to look for
         try:
-            v = list(map(float, a))
+            v = list(map(float, args))
         except ValueError:
             v = None
         # float() also takes inf, nan and 1_0: those go the checked way below (a NaN fails both bounds)
-        if v is not None and _plain(v) and not any("_" in t for t in a):
+        if v is not None and _plain(v) and "_" not in "".join(args):
             return _circle_values(v, scale, path, line, to_ref, turns)
+    a = list(args)
     up = [t.upper() for t in a]
     if "TIMES" in up:
         at = up.index("TIMES")
