@@ -266,6 +266,7 @@ def cancel() -> None: ...
 EXHAUSTIVE_LIMIT: int
 """oga::EXHAUSTIVE_LIMIT: combinations per decision enumerated by "auto"."""
 COMBINATIONS: list[str]
+TOOL_KINDS: list[str]
 """oga::Combination::NAMES."""
 FIXED_EXHAUSTIVE_LIMIT: int
 """best_fixed::FIXED_EXHAUSTIVE_LIMIT."""

@@ -27,7 +27,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
-from . import data
+from . import _core, data
 from .machine import ALL_AXES
 from .pipeline import BUNDLED_MACHINES, CASE_GAINS, GPC_KGLOBAL_MIN, CaseSpec, Job, JobError, run_job
 from .search import COMBINATIONS, TABLE_3_2_KF, TABLE_3_2_KP, OgaConfig
@@ -46,7 +46,7 @@ __all__ = [
 ]
 
 CONTROLLERS = ("p+ffw", "gpc")
-TOOL_KINDS = ("ball", "toric", "flat")
+TOOL_KINDS: tuple[str, ...] = tuple(_core.TOOL_KINDS)  # the core's names (ToolKind::NAMES)
 EXPORT_FORMATS = ("csv", "json", "none")
 CASE_KEYS = {
     "p0",

@@ -70,6 +70,9 @@ pub enum ToolKind {
 }
 
 impl ToolKind {
+    /// The canonical names, as [`ToolKind::as_str`] gives them.
+    pub const NAMES: [&'static str; 3] = ["ball", "toric", "flat"];
+
     pub fn as_str(self) -> &'static str {
         match self {
             ToolKind::Ball => "ball",

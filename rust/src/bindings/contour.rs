@@ -234,5 +234,6 @@ fn tool_kind(kind: &str, big_r: f64, r: f64) -> PyResult<&'static str> {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyContourReference>()?;
     m.add_function(wrap_pyfunction!(tool_kind, m)?)?;
+    m.add("TOOL_KINDS", crate::tool::ToolKind::NAMES)?;
     Ok(())
 }
