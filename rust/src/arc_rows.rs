@@ -40,22 +40,26 @@ const RISE: usize = 11;
 const U0: usize = 12;
 const ROT0: usize = 15;
 
+/// The buffers the readers hand over: `blocks` row-major (n,
+/// [`BLOCK_COLUMNS`]); `arcs` row-major (m, [`ARC_COLUMNS`]); `end_row` the
+/// strictly increasing block row of each arc; `steps` its number of samples
+/// N ≥ 1; `cos_phi`, `sin_phi` the Σ steps values of cos φ, sin φ, arc after
+/// arc.
+#[derive(Debug, Clone, Copy)]
+pub struct ArcBuffers<'a> {
+    pub blocks: &'a [f64],
+    pub arcs: &'a [f64],
+    pub end_row: &'a [i64],
+    pub steps: &'a [i64],
+    pub cos_phi: &'a [f64],
+    pub sin_phi: &'a [f64],
+}
+
 /// The block rows with every arc's end row replaced by its samples, as a
 /// row-major (S, [`BLOCK_COLUMNS`]) buffer; S = blocks − arcs + Σ steps.
-///
-/// `blocks` is row-major (n, [`BLOCK_COLUMNS`]); `arcs` row-major
-/// (m, [`ARC_COLUMNS`]); `end_row` the strictly increasing block row of each
-/// arc; `steps` its number of samples N ≥ 1; `cos_phi`, `sin_phi` the
-/// Σ steps values of cos φ, sin φ, arc after arc.
-pub fn arc_rows(
-    blocks: &[f64],
-    arcs: &[f64],
-    end_row: &[i64],
-    steps: &[i64],
-    cos_phi: &[f64],
-    sin_phi: &[f64],
-) -> Result<Vec<f64>> {
-    let n = check_layout(blocks, arcs, end_row, steps, cos_phi, sin_phi)?;
+pub fn arc_rows(buffers: &ArcBuffers<'_>) -> Result<Vec<f64>> {
+    let n = buffers.block_count()?;
+    let ArcBuffers { blocks, arcs, end_row, steps, cos_phi, sin_phi } = *buffers;
     let samples = cos_phi.len();
     let mut out = Vec::with_capacity((n - end_row.len() + samples) * BLOCK_COLUMNS);
     let mut next_block = 0usize;
@@ -109,45 +113,52 @@ fn sample_arc(g: &[f64], end: &[f64], nsteps: usize, cos_phi: &[f64], sin_phi: &
     }
 }
 
-/// The number of blocks, after checking that the buffers fit together.
-fn check_layout(
-    blocks: &[f64],
-    arcs: &[f64],
-    end_row: &[i64],
-    steps: &[i64],
-    cos_phi: &[f64],
-    sin_phi: &[f64],
-) -> Result<usize> {
-    let bad = |message: String| Err(OgaError::input("arcs", message));
-    if blocks.len() % BLOCK_COLUMNS != 0 || arcs.len() % ARC_COLUMNS != 0 {
-        return bad(format!("blocks need {BLOCK_COLUMNS} columns and arcs {ARC_COLUMNS}"));
-    }
-    let n = blocks.len() / BLOCK_COLUMNS;
-    let m = arcs.len() / ARC_COLUMNS;
-    if end_row.len() != m || steps.len() != m {
-        return bad(format!("{m} arcs but {} end rows and {} step counts", end_row.len(), steps.len()));
-    }
-    let mut previous: i64 = -1;
-    let mut total: i64 = 0;
-    for (a, (&row, &s)) in end_row.iter().zip(steps).enumerate() {
-        if row <= previous || row as usize >= n {
-            return bad(format!("arc {a}: end row {row} is not after the previous arc's and below {n}"));
+impl ArcBuffers<'_> {
+    /// The number of blocks, after checking that the buffers fit together.
+    fn block_count(&self) -> Result<usize> {
+        let ArcBuffers { blocks, arcs, end_row, steps, cos_phi, sin_phi } = *self;
+        let bad = |message: String| Err(OgaError::input("arcs", message));
+        if blocks.len() % BLOCK_COLUMNS != 0 || arcs.len() % ARC_COLUMNS != 0 {
+            return bad(format!("blocks need {BLOCK_COLUMNS} columns and arcs {ARC_COLUMNS}"));
         }
-        if s < 1 {
-            return bad(format!("arc {a}: {s} samples (at least 1)"));
+        let n = blocks.len() / BLOCK_COLUMNS;
+        let m = arcs.len() / ARC_COLUMNS;
+        if end_row.len() != m || steps.len() != m {
+            return bad(format!("{m} arcs but {} end rows and {} step counts", end_row.len(), steps.len()));
         }
-        previous = row;
-        total += s;
+        let mut previous: i64 = -1;
+        let mut total: i64 = 0;
+        for (a, (&row, &s)) in end_row.iter().zip(steps).enumerate() {
+            if row <= previous || row as usize >= n {
+                return bad(format!("arc {a}: end row {row} is not after the previous arc's and below {n}"));
+            }
+            if s < 1 {
+                return bad(format!("arc {a}: {s} samples (at least 1)"));
+            }
+            previous = row;
+            total += s;
+        }
+        if cos_phi.len() != total as usize || sin_phi.len() != total as usize {
+            return bad(format!("{total} samples but {} cosines and {} sines", cos_phi.len(), sin_phi.len()));
+        }
+        Ok(n)
     }
-    if cos_phi.len() != total as usize || sin_phi.len() != total as usize {
-        return bad(format!("{total} samples but {} cosines and {} sines", cos_phi.len(), sin_phi.len()));
-    }
-    Ok(n)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn bufs<'a>(
+        blocks: &'a [f64],
+        arcs: &'a [f64],
+        end_row: &'a [i64],
+        steps: &'a [i64],
+        cos_phi: &'a [f64],
+        sin_phi: &'a [f64],
+    ) -> ArcBuffers<'a> {
+        ArcBuffers { blocks, arcs, end_row, steps, cos_phi, sin_phi }
+    }
 
     /// A quarter circle of radius 2 about (1, 0, 0) in the XY plane, between
     /// two straight blocks: its samples lie on the circle, the last one is
@@ -168,7 +179,7 @@ mod tests {
         let phi: Vec<f64> = (1..=n).map(|k| std::f64::consts::FRAC_PI_2 * k as f64 / n as f64).collect();
         let cos: Vec<f64> = phi.iter().map(|p| p.cos()).collect();
         let sin: Vec<f64> = phi.iter().map(|p| p.sin()).collect();
-        let rows = arc_rows(&blocks, &arc, &[1], &[n as i64], &cos, &sin).unwrap();
+        let rows = arc_rows(&bufs(&blocks, &arc, &[1], &[n as i64], &cos, &sin)).unwrap();
         assert_eq!(rows.len(), (2 + n) * BLOCK_COLUMNS);
         assert_eq!(&rows[..BLOCK_COLUMNS], &start);
         for k in 1..=n {
@@ -187,9 +198,9 @@ mod tests {
         let blocks = [0.0; 2 * BLOCK_COLUMNS];
         let arc = [0.0; ARC_COLUMNS];
         let one = [1.0];
-        assert!(arc_rows(&blocks, &arc, &[2], &[1], &one, &one).is_err(), "end row past the blocks");
-        assert!(arc_rows(&blocks, &arc, &[1], &[0], &[], &[]).is_err(), "no samples");
-        assert!(arc_rows(&blocks, &arc, &[1], &[2], &one, &one).is_err(), "fewer cosines than samples");
-        assert!(arc_rows(&blocks[1..], &arc, &[1], &[1], &one, &one).is_err(), "ragged blocks");
+        assert!(arc_rows(&bufs(&blocks, &arc, &[2], &[1], &one, &one)).is_err(), "end row past the blocks");
+        assert!(arc_rows(&bufs(&blocks, &arc, &[1], &[0], &[], &[])).is_err(), "no samples");
+        assert!(arc_rows(&bufs(&blocks, &arc, &[1], &[2], &one, &one)).is_err(), "fewer cosines than samples");
+        assert!(arc_rows(&bufs(&blocks[1..], &arc, &[1], &[1], &one, &one)).is_err(), "ragged blocks");
     }
 }

@@ -4,7 +4,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2,
 use pyo3::prelude::*;
 
 use super::guard;
-use crate::arc_rows::{arc_rows as expand, BLOCK_COLUMNS};
+use crate::arc_rows::{arc_rows as expand, ArcBuffers, BLOCK_COLUMNS};
 use crate::toolpath_checks::check_rows;
 
 /// The block rows (n, 8) with each arc's end row replaced by its samples
@@ -19,15 +19,15 @@ fn arc_rows<'py>(
     cos_phi: PyReadonlyArray1<'py, f64>,
     sin_phi: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let (b, a, r, s, c, si) = (
-        blocks.as_slice()?,
-        arcs.as_slice()?,
-        end_row.as_slice()?,
-        steps.as_slice()?,
-        cos_phi.as_slice()?,
-        sin_phi.as_slice()?,
-    );
-    let rows = guard(|| expand(b, a, r, s, c, si))?;
+    let buffers = ArcBuffers {
+        blocks: blocks.as_slice()?,
+        arcs: arcs.as_slice()?,
+        end_row: end_row.as_slice()?,
+        steps: steps.as_slice()?,
+        cos_phi: cos_phi.as_slice()?,
+        sin_phi: sin_phi.as_slice()?,
+    };
+    let rows = guard(|| expand(&buffers))?;
     let n = rows.len() / BLOCK_COLUMNS;
     Ok(numpy::ndarray::Array2::from_shape_vec((n, BLOCK_COLUMNS), rows).expect("n x 8").into_pyarray(py))
 }
