@@ -387,3 +387,41 @@ def test_round_trip_property(tmp_path_factory, data, fmt):
             np.testing.assert_allclose(got, want, atol=1e-7, rtol=0)
     else:  # only printed-precision duplicates may disappear
         assert fmt in ("apt", "gcode") and back.height < df.height
+
+
+_PLAIN = st.from_regex(r"\A[+-]?([0-9]{1,12}(\.[0-9]{0,12})?|\.[0-9]{1,12})([eE][+-]?[0-9]{1,2})?\Z")
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(_PLAIN, min_size=1, max_size=11), st.sampled_from(["", " ", "  ", "\t"]))
+def test_plain_numbers_are_the_values_float_reads(tokens, blank):
+    """The APT fast path (plain_numbers.rs) reads each plain decimal to the
+    bits Python's float gives; one value beyond MAX_ABS_NUMBER makes the
+    whole record go the checked way (None)."""
+    from oga_rs import _core
+    from oga_rs.io._common import MAX_ABS_NUMBER
+
+    text = ",".join(f"{blank}{t}{blank}" for t in tokens)
+    expected = [float(t) for t in tokens]
+    got = _core.plain_numbers(text, MAX_ABS_NUMBER)
+    if all(abs(v) <= MAX_ABS_NUMBER for v in expected):
+        assert got is not None
+        assert [v.hex() for v in got] == [v.hex() for v in expected]
+    else:
+        assert got is None
+
+
+@pytest.mark.parametrize("field", ["", "inf", "nan", "1_0", "1.0D0", "5E", ".", "-", "X", "1 2", "1e400"])
+def test_apt_circle_with_a_value_that_is_not_plain_is_read_the_checked_way(tmp_path, field):
+    """A CIRCLE/ value outside the fast path's grammar gives what the
+    checked path gives: the record read (a Fortran D exponent) or refused at
+    the CIRCLE's line with the value named."""
+    text = f"UNITS/MM\nGOTO/5,0,0,0,0,1\nCIRCLE/0,0,0,0,0,1,{field}\nGOTO/0,5,0,0,0,1\nFINI\n"
+    p = _write(tmp_path, "c.apt", text)
+    if field == "1.0D0":
+        # read as radius 1 (the checked path's Fortran exponent), which the end point's circle refuses
+        with pytest.raises(ToolpathError, match=r"c\.apt:4: CIRCLE \(line 3\): programmed radius 1 mm"):
+            read_toolpath(p)
+        return
+    with pytest.raises(ToolpathError, match=r"c\.apt:3: "):
+        read_toolpath(p)

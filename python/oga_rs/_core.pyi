@@ -56,7 +56,8 @@ def response_utilisation(
     di_abs: npt.NDArray[np.float64],
 ) -> npt.NDArray[np.float64]: ...
 
-# --- toolpath readers' last steps (rust/src/arc_rows.rs, rust/src/toolpath_checks.rs) ---
+# --- toolpath readers' core steps (rust/src/plain_numbers.rs, rust/src/arc_rows.rs, rust/src/toolpath_checks.rs) ---
+def plain_numbers(text: str, max_abs: float) -> list[float] | None: ...
 def arc_rows(
     blocks: npt.NDArray[np.float64],
     arcs: npt.NDArray[np.float64],

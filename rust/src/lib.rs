@@ -22,6 +22,7 @@ pub mod memory;
 pub mod objective;
 pub mod oga;
 pub mod optimise;
+pub mod plain_numbers;
 pub mod position_controller;
 pub mod program;
 pub mod progress;

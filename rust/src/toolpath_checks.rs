@@ -46,16 +46,18 @@ pub fn check_rows(
     duplicate_tolerance: f64,
     reversal_cos: Option<f64>,
 ) -> RowChecks {
-    let (xyz, ijk) = (as_rows(xyz), as_rows(ijk));
-    let n = xyz.len().min(ijk.len()).min(free.len());
+    let n = (xyz.len() / 3).min(ijk.len() / 3).min(free.len());
+    let (xyz, ijk) = (&xyz[..3 * n], &ijk[..3 * n]);
     let mut found =
         RowChecks { non_finite: None, non_unit: None, axes: Vec::new(), duplicate: Vec::new(), reversal: None };
-    if let Some(r) = (0..n).find(|&r| !xyz[r].iter().chain(&ijk[r]).all(|v| v.is_finite())) {
+    if let Some(r) =
+        (0..n).find(|&r| !xyz[3 * r..3 * r + 3].iter().chain(&ijk[3 * r..3 * r + 3]).all(|v| v.is_finite()))
+    {
         found.non_finite = Some(r);
         return found;
     }
     let mut axes = Vec::with_capacity(n);
-    for (r, u) in ijk[..n].iter().enumerate() {
+    for (r, u) in ijk.chunks_exact(3).enumerate() {
         let norm = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
         if (norm - 1.0).abs() > unit_tolerance {
             found.non_unit = Some((r, norm));
@@ -63,56 +65,51 @@ pub fn check_rows(
         }
         axes.push([u[0] / norm, u[1] / norm, u[2] / norm]);
     }
-    let abs_max = |a: &[f64; 3], b: &[f64; 3]| (a[0] - b[0]).abs().max((a[1] - b[1]).abs()).max((a[2] - b[2]).abs());
+    let abs_max = |a: &[f64], b: &[f64]| (a[0] - b[0]).abs().max((a[1] - b[1]).abs()).max((a[2] - b[2]).abs());
     let duplicate: Vec<bool> = (0..n)
         .map(|r| {
             r > 0
-                && abs_max(&xyz[r], &xyz[r - 1]) <= duplicate_tolerance
+                && abs_max(&xyz[3 * r..3 * r + 3], &xyz[3 * r - 3..3 * r]) <= duplicate_tolerance
                 && abs_max(&axes[r], &axes[r - 1]) <= duplicate_tolerance
         })
         .collect();
     if let Some(cos_limit) = reversal_cos {
-        let kept: Vec<usize> = (0..n).filter(|&r| !duplicate[r]).collect();
-        found.reversal = first_reversal(&xyz, free, &kept, duplicate_tolerance, cos_limit);
+        found.reversal = first_reversal(xyz, free, &duplicate, duplicate_tolerance, cos_limit);
     }
     found.axes = axes;
     found.duplicate = duplicate;
     found
 }
 
-/// A row-major (n, 3) buffer as rows (a trailing partial row is ignored);
-/// a copy, cheap next to the checks (slice `as_chunks` is newer than the MSRV).
-fn as_rows(flat: &[f64]) -> Vec<[f64; 3]> {
-    flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
-}
-
-/// The first block among `kept` rows where consecutive moving segments
-/// turn by more than the reversal angle (cosine below `cos_limit`).
+/// The first block among the rows that are not duplicates where
+/// consecutive moving segments turn by more than the reversal angle (cosine
+/// below `cos_limit`); `xyz` row-major (n, 3).
 fn first_reversal(
-    xyz: &[[f64; 3]],
+    xyz: &[f64],
     free: &[bool],
-    kept: &[usize],
+    duplicate: &[bool],
     duplicate_tolerance: f64,
     cos_limit: f64,
 ) -> Option<(usize, f64)> {
-    if kept.len() < 3 {
-        return None;
-    }
+    let mut kept = (0..duplicate.len()).filter(|&r| !duplicate[r]);
+    let mut from = kept.next()?;
     // the previous moving segment: its vector, length and whether it may reverse
     let mut previous: Option<([f64; 3], f64, bool)> = None;
-    for w in kept.windows(2) {
-        let (a, b) = (xyz[w[0]], xyz[w[1]]);
+    for to in kept {
+        let (a, b) = (&xyz[3 * from..3 * from + 3], &xyz[3 * to..3 * to + 3]);
         let seg = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
         let length = (seg[0] * seg[0] + seg[1] * seg[1] + seg[2] * seg[2]).sqrt();
+        let start = from;
+        from = to;
         if length <= duplicate_tolerance {
             continue;
         }
-        let feed = !free[w[1]]; // a segment carries the motion mode of the block it ends at
+        let feed = !free[to]; // a segment carries the motion mode of the block it ends at
         if let Some((p, p_len, p_feed)) = previous {
             if p_feed && feed {
                 let c = (p[0] * seg[0] + p[1] * seg[1] + p[2] * seg[2]) / (p_len * length);
                 if c < cos_limit {
-                    return Some((w[0], c));
+                    return Some((start, c));
                 }
             }
         }

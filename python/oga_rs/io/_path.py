@@ -99,16 +99,17 @@ class PathBuilder:
         self.op = array("q")
         self._op_names: list[str | None] = [None]
         self._op_code: dict[str | None, int] = {None: 0}
-        # per arc, as programmed (typed buffers, read by NumPy at the end): the row
+        # per arc, as programmed (buffers read by NumPy at the end): the row
         # of its end point, start point, centre, axis, u0, rot0 (3, 3, 3, 3, 2
         # per arc), radius (NaN: none), extra turns, full_if_closed, G93 1/min
         # (NaN: none); its name for messages
         self._arc_row = array("q")
-        self._arc_vec = array("d")  # p0, centre, axis, u0, rot0: 14 per arc
-        self._arc_radius = array("d")
-        self._arc_turns = array("q")
-        self._arc_full = array("b")
-        self._arc_inverse = array("d")
+        # list.extend of a tuple is several times cheaper per value than array.extend
+        self._arc_vec: list[float] = []  # p0, centre, axis, u0, rot0: 14 per arc
+        self._arc_radius: list[float] = []
+        self._arc_turns: list[int] = []
+        self._arc_full: list[bool] = []
+        self._arc_inverse: list[float] = []
         self._arc_what: list[str] = []
         # the program declared inches (G20): the extent check then expects inch-sized travel
         self.declared_inch = False
@@ -179,7 +180,7 @@ class PathBuilder:
 
     def _arc_data(self) -> dict[str, np.ndarray]:
         """The arcs' buffers as arrays (one row per arc)."""
-        vec = np.frombuffer(self._arc_vec, dtype=np.float64).reshape(-1, 14)
+        vec = np.array(self._arc_vec, dtype=np.float64).reshape(-1, 14)
         return {
             "row": np.frombuffer(self._arc_row, dtype=np.int64),
             "p0": vec[:, 0:3],
@@ -187,10 +188,10 @@ class PathBuilder:
             "axis": vec[:, 6:9],
             "u0": vec[:, 9:12],
             "rot0": vec[:, 12:14],
-            "radius": np.frombuffer(self._arc_radius, dtype=np.float64),
-            "turns": np.frombuffer(self._arc_turns, dtype=np.int64),
-            "full": np.frombuffer(self._arc_full, dtype=np.int8).astype(bool),
-            "inverse": np.frombuffer(self._arc_inverse, dtype=np.float64),
+            "radius": np.array(self._arc_radius, dtype=np.float64),
+            "turns": np.array(self._arc_turns, dtype=np.int64),
+            "full": np.array(self._arc_full, dtype=bool),
+            "inverse": np.array(self._arc_inverse, dtype=np.float64),
         }
 
     def _geometry(self, arcs: dict[str, np.ndarray], xyz: np.ndarray, lines: np.ndarray):

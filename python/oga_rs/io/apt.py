@@ -79,6 +79,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
+from .. import _core
 from ._common import (
     CHORD_TOLERANCE,
     MAX_ABS_NUMBER,
@@ -358,9 +359,7 @@ def read_apt(
             last_goto_nvals = 0
             if cycle is not None:
                 raise ToolpathError("CIRCLE inside an active CYCLE", path, line)
-            rest = stmt[7:]
-            args = [a.strip() for a in rest.split(",")] if rest.strip() else []
-            circle, circle_used = _circle(args, scale, path, line, to_ref), False
+            circle, circle_used = _circle_text(stmt[7:], scale, path, line, to_ref), False
             continue
         if _LEADING_NUMBER.match(stmt):
             if not last_goto_nvals:
@@ -552,6 +551,19 @@ def _plain(v: list[float]) -> bool:
     """All values finite and within MAX_ABS_NUMBER (min/max skip a NaN that is not first: the sum is NaN then)."""
     total = sum(v)
     return total == total and -MAX_ABS_NUMBER <= min(v) and max(v) <= MAX_ABS_NUMBER
+
+
+def _circle_text(rest: str, scale: float, path, line: int, to_ref):
+    """CIRCLE from the text after ``CIRCLE/``: :func:`_circle` of its arguments.
+
+    The common record (6, 7 or 11 plain numbers) is converted in the core
+    (``plain_numbers.rs``: the same values as ``float``); any other goes the
+    checked way, which names what is wrong."""
+    v = _core.plain_numbers(rest, MAX_ABS_NUMBER)
+    if v is not None and len(v) in (6, 7, 11):
+        return _circle_values(v, scale, path, line, to_ref, 0)
+    args = [a.strip() for a in rest.split(",")] if rest.strip() else []
+    return _circle(args, scale, path, line, to_ref)
 
 
 def _circle(args: list[str], scale: float, path, line: int, to_ref):

@@ -1,11 +1,19 @@
-//! Bindings of the toolpath readers' last steps: arc sampling and the row checks.
+//! Bindings of the toolpath readers' core steps: plain number records, arc sampling and the row checks.
 
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
 use super::guard;
 use crate::arc_rows::{arc_rows as expand, ArcBuffers, BLOCK_COLUMNS};
+use crate::plain_numbers::plain_numbers as parse_plain;
 use crate::toolpath_checks::check_rows;
+
+/// The comma-separated values of `text` when all are plain numbers of at
+/// most `max_abs`, else None (`plain_numbers.rs`).
+#[pyfunction]
+fn plain_numbers(text: &str, max_abs: f64) -> Option<Vec<f64>> {
+    parse_plain(text, max_abs)
+}
 
 /// The block rows (n, 8) with each arc's end row replaced by its samples
 /// (see `arc_rows.rs` for the layout); arcs (m, 17).
@@ -55,11 +63,12 @@ fn toolpath_checks<'py>(
     }
     let c = guard(|| Ok(check_rows(p, u, f, unit_tolerance, duplicate_tolerance, reversal_cos)))?;
     let n = c.axes.len();
-    let axes = numpy::ndarray::Array2::from_shape_vec((n, 3), c.axes.into_iter().flatten().collect()).expect("n x 3");
+    let axes = numpy::ndarray::Array2::from_shape_vec((n, 3), c.axes.as_flattened().to_vec()).expect("n x 3");
     Ok(((c.non_finite, c.non_unit, c.reversal), axes.into_pyarray(py), c.duplicate.into_pyarray(py)))
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(plain_numbers, m)?)?;
     m.add_function(wrap_pyfunction!(arc_rows, m)?)?;
     m.add_function(wrap_pyfunction!(toolpath_checks, m)?)?;
     Ok(())
