@@ -149,3 +149,56 @@ def test_search_objective_leaves_out_non_cutting_samples() -> None:
     assert r_all.metrics["n_non_cutting"] == 0
     assert r_all.counts["core_metric_um"] == pytest.approx(r_all.metrics["mean_abs_um"], rel=1e-9)
     assert r_all.counts["core_metric_um"] > r.counts["core_metric_um"] * 1.2
+
+
+def _quintic_leg(a: np.ndarray, b: np.ndarray, step: float = 0.04) -> np.ndarray:
+    n = max(int(np.linalg.norm(b - a) / step), 8)
+    tau = np.arange(n) / n
+    return a + (tau**3 * (10 - 15 * tau + 6 * tau * tau))[:, None] * (b - a)
+
+
+def _approach_then_cut(approach: str) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 6) reference with a 20° lead about y: an approach to the origin, a
+    stop, then a 30 mm straight cut along x (each leg quintic in time, the
+    stops merged); and the samples of the cut (z = 0, after the approach).
+    ``approach``: "plunge" (5 mm along −u, the feed on the tool axis) or
+    "side" (from (−5, 0, 5): a 45° corner at the stop)."""
+    t = np.radians(20.0)
+    u = np.array([np.sin(t), 0.0, np.cos(t)])
+    p0, p1 = np.zeros(3), np.array([30.0, 0.0, 0.0])
+    top = p0 + 5.0 * u if approach == "plunge" else np.array([-5.0, 0.0, 5.0])
+    cl = np.vstack([_quintic_leg(top, p0), _quintic_leg(p0, p1), p1[None, :]])
+    keep = np.r_[True, np.linalg.norm(np.diff(cl, axis=0), axis=1) > 1e-5]
+    cl = cl[keep]
+    cut = np.abs(cl[:, 2]) < 1e-12
+    return np.hstack([cl, np.tile(u, (len(cl), 1))]), cut
+
+
+@pytest.mark.parametrize(("approach", "mask"), [("plunge", False), ("plunge", True), ("side", False), ("side", True)])
+def test_exact_estimator_restarts_after_approaches_and_corners(approach: str, mask: bool) -> None:
+    # On a straight C_L line with a constant tool axis the C_C path is a line
+    # parallel to it: its tangent is the C_L feed, so the exact estimator must
+    # give the (1.10) contact there ((1.10), (1.16); thesis §1.3.2). Before the
+    # restart, a plunge along u raised "no normal" (the normal of (1.16) is the
+    # part of u across f), a plunge marked non-cutting put ε_C 1.0 µm off and a
+    # 45° corner 3.2 µm off over the first 4.3 mm of the cut.
+    ref, cut = _approach_then_cut(approach)
+    act = ref.copy()
+    act[:, 2] += 2e-3 * np.sin(np.arange(len(act)) / 7.0)
+    eps = {}
+    for est in ("exact", "thesis"):
+        df = contour_error_cl(
+            ref,
+            act,
+            Tool.ball(R),
+            tilt_deg=20.0,
+            estimator=est,
+            cutting=cut if mask else None,
+            window_back=400,
+            window_ahead=400,
+        )
+        eps[est] = df["eps_c"].to_numpy()
+        self_eps = contour_error_cl(ref, ref, Tool.ball(R), tilt_deg=20.0, estimator=est)["eps_c"].to_numpy()
+        assert np.abs(self_eps).max() < 1e-9
+    assert np.isfinite(eps["exact"][cut]).all()
+    assert np.abs(eps["exact"] - eps["thesis"])[cut].max() < 1e-7

@@ -179,7 +179,25 @@ impl Estim {
     /// and moves the next contact point by r·e/h along it: the iteration
     /// amplifies rounding into mm jumps (seen: recovered tilt up to 66°).
     /// `s` is the C_L arc length of the vertices (any origin).
-    pub(super) fn pass(&self, cl: &[V3], u: &[V3], f_cl: &[V3], s: &[f64], head: &[V3], out: &mut Sink<'_>) {
+    ///
+    /// `held[i]` (empty: none): vertex i's feed was held from a neighbour (it
+    /// does not cut, or ran along the tool axis: an approach, plunge or
+    /// retract). It takes the (1.10) contact of that feed, and the vertices
+    /// after it use no contact point from before it: a tangent through the
+    /// approach's C_C path would turn the first feeds of the cut towards the
+    /// approach (seen: contacts 3.9 mm off, ε_C off by 1 µm after a plunge).
+    /// The cut restarts as the path starts, on the (1.10) feed until `min_chord`.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn pass(
+        &self,
+        cl: &[V3],
+        u: &[V3],
+        f_cl: &[V3],
+        s: &[f64],
+        head: &[V3],
+        held: &[bool],
+        out: &mut Sink<'_>,
+    ) {
         debug_assert!(self.estimator == Estimator::Exact && s.len() == cl.len());
         let nv = cl.len();
         let mut fcor = [0.0; 3];
@@ -194,6 +212,8 @@ impl Estim {
         let mut sol_hist = [(0.0f64, 0.0f64); 4];
         let mut run = 0usize;
         let bad = Contact { cc: NAN3, n: NAN3, f: NAN3, flag: 2 };
+        // no contact point before this vertex is used (the last held feed's successor)
+        let mut floor = 0usize;
         for i in 0..nv {
             let f0 = f_cl[i];
             let solved_run = run;
@@ -213,6 +233,20 @@ impl Estim {
                 dprev = 0.0;
                 continue;
             }
+            if held.get(i).copied().unwrap_or(false) {
+                out.put(
+                    i,
+                    match self.contact_for(cl[i], u[i], f0) {
+                        Some((cc, n)) => Contact { cc, n, f: f0, flag: 0 },
+                        None => bad,
+                    },
+                );
+                fcor = [0.0; 3];
+                dprev = 0.0;
+                floor = i + 1;
+                continue;
+            }
+            (j1, j0, ja) = (j1.max(floor), j0.max(floor), ja.max(floor));
             let (cc0, n0) = match self.contact_for(cl[i], u[i], f0) {
                 Some(x) => x,
                 None => {

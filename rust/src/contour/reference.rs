@@ -10,7 +10,7 @@ use super::tangent::{tangent_back, tangent_fwd};
 use super::ContourOptions;
 use crate::errors::{OgaError, Result};
 use crate::memory;
-use crate::tool::{norm, scale, sub, Tool, ToolPose, V3};
+use crate::tool::{cross, dot, norm, scale, sub, Tool, ToolPose, V3};
 
 /// A reference path with its estimated contact points and normals, built once
 /// and shared read-only by the metric and the searches.
@@ -45,6 +45,11 @@ pub struct ContourReference {
     /// Per sample: does the reference cut there (its motion is "feed")?
     /// Empty: every sample cuts. See `cutter_bound`.
     pub(super) cutting: Vec<bool>,
+    /// Per vertex: its feed was held from a neighbour, because it does not cut
+    /// (`hold_feed_off_cut`) or ran along the tool axis (`hold_feed_along_axis`),
+    /// or it is a corner (`mark_corners`); empty when none is. The exact
+    /// estimator takes their (1.10) contacts and restarts after them.
+    pub(super) feed_held: Vec<bool>,
 }
 
 /// Row `k` of an (N, 6) [x, y, z, i, j, k] array as (C_L, unit u), validated.
@@ -87,7 +92,8 @@ pub(super) fn check_rows(name: &str, rows: &[f64]) -> Result<usize> {
 /// last three vertices would run along the re-approach, parallel to the tool
 /// axis). A vertex's samples are
 /// `first_sample_of_vertex[v]..first_sample_of_vertex[v + 1]`.
-fn hold_feed_off_cut(f_cl: &mut [V3], cl: &[V3], first_sample_of_vertex: &[u32], cutting: &[bool]) {
+/// Returns which vertices do not cut (their feeds were held).
+fn hold_feed_off_cut(f_cl: &mut [V3], cl: &[V3], first_sample_of_vertex: &[u32], cutting: &[bool]) -> Vec<bool> {
     let nv = f_cl.len();
     let cuts: Vec<bool> = (0..nv)
         .map(|v| {
@@ -108,7 +114,7 @@ fn hold_feed_off_cut(f_cl: &mut [V3], cl: &[V3], first_sample_of_vertex: &[u32],
             }
         }
     }
-    let Some(first) = cuts.iter().position(|&c| c) else { return };
+    let Some(first) = cuts.iter().position(|&c| c) else { return Vec::new() };
     let mut held = f_cl[first];
     for v in 0..nv {
         if cuts[v] {
@@ -116,6 +122,72 @@ fn hold_feed_off_cut(f_cl: &mut [V3], cl: &[V3], first_sample_of_vertex: &[u32],
         } else {
             f_cl[v] = held;
         }
+    }
+    cuts.iter().map(|&c| !c).collect()
+}
+
+/// Below this sine of the angle between the feed and the tool axis the feed
+/// runs along the axis (a plunge or a retract along u): the contact normal of
+/// (1.16), the component of u across f, is then rounding, and the contact
+/// point would jump around the tool from one sample to the next.
+const AXIAL_FEED_SIN: f64 = 1e-6;
+
+/// Feeds that run along the tool axis (see `AXIAL_FEED_SIN`). Such a vertex
+/// takes the feed of the last vertex before it that has a usable one (the
+/// first usable one's, before it), so that its contact point stays where it
+/// was on the tool while C_L moves along u: the estimate stays continuous
+/// through plunges and retracts, which every CAM program has at its
+/// approaches. Marks the vertices it changed in `held` (empty: none yet; it
+/// stays empty when no vertex is changed); with no usable feed at all nothing
+/// is changed (the estimate then fails and says why).
+fn hold_feed_along_axis(f_cl: &mut [V3], u: &[V3], held: &mut Vec<bool>) {
+    let axial = |f: V3, u: V3| norm(cross(f, u)) < AXIAL_FEED_SIN;
+    if !f_cl.par_iter().zip(u.par_iter()).any(|(&f, &uv)| axial(f, uv)) {
+        return;
+    }
+    let Some(first) = (0..f_cl.len()).find(|&v| !axial(f_cl[v], u[v])) else { return };
+    let mut held_feed = f_cl[first];
+    if held.is_empty() {
+        *held = vec![false; f_cl.len()];
+    }
+    for v in 0..f_cl.len() {
+        if axial(f_cl[v], u[v]) {
+            f_cl[v] = held_feed;
+            held[v] = true;
+        } else {
+            held_feed = f_cl[v];
+        }
+    }
+}
+
+/// Above this turn of the (1.10) feed from one vertex to the next the path has
+/// a corner (a G1 corner at an exact stop; a smooth path sampled at the
+/// position-loop period turns by a fraction of a degree): the contact point
+/// jumps around the tool there, and a tangent of the C_C path through the
+/// jump is meaningless (seen: ε_C off by 3.2 µm for 4.3 mm after a 45° corner).
+const CORNER_TURN_COS: f64 = 0.866_025_403_784_438_6; // cos 30°
+
+/// Marks in `restart` the vertices whose feed turns by more than 30° from the
+/// previous vertex's (`CORNER_TURN_COS`); `restart` stays empty when none does.
+fn mark_corners(f_cl: &[V3], restart: &mut Vec<bool>) {
+    let corner = |v: usize| v > 0 && dot(f_cl[v - 1], f_cl[v]) < CORNER_TURN_COS;
+    if !(0..f_cl.len()).into_par_iter().any(corner) {
+        return;
+    }
+    if restart.is_empty() {
+        *restart = vec![false; f_cl.len()];
+    }
+    for (v, r) in restart.iter_mut().enumerate() {
+        *r |= corner(v);
+    }
+}
+
+/// `held[start..end]`, or empty when no feed was held.
+fn held_in(held: &[bool], start: usize, end: usize) -> &[bool] {
+    if held.is_empty() {
+        held
+    } else {
+        &held[start..end]
     }
 }
 
@@ -277,6 +349,7 @@ impl ContourReference {
                 _ => tangent_back(Some(cl[i - 2]), cl[i - 1], cl[i], None, 0.0).unwrap(),
             })
             .collect_into_vec(&mut f_cl);
+        let mut feed_held = Vec::new();
         if let Some(c) = &cutting {
             if c.len() != n_s {
                 return Err(OgaError::input(
@@ -284,8 +357,10 @@ impl ContourReference {
                     format!("has {} values for {} reference samples", c.len(), n_s),
                 ));
             }
-            hold_feed_off_cut(&mut f_cl, &cl, &first_sample_of_vertex, c);
+            feed_held = hold_feed_off_cut(&mut f_cl, &cl, &first_sample_of_vertex, c);
         }
+        hold_feed_along_axis(&mut f_cl, &u, &mut feed_held);
+        mark_corners(&f_cl, &mut feed_held);
         let mut r = ContourReference {
             tool,
             pose,
@@ -305,6 +380,7 @@ impl ContourReference {
             first_sample_of_vertex,
             cl_sample,
             cutting: Vec::new(),
+            feed_held,
         };
         if let Some(g) = given {
             assert!(
@@ -442,7 +518,7 @@ impl ContourReference {
                 f: &mut bf,
                 flags: &mut bflags,
             };
-            rev.pass(&rcl, &ru, &rf, &rs, &rf[..1], &mut sink);
+            rev.pass(&rcl, &ru, &rf, &rs, &rf[..1], &[], &mut sink);
             // The backward pass's contacts at the first vertices use chords of
             // at least `min_chord` on their far side, where the causal pass has
             // none: its feeds there, as long as it converged.
@@ -472,7 +548,15 @@ impl ContourReference {
             let keep = c * size;
             let end = keep + sink.cc.len();
             if c == 0 {
-                e.pass(&cl[..end], &u[..end], &f_cl[..end], &s[..end], &head, &mut sink);
+                e.pass(
+                    &cl[..end],
+                    &u[..end],
+                    &f_cl[..end],
+                    &s[..end],
+                    &head,
+                    held_in(&self.feed_held, 0, end),
+                    &mut sink,
+                );
             } else {
                 let mut start = keep - WARM;
                 while start > 0 && s[keep] - s[start] < decay {
@@ -486,6 +570,7 @@ impl ContourReference {
                     &f_cl[start..end],
                     &s[start..end],
                     &f_cl[start..=start],
+                    held_in(&self.feed_held, start, end),
                     &mut sink,
                 );
             }
