@@ -156,8 +156,12 @@ def test_b_words_read_on_a_bc_machine(bc, tmp_path):
     j = read_gcode_joints(p, machine=bc)
     assert j.columns[:7] == ["block", "line", "X", "Y", "Z", "B", "C"]
     assert j["B"].to_list()[-2:] == [10.0, 10.0] and j["C"].to_list()[-1] == 90.0
-    with pytest.warns(oga_rs.io.ToolpathWarning, match="B/C words"):
-        tp = read_toolpath(p, travel=bc)
+    tp = read_toolpath(p, travel=bc)  # through the B/C machine's FKT (no warning: exact)
+    np.testing.assert_allclose(
+        tp.select("x", "y", "z", "i", "j", "k").to_numpy(),
+        fkt(bc, j.select("X", "Y", "Z", "B", "C").to_numpy()),
+        atol=1e-12,
+    )
     s10 = math.sin(math.radians(10.0))
     c10 = math.cos(math.radians(10.0))
     # hand-computed u = (-sin B cos C, sin B sin C, cos B): B = 10, C = 0 and C = 90

@@ -17,7 +17,7 @@ import polars as pl
 import pytest
 from benchmarks import rs274_oracle
 
-from oga_rs import read_toolpath
+from oga_rs import Machine, read_toolpath
 from oga_rs.io import CHORD_TOLERANCE, ToolpathError, ToolpathWarning, read_gcode_joints, read_toolpath_with_warnings
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -290,8 +290,9 @@ def test_gcode_radius_arc_without_end_words_is_refused_naming_the_line(tmp_path)
 
 
 def test_gcode_inverse_time_feed():
-    """G93: F is the inverse of the block time in minutes; the row feed is length x F."""
-    df, notes = read_toolpath_with_warnings(DIA / "linuxcnc_g93.ngc")
+    """G93: F is the inverse of the block time in minutes; the row feed is length x F
+    (the programmed X, Y, Z length: A/C move, so the rows are read through the machine)."""
+    df, notes = read_toolpath_with_warnings(DIA / "linuxcnc_g93.ngc", travel=Machine.mikron_ucp710())
     f = {ln: g["feed"].to_list() for ln, g in df.group_by("line", maintain_order=True)}
     assert f[(5,)] == [pytest.approx(math.hypot(10, 10) * 6 / 1000)]
     assert f[(6,)] == [pytest.approx(10 * 12 / 1000)]

@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 import oga_rs
 from oga_rs import read_toolpath, write_toolpath
 from oga_rs.io import ToolpathError, read_gcode_joints
+from oga_rs.kinematics import fkt
 
 ROOT = Path(__file__).resolve().parents[1]
 FIX = ROOT / "fixtures" / "toolpaths"
@@ -116,8 +117,7 @@ def test_malformed_twins_name_file_and_line(name, line, match):
 def test_good_twins_parse():
     for name in ("good.cl", "good_inches.cl", "good_vector.mpf", "good_inch.nc", "good.csv", "good.parquet"):
         assert read_toolpath(FIX / name).height > 0
-    with pytest.warns(UserWarning, match="joint-space"):
-        assert read_toolpath(FIX / "good_joint.nc").height == 6
+    assert read_toolpath(FIX / "good_joint.nc", travel=oga_rs.Machine.mikron_ucp710()).height == 6
 
 
 def test_unit_tolerance_normalises_small_deviation(tmp_path):
@@ -151,14 +151,23 @@ def test_reversal_check_can_be_disabled_and_rapids_are_exempt(tmp_path):
 
 
 # ------------------------------------------------------------------ G-code
-def test_gcode_joint_form_uses_tool_vector_formula():
-    with pytest.warns(UserWarning, match="not C_L"):
-        df = read_toolpath(FIX / "good_joint.nc")
+def test_gcode_joint_form_is_read_through_the_machine_or_refused():
+    # Joint blocks program machine axes: once A or C is off zero, X, Y, Z are
+    # not C_L. Read as C_L they would put the tool elsewhere, so without a
+    # machine the file is refused naming the first such line (line 8: A5) ...
+    with pytest.raises(ToolpathError, match="machine axes, not the tool tip") as e:
+        read_toolpath(FIX / "good_joint.nc")
+    assert e.value.line == 8
+    # ... and with one, the rows are its FKT of the programmed joints (ARCHITECTURE.md's
+    # A/C chain), which the planner then follows (the A, C columns)
+    m = oga_rs.Machine.mikron_ucp710()
+    df = read_toolpath(FIX / "good_joint.nc", travel=m)
     j = read_gcode_joints(FIX / "good_joint.nc")
     assert j.columns == ["block", "line", "X", "Y", "Z", "A", "C", "feed", "motion"]
-    # x, y, z are the programmed X, Y, Z as given
-    for a, b in (("x", "X"), ("y", "Y"), ("z", "Z")):
-        np.testing.assert_array_equal(df[a].to_numpy(), j[b].to_numpy())
+    q = j.select("X", "Y", "Z", "A", "C").to_numpy()
+    np.testing.assert_allclose(df.select("x", "y", "z", "i", "j", "k").to_numpy(), fkt(m, q), atol=1e-12)
+    np.testing.assert_array_equal(df.select("A", "C").to_numpy(), q[:, 3:])
+    assert not np.allclose(df.select("x", "y", "z").to_numpy(), q[:, :3])  # not the programmed X, Y, Z
     A, C = np.radians(j["A"].to_numpy()), np.radians(j["C"].to_numpy())
     u = np.column_stack([np.sin(A) * np.sin(C), np.sin(A) * np.cos(C), np.cos(A)])
     np.testing.assert_allclose(df.select("i", "j", "k").to_numpy(), u, atol=1e-15)
@@ -425,3 +434,20 @@ def test_apt_circle_with_a_value_that_is_not_plain_is_read_the_checked_way(tmp_p
         return
     with pytest.raises(ToolpathError, match=r"c\.apt:3: "):
         read_toolpath(p)
+
+
+def test_joint_form_3plus2_plans_on_the_programmed_axes(tmp_path):
+    # A 3+2 program at A20 (a plunge along the tool axis, then cuts): the
+    # planned machine axes pass through the programmed X, Y, Z, A. Read as C_L
+    # (the old behaviour, with a warning) the plunge went to Z -244, not -150.
+    p = _write(
+        tmp_path,
+        "p32.ngc",
+        "G21 G90 G94 G17\nG0 X0 Y0 Z-100 A20 C0\nG0 Z-145\nG1 Z-150 F300\nG1 X30 F1500\nG1 Y10\nG1 X0\nG0 Z-100\nM30\n",
+    )
+    m = oga_rs.Machine.mikron_ucp710()
+    sp = oga_rs.plan(m, read_toolpath(p, travel=m), feed=3.0)
+    got = {c: (sp[c].min(), sp[c].max()) for c in ("X", "Y", "Z", "A", "C")}
+    want = {"X": (0, 30), "Y": (0, 10), "Z": (-150, -100), "A": (20, 20), "C": (0, 0)}
+    for c, (lo, hi) in want.items():
+        assert got[c] == (pytest.approx(lo, abs=1e-9), pytest.approx(hi, abs=1e-9)), c

@@ -9,8 +9,8 @@ column          dtype    meaning
 ``block``       Int64    0, 1, 2, ... (renumbered after reading)
 ``line``        Int64    1-based source line of the motion record (Parquet: row);
                          rows sampled from one arc or cycle share its line
-``x, y, z``     Float64  tool tip C_L, mm, workpiece frame (joint-form G-code:
-                         the programmed machine X, Y, Z, see :mod:`.gcode`)
+``x, y, z``     Float64  tool tip C_L, mm, workpiece frame (joint-form G-code
+                         with A/B/C off zero: by the machine's FKT, see :mod:`.gcode`)
 ``i, j, k``     Float64  unit tool axis u, tip → spindle
 ``feed``        Float64  programmed feed of the move *to* this row, m/min; null
                          where none is programmed (before the first feed word)
@@ -123,8 +123,11 @@ def read_toolpath(
     Returns
     -------
     polars.DataFrame
-        The toolpath table. For joint-space G-code (A/C words) x, y, z are the
-        programmed machine X, Y, Z, not C_L (see :mod:`oga_rs.io.gcode`).
+        The toolpath table. Joint-form G-code whose rotary axes leave zero is
+        read through the machine's FKT (``travel`` must then be the Machine;
+        without one it is refused naming the line) and keeps the programmed
+        rotary joints as columns (``A, C`` or ``B, C``), which :func:`oga_rs.plan`
+        follows (see :mod:`oga_rs.io.gcode`).
     """
     fmt = resolve_format(path, format)
     p = Path(path)

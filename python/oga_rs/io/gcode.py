@@ -14,13 +14,17 @@ Joint form ``G1 X.. Y.. Z.. A.. C.. F..`` (``B..`` for ``A..`` on a B/C machine)
     axis in the workpiece frame follows from the rotary axes alone,
     u_w = (sin A sin C, sin A cos C, cos A) on A/C (ARCHITECTURE.md),
     u_w = (-sin B cos C, sin B sin C, cos B) on B/C
-    (``rust/src/kinematics/table_bc.rs``). **The x, y, z
-    columns hold the programmed X, Y, Z as given**: turning them into the tool
-    tip C_L in the workpiece frame needs the machine's kinematics (pivot,
-    workpiece origin, tool length), so only for A = C = 0 (or a program
-    written with the CNC's RTCP / TRAORI on) are they C_L. Use
-    :func:`read_gcode_joints` and the machine kinematics for the full
-    conversion; :func:`read_toolpath` warns when a rotary axis is not zero.
+    (``rust/src/kinematics/table_bc.rs``). Only while the rotary axes stay at
+    zero are the programmed X, Y, Z the tool tip C_L in the workpiece frame;
+    once one leaves zero, C_L needs the machine's kinematics (pivot,
+    workpiece origin, tool length). So :func:`read_toolpath` reads such a
+    program through the FKT of the machine given as ``travel`` (x, y, z, i,
+    j, k; the programmed joints kept as ``A, C`` or ``B, C`` columns, which
+    the planner follows, winding included) and, without a machine, refuses it
+    naming the first line off zero: read as C_L it would move the tool
+    elsewhere. :func:`read_gcode_joints` gives the axis values themselves.
+    The programmed F is kept as the row feed (the feed along the path, as
+    :func:`oga_rs.kinematics.toolpath_from_joints` does).
 Tool-vector form (Siemens 840D, ``TRAORI``) ``G1 X.. Y.. Z.. A3=.. B3=.. C3=.. F..``
     X, Y, Z are C_L in the workpiece frame and (A3, B3, C3) the tool axis
     direction (normalised on reading); the same on either kind of machine
@@ -682,16 +686,42 @@ def read_gcode(
     out, form = _parse(path, chord_tolerance, start, tilt)
     lines, xyz, ijk, rot, feed, rapid, exempt, ops = out.arrays()
     check_extent(path, xyz, lines, out.declared_inch, travel)
+    joints = None
     if form == "joint":
         ijk = _joint_axis(rot, tilt)
-        if np.any(rot[:, 0] != 0) or np.any(rot[:, 1] != 0):
-            warn(
-                path,
-                f"joint-space G-code ({tilt}/C words): x, y, z are the programmed machine X, Y, Z, "
-                "not C_L in the workpiece frame; use read_gcode_joints and the machine kinematics "
-                "for the full conversion",
-            )
-    return finish(path, lines, xyz, ijk, feed, rapid, reversal_angle=reversal_angle, operation=ops, exempt=exempt)
+        turned = np.flatnonzero((rot[:, 0] != 0) | (rot[:, 1] != 0))
+        if len(turned):
+            xyz, ijk = _workpiece_cl(path, xyz, rot, tilt, travel, int(lines[turned[0]]))
+            # the programmed joints: the planner follows them (and C's winding)
+            joints = pl.DataFrame({tilt: rot[:, 0], "C": rot[:, 1]}, schema={tilt: pl.Float64, "C": pl.Float64})
+    return finish(
+        path, lines, xyz, ijk, feed, rapid, joints, reversal_angle=reversal_angle, operation=ops, exempt=exempt
+    )
+
+
+def _workpiece_cl(path, xyz: np.ndarray, rot: np.ndarray, tilt: str, machine, line: int):
+    """(C_L, u) in the workpiece frame of joint blocks (machine X, Y, Z and
+    the rotary axes), by the machine's forward kinematics (its pivot,
+    workpiece origin and tool length). Once a rotary axis is off zero the
+    programmed X, Y, Z are not C_L, so without a machine the program is
+    refused naming the first such line: read as C_L they would move the tool
+    elsewhere."""
+    from ..kinematics import fkt
+
+    if not hasattr(machine, "kinematics_kind"):
+        raise ToolpathError(
+            f"joint-form G-code with {tilt}/C off zero: X, Y, Z are machine axes, not the tool tip in the "
+            "workpiece frame; pass the machine (travel=oga_rs.Machine...) to read them through its "
+            "kinematics, or read the axis values with read_gcode_joints",
+            path,
+            line,
+        )
+    if machine.tilt_axis != tilt:
+        raise ToolpathError(
+            f"the program's tilt axis is {tilt} but the machine {machine.name!r} has {machine.tilt_axis}", path, line
+        )
+    p = fkt(machine, np.column_stack([xyz, rot]))
+    return np.ascontiguousarray(p[:, :3]), np.ascontiguousarray(p[:, 3:])
 
 
 def read_gcode_joints(
