@@ -406,7 +406,7 @@ def test_gcode_rows_follow_the_linuxcnc_interpreter(tmp_path, name):
     assert oracle.error is None and oracle.moves
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ToolpathWarning)
-        df = read_toolpath(src, reversal_angle=None)
+        df = read_toolpath(src, reversal_angle=None, travel=Machine.mikron_ucp710())  # G93: A/C move
         j = read_gcode_joints(src)
     assert rs274_oracle.disagreements(oracle.moves, j) == []
     assert df.height == j.height
