@@ -7,7 +7,7 @@
 //! combinations) is too large, so the combinations are searched
 //! 1. exhaustively on a coarse sub-grid (every `coarse_kp`-th K^P and
 //!    `coarse_kf`-th K^F value of each axis) or, when that product is too
-//!    large too (five axes), by coordinate descent on it from seeds and
+//!    large too (three axes and more), by coordinate descent on it from seeds and
 //!    spread starts, then
 //! 2. by exact coordinate descent on the full grid: each axis in turn scans
 //!    its grid points with the others fixed, until a sweep changes nothing.
@@ -25,8 +25,8 @@ use std::sync::atomic::{AtomicU64, Ordering as AtomicOrdering};
 
 use rayon::prelude::*;
 
-use crate::constraints::{admissible, window_utilisation, AxisLimits, Utilisation};
-use crate::drive::{simulate_axis, AxisInput, CurrentStats, DriveOptions, Schedule};
+use crate::constraints::{admissible_below, admissible_bounds, AxisLimits, RunningUtilisation, Utilisation};
+use crate::drive::{AxisDrive, CurrentStats, DriveOptions, Gains};
 use crate::errors::{OgaError, Result};
 use crate::machine::{AxisId, Machine};
 use crate::oga::TIE_RTOL;
@@ -59,8 +59,14 @@ pub struct FixedGridAxis {
 /// default steps: about 10⁵).
 pub const FIXED_EXHAUSTIVE_LIMIT: u64 = 200_000;
 /// Coarse sub-grid combinations enumerated at most before step 1 becomes a
-/// coordinate descent.
-pub const FIXED_COARSE_LIMIT: u64 = 400_000;
+/// coordinate descent (and the grid is simulated on demand). Two axes at the
+/// default steps (~4·10³ coarse combinations) are enumerated; three (~10⁵)
+/// are not: on thesis_like_yza the enumeration and a full-grid descent from
+/// its optimum took 9 468 simulations and 1.4·10⁵ evaluations to end at
+/// 4.339 µm, the descent from spread starts with on-demand windows 2 782 and
+/// 3·10⁴ to end at 3.771 µm (a coordinate descent from the coarse optimum
+/// stops in a local optimum that the common-gains start avoids).
+pub const FIXED_COARSE_LIMIT: u64 = 20_000;
 
 /// Default [`FixedGridConfig::starts`]: spread starts of the coarse descent.
 pub const FIXED_STARTS: usize = 32;
@@ -123,43 +129,52 @@ pub fn grid_values(range: [f64; 2], d: f64) -> Vec<f64> {
 /// a descent on five axes needs a small part of it.
 struct AxisGrid {
     gains: Vec<(f64, f64)>,
-    /// Positions per point (empty until simulated).
+    /// Positions per point (empty until simulated, and for points that
+    /// violate the constraints: no metric reads them).
     x: Vec<Vec<f64>>,
     simulated: Vec<bool>,
     /// Simulated points that satisfy the constraints, ascending.
     ok: Vec<usize>,
-    /// The reference gains' utilisation (the relative rule).
-    reference_util: Utilisation,
+    /// The largest admissible utilisations: the relative rule against the
+    /// reference gains' response.
+    bounds: [f64; 5],
     /// K^F values per K^P row (point i is K^P row i / nkf, K^F column i % nkf).
     nkf: usize,
     simulations: u64,
 }
 
-fn simulate_point(
-    machine: &Machine,
-    te: f64,
-    x_ref: &[f64],
-    axis: AxisId,
-    lim: &AxisLimits,
-    (kp, kf): (f64, f64),
-    options: DriveOptions,
-) -> Result<(Vec<f64>, Utilisation)> {
-    let inp = AxisInput { axis, x_ref, kp: Schedule::Const(kp), kf: Schedule::Const(kf), kg: Schedule::Const(1.0) };
-    let r = simulate_axis(machine, te, &inp, options)?;
-    let stats: Vec<CurrentStats> = (1..r.x.len())
-        .map(|k| CurrentStats { i_abs_max: r.i_abs_max[k], di_abs_max: r.di_abs_max[k], i_util_max: r.i_util_max[k] })
-        .collect();
-    let u = window_utilisation(lim, te, [r.x[0]; 3], &r.x[1..], &stats);
-    Ok((r.x, u))
-}
-
-/// Where an axis's setpoints and drive options live, for on-demand simulation.
+/// Where an axis's setpoints and drive live, for on-demand simulation.
 struct GridSource<'a> {
-    machine: &'a Machine,
     te: f64,
     x_ref: &'a [f64],
-    axis: AxisId,
-    options: DriveOptions,
+    drive: AxisDrive,
+    lim: AxisLimits,
+}
+
+impl GridSource<'_> {
+    /// Positions x_0..x_{N−1} at constant gains (bit for bit `simulate_axis`),
+    /// and whether they satisfy the constraints below `bounds`: the
+    /// simulation stops at the first sample whose utilisation exceeds them
+    /// (the verdict is then known, and the positions are not returned).
+    fn simulate(&self, (kp, kf): (f64, f64), bounds: &[f64; 5]) -> (Option<Vec<f64>>, Utilisation) {
+        let x_ref = self.x_ref;
+        let mut st = self.drive.rest_state(x_ref[0]);
+        let mut x = Vec::with_capacity(x_ref.len());
+        x.push(st.x);
+        let mut util = RunningUtilisation::new(&self.lim, self.te, [st.x; 3]);
+        let g = Gains { kp, kf, kg: 1.0 };
+        // The last sample's interval is not part of the response.
+        for &xr in &x_ref[..x_ref.len() - 1] {
+            let mut stats = CurrentStats::default();
+            self.drive.step(&mut st, xr, g, &mut stats);
+            x.push(st.x);
+            util.push(st.x, &stats);
+            if !admissible_below(&util.u, bounds) {
+                return (None, util.u);
+            }
+        }
+        (Some(x), util.u)
+    }
 }
 
 impl AxisGrid {
@@ -168,14 +183,12 @@ impl AxisGrid {
         let kps = grid_values(ax.kp_range, cfg.dkp);
         let kfs = grid_values(ax.kf_range, cfg.dkf);
         let gains: Vec<(f64, f64)> = kps.iter().flat_map(|&p| kfs.iter().map(move |&f| (p, f))).collect();
-        let lim = AxisLimits::of(src.machine, src.axis);
-        let (_, reference_util) =
-            simulate_point(src.machine, src.te, src.x_ref, src.axis, &lim, ax.reference, src.options)?;
+        let (_, reference_util) = src.simulate(ax.reference, &[f64::INFINITY; 5]);
         Ok(AxisGrid {
             x: vec![Vec::new(); gains.len()],
             simulated: vec![false; gains.len()],
             ok: Vec::new(),
-            reference_util,
+            bounds: admissible_bounds(&reference_util, TIE_RTOL),
             nkf: kfs.len(),
             simulations: 1,
             gains,
@@ -191,15 +204,12 @@ impl AxisGrid {
         if todo.is_empty() {
             return Ok(());
         }
-        let lim = AxisLimits::of(src.machine, src.axis);
-        let sims: Vec<(Vec<f64>, Utilisation)> = todo
-            .par_iter()
-            .map(|&i| simulate_point(src.machine, src.te, src.x_ref, src.axis, &lim, self.gains[i], src.options))
-            .collect::<Result<_>>()?;
-        for (i, (x, u)) in todo.iter().zip(sims) {
+        let sims: Vec<Option<Vec<f64>>> =
+            todo.par_iter().map(|&i| src.simulate(self.gains[i], &self.bounds).0).collect();
+        for (i, x) in todo.iter().zip(sims) {
             self.simulated[*i] = true;
-            self.x[*i] = x;
-            if admissible(&u, &self.reference_util, TIE_RTOL) {
+            if let Some(x) = x {
+                self.x[*i] = x;
                 self.ok.push(*i);
             }
         }
@@ -634,16 +644,39 @@ pub fn best_fixed<M: PathMetric>(
     }
     for ax in axes {
         for (name, r) in [("kp", ax.kp_range), ("kf", ax.kf_range)] {
-            if !(r[0].is_finite() && r[1].is_finite()) || r[0] > r[1] {
+            if !(r[0].is_finite() && r[1].is_finite()) || r[0] > r[1] || r[0] < 0.0 {
                 return Err(OgaError::input(
                     format!("{name}_{}", ax.axis.name()),
-                    format!("inconsistent range [{}, {}]", r[0], r[1]),
+                    format!("inconsistent range [{}, {}] (gains are finite and >= 0)", r[0], r[1]),
                 ));
             }
         }
+        let (kp, kf) = ax.reference;
+        if !(kp.is_finite() && kf.is_finite() && kp >= 0.0 && kf >= 0.0) {
+            return Err(OgaError::input(
+                format!("reference_{}", ax.axis.name()),
+                format!("reference gains ({kp}, {kf}) must be finite and >= 0"),
+            ));
+        }
     }
-    let srcs: Vec<GridSource> =
-        axes.iter().zip(x_ref).map(|(ax, x)| GridSource { machine, te, x_ref: x, axis: ax.axis, options }).collect();
+    let srcs: Vec<GridSource> = axes
+        .iter()
+        .zip(x_ref)
+        .map(|(ax, x)| {
+            if x.len() < 2 {
+                return Err(OgaError::input(ax.axis.name(), format!("need at least 2 setpoints, got {}", x.len())));
+            }
+            if let Some(k) = x.iter().position(|v| !v.is_finite()) {
+                return Err(OgaError::input_at(ax.axis.name(), k, format!("setpoint is not finite ({})", x[k])));
+            }
+            Ok(GridSource {
+                te,
+                x_ref: x,
+                drive: AxisDrive::new(machine, ax.axis, te, options)?,
+                lim: AxisLimits::of(machine, ax.axis),
+            })
+        })
+        .collect::<Result<_>>()?;
     crate::progress::start(axes.len() as u64 + 1);
     let mut grids: Vec<AxisGrid> = Vec::with_capacity(axes.len());
     for (ax, src) in axes.iter().zip(&srcs) {

@@ -85,23 +85,53 @@ pub fn window_utilisation(
     x: &[f64],
     stats: &[CurrentStats],
 ) -> Utilisation {
-    let [mut x2, mut x1, mut x0] = history;
-    let mut u = Utilisation::default();
-    let (iv, ia, ij) = (1.0 / (lim.v_max * te), 1.0 / (lim.a_max * te * te), 1.0 / (lim.j_max * te * te * te));
-    for (k, &xn) in x.iter().enumerate() {
+    let mut w = RunningUtilisation::new(lim, te, history);
+    for (&xn, s) in x.iter().zip(stats) {
+        w.push(xn, s);
+    }
+    w.u
+}
+
+/// [`window_utilisation`] sample by sample: the worst utilisation so far, so
+/// that a simulation can stop at the first sample that decides a verdict.
+#[derive(Debug, Clone, Copy)]
+pub struct RunningUtilisation {
+    /// Worst utilisation of the samples pushed so far.
+    pub u: Utilisation,
+    /// The last three positions (oldest first).
+    hist: History,
+    iv: f64,
+    ia: f64,
+    ij: f64,
+    di_max: f64,
+}
+
+impl RunningUtilisation {
+    pub fn new(lim: &AxisLimits, te: f64, history: History) -> RunningUtilisation {
+        RunningUtilisation {
+            u: Utilisation::default(),
+            hist: history,
+            iv: 1.0 / (lim.v_max * te),
+            ia: 1.0 / (lim.a_max * te * te),
+            ij: 1.0 / (lim.j_max * te * te * te),
+            di_max: lim.di_max,
+        }
+    }
+
+    /// The next position and the current statistics of its interval.
+    #[inline]
+    pub fn push(&mut self, xn: f64, s: &CurrentStats) {
+        let [x2, x1, x0] = self.hist;
         // te^n·v, te^2·a, te^3·j from the position differences of (2.30).
         let [d1, d2, d3] = backward([xn, x0, x1, x2]);
-        u.v = u.v.max(d1.abs() * iv);
-        u.a = u.a.max(d2.abs() * ia);
-        u.j = u.j.max(d3.abs() * ij);
-        let s = &stats[k];
+        let u = &mut self.u;
+        u.v = u.v.max(d1.abs() * self.iv);
+        u.a = u.a.max(d2.abs() * self.ia);
+        u.j = u.j.max(d3.abs() * self.ij);
         u.i = u.i.max(s.i_util_max);
-        u.di = u.di.max(s.di_abs_max / lim.di_max);
-        x2 = x1;
-        x1 = x0;
-        x0 = xn;
+        u.di = u.di.max(s.di_abs_max / self.di_max);
+        self.hist = [x1, x0, xn];
     }
-    u
 }
 
 /// The relative-feasibility rule (ARCHITECTURE.md): a candidate is admissible
@@ -110,9 +140,19 @@ pub fn window_utilisation(
 /// reversals does this) — it violates no more than holding does.
 /// `tol` is a relative slack for rounding (1e-9 is plenty).
 pub fn admissible(candidate: &Utilisation, holding: &Utilisation, tol: f64) -> bool {
+    admissible_below(candidate, &admissible_bounds(holding, tol))
+}
+
+/// The largest admissible utilisation of each constraint ([`admissible`]).
+pub fn admissible_bounds(holding: &Utilisation, tol: f64) -> [f64; 5] {
+    holding.as_array().map(|h| h.max(1.0) * (1.0 + tol))
+}
+
+/// [`admissible`] against bounds precomputed by [`admissible_bounds`].
+#[inline]
+pub fn admissible_below(candidate: &Utilisation, bounds: &[f64; 5]) -> bool {
     let c = candidate.as_array();
-    let h = holding.as_array();
-    (0..5).all(|i| c[i] <= h[i].max(1.0) * (1.0 + tol))
+    (0..5).all(|i| c[i] <= bounds[i])
 }
 
 /// Whole-trajectory utilisation split by *motion-reversal instants*: samples

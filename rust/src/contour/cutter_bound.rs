@@ -28,11 +28,41 @@ pub const CUTTER_BOUND_TOLERANCE: f64 = 1e-3;
 /// reference ball centre.
 const NEAR: usize = 3;
 
-fn seg_dist(p: V3, a: V3, b: V3) -> f64 {
-    let d = sub(b, a);
-    let dd = dot(d, d);
-    let lam = if dd > 0.0 { (dot(sub(p, a), d) / dd).clamp(0.0, 1.0) } else { 0.0 };
-    norm(sub(p, axpy(a, lam, d)))
+/// One segment of the reference ball-centre polyline, precomputed: its start
+/// `a`, its vector `d` and `dd = d·d` (the operands of the point-to-segment
+/// distance, so the distance below has the bits of computing them per call).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(super) struct BallSegment {
+    a: V3,
+    d: V3,
+    dd: f64,
+}
+
+impl BallSegment {
+    fn new(a: V3, b: V3) -> BallSegment {
+        let d = sub(b, a);
+        BallSegment { a, d, dd: dot(d, d) }
+    }
+
+    /// Squared distance of `p` from the segment (clamped foot point).
+    #[inline(always)]
+    fn dist2(&self, p: V3) -> f64 {
+        let lam = if self.dd > 0.0 { (dot(sub(p, self.a), self.d) / self.dd).clamp(0.0, 1.0) } else { 0.0 };
+        let e = sub(p, axpy(self.a, lam, self.d));
+        dot(e, e)
+    }
+}
+
+/// The reference ball-centre polyline C_L + r·u per vertex, as segments
+/// (one point when the path has one vertex); empty for other tools.
+pub(super) fn ball_segments(tool: Tool, cl: &[V3], u: &[V3]) -> Vec<BallSegment> {
+    let Tool::Ball { r } = tool else { return Vec::new() };
+    let centre = |v: usize| axpy(cl[v], r, u[v]);
+    match cl.len() {
+        0 => Vec::new(),
+        1 => vec![BallSegment::new(centre(0), centre(0))],
+        n => (0..n - 1).map(|j| BallSegment::new(centre(j), centre(j + 1))).collect(),
+    }
 }
 
 impl ContourReference {
@@ -66,20 +96,22 @@ impl ContourReference {
     #[inline]
     pub fn cutter_bound_at(&self, seg_l: usize, cl: V3, u: V3) -> Option<f64> {
         let Tool::Ball { r } = self.tool else { return None };
-        let pts = self.cl_line.pts();
-        let nseg = pts.len().saturating_sub(1);
         let p = axpy(cl, r, u);
-        let centre = |v: usize| axpy(pts[v], r, self.u[v]);
+        let nseg = self.cl_line.pts().len().saturating_sub(1);
         if nseg == 0 {
-            return Some(norm(sub(p, centre(0))) + CUTTER_BOUND_TOLERANCE);
+            let c = self.ball_segments[0].a;
+            return Some(norm(sub(p, c)) + CUTTER_BOUND_TOLERANCE);
         }
         let lo = seg_l.saturating_sub(NEAR);
         let hi = (seg_l + NEAR).min(nseg - 1);
+        // The smallest squared distance, one square root: the square root is
+        // monotone and correctly rounded, so this is the least of the
+        // segments' distances to the bit.
         let mut best = f64::INFINITY;
-        for j in lo..=hi {
-            best = best.min(seg_dist(p, centre(j), centre(j + 1)));
+        for s in &self.ball_segments[lo..=hi] {
+            best = best.min(s.dist2(p));
         }
-        Some(best + CUTTER_BOUND_TOLERANCE)
+        Some(best.sqrt() + CUTTER_BOUND_TOLERANCE)
     }
 
     /// The bound of the sample `step`/`step_cc` has just matched (state after
@@ -95,6 +127,11 @@ impl ContourReference {
     pub fn objective_eps(&self, k: usize, st: &ActualState, cl: V3, u: V3, eps_c: f64) -> f64 {
         if !self.is_cutting(k) {
             return 0.0;
+        }
+        // The bound is at least the tolerance (a distance plus it), so an
+        // estimate within the tolerance is never clamped: no bound needed.
+        if eps_c.abs() <= CUTTER_BOUND_TOLERANCE {
+            return eps_c;
         }
         match self.cutter_bound(st, cl, u) {
             Some(b) if eps_c.abs() > b => b.copysign(eps_c),

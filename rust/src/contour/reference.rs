@@ -4,6 +4,7 @@
 
 use rayon::prelude::*;
 
+use super::cutter_bound::{ball_segments, BallSegment};
 use super::estimator::{Estim, Estimator, Sink, NAN3};
 use super::polyline::Polyline;
 use super::tangent::{tangent_back, tangent_fwd};
@@ -50,6 +51,8 @@ pub struct ContourReference {
     /// or it is a corner (`mark_corners`); empty when none is. The exact
     /// estimator takes their (1.10) contacts and restarts after them.
     pub(super) feed_held: Vec<bool>,
+    /// The reference ball-centre polyline of `cutter_bound` (ball tools).
+    pub(super) ball_segments: Vec<BallSegment>,
 }
 
 /// Row `k` of an (N, 6) [x, y, z, i, j, k] array as (C_L, unit u), validated.
@@ -381,6 +384,7 @@ impl ContourReference {
             cl_sample,
             cutting: Vec::new(),
             feed_held,
+            ball_segments: Vec::new(),
         };
         if let Some(g) = given {
             assert!(
@@ -402,6 +406,7 @@ impl ContourReference {
             r.opts.estimator = Estimator::Thesis;
             r.estimate_contacts(tilt_deg, yaw_deg)?;
         }
+        r.ball_segments = ball_segments(tool, &r.cl, &r.u);
         let (cc, cl) = (std::mem::take(&mut r.cc), std::mem::take(&mut r.cl));
         (r.cc_line, r.cl_line) = rayon::join(|| Polyline::new(cc), || Polyline::new(cl));
         if let Some(c) = cutting {

@@ -570,3 +570,48 @@ fn validation_fig_1_20_recovered_tilt() {
         }
     }
 }
+
+#[test]
+fn cutter_bound_is_the_distance_to_the_nearest_ball_centre_segment_bit_for_bit() {
+    // The bound as its definition reads (module `cutter_bound`): the least
+    // point-to-segment distance of the actual ball centre C_L + r·u from the
+    // reference ball centres' segments within NEAR = 3 of the ε_L segment,
+    // each distance with its own square root, plus the tolerance; and the
+    // objective clamps ε_C to it. Against the precomputed segments and the
+    // single square root, on a curved path with actual poses off it.
+    let tool = Tool::ball(5.0).unwrap();
+    let (cc, n, f) = circle(80, 20.0, 0.02);
+    let r = cam(tool, 5.0, 0.0, &cc, &n, &f);
+    let reference = ContourReference::new(&r, tool, 5.0, 0.0, ContourOptions::default()).unwrap();
+    let centre = |v: usize| axpy(reference.cl_line.pts()[v], 5.0, reference.u[v]);
+    let seg_dist = |p: V3, a: V3, b: V3| {
+        let d = sub(b, a);
+        let dd = dot(d, d);
+        let lam = if dd > 0.0 { (dot(sub(p, a), d) / dd).clamp(0.0, 1.0) } else { 0.0 };
+        norm(sub(p, axpy(a, lam, d)))
+    };
+    let mut st = reference.initial_state(0);
+    let mut clamped = 0;
+    let mut skipped = 0;
+    for k in 0..80 {
+        // offsets of up to ±0.1 mm across and along the path, tilted axes
+        let s = (k as f64 * 0.7).sin();
+        let (cl, u) = pose_of(&r, k);
+        let cl = add(cl, [0.1 * s, -0.05 * s, 0.02 * (k as f64 * 0.3).cos()]);
+        let u = unit(add(u, [0.01 * s, 0.0, 0.0]), 1e-12).unwrap();
+        let (e, _, _) = reference.step_cc(&mut st, cl, u);
+        let seg = st.seg_l as usize;
+        let p = axpy(cl, 5.0, u);
+        let (lo, hi) = (seg.saturating_sub(3), (seg + 3).min(78));
+        let direct = (lo..=hi).map(|j| seg_dist(p, centre(j), centre(j + 1))).fold(f64::INFINITY, f64::min)
+            + CUTTER_BOUND_TOLERANCE;
+        assert_eq!(reference.cutter_bound(&st, cl, u).unwrap().to_bits(), direct.to_bits(), "k={k}");
+        for eps in [e, 0.5 * CUTTER_BOUND_TOLERANCE, -CUTTER_BOUND_TOLERANCE, 2.0 * direct, -2.0 * direct] {
+            let want = if eps.abs() > direct { direct.copysign(eps) } else { eps };
+            assert_eq!(reference.objective_eps(k, &st, cl, u, eps).to_bits(), want.to_bits(), "k={k} eps={eps}");
+            clamped += usize::from(eps.abs() > direct);
+            skipped += usize::from(eps.abs() <= CUTTER_BOUND_TOLERANCE);
+        }
+    }
+    assert!(clamped >= 160 && skipped >= 160, "{clamped} clamped, {skipped} within the tolerance");
+}
