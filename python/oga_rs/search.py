@@ -627,7 +627,8 @@ def best_fixed(
         Largest number of full-grid combinations searched exhaustively.
     coarse_limit : int
         Largest number of coarse-grid combinations enumerated; above it the coarse
-        stage is a coordinate descent over the axes (five axes).
+        stage is a coordinate descent over the axes (default 20 000: three axes
+        and more at the default grid steps).
     starts : int
         Extra starts of that descent, spread over the grid by a fixed
         pseudo-random sequence (same result on every run), on each level whose

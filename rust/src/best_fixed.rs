@@ -81,8 +81,8 @@ pub struct FixedGridConfig {
     /// Use plain exhaustive search when the product of grid sizes is at most this.
     pub exhaustive_limit: u64,
     /// Step 1 enumerates the coarse sub-grid when the product of its sizes is
-    /// at most this, and runs a coordinate descent on it otherwise (5 axes:
-    /// ~60⁵ ≈ 10⁹ coarse combinations).
+    /// at most this, and runs a coordinate descent on it otherwise (three
+    /// axes: ~10⁵ coarse combinations, five: ~60⁵ ≈ 10⁹).
     pub coarse_limit: u64,
     /// Extra starts of the coordinate descent, spread over the grid by a fixed
     /// pseudo-random sequence, on every level whose lists hold at most
@@ -126,7 +126,7 @@ pub fn grid_values(range: [f64; 2], d: f64) -> Vec<f64> {
 }
 
 /// One axis's grid; its points are simulated on demand ([`AxisGrid::simulate`]):
-/// a descent on five axes needs a small part of it.
+/// a descent on three or five axes needs a small part of it.
 struct AxisGrid {
     gains: Vec<(f64, f64)>,
     /// Positions per point (empty until simulated, and for points that
@@ -682,7 +682,7 @@ pub fn best_fixed<M: PathMetric>(
     for (ax, src) in axes.iter().zip(&srcs) {
         grids.push(AxisGrid::new(src, ax, &cfg)?);
     }
-    // Large grids whose coarse product is too large to enumerate (five axes)
+    // Large grids whose coarse product is too large to enumerate (three axes and more)
     // are simulated on demand: the coarse points, then windows around the
     // descent's path. Otherwise every point is simulated, as the exhaustive
     // and coarse-enumerated paths need.
