@@ -254,8 +254,12 @@ def test_cancel_stops_a_running_search(machine):
     assert time.perf_counter() - t0 < 10.0  # the full search takes ~15 s
 
 
-def test_sigint_interrupts_the_cli_cleanly(tmp_path):
-    """A real SIGINT to `oga demo`: exit code 1, no traceback, well before the demo would end."""
+@pytest.mark.parametrize("after_s", [2.0, 6.0])
+def test_sigint_interrupts_the_cli_cleanly(tmp_path, after_s):
+    """A real SIGINT to `oga demo` (after 2 s: in r0; after 6 s: in the OGA sweeps): exit
+    code 1, no traceback, well before the demo would end. In the OGA sweeps this aborted the
+    interpreter ("FATAL: exception not rethrown", SIGABRT): CPython 3.11's interrupted
+    Thread.join let it shut down under the running core."""
     import signal
     import time
 
@@ -265,7 +269,7 @@ def test_sigint_interrupts_the_cli_cleanly(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(6.0)
+    time.sleep(after_s)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 1, (out, err)

@@ -324,12 +324,19 @@ def _run_core(label: str, fn, *args, **kwargs):
     import threading
 
     box: dict[str, Any] = {}
+    # The end of the core call, set by the worker. Not `Thread.join`: on
+    # CPython 3.11 a join interrupted by Ctrl-C marks a live thread as stopped
+    # (bpo-45274's fix), so a later join returned at once and the interpreter
+    # shut down under the running core: "FATAL: exception not rethrown", abort.
+    finished = threading.Event()
 
     def target() -> None:
         try:
             box["out"] = fn(*args, **kwargs)
         except BaseException as e:  # re-raised in the calling thread
             box["err"] = e
+        finally:
+            finished.set()
 
     worker = threading.Thread(target=target, name=f"oga-{label}", daemon=True)
     worker.start()
@@ -348,14 +355,12 @@ def _run_core(label: str, fn, *args, **kwargs):
             )
             progress_bar.start()
             task = progress_bar.add_task(label, total=None)
-        while worker.is_alive():
-            worker.join(0.1)
+        while not finished.wait(0.1):
             if progress_bar is not None:
                 done, total = _core.progress()
                 progress_bar.update(task, completed=done, total=total or None)  # pyright: ignore[reportArgumentType]
     except KeyboardInterrupt:
-        _core.cancel()
-        worker.join()
+        _wait_cancelled(finished)
         raise
     finally:
         if progress_bar is not None:
@@ -363,6 +368,20 @@ def _run_core(label: str, fn, *args, **kwargs):
     if "err" in box:
         raise box["err"]
     return box["out"]
+
+
+def _wait_cancelled(finished: Any) -> None:
+    """Ask the core to stop and wait until its call has returned. The request
+    is repeated: a search clears the flag when it starts, so one sent before
+    that would be lost; a second Ctrl-C keeps waiting (the core stops at its
+    next decision; leaving before would shut the interpreter down under it)."""
+    while True:
+        try:
+            _core.cancel()
+            if finished.wait(0.05):
+                return
+        except KeyboardInterrupt:
+            continue
 
 
 # ------------------------------------------------------------------ helpers
