@@ -109,3 +109,14 @@ def test_simulate_table_fits_80_columns(tmp_path, capsys, monkeypatch):
     args = ["simulate", str(cli.DEMO_SETPOINTS), "-o", str(tmp_path / "r.parquet"), "--kp", "Y=1.2", "--kf", "Y=0.9"]
     assert main(args) == 0
     _assert_fits(capsys.readouterr().out, 80, ["Y", "Z", "A", "V/Vmax"])
+
+
+def test_vs_r0_and_vs_initial_share_one_sign():
+    # A case 6.2 % below both r0 and its initial gains reads the same in both rows
+    # (the demo showed "+6.2 %" beside "-6.2 %" for one improvement); the rows keep
+    # the thesis's improvement 1 - eps/eps_r0.
+    mean, r0, initial = 3.536, 3.771, 3.771
+    improvement = 1.0 - mean / r0
+    assert cli._vs_r0_cell(improvement) == cli._vs_initial_cell(mean / initial - 1.0) == "-6.2 %"
+    assert cli._vs_r0_cell(1.0 - 4.2325 / 3.7712) == "+12.2 %"  # worse than r0: positive
+    assert cli._vs_r0_cell(None) == "-" and cli._vs_r0_cell(0.0) == "+0.0 %"

@@ -185,6 +185,7 @@ def test_ending_worse_than_the_initial_gains_warns_and_fallback_returns_them(mac
     with pytest.warns(search.WorseThanInitialWarning, match=r"worse than its initial gains") as rec:
         r = search.oga_b(machine, three_axis_short, **kw)
     assert f"{initial.mean_abs_um:.4f}" in str(rec[0].message) and f"{r.mean_abs_um:.4f}" in str(rec[0].message)
+    assert 'try another T0 (t0="sweep")' in str(rec[0].message)  # one T0: the sweep is the way out
     assert r.counts["initial_mean_abs_um"] == pytest.approx(initial.mean_abs_um, rel=1e-12)
     assert r.vs_initial == pytest.approx(r.mean_abs_um / initial.mean_abs_um - 1.0, rel=1e-12) and r.vs_initial > 0
     assert r.counts["fallback"] is False

@@ -147,13 +147,19 @@ def _result_cells(r: dict) -> list[str]:
         r["gains"],
         f"{r['mean_abs_um']:.3f}",
         f"{r['max_abs_um']:.2f}",
-        "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
+        _vs_r0_cell(r["improvement"]),
         _vs_initial_cell(r.get("vs_initial"), bool(r.get("fallback"))),
         f"[{style}]{kin:.3f}[/{style}]",
         f"{cur:.3f}",
         str(r["hold_infeasible"]),
         f"{r['time_s']:.2f}",
     ]
+
+
+def _vs_r0_cell(improvement: float | None) -> str:
+    """Mean |ε_C| against r0 as a change (−: below r0), the sign of "vs initial" beside it;
+    the rows keep the thesis's improvement 1 − ε/ε_r0 (``improvement``)."""
+    return "-" if improvement is None else f"{(0.0 - improvement) * 100:+.1f} %"
 
 
 def _vs_initial_cell(vs: float | None, fallback: bool = False) -> str:
@@ -617,7 +623,7 @@ def cmd_batch(args: argparse.Namespace, console: Console) -> int:
                 "-" if r["samples"] is None else str(r["samples"]),
                 f"{r['mean_abs_um']:.3f}" if ok else "-",
                 f"{r['max_abs_um']:.2f}" if ok else "-",
-                "-" if r["improvement"] is None else f"{r['improvement'] * 100:+.1f} %",
+                _vs_r0_cell(r["improvement"]),
                 _vs_initial_cell(r.get("vs_initial"), bool(r.get("fallback"))),
                 f"{r['time_s']:.2f}",
                 "[green]ok[/green]" if ok else f"[red]error[/red] {r['error']}",

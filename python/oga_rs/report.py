@@ -449,7 +449,7 @@ def _metrics_rows(cases) -> list[dict[str, Any]]:
                 "RMS ε_C µm": float(m.get("rms_um", np.nan)),
                 "max |ε_C| µm": float(m.get("max_abs_um", np.nan)),
                 "p95 |ε_C| µm": float(m.get("p95_um", np.nan)),
-                "vs r0": None if ref is None or res is ref else 1.0 - res.mean_abs_um / ref.mean_abs_um,
+                "vs r0": None if ref is None or res is ref else res.mean_abs_um / ref.mean_abs_um - 1.0,
                 "worst V/A/J util": max(float(util[c].max()) for c in ("v_util", "a_util", "j_util")),
                 "worst I/ΔI util": max(float(util[c].max()) for c in ("i_util", "di_util")),
                 "time s": float(res.wall_time_s),

@@ -438,7 +438,12 @@ def _against_initial(result: SearchResult, initial: tuple, fallback: bool, stack
         what = (
             "returning the initial schedule (fallback=True)"
             if fallback
-            else 'pass fallback=True to get the initial schedule back, or try another T0 (t0="sweep")'
+            else "pass fallback=True to get the initial schedule back"
+            + (
+                " (this is the best of the T0 sweep)"
+                if result.config.get("t0_mode") == "sweep"
+                else ', or try another T0 (t0="sweep")'
+            )
         )
         warnings.warn(
             f"{result.method} {result.gains} ended at mean |eps_C| {end:.4f} µm, worse than its initial gains' {start:.4f} µm "
