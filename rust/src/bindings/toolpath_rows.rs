@@ -11,8 +11,8 @@ use crate::toolpath_checks::check_rows;
 /// The comma-separated values of `text` when all are plain numbers of at
 /// most `max_abs`, else None (`plain_numbers.rs`).
 #[pyfunction]
-fn plain_numbers(text: &str, max_abs: f64) -> Option<Vec<f64>> {
-    parse_plain(text, max_abs)
+fn plain_numbers(text: &str, max_abs: f64) -> PyResult<Option<Vec<f64>>> {
+    guard(|| Ok(parse_plain(text, max_abs)))
 }
 
 /// The block rows (n, 8) with each arc's end row replaced by its samples
