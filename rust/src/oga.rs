@@ -27,7 +27,7 @@ use std::sync::atomic::{AtomicU64, Ordering as AtomicOrdering};
 use rayon::prelude::*;
 
 use crate::axis_loop::AxisLoop;
-use crate::constraints::{admissible, window_utilisation, AxisLimits, Utilisation};
+use crate::constraints::{admissible_below, admissible_bounds, window_utilisation, AxisLimits, RunningUtilisation};
 use crate::drive::{AxisDrive, CurrentStats, DriveOptions, Gains};
 use crate::errors::{OgaError, Result};
 use crate::machine::{AxisId, Machine};
@@ -460,21 +460,45 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
         (pos, stats)
     }
 
+    /// The hold candidate is simulated first: its utilisation sets the
+    /// admissible bounds, and every other candidate's simulation stops at its
+    /// first sample beyond them. The running worst only grows, so the verdicts
+    /// are those of whole-horizon simulations, and an admissible candidate is
+    /// simulated in full, its positions bit for bit the same (an inadmissible
+    /// one keeps the positions up to its stop; no combination reads them).
     fn trials(&self, a: usize, st: &L::State, hist: [f64; 3], k: usize, cands: Vec<Candidate>) -> AxisTrials {
-        let sims: Vec<(Vec<f64>, Vec<CurrentStats>)> =
-            cands.par_iter().map(|c| self.simulate(a, st, k, &c.gains)).collect();
-        let utils: Vec<Utilisation> =
-            sims.iter().map(|(p, s)| window_utilisation(&self.limits[a], self.te, hist, p, s)).collect();
+        let lim = &self.limits[a];
         let hold = cands.iter().position(|c| c.hold).expect("the hold candidate is always present");
-        let hold_util = utils[hold];
-        let admissible_idx: Vec<usize> =
-            (0..cands.len()).filter(|&c| admissible(&utils[c], &hold_util, TIE_RTOL)).collect();
-        AxisTrials {
-            cands,
-            positions: sims.into_iter().map(|(p, _)| p).collect(),
-            admissible: admissible_idx,
-            hold_infeasible: !hold_util.feasible(),
-        }
+        let (hold_pos, hold_stats) = self.simulate(a, st, k, &cands[hold].gains);
+        let hold_util = window_utilisation(lim, self.te, hist, &hold_pos, &hold_stats);
+        let bounds = admissible_bounds(&hold_util, TIE_RTOL);
+        let sims: Vec<(Vec<f64>, bool)> = cands
+            .par_iter()
+            .enumerate()
+            .map(|(c, cand)| {
+                if c == hold {
+                    return (Vec::new(), true);
+                }
+                let mut s = *st;
+                let mut pos = Vec::with_capacity(cand.gains.len());
+                let mut run = RunningUtilisation::new(lim, self.te, hist);
+                for (i, &g) in cand.gains.iter().enumerate() {
+                    let mut stats = CurrentStats::default();
+                    self.loops[a].step(&mut s, &self.x_ref[a], k + i, g, &mut stats);
+                    let x = L::position(&s);
+                    pos.push(x);
+                    run.push(x, &stats);
+                    if !admissible_below(&run.u, &bounds) {
+                        return (pos, false);
+                    }
+                }
+                (pos, true)
+            })
+            .collect();
+        let admissible_idx: Vec<usize> = (0..cands.len()).filter(|&c| sims[c].1).collect();
+        let mut positions: Vec<Vec<f64>> = sims.into_iter().map(|(p, _)| p).collect();
+        positions[hold] = hold_pos;
+        AxisTrials { cands, positions, admissible: admissible_idx, hold_infeasible: !hold_util.feasible() }
     }
 
     /// Joint points of a combination over the horizon.
