@@ -27,7 +27,7 @@ use std::sync::atomic::{AtomicU64, Ordering as AtomicOrdering};
 use rayon::prelude::*;
 
 use crate::axis_loop::AxisLoop;
-use crate::constraints::{admissible_below, admissible_bounds, window_utilisation, AxisLimits, RunningUtilisation};
+use crate::constraints::{admissible_below, admissible_bounds, AxisLimits, RunningUtilisation};
 use crate::drive::{AxisDrive, CurrentStats, DriveOptions, Gains};
 use crate::errors::{OgaError, Result};
 use crate::machine::{AxisId, Machine};
@@ -446,18 +446,35 @@ struct Runner<'a, C: HorizonCost, L: AxisLoop> {
 }
 
 impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
-    /// Candidate horizon of axis `a` from the snapshot `st` at instant k:
-    /// positions x_{k+1}.. and the current statistics of each interval.
-    fn simulate(&self, a: usize, st: &L::State, k: usize, gains: &[Gains]) -> (Vec<f64>, Vec<CurrentStats>) {
-        let len = gains.len();
+    /// Candidate horizon of axis `a` from the snapshot `st` at instant k: the
+    /// positions x_{k+1}.., each followed by `stop(x, current statistics of its
+    /// interval)`; the first `true` ends it there (then `false` is returned with
+    /// the positions so far).
+    fn simulate_until(
+        &self,
+        a: usize,
+        st: &L::State,
+        k: usize,
+        gains: &[Gains],
+        mut stop: impl FnMut(f64, &CurrentStats) -> bool,
+    ) -> (Vec<f64>, bool) {
         let mut s = *st;
-        let mut pos = vec![0.0; len];
-        let mut stats = vec![CurrentStats::default(); len];
-        for i in 0..len {
-            self.loops[a].step(&mut s, &self.x_ref[a], k + i, gains[i], &mut stats[i]);
-            pos[i] = L::position(&s);
+        let mut pos = Vec::with_capacity(gains.len());
+        for (i, &g) in gains.iter().enumerate() {
+            let mut stats = CurrentStats::default();
+            self.loops[a].step(&mut s, &self.x_ref[a], k + i, g, &mut stats);
+            let x = L::position(&s);
+            pos.push(x);
+            if stop(x, &stats) {
+                return (pos, false);
+            }
         }
-        (pos, stats)
+        (pos, true)
+    }
+
+    /// The candidate horizon of [`Runner::simulate_until`] in full.
+    fn simulate(&self, a: usize, st: &L::State, k: usize, gains: &[Gains]) -> Vec<f64> {
+        self.simulate_until(a, st, k, gains, |_, _| false).0
     }
 
     /// The hold candidate is simulated first: its utilisation sets the
@@ -469,8 +486,12 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
     fn trials(&self, a: usize, st: &L::State, hist: [f64; 3], k: usize, cands: Vec<Candidate>) -> AxisTrials {
         let lim = &self.limits[a];
         let hold = cands.iter().position(|c| c.hold).expect("the hold candidate is always present");
-        let (hold_pos, hold_stats) = self.simulate(a, st, k, &cands[hold].gains);
-        let hold_util = window_utilisation(lim, self.te, hist, &hold_pos, &hold_stats);
+        let mut hold_run = RunningUtilisation::new(lim, self.te, hist);
+        let (hold_pos, _) = self.simulate_until(a, st, k, &cands[hold].gains, |x, s| {
+            hold_run.push(x, s);
+            false
+        });
+        let hold_util = hold_run.u;
         let bounds = admissible_bounds(&hold_util, TIE_RTOL);
         let sims: Vec<(Vec<f64>, bool)> = cands
             .par_iter()
@@ -479,20 +500,11 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
                 if c == hold {
                     return (Vec::new(), true);
                 }
-                let mut s = *st;
-                let mut pos = Vec::with_capacity(cand.gains.len());
                 let mut run = RunningUtilisation::new(lim, self.te, hist);
-                for (i, &g) in cand.gains.iter().enumerate() {
-                    let mut stats = CurrentStats::default();
-                    self.loops[a].step(&mut s, &self.x_ref[a], k + i, g, &mut stats);
-                    let x = L::position(&s);
-                    pos.push(x);
-                    run.push(x, &stats);
-                    if !admissible_below(&run.u, &bounds) {
-                        return (pos, false);
-                    }
-                }
-                (pos, true)
+                self.simulate_until(a, st, k, &cand.gains, |x, s| {
+                    run.push(x, s);
+                    !admissible_below(&run.u, &bounds)
+                })
             })
             .collect();
         let admissible_idx: Vec<usize> = (0..cands.len()).filter(|&c| sims[c].1).collect();
@@ -535,7 +547,7 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
                 owned = idx
                     .iter()
                     .enumerate()
-                    .map(|(a, &c)| self.simulate(a, &states[a], k, &trials[a].cands[c].gains).0)
+                    .map(|(a, &c)| self.simulate(a, &states[a], k, &trials[a].cands[c].gains))
                     .collect();
                 owned.iter().map(|v| v.as_slice()).collect()
             }
@@ -878,7 +890,7 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
                 owned = idx
                     .iter()
                     .enumerate()
-                    .map(|(a, &c)| self.simulate(a, &states[a], k, &trials[a].cands[c].gains).0)
+                    .map(|(a, &c)| self.simulate(a, &states[a], k, &trials[a].cands[c].gains))
                     .collect();
                 owned.iter().map(|v| v.as_slice()).collect()
             }

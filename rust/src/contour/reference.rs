@@ -95,7 +95,7 @@ pub(super) fn check_rows(name: &str, rows: &[f64]) -> Result<usize> {
 /// last three vertices would run along the re-approach, parallel to the tool
 /// axis). A vertex's samples are
 /// `first_sample_of_vertex[v]..first_sample_of_vertex[v + 1]`.
-/// Returns which vertices do not cut (their feeds were held).
+/// Returns which vertices do not cut (their feeds were held); empty when all cut.
 fn hold_feed_off_cut(f_cl: &mut [V3], cl: &[V3], first_sample_of_vertex: &[u32], cutting: &[bool]) -> Vec<bool> {
     let nv = f_cl.len();
     let cuts: Vec<bool> = (0..nv)
@@ -125,6 +125,9 @@ fn hold_feed_off_cut(f_cl: &mut [V3], cl: &[V3], first_sample_of_vertex: &[u32],
         } else {
             f_cl[v] = held;
         }
+    }
+    if cuts.iter().all(|&c| c) {
+        return Vec::new();
     }
     cuts.iter().map(|&c| !c).collect()
 }
