@@ -159,6 +159,16 @@ impl KinematicsKind {
         }
     }
 
+    /// [`KinematicsKind::rotation`] from (sin, cos) of T and of C
+    /// ([`joint_sin_cos`] of the degrees gives the same bits).
+    #[inline]
+    pub fn rotation_sin_cos(self, t: (f64, f64), c: (f64, f64)) -> [[f64; 3]; 3] {
+        match self {
+            KinematicsKind::TableAc => table_ac::rotation_sin_cos(t, c),
+            KinematicsKind::TableBc => table_bc::rotation_sin_cos(t, c),
+        }
+    }
+
     /// The workpiece tool axis of rotary joints (T, C) in degrees.
     #[inline]
     pub fn tool_axis(self, t_deg: f64, c_deg: f64) -> [f64; 3] {
@@ -241,10 +251,24 @@ fn mul_t(r: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
     ]
 }
 
+/// (sin, cos) of a rotary joint in degrees, as the rotations take it.
+#[inline]
+pub fn joint_sin_cos(deg: f64) -> (f64, f64) {
+    deg.to_radians().sin_cos()
+}
+
 /// Forward kinematics of one pose q = [X, Y, Z, T, C] (mm, deg; T = A or B) →
 /// [x, y, z, i, j, k] (workpiece C_L in mm, unit tool axis).
 pub fn fkt_one(kin: &Kinematics, q: &[f64; 5]) -> [f64; 6] {
-    let r = rot(kin, q[3], q[4]);
+    fkt_sin_cos(kin, q, [joint_sin_cos(q[3]), joint_sin_cos(q[4])])
+}
+
+/// [`fkt_one`] with the rotary joints given as their (sin, cos) `sc` = [T, C]
+/// (q[3], q[4] are not read): a search that evaluates many combinations of
+/// the same candidate trajectories takes the sines once per candidate.
+#[inline]
+pub fn fkt_sin_cos(kin: &Kinematics, q: &[f64; 5], sc: [(f64, f64); 2]) -> [f64; 6] {
+    let r = kin.kind.rotation_sin_cos(sc[0], sc[1]);
     let rel = [q[0] - kin.pivot[0], q[1] - kin.pivot[1], q[2] - kin.tool_length - kin.pivot[2]];
     let w = mul_t(&r, rel);
     // u_w = Rᵀ e_z = third row of R.

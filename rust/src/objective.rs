@@ -7,7 +7,7 @@
 
 use crate::best_fixed::PathMetric;
 use crate::contour::{ActualState, ContourReference};
-use crate::kinematics::fkt_one;
+use crate::kinematics::{fkt_one, fkt_sin_cos};
 use crate::machine::Kinematics;
 use crate::oga::HorizonCost;
 use crate::optimise::SampleMetric;
@@ -27,7 +27,17 @@ impl<'a> ContourObjective<'a> {
 
     #[inline]
     fn eps(&self, st: &mut ActualState, q: &[f64; 5]) -> f64 {
-        let p = fkt_one(self.kin, q);
+        self.eps_of_pose(st, fkt_one(self.kin, q))
+    }
+
+    /// `eps` of a pose whose rotary joints are given as (sin, cos): the same bits.
+    #[inline]
+    fn eps_sin_cos(&self, st: &mut ActualState, q: &[f64; 5], sc: [(f64, f64); 2]) -> f64 {
+        self.eps_of_pose(st, fkt_sin_cos(self.kin, q, sc))
+    }
+
+    #[inline(always)]
+    fn eps_of_pose(&self, st: &mut ActualState, p: [f64; 6]) -> f64 {
         // Normalised exactly as the metric's `read_pose` does, so the search
         // sees bit for bit the error the report shows.
         let u = [p[3], p[4], p[5]];
@@ -62,6 +72,25 @@ impl HorizonCost for ContourObjective<'_> {
         let mut sum = 0.0;
         for p in q {
             sum += self.eps(&mut st, p).powi(2);
+            if sum > limit {
+                return sum;
+            }
+        }
+        sum
+    }
+
+    fn cost_bounded_points(
+        &self,
+        state: &ActualState,
+        len: usize,
+        point: impl Fn(usize) -> ([f64; 5], [(f64, f64); 2]),
+        limit: f64,
+    ) -> f64 {
+        let mut st = *state;
+        let mut sum = 0.0;
+        for i in 0..len {
+            let (q, sc) = point(i);
+            sum += self.eps_sin_cos(&mut st, &q, sc).powi(2);
             if sum > limit {
                 return sum;
             }

@@ -30,6 +30,7 @@ use crate::axis_loop::AxisLoop;
 use crate::constraints::{admissible_below, admissible_bounds, AxisLimits, RunningUtilisation};
 use crate::drive::{AxisDrive, CurrentStats, DriveOptions, Gains};
 use crate::errors::{OgaError, Result};
+use crate::kinematics::joint_sin_cos;
 use crate::machine::{AxisId, Machine};
 
 /// The contour-error part of the cost (2.23)–(2.24), evaluated on joint
@@ -48,6 +49,19 @@ pub trait HorizonCost: Sync {
     fn cost_bounded(&self, state: &Self::State, q: &[[f64; 5]], limit: f64) -> f64 {
         let _ = limit;
         self.cost(state, q)
+    }
+    /// [`HorizonCost::cost_bounded`] of the `len` points `point(i)` = (q,
+    /// (sin, cos) of q[3] and q[4] by `kinematics::joint_sin_cos`): the same
+    /// value, with no buffer per call and no sine per call and point.
+    fn cost_bounded_points(
+        &self,
+        state: &Self::State,
+        len: usize,
+        point: impl Fn(usize) -> ([f64; 5], [(f64, f64); 2]),
+        limit: f64,
+    ) -> f64 {
+        let q: Vec<[f64; 5]> = (0..len).map(|i| point(i).0).collect();
+        self.cost_bounded(state, &q, limit)
     }
     /// The signed per-point errors whose squares sum to [`HorizonCost::cost`],
     /// for the linearised pair screen (`linear_screen`); `None` when the cost
@@ -429,6 +443,9 @@ struct AxisTrials {
     cands: Vec<Candidate>,
     /// positions[c][i] = x_{k+1+i} of candidate c.
     positions: Vec<Vec<f64>>,
+    /// Rotary axes: (sin, cos) of the admissible candidates' positions
+    /// (`kinematics::joint_sin_cos`), else empty.
+    sin_cos: Vec<Vec<(f64, f64)>>,
     admissible: Vec<usize>,
     hold_infeasible: bool,
 }
@@ -443,6 +460,8 @@ struct Runner<'a, C: HorizonCost, L: AxisLoop> {
     limits: Vec<AxisLimits>,
     cost: &'a C,
     decide: Decide,
+    /// (sin, cos) of the rotary setpoints [T, C] per sample.
+    ref_sin_cos: Vec<[(f64, f64); 2]>,
 }
 
 impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
@@ -510,7 +529,13 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
         let admissible_idx: Vec<usize> = (0..cands.len()).filter(|&c| sims[c].1).collect();
         let mut positions: Vec<Vec<f64>> = sims.into_iter().map(|(p, _)| p).collect();
         positions[hold] = hold_pos;
-        AxisTrials { cands, positions, admissible: admissible_idx, hold_infeasible: !hold_util.feasible() }
+        let mut sin_cos = vec![Vec::new(); cands.len()];
+        if self.axes[a].axis.index() >= 3 {
+            for &c in &admissible_idx {
+                sin_cos[c] = positions[c].iter().map(|&x| joint_sin_cos(x)).collect();
+            }
+        }
+        AxisTrials { cands, positions, sin_cos, admissible: admissible_idx, hold_infeasible: !hold_util.feasible() }
     }
 
     /// Joint points of a combination over the horizon.
@@ -539,19 +564,6 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
         idx: &[usize],
         limit: f64,
     ) -> (f64, f64) {
-        let owned: Vec<Vec<f64>>;
-        let pos: Vec<&[f64]> = match self.decide.mode {
-            Mode::Separable => idx.iter().enumerate().map(|(a, &c)| trials[a].positions[c].as_slice()).collect(),
-            Mode::BruteForce => {
-                // Simulate every axis of this combination afresh.
-                owned = idx
-                    .iter()
-                    .enumerate()
-                    .map(|(a, &c)| self.simulate(a, &states[a], k, &trials[a].cands[c].gains))
-                    .collect();
-                owned.iter().map(|v| v.as_slice()).collect()
-            }
-        };
         let mut lam = 0.0;
         let mut change = 0.0;
         for (a, &c) in idx.iter().enumerate() {
@@ -559,8 +571,38 @@ impl<C: HorizonCost, L: AxisLoop> Runner<'_, C, L> {
             lam += self.axes[a].lambda_p * cand.dk2_p + self.axes[a].lambda_f * cand.dk2_f;
             change += cand.change;
         }
-        let q = self.joints(k, len, &pos);
-        (lam + self.cost.cost_bounded(cstate, &q, limit - lam), change)
+        let contour = match self.decide.mode {
+            // The points are assembled as the cost reads them (no buffers per
+            // combination: most stop early), the sines from the candidates'.
+            Mode::Separable => self.cost.cost_bounded_points(
+                cstate,
+                len,
+                |i| {
+                    let mut q = self.joints_ref[k + 1 + i];
+                    let mut sc = self.ref_sin_cos[k + 1 + i];
+                    for (a, ax) in self.axes.iter().enumerate() {
+                        let (j, c) = (ax.axis.index(), idx[a]);
+                        q[j] = trials[a].positions[c][i];
+                        if j >= 3 {
+                            sc[j - 3] = trials[a].sin_cos[c][i];
+                        }
+                    }
+                    (q, sc)
+                },
+                limit - lam,
+            ),
+            Mode::BruteForce => {
+                // Simulate every axis of this combination afresh.
+                let owned: Vec<Vec<f64>> = idx
+                    .iter()
+                    .enumerate()
+                    .map(|(a, &c)| self.simulate(a, &states[a], k, &trials[a].cands[c].gains))
+                    .collect();
+                let pos: Vec<&[f64]> = owned.iter().map(|v| v.as_slice()).collect();
+                self.cost.cost_bounded(cstate, &self.joints(k, len, &pos), limit - lam)
+            }
+        };
+        (lam + contour, change)
     }
 
     /// The combination that holds every axis's gains (always admissible).
@@ -1045,7 +1087,8 @@ fn run<C: HorizonCost, L: AxisLoop>(
     let te = loops.first().map(|l| l.te()).unwrap_or(0.0);
     let n = validate(te, x_ref, joints_ref, axes, loops, grid)?;
     let limits: Vec<AxisLimits> = axes.iter().map(|a| AxisLimits::of(machine, a.axis)).collect();
-    let runner = Runner { te, x_ref, joints_ref, axes, loops, limits, cost, decide };
+    let ref_sin_cos = joints_ref.iter().map(|q| [joint_sin_cos(q[3]), joint_sin_cos(q[4])]).collect();
+    let runner = Runner { te, x_ref, joints_ref, axes, loops, limits, cost, decide, ref_sin_cos };
     let na = axes.len();
     let mut states: Vec<L::State> = (0..na).map(|a| loops[a].rest(&x_ref[a])).collect();
     // Gains a loop does not have (K^P, K^F of an RST loop) are carried as 0:
@@ -1087,7 +1130,10 @@ fn run<C: HorizonCost, L: AxisLoop>(
                 (end - k, end - k, Some(*k_l))
             }
         };
+        // The axes in parallel too: each axis simulates its hold candidate
+        // before the others, and one axis's hold then overlaps another's.
         let trials: Vec<AxisTrials> = (0..na)
+            .into_par_iter()
             .map(|a| runner.trials(a, &states[a], hist[a], k, candidates(&axes[a], now[a], len, grid, template)))
             .collect();
         out.simulated_candidates += trials.iter().map(|t| t.cands.len() as u64).sum::<u64>();

@@ -28,20 +28,39 @@ pub const CUTTER_BOUND_TOLERANCE: f64 = 1e-3;
 /// reference ball centre.
 const NEAR: usize = 3;
 
+/// Margin of the skip test in [`ContourReference::cutter_bound_at`], mm: far
+/// above the rounding of the distances there (≲ 1e-12 mm for coordinates up to
+/// 10 m), so a skipped segment's computed distance always exceeds the best.
+const SKIP_MARGIN: f64 = 1e-6;
+
 /// One segment of the reference ball-centre polyline, precomputed: its start
 /// `a`, its vector `d` and `dd = d·d` (the operands of the point-to-segment
-/// distance, so the distance below has the bits of computing them per call).
+/// distance, so the distance below has the bits of computing them per call),
+/// and its midpoint and half length (every point of the segment is within
+/// `half` of `mid`: the skip test).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub(super) struct BallSegment {
     a: V3,
     d: V3,
     dd: f64,
+    mid: V3,
+    half: f64,
 }
 
 impl BallSegment {
     fn new(a: V3, b: V3) -> BallSegment {
         let d = sub(b, a);
-        BallSegment { a, d, dd: dot(d, d) }
+        let dd = dot(d, d);
+        BallSegment { a, d, dd, mid: axpy(a, 0.5, d), half: 0.5 * dd.sqrt() }
+    }
+
+    /// Is every point of the segment farther from `p` than `reach`? By the
+    /// triangle inequality, when |p − mid| > reach + half.
+    #[inline(always)]
+    fn beyond(&self, p: V3, reach: f64) -> bool {
+        let m = sub(p, self.mid);
+        let r = reach + self.half;
+        dot(m, m) > r * r
     }
 
     /// Squared distance of `p` from the segment (clamped foot point).
@@ -106,10 +125,23 @@ impl ContourReference {
         let hi = (seg_l + NEAR).min(nseg - 1);
         // The smallest squared distance, one square root: the square root is
         // monotone and correctly rounded, so this is the least of the
-        // segments' distances to the bit.
-        let mut best = f64::INFINITY;
-        for s in &self.ball_segments[lo..=hi] {
-            best = best.min(s.dist2(p));
+        // segments' distances to the bit. The foot segment (nearly always the
+        // nearest) goes first; a segment wholly farther than the best so far
+        // plus SKIP_MARGIN cannot lower the minimum and is skipped, so the
+        // result has the bits of scanning them all (the samples of a smooth
+        // path skip the segments two and three away).
+        let first = seg_l.clamp(lo, hi);
+        let mut best = f64::INFINITY.min(self.ball_segments[first].dist2(p));
+        let mut reach = best.sqrt() + SKIP_MARGIN;
+        for (j, s) in self.ball_segments[lo..=hi].iter().enumerate() {
+            if lo + j == first || s.beyond(p, reach) {
+                continue;
+            }
+            let d2 = s.dist2(p);
+            if d2 < best {
+                best = d2;
+                reach = best.sqrt() + SKIP_MARGIN;
+            }
         }
         Some(best.sqrt() + CUTTER_BOUND_TOLERANCE)
     }

@@ -614,4 +614,26 @@ fn cutter_bound_is_the_distance_to_the_nearest_ball_centre_segment_bit_for_bit()
         }
     }
     assert!(clamped >= 160 && skipped >= 160, "{clamped} clamped, {skipped} within the tolerance");
+    // Points whose nearest segment is not the foot segment (shifted along the
+    // path by up to 2.5 segment lengths, 1.6 mm each, and off it by 1 µm to
+    // 0.5 mm): the scan that skips far segments still finds the least distance.
+    let mut not_foot = 0;
+    for seg in 3..75 {
+        let (cl0, u0) = pose_of(&r, seg);
+        let (cl1, _) = pose_of(&r, seg + 1);
+        let t = sub(cl1, cl0);
+        for along in [-2.5, -1.2, -0.6, 0.0, 0.4, 0.9, 1.7, 2.5] {
+            for off in [1e-3, 0.02, 0.5] {
+                let cl = add(axpy(cl0, along, t), [off, -0.7 * off, 0.3 * off]);
+                let p = axpy(cl, 5.0, u0);
+                let (lo, hi) = (seg.saturating_sub(3), (seg + 3).min(78));
+                let dists: Vec<f64> = (lo..=hi).map(|j| seg_dist(p, centre(j), centre(j + 1))).collect();
+                let direct = dists.iter().copied().fold(f64::INFINITY, f64::min) + CUTTER_BOUND_TOLERANCE;
+                let got = reference.cutter_bound_at(seg, cl, u0).unwrap();
+                assert_eq!(got.to_bits(), direct.to_bits(), "seg={seg} along={along} off={off}");
+                not_foot += usize::from(dists[seg - lo] > dists.iter().copied().fold(f64::INFINITY, f64::min));
+            }
+        }
+    }
+    assert!(not_foot > 500, "{not_foot} points nearest to another segment than the foot one");
 }

@@ -29,8 +29,12 @@
 /// R_x(A)·R_z(C), A and C in degrees.
 #[inline]
 pub fn rotation(a_deg: f64, c_deg: f64) -> [[f64; 3]; 3] {
-    let (sa, ca) = a_deg.to_radians().sin_cos();
-    let (sc, cc) = c_deg.to_radians().sin_cos();
+    rotation_sin_cos(a_deg.to_radians().sin_cos(), c_deg.to_radians().sin_cos())
+}
+
+/// [`rotation`] from (sin, cos) of A and of C.
+#[inline]
+pub fn rotation_sin_cos((sa, ca): (f64, f64), (sc, cc): (f64, f64)) -> [[f64; 3]; 3] {
     [[cc, -sc, 0.0], [ca * sc, ca * cc, -sa], [sa * sc, sa * cc, ca]]
 }
 

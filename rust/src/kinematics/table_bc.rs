@@ -42,8 +42,12 @@
 /// R_y(B)·R_z(C), B and C in degrees.
 #[inline]
 pub fn rotation(b_deg: f64, c_deg: f64) -> [[f64; 3]; 3] {
-    let (sb, cb) = b_deg.to_radians().sin_cos();
-    let (sc, cc) = c_deg.to_radians().sin_cos();
+    rotation_sin_cos(b_deg.to_radians().sin_cos(), c_deg.to_radians().sin_cos())
+}
+
+/// [`rotation`] from (sin, cos) of B and of C.
+#[inline]
+pub fn rotation_sin_cos((sb, cb): (f64, f64), (sc, cc): (f64, f64)) -> [[f64; 3]; 3] {
     [[cb * cc, -cb * sc, sb], [sc, cc, 0.0], [-sb * cc, sb * sc, cb]]
 }
 
