@@ -39,7 +39,9 @@ PARTS = {
 }
 
 
-COARSE_EARLY = {"early_min_step": 3e-3, "stage_step": 0.5}
+# The search defaults before issue 18's last change (every stage converging at min_step,
+# each starting at the full step), for the strict-rule comparison row.
+PLAIN_STAGES = {"early_min_step": 0.0, "stage_step": 1.0}
 
 
 def _combination_note(res: search.SearchResult) -> str:
@@ -172,15 +174,18 @@ def run_part(
         row(case, res, time.perf_counter() - t, time.process_time() - c0, _combination_note(res))
         if case.startswith("OGA(b3)"):
             b3 = res
-    # The last row: the reversal rule with coarse early stages (every stage but the last
-    # converges at 3e-3 of the range, stage L starts at 0.1 * 0.5^L), the budget going to
-    # the finest knots.
+    # The defaults, then the strict per-sample rule (with these search defaults and with
+    # the earlier ones), then the reversal rule.
     starts = [
         ("r0", r0, {}),
         ("OGA(b3)", b3, {}),
+        ("r0, strict per-sample rule (neighbourhood=0)", r0, {"neighbourhood": 0}),
+        (
+            "r0, strict rule, early_min_step=0, stage_step=1 (the defaults before)",
+            r0,
+            {"neighbourhood": 0, **PLAIN_STAGES},
+        ),
         ("r0, reversal rule", r0, {"rule": "reversal"}),
-        ("r0, reversal rule, early_min_step=3e-3, stage_step=0.5", r0, {"rule": "reversal", **COARSE_EARLY}),
-        ("r0, early_min_step=3e-3, stage_step=0.5", r0, COARSE_EARLY),
     ]
     for label, warm, opts in (s for s in starts if s[1] is not None):
         t, c0 = time.perf_counter(), time.process_time()
@@ -215,8 +220,10 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "Optimiser defaults: three stages of 100, 200, 400 equally timed knots (at most one per 2 samples) "
         "+ 8 knots every 18 ms at each velocity reversal, per gain, K^P and K^F of every axis, steps from 0.1 "
-        "down to 1e-4 of the range, trials screened at 1e-6 and accepted moves re-checked exactly, per-sample "
-        "relative rule against the warm start (unless the row says otherwise), 200 000 trials at most.",
+        "down to 1e-4 of the range (stage L from 0.1 * 0.5^L; every stage but the last converges at 3e-3), "
+        "trials screened at 1e-6 and accepted moves re-checked exactly, relative rule against the warm start's "
+        "worst over +-2 samples (unless the row says otherwise; `neighbourhood=0` is the strict per-sample rule), "
+        "200 000 trials at most.",
         f"Started {time.strftime('%Y-%m-%d %H:%M:%S', time.gmtime())} UTC at a machine load (1-min average) of "
         f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; each row says when it ended and the load then. "
         "CPU is the process's user + system time over all threads.",

@@ -553,8 +553,9 @@ def main(argv: list[str] | None = None) -> int:
         out += [
             "## Beyond the thesis: whole-trajectory optimiser (issue 8) on the three bundled parts",
             "",
-            "Defaults of `search.optimise` (three stages of equally timed knots, per-sample rule against the warm "
-            "start); the reversal-rule row is the K^F,max rule of the admissible ranges carried over. "
+            "Defaults of `search.optimise` (three stages of equally timed knots, relative rule against the warm "
+            "start's worst over +-2 samples); the strict rows compare per sample, the reversal-rule row is the "
+            "K^F,max rule of the admissible ranges carried over. "
             "Target: at least 90 % below r0 and below OGA(b3) on the thesis-like part, under 30 s.",
             "",
         ]

@@ -181,7 +181,8 @@ def test_optimise_default_stages_refine_the_knots_and_keep_the_warm_start_rule(m
     n / min_gap, screened trials re-checked exactly): every stage appears in the knot table
     with more knots than the one before, the result is never worse than the warm start,
     and the utilisation the result reports stays within max(1, the warm start's) per axis
-    and constraint (the per-sample rule implies it for the maxima); the reversal rule runs too."""
+    and constraint (the default rule, the warm start's worst over +-2 samples, implies it for the
+    maxima); the reversal rule runs too."""
     warm = search.fixed(machine, short_setpoints)
     r = search.optimise(
         machine, short_setpoints, gains="both", warm_start=warm, knots=8, reversal_knots=0, max_evaluations=20000

@@ -1197,12 +1197,12 @@ def optimise(
     min_gap: int = 2,
     stages: int = 3,
     level_step: float = 0.5,
-    early_min_step: float = 0.0,
-    stage_step: float = 1.0,
+    early_min_step: float = 3e-3,
+    stage_step: float = 0.5,
     expand: float = 1.0,
     screen: float = 1e-6,
     rule: str = "per_sample",
-    neighbourhood: int = 0,
+    neighbourhood: int = 2,
     objective: str = "mean_abs",
     smooth: float = 0.0,
     fixed_axes: Sequence[str] = (),
@@ -1243,8 +1243,13 @@ def optimise(
     only the choice of moves is approximate. ``screen=0``: exact trials.
 
     Constraints (2.29)-(2.38), hard: ``rule="per_sample"`` admits a schedule iff
-    at every sample each utilisation is <= max(1, the warm start's utilisation
-    at that sample, or its worst over +-``neighbourhood`` samples);
+    at every sample each utilisation is <= max(1, the warm start's worst over
+    +-``neighbourhood`` samples). The default, 2, is half the (2.30) jerk
+    stencil: a stick-slip spike may shift by the sample or two that a gain
+    change moves the breakaway, no higher than the warm start's spike, and the
+    plain limit holds wherever the warm start respects it within 2 samples.
+    ``neighbourhood=0`` is the strict rule (freeform_5axis: -73.0 % below r0 at
+    convergence, against -80.6 % with 2);
     ``rule="reversal"`` is the per-sample rule except that, inside each run of
     reversal instants of the warm start's response (a velocity zero or sign
     change plus the friction settling time, as for K^F,max (2.42)), a
@@ -1290,10 +1295,10 @@ def optimise(
         Step factor of each refinement.
     early_min_step : float
         Convergence step of every stage but the last, fraction of the range
-        width (0: ``min_step``); a coarser one leaves more of the budget to
-        the last, finest stage.
+        width (3e-3; 0: ``min_step``); a coarser one leaves more of the budget
+        to the last, finest stage.
     stage_step : float
-        Stage L starts with the step ``step * stage_step**L``, in (0, 1].
+        Stage L starts with the step ``step * stage_step**L``, in (0, 1] (0.5).
     expand : float
         Step growth after a successful move.
     screen : float
@@ -1301,7 +1306,7 @@ def optimise(
     rule : {"per_sample", "reversal", "whole"}
         Constraint rule against the warm start.
     neighbourhood : int
-        Samples around each sample for ``rule="per_sample"``.
+        Samples either side of each sample for ``rule="per_sample"`` (2; 0: strict).
     objective : {"mean_abs", "mean_square"}
         mean |ε_C| (3.4) or mean ε_C².
     smooth : float

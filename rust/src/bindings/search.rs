@@ -279,7 +279,7 @@ fn search_best_fixed<'py>(
 
 /// Whole-trajectory knot-schedule optimisation (rust/src/optimise/).
 #[pyfunction]
-#[pyo3(signature = (machine, reference, te, joints_ref, s, axes, tuned, warm, kp_range, kf_range, kg_range, knots=100, placement="time", transition=6, reversal_knots=8, reversal_spacing=3, step=0.1, min_step=1e-4, max_evaluations=200_000, refine=0, refine_fraction=1.0, min_gap=2, stages=3, level_step=0.5, early_min_step=0.0, stage_step=1.0, expand=1.0, screen=1e-6, rule="per_sample", neighbourhood=0, objective="mean_abs", smooth=0.0, friction=true, saturate_current=true, gravity=true))]
+#[pyo3(signature = (machine, reference, te, joints_ref, s, axes, tuned, warm, kp_range, kf_range, kg_range, knots=100, placement="time", transition=6, reversal_knots=8, reversal_spacing=3, step=0.1, min_step=1e-4, max_evaluations=200_000, refine=0, refine_fraction=1.0, min_gap=2, stages=3, level_step=0.5, early_min_step=3e-3, stage_step=0.5, expand=1.0, screen=1e-6, rule="per_sample", neighbourhood=2, objective="mean_abs", smooth=0.0, friction=true, saturate_current=true, gravity=true))]
 #[allow(clippy::too_many_arguments)]
 fn search_optimise<'py>(
     py: Python<'py>,

@@ -164,11 +164,11 @@ impl Default for OptimiseConfig {
             min_gap: 2,
             stages: 3,
             level_step: 0.5,
-            early_min_step: 0.0,
-            stage_step: 1.0,
+            early_min_step: 3e-3,
+            stage_step: 0.5,
             expand: 1.0,
             screen: 1e-6,
-            rule: Rule::PerSample { neighbourhood: 0 },
+            rule: Rule::PerSample { neighbourhood: rule::DEFAULT_NEIGHBOURHOOD },
             term: Term::MeanAbs,
             smooth: 0.0,
         }
@@ -1209,6 +1209,9 @@ mod tests {
             min_gap: 4,
             stages: 1,
             screen: 0.0,
+            early_min_step: 0.0,
+            stage_step: 1.0,
+            rule: Rule::PerSample { neighbourhood: 0 },
             ..Default::default()
         }
     }
@@ -1340,9 +1343,20 @@ mod tests {
     /// start's, strictly better result, monotone history, the returned
     /// trajectory = a full re-simulation of the returned schedule, gains in
     /// range, (2.29)–(2.38) per sample under the relative rule against the
-    /// *warm start* (whatever the stages and screening did), metric = a direct
-    /// evaluation.
+    /// *warm start* (whatever the stages and screening did; its worst over
+    /// ±`w` samples with `w` > 0), metric = a direct evaluation.
     fn check_outcome(c: &Case, obj: &ContourObjective, warm: &[Vec<Gains>], out: &OptimiseOutcome, n: usize) {
+        check_outcome_within(c, obj, warm, out, n, 0)
+    }
+
+    fn check_outcome_within(
+        c: &Case,
+        obj: &ContourObjective,
+        warm: &[Vec<Gains>],
+        out: &OptimiseOutcome,
+        n: usize,
+        w: usize,
+    ) {
         {
             let warm_x: Vec<Vec<f64>> = (0..2).map(|a| full_x(c, a, &warm[a])).collect();
             assert_eq!(out.initial_metric, direct_metric(c, obj, &warm_x));
@@ -1378,11 +1392,11 @@ mod tests {
                 let (wu, fu) = (util(&wt), util(&ft));
                 for k in 1..n {
                     for q in 0..5 {
+                        let near = wu[k.saturating_sub(w)..=(k + w).min(n - 1)].iter().fold(0.0f64, |m, u| m.max(u[q]));
                         assert!(
-                            fu[k][q] <= wu[k][q].max(1.0) * (1.0 + 1e-9),
-                            "axis {a} sample {k} constraint {q}: {} vs warm {}",
+                            fu[k][q] <= near.max(1.0) * (1.0 + 1e-9),
+                            "axis {a} sample {k} constraint {q}: {} vs warm {near} within ±{w}",
                             fu[k][q],
-                            wu[k][q]
                         );
                     }
                 }
@@ -1403,6 +1417,17 @@ mod tests {
                     .unwrap();
             check_outcome(&c, &obj, &warm, &out, n);
         }
+        // The default rule: the warm start's worst over ±DEFAULT_NEIGHBOURHOOD
+        // samples, checked as such.
+        let warm = warm_of(&c, n, true);
+        let run = |rule| {
+            let cfg = OptimiseConfig { rule, ..cfg() };
+            optimise(&c.m, 0.006, &c.x, &c.joints, &c.s, &c.axes, &warm, cfg, &obj, DriveOptions::default()).unwrap()
+        };
+        let w = rule::DEFAULT_NEIGHBOURHOOD;
+        assert_eq!(OptimiseConfig::default().rule, Rule::PerSample { neighbourhood: w });
+        let near = run(Rule::PerSample { neighbourhood: w });
+        check_outcome_within(&c, &obj, &warm, &near, n, w);
     }
 
     #[test]

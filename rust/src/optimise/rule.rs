@@ -87,6 +87,18 @@ pub fn reversal_runs(w: &WarmAxis) -> Vec<(usize, usize)> {
     runs
 }
 
+/// The default window of [`Rule::PerSample`], samples either side. The jerk
+/// of sample k is a third difference of x_{k−3..k} (2.30), so a stick–slip
+/// spike of the response shows in the utilisation of up to four consecutive
+/// samples, and a gain change that moves the breakaway by one or two samples
+/// moves the whole pattern: a window of 2 (half the stencil) admits that
+/// shift, at most as high as the warm start's own spike there, and keeps
+/// the plain limit wherever the warm start respects it within ±2 samples.
+/// (OGA(b)'s rule of ARCHITECTURE.md compares worsts over its whole
+/// decision window, 25 samples.) On freeform_5axis the strict window 0
+/// converges at −73.0 % below r0, this one at −80.6 % (issue 18).
+pub const DEFAULT_NEIGHBOURHOOD: usize = 2;
+
 /// Kinematic constraints (v, a, j): the ones the reversal rule may relax.
 const KINEMATIC: usize = 3;
 
