@@ -7,7 +7,7 @@
 
 use crate::best_fixed::PathMetric;
 use crate::contour::{ActualState, ContourReference};
-use crate::kinematics::{fkt_one, fkt_sin_cos};
+use crate::kinematics::{fkt_one, fkt_sin_cos, joint_sin_cos};
 use crate::machine::Kinematics;
 use crate::oga::HorizonCost;
 use crate::optimise::SampleMetric;
@@ -68,15 +68,8 @@ impl HorizonCost for ContourObjective<'_> {
     }
 
     fn cost_bounded(&self, state: &ActualState, q: &[[f64; 5]], limit: f64) -> f64 {
-        let mut st = *state;
-        let mut sum = 0.0;
-        for p in q {
-            sum += self.eps(&mut st, p).powi(2);
-            if sum > limit {
-                return sum;
-            }
-        }
-        sum
+        // fkt_one is fkt_sin_cos of these sines: the same bits.
+        self.cost_bounded_points(state, q.len(), |i| (q[i], [joint_sin_cos(q[i][3]), joint_sin_cos(q[i][4])]), limit)
     }
 
     fn cost_bounded_points(
