@@ -270,6 +270,40 @@ def test_spline_keeps_corners_and_rejects_bad_mode():
     assert rep.max_deviation <= 5e-3
 
 
+def test_spline_block_kept_linear_follows_the_programmed_tool_axis_slerp():
+    """§1.2.4 (Fig 1.10): between two blocks of a tool-axis program the tool axis moves on
+    the great circle of the block axes (slerp), the interpolation the plan's gate checks.
+    A block the spline keeps linear (here: a reorientation of 7.28° between two corners,
+    A 14° -> 10° while C turns 60° -> 90°) was joint-linear in A and C, 0.64° off the great
+    circle at mid-block, and the default plan refused the program (gate 0.5°). Now every
+    sample of that block has the slerp axis at its C_L fraction."""
+
+    def u(a, c):
+        a, c = math.radians(a), math.radians(c)
+        return [math.sin(a) * math.sin(c), math.sin(a) * math.cos(c), math.cos(a)]
+
+    u0, u1, u2 = u(0, 0), u(14, 60), u(10, 90)
+    tp = path([[0, 0, 0], [10, 0, 0], [10, 10, 0]], u=[u0, u1, u2])
+    sp, rep = oga_rs.plan(M, tp, feed=3.0, return_report=True)
+    assert_limits(sp)
+    assert rep.corners == 1 and rep.linear_segments >= 1
+    w = oga_rs.kinematics.fkt(M, sp.select("X", "Y", "Z", "A", "C").to_numpy())
+    on_block = (w[:, 1] > 1e-6) & (np.abs(w[:, 0] - 10.0) < 1e-6)
+    assert on_block.sum() > 50
+    a, b = np.array(u1), np.array(u2)
+    theta = math.acos(float(a @ b))
+    assert math.degrees(theta) == pytest.approx(7.28, abs=0.01)
+    for cl_y, axis in zip(w[on_block, 1], w[on_block, 3:], strict=True):
+        t = cl_y / 10.0
+        want = (math.sin((1 - t) * theta) * a + math.sin(t * theta) * b) / math.sin(theta)
+        # chord length of unit vectors = the angle (rad) to rounding; acos is blind near 1
+        assert np.linalg.norm(axis - want) < 1e-9, (t, axis, want)
+    # joint-linear A and C over that block would be this far off the great circle (0.64°)
+    mid = u(12, 75)
+    slerp_mid = (a + b) / np.linalg.norm(a + b)
+    assert math.degrees(math.acos(float(np.array(mid) @ slerp_mid))) > 0.6
+
+
 # --- feeds as programmed, rapids (issue 15 item 4, issue 16 item 5) ---
 
 

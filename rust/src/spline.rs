@@ -141,6 +141,11 @@ pub struct Spline {
     pub breaks: Vec<bool>,
     /// Number of segments kept linear because the spline left the tolerance.
     pub linear_segments: usize,
+    /// Per segment: kept linear (a run of one segment, both ends breaks).
+    pub linear: Vec<bool>,
+    /// Per segment: max angle of its interpolated tool axis from the linear
+    /// interpolation of the block axes, rad.
+    pub axis_deviation: Vec<f64>,
     /// Max distance of the C_L spline from its chord over all segments, mm.
     pub max_deviation: f64,
     /// Max angle of the splined tool axis from the linear interpolation, rad.
@@ -296,18 +301,28 @@ pub fn fit_with_breaks(
         }
     }
     let (mut max_dev, mut max_ang) = (0.0f64, 0.0f64);
+    let mut axis_deviation = Vec::with_capacity(n - 1);
     let segments: Vec<Segment> = (0..n - 1)
         .map(|s| {
             let (dev, dang) = deviation(&coef[s], d[s], &pts[s], &pts[s + 1], axis);
             max_dev = max_dev.max(dev);
             max_ang = max_ang.max(dang);
+            axis_deviation.push(dang);
             let mut seg = Segment { c: coef[s], d: d[s], len: 0.0 };
             seg.len = seg.arc(d[s]);
             seg
         })
         .collect();
     let linear_segments = linear.iter().filter(|&&l| l).count();
-    Spline { segments, breaks, linear_segments, max_deviation: max_dev, max_axis_deviation: max_ang }
+    Spline {
+        segments,
+        breaks,
+        linear_segments,
+        linear,
+        axis_deviation,
+        max_deviation: max_dev,
+        max_axis_deviation: max_ang,
+    }
 }
 
 #[cfg(test)]

@@ -258,7 +258,14 @@ impl Path {
     /// Max angle of the interpolated tool axis from the blocks' linear
     /// interpolation, degrees.
     pub fn max_axis_deviation(&self) -> f64 {
-        self.spline.as_ref().map_or(0.0, |s| s.max_axis_deviation.to_degrees())
+        // Segments interpolated by slerp follow the blocks' great circle.
+        self.spline.as_ref().map_or(0.0, |sp| {
+            (0..sp.segments.len())
+                .filter(|&s| !self.slerp_segment(sp, s))
+                .map(|s| sp.axis_deviation[s])
+                .fold(0.0, f64::max)
+                .to_degrees()
+        })
     }
 
     /// Vertices where the path may have a kink (every vertex when linear).
@@ -296,10 +303,31 @@ impl Path {
     #[inline]
     pub(super) fn eval(&self, seg: usize, s: f64) -> [f64; 6] {
         if let Some(sp) = &self.spline {
+            if self.slerp_segment(sp, seg) {
+                return self.eval_linear(seg, s);
+            }
             let v = sp.segments[seg].eval_arc(s - self.cum[seg]);
             let u = self.kind.tool_axis_rad(v[3], v[4]);
             return [v[0], v[1], v[2], u[0], u[1], u[2]];
         }
+        self.eval_linear(seg, s)
+    }
+
+    /// A spline-mode segment kept linear (`spline::Spline::linear`) on a
+    /// cutting move of a tool-axis program: it is interpolated as in linear
+    /// mode (C_L line, u by slerp), the programmed interpolation that the
+    /// plan's gate checks. Joint-linear A and C there would leave the great
+    /// circle of the two block axes: 0.64° on a 7° reorientation at A ≈ 12°
+    /// with C turning 30°, over the 0.5° gate, so such a program was refused.
+    /// Joint programs keep their joint-linear blocks, rapids their joint chord.
+    #[inline]
+    fn slerp_segment(&self, sp: &spline::Spline, seg: usize) -> bool {
+        sp.linear[seg] && self.vertex_joints.is_none() && self.motion[seg] != Motion::Rapid
+    }
+
+    /// [`Path::eval`] of linear mode on segment `seg`.
+    #[inline]
+    fn eval_linear(&self, seg: usize, s: f64) -> [f64; 6] {
         let len = self.cum[seg + 1] - self.cum[seg];
         let t = ((s - self.cum[seg]) / len).clamp(0.0, 1.0);
         let (a, b) = (self.cl[seg], self.cl[seg + 1]);
