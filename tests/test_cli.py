@@ -48,6 +48,21 @@ def test_plan_command(short_part, tmp_path, capsys):
     assert sp.height == info["samples"] and {"t", "s", "X", "Y", "Z", "A", "C", "feed"} <= set(sp.columns)
     assert main(["plan", str(short_part), "-o", str(out)]) == 2
     assert main(["plan", str(tmp_path / "nope.cl"), "-o", str(tmp_path / "x.parquet")]) == 2
+    # the planner's options reach `oga_rs.plan`: the samples of calling it with them
+    opts = ["--interpolation", "linear", "--feed-override", "0.5", "--flips", "retract", "--axis-gate-deg", "0.4"]
+    capsys.readouterr()
+    assert main(["--json", "plan", str(short_part), "-o", str(out), "--overwrite", *opts]) == 0
+    m = oga_rs.Machine.mikron_ucp710()
+    want = oga_rs.plan(
+        m,
+        oga_rs.read_toolpath(short_part, travel=m),
+        interpolation="linear",
+        feed_override=0.5,
+        flips="retract",
+        axis_gate_deg=0.4,
+    )
+    assert json.loads(capsys.readouterr().out)["samples"] == want.height != sp.height
+    assert main(["plan", str(short_part), "-o", str(out), "--overwrite", "--flips", "skip"]) == 2
 
 
 def test_simulate_writes_parquet_and_refuses_overwrite(tmp_path, capsys):

@@ -54,6 +54,7 @@ def test_bundled_example_job_parses():
         ("p0 = 10", "p0 = 10\nhorizn = 3", "cases.a2.horizn"),
         ("friction = true", "friction = true\nbacklash = true", "constraints.backlash"),
         ('export = "csv"', 'export = "csv"\nplots = 1', "outputs.plots"),
+        ("friction = true", "friction = true\n[plan]\ninterp = 1", "plan.interp"),
     ],
 )
 def test_unknown_key_is_named(old, new, key):
@@ -85,6 +86,17 @@ def test_unknown_key_is_named(old, new, key):
         ("initial_kp = { Y = 1.2,", "initial_kp = { W = 1.2,", r"`gains.initial_kp.W` is an unknown axis"),
         ('export = "csv"', 'export = "xlsx"', r"`outputs.export`"),
         ("report = true ", "report = 1 ", r"`outputs.report` must be true or false"),
+        (
+            "friction = true",
+            'friction = true\n[plan]\nflips = "skip"',
+            r"`plan.flips` must be one of 'error', 'retract'",
+        ),
+        ("friction = true", "friction = true\n[plan]\nfeed_override = -1", r"`plan.feed_override` must be > 0"),
+        (
+            "friction = true",
+            'friction = true\n[plan]\naxis_gate_deg = "wide"',
+            r"`plan.axis_gate_deg` must be a number",
+        ),
     ],
 )
 def test_invalid_values_name_the_key(old, new, match):
@@ -169,3 +181,30 @@ def test_gpc_job_runs_f2a_and_f2b(tmp_path):
     back = search.SearchResult.load(out["paths"]["results"]["GPC+OGA(a4)"])
     assert back.config["rst"]["Y"]["t_first_power"] == -1
     assert (tmp_path / "out" / "GPC+OGA_a4_gains.csv").exists()
+
+
+def test_plan_table_reaches_the_planner(tmp_path):
+    """[plan] holds keyword arguments of `oga_rs.plan` (the job file had no way to choose
+    the interpolation, the flip handling, the feed override or the gates): the run plans
+    with them, here a feed override of 0.5 (twice the cycle time on the feed moves) and
+    linear interpolation, and gets the samples of calling `plan` with them."""
+    import oga_rs
+    from oga_rs.job import run_job
+
+    text = (
+        (ROOT / "fixtures" / "jobs" / "short_demo.toml")
+        .read_text()
+        .replace("../parts/", str(ROOT / "fixtures" / "parts") + "/")
+        .replace("report = true", "report = false")
+        .replace('run = ["r0", "a2", "b3"]', 'run = ["r0"]')
+        .replace("[cases.a2]\np0 = 5\n\n[cases.b3]\np0 = 3\nhorizon = 10\n", "")
+        .replace('directory = "oga-run-short"', f'directory = "{tmp_path / "out"}"')
+    )
+    job = parse_job(text + '\n[plan]\nfeed_override = 0.5\ninterpolation = "linear"\n', "job.toml")
+    assert job.plan == {"feed_override": 0.5, "interpolation": "linear"}
+    out = run_job(job)
+    m = oga_rs.Machine.mikron_ucp710()
+    tp = oga_rs.read_toolpath(job.part, travel=m)
+    want = oga_rs.plan(m, tp, feed=3.0, feed_override=0.5, interpolation="linear")
+    assert out["samples"] == want.height
+    assert out["samples"] != oga_rs.plan(m, tp, feed=3.0).height

@@ -510,7 +510,17 @@ def cmd_plan(args: argparse.Namespace, console: Console) -> int:
     if out.exists() and not args.overwrite:
         raise UsageError(f"{out} exists; pass --overwrite to replace it")
     toolpath, part_warnings = _read_part(part, args.format, machine, console, args.json)
-    sp, report = plan(machine, toolpath, feed=args.feed, te=args.te, return_report=True)
+    options = {
+        k: v
+        for k, v in (
+            ("interpolation", args.interpolation),
+            ("flips", args.flips),
+            ("feed_override", args.feed_override),
+            ("axis_gate_deg", args.axis_gate_deg),
+        )
+        if v is not None
+    }
+    sp, report = plan(machine, toolpath, feed=args.feed, te=args.te, return_report=True, **options)
     sp.write_parquet(out)
     info = {
         "output": str(out),
@@ -805,6 +815,23 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--machine")
     pp.add_argument("--feed", type=float, default=3.0, help="F_prog, m/min")
     pp.add_argument("--te", type=float, default=None, help="sampling period, s (default: the machine's Te)")
+    pp.add_argument(
+        "--interpolation",
+        choices=("spline", "linear"),
+        help="geometry between blocks (default spline; linear: C_L lines, tool axis by slerp)",
+    )
+    pp.add_argument(
+        "--flips",
+        choices=("error", "retract"),
+        help="a cut that cannot stay on one tilt branch: error naming the block (default) or retract and reorient",
+    )
+    pp.add_argument("--feed-override", type=float, default=None, help="factor on every cutting feed (default 1)")
+    pp.add_argument(
+        "--axis-gate-deg",
+        type=float,
+        default=None,
+        help="largest tool-axis angle from the programmed one on a cut, deg (default 0.5)",
+    )
     pp.add_argument("--overwrite", action="store_true")
     pp.set_defaults(func=cmd_plan)
 

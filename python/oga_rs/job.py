@@ -64,6 +64,20 @@ CASE_KEYS = {
     "combination",
 }
 OPTIMISE_KEYS = {"max_evaluations", "fixed_axes"}
+#: [plan]: keyword arguments of `oga_rs.plan` (name -> choices, or None for a number > 0).
+PLAN_KEYS: dict[str, tuple[str, ...] | None] = {
+    "interpolation": ("spline", "linear"),
+    "method": ("auto", "fir"),
+    "flips": ("error", "retract"),
+    "margin": None,
+    "tolerance": None,
+    "corner_deg": None,
+    "axis_tolerance_deg": None,
+    "path_tolerance": None,
+    "axis_gate_deg": None,
+    "clearance": None,
+    "feed_override": None,
+}
 GPC_KEYS = {"lambda", "n1", "n2", "nu", "c_factors", "a", "b"}
 TOP_KEYS = {
     "machine",
@@ -81,6 +95,7 @@ TOP_KEYS = {
     "config",
     "constraints",
     "outputs",
+    "plan",
 }
 #: Keys of the former batch settings, now spelled as in every job: a clear error instead of a second spelling.
 RENAMED_KEYS = {"tilt": "tilt_deg", "yaw": "yaw_deg"}
@@ -168,6 +183,21 @@ horizon = 25         # receding horizon N, samples
 
 [constraints]
 friction = true      # Coulomb + viscous friction in the drive model
+
+# Feedrate planning (oga_rs.plan); every key optional, defaults shown:
+# [plan]
+# interpolation = "spline"   # "spline": C² spline through the blocks; "linear": C_L lines, tool axis by slerp
+# method = "auto"            # "auto": jerk-limited LP and FIR candidates; "fir": FIR only (faster planning)
+# flips = "error"            # a cut that cannot stay on one tilt branch: "error" names the block;
+#                            # "retract": stop, retract along the tool axis, reorient clear, re-approach
+# feed_override = 1.0        # factor on every cutting feed (a CNC's feed override)
+# margin = 0.98              # planning uses margin × the axis limits (every sample is verified at 1.0)
+# tolerance = 5e-3           # spline: max distance from a block's chord, mm
+# corner_deg = 10.0          # spline: turning angle above which a block point is a corner, deg
+# axis_tolerance_deg = 0.1   # spline: max tool-axis angle from the blocks' interpolation, deg
+# path_tolerance = 0.01      # gate on cutting samples: C_L distance from the block chords, mm
+# axis_gate_deg = 0.5        # gate on cutting samples: tool-axis angle from the programmed one, deg
+# clearance = 10.0           # flips = "retract": retract distance, mm (default: the machine file's, 10 on the Mikron)
 
 [outputs]
 directory = "oga-run"   # result folder (relative to the working directory)
@@ -432,6 +462,16 @@ def job_from_mapping(
         raise ctx.err("tool.r", f"= {r:g} mm exceeds tool.R = {R:g} mm")
     assert R is not None and r is not None  # every kind has set both above
     job.tool = {"kind": kind, "R": float(R), "r": float(r)}
+
+    plan_table = ctx.table(d, "plan")
+    ctx.check_keys(plan_table, set(PLAN_KEYS), "plan.")
+    for key, choices in PLAN_KEYS.items():
+        if key in plan_table:
+            job.plan[key] = (
+                ctx.string(plan_table, key, None, "plan.", choices=choices)
+                if choices
+                else ctx.num(plan_table, key, None, "plan.", positive=True)
+            )
 
     gains = ctx.table(d, "gains")
     ctx.check_keys(gains, {"axes", "fixed_axes", "initial_kp", "initial_kf", "from_r0"}, "gains.")

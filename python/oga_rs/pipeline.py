@@ -126,6 +126,10 @@ class Job:
         :class:`~oga_rs.search.OgaConfig` fields for every case (r0 included).
     friction : bool
         Coulomb + viscous friction in the drive model.
+    plan : dict
+        Keyword arguments of :func:`oga_rs.plan` (``[plan]`` table):
+        ``interpolation``, ``method``, ``flips``, ``feed_override``, ``margin``,
+        the spline tolerances (mm, deg) and the path gates (mm, deg), ``clearance`` (mm).
     output : pathlib.Path
         The result folder.
     report : bool
@@ -160,6 +164,8 @@ class Job:
     #: OgaConfig fields for every case (r0 included); a case's overrides win.
     config: dict[str, Any] = field(default_factory=dict)
     friction: bool = True
+    #: Keyword arguments of :func:`oga_rs.plan` ([plan] table: interpolation, flips, gates, ...).
+    plan: dict[str, Any] = field(default_factory=dict)
     output: Path = Path("oga-run")
     report: bool = True
     export: str = "csv"
@@ -385,7 +391,7 @@ def run_job(
     say("planning")
     t0 = time.perf_counter()
     toolpath, part_warnings = read_toolpath_with_warnings(job.part, job.part_format, travel=machine)
-    setpoints, rep = plan(machine, toolpath, feed=job.feed, te=job.te, return_report=True)
+    setpoints, rep = plan(machine, toolpath, feed=job.feed, te=job.te, return_report=True, **job.plan)
     t_plan = time.perf_counter() - t0
     if on_plan is not None:
         on_plan(machine, setpoints, rep, t_plan)
