@@ -207,6 +207,8 @@ def test_gate_names_the_worst_block(machine: Machine) -> None:
         plan(machine, tp, feed=3.0, method="fir", axis_gate_deg=d["axis_deg"] / 2)
     assert ei.value.row == d["axis_row"], str(ei.value)
     assert "leaves the programmed one" in str(ei.value)
+    # the message names the way to change the gate from a job file and the CLI too
+    assert "[plan]" in str(ei.value) and "--axis-gate-deg" in str(ei.value)
 
 
 def test_bad_options_are_named(machine: Machine) -> None:

@@ -312,7 +312,7 @@ fn flip_message(
     let (a1, c1) = joints[k];
     format!(
         "orientation flip on a cutting move: {need}; the other branch ({t} = {a1:.3}°, C = {c1:.3}° here) swings the table across this move and the tool axis leaves the programmed one by {deviation_deg:.2}°. \
-         Ways out: plan with flips=\"retract\" (exact stop, retract {clearance} mm along the tool axis, reorient clear of the part, re-approach), \
+         Ways out: plan with flips=\"retract\" (job file: [plan] flips = \"retract\"; oga plan --flips retract; exact stop, retract {clearance} mm along the tool axis, reorient clear of the part, re-approach), \
          change the program's tool axes (lead/tilt) so that one {t} sign branch covers the cut, or fixture the part turned so that its orientations fall inside the {t} range"
     )
 }
@@ -737,7 +737,9 @@ pub fn plan_program(
         return Err(OgaError::Plan {
             sample: row,
             message: format!(
-                "the plan leaves the programmed path on a cutting move: {what}, worst on the move to this block"
+                "the plan leaves the programmed path on a cutting move: {what}, worst on the move to this block. \
+                 The gates are the plan options path_tolerance (mm) and axis_gate_deg (job file: [plan]; oga plan --axis-gate-deg); \
+                 interpolation=\"linear\" follows the blocks' chords and great circles exactly"
             ),
         });
     }
