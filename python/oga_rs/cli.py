@@ -20,6 +20,7 @@ from rich.table import Table
 from . import __version__, data
 from .machine import Machine
 from .pipeline import BUNDLED_MACHINES
+from .planning import FLIP_MODES, INTERPOLATIONS
 from .simulation import simulate, tracking_summary
 
 if TYPE_CHECKING:
@@ -817,12 +818,12 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--te", type=float, default=None, help="sampling period, s (default: the machine's Te)")
     pp.add_argument(
         "--interpolation",
-        choices=("spline", "linear"),
+        choices=INTERPOLATIONS,
         help="geometry between blocks (default spline; linear: C_L lines, tool axis by slerp)",
     )
     pp.add_argument(
         "--flips",
-        choices=("error", "retract"),
+        choices=FLIP_MODES,
         help="a cut that cannot stay on one tilt branch: error naming the block (default) or retract and reorient",
     )
     pp.add_argument("--feed-override", type=float, default=None, help="factor on every cutting feed (default 1)")

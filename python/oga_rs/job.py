@@ -30,6 +30,7 @@ from typing import Any
 from . import _core, data
 from .machine import ALL_AXES
 from .pipeline import BUNDLED_MACHINES, CASE_GAINS, GPC_KGLOBAL_MIN, CaseSpec, Job, JobError, run_job
+from .planning import FLIP_MODES, INTERPOLATIONS, PLAN_METHODS
 from .search import COMBINATIONS, TABLE_3_2_KF, TABLE_3_2_KP, OgaConfig
 
 __all__ = [
@@ -66,9 +67,9 @@ CASE_KEYS = {
 OPTIMISE_KEYS = {"max_evaluations", "fixed_axes"}
 #: [plan]: keyword arguments of `oga_rs.plan` (name -> choices, or None for a number > 0).
 PLAN_KEYS: dict[str, tuple[str, ...] | None] = {
-    "interpolation": ("spline", "linear"),
-    "method": ("auto", "fir"),
-    "flips": ("error", "retract"),
+    "interpolation": INTERPOLATIONS,
+    "method": PLAN_METHODS,
+    "flips": FLIP_MODES,
     "margin": None,
     "tolerance": None,
     "corner_deg": None,

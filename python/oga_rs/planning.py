@@ -82,6 +82,11 @@ AXES = ("X", "Y", "Z", "A", "C")
 SETPOINT_COLUMNS = ("t", "s", "X", "Y", "Z", "A", "C", "feed", "motion")
 #: Values of the setpoints' ``motion`` column; anything but "feed" is non-cutting.
 MOTIONS = ("feed", "rapid", "retract")
+#: The values of :func:`plan`'s ``interpolation``, ``method`` and ``flips`` (the job file's
+#: ``[plan]`` and ``oga plan`` offer the same).
+INTERPOLATIONS = ("spline", "linear")
+PLAN_METHODS = ("auto", "fir")
+FLIP_MODES = ("error", "retract")
 
 
 class PlanError(ValueError):
